@@ -1,0 +1,33 @@
+# Targets create .venv themselves when it is missing.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench lint tables clean
+
+$(STAMP): pyproject.toml
+	test -d $(VENV) || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python -m hera_sym.demo --out out
+
+test: $(STAMP)
+	$(BIN)/ruff check hera_sym tuning tests benchmarks tables
+	$(BIN)/python tables/generate_uera.py --check
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check hera_sym tuning tests benchmarks tables
+
+tables: $(STAMP)
+	$(BIN)/python tables/generate_uera.py
+
+clean:
+	rm -rf out .pytest_cache

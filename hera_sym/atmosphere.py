@@ -1,0 +1,61 @@
+"""International Standard Atmosphere, troposphere and lower stratosphere (0-20 km).
+
+Valid for floats and CasADi expressions. The tropopause (11 km) is joined by a tanh blend of
+the two exact layers over about 50 m, so the density and its derivatives are smooth for the
+integrator; the blended values differ from the exact ISA by less than 5e-4 (relative).
+"""
+
+import casadi as ca
+
+from hera_sym.smooth import step
+
+G0 = 9.80665  # standard gravity [m/s^2]
+R_AIR = 287.05287  # specific gas constant of air [J/(kg K)]
+GAMMA_AIR = 1.4  # ratio of specific heats [-]
+T0 = 288.15  # sea-level temperature [K]
+P0 = 101325.0  # sea-level pressure [Pa]
+RHO0 = P0 / (R_AIR * T0)  # sea-level density [kg/m^3]
+LAPSE = 0.0065  # tropospheric lapse rate [K/m]
+H_TROPOPAUSE = 11000.0  # [m]
+T11 = T0 - LAPSE * H_TROPOPAUSE  # [K]
+P11 = P0 * (T11 / T0) ** (G0 / (R_AIR * LAPSE))  # [Pa]
+BLEND_WIDTH = 50.0  # [m]
+H_MAX = 20000.0  # upper limit of the lower stratosphere [m]
+
+
+def isa(h):
+    """ISA state at geopotential altitude ``h`` [m].
+
+    Returns
+    -------
+    (T [K], p [Pa], rho [kg/m^3], a [m/s])
+    """
+    s = step(h - H_TROPOPAUSE, BLEND_WIDTH)
+    t_trop = T0 - LAPSE * h
+    p_trop = P0 * (t_trop / T0) ** (G0 / (R_AIR * LAPSE))
+    p_strat = P11 * ca.exp(-G0 * (h - H_TROPOPAUSE) / (R_AIR * T11))
+    t = (1.0 - s) * t_trop + s * T11
+    p = (1.0 - s) * p_trop + s * p_strat
+    rho = p / (R_AIR * t)
+    a = ca.sqrt(GAMMA_AIR * R_AIR * t)
+    return t, p, rho, a
+
+
+def density(h):
+    """ISA density [kg/m^3] at altitude h [m]."""
+    return isa(h)[2]
+
+
+def sound_speed(h):
+    """ISA speed of sound [m/s] at altitude h [m]."""
+    return isa(h)[3]
+
+
+def cas_from_tas(v_tas, h):
+    """Calibrated airspeed [m/s] from true airspeed [m/s] at altitude h [m] (subsonic,
+    compressible: impact pressure from the isentropic relation)."""
+    _, p, _, a = isa(h)
+    m2 = (v_tas / a) ** 2
+    qc = p * ((1.0 + 0.2 * m2) ** 3.5 - 1.0)
+    a0 = (GAMMA_AIR * R_AIR * T0) ** 0.5
+    return a0 * ca.sqrt(5.0 * ((qc / P0 + 1.0) ** (2.0 / 7.0) - 1.0))

@@ -1,0 +1,152 @@
+"""``hera`` command line: parse, call the library, write. Errors are one line on stderr.
+
+Subcommands register themselves in ``COMMANDS`` (name -> (add_arguments, run)).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from hera_sym.errors import HeraError
+
+
+class UsageError(HeraError):
+    """A command-line flag has a bad value."""
+
+
+def _positive(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} expects a number, got '{text}'") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} expects a positive number, got '{text}'")
+        return v
+    return conv
+
+
+def _number(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} expects a number, got '{text}'") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} expects a finite number, got '{text}'")
+        return v
+    return conv
+
+
+def _add_common(sp):
+    sp.add_argument("--dataset", default=None, help="dataset folder (default: tables/uera)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    sp.add_argument("--debug", action="store_true", help="show tracebacks")
+
+
+# -- hera trim ----------------------------------------------------------------------------
+def _trim_args(sp):
+    sp.add_argument("--speed", type=_positive("--speed"), help="true airspeed [m/s]")
+    sp.add_argument("--altitude", type=_number("--altitude"), required=True,
+                    help="altitude [m]")
+    sp.add_argument("--mass", type=_positive("--mass"), default=26000.0,
+                    help="total mass [kg] (default 26000)")
+    sp.add_argument("--gamma", type=_number("--gamma"), default=None,
+                    help="flight-path angle [deg] (default 0 unless --throttle is given)")
+    sp.add_argument("--throttle", type=_number("--throttle"), default=None,
+                    help="throttle delta_T [-]: with --speed solves for gamma, with --gamma "
+                         "for the speed")
+
+
+def _trim_run(args):
+    from hera_sym.linearize import matrices, modes
+    from hera_sym.plant import Aircraft
+    from hera_sym.trim import trim
+
+    if args.speed is None and (args.gamma is None or args.throttle is None):
+        raise UsageError("hera trim: give --speed, or --gamma with --throttle for the free-speed "
+                         "trim")
+    ac = Aircraft.load(args.dataset)
+    gamma = math.radians(args.gamma) if args.gamma is not None else None
+    op = trim(ac, speed=args.speed, altitude=args.altitude, mass=args.mass, gamma=gamma,
+              throttle=args.throttle)
+    a = matrices(ac, op.x, op.u, op.p)[0]
+    out = op.summary()
+    out["modes"] = [m.as_dict() for m in modes(a)]
+    if args.json:
+        return out
+    rows = [
+        ("speed", f"{out['speed_mps']:.2f} m/s (CAS {out['cas_mps']:.2f} m/s, "
+                  f"M {out['mach']:.3f})"),
+        ("altitude", f"{out['altitude_m']:.1f} m"), ("mass", f"{out['mass_kg']:.1f} kg"),
+        ("gamma", f"{out['gamma_deg']:.3f} deg"), ("alpha", f"{out['alpha_deg']:.3f} deg"),
+        ("theta", f"{out['theta_deg']:.3f} deg"),
+        ("elevator", f"{out['elevator_deg']:.3f} deg"), ("throttle", f"{out['throttle']:.4f}"),
+        ("thrust", f"{out['thrust_n']:.1f} N"),
+        ("thermal power", f"{out['power_thermal_w'] / 1e3:.1f} kW (all units)"),
+        ("electric power", f"{out['power_electric_w'] / 1e3:.1f} kW (all units)"),
+        ("hybridization", f"{out['hybridization']:.3f}"),
+        ("kerosene flow", f"{out['fuel_flow_kerosene_kgps'] * 3600:.1f} kg/h"),
+        ("hydrogen flow", f"{out['fuel_flow_h2_kgps'] * 3600:.1f} kg/h"),
+        ("residual", f"{out['residual_norm']:.2e}"),
+    ]
+    for m in out["modes"]:
+        rows.append((m["name"].replace("_", " "),
+                     f"wn {m['wn_radps']:.3f} rad/s, zeta {m['zeta']:.3f}, "
+                     f"period {m['period_s']:.1f} s"))
+    for w in out["warnings"]:
+        rows.append(("warning", w))
+    return "\n".join(f"{k:>15}  {v}" for k, v in rows)
+
+
+COMMANDS = {
+    "trim": ("trim and linearize at one flight condition", _trim_args, _trim_run),
+}
+
+
+def build_parser():
+    """The ``hera`` argument parser with every registered subcommand."""
+    ap = argparse.ArgumentParser(prog="hera", description="Hybrid-electric regional aircraft "
+                                 "toolchain: trim, envelope, gains, simulation.")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (help_text, add_args, _run) in COMMANDS.items():
+        sp = sub.add_parser(name, help=help_text, description=help_text)
+        _add_common(sp)
+        add_args(sp)
+    return ap
+
+
+def main(argv=None):
+    """Entry point of the ``hera`` console script; returns the exit status."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    run = COMMANDS[args.command][2]
+    try:
+        result = run(args)
+    except HeraError as err:
+        if args.debug:
+            raise
+        print(f"hera {args.command}: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"hera {args.command}: interrupted", file=sys.stderr)
+        return 130
+    if isinstance(result, dict):
+        print(json.dumps(result, indent=2, allow_nan=False, default=_json_default))
+    elif result:
+        print(result)
+    return 0
+
+
+def _json_default(obj):
+    try:
+        return float(obj)
+    except (TypeError, ValueError):
+        return str(obj)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

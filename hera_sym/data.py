@@ -1,0 +1,265 @@
+"""Load and validate an aircraft dataset folder (``aircraft.toml`` + table CSV files).
+
+Every problem is reported as a :class:`~hera_sym.errors.DataError` whose one-line message
+names the file, the line or key, and what was expected, so a bad file never turns into a NaN
+later in a simulation.
+
+Table format (see ``tables/README.md``): long CSV, one header line ``name [unit],...``, then
+one row per grid point of a full tensor grid, the first axis varying slowest; the last column
+is the tabulated value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from hera_sym.errors import DataError
+
+DEFAULT_DATASET = Path(__file__).resolve().parent.parent / "tables" / "uera"
+
+# aircraft.toml schema: section -> key -> (unit, must be positive)
+AIRCRAFT_SCHEMA = {
+    "geometry": {
+        "length": ("m", True),
+        "wing_span": ("m", True),
+        "wing_area": ("m^2", True),
+        "mean_chord": ("m", True),
+        "thrust_eccentricity": ("m", False),
+        "thrust_inclination": ("deg", False),
+    },
+    "mass": {
+        "mtom": ("kg", True),
+        "zero_fuel_mass": ("kg", True),
+        "kerosene_capacity": ("kg", True),
+        "hydrogen_capacity": ("kg", True),
+        "kerosene_default": ("kg", False),
+        "hydrogen_default": ("kg", False),
+        "pitch_inertia_mtom": ("kg*m^2", True),
+    },
+    "aero": {
+        "CL_alphadot": ("1/rad", False),
+        "CL_q": ("1/rad", False),
+        "CM_alphadot": ("1/rad", False),
+        "CM_q": ("1/rad", False),
+    },
+    "propulsion": {
+        "units": ("-", True),
+        "thermal_power_sl": ("W", True),
+        "electric_power": ("W", True),
+        "gearbox_efficiency": ("-", True),
+        "thermal_idle_power": ("W", False),
+        "propeller_diameter": ("m", True),
+    },
+    "limits": {
+        "max_operating_cas": ("m/s", True),
+        "max_operating_mach": ("-", True),
+        "max_elevator": ("deg", False),
+        "min_elevator": ("deg", False),
+    },
+}
+
+# table name -> (file, [(axis column, unit)], (value column, unit))
+TABLE_SCHEMA = {
+    "CL": ("aero_lift.csv", [("alpha", "deg"), ("delta_e", "deg")], ("C_L", "-")),
+    "CD": ("aero_drag.csv", [("alpha", "deg"), ("delta_e", "deg")], ("C_D", "-")),
+    "CM": ("aero_moment.csv", [("alpha", "deg"), ("delta_e", "deg")], ("C_M", "-")),
+    "P_TE_max": ("power_thermal_max.csv", [("altitude", "m"), ("mach", "-")], ("P_TE_max", "W")),
+    "P_EM_max": ("power_electric_max.csv", [("altitude", "m"), ("mach", "-")],
+                 ("P_EM_max", "W")),
+    "Phi": ("hybridization.csv", [("throttle", "-"), ("altitude", "m"), ("mach", "-")],
+            ("Phi", "-")),
+    "thrust": ("thrust.csv", [("airspeed", "m/s"), ("shaft_power", "W"), ("altitude", "m")],
+               ("thrust", "N")),
+    "fuel_kerosene": ("fuel_kerosene.csv", [("thermal_power", "W"), ("altitude", "m")],
+                      ("kerosene_flow", "kg/s")),
+    "fuel_hydrogen": ("fuel_hydrogen.csv", [("electric_power", "W")], ("hydrogen_flow", "kg/s")),
+}
+
+
+@dataclass(frozen=True)
+class Table:
+    """One tabulated function on a full tensor grid.
+
+    Attributes
+    ----------
+    name : str
+    path : Path
+    axes : list of 1-D arrays, strictly increasing breakpoints in the axis units
+    axis_names, axis_units : lists of str
+    values : ndarray of shape ``tuple(len(a) for a in axes)``, in ``value_unit``
+    """
+
+    name: str
+    path: Path
+    axes: list
+    axis_names: list
+    axis_units: list
+    value_name: str
+    value_unit: str
+    values: np.ndarray
+
+    @property
+    def ranges(self):
+        """List of (min, max) per axis."""
+        return [(float(a[0]), float(a[-1])) for a in self.axes]
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """An aircraft: constants from ``aircraft.toml`` (``const[section][key]`` as float in the
+    unit of the schema) and tables by name."""
+
+    path: Path
+    const: dict
+    tables: dict = field(default_factory=dict)
+
+
+def _parse_header_cell(path, cell):
+    cell = cell.strip()
+    if "[" not in cell or not cell.endswith("]"):
+        raise DataError(f"{path}: line 1: header '{cell}' must read 'name [unit]'")
+    name, unit = cell[:-1].split("[", 1)
+    return name.strip(), unit.strip()
+
+
+def load_table(path, axes_spec, value_spec, name=None):
+    """Read and validate one long-format CSV table; return a :class:`Table`."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: file not found (table '{name}')")
+    lines = path.read_text().splitlines()
+    if not lines:
+        raise DataError(f"{path}: empty file, expected a header line")
+    header = [_parse_header_cell(path, c) for c in lines[0].split(",")]
+    expected = list(axes_spec) + [value_spec]
+    got_names = [h[0] for h in header]
+    for col, unit in expected:
+        if col not in got_names:
+            raise DataError(f"{path}: line 1: missing column '{col} [{unit}]'")
+    for (col, unit), (gcol, gunit) in zip(expected, header, strict=False):
+        if col != gcol:
+            raise DataError(f"{path}: line 1: column '{gcol}' where '{col}' was expected")
+        if unit != gunit:
+            raise DataError(f"{path}: line 1: column '{col}' has unit '{gunit}', expected "
+                            f"'{unit}'")
+    if len(header) != len(expected):
+        raise DataError(f"{path}: line 1: {len(header)} columns, expected {len(expected)}")
+    rows = []
+    for i, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if len(cells) != len(expected):
+            raise DataError(f"{path}: line {i}: {len(cells)} values, expected {len(expected)}")
+        try:
+            vals = [float(c) for c in cells]
+        except ValueError:
+            raise DataError(f"{path}: line {i}: '{line}' is not a row of numbers") from None
+        for (col, _), v in zip(expected, vals, strict=True):
+            if not math.isfinite(v):
+                raise DataError(f"{path}: line {i}: column '{col}' is {v}, expected a finite "
+                                "number")
+        rows.append((i, vals))
+    if not rows:
+        raise DataError(f"{path}: no data rows")
+    data = np.array([r[1] for r in rows])
+    naxes = len(axes_spec)
+    axes = []
+    # breakpoints in order of first appearance; must be strictly increasing
+    for k in range(naxes):
+        seen = []
+        for (i, vals) in rows:
+            v = vals[k]
+            if v not in seen:
+                if seen and v < seen[-1]:
+                    raise DataError(f"{path}: line {i}: breakpoint {axes_spec[k][0]} = {v:g} is "
+                                    f"not increasing (after {seen[-1]:g})")
+                seen.append(v)
+        axes.append(np.array(seen))
+    shape = tuple(len(a) for a in axes)
+    if any(n < 4 for n in shape):
+        small = [axes_spec[k][0] for k, n in enumerate(shape) if n < 4]
+        raise DataError(f"{path}: axis {small[0]} has fewer than 4 breakpoints, expected at "
+                        "least 4 for a cubic B-spline")
+    if data.shape[0] != int(np.prod(shape)):
+        raise DataError(f"{path}: {data.shape[0]} rows, expected {int(np.prod(shape))} for the "
+                        f"full grid {' x '.join(map(str, shape))} (missing or repeated points)")
+    grids = np.meshgrid(*axes, indexing="ij")
+    for k in range(naxes):
+        bad = np.nonzero(data[:, k] != grids[k].ravel())[0]
+        if bad.size:
+            j = int(bad[0])
+            raise DataError(f"{path}: line {rows[j][0]}: {axes_spec[k][0]} = {data[j, k]:g}, "
+                            f"expected {grids[k].ravel()[j]:g} (rows must follow the full grid, "
+                            "first axis slowest, no repeated breakpoints)")
+    return Table(name=name or path.stem, path=path, axes=axes,
+                 axis_names=[a[0] for a in axes_spec], axis_units=[a[1] for a in axes_spec],
+                 value_name=value_spec[0], value_unit=value_spec[1],
+                 values=data[:, -1].reshape(shape))
+
+
+def load_aircraft_toml(path):
+    """Read ``aircraft.toml``; return ``{section: {key: float}}`` in the schema units."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise DataError(f"{path}: not valid TOML ({err})") from None
+    out = {}
+    for section in raw:
+        if section not in AIRCRAFT_SCHEMA:
+            raise DataError(f"{path}: unknown section [{section}], expected one of "
+                            f"{', '.join(AIRCRAFT_SCHEMA)}")
+    for section, keys in AIRCRAFT_SCHEMA.items():
+        got = raw.get(section)
+        if got is None:
+            raise DataError(f"{path}: missing section [{section}]")
+        for key in got:
+            if key not in keys:
+                raise DataError(f"{path}: [{section}] unknown key '{key}', expected one of "
+                                f"{', '.join(keys)}")
+        out[section] = {}
+        for key, (unit, positive) in keys.items():
+            where = f"{path}: [{section}] {key}"
+            if key not in got:
+                raise DataError(f"{where}: missing, expected {{ value = ..., unit = \"{unit}\" }}")
+            entry = got[key]
+            if not isinstance(entry, dict) or set(entry) != {"value", "unit"}:
+                raise DataError(f"{where}: expected {{ value = ..., unit = \"{unit}\" }}")
+            if entry["unit"] != unit:
+                raise DataError(f"{where}: unit '{entry['unit']}', expected '{unit}'")
+            val = entry["value"]
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+                raise DataError(f"{where}: value {val!r} is not a finite number")
+            if positive and val <= 0:
+                raise DataError(f"{where}: value {val} must be positive")
+            out[section][key] = float(val)
+    m = out["mass"]
+    if m["zero_fuel_mass"] >= m["mtom"]:
+        raise DataError(f"{path}: [mass] zero_fuel_mass {m['zero_fuel_mass']:g} kg must be below "
+                        f"mtom {m['mtom']:g} kg")
+    return out
+
+
+@lru_cache(maxsize=8)
+def load_dataset(path=None):
+    """Load and validate the dataset folder ``path`` (default: the bundled UERA data).
+
+    Cached: the same folder is read once per process.
+    """
+    path = Path(path) if path is not None else DEFAULT_DATASET
+    if not path.is_dir():
+        raise DataError(f"{path}: dataset folder not found")
+    const = load_aircraft_toml(path / "aircraft.toml")
+    tables = {}
+    for name, (fname, axes, value) in TABLE_SCHEMA.items():
+        tables[name] = load_table(path / fname, axes, value, name=name)
+    return Dataset(path=path, const=const, tables=tables)

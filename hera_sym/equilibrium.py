@@ -1,0 +1,119 @@
+"""Symbolic equilibrium problems: trim residuals, rootfinders and the stall-speed NLP.
+
+Everything here builds CasADi objects once per aircraft (cached on ``Aircraft._cache``);
+the numeric drivers live in :mod:`hera_sym.trim` and :mod:`hera_sym.envelope`.
+
+Trim variables are ``z = [alpha [rad], delta_e [rad], delta_T [-], gamma [rad], V [m/s]]``;
+a trim *variant* fixes two of (delta_T, gamma, V) and solves the three force and moment
+equations (u_dot = w_dot = q_dot = 0 at q = 0) for the other three.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+Z_NAMES = ("alpha", "delta_e", "delta_T", "gamma", "V")
+# variant -> names of the fixed trim variables (the other three are solved for)
+VARIANTS = {
+    "speed": ("gamma", "V"),  # given V and gamma: alpha, delta_e, delta_T
+    "throttle": ("delta_T", "V"),  # given V and delta_T: alpha, delta_e, gamma
+    "free_speed": ("delta_T", "gamma"),  # given gamma and delta_T: alpha, delta_e, V
+}
+# operating-point parameters after the two fixed values: h [m], m_ker [kg], m_H2 [kg], p[5]
+N_OP = 3
+NEWTON_OPTS = {"abstol": 1e-11, "max_iter": 60, "error_on_fail": False,
+               "show_eval_warnings": False}
+
+
+def state_from_trim(z, h, m_ker, m_h2):
+    """State vector x and input u (CasADi or numeric) of the trim variables z."""
+    alpha, de, dt, gamma, v = (z[i] for i in range(5))
+    x = ca.vertcat(v * ca.cos(alpha), v * ca.sin(alpha), 0.0, 0.0, -h, alpha + gamma,
+                   m_ker, m_h2)
+    u = ca.vertcat(de, dt)
+    return x, u
+
+
+def trim_residual(ac, z, h, m_ker, m_h2, p):
+    """Force and moment residual [u_dot, w_dot [m/s^2], q_dot [rad/s^2]] at the trim z."""
+    x, u = state_from_trim(z, h, m_ker, m_h2)
+    return ac.f(x, u, p)[0:3]
+
+
+def _split(variant):
+    fixed = VARIANTS[variant]
+    free = tuple(n for n in Z_NAMES if n not in fixed)
+    return free, fixed
+
+
+def assemble_z(variant, zfree, fixed_vals):
+    """Full z (list of 5 expressions) from the free unknowns and the fixed values."""
+    free, fixed = _split(variant)
+    parts = {}
+    for i, n in enumerate(free):
+        parts[n] = zfree[i]
+    for i, n in enumerate(fixed):
+        parts[n] = fixed_vals[i]
+    return [parts[n] for n in Z_NAMES]
+
+
+def residual_function(ac, variant):
+    """``R(zfree[3], P) -> residual[3]`` with ``P = [fixed(2), h, m_ker, m_H2, p(5)]``."""
+    key = ("residual", variant)
+    if key not in ac._cache:
+        zf = ca.SX.sym("zfree", 3)
+        pp = ca.SX.sym("P", 2 + N_OP + len(ac.p_default))
+        z = assemble_z(variant, ca.vertsplit(zf), ca.vertsplit(pp[0:2]))
+        r = trim_residual(ac, z, pp[2], pp[3], pp[4], pp[5:])
+        ac._cache[key] = ca.Function(f"trim_residual_{variant}", [zf, pp], [r],
+                                     ["zfree", "P"], ["r"])
+    return ac._cache[key]
+
+
+def rootfinder(ac, variant):
+    """Newton rootfinder ``G(zfree0, P) -> zfree`` for a trim variant (built once)."""
+    key = ("rootfinder", variant)
+    if key not in ac._cache:
+        ac._cache[key] = ca.rootfinder(f"trim_{variant}", "newton",
+                                       residual_function(ac, variant), NEWTON_OPTS)
+    return ac._cache[key]
+
+
+def rootfinder_map(ac, variant, n):
+    """The rootfinder mapped over ``n`` points (built once per size)."""
+    key = ("rootfinder_map", variant, n)
+    if key not in ac._cache:
+        ac._cache[key] = rootfinder(ac, variant).map(n, "thread", 2)
+    return ac._cache[key]
+
+
+def sensitivity_function(ac, variant):
+    """``S(zfree0, P) -> (zfree, d zfree / d P)`` by the implicit function theorem."""
+    key = ("sensitivity", variant)
+    if key not in ac._cache:
+        g = rootfinder(ac, variant)
+        z0 = ca.MX.sym("z0", 3)
+        pp = ca.MX.sym("P", g.size1_in(1))
+        zs = g(z0, pp)
+        ac._cache[key] = ca.Function(f"trim_sens_{variant}", [z0, pp],
+                                     [zs, ca.jacobian(zs, pp)], ["zfree0", "P"],
+                                     ["zfree", "dzfree_dP"])
+    return ac._cache[key]
+
+
+def stall_nlp(ac):
+    """NLP for the 1-g stall speed: min V over (alpha, delta_e, delta_T, V) subject to the
+    level-flight trim equations, 0 <= delta_T <= 1 and the elevator limits.
+
+    Parameters of the NLP: ``[h, m_ker, m_H2, gamma, p(5)]``. Returns a ``casadi.nlpsol``.
+    """
+    if "stall_nlp" not in ac._cache:
+        w = ca.SX.sym("w", 4)  # alpha, delta_e, delta_T, V
+        par = ca.SX.sym("par", 4 + len(ac.p_default))
+        z = [w[0], w[1], w[2], par[3], w[3]]
+        r = trim_residual(ac, z, par[0], par[1], par[2], par[4:])
+        nlp = {"x": w, "p": par, "f": w[3] / 100.0, "g": r}
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": 1e-10, "ipopt.max_iter": 200, "show_eval_warnings": False}
+        ac._cache["stall_nlp"] = ca.nlpsol("stall_speed", "ipopt", nlp, opts)
+    return ac._cache["stall_nlp"]

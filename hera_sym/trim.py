@@ -1,0 +1,343 @@
+"""Trim: steady, wings-level, unaccelerated flight, single and in batch.
+
+Three variants (see :mod:`hera_sym.equilibrium`):
+
+* ``trim(ac, speed=V, gamma=g)``             -> alpha, delta_e, delta_T
+* ``trim(ac, speed=V, throttle=dT)``         -> alpha, delta_e, gamma
+* ``trim(ac, gamma=g, throttle=dT)``         -> alpha, delta_e, V  (free speed)
+
+Each returns an :class:`OperatingPoint`; an infeasible request raises
+:class:`~hera_sym.errors.TrimError` naming the violated limit (``stall``, ``thrust``,
+``idle``, ``elevator``, ``mass``, ``data range``) and by how much.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hera_sym import equilibrium as eq
+from hera_sym.atmosphere import G0, density
+from hera_sym.errors import TrimError
+
+RESIDUAL_TOL = 1e-9  # largest accepted residual norm [m/s^2, rad/s^2]
+
+
+@dataclass
+class OperatingPoint:
+    """A trimmed flight condition.
+
+    Unpacks as ``x, u = op`` (state [8] and input [2] in the plant's SI units).
+
+    Attributes
+    ----------
+    speed [m/s], altitude [m], mass [kg], gamma [rad], alpha [rad], theta [rad],
+    elevator [rad], throttle [-], x, u, p : arrays, residual_norm [-], success : bool,
+    status : str, outputs : dict of plant outputs (SI, see ``plant.OUTPUT_UNITS``),
+    warnings : list of str (table queries outside the data), variant : str
+    """
+
+    speed: float
+    altitude: float
+    mass: float
+    gamma: float
+    alpha: float
+    theta: float
+    elevator: float
+    throttle: float
+    x: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+    residual_norm: float
+    success: bool
+    status: str
+    variant: str
+    outputs: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+    def __iter__(self):
+        return iter((self.x, self.u))
+
+    def summary(self):
+        """Dict with the JSON keys of ``hera trim`` (SI, angles in degrees where named)."""
+        o = self.outputs
+        return {
+            "speed_mps": self.speed, "altitude_m": self.altitude, "mass_kg": self.mass,
+            "gamma_deg": math.degrees(self.gamma), "alpha_deg": math.degrees(self.alpha),
+            "theta_deg": math.degrees(self.theta),
+            "elevator_deg": math.degrees(self.elevator), "throttle": self.throttle,
+            "thrust_n": o["thrust"], "drag_n": o["drag"],
+            "power_thermal_w": o["P_TE"] * self._units, "power_electric_w": o["P_EM"] * self._units,
+            "power_thermal_per_unit_w": o["P_TE"], "power_electric_per_unit_w": o["P_EM"],
+            "hybridization": o["Phi"], "fuel_flow_kerosene_kgps": o["mdot_ker"],
+            "fuel_flow_h2_kgps": o["mdot_h2"], "mach": o["mach"], "cas_mps": o["cas"],
+            "lift_coefficient": o["CL"], "load_factor": o["load_factor"],
+            "residual_norm": self.residual_norm, "variant": self.variant,
+            "warnings": list(self.warnings),
+        }
+
+    _units: int = 2
+
+
+def _alpha_stall_table(ac):
+    """Angle of attack of maximum C_L at zero elevator in the table [rad]."""
+    tab = ac.dataset.tables["CL"]
+    j = int(np.argmin(np.abs(tab.axes[1])))
+    return math.radians(float(tab.axes[0][int(np.argmax(tab.values[:, j]))]))
+
+
+def _guess(ac, speed, altitude, mass, gamma, p):
+    """Initial (alpha, delta_e) from the C_L and C_M tables (attached-flow branch)."""
+    tab_cl = ac.dataset.tables["CL"]
+    tab_cm = ac.dataset.tables["CM"]
+    al = tab_cl.axes[0]
+    de = tab_cl.axes[1]
+    j0 = int(np.argmin(np.abs(de)))
+    cl_needed = mass * G0 * math.cos(gamma) / (0.5 * float(density(altitude)) * speed**2 * p[1])
+    cl_curve = p[2] * tab_cl.values[:, j0]
+    i_max = int(np.argmax(cl_curve))
+    i_min = int(np.argmin(cl_curve[: i_max + 1]))
+    cl_needed = min(cl_needed, cl_curve[i_max])
+    alpha_deg = float(np.interp(cl_needed, cl_curve[i_min:i_max + 1], al[i_min:i_max + 1]))
+    cm_row = np.array([np.interp(alpha_deg, al, tab_cm.values[:, k]) for k in range(len(de))])
+    # C_M decreases with delta_e: interpolate delta_e at C_M = 0 on the reversed row
+    de_deg = float(np.interp(0.0, cm_row[::-1], de[::-1]))
+    return math.radians(alpha_deg), math.radians(de_deg)
+
+
+def _check_request(ac, altitude, mass, speed=None):
+    lo, hi = ac.dataset.tables["thrust"].ranges[2]
+    if not lo <= altitude <= hi:
+        raise TrimError(f"data range: altitude {altitude:g} m is outside the propulsion data "
+                        f"[{lo:g}, {hi:g}] m", "data range", altitude - hi)
+    m0, mtom = ac.zero_fuel_mass, ac.mtom
+    if mass > mtom * (1 + 1e-12):
+        raise TrimError(f"mass: {mass:g} kg is above the maximum take-off mass {mtom:g} kg",
+                        "mass", mass - mtom)
+    if mass < m0:
+        raise TrimError(f"mass: {mass:g} kg is below the zero-fuel mass {m0:g} kg", "mass",
+                        m0 - mass)
+    if speed is not None and not speed > 0:
+        raise TrimError(f"speed: {speed:g} m/s must be positive", "speed", -speed)
+
+
+def _variant(speed, gamma, throttle):
+    given = {"V": speed is not None, "gamma": gamma is not None, "delta_T": throttle is not None}
+    for name, fixed in eq.VARIANTS.items():
+        if all(given[f] for f in fixed) and sum(given.values()) == 2:
+            return name
+    if given["V"] and not given["delta_T"]:
+        return "speed"
+    raise TrimError("trim needs two of speed, gamma and throttle (speed and gamma, speed and "
+                    "throttle, or gamma and throttle)", "request")
+
+
+def _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p):
+    vals = {"V": speed, "gamma": gamma, "delta_T": throttle}
+    fixed = [vals[n] for n in eq.VARIANTS[variant]]
+    m_ker, m_h2 = ac.fuel_split(mass, p[0])
+    return np.concatenate([fixed, [altitude, m_ker, m_h2], p])
+
+
+def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=None,
+         guess=None, check=True):
+    """Trim the aircraft ``ac`` (an :class:`~hera_sym.plant.Aircraft`).
+
+    Parameters
+    ----------
+    speed : true airspeed V [m/s] (omit for the free-speed variant)
+    altitude : h [m]
+    mass : total mass [kg] (default: zero-fuel mass + default fuel load)
+    gamma : flight-path angle [rad] (default 0 when throttle is not given)
+    throttle : delta_T [-] (given-throttle and free-speed variants)
+    p : design parameters (default ``ac.p_default``)
+    guess : optional initial [alpha, delta_e, third unknown]
+    check : raise :class:`TrimError` on an infeasible point (True) or return it flagged
+
+    Returns
+    -------
+    OperatingPoint
+    """
+    if speed is not None and gamma is None and throttle is None:
+        gamma = 0.0
+    variant = _variant(speed, gamma, throttle)
+    p = np.asarray(ac.p_default if p is None else p, float)
+    mass = ac.default_mass() if mass is None else float(mass)
+    _check_request(ac, altitude, mass, speed)
+    pp = _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p)
+    if guess is None:
+        guess = _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p)
+    g = eq.rootfinder(ac, variant)
+    zf = np.array(g(guess, pp)).ravel()
+    stats = g.stats()
+    op = _make_op(ac, variant, zf, pp, altitude, mass, p, bool(stats.get("success", False)),
+                  str(stats.get("return_status", "")))
+    if check:
+        _raise_if_infeasible(ac, op)
+    return op
+
+
+def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
+    v0 = speed if speed is not None else 110.0
+    g0 = gamma if gamma is not None else 0.0
+    a0, de0 = _guess(ac, v0, altitude, mass, g0, p)
+    third = {"speed": 0.5, "throttle": 0.0, "free_speed": v0}[variant]
+    return np.array([a0, de0, third])
+
+
+def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
+    z = eq.assemble_z(variant, list(zf), list(pp[0:2]))
+    alpha, de, dt, gamma, v = (float(c) for c in z)
+    x, u = eq.state_from_trim(z, altitude, pp[3], pp[4])
+    x = np.array(x, dtype=float).ravel()
+    u = np.array(u, dtype=float).ravel()
+    res = np.array(ac.f(x, u, p)).ravel()[0:3]
+    rnorm = float(np.linalg.norm(res))
+    finite = bool(np.all(np.isfinite(zf)))
+    ok = success and finite and rnorm < RESIDUAL_TOL
+    outs = ac.evaluate(x, u, p) if finite else {}
+    warn = ac.data_violations(x, u, p) if finite else []
+    op = OperatingPoint(speed=v, altitude=float(altitude), mass=float(mass), gamma=gamma,
+                        alpha=alpha, theta=alpha + gamma, elevator=de, throttle=dt, x=x, u=u,
+                        p=np.asarray(p, float), residual_norm=rnorm, success=ok,
+                        status=status or ("converged" if ok else "failed"), variant=variant,
+                        outputs=outs, warnings=warn)
+    op._units = int(ac.const["propulsion"]["units"])
+    return op
+
+
+def _raise_if_infeasible(ac, op):
+    """Classify an infeasible or unconverged trim and raise :class:`TrimError`."""
+    de_min, de_max = ac.operating_limits()[2:4]
+    a_stall = _alpha_stall_table(ac)
+    where = f"at {op.altitude:g} m and {op.mass:g} kg"
+    problems = (not op.success or op.throttle > 1.0 + 1e-9 or op.throttle < -1e-9
+                or op.alpha > a_stall or not de_min <= op.elevator <= de_max or op.warnings)
+    if not problems:
+        return
+    if op.variant != "free_speed" or not op.success:
+        from hera_sym.envelope import stall_speed
+
+        try:
+            vs = stall_speed(ac, op.altitude, op.mass, p=op.p).speed
+        except TrimError:
+            vs = float("nan")
+        speed = op.speed if op.variant != "free_speed" else float("nan")
+        if math.isfinite(vs) and speed < vs:
+            raise TrimError(f"stall: {speed:.1f} m/s is below the stall speed {vs:.1f} m/s "
+                            f"{where} (by {vs - speed:.1f} m/s)", "stall", vs - speed)
+    if op.variant == "speed" and not op.success:
+        _raise_if_beyond_throttle(ac, op, where)
+    if op.success and op.alpha > a_stall:
+        raise TrimError(f"stall: the trim needs alpha {math.degrees(op.alpha):.1f} deg, beyond "
+                        f"the stall angle {math.degrees(a_stall):.1f} deg {where}", "stall",
+                        math.degrees(op.alpha - a_stall))
+    if op.success and op.throttle > 1.0 + 1e-9:
+        more = 100.0 * (op.throttle - 1.0)
+        ceiling = " (above the ceiling for this speed)" if abs(op.gamma) < 1e-9 else ""
+        raise TrimError(f"thrust: the trim needs throttle {op.throttle:.3f}, {more:.1f} % more "
+                        f"power than available at {op.speed:.1f} m/s {where}{ceiling}",
+                        "thrust", op.throttle - 1.0)
+    if op.success and op.throttle < -1e-9:
+        raise TrimError(f"idle: the trim needs throttle {op.throttle:.3f}, below idle: the "
+                        f"descent at gamma {math.degrees(op.gamma):.2f} deg is steeper than the "
+                        f"idle glide at {op.speed:.1f} m/s {where}", "idle", -op.throttle)
+    if op.success and not de_min <= op.elevator <= de_max:
+        lim = de_max if op.elevator > de_max else de_min
+        raise TrimError(f"elevator: the trim needs {math.degrees(op.elevator):.1f} deg, beyond the "
+                        f"limit {math.degrees(lim):.1f} deg {where}", "elevator",
+                        math.degrees(abs(op.elevator - lim)))
+    if op.warnings:
+        raise TrimError("data range: " + "; ".join(op.warnings), "data range")
+    raise TrimError(f"solver: trim did not converge {where} (residual {op.residual_norm:.2e}, "
+                    f"{op.status})", "solver", op.residual_norm)
+
+
+def _raise_if_beyond_throttle(ac, op, where):
+    """For a failed given-(V, gamma) trim: compare gamma with the idle and full-throttle
+    flight-path angles at the same speed, and raise if it lies outside them."""
+    gam = {}
+    for dt in (0.0, 1.0):
+        try:
+            gam[dt] = trim(ac, speed=op.speed, altitude=op.altitude, mass=op.mass,
+                           throttle=dt, p=op.p, check=False)
+        except TrimError:
+            return
+        if not gam[dt].success:
+            return
+    g_idle, g_full = gam[0.0].gamma, gam[1.0].gamma
+    if op.gamma > g_full:
+        ceiling = " (above the ceiling for this speed)" if abs(op.gamma) < 1e-9 else ""
+        raise TrimError(f"thrust: gamma {math.degrees(op.gamma):.2f} deg needs more thrust than "
+                        f"available; full throttle gives {math.degrees(g_full):.2f} deg at "
+                        f"{op.speed:.1f} m/s {where} (short by "
+                        f"{math.degrees(op.gamma - g_full):.2f} deg){ceiling}", "thrust",
+                        math.degrees(op.gamma - g_full))
+    if op.gamma < g_idle:
+        raise TrimError(f"idle: gamma {math.degrees(op.gamma):.2f} deg is steeper than the idle "
+                        f"glide {math.degrees(g_idle):.2f} deg at {op.speed:.1f} m/s {where} "
+                        f"(by {math.degrees(g_idle - op.gamma):.2f} deg)", "idle",
+                        math.degrees(g_idle - op.gamma))
+
+
+def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None):
+    """Trim many (V, h, m, gamma) points with one mapped rootfinder (nothing rebuilt).
+
+    Parameters are broadcast to a common 1-D shape. Returns a dict of arrays: ``alpha``,
+    ``delta_e``, ``delta_T`` [rad, rad, -], ``residual_norm`` and ``success`` (bool: converged
+    and inside 0 <= delta_T <= 1 and below the stall angle). Infeasible points are flagged,
+    not raised.
+    """
+    p = np.asarray(ac.p_default if p is None else p, float)
+    v = np.atleast_1d(np.asarray(speeds, float))
+    h = np.atleast_1d(np.asarray(altitudes, float))
+    m = np.atleast_1d(np.asarray(ac.default_mass() if masses is None else masses, float))
+    gm = np.atleast_1d(np.asarray(0.0 if gammas is None else gammas, float))
+    v, h, m, gm = np.broadcast_arrays(v, h, m, gm)
+    n = v.size
+    m_ker, m_h2 = ac.fuel_split(m, p[0])
+    pp = np.vstack([gm, v, h, m_ker, m_h2, np.tile(p[:, None], (1, n))])
+    g0 = np.zeros((3, n))
+    for k in range(n):
+        g0[0:2, k] = _guess(ac, v[k], h[k], m[k], gm[k], p)
+    g0[2, :] = 0.5
+    gmap = eq.rootfinder_map(ac, "speed", n)
+    zf = np.array(gmap(g0, pp))
+    rmap = eq.residual_function(ac, "speed").map(n)
+    res = np.array(rmap(zf, pp))
+    rnorm = np.linalg.norm(res, axis=0)
+    a_stall = _alpha_stall_table(ac)
+    ok = (rnorm < RESIDUAL_TOL) & (zf[2] >= 0.0) & (zf[2] <= 1.0) & (zf[0] <= a_stall)
+    return {"speed": v.copy(), "altitude": h.copy(), "mass": m.copy(), "gamma": gm.copy(),
+            "alpha": zf[0], "delta_e": zf[1], "delta_T": zf[2], "residual_norm": rnorm,
+            "success": ok}
+
+
+def trim_sensitivity(ac, op):
+    """Derivatives of the trim unknowns with respect to the operating point.
+
+    Returns a dict ``{unknown: {"speed": d/dV [per m/s], "gamma": d/dgamma [per rad],
+    "altitude": d/dh [per m], "mass": d/dm [per kg]}}`` for the three solved unknowns of
+    ``op.variant``, by the implicit function theorem through CasADi.
+    """
+    variant = op.variant
+    free, fixed = eq._split(variant)
+    vals = {"V": op.speed, "gamma": op.gamma, "delta_T": op.throttle}
+    pp = _op_params(ac, variant, vals["V"], vals["gamma"], vals["delta_T"], op.altitude,
+                    op.mass, op.p)
+    z0 = np.array([{"alpha": op.alpha, "delta_e": op.elevator, "delta_T": op.throttle,
+                    "gamma": op.gamma, "V": op.speed}[n] for n in free])
+    _, jac = eq.sensitivity_function(ac, variant)(z0, pp)
+    jac = np.array(jac)
+    share = 1.0 - ac.fuel_split(op.mass, op.p[0])[0] / (op.mass - op.p[0]) \
+        if op.mass > op.p[0] else 0.0
+    dmass = jac[:, 3] * (1.0 - share) + jac[:, 4] * share
+    names = {"V": "speed", "gamma": "gamma", "delta_T": "throttle"}
+    out = {}
+    for i, n in enumerate(free):
+        d = {names[fixed[0]]: float(jac[i, 0]), names[fixed[1]]: float(jac[i, 1]),
+             "altitude": float(jac[i, 2]), "mass": float(dmass[i])}
+        out[n] = d
+    return out
