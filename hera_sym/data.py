@@ -62,6 +62,10 @@ AIRCRAFT_SCHEMA = {
         "max_elevator": ("deg", False),
         "min_elevator": ("deg", False),
     },
+    "actuators": {
+        "elevator_time_constant": ("s", True),
+        "power_time_constant": ("s", True),
+    },
 }
 
 # table name -> (file, [(axis column, unit)], (value column, unit))
