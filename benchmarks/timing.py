@@ -23,3 +23,12 @@ def report(label, seconds, peer_label=None, peer_seconds=None, unit="ms"):
         line += (f"   | {peer_label}: {peer_seconds * scale:.3f} {unit}"
                  f"   ratio {peer_seconds / seconds:.1f}x")
     print(line, flush=True)
+
+
+def verdict(label, seconds, limit, unit="ms"):
+    """Print whether a figure meets its target (``seconds < limit``); return True if it does."""
+    scale = {"ms": 1e3, "s": 1.0, "us": 1e6}[unit]
+    ok = seconds < limit
+    print(f"  target {label}: {seconds * scale:.3f} {unit} < {limit * scale:g} {unit}   "
+          f"{'PASS' if ok else 'FAIL'}", flush=True)
+    return ok

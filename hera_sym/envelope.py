@@ -1,51 +1,277 @@
 """Flight-envelope boundaries solved on the model itself (numeric drivers).
 
-``stall_speed`` is the 1-g stall speed: the smallest true airspeed at which the plant can be
-trimmed in steady flight (alpha at C_L,max, with the elevator that trims there and the thrust
-that the flight path needs), solved as an NLP over the trim equations.
+Every boundary is one solve of the envelope NLP of :mod:`hera_sym.equilibrium` (steady,
+wings-level trim equations as constraints), so it agrees with the plant by construction and
+its gradient with respect to the design parameters comes out of CasADi (``lam_p``):
+
+* ``stall``      V_S: min V in 1-g level flight (aerodynamic: C_L,max with the elevator that
+                 trims there; the thrust it needs is not limited to full throttle);
+* ``min_level``  the smallest level-flight speed with delta_T <= 1 (= V_S until thrust runs
+                 out near the ceiling);
+* ``max_level``  thrust-limited maximum level speed (delta_T <= 1);
+* ``gamma_max``  max gamma at full power over V (at alpha of the stall: "occurring at stall
+                 speed, decreasing with altitude", Sect. 4.2);
+* ``roc``        max rate of climb V sin(gamma) and the speed V_y where it occurs;
+* ``ceiling``    max altitude where the best rate of climb still reaches a residual value
+                 (0 for the absolute ceiling, 200 ft/min for the service ceiling, Sect. 5).
+
+V_max is the smaller of the thrust-limited speed and the operating limits V_MO (CAS) and
+M_MO of ``aircraft.toml``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hera_sym import equilibrium as eq
-from hera_sym.atmosphere import G0, density
-from hera_sym.errors import TrimError
+from hera_sym.atmosphere import G0, P0, T0, density, isa
+from hera_sym.errors import HeraError, TrimError
+
+SERVICE_ROC = 200.0 * 0.3048 / 60.0  # residual rate of climb at the service ceiling [m/s]
+DESIGN_PARAMS = ("mass_kg", "wing_area_m2", "lift_scale", "thermal_power_w",
+                 "electric_power_w")
+# weights on [V/100, gamma, ROC/10, h/1000]; positive = minimize
+_WEIGHTS = {
+    "stall": (1.0, 0.0, 0.0, 0.0), "min_level": (1.0, 0.0, 0.0, 0.0),
+    "max_level": (-1.0, 0.0, 0.0, 0.0), "gamma_max": (0.0, -1.0, 0.0, 0.0),
+    "roc": (0.0, 0.0, -1.0, 0.0), "ceiling": (0.0, 0.0, 0.0, -1.0),
+}
+# the value reported, as (scale, sign) applied to the optimal objective
+_VALUE = {
+    "stall": eq.ENV_SCALE_V, "min_level": eq.ENV_SCALE_V, "max_level": -eq.ENV_SCALE_V,
+    "gamma_max": -1.0, "roc": -eq.ENV_SCALE_ROC, "ceiling": -eq.ENV_SCALE_H,
+}
+
+
+class EnvelopeError(HeraError):
+    """An envelope boundary could not be solved (the message says which and where)."""
 
 
 @dataclass
-class StallPoint:
-    """Stall speed V_S [m/s] with alpha [rad], elevator [rad], throttle [-] at the stall."""
+class Boundary:
+    """One envelope boundary.
 
+    Attributes
+    ----------
+    kind : str
+    value : the boundary in SI (V [m/s], gamma [rad], ROC [m/s] or h [m])
+    speed, altitude, alpha, elevator, throttle, gamma : the solution point (SI)
+    sensitivities : d value / d design parameter, keys ``DESIGN_PARAMS`` (per kg, per m^2,
+        per unit of lift scale, per W of thermal and of electric power per unit)
+    """
+
+    kind: str
+    value: float
     speed: float
+    altitude: float
     alpha: float
     elevator: float
     throttle: float
-    altitude: float
+    gamma: float
     mass: float
+    sensitivities: dict = field(default_factory=dict)
+    w: np.ndarray = None
 
 
-def stall_speed(ac, altitude, mass, gamma=0.0, p=None):
-    """1-g stall speed [m/s] at altitude [m], mass [kg] and flight-path angle gamma [rad]."""
+# kept for the trim module's error path
+StallPoint = Boundary
+
+
+def tas_from_cas(cas, h):
+    """True airspeed [m/s] from calibrated airspeed [m/s] at altitude h [m] (subsonic)."""
+    _, p, _, a = (float(v) for v in isa(h))
+    a0 = math.sqrt(1.4 * 287.05287 * T0)
+    qc = P0 * ((1.0 + 0.2 * (cas / a0) ** 2) ** 3.5 - 1.0)
+    mach = math.sqrt(5.0 * ((qc / p + 1.0) ** (2.0 / 7.0) - 1.0))
+    return mach * a
+
+
+def operating_speed_limit(ac, h):
+    """min(V_MO as TAS, M_MO a) [m/s] at altitude h [m]."""
+    vmo_cas, mmo = ac.operating_limits()[0:2]
+    return min(tas_from_cas(vmo_cas, h), mmo * float(isa(h)[3]))
+
+
+def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alpha_max=None):
+    """Solve one envelope boundary; see the module docstring for ``kind``.
+
+    Parameters
+    ----------
+    mass : total mass [kg]
+    altitude : h [m] (not for ``ceiling``)
+    roc : residual rate of climb [m/s] for ``ceiling`` (default: service, 200 ft/min)
+    alpha_max : upper bound on alpha [rad] (default: the angle of the 1-g stall)
+    x0 : optional initial scaled NLP variables (warm start)
+    """
     p = np.asarray(ac.p_default if p is None else p, float)
-    solver = eq.stall_nlp(ac)
-    tab = ac.dataset.tables["CL"]
-    clmax = float(np.max(tab.values)) * p[2]
-    v0 = math.sqrt(2.0 * mass * G0 / (float(density(altitude)) * p[1] * clmax))
-    a_deg = float(tab.axes[0][int(np.argmax(np.max(tab.values, axis=1)))])
-    de_min, de_max = ac.operating_limits()[2:4]
+    solver = eq.envelope_nlp(ac)
     m_ker, m_h2 = ac.fuel_split(mass, p[0])
-    par = np.concatenate([[altitude, m_ker, m_h2, gamma], p])
-    sol = solver(x0=[math.radians(a_deg) * 0.9, math.radians(-5.0), 0.3, v0 * 1.05], p=par,
-                 lbx=[-0.2, de_min, 0.0, 20.0], ubx=[0.6, de_max, 1.0, 300.0], lbg=0, ubg=0)
+    par = np.concatenate([[m_ker, m_h2], p, _WEIGHTS[kind]])
+    de_min, de_max = ac.operating_limits()[2:4]
+    h_lo, h_hi = ac.dataset.tables["thrust"].ranges[2]
+    if alpha_max is None:
+        alpha_max = 0.6 if kind == "stall" else _stall_alpha(ac)
+    lbx = [-0.2, de_min, 0.0, -0.5, 0.2, h_lo / eq.ENV_SCALE_H]
+    ubx = [alpha_max, de_max, 1.5 if kind == "stall" else 1.0, 0.6, 2.6,
+           h_hi / eq.ENV_SCALE_H]
+    lbg = [0.0, 0.0, 0.0, -np.inf]
+    ubg = [0.0, 0.0, 0.0, np.inf]
+    if kind in ("stall", "min_level", "max_level"):
+        lbx[3] = ubx[3] = 0.0
+    if kind != "ceiling":
+        lbx[5] = ubx[5] = altitude / eq.ENV_SCALE_H
+    else:
+        lbg[3] = SERVICE_ROC if roc is None else roc
+    if x0 is None:
+        x0 = _initial(ac, kind, mass, altitude, p)
+    sol = solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     st = solver.stats()
     w = np.array(sol["x"]).ravel()
+    where = f"{mass:g} kg" + (f" and {altitude:g} m" if altitude is not None else "")
     if not st.get("success", False):
-        raise TrimError(f"stall: stall-speed solve failed at {altitude:g} m, {mass:g} kg "
-                        f"({st.get('return_status')})", "solver")
-    return StallPoint(speed=float(w[3]), alpha=float(w[0]), elevator=float(w[1]),
-                      throttle=float(w[2]), altitude=float(altitude), mass=float(mass))
+        raise EnvelopeError(f"envelope: {kind} boundary not found at {where} "
+                            f"({st.get('return_status')})")
+    scale = _VALUE[kind]
+    value = scale * float(sol["f"])
+    lam_p = np.array(sol["lam_p"]).ravel()[2:2 + len(p)]
+    d = -scale * lam_p  # d(value)/dp: lam_p is minus the objective's gradient in p
+    prop = ac.const["propulsion"]
+    sens = {"mass_kg": d[0], "wing_area_m2": d[1], "lift_scale": d[2],
+            "thermal_power_w": d[3] / prop["thermal_power_sl"],
+            "electric_power_w": d[4] / prop["electric_power"]}
+    return Boundary(kind=kind, value=value, speed=w[4] * eq.ENV_SCALE_V,
+                    altitude=w[5] * eq.ENV_SCALE_H, alpha=w[0], elevator=w[1],
+                    throttle=w[2], gamma=w[3], mass=float(mass),
+                    sensitivities={k: float(v) for k, v in sens.items()}, w=w)
+
+
+def _stall_alpha(ac):
+    """Angle of attack at the 1-g stall [rad] (cached; independent of h and m)."""
+    if "stall_alpha" not in ac._cache:
+        b = solve_boundary(ac, "stall", ac.default_mass(), 0.0, alpha_max=0.6)
+        ac._cache["stall_alpha"] = b.alpha
+    return ac._cache["stall_alpha"]
+
+
+def _initial(ac, kind, mass, altitude, p):
+    h = 3000.0 if altitude is None else altitude
+    tab = ac.dataset.tables["CL"]
+    clmax = float(np.max(tab.values)) * p[2]
+    vs = math.sqrt(2.0 * mass * G0 / (float(density(h)) * p[1] * clmax))
+    v = {"stall": 1.05, "min_level": 1.05, "max_level": 2.2, "gamma_max": 1.1,
+         "roc": 1.4, "ceiling": 1.4}[kind] * vs
+    a_deg = {"stall": 13.0, "min_level": 13.0, "gamma_max": 13.0}.get(kind, 4.0)
+    return [math.radians(a_deg), math.radians(-4.0), 0.6, 0.0, v / eq.ENV_SCALE_V,
+            h / eq.ENV_SCALE_H]
+
+
+def stall_speed(ac, altitude, mass, p=None):
+    """1-g stall speed: a :class:`Boundary` with ``speed`` = V_S [m/s]."""
+    try:
+        return solve_boundary(ac, "stall", mass, altitude, p=p)
+    except EnvelopeError as err:
+        raise TrimError(str(err), "solver") from None
+
+
+def max_speed(ac, altitude, mass, p=None):
+    """V_max [m/s]: min of the thrust-limited level speed and V_MO/M_MO; returns
+    ``(v_max, thrust_limited_boundary, operating_limit)``."""
+    b = solve_boundary(ac, "max_level", mass, altitude, p=p)
+    lim = operating_speed_limit(ac, altitude)
+    return min(b.value, lim), b, lim
+
+
+def ceilings(ac, mass, p=None):
+    """(service, absolute) ceilings as :class:`Boundary` objects (value = h [m])."""
+    service = solve_boundary(ac, "ceiling", mass, p=p, roc=SERVICE_ROC)
+    absolute = solve_boundary(ac, "ceiling", mass, p=p, roc=0.0, x0=service.w)
+    return service, absolute
+
+
+@dataclass
+class Envelope:
+    """The level-flight envelope of one mass on an altitude grid (SI units; lists)."""
+
+    mass: float
+    altitude: np.ndarray
+    stall_speed: np.ndarray
+    min_level_speed: np.ndarray
+    max_speed: np.ndarray
+    max_thrust_speed: np.ndarray
+    operating_speed: np.ndarray
+    max_roc: np.ndarray
+    best_climb_speed: np.ndarray
+    gamma_max: np.ndarray
+    gamma_max_speed: np.ndarray
+    service_ceiling: Boundary
+    absolute_ceiling: Boundary
+    sea_level: dict
+
+    def summary(self):
+        """Dict with the JSON keys of ``hera envelope``."""
+        scal = {
+            "service_ceiling_m": self.service_ceiling,
+            "absolute_ceiling_m": self.absolute_ceiling,
+            "stall_speed_sl_mps": self.sea_level["stall"],
+            "max_roc_sl_mps": self.sea_level["roc"],
+            "gamma_max_sl_deg": self.sea_level["gamma_max"],
+        }
+        sens = {}
+        for key, b in scal.items():
+            k = 180.0 / math.pi if key.endswith("_deg") else 1.0
+            sens[key] = {f"per_{n}": k * v for n, v in b.sensitivities.items()}
+        return {
+            "mass_kg": self.mass,
+            "altitude_m": self.altitude.tolist(),
+            "stall_speed_mps": self.stall_speed.tolist(),
+            "min_level_speed_mps": self.min_level_speed.tolist(),
+            "max_speed_mps": self.max_speed.tolist(),
+            "max_thrust_speed_mps": self.max_thrust_speed.tolist(),
+            "max_roc_mps": self.max_roc.tolist(),
+            "best_climb_speed_mps": self.best_climb_speed.tolist(),
+            "gamma_max_deg": np.degrees(self.gamma_max).tolist(),
+            "service_ceiling_m": self.service_ceiling.value,
+            "absolute_ceiling_m": self.absolute_ceiling.value,
+            "stall_speed_sl_mps": self.sea_level["stall"].value,
+            "max_roc_sl_mps": self.sea_level["roc"].value,
+            "gamma_max_sl_deg": math.degrees(self.sea_level["gamma_max"].value),
+            "sensitivities": sens,
+        }
+
+
+def envelope(ac, mass, n_altitudes=40, p=None):
+    """Solve the whole envelope of ``mass`` [kg] on ``n_altitudes`` altitudes from sea level
+    to just below the absolute ceiling (warm-started from one altitude to the next)."""
+    p = np.asarray(ac.p_default if p is None else p, float)
+    service, absolute = ceilings(ac, mass, p)
+    top = absolute.value
+    alts = np.linspace(0.0, top * 0.995, n_altitudes)
+    res = {k: [] for k in ("stall", "min_level", "max_level", "gamma_max", "roc")}
+    prev = {}
+    sea = {}
+    for h in alts:
+        for kind in res:
+            x0 = None
+            if kind in prev:
+                x0 = prev[kind].copy()
+                x0[5] = h / eq.ENV_SCALE_H
+            b = solve_boundary(ac, kind, mass, h, p=p, x0=x0)
+            prev[kind] = b.w
+            res[kind].append(b)
+            if h == 0.0:
+                sea[kind] = b
+    lim = np.array([operating_speed_limit(ac, h) for h in alts])
+    vthr = np.array([b.value for b in res["max_level"]])
+    return Envelope(
+        mass=float(mass), altitude=alts,
+        stall_speed=np.array([b.value for b in res["stall"]]),
+        min_level_speed=np.array([b.value for b in res["min_level"]]),
+        max_speed=np.minimum(vthr, lim), max_thrust_speed=vthr, operating_speed=lim,
+        max_roc=np.array([b.value for b in res["roc"]]),
+        best_climb_speed=np.array([b.speed for b in res["roc"]]),
+        gamma_max=np.array([b.value for b in res["gamma_max"]]),
+        gamma_max_speed=np.array([b.speed for b in res["gamma_max"]]),
+        service_ceiling=service, absolute_ceiling=absolute, sea_level=sea)

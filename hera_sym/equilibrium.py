@@ -101,19 +101,37 @@ def sensitivity_function(ac, variant):
     return ac._cache[key]
 
 
-def stall_nlp(ac):
-    """NLP for the 1-g stall speed: min V over (alpha, delta_e, delta_T, V) subject to the
-    level-flight trim equations, 0 <= delta_T <= 1 and the elevator limits.
+# -- envelope NLP ------------------------------------------------------------------------
+# One NLP serves every envelope boundary. Scaled variables
+#   w = [alpha [rad], delta_e [rad], delta_T [-], gamma [rad], V/100 [m/s], h/1000 [m]]
+# objective  sum(weights * [V/100, gamma, V sin(gamma)/10, h/1000]) (weights are parameters)
+# constraints: the three trim equations = 0, and V sin(gamma) [m/s] within bounds (ceilings).
+ENV_SCALE_V = 100.0
+ENV_SCALE_H = 1000.0
+ENV_SCALE_ROC = 10.0
+N_ENV_WEIGHTS = 4
 
-    Parameters of the NLP: ``[h, m_ker, m_H2, gamma, p(5)]``. Returns a ``casadi.nlpsol``.
+
+def envelope_nlp(ac):
+    """``nlpsol`` for the envelope boundaries; parameters ``[m_ker, m_H2, p(5), weights(4)]``.
+
+    The design-parameter sensitivities of the optimal objective are the NLP's ``lam_p``
+    (envelope theorem), so every boundary's gradient comes out of CasADi.
     """
-    if "stall_nlp" not in ac._cache:
-        w = ca.SX.sym("w", 4)  # alpha, delta_e, delta_T, V
-        par = ca.SX.sym("par", 4 + len(ac.p_default))
-        z = [w[0], w[1], w[2], par[3], w[3]]
-        r = trim_residual(ac, z, par[0], par[1], par[2], par[4:])
-        nlp = {"x": w, "p": par, "f": w[3] / 100.0, "g": r}
+    if "envelope_nlp" not in ac._cache:
+        w = ca.SX.sym("w", 6)
+        npar = len(ac.p_default)
+        par = ca.SX.sym("par", 2 + npar + N_ENV_WEIGHTS)
+        v = w[4] * ENV_SCALE_V
+        h = w[5] * ENV_SCALE_H
+        z = [w[0], w[1], w[2], w[3], v]
+        r = trim_residual(ac, z, h, par[0], par[1], par[2:2 + npar])
+        roc = v * ca.sin(w[3])
+        wt = par[2 + npar:]
+        obj = wt[0] * w[4] + wt[1] * w[3] + wt[2] * roc / ENV_SCALE_ROC + wt[3] * w[5]
+        nlp = {"x": w, "p": par, "f": obj, "g": ca.vertcat(r, roc)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.tol": 1e-10, "ipopt.max_iter": 200, "show_eval_warnings": False}
-        ac._cache["stall_nlp"] = ca.nlpsol("stall_speed", "ipopt", nlp, opts)
-    return ac._cache["stall_nlp"]
+                "ipopt.tol": 1e-10, "ipopt.max_iter": 300, "show_eval_warnings": False,
+                "calc_lam_p": True}
+        ac._cache["envelope_nlp"] = ca.nlpsol("envelope", "ipopt", nlp, opts)
+    return ac._cache["envelope_nlp"]

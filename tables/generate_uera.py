@@ -44,10 +44,10 @@ ASSUMPTIONS = {
     "CD_de_per_deg2": 3.0e-5,
     "CD_flat_plate": 1.9,
     # thermal engine lapse: P_TE,max = P_SL * sigma^n * (1 + k_ram * M^2)
-    "thermal_lapse_exponent": 0.85,
+    "thermal_lapse_exponent": 1.25,
     "thermal_ram_factor": 0.2,
     # electric chain: fuel-cell power lapse with altitude (compressor), per metre
-    "electric_lapse_per_m": 0.0,
+    "electric_lapse_per_m": 1.5e-5,
     # power split: target hybridization, ramp from idle, smooth-min sharpness
     "phi_target": 0.66,
     "phi_ramp_throttle": 0.06,
