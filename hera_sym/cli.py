@@ -102,8 +102,96 @@ def _trim_run(args):
     return "\n".join(f"{k:>15}  {v}" for k, v in rows)
 
 
+# -- hera envelope ------------------------------------------------------------------------
+def _envelope_args(sp):
+    sp.add_argument("--mass", type=_positive("--mass"), default=26000.0,
+                    help="total mass [kg] (default 26000)")
+    sp.add_argument("--altitudes", type=int, default=40,
+                    help="number of altitudes from sea level to the absolute ceiling "
+                         "(default 40)")
+    sp.add_argument("--plot", default=None, metavar="FILE",
+                    help="write the (V, h) envelope picture to FILE (.png, plus an .svg)")
+    sp.add_argument("--write-tables", nargs="?", const="", default=None, metavar="DIR",
+                    help="also regenerate the controller's envelope tables (default: the "
+                         "dataset folder)")
+
+
+def _envelope_run(args):
+    from hera_sym.envelope import envelope
+    from hera_sym.plant import Aircraft
+
+    ac = Aircraft.load(args.dataset)
+    if args.mass > ac.mtom:
+        raise UsageError(f"--mass {args.mass:g} kg is above the maximum take-off mass "
+                         f"{ac.mtom:g} kg")
+    if args.mass < ac.zero_fuel_mass:
+        raise UsageError(f"--mass {args.mass:g} kg is below the zero-fuel mass "
+                         f"{ac.zero_fuel_mass:g} kg")
+    if args.altitudes < 2:
+        raise UsageError(f"--altitudes expects at least 2 altitudes, got {args.altitudes}")
+    env = envelope(ac, args.mass, n_altitudes=args.altitudes)
+    out = env.summary()
+    files = []
+    if args.plot:
+        from hera_sym.plots import envelope_figure
+
+        envelope_figure(ac, env, args.plot)
+        files += [args.plot, str(_svg(args.plot))]
+    if args.write_tables is not None:
+        from hera_sym.envelope_tables import write_envelope_tables
+
+        files += [str(p) for p in write_envelope_tables(ac, args.write_tables or None)]
+    out["files"] = files
+    if args.json:
+        return out
+    lines = [f"level-flight envelope, mass {out['mass_kg']:.0f} kg",
+             f"{'h [m]':>8} {'V_S':>7} {'V_max':>7} {'V_y':>7} {'ROC_max':>8} "
+             f"{'gamma_max':>9}",
+             f"{'':>8} {'[m/s]':>7} {'[m/s]':>7} {'[m/s]':>7} {'[m/s]':>8} {'[deg]':>9}"]
+    step = max(1, len(env.altitude) // 10)
+    for i in range(0, len(env.altitude), step):
+        lines.append(f"{out['altitude_m'][i]:8.0f} {out['stall_speed_mps'][i]:7.1f} "
+                     f"{out['max_speed_mps'][i]:7.1f} {out['best_climb_speed_mps'][i]:7.1f} "
+                     f"{out['max_roc_mps'][i]:8.2f} {out['gamma_max_deg'][i]:9.2f}")
+    lines.append(f"service ceiling {out['service_ceiling_m']:.0f} m, absolute ceiling "
+                 f"{out['absolute_ceiling_m']:.0f} m")
+    sc = out["sensitivities"]["service_ceiling_m"]
+    lines.append(f"service ceiling sensitivity: {sc['per_mass_kg']:+.3f} m/kg, "
+                 f"{sc['per_electric_power_w'] * 1e5:+.0f} m per 100 kW of electric power "
+                 "(per unit)")
+    lines += [f"wrote {f}" for f in files]
+    return "\n".join(lines)
+
+
+def _svg(path):
+    from pathlib import Path
+
+    return Path(path).with_suffix(".svg")
+
+
+# -- hera gains (the tuning package) -------------------------------------------------------
+def _gains_args(sp):
+    try:
+        from tuning import cli as tcli
+    except ImportError:  # tuning package not installed: hera gains reports it when run
+        return
+    tcli.add_arguments(sp)
+
+
+def _gains_run(args):
+    try:
+        from tuning import cli as tcli
+    except ImportError as err:
+        raise UsageError(f"the tuning package is not available ({err})") from None
+
+    return tcli.run(args)
+
+
 COMMANDS = {
     "trim": ("trim and linearize at one flight condition", _trim_args, _trim_run),
+    "envelope": ("flight envelope: stall and maximum speeds, climb, ceilings",
+                 _envelope_args, _envelope_run),
+    "gains": ("design the scheduled inner-loop gain tables", _gains_args, _gains_run),
 }
 
 

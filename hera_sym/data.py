@@ -253,6 +253,26 @@ def load_aircraft_toml(path):
     return out
 
 
+def write_table(path, axes_spec, value_spec, axes, values):
+    """Write a table in the long CSV format read by :func:`load_table` (first axis slowest).
+
+    ``axes_spec``: [(column, unit)] per axis; ``value_spec``: (column, unit); ``axes``: 1-D
+    breakpoint arrays; ``values``: array of shape ``tuple(len(a) for a in axes)``.
+    """
+    values = np.asarray(values, float)
+    shape = tuple(len(a) for a in axes)
+    if values.shape != shape:
+        raise ValueError(f"{path}: values have shape {values.shape}, expected {shape}")
+    if not np.all(np.isfinite(values)):
+        raise DataError(f"{path}: refusing to write non-finite values")
+    grids = np.meshgrid(*[np.asarray(a, float) for a in axes], indexing="ij")
+    cols = [g.ravel() for g in grids] + [values.ravel()]
+    header = ",".join(f"{c} [{u}]" for c, u in list(axes_spec) + [value_spec])
+    lines = [header] + [",".join(f"{x:.10g}" for x in row) for row in zip(*cols, strict=True)]
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
 @lru_cache(maxsize=8)
 def load_dataset(path=None):
     """Load and validate the dataset folder ``path`` (default: the bundled UERA data).

@@ -66,14 +66,16 @@ class TableSet:
     """
 
     def __init__(self, dataset):
+        # a Dataset, or a plain {name: Table} dict (envelope and gain tables)
         self.dataset = dataset
+        self._tables = dataset if isinstance(dataset, dict) else dataset.tables
         self.interpolants = {}
-        for name, tab in dataset.tables.items():
+        for name, tab in self._tables.items():
             self.interpolants[name] = bspline_interpolant(name, tab.axes, tab.values)
         self._queries = []
 
     def __call__(self, name, *args):
-        tab = self.dataset.tables[name]
+        tab = self._tables[name]
         if len(args) != len(tab.axes):
             raise ValueError(f"table {name} takes {len(tab.axes)} arguments")
         clipped = []

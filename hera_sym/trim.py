@@ -282,36 +282,43 @@ def _raise_if_beyond_throttle(ac, op, where):
                         math.degrees(g_idle - op.gamma))
 
 
-def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None):
+def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle=None):
     """Trim many (V, h, m, gamma) points with one mapped rootfinder (nothing rebuilt).
 
     Parameters are broadcast to a common 1-D shape. Returns a dict of arrays: ``alpha``,
-    ``delta_e``, ``delta_T`` [rad, rad, -], ``residual_norm`` and ``success`` (bool: converged
-    and inside 0 <= delta_T <= 1 and below the stall angle). Infeasible points are flagged,
-    not raised.
+    ``delta_e``, ``delta_T`` [rad, rad, -], ``gamma`` [rad], ``residual_norm`` and ``success``
+    (bool: converged and inside 0 <= delta_T <= 1 and below the stall angle). Infeasible
+    points are flagged, not raised. With ``throttle`` given (scalar or array), the flight-path
+    angle is solved for instead of the throttle (given-throttle variant).
     """
     p = np.asarray(ac.p_default if p is None else p, float)
     v = np.atleast_1d(np.asarray(speeds, float))
     h = np.atleast_1d(np.asarray(altitudes, float))
     m = np.atleast_1d(np.asarray(ac.default_mass() if masses is None else masses, float))
     gm = np.atleast_1d(np.asarray(0.0 if gammas is None else gammas, float))
-    v, h, m, gm = np.broadcast_arrays(v, h, m, gm)
+    dtv = np.atleast_1d(np.asarray(0.0 if throttle is None else throttle, float))
+    v, h, m, gm, dtv = np.broadcast_arrays(v, h, m, gm, dtv)
     n = v.size
+    variant = "speed" if throttle is None else "throttle"
     m_ker, m_h2 = ac.fuel_split(m, p[0])
-    pp = np.vstack([gm, v, h, m_ker, m_h2, np.tile(p[:, None], (1, n))])
+    first = gm if throttle is None else dtv
+    pp = np.vstack([first, v, h, m_ker, m_h2, np.tile(p[:, None], (1, n))])
     g0 = np.zeros((3, n))
     for k in range(n):
         g0[0:2, k] = _guess(ac, v[k], h[k], m[k], gm[k], p)
-    g0[2, :] = 0.5
-    gmap = eq.rootfinder_map(ac, "speed", n)
-    zf = np.array(gmap(g0, pp))
-    rmap = eq.residual_function(ac, "speed").map(n)
-    res = np.array(rmap(zf, pp))
+    g0[2, :] = 0.5 if throttle is None else 0.0
+    zf = np.array(eq.rootfinder_map(ac, variant, n)(g0, pp))
+    res = np.array(eq.residual_function(ac, variant).map(n)(zf, pp))
     rnorm = np.linalg.norm(res, axis=0)
     a_stall = _alpha_stall_table(ac)
-    ok = (rnorm < RESIDUAL_TOL) & (zf[2] >= 0.0) & (zf[2] <= 1.0) & (zf[0] <= a_stall)
-    return {"speed": v.copy(), "altitude": h.copy(), "mass": m.copy(), "gamma": gm.copy(),
-            "alpha": zf[0], "delta_e": zf[1], "delta_T": zf[2], "residual_norm": rnorm,
+    if throttle is None:
+        dt_out, gam_out = zf[2], gm.copy()
+    else:
+        dt_out, gam_out = dtv.copy(), zf[2]
+    ok = ((rnorm < RESIDUAL_TOL) & (dt_out >= 0.0) & (dt_out <= 1.0) & (zf[0] <= a_stall)
+          & np.all(np.isfinite(zf), axis=0))
+    return {"speed": v.copy(), "altitude": h.copy(), "mass": m.copy(), "gamma": gam_out,
+            "alpha": zf[0], "delta_e": zf[1], "delta_T": dt_out, "residual_norm": rnorm,
             "success": ok}
 
 
