@@ -118,6 +118,7 @@ def bench_single_trim(ac):
     report("rootfinder call only (Newton, same guess)", t_newton,
            "fsolve, no analytic Jacobian", t_fd)
     report("rootfinder call only", t_newton, "fsolve + CasADi Jacobian", t_jac)
+    print("  target: none set for a single trim (compare with the peers)", flush=True)
     return op
 
 
@@ -163,6 +164,7 @@ def bench_linearization(ac, op):
     t_fd = median_time(fd, repeat=7, number=50)
     report("matrices() -> A, B, C, D (exact AD)", t_mat, "central FD of ac.f (A, B)", t_fd)
     report("linearize() -> control.StateSpace", t_ss, "central FD of ac.f (A, B)", t_fd)
+    print("  target: none set for a single linearization (compare with the peer)", flush=True)
 
 
 # -- 3. batch trim + linearization -------------------------------------------------------

@@ -191,6 +191,17 @@ def ceilings(ac, mass, p=None):
     return service, absolute
 
 
+def _solve_first(ac, kind, mass, h, p, starts):
+    """Solve from the first initial guess that converges (None = the default guess)."""
+    err = None
+    for x0 in starts:
+        try:
+            return solve_boundary(ac, kind, mass, h, p=p, x0=x0)
+        except EnvelopeError as e:
+            err = e
+    raise err
+
+
 @dataclass
 class Envelope:
     """The level-flight envelope of one mass on an altitude grid (SI units; lists)."""
@@ -254,11 +265,14 @@ def envelope(ac, mass, n_altitudes=40, p=None):
     sea = {}
     for h in alts:
         for kind in res:
-            x0 = None
-            if kind in prev:
-                x0 = prev[kind].copy()
-                x0[5] = h / eq.ENV_SCALE_H
-            b = solve_boundary(ac, kind, mass, h, p=p, x0=x0)
+            # warm start from the previous altitude, then a cold start, then the ceiling point
+            starts = []
+            for w in (prev.get(kind), None, absolute.w):
+                if w is not None:
+                    w = w.copy()
+                    w[5] = h / eq.ENV_SCALE_H
+                starts.append(w)
+            b = _solve_first(ac, kind, mass, h, p, starts)
             prev[kind] = b.w
             res[kind].append(b)
             if h == 0.0:

@@ -1,0 +1,187 @@
+"""Flight-envelope boundaries: physics relations, sensitivities, tables and the CLI."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hera_sym import Aircraft
+from hera_sym.atmosphere import G0, density
+from hera_sym.cli import main
+from hera_sym.envelope import (
+    DESIGN_PARAMS,
+    SERVICE_ROC,
+    ceilings,
+    envelope,
+    max_speed,
+    operating_speed_limit,
+    solve_boundary,
+    stall_speed,
+    tas_from_cas,
+)
+from hera_sym.envelope_tables import load_envelope_tables
+from hera_sym.trim import trim, trim_batch
+
+
+@pytest.fixture(scope="module")
+def ac():
+    return Aircraft.load()
+
+
+@pytest.fixture(scope="module")
+def ceil(ac):
+    return ceilings(ac, 26000.0)
+
+
+def test_stall_speed_times_sqrt_rho_is_constant(ac):
+    vals = [stall_speed(ac, h, 26000.0).speed * math.sqrt(float(density(h)))
+            for h in (0.0, 3000.0, 6000.0, 9000.0)]
+    assert np.ptp(vals) / np.mean(vals) < 1e-4
+
+
+def test_stall_speed_scales_with_sqrt_mass(ac):
+    v1 = stall_speed(ac, 2000.0, 23000.0).speed
+    v2 = stall_speed(ac, 2000.0, 27600.0).speed
+    assert v2 / v1 == pytest.approx(math.sqrt(27600.0 / 23000.0), rel=1e-4)
+
+
+def test_stall_is_at_maximum_lift(ac):
+    """Just above V_S the level trim exists; just below it does not."""
+    vs = stall_speed(ac, 1000.0, 26000.0)
+    op = trim(ac, speed=vs.speed * 1.002, altitude=1000.0, mass=26000.0)
+    assert op.residual_norm < 1e-9
+    # lift coefficient at the stall equals W/(qbar S) with the thrust share, and alpha sits
+    # beyond the attached-flow range (> 12 deg)
+    assert math.degrees(vs.alpha) > 12.0
+    res = trim_batch(ac, [vs.speed * 0.99], [1000.0], [26000.0])
+    assert not res["success"][0] or res["alpha"][0] > vs.alpha
+
+
+def test_ceilings_residual_rate_of_climb(ac, ceil):
+    service, absolute = ceil
+    assert service.value < absolute.value
+    roc_s = solve_boundary(ac, "roc", 26000.0, service.value).value
+    roc_a = solve_boundary(ac, "roc", 26000.0, absolute.value).value
+    assert roc_s == pytest.approx(SERVICE_ROC, abs=1e-4)
+    assert roc_a == pytest.approx(0.0, abs=1e-4)
+
+
+def test_gamma_max_consistent_with_excess_thrust(ac):
+    """sin(gamma) = (T cos(alpha + mu_T) - D) / W at the full-throttle climb point."""
+    mu = math.radians(ac.const["geometry"]["thrust_inclination"])
+    for kind in ("gamma_max", "roc"):
+        b = solve_boundary(ac, kind, 26000.0, 2000.0)
+        op = trim(ac, speed=b.speed, altitude=2000.0, mass=26000.0, throttle=1.0)
+        assert op.gamma == pytest.approx(b.gamma, abs=1e-6)
+        o = op.outputs
+        excess = (o["thrust"] * math.cos(op.alpha + mu) - o["drag"]) / (26000.0 * G0)
+        assert math.sin(op.gamma) == pytest.approx(excess, abs=1e-9)
+
+
+def test_gamma_max_at_stall_speed_and_decreasing_with_altitude(ac):
+    prev = None
+    for h in (0.0, 1000.0, 3000.0, 6000.0, 9000.0):
+        b = solve_boundary(ac, "gamma_max", 26000.0, h)
+        vs = stall_speed(ac, h, 26000.0).speed
+        # at low altitude at the stall speed (paper, Sect. 4.2); higher up, where the power
+        # lapses, the best angle moves to faster speeds (excess thrust peaks above V_S)
+        if h <= 1000.0:
+            assert 0.97 * vs < b.speed < 1.03 * vs
+        assert b.speed >= 0.97 * vs
+        if prev is not None:
+            assert b.value < prev
+        prev = b.value
+
+
+def test_best_climb_speed_against_a_scan(ac):
+    h, m = 3000.0, 26000.0
+    b = solve_boundary(ac, "roc", m, h)
+    v = np.linspace(70.0, 160.0, 361)
+    res = trim_batch(ac, v, h, m, throttle=1.0)
+    roc = v * np.sin(res["gamma"])
+    roc[~(res["residual_norm"] < 1e-8)] = -np.inf
+    assert b.value == pytest.approx(roc.max(), abs=2e-4)
+    assert b.speed == pytest.approx(v[int(np.argmax(roc))], abs=0.5)
+    assert b.throttle == pytest.approx(1.0, abs=1e-6)
+
+
+def test_max_speed_is_full_throttle_or_operating_limit(ac):
+    for h in (0.0, 8000.0):
+        vmax, b, lim = max_speed(ac, h, 26000.0)
+        op = trim(ac, speed=b.value * (1 - 1e-6), altitude=h, mass=26000.0)
+        assert op.throttle == pytest.approx(1.0, abs=1e-4)
+        assert vmax == pytest.approx(min(b.value, lim))
+    # V_MO binds at sea level, the thrust limit at 8000 m (for this aircraft)
+    assert max_speed(ac, 0.0, 26000.0)[0] == pytest.approx(tas_from_cas(128.6, 0.0), rel=1e-9)
+    assert operating_speed_limit(ac, 0.0) == pytest.approx(128.6, rel=1e-6)
+    assert max_speed(ac, 8000.0, 26000.0)[1].value < operating_speed_limit(ac, 8000.0)
+
+
+@pytest.mark.parametrize("kind,altitude", [("stall", 2000.0), ("roc", 4000.0),
+                                           ("gamma_max", 1000.0), ("ceiling", None)])
+def test_sensitivities_against_finite_differences(ac, kind, altitude):
+    m = 26000.0
+    b = solve_boundary(ac, kind, m, altitude)
+    prop = ac.const["propulsion"]
+    steps = [20.0, 0.2, 1e-3, 1e-3, 1e-3]
+    per = [1.0, 1.0, 1.0, prop["thermal_power_sl"], prop["electric_power"]]
+    for k, name in enumerate(DESIGN_PARAMS):
+        p_hi = ac.p_default.copy()
+        p_lo = ac.p_default.copy()
+        p_hi[k] += steps[k]
+        p_lo[k] -= steps[k]
+        m_hi = m + steps[k] if k == 0 else m
+        m_lo = m - steps[k] if k == 0 else m
+        # mass: the zero-fuel mass rises at fixed fuel, so the total mass rises with it
+        v_hi = solve_boundary(ac, kind, m_hi, altitude, p=p_hi, x0=b.w).value
+        v_lo = solve_boundary(ac, kind, m_lo, altitude, p=p_lo, x0=b.w).value
+        fd = (v_hi - v_lo) / (2 * steps[k]) / per[k]
+        an = b.sensitivities[name]
+        assert an == pytest.approx(fd, rel=2e-3, abs=1e-9 * max(1.0, abs(fd))), name
+
+
+def test_electric_power_raises_the_ceiling(ceil):
+    service, _ = ceil
+    assert service.sensitivities["electric_power_w"] > 0
+    assert service.sensitivities["mass_kg"] < 0
+
+
+def test_envelope_tables_match_direct_solves_off_grid(ac):
+    ts = load_envelope_tables(ac.dataset.path)
+    for h, m in [(4500.0, 25100.0), (1700.0, 23300.0), (8600.0, 27000.0)]:
+        vs = stall_speed(ac, h, m).speed
+        assert float(ts("V_min", h, m)) == pytest.approx(vs, rel=2e-3)
+        vy = solve_boundary(ac, "roc", m, h).speed
+        assert float(ts("V_y", h, m)) == pytest.approx(vy, rel=5e-3)
+        vmax = max_speed(ac, h, m)[0]
+        assert float(ts("V_max", h, m)) == pytest.approx(vmax, rel=1e-2)
+        for v in (1.3 * vs, 1.6 * vs):
+            g = trim(ac, speed=v, altitude=h, mass=m, throttle=1.0).gamma
+            assert float(ts("gamma_max", h, v, m)) == pytest.approx(g, abs=math.radians(0.1))
+
+
+def test_envelope_grid_and_json(ac, capsys):
+    env = envelope(ac, 26000.0, n_altitudes=8)
+    assert np.all(np.diff(env.stall_speed) > 0)
+    assert np.all(np.diff(env.max_roc) < 0)
+    assert np.all(env.stall_speed <= env.best_climb_speed)
+    assert np.all(env.best_climb_speed <= env.max_speed)
+    assert main(["envelope", "--mass", "26000", "--altitudes", "6", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("mass_kg", "altitude_m", "stall_speed_mps", "max_speed_mps", "max_roc_mps",
+                "best_climb_speed_mps", "gamma_max_deg", "service_ceiling_m",
+                "absolute_ceiling_m", "sensitivities"):
+        assert key in out
+    assert len(out["stall_speed_mps"]) == 6
+    assert out["service_ceiling_m"] < out["absolute_ceiling_m"]
+    for name in ("per_mass_kg", "per_wing_area_m2", "per_lift_scale", "per_thermal_power_w",
+                 "per_electric_power_w"):
+        assert math.isfinite(out["sensitivities"]["service_ceiling_m"][name])
+
+
+@pytest.mark.parametrize("mass,word", [("30000", "maximum take-off"), ("20000", "zero-fuel")])
+def test_envelope_refuses_mass_outside_limits(mass, word, capsys):
+    assert main(["envelope", "--mass", mass]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0] and "--mass" in err[0]
