@@ -9,6 +9,7 @@ Quick start::
 """
 
 from hera_sym.errors import DataError, HeraError, TrimError
+from hera_sym.linearize import linearize
 from hera_sym.plant import Aircraft
 from hera_sym.trim import OperatingPoint, trim, trim_batch
 
@@ -23,9 +24,3 @@ __all__ = [
     "trim_batch",
 ]
 
-
-def linearize(*args, **kwargs):
-    """Linearize at a trim point; see :func:`hera_sym.linearize.linearize`."""
-    from hera_sym.linearize import linearize as _lin
-
-    return _lin(*args, **kwargs)

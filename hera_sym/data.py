@@ -174,34 +174,51 @@ def load_table(path, axes_spec, value_spec, name=None):
         raise DataError(f"{path}: no data rows")
     data = np.array([r[1] for r in rows])
     naxes = len(axes_spec)
-    axes = []
-    # breakpoints in order of first appearance; must be strictly increasing
-    for k in range(naxes):
-        seen = []
-        for (i, vals) in rows:
-            v = vals[k]
-            if v not in seen:
-                if seen and v < seen[-1]:
-                    raise DataError(f"{path}: line {i}: breakpoint {axes_spec[k][0]} = {v:g} is "
-                                    f"not increasing (after {seen[-1]:g})")
-                seen.append(v)
-        axes.append(np.array(seen))
+    names = [a[0] for a in axes_spec]
+    # rows in grid order: between consecutive rows the slowest axis that changes must grow
+    if data.shape[0] > 1:
+        step = np.diff(data[:, :naxes], axis=0)
+        changed = step != 0.0
+        first = np.argmax(changed, axis=1)
+        same = ~np.any(changed, axis=1)
+        grow = step[np.arange(len(step)), first] > 0.0
+        bad = np.nonzero(same | ~grow)[0]
+        if bad.size:
+            j = int(bad[0]) + 1
+            line, prev = rows[j][0], rows[j - 1][0]
+            if same[j - 1]:
+                point = ", ".join(f"{c} = {v:g}" for c, v in zip(names, data[j, :naxes],
+                                                                  strict=True))
+                raise DataError(f"{path}: line {line}: repeated grid point ({point}), same as "
+                                f"line {prev}")
+            k = int(first[j - 1])
+            raise DataError(f"{path}: line {line}: breakpoint {names[k]} = {data[j, k]:g} is not "
+                            f"increasing (line {prev} has {data[j - 1, k]:g})")
+    axes = [np.unique(data[:, k]) for k in range(naxes)]
     shape = tuple(len(a) for a in axes)
-    if any(n < 4 for n in shape):
-        small = [axes_spec[k][0] for k, n in enumerate(shape) if n < 4]
+    grids = np.meshgrid(*axes, indexing="ij")
+    expected = np.column_stack([g.ravel() for g in grids])
+    n = min(len(expected), data.shape[0])
+    bad = np.nonzero(np.any(data[:n, :naxes] != expected[:n], axis=1))[0]
+    if bad.size:
+        j = int(bad[0])
+        line = rows[j][0]
+        if j > 0 and np.all(data[j, :naxes] == data[j - 1, :naxes]):
+            point = ", ".join(f"{c} = {v:g}" for c, v in zip(names, data[j, :naxes],
+                                                              strict=True))
+            raise DataError(f"{path}: line {line}: repeated grid point ({point}), same as line "
+                            f"{rows[j - 1][0]}")
+        k = int(np.nonzero(data[j, :naxes] != expected[j])[0][0])
+        raise DataError(f"{path}: line {line}: {names[k]} = {data[j, k]:g} where "
+                        f"{expected[j, k]:g} was expected (breakpoints must be increasing, on a "
+                        "full grid with the first axis slowest)")
+    if data.shape[0] != len(expected):
+        raise DataError(f"{path}: {data.shape[0]} rows, expected {len(expected)} for the full "
+                        f"grid {' x '.join(map(str, shape))} (missing or extra points)")
+    if any(m < 4 for m in shape):
+        small = [names[k] for k, m in enumerate(shape) if m < 4]
         raise DataError(f"{path}: axis {small[0]} has fewer than 4 breakpoints, expected at "
                         "least 4 for a cubic B-spline")
-    if data.shape[0] != int(np.prod(shape)):
-        raise DataError(f"{path}: {data.shape[0]} rows, expected {int(np.prod(shape))} for the "
-                        f"full grid {' x '.join(map(str, shape))} (missing or repeated points)")
-    grids = np.meshgrid(*axes, indexing="ij")
-    for k in range(naxes):
-        bad = np.nonzero(data[:, k] != grids[k].ravel())[0]
-        if bad.size:
-            j = int(bad[0])
-            raise DataError(f"{path}: line {rows[j][0]}: {axes_spec[k][0]} = {data[j, k]:g}, "
-                            f"expected {grids[k].ravel()[j]:g} (rows must follow the full grid, "
-                            "first axis slowest, no repeated breakpoints)")
     return Table(name=name or path.stem, path=path, axes=axes,
                  axis_names=[a[0] for a in axes_spec], axis_units=[a[1] for a in axes_spec],
                  value_name=value_spec[0], value_unit=value_spec[1],

@@ -21,8 +21,7 @@ VARIANTS = {
 }
 # operating-point parameters after the two fixed values: h [m], m_ker [kg], m_H2 [kg], p[5]
 N_OP = 3
-NEWTON_OPTS = {"abstol": 1e-11, "max_iter": 60, "error_on_fail": False,
-               "show_eval_warnings": False}
+NEWTON_OPTS = {"abstol": 1e-11, "max_iter": 30, "error_on_fail": False}
 
 
 def state_from_trim(z, h, m_ker, m_h2):
@@ -70,11 +69,29 @@ def residual_function(ac, variant):
     return ac._cache[key]
 
 
+def post_function(ac, variant):
+    """``post(zfree, P) -> (x, u, r, y, q)``: state, input, residual, every plant output (in
+    ``ac.output_names`` order) and the raw table queries at a trim solution, in one call."""
+    key = ("post", variant)
+    if key not in ac._cache:
+        zf = ca.SX.sym("zfree", 3)
+        pp = ca.SX.sym("P", 2 + N_OP + len(ac.p_default))
+        z = assemble_z(variant, ca.vertsplit(zf), ca.vertsplit(pp[0:2]))
+        x, u = state_from_trim(z, pp[2], pp[3], pp[4])
+        p = pp[5:]
+        y = ca.vertcat(*ac.outputs(x, u, p))
+        ac._cache[key] = ca.Function(
+            f"trim_post_{variant}", [zf, pp],
+            [x, u, ac.f(x, u, p)[0:3], y, ac.queries(x, u, p)],
+            ["zfree", "P"], ["x", "u", "r", "y", "q"])
+    return ac._cache[key]
+
+
 def rootfinder(ac, variant):
     """Newton rootfinder ``G(zfree0, P) -> zfree`` for a trim variant (built once)."""
     key = ("rootfinder", variant)
     if key not in ac._cache:
-        ac._cache[key] = ca.rootfinder(f"trim_{variant}", "newton",
+        ac._cache[key] = ca.rootfinder(f"trim_{variant}", "fast_newton",
                                        residual_function(ac, variant), NEWTON_OPTS)
     return ac._cache[key]
 

@@ -2,8 +2,8 @@
 
 Out-of-range queries: a CasADi B-spline returns 0 outside its knots, which would silently
 poison a simulation. Each query is therefore smoothly clipped into the table's range with
-:func:`hera_sym.smooth.smooth_clip` (identity inside, bending over 1 % of the range at the
-edges). The table data extend well beyond the flyable envelope, so the clip only acts for
+:func:`hera_sym.smooth.smooth_clip` (identity inside, bending over 0.2 % of the range at
+the edges). The table data extend well beyond the flyable envelope, so the clip only acts for
 states the aircraft cannot hold; the raw queries are exposed (``queries``) so that trim and
 simulation can report when they leave the data.
 """
@@ -20,7 +20,7 @@ import numpy as np
 
 from hera_sym.smooth import smooth_clip
 
-CLIP_FRACTION = 0.01  # clip width as a fraction of each axis range
+CLIP_FRACTION = 0.002  # clip width as a fraction of each axis range
 
 
 def cache_dir():

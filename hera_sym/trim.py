@@ -82,36 +82,46 @@ class OperatingPoint:
 
 
 def _alpha_stall_table(ac):
-    """Angle of attack of maximum C_L at zero elevator in the table [rad]."""
-    tab = ac.dataset.tables["CL"]
-    j = int(np.argmin(np.abs(tab.axes[1])))
-    return math.radians(float(tab.axes[0][int(np.argmax(tab.values[:, j]))]))
+    """Angle of attack of maximum C_L at zero elevator in the table [rad] (cached)."""
+    if "alpha_stall_table" not in ac._cache:
+        tab = ac.dataset.tables["CL"]
+        j = int(np.argmin(np.abs(tab.axes[1])))
+        ac._cache["alpha_stall_table"] = math.radians(
+            float(tab.axes[0][int(np.argmax(tab.values[:, j]))]))
+    return ac._cache["alpha_stall_table"]
 
 
 def _guess(ac, speed, altitude, mass, gamma, p):
-    """Initial (alpha, delta_e) from the C_L and C_M tables (attached-flow branch)."""
+    """Initial (alpha, delta_e) [rad] from the C_L and C_M tables (attached-flow branch),
+    vectorized over the operating points."""
     tab_cl = ac.dataset.tables["CL"]
     tab_cm = ac.dataset.tables["CM"]
     al = tab_cl.axes[0]
     de = tab_cl.axes[1]
+    speed, altitude, mass, gamma = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(a, float)) for a in (speed, altitude, mass, gamma)))
     j0 = int(np.argmin(np.abs(de)))
-    cl_needed = mass * G0 * math.cos(gamma) / (0.5 * float(density(altitude)) * speed**2 * p[1])
+    rho = np.asarray(density(altitude), float).reshape(altitude.shape)
+    cl_needed = mass * G0 * np.cos(gamma) / (0.5 * rho * speed**2 * p[1])
     cl_curve = p[2] * tab_cl.values[:, j0]
     i_max = int(np.argmax(cl_curve))
     i_min = int(np.argmin(cl_curve[: i_max + 1]))
-    cl_needed = min(cl_needed, cl_curve[i_max])
-    alpha_deg = float(np.interp(cl_needed, cl_curve[i_min:i_max + 1], al[i_min:i_max + 1]))
-    cm_row = np.array([np.interp(alpha_deg, al, tab_cm.values[:, k]) for k in range(len(de))])
-    # C_M decreases with delta_e: interpolate delta_e at C_M = 0 on the reversed row
-    de_deg = float(np.interp(0.0, cm_row[::-1], de[::-1]))
-    return math.radians(alpha_deg), math.radians(de_deg)
+    cl_needed = np.minimum(cl_needed, cl_curve[i_max])
+    alpha_deg = np.interp(cl_needed, cl_curve[i_min:i_max + 1], al[i_min:i_max + 1])
+    # C_M rows at each alpha (linear weights along alpha), then delta_e where C_M = 0
+    k = np.clip(np.searchsorted(al, alpha_deg) - 1, 0, len(al) - 2)
+    t = ((alpha_deg - al[k]) / (al[k + 1] - al[k]))[:, None]
+    cm_rows = (1.0 - t) * tab_cm.values[k, :] + t * tab_cm.values[k + 1, :]
+    de_deg = np.array([np.interp(0.0, row[::-1], de[::-1]) for row in cm_rows])
+    return np.radians(alpha_deg), np.radians(de_deg)
 
 
 def _check_request(ac, altitude, mass, speed=None):
     lo, hi = ac.dataset.tables["thrust"].ranges[2]
     if not lo <= altitude <= hi:
         raise TrimError(f"data range: altitude {altitude:g} m is outside the propulsion data "
-                        f"[{lo:g}, {hi:g}] m", "data range", altitude - hi)
+                        f"[{lo:g}, {hi:g}] m", "data range",
+                        lo - altitude if altitude < lo else altitude - hi)
     m0, mtom = ac.zero_fuel_mass, ac.mtom
     if mass > mtom * (1 + 1e-12):
         raise TrimError(f"mass: {mass:g} kg is above the maximum take-off mass {mtom:g} kg",
@@ -184,21 +194,21 @@ def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
     g0 = gamma if gamma is not None else 0.0
     a0, de0 = _guess(ac, v0, altitude, mass, g0, p)
     third = {"speed": 0.5, "throttle": 0.0, "free_speed": v0}[variant]
-    return np.array([a0, de0, third])
+    return np.array([a0[0], de0[0], third])
 
 
 def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
+    from hera_sym.tables import out_of_range
+
     z = eq.assemble_z(variant, list(zf), list(pp[0:2]))
     alpha, de, dt, gamma, v = (float(c) for c in z)
-    x, u = eq.state_from_trim(z, altitude, pp[3], pp[4])
-    x = np.array(x, dtype=float).ravel()
-    u = np.array(u, dtype=float).ravel()
-    res = np.array(ac.f(x, u, p)).ravel()[0:3]
+    post = eq.post_function(ac, variant)(zf, pp)
+    x, u, res, y, q = (np.array(a, dtype=float).ravel() for a in post)
     rnorm = float(np.linalg.norm(res))
     finite = bool(np.all(np.isfinite(zf)))
     ok = success and finite and rnorm < RESIDUAL_TOL
-    outs = ac.evaluate(x, u, p) if finite else {}
-    warn = ac.data_violations(x, u, p) if finite else []
+    outs = dict(zip(ac.output_names, y.tolist(), strict=True)) if finite else {}
+    warn = (out_of_range(ac.query_labels, q, ac.query_low, ac.query_high) if finite else [])
     op = OperatingPoint(speed=v, altitude=float(altitude), mass=float(mass), gamma=gamma,
                         alpha=alpha, theta=alpha + gamma, elevator=de, throttle=dt, x=x, u=u,
                         p=np.asarray(p, float), residual_norm=rnorm, success=ok,
@@ -304,8 +314,7 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
     first = gm if throttle is None else dtv
     pp = np.vstack([first, v, h, m_ker, m_h2, np.tile(p[:, None], (1, n))])
     g0 = np.zeros((3, n))
-    for k in range(n):
-        g0[0:2, k] = _guess(ac, v[k], h[k], m[k], gm[k], p)
+    g0[0], g0[1] = _guess(ac, v, h, m, gm, p)
     g0[2, :] = 0.5 if throttle is None else 0.0
     zf = np.array(eq.rootfinder_map(ac, variant, n)(g0, pp))
     res = np.array(eq.residual_function(ac, variant).map(n)(zf, pp))

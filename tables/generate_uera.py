@@ -69,13 +69,14 @@ ASSUMPTIONS = {
 GRID = {
     "alpha_deg": np.arange(-20.0, 40.0 + 1e-9, 1.0),
     "delta_e_deg": np.arange(-30.0, 25.0 + 1e-9, 2.5),
-    "altitude_m": np.arange(0.0, 13000.0 + 1e-9, 1000.0),
+    "altitude_m": np.arange(-1000.0, 13000.0 + 1e-9, 1000.0),
     "mach": np.arange(0.0, 0.80 + 1e-9, 0.1),
-    "throttle": np.concatenate([np.arange(0.0, 0.2, 0.02), np.arange(0.2, 1.0 + 1e-9, 0.05)]),
+    "throttle": np.concatenate([np.arange(-0.1, 0.2 - 1e-9, 0.02),
+                                np.arange(0.2, 1.2 + 1e-9, 0.05)]),
     "airspeed_mps": np.arange(0.0, 260.0 + 1e-9, 10.0),
     "shaft_power_W": np.arange(-1.0e6, 5.0e6 + 1e-3, 2.0e5),
-    "thermal_power_W": np.arange(0.0, 4.0e6 + 1e-3, 2.0e5),
-    "electric_power_W": np.arange(0.0, 1.2e6 + 1e-3, 5.0e4),
+    "thermal_power_W": np.arange(-4.0e5, 4.0e6 + 1e-3, 2.0e5),
+    "electric_power_W": np.arange(-3.0e5, 1.2e6 + 1e-3, 5.0e4),
 }
 
 
@@ -138,7 +139,9 @@ def hybridization_table(a, ac):
 
     The split asks for ``phi_target`` of the demanded power from the electric motor, ramps
     from zero at idle (motor off), and is capped smoothly so that P_EM never exceeds its
-    maximum: at full throttle both machines deliver their maximum (the motor boosts).
+    maximum: at full throttle both machines deliver their maximum (the motor boosts); above
+    full throttle (trim diagnostics only) the motor stays at its maximum. Below idle the ramp
+    continues analytically (P_EM = Phi delta_T P_max is then >= 0 and tiny).
     """
     p_te, p_em = power_tables(a, ac)
     dt = GRID["throttle"][:, None, None]
@@ -150,7 +153,7 @@ def hybridization_table(a, ac):
     # smooth minimum (p-norm) lies below both arguments, so the motor cap holds
     ramp_pos = np.maximum(ramp, 1e-12)
     phi = (ramp_pos ** (-k) + cap ** (-k)) ** (-1.0 / k)
-    phi = np.where(dt > 0.0, phi, 0.0)
+    phi = np.where(dt > 0.0, phi, ramp)
     return phi
 
 
@@ -186,13 +189,14 @@ def kerosene_table(a, ac):
     p, h = np.meshgrid(GRID["thermal_power_W"], GRID["altitude_m"], indexing="ij")
     c1 = a["psfc_incremental_kg_per_Wh"] / 3600.0  # kg/J
     gain = 1.0 - a["psfc_altitude_gain_per_m"] * h
+    # negative powers: the Willans line continued (diagnostics only)
     return (a["fuel_offset_fraction"] * p_ref + p) * c1 * gain
 
 
 def hydrogen_table(a):
     """Hydrogen flow per electric chain [kg/s] versus electric motor shaft power [W]."""
     p = GRID["electric_power_W"]
-    load = p / 7.65e5
+    load = p / 7.65e5  # negative powers: the same law continued (diagnostics only)
     eta_fc = a["fuel_cell_efficiency_idle"] + (
         a["fuel_cell_efficiency_full"] - a["fuel_cell_efficiency_idle"]) * load
     return p / (a["electric_drive_efficiency"] * eta_fc * a["h2_lhv_J_per_kg"])
