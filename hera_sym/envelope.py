@@ -9,8 +9,9 @@ its gradient with respect to the design parameters comes out of CasADi (``lam_p`
 * ``min_level``  the smallest level-flight speed with delta_T <= 1 (= V_S until thrust runs
                  out near the ceiling);
 * ``max_level``  thrust-limited maximum level speed (delta_T <= 1);
-* ``gamma_max``  max gamma at full power over V (at alpha of the stall: "occurring at stall
-                 speed, decreasing with altitude", Sect. 4.2);
+* ``gamma_max``  max gamma at full power over V, with alpha bounded by the stall angle (at
+                 low altitude the optimum is at the stall speed, "decreasing with altitude",
+                 Sect. 4.2; higher up it moves to somewhat faster speeds);
 * ``roc``        max rate of climb V sin(gamma) and the speed V_y where it occurs;
 * ``ceiling``    max altitude where the best rate of climb still reaches a residual value
                  (0 for the absolute ceiling, 200 ft/min for the service ceiling, Sect. 5).
@@ -59,8 +60,9 @@ class Boundary:
     kind : str
     value : the boundary in SI (V [m/s], gamma [rad], ROC [m/s] or h [m])
     speed, altitude, alpha, elevator, throttle, gamma : the solution point (SI)
-    sensitivities : d value / d design parameter, keys ``DESIGN_PARAMS`` (per kg, per m^2,
-        per unit of lift scale, per W of thermal and of electric power per unit)
+    sensitivities : d value / d design parameter, keys ``DESIGN_PARAMS``: per kg of total
+        mass (zero-fuel mass raised at a fixed fuel load), per m^2 of wing area, per unit of
+        lift scale, per W of rated thermal and of rated electric power per unit
     """
 
     kind: str

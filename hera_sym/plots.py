@@ -1,6 +1,8 @@
-"""Figures (matplotlib, Agg): the level-flight envelope of Fig. 16 and trim curves.
+"""Figures: the level-flight envelope of Fig. 16 and trim curves.
 
-Numeric drivers only; import matplotlib lazily so the CLI starts fast.
+Numeric drivers only. Figures are built with matplotlib's object-oriented API (no pyplot, no
+backend switch), so they work in scripts, the CLI and notebooks alike (a notebook displays
+the returned Figure); matplotlib is imported lazily so the CLI starts fast.
 """
 
 from __future__ import annotations
@@ -13,13 +15,10 @@ import numpy as np
 from hera_sym.trim import trim_batch
 
 
-def _plt():
-    import matplotlib
+def _figure(**kw):
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(**kw)
 
 
 def roc_map(ac, env, speeds=None, n_alt=30):
@@ -47,9 +46,10 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
 
     Returns the matplotlib Figure.
     """
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
+    fig = _figure(figsize=(7.5, 5.5), layout="constrained")
+    ax = fig.subplots()
     vv, hh, rr = roc if roc is not None else roc_map(ac, env)
+    rr = np.where(vv <= np.interp(hh, env.altitude, env.max_speed), rr, np.nan)
     levels = np.arange(1.0, np.nanmax(rr) + 1.0, 1.0)
     cs = ax.contour(vv, hh, rr, levels=levels, cmap="viridis", linewidths=0.8)
     ax.clabel(cs, fmt="%.0f m/s", fontsize=7)
@@ -73,7 +73,7 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
     ax.set_xlim(40.0, 200.0)
     ax.set_ylim(0.0, env.absolute_ceiling.value * 1.05)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left")
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -84,8 +84,8 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
 
 def trim_curves_figure(ac, speeds, altitudes, mass, path=None):
     """alpha, elevator and throttle versus V at a few altitudes (level flight)."""
-    plt = _plt()
-    fig, axs = plt.subplots(3, 1, figsize=(7, 8), sharex=True, constrained_layout=True)
+    fig = _figure(figsize=(7, 8), layout="constrained")
+    axs = fig.subplots(3, 1, sharex=True)
     for h in altitudes:
         res = trim_batch(ac, speeds, h, mass)
         ok = res["success"]
