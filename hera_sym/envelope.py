@@ -115,7 +115,7 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     de_min, de_max = ac.operating_limits()[2:4]
     h_lo, h_hi = ac.dataset.tables["thrust"].ranges[2]
     if alpha_max is None:
-        alpha_max = 0.6 if kind == "stall" else _stall_alpha(ac)
+        alpha_max = 0.6 if kind == "stall" else stall_alpha(ac)
     lbx = [-0.2, de_min, 0.0, -0.5, 0.2, h_lo / eq.ENV_SCALE_H]
     ubx = [alpha_max, de_max, 1.5 if kind == "stall" else 1.0, 0.6, 2.6,
            h_hi / eq.ENV_SCALE_H]
@@ -150,7 +150,7 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
                     sensitivities={k: float(v) for k, v in sens.items()}, w=w)
 
 
-def _stall_alpha(ac):
+def stall_alpha(ac):
     """Angle of attack at the 1-g stall [rad] (cached; independent of h and m)."""
     if "stall_alpha" not in ac._cache:
         b = solve_boundary(ac, "stall", ac.default_mass(), 0.0, alpha_max=0.6)

@@ -2,10 +2,18 @@
 
 delta_T = (P_TE + P_EM) / (P_TE,max + P_EM,max)          (13)
 Phi     = P_EM / (P_TE + P_EM)                           (14), tabulated over (delta_T, h, M)
+P_EM is then held (smoothly) inside [P_TE+P_EM - P_TE,max, P_EM,max], so neither machine
+exceeds its rating when the design parameters scale the rated powers away from the values
+the Phi table was made for (with the nominal ratings the clip is inactive).
 P_sh    = eta_GB (P_TE + P_EM),  T = T(V, P_sh, h)       actuator-disk propeller table
 mdot_ker from the thermal engine's power plus its idle power to on-board systems;
 mdot_H2 from the electric motor's power through motor, inverter and fuel-cell efficiencies.
 """
+
+
+from hera_sym.smooth import smooth_clip, smooth_max
+
+SPLIT_WIDTH = 1000.0  # [W] smoothing width of the power-split limits
 
 
 def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
@@ -30,9 +38,12 @@ def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
     p_te_max = thermal_scale * tables("P_TE_max", altitude, mach)
     p_em_max = electric_scale * tables("P_EM_max", altitude, mach)
     p_total = throttle * (p_te_max + p_em_max)
-    phi = tables("Phi", throttle, altitude, mach)
-    p_em = phi * p_total
+    phi_table = tables("Phi", throttle, altitude, mach)
+    # minus the clip's own value at idle (a fraction of a watt), so the motor is exactly off
+    p_em = (smooth_clip(phi_table * p_total, p_total - p_te_max, p_em_max, SPLIT_WIDTH)
+            - smooth_clip(0.0, -p_te_max, p_em_max, SPLIT_WIDTH))
     p_te = p_total - p_em
+    phi = p_em / smooth_max(p_total, 1.0, 1.0)  # Eq. 14, 0 at idle
     p_sh = prop_const["gearbox_efficiency"] * p_total
     thrust = n * tables("thrust", speed, p_sh, altitude)
     mdot_ker = n * tables("fuel_kerosene", p_te + prop_const["thermal_idle_power"], altitude)

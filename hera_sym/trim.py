@@ -82,13 +82,11 @@ class OperatingPoint:
 
 
 def _alpha_stall_table(ac):
-    """Angle of attack of maximum C_L at zero elevator in the table [rad] (cached)."""
-    if "alpha_stall_table" not in ac._cache:
-        tab = ac.dataset.tables["CL"]
-        j = int(np.argmin(np.abs(tab.axes[1])))
-        ac._cache["alpha_stall_table"] = math.radians(
-            float(tab.axes[0][int(np.argmax(tab.values[:, j]))]))
-    return ac._cache["alpha_stall_table"]
+    """Angle of attack at the 1-g stall [rad]: the B-spline's C_L,max with the elevator that
+    trims there (the stall-speed NLP's solution, cached)."""
+    from hera_sym.envelope import stall_alpha
+
+    return stall_alpha(ac) + 1e-6
 
 
 def _guess(ac, speed, altitude, mass, gamma, p):
@@ -129,6 +127,13 @@ def _check_request(ac, altitude, mass, speed=None):
     if mass < m0:
         raise TrimError(f"mass: {mass:g} kg is below the zero-fuel mass {m0:g} kg", "mass",
                         m0 - mass)
+    m_ker, m_h2 = ac.fuel_split(mass)
+    cap = ac.const["mass"]
+    for name, val, key in (("kerosene", m_ker, "kerosene_capacity"),
+                           ("hydrogen", m_h2, "hydrogen_capacity")):
+        if val > cap[key] * (1 + 1e-12):
+            raise TrimError(f"mass: {mass:g} kg needs {val:.0f} kg of {name}, more than the tank "
+                            f"capacity {cap[key]:g} kg", "mass", val - cap[key])
     if speed is not None and not speed > 0:
         raise TrimError(f"speed: {speed:g} m/s must be positive", "speed", -speed)
 
@@ -212,7 +217,8 @@ def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
     op = OperatingPoint(speed=v, altitude=float(altitude), mass=float(mass), gamma=gamma,
                         alpha=alpha, theta=alpha + gamma, elevator=de, throttle=dt, x=x, u=u,
                         p=np.asarray(p, float), residual_norm=rnorm, success=ok,
-                        status=status or ("converged" if ok else "failed"), variant=variant,
+                        status=(status or "converged") if ok else f"failed ({status or '-'})",
+                        variant=variant,
                         outputs=outs, warnings=warn)
     op._units = int(ac.const["propulsion"]["units"])
     return op

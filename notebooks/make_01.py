@@ -102,8 +102,9 @@ Level flight ($\gamma = 0$) at mass 26 000 kg. All points are solved at once by 
 (one mapped Newton rootfinder). Points that did not converge, or that need
 $\delta_T \notin [0, 1]$ or an angle of attack beyond the stall angle of the $C_L$ table, are
 masked (`success` is False) — so the left end of each curve is the stall speed and the right
-end is the maximum level speed at full throttle. The ticks on the throttle panel mark the
-maximum operating speed $V_{MO}$ (250 kt CAS) converted to true airspeed at each altitude.
+end is the maximum level speed at full throttle. The dotted lines on the throttle panel mark
+the operating limit $\min(V_{MO}, M_{MO})$ (250 kt CAS, Mach 0.55) as a true airspeed at each
+altitude; the aircraft can fly faster than that at sea level, but is not allowed to.
 """),
     ("code", r"""
 def plant_outputs(alpha, delta_e, delta_T, speed, altitude, mass, gamma=0.0):
@@ -139,19 +140,22 @@ panels = [(np.degrees(tb["alpha"]), r"$\alpha$ [deg]"),
           (tb["delta_T"], r"$\delta_T$ [-]"),
           (outs["Phi"], r"$\Phi = P_{EM}/(P_{TE}+P_{EM})$ [-]")]
 fig, axs = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
-v_mo = ac.const["limits"]["max_operating_cas"]
-cas = outs["cas"].reshape(VV.shape)
+v_mo, m_mo = ac.const["limits"]["max_operating_cas"], ac.const["limits"]["max_operating_mach"]
+cas, mach = outs["cas"].reshape(VV.shape), outs["mach"].reshape(VV.shape)
 for ax, (vals, label) in zip(axs.flat, panels):
     for i, h in enumerate(altitudes):
         line, = ax.plot(speeds, masked(vals)[i], label=f"h = {h:.0f} m")
-        if ax is axs[1, 0] and cas[i, -1] > v_mo:
-            v_tas = np.interp(v_mo, cas[i], speeds)
-            ax.axvline(v_tas, color=line.get_color(), ls=":", lw=1)
+        # operating limit as TAS: CAS and Mach grow monotonically with V at fixed h
+        v_lim = min(np.interp(v_mo, cas[i], speeds, right=np.inf),
+                    np.interp(m_mo, mach[i], speeds, right=np.inf))
+        if ax is axs[1, 0] and v_lim < speeds[-1]:
+            ax.axvline(v_lim, color=line.get_color(), ls=":", lw=1)
     ax.set_ylabel(label)
 for ax in axs[1]:
     ax.set_xlabel("true airspeed V [m/s]")
 axs[0, 0].legend()
-fig.suptitle(f"Level-flight trim, m = {mass:.0f} kg (dotted: $V_{{MO}}$ = {v_mo} m/s CAS)")
+fig.suptitle(f"Level-flight trim, m = {mass:.0f} kg (dotted: $V_{{MO}}$ = {v_mo} m/s CAS "
+             f"or $M_{{MO}}$ = {m_mo})")
 fig.tight_layout()
 plt.show()
 """),
@@ -192,6 +196,12 @@ for name, ax, label in (("CD", axs[0], "$C_D$ [-]"), ("CL", axs[1], "$C_L$ [-]")
     ax.axvspan(a_zero, a_stall, color="0.9", zorder=0)
     ax.set_xlabel(r"angle of attack $\alpha$ [deg]")
     ax.set_ylabel(label)
+ins = axs[0].inset_axes([0.12, 0.45, 0.42, 0.45])  # zoom on the attached-flow polar
+for j, c in zip(cols, colors):
+    ins.plot(alpha_deg, tab["CD"].values[:, j], ".-", ms=2, color=c)
+ins.set_xlim(-5.0, 16.0)
+ins.set_ylim(0.0, 0.15)
+ins.tick_params(labelsize=7)
 axs[0].set_title("drag (Fig. 20 left)")
 axs[1].set_title("lift (Fig. 20 right)")
 axs[2].set_title("pitching moment (Fig. 21)")
@@ -227,12 +237,15 @@ v_ax, p_ax, h_ax = tt.axes
 pmask = (p_ax >= 0.0) & (p_ax <= 3.2e6)
 vmask = v_ax <= 220.0
 v_line = np.linspace(10.0, 220.0, 12 if SMALL else 60)
+levels = np.arange(0.0, tt.values[np.ix_(vmask, pmask)].max() / 1e3 + 2.5, 2.5)  # [kN]
 fig, axs = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
 for ax, h, lab in zip(axs, (0.0, 6000.0), ("(a) sea level", "(b) h = 6000 m")):
     kh = int(np.argmin(np.abs(h_ax - h)))
     thr = tt.values[np.ix_(vmask, pmask, [kh])][:, :, 0] / 1e3
-    cs = ax.contourf(v_ax[vmask], p_ax[pmask] / 1e6, thr.T, levels=20, cmap="viridis")
-    ax.contour(v_ax[vmask], p_ax[pmask] / 1e6, thr.T, levels=10, colors="k", linewidths=0.4)
+    cs = ax.contourf(v_ax[vmask], p_ax[pmask] / 1e6, thr.T, levels=levels, cmap="viridis")
+    cl = ax.contour(v_ax[vmask], p_ax[pmask] / 1e6, thr.T, levels=levels[::4], colors="k",
+                    linewidths=0.4)
+    ax.clabel(cl, fmt="%.0f", fontsize=7)
     full = plant_outputs(0.0, 0.0, 1.0, v_line, h, mass)
     ax.plot(v_line, full["P_sh"] / 1e6, "w--", lw=2, label=r"$P_{sh}$ at $\delta_T = 1$")
     fig.colorbar(cs, ax=ax, label="thrust per propeller [kN]")
@@ -260,7 +273,8 @@ tmax = (full["thrust"] / units).reshape(vg.shape) / 1e3
 
 fig, axs = plt.subplots(1, 3, figsize=(16, 4.6))
 cs = axs[0].contourf(vg, hg / 1e3, tmax, levels=20, cmap="viridis")
-axs[0].contour(vg, hg / 1e3, tmax, levels=10, colors="k", linewidths=0.4)
+cl = axs[0].contour(vg, hg / 1e3, tmax, levels=10, colors="k", linewidths=0.4)
+axs[0].clabel(cl, fmt="%.0f", fontsize=7)
 fig.colorbar(cs, ax=axs[0], label="$T_{max}$ per unit [kN]")
 axs[0].set_xlabel("true airspeed V [m/s]")
 axs[0].set_ylabel("altitude h [km]")
@@ -272,10 +286,13 @@ for h, v in ((0.0, 100.0), (6000.0, 140.0)):
     axs[1].plot(dts, o["Phi"], label=f"plant, h = {h:.0f} m, V = {v:.0f} m/s")
 ph = tab["Phi"]
 th_ax, hp_ax, m_ax = ph.axes
-sel_h = hp_ax <= 8000.0
+# the table reaches past idle and full throttle and below sea level (rows for trim
+# diagnostics); average the physical part only
+sel_t = (th_ax >= -1e-9) & (th_ax <= 1.0 + 1e-9)
+sel_h = (hp_ax >= 0.0) & (hp_ax <= 8000.0)
 sel_m = (m_ax >= 0.2) & (m_ax <= 0.5)
-phi_avg = ph.values[:, sel_h][:, :, sel_m].mean(axis=(1, 2))
-axs[1].plot(th_ax, phi_avg, "k.-", lw=2, label="table, mean over h ≤ 8 km, 0.2 ≤ M ≤ 0.5")
+phi_avg = ph.values[np.ix_(sel_t, sel_h, sel_m)].mean(axis=(1, 2))
+axs[1].plot(th_ax[sel_t], phi_avg, "k.-", lw=2, label="table, mean over 0–8 km, M 0.2–0.5")
 axs[1].set_xlabel(r"throttle $\delta_T$ [-]")
 axs[1].set_ylabel(r"$\Phi$ [-]")
 axs[1].set_title(r"(d) hybridization factor")
@@ -334,6 +351,10 @@ for r, name in enumerate(names):
             ax.plot(vm[k], vals, ".-", ms=3, label=f"h = {h:.0f} m")
         ax.set_ylabel(labels[c])
         ax.set_title(name.replace("_", " "))
+v_lan = np.linspace(vm.min(), vm.max(), 20)
+axs[1, 2].plot(v_lan, math.sqrt(2.0) * math.pi * v_lan / 9.80665, "k--", lw=1,
+               label=r"Lanchester $\sqrt{2}\,\pi V/g$")
+axs[1, 2].legend()
 for ax in axs[1]:
     ax.set_xlabel("true airspeed V [m/s]")
 axs[0, 0].legend()
@@ -343,7 +364,8 @@ plt.show()
 """),
     ("md", r"""
 The short-period frequency grows about linearly with speed (with $\sqrt{\bar q}$) and falls
-with altitude at a given true airspeed; its damping ratio is 0.35–0.5 with no stability
+with altitude at a given true airspeed; its damping ratio is about 0.33–0.48 (falling with
+altitude, and dropping near the stall where the lift slope collapses), with no stability
 augmentation. The phugoid period follows Lanchester's $\sqrt{2}\,\pi V/g$ closely (about 62 s at
 140 m/s) and its damping is light (a few per cent), as expected for a clean, efficient airframe;
 both modes are stable over the whole trimmed range. These linear models are what `tuning/`

@@ -71,8 +71,8 @@ GRID = {
     "delta_e_deg": np.arange(-30.0, 25.0 + 1e-9, 2.5),
     "altitude_m": np.arange(-1000.0, 13000.0 + 1e-9, 1000.0),
     "mach": np.arange(0.0, 0.80 + 1e-9, 0.1),
-    "throttle": np.concatenate([np.arange(-0.1, 0.2 - 1e-9, 0.02),
-                                np.arange(0.2, 1.2 + 1e-9, 0.05)]),
+    "throttle": np.round(np.concatenate([np.arange(-0.1, 0.2 - 1e-9, 0.02),
+                                         np.arange(0.2, 1.2 + 1e-9, 0.05)]), 10),
     "airspeed_mps": np.arange(0.0, 260.0 + 1e-9, 10.0),
     "shaft_power_W": np.arange(-1.0e6, 5.0e6 + 1e-3, 2.0e5),
     "thermal_power_W": np.arange(-4.0e5, 4.0e6 + 1e-3, 2.0e5),
@@ -193,10 +193,11 @@ def kerosene_table(a, ac):
     return (a["fuel_offset_fraction"] * p_ref + p) * c1 * gain
 
 
-def hydrogen_table(a):
+def hydrogen_table(a, ac):
     """Hydrogen flow per electric chain [kg/s] versus electric motor shaft power [W]."""
     p = GRID["electric_power_W"]
-    load = p / 7.65e5  # negative powers: the same law continued (diagnostics only)
+    # negative powers: the same law continued (diagnostics only)
+    load = p / ac["propulsion"]["electric_power"]["value"]
     eta_fc = a["fuel_cell_efficiency_idle"] + (
         a["fuel_cell_efficiency_full"] - a["fuel_cell_efficiency_idle"]) * load
     return p / (a["electric_drive_efficiency"] * eta_fc * a["h2_lhv_J_per_kg"])
@@ -238,7 +239,7 @@ def build(ac):
                                   [g["thermal_power_W"], g["altitude_m"],
                                    kerosene_table(a, ac)]),
         "fuel_hydrogen.csv": _csv(["electric_power [W]", "hydrogen_flow [kg/s]"],
-                                  [g["electric_power_W"], hydrogen_table(a)]),
+                                  [g["electric_power_W"], hydrogen_table(a, ac)]),
     }
 
 
@@ -247,7 +248,8 @@ def main(argv=None):
     ap.add_argument("--check", action="store_true", help="compare with the files on disk")
     ap.add_argument("--out", type=Path, default=HERE, help="output folder")
     args = ap.parse_args(argv)
-    ac = tomllib.loads((HERE / "aircraft.toml").read_text())
+    # the aircraft constants come from the output folder (so another aircraft can be made)
+    ac = tomllib.loads((args.out / "aircraft.toml").read_text())
     files = build(ac)
     stale = []
     for name, text in files.items():

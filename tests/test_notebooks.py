@@ -1,6 +1,5 @@
 """Execute every notebook in notebooks/ at a small size (HERA_SMALL=1)."""
 
-import os
 from pathlib import Path
 
 import nbformat

@@ -1,0 +1,149 @@
+"""``hera trim``: JSON contract, error reporting and the installed console script."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hera_sym import trim
+from hera_sym.cli import main
+
+TRIM_KEYS = {
+    "speed_mps", "altitude_m", "mass_kg", "gamma_deg", "alpha_deg", "theta_deg",
+    "elevator_deg", "throttle", "thrust_n", "power_thermal_w", "power_electric_w",
+    "hybridization", "fuel_flow_kerosene_kgps", "fuel_flow_h2_kgps", "residual_norm", "modes",
+}
+MODE_KEYS = {"name", "wn_radps", "zeta", "period_s"}
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def test_trim_json(capsys, ac):
+    code, out, err = run(capsys, "trim", "--speed", "100", "--altitude", "3000", "--json")
+    assert code == 0
+    assert err == ""
+    res = json.loads(out)  # the whole of stdout is one JSON object, nothing else
+    assert isinstance(res, dict)
+    assert TRIM_KEYS <= set(res)
+    assert res["speed_mps"] == 100.0 and res["altitude_m"] == 3000.0
+    assert res["mass_kg"] == 26000.0  # the documented default
+    assert res["gamma_deg"] == pytest.approx(0.0, abs=1e-12)
+    assert res["theta_deg"] == pytest.approx(res["alpha_deg"] + res["gamma_deg"], abs=1e-9)
+    assert res["residual_norm"] < 1e-9
+    assert 0.0 < res["throttle"] < 1.0
+    # the same numbers as the library
+    op = trim(ac, speed=100.0, altitude=3000.0, mass=26000.0)
+    assert res["throttle"] == pytest.approx(op.throttle, rel=1e-9)
+    assert res["alpha_deg"] == pytest.approx(math.degrees(op.alpha), rel=1e-9)
+    assert res["elevator_deg"] == pytest.approx(math.degrees(op.elevator), rel=1e-9)
+    # consistent power split (Eq. 14) and positive flows
+    p_te, p_em = res["power_thermal_w"], res["power_electric_w"]
+    assert res["hybridization"] == pytest.approx(p_em / (p_te + p_em), rel=1e-9)
+    assert res["fuel_flow_kerosene_kgps"] > 0 and res["fuel_flow_h2_kgps"] > 0
+    assert res["thrust_n"] > 0
+    # modes
+    assert [m["name"] for m in res["modes"]] == ["short_period", "phugoid"]
+    for m in res["modes"]:
+        assert MODE_KEYS <= set(m)
+        assert m["zeta"] > 0 and m["wn_radps"] > 0 and m["period_s"] > 0
+    assert res["modes"][0]["wn_radps"] > res["modes"][1]["wn_radps"]
+
+
+def test_trim_json_climb_and_mass(capsys):
+    code, out, _ = run(capsys, "trim", "--speed", "120", "--altitude", "2000", "--mass",
+                       "25000", "--gamma", "2", "--json")
+    assert code == 0
+    res = json.loads(out)
+    assert res["mass_kg"] == 25000.0
+    assert res["gamma_deg"] == pytest.approx(2.0, abs=1e-9)
+
+
+def test_trim_json_given_throttle(capsys):
+    _, out, _ = run(capsys, "trim", "--speed", "120", "--altitude", "2000", "--gamma", "2",
+                    "--json")
+    level = json.loads(out)
+    code, out, _ = run(capsys, "trim", "--speed", "120", "--altitude", "2000", "--throttle",
+                       repr(level["throttle"]), "--json")
+    assert code == 0
+    assert json.loads(out)["gamma_deg"] == pytest.approx(2.0, abs=1e-6)
+
+
+def test_trim_human_readable(capsys):
+    code, out, err = run(capsys, "trim", "--speed", "100", "--altitude", "3000")
+    assert code == 0 and err == ""
+    assert "throttle" in out and "short period" in out and "phugoid" in out
+    with pytest.raises(json.JSONDecodeError):
+        json.loads(out)
+
+
+def test_infeasible_trim_is_one_line_on_stderr(capsys):
+    code, out, err = run(capsys, "trim", "--speed", "40", "--altitude", "3000", "--json")
+    assert code != 0
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1
+    assert "stall" in lines[0]
+    assert "Traceback" not in err
+
+
+def test_bad_flag_value_names_the_flag(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["trim", "--speed", "abc", "--altitude", "3000"])
+    assert info.value.code != 0
+    err = capsys.readouterr().err
+    assert "--speed" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(("flag", "argv"),
+                         [("--speed", ["trim", "--speed", "-5", "--altitude", "0"]),
+                          ("--altitude", ["trim", "--speed", "100", "--altitude", "nan"]),
+                          ("--mass", ["trim", "--speed", "100", "--altitude", "0", "--mass",
+                                      "0"])])
+def test_out_of_domain_flag_values_rejected(capsys, flag, argv):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code != 0
+    err = capsys.readouterr().err
+    assert flag in err and "Traceback" not in err
+
+
+def test_missing_speed_is_a_usage_error(capsys):
+    code, out, err = run(capsys, "trim", "--altitude", "3000")
+    assert code != 0 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "--speed" in err
+
+
+def _console_script():
+    exe = Path(sys.executable).with_name("hera")
+    if exe.is_file():
+        return str(exe)
+    found = shutil.which("hera")
+    if found is None:
+        pytest.fail("console script 'hera' is not installed next to the interpreter")
+    return found
+
+
+def test_console_script(tmp_path):
+    proc = subprocess.run([_console_script(), "trim", "--speed", "100", "--altitude", "3000",
+                           "--json"], capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert TRIM_KEYS <= set(res)
+    assert res["residual_norm"] < 1e-9
+    bad = subprocess.run([_console_script(), "trim", "--speed", "40", "--altitude", "3000"],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert bad.returncode != 0
+    assert len(bad.stderr.strip().splitlines()) == 1 and "stall" in bad.stderr
+    assert "Traceback" not in bad.stderr

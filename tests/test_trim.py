@@ -1,0 +1,286 @@
+"""Trim: residuals, equilibrium physics, the three variants, sensitivities, batch trims and
+the errors of infeasible requests."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hera_sym import OperatingPoint, TrimError, trim, trim_batch
+from hera_sym.envelope import stall_speed
+from hera_sym.trim import RESIDUAL_TOL, trim_sensitivity
+
+G = 9.80665
+
+GRID = [(v, h, m) for v in (90.0, 110.0, 130.0, 150.0) for h in (0.0, 3000.0, 6000.0)
+        for m in (24000.0, 25800.0, 27600.0)]
+
+
+def wind_axis_balance(ac, op):
+    """Residuals of the steady-flight force balance in wind axes [N] and the weight [N]:
+    along V: T cos(alpha + mu_T) - D - W sin(gamma); normal: L + T sin(alpha + mu_T) - W cos(gamma).
+    """
+    o = op.outputs
+    mu_t = math.radians(ac.const["geometry"]["thrust_inclination"])
+    w = op.mass * G
+    eps = op.alpha + mu_t
+    along = o["thrust"] * math.cos(eps) - o["drag"] - w * math.sin(op.gamma)
+    normal = o["lift"] + o["thrust"] * math.sin(eps) - w * math.cos(op.gamma)
+    return along, normal, w
+
+
+def assert_trimmed(ac, op):
+    assert op.success
+    assert op.residual_norm < 1e-9
+    xdot = np.array(ac.f(op.x, op.u, op.p)).ravel()
+    assert np.linalg.norm(xdot[0:3]) < 1e-9  # recomputed, not only the reported number
+    assert 0.0 <= op.throttle <= 1.0
+
+
+@pytest.mark.parametrize(("speed", "altitude", "mass"), GRID)
+def test_trim_residual_on_grid(ac, speed, altitude, mass):
+    op = trim(ac, speed=speed, altitude=altitude, mass=mass)
+    assert_trimmed(ac, op)
+    assert op.speed == speed and op.altitude == altitude and op.mass == mass
+    assert op.gamma == 0.0
+    assert op.theta == pytest.approx(op.alpha, abs=1e-15)
+    assert op.outputs["V"] == pytest.approx(speed, rel=1e-12)
+    assert op.outputs["h"] == pytest.approx(altitude, abs=1e-9)
+    assert op.outputs["mass"] == pytest.approx(mass, rel=1e-12)
+
+
+def test_operating_point_unpacks(ac, cruise_op):
+    x, u = cruise_op
+    assert isinstance(cruise_op, OperatingPoint)
+    assert x.shape == (8,) and u.shape == (2,)
+    assert u[0] == cruise_op.elevator and u[1] == cruise_op.throttle
+    assert x[2] == 0.0  # q = 0
+    assert math.hypot(x[0], x[1]) == pytest.approx(cruise_op.speed, rel=1e-12)
+
+
+_STALL_CACHE = {}
+
+
+def _feasible_speed_range(ac, altitude, mass):
+    key = (round(altitude, 6), round(mass, 6))
+    if key not in _STALL_CACHE:
+        _STALL_CACHE[key] = stall_speed(ac, altitude, mass).speed
+    # comfortably above stall, comfortably below the full-throttle level speed at 0-6 km
+    return 1.25 * _STALL_CACHE[key], 150.0
+
+
+@settings(max_examples=25, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(altitude=st.floats(0.0, 6000.0), mass=st.floats(24000.0, 27600.0),
+       frac=st.floats(0.0, 1.0), gamma_deg=st.floats(-0.5, 0.5))
+def test_trim_property_random_feasible(ac, altitude, mass, frac, gamma_deg):
+    lo, hi = _feasible_speed_range(ac, altitude, mass)
+    assert lo < hi
+    speed = lo + frac * (hi - lo)
+    op = trim(ac, speed=speed, altitude=altitude, mass=mass, gamma=math.radians(gamma_deg))
+    assert_trimmed(ac, op)
+    along, normal, w = wind_axis_balance(ac, op)
+    assert abs(along) < 1e-8 * w and abs(normal) < 1e-8 * w
+
+
+@pytest.mark.parametrize(("speed", "altitude", "mass", "gamma_deg"),
+                         [(100.0, 0.0, 27600.0, 0.0), (120.0, 3000.0, 26000.0, 3.0),
+                          (140.0, 6000.0, 24000.0, -2.0), (95.0, 1500.0, 25000.0, 1.0)])
+def test_trim_is_a_flight_equilibrium(ac, speed, altitude, mass, gamma_deg):
+    gamma = math.radians(gamma_deg)
+    op = trim(ac, speed=speed, altitude=altitude, mass=mass, gamma=gamma)
+    assert_trimmed(ac, op)
+    o = op.outputs
+    along, normal, w = wind_axis_balance(ac, op)
+    # exact balances in wind axes
+    assert abs(along) < 1e-8 * w
+    assert abs(normal) < 1e-8 * w
+    # the usual approximations: lift carries W cos(gamma), thrust ~ D + W sin(gamma)
+    assert o["load_factor"] == pytest.approx(math.cos(gamma), abs=0.03)
+    assert o["lift"] == pytest.approx(w * math.cos(gamma), rel=0.05)
+    assert o["thrust"] == pytest.approx(o["drag"] + w * math.sin(gamma), rel=0.05)
+    # steady: no acceleration, no pitch rate, climbing at V sin(gamma)
+    assert abs(o["V_dot"]) < 1e-8
+    assert abs(o["alpha_dot"]) < 1e-9
+    assert o["h_dot"] == pytest.approx(speed * math.sin(gamma), abs=1e-9)
+    assert op.theta == pytest.approx(op.alpha + gamma, abs=1e-14)
+
+
+def test_trim_trends(ac):
+    """Heavier needs more alpha and throttle; climbing needs more throttle."""
+    light = trim(ac, speed=120.0, altitude=3000.0, mass=24000.0)
+    heavy = trim(ac, speed=120.0, altitude=3000.0, mass=27600.0)
+    climb = trim(ac, speed=120.0, altitude=3000.0, mass=24000.0, gamma=math.radians(2.0))
+    assert heavy.alpha > light.alpha
+    assert heavy.throttle > light.throttle
+    assert climb.throttle > light.throttle
+    slow = trim(ac, speed=100.0, altitude=3000.0, mass=24000.0)
+    assert slow.alpha > light.alpha
+
+
+@pytest.mark.parametrize(("speed", "gamma_deg"), [(100.0, 0.0), (120.0, 2.0), (135.0, -1.5)])
+def test_trim_variants_round_trip(ac, speed, gamma_deg):
+    h, m = 3000.0, 26000.0
+    gamma = math.radians(gamma_deg)
+    base = trim(ac, speed=speed, altitude=h, mass=m, gamma=gamma)
+    assert base.variant == "speed"
+    # given speed and throttle -> gamma
+    by_throttle = trim(ac, speed=speed, altitude=h, mass=m, throttle=base.throttle)
+    assert by_throttle.variant == "throttle"
+    assert_trimmed(ac, by_throttle)
+    assert by_throttle.gamma == pytest.approx(gamma, abs=1e-9)
+    assert by_throttle.alpha == pytest.approx(base.alpha, abs=1e-9)
+    assert by_throttle.elevator == pytest.approx(base.elevator, abs=1e-9)
+    # given gamma and throttle -> free speed
+    free = trim(ac, altitude=h, mass=m, gamma=by_throttle.gamma, throttle=base.throttle)
+    assert free.variant == "free_speed"
+    assert_trimmed(ac, free)
+    assert free.speed == pytest.approx(speed, rel=1e-8)
+    assert free.alpha == pytest.approx(base.alpha, abs=1e-9)
+    assert free.throttle == base.throttle
+
+
+def test_trim_request_needs_two_of_three(ac):
+    with pytest.raises(TrimError):
+        trim(ac, altitude=3000.0, mass=26000.0, gamma=0.0)
+
+
+# -- sensitivities -------------------------------------------------------------------------
+def _trim_value(ac, key, **kw):
+    op = trim(ac, **kw)
+    return {"alpha": op.alpha, "delta_e": op.elevator, "delta_T": op.throttle}[key]
+
+
+@pytest.mark.parametrize(
+    ("unknown", "wrt", "step"),
+    [("alpha", "speed", 0.05), ("delta_e", "speed", 0.05), ("delta_T", "altitude", 5.0),
+     ("delta_T", "mass", 5.0), ("alpha", "mass", 5.0), ("delta_T", "gamma", 1e-4)],
+)
+def test_trim_sensitivity_against_finite_differences(ac, unknown, wrt, step):
+    point = {"speed": 120.0, "altitude": 3000.0, "mass": 26000.0, "gamma": math.radians(1.0)}
+    op = trim(ac, **point)
+    sens = trim_sensitivity(ac, op)
+    assert set(sens) == {"alpha", "delta_e", "delta_T"}
+    plus = dict(point, **{wrt: point[wrt] + step})
+    minus = dict(point, **{wrt: point[wrt] - step})
+    fd = (_trim_value(ac, unknown, **plus) - _trim_value(ac, unknown, **minus)) / (2 * step)
+    assert abs(fd) > 0.0
+    assert sens[unknown][wrt] == pytest.approx(fd, rel=1e-4)
+
+
+def test_trim_sensitivity_signs(ac):
+    op = trim(ac, speed=120.0, altitude=3000.0, mass=26000.0)
+    s = trim_sensitivity(ac, op)
+    assert s["alpha"]["speed"] < 0  # faster -> less alpha
+    assert s["delta_T"]["mass"] > 0  # heavier -> more power
+    assert s["delta_T"]["gamma"] > 0  # steeper climb -> more power
+
+
+# -- batch ---------------------------------------------------------------------------------
+def test_trim_batch_equals_single_trims(ac):
+    speeds = np.array([90.0, 110.0, 130.0, 150.0, 100.0, 140.0])
+    alts = np.array([0.0, 2000.0, 4000.0, 6000.0, 5000.0, 1000.0])
+    masses = np.array([27600.0, 26000.0, 25000.0, 24000.0, 27000.0, 24500.0])
+    gammas = np.radians([0.0, 1.0, -1.0, 0.5, 2.0, 0.0])
+    res = trim_batch(ac, speeds, alts, masses, gammas)
+    assert res["success"].dtype == bool and res["success"].all()
+    for k in range(speeds.size):
+        op = trim(ac, speed=speeds[k], altitude=alts[k], mass=masses[k], gamma=gammas[k])
+        assert res["alpha"][k] == pytest.approx(op.alpha, abs=1e-10)
+        assert res["delta_e"][k] == pytest.approx(op.elevator, abs=1e-10)
+        assert res["delta_T"][k] == pytest.approx(op.throttle, abs=1e-10)
+        assert res["residual_norm"][k] < RESIDUAL_TOL
+
+
+def test_trim_batch_broadcasts(ac):
+    res = trim_batch(ac, [100.0, 120.0, 140.0], 3000.0, 26000.0)
+    assert res["alpha"].shape == (3,)
+    assert np.all(res["altitude"] == 3000.0)
+    assert np.all(np.diff(res["alpha"]) < 0)  # faster, less alpha
+
+
+def test_trim_batch_given_throttle_equals_single_trims(ac):
+    speeds = np.array([100.0, 120.0, 140.0])
+    throttles = np.array([0.35, 0.5, 0.6])
+    res = trim_batch(ac, speeds, 3000.0, 26000.0, throttle=throttles)
+    assert res["success"].all()
+    for k in range(speeds.size):
+        op = trim(ac, speed=speeds[k], altitude=3000.0, mass=26000.0, throttle=throttles[k])
+        assert res["gamma"][k] == pytest.approx(op.gamma, abs=1e-10)
+        assert res["alpha"][k] == pytest.approx(op.alpha, abs=1e-10)
+
+
+def test_trim_batch_flags_infeasible_points(ac):
+    speeds = [40.0, 110.0, 230.0, 120.0]
+    gammas = np.radians([0.0, 0.0, 0.0, 20.0])
+    res = trim_batch(ac, speeds, 0.0, 26000.0, gammas)  # must not raise
+    assert res["success"].tolist() == [False, True, False, False]
+    good = trim(ac, speed=110.0, altitude=0.0, mass=26000.0)
+    assert res["delta_T"][1] == pytest.approx(good.throttle, abs=1e-10)
+
+
+# -- infeasible requests -------------------------------------------------------------------
+INFEASIBLE = [
+    ("below_stall", dict(speed=45.0, altitude=0.0, mass=27600.0), "stall", "stall"),
+    ("steep_climb", dict(speed=100.0, altitude=3000.0, mass=26000.0, gamma=math.radians(15)),
+     "thrust", "thrust"),
+    ("too_fast_level", dict(speed=220.0, altitude=0.0, mass=26000.0), "thrust", "thrust"),
+    ("steep_descent", dict(speed=100.0, altitude=3000.0, mass=26000.0,
+                           gamma=math.radians(-10)), "idle", "idle"),
+    ("above_mtom", dict(speed=110.0, altitude=3000.0, mass=28500.0), "mass", "mass"),
+    ("below_zero_fuel", dict(speed=110.0, altitude=3000.0, mass=21000.0), "mass", "mass"),
+    ("above_data", dict(speed=110.0, altitude=20000.0, mass=26000.0), "data range",
+     "data range"),
+    ("below_data", dict(speed=110.0, altitude=-5000.0, mass=26000.0), "data range",
+     "data range"),
+]
+
+
+@pytest.mark.parametrize(("kw", "limit", "word"), [c[1:] for c in INFEASIBLE],
+                         ids=[c[0] for c in INFEASIBLE])
+def test_infeasible_trim_raises(ac, kw, limit, word):
+    with pytest.raises(TrimError) as info:
+        trim(ac, **kw)
+    err = info.value
+    msg = str(err)
+    assert err.limit == limit
+    assert word in msg
+    assert "\n" not in msg
+    # TrimError.excess: how far the request is beyond the limit (positive)
+    assert math.isfinite(err.excess) and err.excess > 0, err.excess
+
+
+def test_infeasible_excess_values(ac):
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=45.0, altitude=0.0, mass=27600.0)
+    vs = stall_speed(ac, 0.0, 27600.0).speed
+    assert info.value.excess == pytest.approx(vs - 45.0, abs=0.05)
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=110.0, altitude=3000.0, mass=28500.0)
+    assert info.value.excess == pytest.approx(28500.0 - ac.mtom)
+    hi = ac.dataset.tables["thrust"].ranges[2][1]
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=110.0, altitude=hi + 2000.0, mass=26000.0)
+    assert info.value.excess == pytest.approx(2000.0)
+
+
+def test_infeasible_trim_unchecked_is_flagged(ac):
+    op = trim(ac, speed=100.0, altitude=3000.0, mass=26000.0, gamma=math.radians(-10),
+              check=False)
+    assert not op.success  # returned flagged, not raised
+    op = trim(ac, speed=200.0, altitude=0.0, mass=26000.0, check=False)
+    assert op.throttle > 1.0 and op.residual_norm < 1e-9  # solved, but beyond full power
+
+
+def test_stall_speed_anchors(ac):
+    """DESIGN anchor: a stall speed of about 65-72 m/s at sea level and MTOM."""
+    vs0 = stall_speed(ac, 0.0, ac.mtom).speed
+    assert 60.0 < vs0 < 75.0
+    # the trim at just above stall converges, just below does not
+    assert trim(ac, speed=vs0 * 1.02, altitude=0.0, mass=ac.mtom).success
+    with pytest.raises(TrimError, match="stall"):
+        trim(ac, speed=vs0 * 0.95, altitude=0.0, mass=ac.mtom)
