@@ -314,8 +314,8 @@ print(f"T_max per unit: {tmax[0, 0]:.1f} kN at V = {vg[0, 0]:.0f} m/s, sea level
 """),
     ("md", r"""
 The maximum thrust falls with speed (a propeller at constant power: $T \approx \eta P / V$) and
-with altitude (the thermal engine's power lapses as $\sigma^{0.85}$; the electric motor's does
-not). $\Phi$ rises from zero at idle to about 0.66 within a few per cent of throttle, stays at
+with altitude (the thermal engine's power lapses as $\sigma^{1.25}$, the fuel-cell-fed motor's
+only slightly). $\Phi$ rises from zero at idle to about 0.66 within a few per cent of throttle, stays at
 0.6–0.7 through the cruise range, and falls as $P_{EM}$ reaches its cap — higher at altitude,
 where the thermal engine has lapsed and the motor's share of the maximum power is larger.
 
