@@ -56,6 +56,7 @@ class OperatingPoint:
     variant: str
     outputs: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    units: int = 2  # propulsive units (power outputs are per unit)
 
     def __iter__(self):
         return iter((self.x, self.u))
@@ -69,7 +70,7 @@ class OperatingPoint:
             "theta_deg": math.degrees(self.theta),
             "elevator_deg": math.degrees(self.elevator), "throttle": self.throttle,
             "thrust_n": o["thrust"], "drag_n": o["drag"],
-            "power_thermal_w": o["P_TE"] * self._units, "power_electric_w": o["P_EM"] * self._units,
+            "power_thermal_w": o["P_TE"] * self.units, "power_electric_w": o["P_EM"] * self.units,
             "power_thermal_per_unit_w": o["P_TE"], "power_electric_per_unit_w": o["P_EM"],
             "hybridization": o["Phi"], "fuel_flow_kerosene_kgps": o["mdot_ker"],
             "fuel_flow_h2_kgps": o["mdot_h2"], "mach": o["mach"], "cas_mps": o["cas"],
@@ -77,8 +78,6 @@ class OperatingPoint:
             "residual_norm": self.residual_norm, "variant": self.variant,
             "warnings": list(self.warnings),
         }
-
-    _units: int = 2
 
 
 def _alpha_stall_table(ac):
@@ -219,8 +218,8 @@ def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
                         p=np.asarray(p, float), residual_norm=rnorm, success=ok,
                         status=(status or "converged") if ok else f"failed ({status or '-'})",
                         variant=variant,
-                        outputs=outs, warnings=warn)
-    op._units = int(ac.const["propulsion"]["units"])
+                        outputs=outs, warnings=warn,
+                        units=int(ac.const["propulsion"]["units"]))
     return op
 
 
