@@ -246,8 +246,7 @@ def _grid_breakdown(ac, v, h):
         g0 = np.zeros((3, n))
 
         def guesses():
-            for k in range(n):
-                g0[0:2, k] = trim_mod._guess(ac, v[k], h[k], m[k], gm[k], p)
+            g0[0], g0[1] = trim_mod._guess(ac, v, h, m, gm, p)  # vectorized over points
             g0[2, :] = 0.5
 
         guesses()
@@ -263,7 +262,7 @@ def _grid_breakdown(ac, v, h):
     except Exception as err:  # pragma: no cover - only if the library internals change
         print(f"  breakdown skipped: {err!r}", flush=True)
         return
-    print(f"  breakdown: initial guesses in Python {t_g * 1e3:.0f} ms, mapped Newton "
+    print(f"  breakdown: initial guesses (numpy) {t_g * 1e3:.0f} ms, mapped Newton "
           f"(thread x2) {t_thr * 1e3:.0f} ms [serial map {t_ser * 1e3:.0f} ms], residual "
           f"check {t_res * 1e3:.1f} ms", flush=True)
 
