@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint tables clean
+.PHONY: demo test bench lint tables gains clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -26,8 +26,14 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check hera_sym tuning tests benchmarks tables
 
+# the whole data chain, in dependency order: dataset -> envelope tables -> gain tables
 tables: $(STAMP)
 	$(BIN)/python tables/generate_uera.py
+	$(BIN)/hera envelope --write-tables
+	$(BIN)/hera gains
+
+gains: $(STAMP)
+	$(BIN)/hera gains --plots out/gains
 
 clean:
 	rm -rf out .pytest_cache

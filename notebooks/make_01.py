@@ -8,8 +8,7 @@ environment (the tests) it runs on coarse grids in a few seconds; without it, on
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbbuild import write
 
 OUT = Path(__file__).resolve().parent / "01_trim_and_linearization.ipynb"
 
@@ -315,8 +314,8 @@ print(f"T_max per unit: {tmax[0, 0]:.1f} kN at V = {vg[0, 0]:.0f} m/s, sea level
     ("md", r"""
 The maximum thrust falls with speed (a propeller at constant power: $T \approx \eta P / V$) and
 with altitude (the thermal engine's power lapses as $\sigma^{1.25}$, the fuel-cell-fed motor's
-only slightly). $\Phi$ rises from zero at idle to about 0.66 within a few per cent of throttle, stays at
-0.6–0.7 through the cruise range, and falls as $P_{EM}$ reaches its cap — higher at altitude,
+only slightly). $\Phi$ rises from zero at idle to about 0.66 within a few per cent of
+throttle, stays at 0.6–0.7 through the cruise range, and falls as $P_{EM}$ reaches its cap — higher at altitude,
 where the thermal engine has lapsed and the motor's share of the maximum power is larger.
 
 ## Longitudinal modes over speed
@@ -374,26 +373,8 @@ uses to design the scheduled inner-loop gains.
 ]
 
 
-def build():
-    """Return the notebook object (no outputs)."""
-    cells = []
-    for i, (kind, text) in enumerate(CELLS):
-        text = text.strip("\n")
-        cell = new_markdown_cell(text) if kind == "md" else new_code_cell(text)
-        cell.id = f"cell-{i:02d}"  # stable ids: regenerating gives the same file
-        cells.append(cell)
-    nb = new_notebook(cells=cells)
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    nb.metadata["language_info"] = {"name": "python"}
-    return nb
-
-
 def main():
-    nb = build()
-    nbformat.validate(nb)
-    nbformat.write(nb, OUT)
-    print(f"wrote {OUT}")
+    write(CELLS, OUT)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,7 @@ environment (the tests) it runs on coarse grids in a few seconds; without it, on
 
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from nbbuild import write
 
 OUT = Path(__file__).resolve().parent / "02_flight_envelope.ipynb"
 
@@ -435,26 +434,8 @@ aircraft data.
 ]
 
 
-def build():
-    """Return the notebook object (no outputs)."""
-    cells = []
-    for i, (kind, text) in enumerate(CELLS):
-        text = text.strip("\n")
-        cell = new_markdown_cell(text) if kind == "md" else new_code_cell(text)
-        cell.id = f"cell-{i:02d}"  # stable ids: regenerating gives the same file
-        cells.append(cell)
-    nb = new_notebook(cells=cells)
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    nb.metadata["language_info"] = {"name": "python"}
-    return nb
-
-
 def main():
-    nb = build()
-    nbformat.validate(nb)
-    nbformat.write(nb, OUT)
-    print(f"wrote {OUT}")
+    write(CELLS, OUT)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,280 @@
+"""tuning.grid, tuning.export, tuning.schedule, tuning.cli on a small grid, and the committed
+default tables."""
+
+import argparse
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+from scipy.io import loadmat
+
+from hera_sym.data import load_table
+from hera_sym.errors import HeraError
+from tuning import cli
+from tuning.export import JSBSIM_COLUMN, JSBSIM_ROW, TABLE_AXES, read_jsbsim
+from tuning.schedule import (
+    check_between,
+    gain_interpolants,
+    gains_folder,
+    load_gain_set,
+    load_gain_tables,
+    midpoints,
+    stale_reason,
+)
+from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS, GAIN_NAMES, GAIN_UNITS
+
+# 80 m/s is below 1.1 V_S from 3000 m up and cannot be trimmed at 6000 m: outside points
+SPEEDS = "80:140:20"
+ALTITUDES = "0:6000:2000"
+FLOOR = DEFAULT_SPEC.floor
+
+
+def make_args(argv):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dataset", default=None)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--debug", action="store_true")
+    cli.add_arguments(ap)
+    return ap.parse_args(argv)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gains")
+    summary = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--out", str(out),
+                                 "--json"]))
+    return out, summary, load_gain_set(out)
+
+
+def test_cli_json_summary(small):
+    out, s, gs = small
+    json.dumps(s, allow_nan=False)  # one valid JSON object
+    assert s["grid"]["speeds_mps"] == [80.0, 100.0, 120.0, 140.0]
+    assert s["grid"]["altitudes_m"] == [0.0, 2000.0, 4000.0, 6000.0]
+    p = s["points"]
+    assert p["total"] == 16 and p["designed"] + p["failed"] == 16
+    assert p["outside_envelope"] >= 2 and len(p["reasons"]) == p["failed"]
+    for key in ("min_phase_margin_deg", "min_gain_margin_db", "max_overshoot_pct"):
+        assert isinstance(s[key], float)
+    assert s["min_phase_margin_deg"] >= FLOOR.min_phase_margin_deg
+    assert s["min_gain_margin_db"] >= FLOOR.min_gain_margin_db
+    assert 0 < s["rise_time_s"]["min"] <= s["rise_time_s"]["max"]
+    names = {f.rsplit("/", 1)[-1] for f in s["files"]}
+    assert {f"{n}.csv" for n in GAIN_NAMES} | {"gains.mat", "gains_jsbsim.xml",
+                                                "records.json"} == names
+
+
+def test_outside_points_are_reported_not_crashed(small):
+    _, s, gs = small
+    out = {(r["speed_mps"], r["altitude_m"]): r for r in s["points"]["reasons"]}
+    assert out[(80.0, 6000.0)]["status"] == "outside"
+    assert "stall" in out[(80.0, 6000.0)]["reason"]
+    assert "V_S" in out[(80.0, 4000.0)]["reason"]
+    rec = gs.record(80.0, 6000.0)
+    assert rec["filled"] and not rec["pass"] and rec["check"] is None
+    assert all(math.isfinite(v) and v > 0 for v in rec["gains"].values())
+
+
+def test_every_designed_point_meets_the_floor(small):
+    _, _, gs = small
+    designed = [r for r in gs.records if r["status"] == "designed"]
+    assert len(designed) >= 12
+    for r in designed:
+        c = r["check"]
+        assert r["pass"] and c["stable"] and c["meets_floor"] and c["meets_target"], r["reason"]
+        for loop in ("pitch", "throttle"):
+            m = c[loop]["margins"]
+            assert m["phase_margin_deg"] >= FLOOR.min_phase_margin_deg
+            assert m["gain_margin_db"] >= FLOOR.min_gain_margin_db
+            assert m["disk_margin"] > 0
+        assert all(v > 0 for v in r["gains"].values())
+        for key in ("trim", "plant", "design"):
+            assert key in r
+        assert r["plant"]["airframe_theta_per_delta_e"]["poles"]
+
+
+def test_tables_are_in_the_dataset_format(small):
+    out, _, gs = small
+    for n in GAIN_NAMES:
+        path = out / f"{n}.csv"
+        lines = path.read_text().splitlines()
+        assert lines[0] == f"airspeed [m/s],altitude [m],{n} [{GAIN_UNITS[n]}]"
+        assert lines[1].startswith("80,0,") and lines[2].startswith("80,2000,")  # V slowest
+        tab = load_table(path, TABLE_AXES, (n, GAIN_UNITS[n]))
+        assert tab.values.shape == (4, 4) and np.all(np.isfinite(tab.values))
+        assert np.all(tab.values > 0)
+
+
+def test_interpolated_gains_meet_the_floor_off_grid(small):
+    """casadi 'bspline' interpolants over the tables, as the controller builds them, at the
+    cell centres whose four corners were designed and which are inside the envelope."""
+    out, _, gs = small
+    des = gs.status == "designed"
+    pts = []
+    for i in range(len(gs.speeds_mps) - 1):
+        for j in range(len(gs.altitudes_m) - 1):
+            if des[i:i + 2, j:j + 2].all():
+                pts.append(midpoints(gs.speeds_mps[i:i + 2], gs.altitudes_m[j:j + 2])[0])
+    assert len(pts) >= 4
+    res = check_between(pts, folder=out)
+    flyable = [r for r in res if r["flyable"]]
+    assert len(flyable) >= 4
+    for r in flyable:
+        c = r["check"]
+        assert c["meets_floor"], (r["speed_mps"], r["altitude_m"], c["failures"])
+        for loop in ("pitch", "throttle"):
+            assert c[loop]["margins"]["phase_margin_deg"] >= FLOOR.min_phase_margin_deg
+            assert c[loop]["margins"]["gain_margin_db"] >= FLOOR.min_gain_margin_db
+
+
+def test_interpolants_reproduce_the_tables(small):
+    out, _, gs = small
+    f = gain_interpolants(out)
+    for n in GAIN_NAMES:
+        for i, v in enumerate(gs.speeds_mps):
+            for j, h in enumerate(gs.altitudes_m):
+                assert float(f[n]([v, h])) == pytest.approx(gs.gains[n][i, j], rel=1e-9)
+
+
+def _linear(axes, values, pts):
+    return RegularGridInterpolator(axes, values)(pts)
+
+
+def test_mat_export_round_trip(small):
+    out, _, gs = small
+    mat = loadmat(out / "gains.mat")
+    v, h = mat["speeds_mps"].ravel(), mat["altitudes_m"].ravel()
+    assert np.array_equal(v, gs.speeds_mps) and np.array_equal(h, gs.altitudes_m)
+    mids = np.array(midpoints(v, h))
+    for n in GAIN_NAMES:
+        table = mat[n]
+        assert table.shape == (len(v), len(h))  # rows = first breakpoint (airspeed)
+        assert np.allclose(table, gs.gains[n], rtol=0, atol=0)  # at the breakpoints
+        # at midpoints, a 2-D lookup (linear) of the .mat layout equals that of the CSV table
+        assert np.allclose(_linear((v, h), table, mids), _linear(
+            (gs.speeds_mps, gs.altitudes_m), gs.gains[n], mids), rtol=1e-12)
+    assert mat["designed"].shape == (len(v), len(h))
+    assert float(mat["mass_kg"].ravel()[0]) == pytest.approx(gs.mass_kg)
+    assert "rows = first breakpoint" in str(mat["layout"])
+
+
+def test_jsbsim_export_round_trip(small):
+    import xml.etree.ElementTree as ET
+
+    out, _, gs = small
+    root = ET.parse(out / "gains_jsbsim.xml").getroot()
+    assert root.tag == "system"
+    tables = list(root.iter("table"))
+    assert len(tables) == len(GAIN_NAMES)
+    for t in tables:
+        lookups = {iv.get("lookup"): iv.text.strip() for iv in t.findall("independentVar")}
+        assert lookups == {"row": JSBSIM_ROW, "column": JSBSIM_COLUMN}
+    back = read_jsbsim(out / "gains_jsbsim.xml")
+    mids = np.array(midpoints(gs.speeds_mps, gs.altitudes_m))
+    for n in GAIN_NAMES:
+        v, h, vals = back[n]
+        assert np.allclose(v, gs.speeds_mps, rtol=1e-7) and np.allclose(h, gs.altitudes_m,
+                                                                        atol=1e-4)
+        assert np.allclose(vals, gs.gains[n], rtol=1e-6)
+        assert np.allclose(_linear((v, h), vals, mids), _linear(
+            (gs.speeds_mps, gs.altitudes_m), gs.gains[n], mids), rtol=1e-6)
+
+
+def test_records_json_is_complete(small):
+    out, _, _ = small
+    doc = json.loads((out / "records.json").read_text())
+    assert doc["mass_kg"] > 0 and len(doc["points"]) == 16
+    assert doc["spec"]["floor"]["min_phase_margin_deg"] == FLOOR.min_phase_margin_deg
+    for r in doc["points"]:
+        assert r["status"] in ("designed", "failed", "outside")
+        assert set(r["gains"]) == set(GAIN_NAMES)
+        if r["status"] != "designed":
+            assert r["reason"]
+
+
+def test_design_record_outside_the_data_is_reported():
+    from hera_sym.plant import Aircraft
+    from tuning.grid import design_record
+
+    ac = Aircraft.load()
+    rec = design_record(ac, 120.0, 30000.0, ac.default_mass(), float("nan"), DEFAULT_SPEC)
+    assert rec["status"] == "outside" and "data range" in rec["reason"]
+
+
+def test_grid_with_no_flyable_point_is_an_error():
+    from tuning.grid import GridError, design_grid
+
+    with pytest.raises(GridError) as err:
+        design_grid([30.0, 35.0, 40.0, 45.0], [0.0, 1000.0, 2000.0, 3000.0], jobs=1)
+    assert isinstance(err.value, HeraError) and "no grid point" in str(err.value)
+
+
+@pytest.mark.parametrize("argv,flag", [(["--speeds", "70:160"], "--speeds"),
+                                       (["--altitudes", "0:8000:x"], "--altitudes"),
+                                       (["--mass", "90000"], "--mass"),
+                                       (["--jobs", "0"], "--jobs")])
+def test_cli_bad_flags(argv, flag):
+    with pytest.raises(HeraError) as err:
+        cli.run(make_args(argv))
+    assert str(err.value).startswith(flag)
+
+
+def test_committed_default_tables():
+    """A fresh checkout has tables on the default grid that the controller can load."""
+    folder = gains_folder()
+    tabs = load_gain_tables(folder)
+    speeds = cli.parse_range(DEFAULT_SPEEDS, "--speeds")
+    alts = cli.parse_range(DEFAULT_ALTITUDES, "--altitudes")
+    for n, t in tabs.items():
+        assert np.array_equal(t.axes[0], speeds) and np.array_equal(t.axes[1], alts)
+        assert np.all(np.isfinite(t.values)) and np.all(t.values > 0), n
+    assert len(speeds) * len(alts) >= 90
+    gs = load_gain_set(folder)
+    designed = [r for r in gs.records if r["status"] == "designed"]
+    assert len(designed) >= 60 and all(r["pass"] for r in designed)
+    for r in gs.records:
+        assert r["status"] == "designed" or r["reason"]
+    mat = loadmat(folder / "gains.mat")
+    xml = read_jsbsim(folder / "gains_jsbsim.xml")
+    for n in GAIN_NAMES:
+        assert np.allclose(mat[n], tabs[n].values, rtol=0, atol=0)
+        assert np.allclose(xml[n][2], tabs[n].values, rtol=1e-6)
+
+
+def test_committed_gains_are_smooth():
+    """The surfaces become B-splines: gentle curvature of log K along both axes, and the
+    regularization moved no designed gain by more than a few percent."""
+    gs = load_gain_set()
+    for n, z in gs.gains.items():
+        lz = np.log(z)
+        assert np.abs(np.diff(lz, 2, axis=0)).max() < 0.2, n
+        assert np.abs(np.diff(lz, 2, axis=1)).max() < 0.2, n
+    for r in gs.records:
+        if r["status"] == "designed":
+            for n in GAIN_NAMES:
+                assert r["gains"][n] == pytest.approx(r["design"]["gains"][n], rel=0.05)
+
+
+def test_committed_tables_belong_to_the_dataset():
+    """Fails when the aircraft data changed after the gains were designed: regenerate the
+    defaults with 'hera gains' (python -m tuning.cli)."""
+    assert stale_reason() == ""
+
+
+def test_cli_module_is_light():
+    import subprocess
+    import sys
+
+    code = ("import sys, tuning.cli; print(any(m in sys.modules for m in "
+            "('control', 'matplotlib', 'scipy.optimize')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_no_progress_bar_off_a_terminal():
+    from tuning.grid import _NoBar, _progress_bar
+
+    assert isinstance(_progress_bar(False, "x", 3), _NoBar)

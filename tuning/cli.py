@@ -1,0 +1,185 @@
+"""``hera gains``: design the scheduled inner-loop gains over a (V, h) grid and write the tables.
+
+Registered by ``hera_sym.cli`` as a subcommand (the caller adds ``--dataset``, ``--json`` and
+``--debug``)::
+
+    hera gains [--mass M] [--speeds 70:160:10] [--altitudes 0:8000:1000] [--out DIR]
+               [--plots DIR] [--jobs N] [--json]
+
+With ``--json`` :func:`run` returns the summary dict (printed as one JSON object): ``grid``
+(``speeds_mps``, ``altitudes_m``), ``mass_kg``, ``points`` (``total``, ``designed``,
+``failed`` = not designed, ``outside_envelope``, ``missed_target``, ``reasons``: one entry
+per point not designed), ``min_phase_margin_deg``, ``min_gain_margin_db``,
+``min_disk_margin``, ``max_overshoot_pct``, ``rise_time_s`` (``min``, ``max``) -- each over
+the designed points and both loops, with the tabulated gains -- ``loops`` (the same per
+loop), ``smoothing_weight``, ``elapsed_s``, ``jobs`` and ``files`` (paths written).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from hera_sym.errors import HeraError
+from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
+
+MIN_BREAKPOINTS = 4  # a cubic B-spline axis needs at least 4 breakpoints
+HELP = "design the scheduled inner-loop gains over a (V, h) grid and write the tables"
+
+
+class GainsUsageError(HeraError):
+    """A ``hera gains`` flag has a bad value."""
+
+
+def parse_range(text, flag, positive=False, example=None):
+    """Breakpoints from ``start:stop:step`` (stop included when on the step) or a
+    comma-separated list; raises :class:`GainsUsageError` naming ``flag``."""
+    import numpy as np
+
+    example = example or {"--altitudes": DEFAULT_ALTITUDES}.get(flag, DEFAULT_SPEEDS)
+    form = (f"{flag}: expected start:stop:step (e.g. {example}) or a comma-separated "
+            "list of increasing numbers")
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if not all(math.isfinite(p) for p in parts):
+                raise ValueError
+            if step <= 0 or stop <= start:
+                raise GainsUsageError(f"{form}, got '{text}' (needs stop > start and step > 0)")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            vals = start + step * np.arange(n)
+        else:
+            vals = np.array([float(p) for p in text.split(",")])
+            if not np.all(np.isfinite(vals)):
+                raise ValueError
+    except ValueError:
+        raise GainsUsageError(f"{form}, got '{text}'") from None
+    if len(vals) < MIN_BREAKPOINTS:
+        raise GainsUsageError(f"{flag}: '{text}' gives {len(vals)} breakpoints, at least "
+                              f"{MIN_BREAKPOINTS} are needed for the cubic B-spline tables")
+    if np.any(np.diff(vals) <= 0):
+        raise GainsUsageError(f"{form}, got '{text}' (not strictly increasing)")
+    if positive and vals[0] <= 0:
+        raise GainsUsageError(f"{flag}: speeds must be positive, got '{text}'")
+    return vals
+
+
+def add_arguments(parser):
+    """Add the ``hera gains`` flags to an argparse (sub)parser."""
+    parser.add_argument("--mass", type=float, default=None,
+                        help="total mass [kg] (default: the dataset's default fuel load)")
+    parser.add_argument("--speeds", default=DEFAULT_SPEEDS,
+                        help=f"true airspeeds [m/s], start:stop:step or a list "
+                             f"(default {DEFAULT_SPEEDS})")
+    parser.add_argument("--altitudes", default=DEFAULT_ALTITUDES,
+                        help=f"altitudes [m], start:stop:step or a list "
+                             f"(default {DEFAULT_ALTITUDES})")
+    parser.add_argument("--out", default=None,
+                        help="folder for the tables (default: <dataset>/gains)")
+    parser.add_argument("--plots", default=None, metavar="DIR",
+                        help="also write the gain surfaces, margins map and corner steps "
+                             "(PNG) to DIR")
+    parser.add_argument("--jobs", type=int, default=2,
+                        help="worker processes (default 2; 1 = serial)")
+
+
+def run(args):
+    """Run ``hera gains``; returns the summary dict with ``--json``, else a short text."""
+    from hera_sym.plant import Aircraft
+    from tuning.export import write_all
+    from tuning.grid import design_grid
+    from tuning.schedule import gains_folder
+
+    speeds = parse_range(args.speeds, "--speeds", positive=True)
+    altitudes = parse_range(args.altitudes, "--altitudes")
+    if args.jobs < 1:
+        raise GainsUsageError(f"--jobs: expected a positive integer, got {args.jobs}")
+    dataset = getattr(args, "dataset", None)
+    ac = Aircraft.load(dataset)
+    if args.mass is not None:
+        m0, mtom = ac.zero_fuel_mass, ac.mtom
+        if not (math.isfinite(args.mass) and m0 <= args.mass <= mtom):
+            raise GainsUsageError(f"--mass: {args.mass:g} kg is outside [{m0:g}, {mtom:g}] kg "
+                                  "(zero-fuel mass to MTOM)")
+    out = args.out if args.out is not None else gains_folder(dataset)
+    result = design_grid(speeds, altitudes, mass=args.mass, dataset=dataset, jobs=args.jobs,
+                         progress=sys.stderr.isatty())
+    files = write_all(result, out)
+    if args.plots:
+        from tuning.plots import write_plots
+
+        result.files = files + write_plots(result, args.plots, dataset)
+    summary = result.summary()
+    if getattr(args, "json", False):
+        return summary
+    return format_summary(result, summary)
+
+
+def format_summary(result, s):
+    """Human-readable summary: counts, margins per loop, a status map and the files."""
+    p = s["points"]
+    lines = [f"hera gains: {p['total']} points ({len(result.speeds_mps)} speeds x "
+             f"{len(result.altitudes_m)} altitudes) at {s['mass_kg']:g} kg in "
+             f"{s['elapsed_s']:.1f} s on {s['jobs']} process(es), smoothing "
+             f"{s['smoothing_weight']:g}",
+             f"  designed {p['designed']}, outside the envelope {p['outside_envelope']}, "
+             f"missed the target {p['missed_target']} (filled: thin-plate in log space)"]
+    for name, lp in s["loops"].items():
+        tr = lp["rise_time_s"]
+        lines.append(f"  {name:<9} PM >= {_f(lp['min_phase_margin_deg'], 1)} deg   GM >= "
+                     f"{_f(lp['min_gain_margin_db'], 1)} dB   disk >= "
+                     f"{_f(lp['min_disk_margin'], 2)}   overshoot <= "
+                     f"{_f(lp['max_overshoot_pct'], 1)} %   rise {_f(tr['min'], 2)}-"
+                     f"{_f(tr['max'], 2)} s")
+    lines.append("  status (rows: altitude [m], columns: airspeed [m/s]; # designed, "
+                 "x missed target, . outside)")
+    sym = {"designed": "#", "failed": "x", "outside": "."}
+    lines.append("  " + " " * 8 + " ".join(f"{v:>4.0f}" for v in result.speeds_mps))
+    for j in range(len(result.altitudes_m) - 1, -1, -1):
+        row = " ".join(f"{sym[result.status[i, j]]:>4}" for i in range(len(result.speeds_mps)))
+        lines.append(f"  {result.altitudes_m[j]:>8.0f}{row}")
+    lines.append(f"  wrote {len(s['files'])} files to {_folders(s['files'])}")
+    return "\n".join(lines)
+
+
+def _f(x, nd):
+    return "n/a" if x is None else f"{x:.{nd}f}"
+
+
+def _folders(files):
+    from pathlib import Path
+
+    return ", ".join(sorted({str(Path(f).parent) for f in files}))
+
+
+def main(argv=None):
+    """Stand-alone entry point (``python -m tuning.cli``) until ``hera gains`` is wired."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(prog="hera gains", description=HELP)
+    ap.add_argument("--dataset", default=None, help="dataset folder (default: tables/uera)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    add_arguments(ap)
+    args = ap.parse_args(argv)
+    try:
+        res = run(args)
+    except HeraError as err:
+        if args.debug:
+            raise
+        print(f"hera gains: {err}", file=sys.stderr)
+        return 2
+    if isinstance(res, dict):
+        print(json.dumps(res, indent=2, allow_nan=False, default=str))
+    else:
+        print(res)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
