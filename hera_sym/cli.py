@@ -9,6 +9,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 from hera_sym.errors import HeraError
 
@@ -52,8 +53,9 @@ def _trim_args(sp):
     sp.add_argument("--speed", type=_positive("--speed"), help="true airspeed [m/s]")
     sp.add_argument("--altitude", type=_number("--altitude"), required=True,
                     help="altitude [m]")
-    sp.add_argument("--mass", type=_positive("--mass"), default=26000.0,
-                    help="total mass [kg] (default 26000)")
+    sp.add_argument("--mass", type=_positive("--mass"), default=None,
+                    help="total mass [kg] (default: the dataset's zero-fuel mass plus its "
+                         "default fuel load, 26000 for tables/uera)")
     sp.add_argument("--gamma", type=_number("--gamma"), default=None,
                     help="flight-path angle [deg] (default 0 unless --throttle is given)")
     sp.add_argument("--throttle", type=_number("--throttle"), default=None,
@@ -67,11 +69,11 @@ def _trim_run(args):
     from hera_sym.trim import trim
 
     if args.speed is None and (args.gamma is None or args.throttle is None):
-        raise UsageError("hera trim: give --speed, or --gamma with --throttle for the free-speed "
-                         "trim")
+        raise UsageError("give --speed, or --gamma with --throttle for the free-speed trim")
     ac = Aircraft.load(args.dataset)
     gamma = math.radians(args.gamma) if args.gamma is not None else None
-    op = trim(ac, speed=args.speed, altitude=args.altitude, mass=args.mass, gamma=gamma,
+    mass = ac.default_mass() if args.mass is None else args.mass
+    op = trim(ac, speed=args.speed, altitude=args.altitude, mass=mass, gamma=gamma,
               throttle=args.throttle)
     a = matrices(ac, op.x, op.u, op.p)[0]
     out = op.summary()
@@ -104,8 +106,9 @@ def _trim_run(args):
 
 # -- hera envelope ------------------------------------------------------------------------
 def _envelope_args(sp):
-    sp.add_argument("--mass", type=_positive("--mass"), default=26000.0,
-                    help="total mass [kg] (default 26000)")
+    sp.add_argument("--mass", type=_positive("--mass"), default=None,
+                    help="total mass [kg] (default: the dataset's zero-fuel mass plus its "
+                         "default fuel load, 26000 for tables/uera)")
     sp.add_argument("--altitudes", type=int, default=40,
                     help="number of altitudes from sea level to the absolute ceiling "
                          "(default 40)")
@@ -121,6 +124,14 @@ def _envelope_run(args):
     from hera_sym.plant import Aircraft
 
     ac = Aircraft.load(args.dataset)
+    if args.mass is None:
+        args.mass = ac.default_mass()
+    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise UsageError(f"--plot {args.plot}: expected a .png, .svg or .pdf file name")
+    if args.plot:
+        _check_writable(Path(args.plot).parent, f"--plot {args.plot}")
+    if args.write_tables:
+        _check_writable(Path(args.write_tables), f"--write-tables {args.write_tables}")
     if args.mass > ac.mtom:
         raise UsageError(f"--mass {args.mass:g} kg is above the maximum take-off mass "
                          f"{ac.mtom:g} kg")
@@ -163,9 +174,18 @@ def _envelope_run(args):
     return "\n".join(lines)
 
 
-def _svg(path):
-    from pathlib import Path
+def _check_writable(folder, flag):
+    """Create ``folder`` and check it is writable before any work is done."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".hera_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise UsageError(f"{flag}: cannot write to {folder} ({err.strerror or err})") from None
 
+
+def _svg(path):
     return Path(path).with_suffix(".svg")
 
 
@@ -219,14 +239,32 @@ def main(argv=None):
             raise
         print(f"hera {args.command}: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # unwritable output folder, missing file, full disk, ...
+        if args.debug:
+            raise
+        where = f" {err.filename}" if getattr(err, "filename", None) else ""
+        print(f"hera {args.command}: cannot access{where}: {err.strerror or err}",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"hera {args.command}: interrupted", file=sys.stderr)
         return 130
     if isinstance(result, dict):
-        print(json.dumps(result, indent=2, allow_nan=False, default=_json_default))
+        print(json.dumps(_finite(result), indent=2, allow_nan=False, default=_json_default))
     elif result:
         print(result)
     return 0
+
+
+def _finite(obj):
+    """JSON cannot hold inf or NaN: they become null (e.g. the period of a real mode)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _json_default(obj):

@@ -68,6 +68,13 @@ AIRCRAFT_SCHEMA = {
     },
 }
 
+# plausible range of each table's values (a typo such as 1e300 is refused on load)
+VALUE_RANGES = {
+    "CL": (-5.0, 5.0), "CD": (0.0, 5.0), "CM": (-5.0, 5.0), "P_TE_max": (0.0, 1e9),
+    "P_EM_max": (0.0, 1e9), "Phi": (-2.0, 2.0), "thrust": (-1e7, 1e7),
+    "fuel_kerosene": (-10.0, 10.0), "fuel_hydrogen": (-10.0, 10.0),
+}
+
 # table name -> (file, [(axis column, unit)], (value column, unit))
 TABLE_SCHEMA = {
     "CL": ("aero_lift.csv", [("alpha", "deg"), ("delta_e", "deg")], ("C_L", "-")),
@@ -124,6 +131,16 @@ class Dataset:
     tables: dict = field(default_factory=dict)
 
 
+def _read_text(path):
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise DataError(f"{path}: not UTF-8 text (byte {err.start}), expected a text file") \
+            from None
+    except OSError as err:
+        raise DataError(f"{path}: cannot read ({err.strerror})") from None
+
+
 def _parse_header_cell(path, cell):
     cell = cell.strip()
     if "[" not in cell or not cell.endswith("]"):
@@ -137,7 +154,7 @@ def load_table(path, axes_spec, value_spec, name=None):
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: file not found (table '{name}')")
-    lines = path.read_text().splitlines()
+    lines = _read_text(path).splitlines()
     if not lines:
         raise DataError(f"{path}: empty file, expected a header line")
     header = [_parse_header_cell(path, c) for c in lines[0].split(",")]
@@ -231,7 +248,7 @@ def load_aircraft_toml(path):
     if not path.is_file():
         raise DataError(f"{path}: file not found")
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(_read_text(path))
     except tomllib.TOMLDecodeError as err:
         raise DataError(f"{path}: not valid TOML ({err})") from None
     out = {}
@@ -302,5 +319,14 @@ def load_dataset(path=None):
     const = load_aircraft_toml(path / "aircraft.toml")
     tables = {}
     for name, (fname, axes, value) in TABLE_SCHEMA.items():
-        tables[name] = load_table(path / fname, axes, value, name=name)
+        tab = load_table(path / fname, axes, value, name=name)
+        lo, hi = VALUE_RANGES[name]
+        bad = np.argwhere((tab.values < lo) | (tab.values > hi))
+        if bad.size:
+            idx = tuple(bad[0])
+            pos = ", ".join(f"{n} = {a[i]:g}" for n, a, i in zip(tab.axis_names, tab.axes, idx,
+                                                                 strict=True))
+            raise DataError(f"{tab.path}: {value[0]} = {tab.values[idx]:g} at ({pos}) is outside "
+                            f"the plausible range [{lo:g}, {hi:g}] {value[1]}")
+        tables[name] = tab
     return Dataset(path=path, const=const, tables=tables)

@@ -14,7 +14,9 @@ its gradient with respect to the design parameters comes out of CasADi (``lam_p`
                  Sect. 4.2; higher up it moves to somewhat faster speeds);
 * ``roc``        max rate of climb V sin(gamma) and the speed V_y where it occurs;
 * ``ceiling``    max altitude where the best rate of climb still reaches a residual value
-                 (0 for the absolute ceiling, 200 ft/min for the service ceiling, Sect. 5).
+                 (0 for the absolute ceiling, 200 ft/min for the service ceiling, Sect. 5);
+* ``min_throttle`` the least throttle that holds a given flight-path angle (at the speed of
+                 minimum power), used to explain an infeasible free-speed trim.
 
 V_max is the smaller of the thrust-limited speed and the operating limits V_MO (CAS) and
 M_MO of ``aircraft.toml``.
@@ -34,16 +36,18 @@ from hera_sym.errors import HeraError, TrimError
 SERVICE_ROC = 200.0 * 0.3048 / 60.0  # residual rate of climb at the service ceiling [m/s]
 DESIGN_PARAMS = ("mass_kg", "wing_area_m2", "lift_scale", "thermal_power_w",
                  "electric_power_w")
-# weights on [V/100, gamma, ROC/10, h/1000]; positive = minimize
+# weights on [V/100, gamma, ROC/10, h/1000, delta_T]; positive = minimize
 _WEIGHTS = {
-    "stall": (1.0, 0.0, 0.0, 0.0), "min_level": (1.0, 0.0, 0.0, 0.0),
-    "max_level": (-1.0, 0.0, 0.0, 0.0), "gamma_max": (0.0, -1.0, 0.0, 0.0),
-    "roc": (0.0, 0.0, -1.0, 0.0), "ceiling": (0.0, 0.0, 0.0, -1.0),
+    "stall": (1.0, 0.0, 0.0, 0.0, 0.0), "min_level": (1.0, 0.0, 0.0, 0.0, 0.0),
+    "max_level": (-1.0, 0.0, 0.0, 0.0, 0.0), "gamma_max": (0.0, -1.0, 0.0, 0.0, 0.0),
+    "roc": (0.0, 0.0, -1.0, 0.0, 0.0), "ceiling": (0.0, 0.0, 0.0, -1.0, 0.0),
+    "min_throttle": (0.0, 0.0, 0.0, 0.0, 1.0),
 }
 # the value reported, as (scale, sign) applied to the optimal objective
 _VALUE = {
     "stall": eq.ENV_SCALE_V, "min_level": eq.ENV_SCALE_V, "max_level": -eq.ENV_SCALE_V,
     "gamma_max": -1.0, "roc": -eq.ENV_SCALE_ROC, "ceiling": -eq.ENV_SCALE_H,
+    "min_throttle": 1.0,
 }
 
 
@@ -97,7 +101,8 @@ def operating_speed_limit(ac, h):
     return min(tas_from_cas(vmo_cas, h), mmo * float(isa(h)[3]))
 
 
-def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alpha_max=None):
+def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alpha_max=None,
+                   gamma=0.0):
     """Solve one envelope boundary; see the module docstring for ``kind``.
 
     Parameters
@@ -107,13 +112,17 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     roc : residual rate of climb [m/s] for ``ceiling`` (default: service, 200 ft/min)
     alpha_max : upper bound on alpha [rad] (default: the angle of the 1-g stall)
     x0 : optional initial scaled NLP variables (warm start)
+    gamma : flight-path angle [rad] held by ``min_throttle``
     """
     p = np.asarray(ac.p_default if p is None else p, float)
+    h_lo, h_hi = ac.dataset.tables["thrust"].ranges[2]
+    if altitude is not None and not h_lo <= altitude <= h_hi:
+        raise EnvelopeError(f"envelope: altitude {altitude:g} m is outside the propulsion data "
+                            f"[{h_lo:g}, {h_hi:g}] m")
     solver = eq.envelope_nlp(ac)
     m_ker, m_h2 = ac.fuel_split(mass, p[0])
     par = np.concatenate([[m_ker, m_h2], p, _WEIGHTS[kind]])
     de_min, de_max = ac.operating_limits()[2:4]
-    h_lo, h_hi = ac.dataset.tables["thrust"].ranges[2]
     if alpha_max is None:
         alpha_max = 0.6 if kind == "stall" else stall_alpha(ac)
     lbx = [-0.2, de_min, 0.0, -0.5, 0.2, h_lo / eq.ENV_SCALE_H]
@@ -123,6 +132,9 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     ubg = [0.0, 0.0, 0.0, np.inf]
     if kind in ("stall", "min_level", "max_level"):
         lbx[3] = ubx[3] = 0.0
+    if kind == "min_throttle":
+        lbx[3] = ubx[3] = gamma
+        lbx[2] = -0.5  # so that "less than idle" is an answer, not an infeasible NLP
     if kind != "ceiling":
         lbx[5] = ubx[5] = altitude / eq.ENV_SCALE_H
     else:
@@ -164,7 +176,7 @@ def _initial(ac, kind, mass, altitude, p):
     clmax = float(np.max(tab.values)) * p[2]
     vs = math.sqrt(2.0 * mass * G0 / (float(density(h)) * p[1] * clmax))
     v = {"stall": 1.05, "min_level": 1.05, "max_level": 2.2, "gamma_max": 1.1,
-         "roc": 1.4, "ceiling": 1.4}[kind] * vs
+         "roc": 1.4, "ceiling": 1.4, "min_throttle": 1.4}[kind] * vs
     a_deg = {"stall": 13.0, "min_level": 13.0, "gamma_max": 13.0}.get(kind, 4.0)
     return [math.radians(a_deg), math.radians(-4.0), 0.6, 0.0, v / eq.ENV_SCALE_V,
             h / eq.ENV_SCALE_H]
@@ -259,6 +271,9 @@ def envelope(ac, mass, n_altitudes=40, p=None):
     """Solve the whole envelope of ``mass`` [kg] on ``n_altitudes`` altitudes from sea level
     to just below the absolute ceiling (warm-started from one altitude to the next)."""
     p = np.asarray(ac.p_default if p is None else p, float)
+    if not ac.zero_fuel_mass <= mass <= ac.mtom:
+        raise EnvelopeError(f"envelope: mass {mass:g} kg outside [{ac.zero_fuel_mass:g}, "
+                            f"{ac.mtom:g}] kg (zero-fuel mass, MTOM)")
     service, absolute = ceilings(ac, mass, p)
     top = absolute.value
     alts = np.linspace(0.0, top * 0.995, n_altitudes)

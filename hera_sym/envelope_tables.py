@@ -7,11 +7,15 @@ Regenerate with one command: ``hera envelope --write-tables`` (or
 * ``envelope_stall_speed.csv``      altitude [m], mass [kg] -> V_S [m/s]
 * ``envelope_max_speed.csv``        altitude [m], mass [kg] -> V_max [m/s]
 * ``envelope_best_climb_speed.csv`` altitude [m], mass [kg] -> V_y [m/s]
-* ``envelope_gamma_max.csv``        altitude [m], airspeed [m/s], mass [kg] -> gamma_max [rad]
+* ``envelope_gamma_max.csv``        altitude [m], speed_ratio V/V_S [-], mass [kg]
+                                    -> gamma_max [rad]
 
-gamma_max(h, V, m) is the full-throttle steady flight-path angle at speed V. Below the stall
-speed no steady flight exists; there the table holds the value at the stall (gamma_max over V),
-so the controller's limit is continuous and never looser than the real one.
+gamma_max is the full-throttle steady flight-path angle. It is tabulated against V/V_S rather
+than V: the curve bends sharply just above the stall, and on a V/V_S axis that bend sits at
+the same place for every (h, m), so the B-spline follows it instead of smearing it across the
+mass and altitude axes. :func:`gamma_max` composes the two tables into gamma_max(h, V, m).
+Below V_S no steady flight exists; there the table continues the curve linearly with its
+slope at V_S (a C1 extension: a kink there would make the B-spline ring above V_S).
 """
 
 from __future__ import annotations
@@ -21,16 +25,16 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.data import load_table, write_table
-from hera_sym.envelope import max_speed, solve_boundary
+from hera_sym.envelope import EnvelopeError, max_speed, solve_boundary
 from hera_sym.tables import TableSet
 from hera_sym.trim import trim_batch
 
 ALTITUDES = np.arange(0.0, 10000.0 + 1.0, 1000.0)  # [m]
-SPEEDS = np.arange(50.0, 200.0 + 1.0, 10.0)  # [m/s]
+SPEED_RATIOS = np.round(np.arange(0.5, 2.3 + 1e-9, 0.025), 10)  # V/V_S [-]
 N_MASSES = 5
 
 SPEC_2D = [("altitude", "m"), ("mass", "kg")]
-SPEC_3D = [("altitude", "m"), ("airspeed", "m/s"), ("mass", "kg")]
+SPEC_3D = [("altitude", "m"), ("speed_ratio", "-"), ("mass", "kg")]
 ENVELOPE_FILES = {
     "V_min": ("envelope_stall_speed.csv", SPEC_2D, ("V_S", "m/s")),
     "V_max": ("envelope_max_speed.csv", SPEC_2D, ("V_max", "m/s")),
@@ -44,20 +48,18 @@ def default_masses(ac):
     return np.linspace(ac.zero_fuel_mass, ac.mtom, N_MASSES)
 
 
-def compute_envelope_tables(ac, altitudes=ALTITUDES, speeds=SPEEDS, masses=None):
+def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses=None):
     """Solve every boundary on the grid; returns {name: (axes, values)}."""
     masses = default_masses(ac) if masses is None else np.asarray(masses, float)
     na, nm = len(altitudes), len(masses)
     vmin = np.zeros((na, nm))
     vmax = np.zeros((na, nm))
     vy = np.zeros((na, nm))
-    gmax_stall = np.zeros((na, nm))
-    v_gstall = np.zeros((na, nm))
     for j, m in enumerate(masses):
         prev = {}
         for i, h in enumerate(altitudes):
             out = {}
-            for kind in ("stall", "roc", "gamma_max"):
+            for kind in ("stall", "roc"):
                 x0 = None
                 if kind in prev:
                     x0 = prev[kind].copy()
@@ -66,22 +68,42 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, speeds=SPEEDS, masses=None)
                 prev[kind] = out[kind].w
             vmin[i, j] = out["stall"].value
             vy[i, j] = out["roc"].speed
-            gmax_stall[i, j] = out["gamma_max"].value
-            v_gstall[i, j] = out["gamma_max"].speed
             vmax[i, j] = max_speed(ac, h, m)[0]
-    hh, vv, mm = np.meshgrid(altitudes, speeds, masses, indexing="ij")
+    hh, rr, mm = np.meshgrid(altitudes, ratios, masses, indexing="ij")
+    vv = rr * vmin[:, None, :]
     res = trim_batch(ac, vv.ravel(), hh.ravel(), mm.ravel(), throttle=1.0)
     gam = res["gamma"].reshape(hh.shape)
     conv = (res["residual_norm"] < 1e-8).reshape(hh.shape)
-    below = vv < v_gstall[:, None, :]
-    gam = np.where(below | ~conv, gmax_stall[:, None, :], gam)
-    # keep gamma_max never above its stall value (the limit at the slowest steady speed)
-    gam = np.minimum(gam, gmax_stall[:, None, :])
+    # full-throttle gamma and its slope just above V_S; near the ceiling, where the aircraft
+    # descends at full throttle at V_S, the trim may need a little more speed to converge
+    h2, m2 = np.meshgrid(altitudes, masses, indexing="ij")
+    r1 = np.full(na * nm, np.nan)
+    g1 = np.full(na * nm, np.nan)
+    slope = np.full(na * nm, np.nan)  # d gamma / d (V/V_S) [rad]
+    for factor in (1.0 + 1e-6, 1.005, 1.01, 1.02):
+        va = vmin.ravel() * factor
+        a = trim_batch(ac, va, h2.ravel(), m2.ravel(), throttle=1.0)
+        b = trim_batch(ac, va * 1.002, h2.ravel(), m2.ravel(), throttle=1.0)
+        ok = (a["residual_norm"] < 1e-8) & (b["residual_norm"] < 1e-8) & np.isnan(g1)
+        r1[ok] = factor
+        g1[ok] = a["gamma"][ok]
+        slope[ok] = (b["gamma"][ok] - a["gamma"][ok]) / (0.002 * factor)
+    if np.any(np.isnan(g1)):
+        raise EnvelopeError("envelope tables: no full-throttle trim at the stall speed at some "
+                            "(h, m) grid points")
+    shape = (na, 1, nm)
+    below = rr < r1.reshape(shape)
+    if np.any(~conv & ~below):
+        k = np.argwhere(~conv & ~below)[0]
+        raise EnvelopeError(f"envelope tables: no full-throttle trim at V/V_S = {ratios[k[1]]:g}"
+                            f", {altitudes[k[0]]:g} m, {masses[k[2]]:g} kg")
+    ext = g1.reshape(shape) + slope.reshape(shape) * (rr - r1.reshape(shape))
+    gam = np.where(below, ext, gam)
     return {
         "V_min": ([altitudes, masses], vmin),
         "V_max": ([altitudes, masses], vmax),
         "V_y": ([altitudes, masses], vy),
-        "gamma_max": ([altitudes, speeds, masses], gam),
+        "gamma_max": ([altitudes, ratios, masses], gam),
     }
 
 
@@ -101,8 +123,15 @@ def write_envelope_tables(ac, folder=None, **grid):
 def load_envelope_tables(folder):
     """Read the envelope tables of ``folder`` as a :class:`~hera_sym.tables.TableSet`
     (B-spline interpolants with smooth range clipping): ``ts("V_min", h, m)``,
-    ``ts("gamma_max", h, V, m)``."""
+    ``ts("V_max", h, m)``, ``ts("V_y", h, m)`` [m/s] and ``ts("gamma_max", h, V/V_S, m)``
+    [rad]; :func:`gamma_max` gives gamma_max(h, V, m)."""
     folder = Path(folder)
     tabs = {name: load_table(folder / fname, spec, value, name=name)
             for name, (fname, spec, value) in ENVELOPE_FILES.items()}
     return TableSet(tabs)
+
+
+def gamma_max(ts, altitude, speed, mass):
+    """gamma_max(h [m], V [m/s], m [kg]) [rad] from the envelope tables ``ts`` (floats or
+    CasADi expressions): the gamma_max table at V / V_min(h, m)."""
+    return ts("gamma_max", altitude, speed / ts("V_min", altitude, mass), mass)

@@ -104,6 +104,14 @@ def rootfinder_map(ac, variant, n):
     return ac._cache[key]
 
 
+def residual_map(ac, variant, n):
+    """The residual function mapped over ``n`` points (built once per size)."""
+    key = ("residual_map", variant, n)
+    if key not in ac._cache:
+        ac._cache[key] = residual_function(ac, variant).map(n)
+    return ac._cache[key]
+
+
 def sensitivity_function(ac, variant):
     """``S(zfree0, P) -> (zfree, d zfree / d P)`` by the implicit function theorem."""
     key = ("sensitivity", variant)
@@ -121,16 +129,17 @@ def sensitivity_function(ac, variant):
 # -- envelope NLP ------------------------------------------------------------------------
 # One NLP serves every envelope boundary. Scaled variables
 #   w = [alpha [rad], delta_e [rad], delta_T [-], gamma [rad], V/100 [m/s], h/1000 [m]]
-# objective  sum(weights * [V/100, gamma, V sin(gamma)/10, h/1000]) (weights are parameters)
+# objective  sum(weights * [V/100, gamma, V sin(gamma)/10, h/1000, delta_T]) (weights are
+# parameters)
 # constraints: the three trim equations = 0, and V sin(gamma) [m/s] within bounds (ceilings).
 ENV_SCALE_V = 100.0
 ENV_SCALE_H = 1000.0
 ENV_SCALE_ROC = 10.0
-N_ENV_WEIGHTS = 4
+N_ENV_WEIGHTS = 5
 
 
 def envelope_nlp(ac):
-    """``nlpsol`` for the envelope boundaries; parameters ``[m_ker, m_H2, p(5), weights(4)]``.
+    """``nlpsol`` for the envelope boundaries; parameters ``[m_ker, m_H2, p(5), weights(5)]``.
 
     The design-parameter sensitivities of the optimal objective are the NLP's ``lam_p``
     (envelope theorem), so every boundary's gradient comes out of CasADi.
@@ -145,7 +154,8 @@ def envelope_nlp(ac):
         r = trim_residual(ac, z, h, par[0], par[1], par[2:2 + npar])
         roc = v * ca.sin(w[3])
         wt = par[2 + npar:]
-        obj = wt[0] * w[4] + wt[1] * w[3] + wt[2] * roc / ENV_SCALE_ROC + wt[3] * w[5]
+        obj = (wt[0] * w[4] + wt[1] * w[3] + wt[2] * roc / ENV_SCALE_ROC + wt[3] * w[5]
+               + wt[4] * w[2])
         nlp = {"x": w, "p": par, "f": obj, "g": ca.vertcat(r, roc)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-10, "ipopt.max_iter": 300, "show_eval_warnings": False,

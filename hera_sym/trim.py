@@ -36,7 +36,8 @@ class OperatingPoint:
     speed [m/s], altitude [m], mass [kg], gamma [rad], alpha [rad], theta [rad],
     elevator [rad], throttle [-], x, u, p : arrays, residual_norm [-], success : bool,
     status : str, outputs : dict of plant outputs (SI, see ``plant.OUTPUT_UNITS``),
-    warnings : list of str (table queries outside the data), variant : str
+    warnings : list of str (table queries outside the data: an error when checked),
+    advisories : list of str (operating limits exceeded, e.g. V_MO/M_MO), variant : str
     """
 
     speed: float
@@ -56,6 +57,7 @@ class OperatingPoint:
     variant: str
     outputs: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    advisories: list = field(default_factory=list)
     units: int = 2  # propulsive units (power outputs are per unit)
 
     def __iter__(self):
@@ -76,7 +78,7 @@ class OperatingPoint:
             "fuel_flow_h2_kgps": o["mdot_h2"], "mach": o["mach"], "cas_mps": o["cas"],
             "lift_coefficient": o["CL"], "load_factor": o["load_factor"],
             "residual_norm": self.residual_norm, "variant": self.variant,
-            "warnings": list(self.warnings),
+            "warnings": list(self.warnings), "advisories": list(self.advisories),
         }
 
 
@@ -180,6 +182,9 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     p = np.asarray(ac.p_default if p is None else p, float)
     mass = ac.default_mass() if mass is None else float(mass)
     _check_request(ac, altitude, mass, speed)
+    if throttle is not None and not 0.0 <= throttle <= 1.0:
+        raise TrimError(f"throttle: {throttle:g} is outside [0, 1] (idle to full throttle)",
+                        "throttle", max(-throttle, throttle - 1.0))
     pp = _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p)
     if guess is None:
         guess = _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p)
@@ -212,15 +217,40 @@ def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
     finite = bool(np.all(np.isfinite(zf)))
     ok = success and finite and rnorm < RESIDUAL_TOL
     outs = dict(zip(ac.output_names, y.tolist(), strict=True)) if finite else {}
+    if ok and not all(math.isfinite(v) for v in outs.values()):
+        bad = sorted(k for k, v in outs.items() if not math.isfinite(v))
+        raise TrimError(f"data range: the plant gives non-finite {', '.join(bad)} at this trim "
+                        "(check the tables of the dataset)", "data range")
     warn = (out_of_range(ac.query_labels, q, ac.query_low, ac.query_high) if finite else [])
     op = OperatingPoint(speed=v, altitude=float(altitude), mass=float(mass), gamma=gamma,
                         alpha=alpha, theta=alpha + gamma, elevator=de, throttle=dt, x=x, u=u,
                         p=np.asarray(p, float), residual_norm=rnorm, success=ok,
-                        status=(status or "converged") if ok else f"failed ({status or '-'})",
+                        status=_status(ok, finite, rnorm, status),
                         variant=variant,
-                        outputs=outs, warnings=warn,
+                        outputs=outs, warnings=warn, advisories=_advisories(ac, outs),
                         units=int(ac.const["propulsion"]["units"]))
     return op
+
+
+def _status(ok, finite, rnorm, solver_status):
+    if ok:
+        return solver_status or "converged"
+    if not finite or not math.isfinite(rnorm):
+        return "diverged"
+    return f"not converged (residual {rnorm:.1e})"
+
+
+def _advisories(ac, outs):
+    """Operating limits exceeded at a trim (V_MO as CAS, M_MO)."""
+    if not outs:
+        return []
+    vmo, mmo = ac.operating_limits()[0:2]
+    out = []
+    if outs["cas"] > vmo:
+        out.append(f"overspeed: CAS {outs['cas']:.1f} m/s above V_MO {vmo:g} m/s")
+    if outs["mach"] > mmo:
+        out.append(f"overspeed: Mach {outs['mach']:.3f} above M_MO {mmo:g}")
+    return out
 
 
 def _raise_if_infeasible(ac, op):
@@ -245,15 +275,16 @@ def _raise_if_infeasible(ac, op):
                             f"{where} (by {vs - speed:.1f} m/s)", "stall", vs - speed)
     if op.variant == "speed" and not op.success:
         _raise_if_beyond_throttle(ac, op, where)
+    if op.variant == "free_speed" and not op.success:
+        _raise_if_below_min_throttle(ac, op, where)
     if op.success and op.alpha > a_stall:
         raise TrimError(f"stall: the trim needs alpha {math.degrees(op.alpha):.1f} deg, beyond "
                         f"the stall angle {math.degrees(a_stall):.1f} deg {where}", "stall",
                         math.degrees(op.alpha - a_stall))
     if op.success and op.throttle > 1.0 + 1e-9:
         more = 100.0 * (op.throttle - 1.0)
-        ceiling = " (above the ceiling for this speed)" if abs(op.gamma) < 1e-9 else ""
         raise TrimError(f"thrust: the trim needs throttle {op.throttle:.3f}, {more:.1f} % more "
-                        f"power than available at {op.speed:.1f} m/s {where}{ceiling}",
+                        f"power than available at {op.speed:.1f} m/s {where}",
                         "thrust", op.throttle - 1.0)
     if op.success and op.throttle < -1e-9:
         raise TrimError(f"idle: the trim needs throttle {op.throttle:.3f}, below idle: the "
@@ -270,6 +301,22 @@ def _raise_if_infeasible(ac, op):
                     f"{op.status})", "solver", op.residual_norm)
 
 
+def _raise_if_below_min_throttle(ac, op, where):
+    """For a failed given-(gamma, delta_T) trim: compare the throttle with the least throttle
+    that holds gamma (at the speed of minimum power)."""
+    from hera_sym.envelope import EnvelopeError, solve_boundary
+
+    try:
+        b = solve_boundary(ac, "min_throttle", op.mass, op.altitude, p=op.p, gamma=op.gamma)
+    except EnvelopeError:
+        return
+    if op.throttle < b.value:
+        raise TrimError(f"thrust: throttle {op.throttle:.3f} cannot hold gamma "
+                        f"{math.degrees(op.gamma):.2f} deg {where}; the least throttle that can "
+                        f"is {max(b.value, 0.0):.3f}, at {b.speed:.1f} m/s", "thrust",
+                        b.value - op.throttle)
+
+
 def _raise_if_beyond_throttle(ac, op, where):
     """For a failed given-(V, gamma) trim: compare gamma with the idle and full-throttle
     flight-path angles at the same speed, and raise if it lies outside them."""
@@ -284,11 +331,10 @@ def _raise_if_beyond_throttle(ac, op, where):
             return
     g_idle, g_full = gam[0.0].gamma, gam[1.0].gamma
     if op.gamma > g_full:
-        ceiling = " (above the ceiling for this speed)" if abs(op.gamma) < 1e-9 else ""
         raise TrimError(f"thrust: gamma {math.degrees(op.gamma):.2f} deg needs more thrust than "
                         f"available; full throttle gives {math.degrees(g_full):.2f} deg at "
                         f"{op.speed:.1f} m/s {where} (short by "
-                        f"{math.degrees(op.gamma - g_full):.2f} deg){ceiling}", "thrust",
+                        f"{math.degrees(op.gamma - g_full):.2f} deg)", "thrust",
                         math.degrees(op.gamma - g_full))
     if op.gamma < g_idle:
         raise TrimError(f"idle: gamma {math.degrees(op.gamma):.2f} deg is steeper than the idle "
@@ -322,7 +368,7 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
     g0[0], g0[1] = _guess(ac, v, h, m, gm, p)
     g0[2, :] = 0.5 if throttle is None else 0.0
     zf = np.array(eq.rootfinder_map(ac, variant, n)(g0, pp))
-    res = np.array(eq.residual_function(ac, variant).map(n)(zf, pp))
+    res = np.array(eq.residual_map(ac, variant, n)(zf, pp))
     rnorm = np.linalg.norm(res, axis=0)
     a_stall = _alpha_stall_table(ac)
     if throttle is None:

@@ -52,7 +52,7 @@ from hera_sym import Aircraft
 from hera_sym.atmosphere import density
 from hera_sym.envelope import (DESIGN_PARAMS, SERVICE_ROC, ceilings, envelope, max_speed,
                                solve_boundary, stall_speed)
-from hera_sym.envelope_tables import load_envelope_tables
+from hera_sym.envelope_tables import gamma_max, load_envelope_tables
 from hera_sym.plots import envelope_figure, roc_map
 from hera_sym.trim import trim_batch
 
@@ -415,7 +415,7 @@ for h, m in points:
     vy = solve_boundary(ac, "roc", m, h).speed
     g_vy = trim_batch(ac, vy, h, m, throttle=1.0)["gamma"][0]
     tab = {k: float(ts(k, h, m)) for k in ("V_min", "V_max", "V_y")}
-    g_tab = float(ts("gamma_max", h, vy, m))
+    g_tab = float(gamma_max(ts, h, vy, m))
     print(f"{h:7.0f} {m:7.0f} | {tab['V_min']:9.2f} {vs:9.2f} | {tab['V_max']:9.2f} "
           f"{vmax:9.2f} | {tab['V_y']:8.2f} {vy:8.2f} | {math.degrees(g_tab):14.3f} "
           f"{math.degrees(g_vy):14.3f}")

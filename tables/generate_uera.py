@@ -140,8 +140,9 @@ def hybridization_table(a, ac):
     The split asks for ``phi_target`` of the demanded power from the electric motor, ramps
     from zero at idle (motor off), and is capped smoothly so that P_EM never exceeds its
     maximum: at full throttle both machines deliver their maximum (the motor boosts); above
-    full throttle (trim diagnostics only) the motor stays at its maximum. Below idle the ramp
-    continues analytically (P_EM = Phi delta_T P_max is then >= 0 and tiny).
+    full throttle (trim diagnostics only) the motor stays at its maximum. Below idle the table
+    continues along the ramp's tangent at idle (diagnostics only; the closed loop keeps
+    0 <= delta_T <= 1).
     """
     p_te, p_em = power_tables(a, ac)
     dt = GRID["throttle"][:, None, None]
@@ -153,7 +154,9 @@ def hybridization_table(a, ac):
     # smooth minimum (p-norm) lies below both arguments, so the motor cap holds
     ramp_pos = np.maximum(ramp, 1e-12)
     phi = (ramp_pos ** (-k) + cap ** (-k)) ** (-1.0 / k)
-    phi = np.where(dt > 0.0, phi, ramp)
+    # below idle (diagnostics only): the ramp's tangent at idle, so the table stays C1 there
+    tangent = a["phi_target"] * dt / a["phi_ramp_throttle"]
+    phi = np.where(dt > 0.0, phi, tangent)
     return phi
 
 

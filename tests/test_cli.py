@@ -147,3 +147,15 @@ def test_console_script(tmp_path):
     assert bad.returncode != 0
     assert len(bad.stderr.strip().splitlines()) == 1 and "stall" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_unwritable_plot_is_one_line(capsys):
+    assert main(["envelope", "--altitudes", "3", "--plot", "/proc/hera/e.png"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "/proc/hera/e.png" in err[0] and "Traceback" not in err[0]
+
+
+def test_plot_suffix_checked_before_work(capsys):
+    assert main(["envelope", "--plot", "envelope.txt"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--plot" in err[0]

@@ -289,3 +289,27 @@ def test_rewritten_toml_roundtrip(dataset_copy):
     """Control for the TOML tests: rewriting the file unchanged keeps it valid."""
     write_toml(dataset_copy, read_toml(dataset_copy))
     assert load_dataset(dataset_copy).const == load_dataset().const
+
+
+def test_implausible_value_is_refused(tmp_path):
+    folder = tmp_path / "uera_big"
+    shutil.copytree(DEFAULT_DATASET, folder)
+    path = folder / "hybridization.csv"
+    lines = path.read_text().splitlines()
+    cells = lines[40].split(",")
+    cells[-1] = "1e300"
+    lines[40] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError) as info:
+        load_dataset(folder)
+    msg = str(info.value)
+    assert "hybridization.csv" in msg and "plausible range" in msg and "Phi" in msg
+
+
+def test_non_utf8_file_is_refused(tmp_path):
+    folder = tmp_path / "uera_bin"
+    shutil.copytree(DEFAULT_DATASET, folder)
+    (folder / "aircraft.toml").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(DataError) as info:
+        load_dataset(folder)
+    assert "aircraft.toml" in str(info.value) and "UTF-8" in str(info.value)

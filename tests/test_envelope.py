@@ -20,7 +20,7 @@ from hera_sym.envelope import (
     stall_speed,
     tas_from_cas,
 )
-from hera_sym.envelope_tables import load_envelope_tables
+from hera_sym.envelope_tables import gamma_max, load_envelope_tables
 from hera_sym.trim import trim, trim_batch
 
 
@@ -149,16 +149,17 @@ def test_electric_power_raises_the_ceiling(ceil):
 
 def test_envelope_tables_match_direct_solves_off_grid(ac):
     ts = load_envelope_tables(ac.dataset.path)
-    for h, m in [(4500.0, 25100.0), (1700.0, 23300.0), (8600.0, 27000.0)]:
+    for h, m in [(4500.0, 25100.0), (1700.0, 23300.0), (8600.0, 27000.0), (9500.0, 26200.0)]:
         vs = stall_speed(ac, h, m).speed
         assert float(ts("V_min", h, m)) == pytest.approx(vs, rel=2e-3)
         vy = solve_boundary(ac, "roc", m, h).speed
         assert float(ts("V_y", h, m)) == pytest.approx(vy, rel=5e-3)
         vmax = max_speed(ac, h, m)[0]
         assert float(ts("V_max", h, m)) == pytest.approx(vmax, rel=1e-2)
-        for v in (1.3 * vs, 1.6 * vs):
+        # just above V_S (where the curve bends sharply) up to fast cruise
+        for v in (1.01 * vs, 1.02 * vs, 1.1 * vs, 1.3 * vs, 1.6 * vs):
             g = trim(ac, speed=v, altitude=h, mass=m, throttle=1.0).gamma
-            assert float(ts("gamma_max", h, v, m)) == pytest.approx(g, abs=math.radians(0.1))
+            assert float(gamma_max(ts, h, v, m)) == pytest.approx(g, abs=math.radians(0.05))
 
 
 def test_envelope_grid_and_json(ac, capsys):

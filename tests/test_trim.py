@@ -284,3 +284,36 @@ def test_stall_speed_anchors(ac):
     assert trim(ac, speed=vs0 * 1.02, altitude=0.0, mass=ac.mtom).success
     with pytest.raises(TrimError, match="stall"):
         trim(ac, speed=vs0 * 0.95, altitude=0.0, mass=ac.mtom)
+
+
+# -- review follow-ups: free-speed limits, throttle range, overspeed advisories ----------------
+def test_free_speed_below_minimum_power_names_thrust(ac):
+    """A throttle too low to hold gamma at any speed names the least throttle that can."""
+    from hera_sym.envelope import solve_boundary
+
+    least = solve_boundary(ac, "min_throttle", 26000.0, 3000.0, gamma=0.0)
+    with pytest.raises(TrimError) as info:
+        trim(ac, altitude=3000.0, mass=26000.0, gamma=0.0, throttle=least.value - 0.02)
+    assert info.value.limit == "thrust"
+    assert f"{least.value:.3f}" in str(info.value)
+    # just above it, two speeds hold level flight: the trim converges to one of them
+    op = trim(ac, altitude=3000.0, mass=26000.0, gamma=0.0, throttle=least.value + 0.02)
+    assert op.residual_norm < 1e-9
+    # the least-throttle point is the bottom of the power curve: its own trim needs it
+    op = trim(ac, speed=least.speed, altitude=3000.0, mass=26000.0)
+    assert op.throttle == pytest.approx(least.value, abs=1e-6)
+
+
+@pytest.mark.parametrize("throttle", [-0.2, 1.5])
+def test_throttle_outside_unit_interval_is_refused(ac, throttle):
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=110.0, altitude=1000.0, mass=26000.0, throttle=throttle)
+    assert info.value.limit == "throttle" and "[0, 1]" in str(info.value)
+
+
+def test_overspeed_is_an_advisory_not_an_error(ac):
+    op = trim(ac, altitude=3000.0, mass=26000.0, gamma=math.radians(-3.0), throttle=0.5)
+    assert op.outputs["cas"] > 128.6
+    assert any("V_MO" in a for a in op.advisories)
+    slow = trim(ac, speed=100.0, altitude=3000.0, mass=26000.0)
+    assert slow.advisories == []

@@ -87,6 +87,21 @@ def add_arguments(parser):
                         help="worker processes (default 2; 1 = serial)")
 
 
+def _writable(folder):
+    """Create ``folder`` if needed and check it can be written; one-line error otherwise."""
+    from pathlib import Path
+
+    path = Path(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".hera_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise GainsUsageError(f"--out/--plots: cannot write to {folder} "
+                              f"({err.strerror or err})") from None
+
+
 def run(args):
     """Run ``hera gains``; returns the summary dict with ``--json``, else a short text."""
     from hera_sym.plant import Aircraft
@@ -106,6 +121,8 @@ def run(args):
             raise GainsUsageError(f"--mass: {args.mass:g} kg is outside [{m0:g}, {mtom:g}] kg "
                                   "(zero-fuel mass to MTOM)")
     out = args.out if args.out is not None else gains_folder(dataset)
+    for folder in [out] + ([args.plots] if args.plots else []):
+        _writable(folder)  # before the design, so a bad folder loses no work
     result = design_grid(speeds, altitudes, mass=args.mass, dataset=dataset, jobs=args.jobs,
                          progress=sys.stderr.isatty())
     files = write_all(result, out)
