@@ -109,7 +109,7 @@ def _envelope_args(sp):
     sp.add_argument("--mass", type=_positive("--mass"), default=None,
                     help="total mass [kg] (default: the dataset's zero-fuel mass plus its "
                          "default fuel load, 26000 for tables/uera)")
-    sp.add_argument("--altitudes", type=int, default=40,
+    sp.add_argument("--n-altitudes", type=int, default=40, dest="altitudes", metavar="N",
                     help="number of altitudes from sea level to the absolute ceiling "
                          "(default 40)")
     sp.add_argument("--plot", default=None, metavar="FILE",
@@ -139,7 +139,7 @@ def _envelope_run(args):
         raise UsageError(f"--mass {args.mass:g} kg is below the zero-fuel mass "
                          f"{ac.zero_fuel_mass:g} kg")
     if args.altitudes < 2:
-        raise UsageError(f"--altitudes expects at least 2 altitudes, got {args.altitudes}")
+        raise UsageError(f"--n-altitudes expects at least 2, got {args.altitudes}")
     env = envelope(ac, args.mass, n_altitudes=args.altitudes)
     out = env.summary()
     files = []
@@ -215,11 +215,19 @@ COMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``hera trim: argument --speed: ... (hera trim --help)``."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser():
     """The ``hera`` argument parser with every registered subcommand."""
-    ap = argparse.ArgumentParser(prog="hera", description="Hybrid-electric regional aircraft "
-                                 "toolchain: trim, envelope, gains, simulation.")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    ap = _Parser(prog="hera", description="Hybrid-electric regional aircraft toolchain: trim, "
+                 "envelope, gains.")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                            parser_class=_Parser)
     for name, (help_text, add_args, _run) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_text, description=help_text)
         _add_common(sp)

@@ -125,8 +125,9 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     de_min, de_max = ac.operating_limits()[2:4]
     if alpha_max is None:
         alpha_max = 0.6 if kind == "stall" else stall_alpha(ac)
-    lbx = [-0.2, de_min, 0.0, -0.5, 0.2, h_lo / eq.ENV_SCALE_H]
-    ubx = [alpha_max, de_max, 1.5 if kind == "stall" else 1.0, 0.6, 2.6,
+    v_lo, v_hi = ac.dataset.tables["thrust"].ranges[0]  # speeds covered by the thrust data
+    lbx = [-0.2, de_min, 0.0, -0.5, max(v_lo, 20.0) / eq.ENV_SCALE_V, h_lo / eq.ENV_SCALE_H]
+    ubx = [alpha_max, de_max, 1.5 if kind == "stall" else 1.0, 0.6, v_hi / eq.ENV_SCALE_V,
            h_hi / eq.ENV_SCALE_H]
     lbg = [0.0, 0.0, 0.0, -np.inf]
     ubg = [0.0, 0.0, 0.0, np.inf]

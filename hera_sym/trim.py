@@ -199,8 +199,11 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
 
 
 def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
-    v0 = speed if speed is not None else 110.0
     g0 = gamma if gamma is not None else 0.0
+    if speed is None:  # free speed: start on the front side, 1.6 x a C_L,max speed estimate
+        clmax = p[2] * float(np.max(ac.dataset.tables["CL"].values))
+        vs = math.sqrt(2.0 * mass * G0 / (float(density(altitude)) * p[1] * clmax))
+    v0 = speed if speed is not None else 1.6 * vs
     a0, de0 = _guess(ac, v0, altitude, mass, g0, p)
     third = {"speed": 0.5, "throttle": 0.0, "free_speed": v0}[variant]
     return np.array([a0[0], de0[0], third])

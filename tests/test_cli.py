@@ -150,7 +150,7 @@ def test_console_script(tmp_path):
 
 
 def test_unwritable_plot_is_one_line(capsys):
-    assert main(["envelope", "--altitudes", "3", "--plot", "/proc/hera/e.png"]) != 0
+    assert main(["envelope", "--n-altitudes", "3", "--plot", "/proc/hera/e.png"]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "/proc/hera/e.png" in err[0] and "Traceback" not in err[0]
 

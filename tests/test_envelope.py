@@ -168,7 +168,7 @@ def test_envelope_grid_and_json(ac, capsys):
     assert np.all(np.diff(env.max_roc) < 0)
     assert np.all(env.stall_speed <= env.best_climb_speed)
     assert np.all(env.best_climb_speed <= env.max_speed)
-    assert main(["envelope", "--mass", "26000", "--altitudes", "6", "--json"]) == 0
+    assert main(["envelope", "--mass", "26000", "--n-altitudes", "6", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("mass_kg", "altitude_m", "stall_speed_mps", "max_speed_mps", "max_roc_mps",
                 "best_climb_speed_mps", "gamma_max_deg", "service_ceiling_m",
