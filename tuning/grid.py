@@ -36,10 +36,24 @@ class GridError(HeraError):
     """A grid cannot be designed (no flyable point, bad grid)."""
 
 
-def _init_worker(dataset):
-    global _AC
+_BLAS_LIMIT = None
+
+
+def _init_worker(dataset, single_thread_blas=False):
+    """Load the aircraft in a worker; with several workers, one BLAS thread each (two
+    processes each running a two-thread BLAS on two cores oversubscribe them: measured
+    24 s instead of 17 s for the default grid)."""
+    global _AC, _BLAS_LIMIT
     from hera_sym.plant import Aircraft
 
+    if single_thread_blas:
+        # load every BLAS the tasks use first: the limit only reaches loaded libraries
+        import control  # noqa: F401
+        import scipy.linalg  # noqa: F401
+        import scipy.optimize  # noqa: F401
+        from threadpoolctl import threadpool_limits
+
+        _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
     _AC = Aircraft.load(dataset)
 
 
@@ -214,7 +228,7 @@ def _pool_map(fn, tasks, jobs, dataset, progress, label):
         else:
             import multiprocessing as mp
 
-            with mp.Pool(jobs, initializer=_init_worker, initargs=(dataset,)) as pool:
+            with mp.Pool(jobs, initializer=_init_worker, initargs=(dataset, True)) as pool:
                 for i, r in pool.imap_unordered(fn, tasks, chunksize=1):
                     out[i] = r
                     bar.advance()
