@@ -287,8 +287,8 @@ def _raise_if_infeasible(ac, op):
     if op.success and op.throttle > 1.0 + 1e-9:
         more = 100.0 * (op.throttle - 1.0)
         raise TrimError(f"thrust: the trim needs throttle {op.throttle:.3f}, {more:.1f} % more "
-                        f"power than available at {op.speed:.1f} m/s {where}",
-                        "thrust", op.throttle - 1.0)
+                        f"power than available at {op.speed:.1f} m/s {where}"
+                        f"{_ceiling_note(ac, op)}", "thrust", op.throttle - 1.0)
     if op.success and op.throttle < -1e-9:
         raise TrimError(f"idle: the trim needs throttle {op.throttle:.3f}, below idle: the "
                         f"descent at gamma {math.degrees(op.gamma):.2f} deg is steeper than the "
@@ -302,6 +302,22 @@ def _raise_if_infeasible(ac, op):
         raise TrimError("data range: " + "; ".join(op.warnings), "data range")
     raise TrimError(f"solver: trim did not converge {where} (residual {op.residual_norm:.2e}, "
                     f"{op.status})", "solver", op.residual_norm)
+
+
+def _ceiling_note(ac, op):
+    """' (above the absolute ceiling ...)' when a level trim fails for want of thrust above
+    the absolute ceiling of this mass, else ''."""
+    if abs(op.gamma) > 1e-9:
+        return ""
+    from hera_sym.envelope import EnvelopeError, solve_boundary
+
+    try:
+        top = solve_boundary(ac, "ceiling", op.mass, p=op.p, roc=0.0).value
+    except EnvelopeError:
+        return ""
+    if op.altitude > top:
+        return f"; {op.altitude:g} m is above the absolute ceiling {top:.0f} m at this mass"
+    return ""
 
 
 def _raise_if_below_min_throttle(ac, op, where):
@@ -337,8 +353,8 @@ def _raise_if_beyond_throttle(ac, op, where):
         raise TrimError(f"thrust: gamma {math.degrees(op.gamma):.2f} deg needs more thrust than "
                         f"available; full throttle gives {math.degrees(g_full):.2f} deg at "
                         f"{op.speed:.1f} m/s {where} (short by "
-                        f"{math.degrees(op.gamma - g_full):.2f} deg)", "thrust",
-                        math.degrees(op.gamma - g_full))
+                        f"{math.degrees(op.gamma - g_full):.2f} deg){_ceiling_note(ac, op)}",
+                        "thrust", math.degrees(op.gamma - g_full))
     if op.gamma < g_idle:
         raise TrimError(f"idle: gamma {math.degrees(op.gamma):.2f} deg is steeper than the idle "
                         f"glide {math.degrees(g_idle):.2f} deg at {op.speed:.1f} m/s {where} "

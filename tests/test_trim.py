@@ -317,3 +317,18 @@ def test_overspeed_is_an_advisory_not_an_error(ac):
     assert any("V_MO" in a for a in op.advisories)
     slow = trim(ac, speed=100.0, altitude=3000.0, mass=26000.0)
     assert slow.advisories == []
+
+
+def test_above_the_ceiling_is_named(ac):
+    from hera_sym.envelope import ceilings
+
+    top = ceilings(ac, 26000.0)[1].value
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=135.0, altitude=top + 600.0, mass=26000.0)
+    assert info.value.limit in ("thrust", "stall")
+    if info.value.limit == "thrust":
+        assert "absolute ceiling" in str(info.value)
+    # below the ceiling, a thrust-limited level trim (too fast) does not mention it
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=185.0, altitude=3000.0, mass=26000.0)
+    assert info.value.limit == "thrust" and "ceiling" not in str(info.value)
