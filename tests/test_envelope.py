@@ -186,3 +186,20 @@ def test_envelope_refuses_mass_outside_limits(mass, word, capsys):
     assert main(["envelope", "--mass", mass]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and word in err[0] and "--mass" in err[0]
+
+
+def test_envelope_figure_draws_trajectories(ac, tmp_path):
+    from hera_sym.plots import envelope_figure
+
+    env = envelope(ac, 26000.0, n_altitudes=6)
+    v = np.linspace(90.0, 110.0, 20)
+    h = np.linspace(1000.0, 6000.0, 20)
+    path = tmp_path / "env.png"
+    fig = envelope_figure(ac, env, path, trajectories=[("climb S-E", v, h)])
+    assert path.stat().st_size > 10_000 and path.with_suffix(".svg").is_file()
+    ax = fig.axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert "climb S-E" in lines
+    np.testing.assert_allclose(lines["climb S-E"].get_xdata(), v)
+    # the stall and maximum-speed boundaries are drawn from the solved envelope
+    np.testing.assert_allclose(lines["stall speed $V_S$ (1 g)"].get_xdata(), env.stall_speed)
