@@ -129,9 +129,9 @@ def _envelope_run(args):
     if args.plot and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
         raise UsageError(f"--plot {args.plot}: expected a .png, .svg or .pdf file name")
     if args.plot:
-        _check_writable(Path(args.plot).parent, f"--plot {args.plot}")
+        check_writable(Path(args.plot).parent, f"--plot {args.plot}")
     if args.write_tables:
-        _check_writable(Path(args.write_tables), f"--write-tables {args.write_tables}")
+        check_writable(Path(args.write_tables), f"--write-tables {args.write_tables}")
     if args.mass > ac.mtom:
         raise UsageError(f"--mass {args.mass:g} kg is above the maximum take-off mass "
                          f"{ac.mtom:g} kg")
@@ -174,7 +174,7 @@ def _envelope_run(args):
     return "\n".join(lines)
 
 
-def _check_writable(folder, flag):
+def check_writable(folder, flag):
     """Create ``folder`` and check it is writable before any work is done."""
     try:
         folder.mkdir(parents=True, exist_ok=True)

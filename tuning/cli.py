@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 from hera_sym.errors import HeraError
 from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
@@ -87,21 +88,6 @@ def add_arguments(parser):
                         help="worker processes (default 2; 1 = serial)")
 
 
-def _writable(folder):
-    """Create ``folder`` if needed and check it can be written; one-line error otherwise."""
-    from pathlib import Path
-
-    path = Path(folder)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".hera_write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise GainsUsageError(f"--out/--plots: cannot write to {folder} "
-                              f"({err.strerror or err})") from None
-
-
 def run(args):
     """Run ``hera gains``; returns the summary dict with ``--json``, else a short text."""
     from hera_sym.plant import Aircraft
@@ -121,8 +107,11 @@ def run(args):
             raise GainsUsageError(f"--mass: {args.mass:g} kg is outside [{m0:g}, {mtom:g}] kg "
                                   "(zero-fuel mass to MTOM)")
     out = args.out if args.out is not None else gains_folder(dataset)
-    for folder in [out] + ([args.plots] if args.plots else []):
-        _writable(folder)  # before the design, so a bad folder loses no work
+    from hera_sym.cli import check_writable
+
+    check_writable(Path(out), "--out")  # before the design, so a bad folder loses no work
+    if args.plots:
+        check_writable(Path(args.plots), "--plots")
     result = design_grid(speeds, altitudes, mass=args.mass, dataset=dataset, jobs=args.jobs,
                          progress=sys.stderr.isatty())
     files = write_all(result, out)
@@ -168,34 +157,14 @@ def _f(x, nd):
 
 
 def _folders(files):
-    from pathlib import Path
-
     return ", ".join(sorted({str(Path(f).parent) for f in files}))
 
 
 def main(argv=None):
-    """Stand-alone entry point (``python -m tuning.cli``) until ``hera gains`` is wired."""
-    import argparse
-    import json
+    """``python -m tuning.cli [flags]``: the same as ``hera gains [flags]``."""
+    from hera_sym.cli import main as hera_main
 
-    ap = argparse.ArgumentParser(prog="hera gains", description=HELP)
-    ap.add_argument("--dataset", default=None, help="dataset folder (default: tables/uera)")
-    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    ap.add_argument("--debug", action="store_true", help="show tracebacks")
-    add_arguments(ap)
-    args = ap.parse_args(argv)
-    try:
-        res = run(args)
-    except HeraError as err:
-        if args.debug:
-            raise
-        print(f"hera gains: {err}", file=sys.stderr)
-        return 2
-    if isinstance(res, dict):
-        print(json.dumps(res, indent=2, allow_nan=False, default=str))
-    else:
-        print(res)
-    return 0
+    return hera_main(["gains", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
