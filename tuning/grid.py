@@ -68,13 +68,7 @@ def _trim_record(op, ac):
             "throttle", "thrust_n", "drag_n", "cas_mps", "mach", "lift_coefficient")
     rec = {k: s[k] for k in keys}
     rec["dynamic_pressure_pa"] = op.outputs["qbar"]
-    vmo, mmo = ac.operating_limits()[0:2]
-    warn = []
-    if s["cas_mps"] > vmo:
-        warn.append(f"above V_MO: CAS {s['cas_mps']:.1f} m/s > {vmo:g} m/s")
-    if s["mach"] > mmo:
-        warn.append(f"above M_MO: Mach {s['mach']:.3f} > {mmo:g}")
-    rec["warnings"] = warn + list(op.warnings)
+    rec["warnings"] = list(op.advisories) + list(op.warnings)  # V_MO/M_MO, data range
     return rec
 
 
