@@ -29,7 +29,7 @@ def scan_envelope(ac, mass, altitudes, n_speeds=200):
         lvl = trim_batch(ac, v, h, mass)
         full = trim_batch(ac, v, h, mass, throttle=1.0)
         ok = lvl["success"]
-        roc = np.where(full["residual_norm"] < 1e-8, v * np.sin(full["gamma"]), -np.inf)
+        roc = np.where(full["converged"], v * np.sin(full["gamma"]), -np.inf)
         out.append((v[ok].min() if ok.any() else np.nan, v[ok].max() if ok.any() else np.nan,
                     roc.max(), v[np.argmax(roc)], full["gamma"].max()))
     return out

@@ -5,22 +5,27 @@ the two exact layers over about 50 m, so the density and its derivatives are smo
 integrator; the blended values differ from the exact ISA by less than 5e-4 (relative).
 """
 
+import math
+
 import casadi as ca
 
-from hera_sym.smooth import step
+from hera_sym.smooth import smooth_clip, step
 
 G0 = 9.80665  # standard gravity [m/s^2]
 R_AIR = 287.05287  # specific gas constant of air [J/(kg K)]
 GAMMA_AIR = 1.4  # ratio of specific heats [-]
 T0 = 288.15  # sea-level temperature [K]
 P0 = 101325.0  # sea-level pressure [Pa]
-RHO0 = P0 / (R_AIR * T0)  # sea-level density [kg/m^3]
 LAPSE = 0.0065  # tropospheric lapse rate [K/m]
 H_TROPOPAUSE = 11000.0  # [m]
 T11 = T0 - LAPSE * H_TROPOPAUSE  # [K]
 P11 = P0 * (T11 / T0) ** (G0 / (R_AIR * LAPSE))  # [Pa]
 BLEND_WIDTH = 50.0  # [m]
-H_MAX = 20000.0  # upper limit of the lower stratosphere [m]
+H_MAX = 20000.0  # upper limit of the lower stratosphere: the model's validity [m]
+# far outside the validity the altitude is smoothly clipped, so the state stays finite (the
+# tropospheric formula alone turns NaN above 44 km); the clip is invisible inside it
+H_CLIP = (-20000.0, 40000.0)  # [m]
+CLIP_WIDTH = 0.1  # [m]
 
 
 def isa(h):
@@ -29,7 +34,11 @@ def isa(h):
     Returns
     -------
     (T [K], p [Pa], rho [kg/m^3], a [m/s])
+
+    Valid from sea level (and below) to ``H_MAX``; far outside, the altitude is smoothly
+    clipped into ``H_CLIP`` so that the state stays finite.
     """
+    h = smooth_clip(h, H_CLIP[0], H_CLIP[1], CLIP_WIDTH)
     s = step(h - H_TROPOPAUSE, BLEND_WIDTH)
     t_trop = T0 - LAPSE * h
     p_trop = P0 * (t_trop / T0) ** (G0 / (R_AIR * LAPSE))
@@ -59,3 +68,13 @@ def cas_from_tas(v_tas, h):
     qc = p * ((1.0 + 0.2 * m2) ** 3.5 - 1.0)
     a0 = (GAMMA_AIR * R_AIR * T0) ** 0.5
     return a0 * ca.sqrt(5.0 * ((qc / P0 + 1.0) ** (2.0 / 7.0) - 1.0))
+
+
+def tas_from_cas(cas, h):
+    """True airspeed [m/s] from calibrated airspeed [m/s] at altitude h [m] (subsonic);
+    the inverse of :func:`cas_from_tas`, for floats."""
+    _, p, _, a = (float(v) for v in isa(h))
+    a0 = math.sqrt(GAMMA_AIR * R_AIR * T0)
+    qc = P0 * ((1.0 + 0.2 * (cas / a0) ** 2) ** 3.5 - 1.0)
+    mach = math.sqrt(5.0 * ((qc / p + 1.0) ** (2.0 / 7.0) - 1.0))
+    return mach * a

@@ -130,8 +130,9 @@ def _envelope_run(args):
         raise UsageError(f"--plot {args.plot}: expected a .png, .svg or .pdf file name")
     if args.plot:
         check_writable(Path(args.plot).parent, f"--plot {args.plot}")
-    if args.write_tables:
-        check_writable(Path(args.write_tables), f"--write-tables {args.write_tables}")
+    if args.write_tables is not None:
+        folder = Path(args.write_tables or ac.dataset.path)
+        check_writable(folder, f"--write-tables {folder}")
     if args.mass > ac.mtom:
         raise UsageError(f"--mass {args.mass:g} kg is above the maximum take-off mass "
                          f"{ac.mtom:g} kg")
@@ -147,7 +148,9 @@ def _envelope_run(args):
         from hera_sym.plots import envelope_figure
 
         envelope_figure(ac, env, args.plot)
-        files += [args.plot, str(_svg(args.plot))]
+        files.append(args.plot)
+        if Path(args.plot).suffix.lower() == ".png":
+            files.append(str(Path(args.plot).with_suffix(".svg")))
     if args.write_tables is not None:
         from hera_sym.envelope_tables import write_envelope_tables
 
@@ -183,10 +186,6 @@ def check_writable(folder, flag):
         probe.unlink()
     except OSError as err:
         raise UsageError(f"{flag}: cannot write to {folder} ({err.strerror or err})") from None
-
-
-def _svg(path):
-    return Path(path).with_suffix(".svg")
 
 
 # -- hera gains (the tuning package) -------------------------------------------------------

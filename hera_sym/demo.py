@@ -25,9 +25,12 @@ POINTS = [(80.0, 0.0), (100.0, 1500.0), (110.0, 3000.0), (140.0, 6000.0), (120.0
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out"))
-    ap.add_argument("--mass", type=float, default=26000.0, help="mass [kg]")
+    ap.add_argument("--mass", type=float, default=None,
+                    help="mass [kg] (default: the dataset's default mass)")
     args = ap.parse_args(argv)
     ac = Aircraft.load()
+    if args.mass is None:
+        args.mass = ac.default_mass()
     print(f"UERA-class hybrid-electric aircraft, dataset {ac.dataset.path}")
     print(f"{'V':>6} {'h':>6} {'alpha':>6} {'elev':>6} {'thr':>5} {'Phi':>5} {'T':>7} "
           f"{'ker':>6} {'H2':>5} {'SP wn':>6} {'SP zeta':>7} {'Ph T':>6} {'Ph zeta':>7}")

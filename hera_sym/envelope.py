@@ -30,10 +30,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hera_sym import equilibrium as eq
-from hera_sym.atmosphere import G0, P0, T0, density, isa
-from hera_sym.errors import HeraError, TrimError
+from hera_sym.atmosphere import G0, density, isa, tas_from_cas
+from hera_sym.errors import HeraError
 
 SERVICE_ROC = 200.0 * 0.3048 / 60.0  # residual rate of climb at the service ceiling [m/s]
+GAMMA_BOUND = math.radians(35.0)  # |gamma| bound of the envelope NLP [rad]
+MIN_SPEED = 20.0  # lowest speed the envelope NLP considers [m/s]
 DESIGN_PARAMS = ("mass_kg", "wing_area_m2", "lift_scale", "thermal_power_w",
                  "electric_power_w")
 # weights on [V/100, gamma, ROC/10, h/1000, delta_T]; positive = minimize
@@ -62,7 +64,8 @@ class Boundary:
     Attributes
     ----------
     kind : str
-    value : the boundary in SI (V [m/s], gamma [rad], ROC [m/s] or h [m])
+    value : the boundary in SI (V [m/s], gamma [rad], ROC [m/s], h [m], or delta_T [-] for
+        ``min_throttle``)
     speed, altitude, alpha, elevator, throttle, gamma : the solution point (SI)
     sensitivities : d value / d design parameter, keys ``DESIGN_PARAMS``: per kg of total
         mass (zero-fuel mass raised at a fixed fuel load), per m^2 of wing area, per unit of
@@ -82,19 +85,6 @@ class Boundary:
     w: np.ndarray = None
 
 
-# kept for the trim module's error path
-StallPoint = Boundary
-
-
-def tas_from_cas(cas, h):
-    """True airspeed [m/s] from calibrated airspeed [m/s] at altitude h [m] (subsonic)."""
-    _, p, _, a = (float(v) for v in isa(h))
-    a0 = math.sqrt(1.4 * 287.05287 * T0)
-    qc = P0 * ((1.0 + 0.2 * (cas / a0) ** 2) ** 3.5 - 1.0)
-    mach = math.sqrt(5.0 * ((qc / p + 1.0) ** (2.0 / 7.0) - 1.0))
-    return mach * a
-
-
 def operating_speed_limit(ac, h):
     """min(V_MO as TAS, M_MO a) [m/s] at altitude h [m]."""
     vmo_cas, mmo = ac.operating_limits()[0:2]
@@ -107,12 +97,18 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
 
     Parameters
     ----------
+    kind : one of ``stall, min_level, max_level, gamma_max, roc, ceiling, min_throttle``
     mass : total mass [kg]
+    p : design parameters (default ``ac.p_default``)
     altitude : h [m] (not for ``ceiling``)
     roc : residual rate of climb [m/s] for ``ceiling`` (default: service, 200 ft/min)
     alpha_max : upper bound on alpha [rad] (default: the angle of the 1-g stall)
     x0 : optional initial scaled NLP variables (warm start)
     gamma : flight-path angle [rad] held by ``min_throttle``
+
+    Returns
+    -------
+    :class:`Boundary`; raises :class:`EnvelopeError` if the NLP does not converge.
     """
     p = np.asarray(ac.p_default if p is None else p, float)
     h_lo, h_hi = ac.dataset.tables["thrust"].ranges[2]
@@ -124,18 +120,23 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     par = np.concatenate([[m_ker, m_h2], p, _WEIGHTS[kind]])
     de_min, de_max = ac.operating_limits()[2:4]
     if alpha_max is None:
-        alpha_max = 0.6 if kind == "stall" else stall_alpha(ac)
-    v_lo, v_hi = ac.dataset.tables["thrust"].ranges[0]  # speeds covered by the thrust data
-    lbx = [-0.2, de_min, 0.0, -0.5, max(v_lo, 20.0) / eq.ENV_SCALE_V, h_lo / eq.ENV_SCALE_H]
-    ubx = [alpha_max, de_max, 1.5 if kind == "stall" else 1.0, 0.6, v_hi / eq.ENV_SCALE_V,
-           h_hi / eq.ENV_SCALE_H]
+        alpha_max = math.inf if kind == "stall" else stall_alpha(ac)
+    # bounds from the data: speeds of the thrust deck, angles of the lift table, throttles of
+    # the power-split table (beyond them the tables are clipped, not data)
+    v_lo, v_hi = ac.dataset.tables["thrust"].ranges[0]
+    a_lo, a_hi = (math.radians(x) for x in ac.dataset.tables["CL"].ranges[0])
+    t_lo, t_hi = ac.dataset.tables["Phi"].ranges[0]
+    lbx = [a_lo, de_min, 0.0, -GAMMA_BOUND, max(v_lo, MIN_SPEED) / eq.ENV_SCALE_V,
+           h_lo / eq.ENV_SCALE_H]
+    ubx = [min(alpha_max, a_hi), de_max, t_hi if kind == "stall" else 1.0, GAMMA_BOUND,
+           v_hi / eq.ENV_SCALE_V, h_hi / eq.ENV_SCALE_H]
     lbg = [0.0, 0.0, 0.0, -np.inf]
     ubg = [0.0, 0.0, 0.0, np.inf]
     if kind in ("stall", "min_level", "max_level"):
         lbx[3] = ubx[3] = 0.0
     if kind == "min_throttle":
         lbx[3] = ubx[3] = gamma
-        lbx[2] = -0.5  # so that "less than idle" is an answer, not an infeasible NLP
+        lbx[2] = t_lo  # so that "less than idle" is an answer, not an infeasible NLP
     if kind != "ceiling":
         lbx[5] = ubx[5] = altitude / eq.ENV_SCALE_H
     else:
@@ -166,7 +167,7 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
 def stall_alpha(ac):
     """Angle of attack at the 1-g stall [rad] (cached; independent of h and m)."""
     if "stall_alpha" not in ac._cache:
-        b = solve_boundary(ac, "stall", ac.default_mass(), 0.0, alpha_max=0.6)
+        b = solve_boundary(ac, "stall", ac.default_mass(), 0.0, alpha_max=math.inf)
         ac._cache["stall_alpha"] = b.alpha
     return ac._cache["stall_alpha"]
 
@@ -184,11 +185,9 @@ def _initial(ac, kind, mass, altitude, p):
 
 
 def stall_speed(ac, altitude, mass, p=None):
-    """1-g stall speed: a :class:`Boundary` with ``speed`` = V_S [m/s]."""
-    try:
-        return solve_boundary(ac, "stall", mass, altitude, p=p)
-    except EnvelopeError as err:
-        raise TrimError(str(err), "solver") from None
+    """1-g stall speed: a :class:`Boundary` with ``speed`` = V_S [m/s]; raises
+    :class:`EnvelopeError` when it cannot be solved."""
+    return solve_boundary(ac, "stall", mass, altitude, p=p)
 
 
 def max_speed(ac, altitude, mass, p=None):
@@ -219,7 +218,9 @@ def _solve_first(ac, kind, mass, h, p, starts):
 
 @dataclass
 class Envelope:
-    """The level-flight envelope of one mass on an altitude grid (SI units; lists)."""
+    """The level-flight envelope of one mass on an altitude grid: arrays over ``altitude``
+    [m] in SI units (speeds [m/s], rates of climb [m/s], angles [rad]) and the ceilings and
+    sea-level points as :class:`Boundary` objects."""
 
     mass: float
     altitude: np.ndarray

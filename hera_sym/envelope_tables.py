@@ -73,7 +73,7 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
     vv = rr * vmin[:, None, :]
     res = trim_batch(ac, vv.ravel(), hh.ravel(), mm.ravel(), throttle=1.0)
     gam = res["gamma"].reshape(hh.shape)
-    conv = (res["residual_norm"] < 1e-8).reshape(hh.shape)
+    conv = res["converged"].reshape(hh.shape)
     # full-throttle gamma and its slope just above V_S; near the ceiling, where the aircraft
     # descends at full throttle at V_S, the trim may need a little more speed to converge
     h2, m2 = np.meshgrid(altitudes, masses, indexing="ij")
@@ -84,7 +84,7 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
         va = vmin.ravel() * factor
         a = trim_batch(ac, va, h2.ravel(), m2.ravel(), throttle=1.0)
         b = trim_batch(ac, va * 1.002, h2.ravel(), m2.ravel(), throttle=1.0)
-        ok = (a["residual_norm"] < 1e-8) & (b["residual_norm"] < 1e-8) & np.isnan(g1)
+        ok = a["converged"] & b["converged"] & np.isnan(g1)
         r1[ok] = factor
         g1[ok] = a["gamma"][ok]
         slope[ok] = (b["gamma"][ok] - a["gamma"][ok]) / (0.002 * factor)

@@ -1,4 +1,4 @@
-"""Symbolic equilibrium problems: trim residuals, rootfinders and the stall-speed NLP.
+"""Symbolic equilibrium problems: trim residuals, rootfinders and the envelope NLP.
 
 Everything here builds CasADi objects once per aircraft (cached on ``Aircraft._cache``);
 the numeric drivers live in :mod:`hera_sym.trim` and :mod:`hera_sym.envelope`.

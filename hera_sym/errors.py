@@ -12,7 +12,9 @@ class DataError(HeraError):
 
 class TrimError(HeraError):
     """An operating point cannot be trimmed: the message names the violated limit (``stall``,
-    ``thrust``, ``idle``, ``ceiling``, ``data range``, ``mass``) and by how much.
+    ``thrust``, ``idle``, ``elevator``, ``throttle``, ``mass``, ``speed``, ``data range``,
+    ``request``, ``solver``) and by how much; a level trim above the absolute ceiling is a
+    ``thrust`` limit whose message says so.
 
     Attributes
     ----------

@@ -19,6 +19,7 @@ from hera_sym.plant import INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS, STATE_NAMES, 
 
 LIN_OUTPUTS = ("V", "alpha", "gamma", "h", "theta", "q", "thrust", "E_dot")
 MODE_STATES = ("u", "w", "q", "theta", "z_E")
+SHORT_PERIOD_MIN_WN = 0.5  # [rad/s] a lone oscillatory pair faster than this is the short period
 
 
 def jacobian_function(ac):
@@ -93,9 +94,9 @@ def modes(a):
         return [_mode("short_period", cplx[-1]), _mode("phugoid", cplx[0])]
     if len(cplx) == 1:
         # one oscillatory pair: the short period if fast, else the phugoid
-        if abs(cplx[0]) > 0.5:
-            slow = real[1] if len(real) > 1 else real[0]
-            return [_mode("short_period", cplx[0]), _real_pair("phugoid", real[0], slow)]
+        # real[0] is the height mode (near zero): the phugoid is the next two real roots
+        if abs(cplx[0]) > SHORT_PERIOD_MIN_WN:
+            return [_mode("short_period", cplx[0]), _real_pair("phugoid", real[1], real[2])]
         return [_real_pair("short_period", real[-2], real[-1]), _mode("phugoid", cplx[0])]
     return [_real_pair("short_period", real[-2], real[-1]),
             _real_pair("phugoid", real[1], real[2])]

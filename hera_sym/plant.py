@@ -26,9 +26,9 @@ import casadi as ca
 import numpy as np
 
 from hera_sym import aero, propulsion
-from hera_sym.atmosphere import G0, isa
+from hera_sym.atmosphere import G0, cas_from_tas, isa
 from hera_sym.data import load_dataset
-from hera_sym.tables import TableSet
+from hera_sym.tables import TableSet, out_of_range
 
 STATE_NAMES = ("u", "w", "q", "x_E", "z_E", "theta", "m_ker", "m_H2")
 STATE_UNITS = ("m/s", "m/s", "rad/s", "m", "m", "rad", "kg", "kg")
@@ -94,7 +94,7 @@ def _forces_and_rates(const, tables, x, u, p):
     hdot = speed * ca.sin(gamma)
     lift = qbar * area * cl
     fz_total = fz - lam * adot * ca_
-    cas = _cas(speed, h)
+    cas = cas_from_tas(speed, h)
     out = {
         "V": speed, "alpha": alpha, "gamma": gamma, "h": h, "theta": theta, "q": q,
         "mach": pp["mach"], "cas": cas, "mass": mass, "Iyy": iyy, "thrust": thrust,
@@ -106,12 +106,6 @@ def _forces_and_rates(const, tables, x, u, p):
         "E_dot": hdot / speed + vdot / G0, "rho": rho, "qbar": qbar,
     }
     return xdot, out
-
-
-def _cas(speed, h):
-    from hera_sym.atmosphere import cas_from_tas
-
-    return cas_from_tas(speed, h)
 
 
 class Aircraft:
@@ -139,7 +133,6 @@ class Aircraft:
         x = ca.SX.sym("x", len(STATE_NAMES))
         u = ca.SX.sym("u", len(INPUT_NAMES))
         p = ca.SX.sym("p", len(PARAM_NAMES))
-        self.tables.reset_queries()
         xdot, out = _forces_and_rates(self.const, self.tables, x, u, p)
         self.x_sym, self.u_sym, self.p_sym = x, u, p
         self.xdot_sym, self.out_sym = xdot, out
@@ -149,7 +142,7 @@ class Aircraft:
         self.outputs = ca.Function("outputs", [x, u, p], list(out.values()), names_in,
                                    list(out))
         qs = self.tables.queries()
-        # deduplicate by label (a table queried twice with the same axis)
+        # deduplicate (the same table axis queried twice with the same expression)
         seen, labels, exprs, lows, highs = set(), [], [], [], []
         for lab, e, lo, hi in qs:
             key = (lab, str(e))
@@ -185,14 +178,18 @@ class Aircraft:
         """Zero-fuel mass m_0 [kg]."""
         return self.const["mass"]["zero_fuel_mass"]
 
+    @property
+    def hydrogen_share(self):
+        """Hydrogen fraction of the fuel mass [-], from the default fuel load."""
+        m = self.const["mass"]
+        return m["hydrogen_default"] / (m["kerosene_default"] + m["hydrogen_default"])
+
     def fuel_split(self, mass, zero_fuel_mass=None):
         """Split the fuel of total ``mass`` [kg] into (m_ker, m_H2) [kg] in the ratio of the
-        default fuel load of ``aircraft.toml``."""
-        m = self.const["mass"]
+        default fuel load of ``aircraft.toml`` (:attr:`hydrogen_share`)."""
         m0 = self.zero_fuel_mass if zero_fuel_mass is None else zero_fuel_mass
         fuel = mass - m0
-        share = m["hydrogen_default"] / (m["kerosene_default"] + m["hydrogen_default"])
-        return fuel * (1.0 - share), fuel * share
+        return fuel * (1.0 - self.hydrogen_share), fuel * self.hydrogen_share
 
     def default_mass(self):
         """Mass with the default fuel load [kg]."""
@@ -207,8 +204,6 @@ class Aircraft:
 
     def data_violations(self, x, u, p=None):
         """Table queries outside the data at (x, u, p): list of messages (empty if none)."""
-        from hera_sym.tables import out_of_range
-
         p = self.p_default if p is None else p
         vals = np.array(self.queries(x, u, p)).ravel()
         return out_of_range(self.query_labels, vals, self.query_low, self.query_high)

@@ -7,7 +7,6 @@ the returned Figure); matplotlib is imported lazily so the CLI starts fast.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,7 @@ def roc_map(ac, env, speeds=None, n_alt=30):
     res = trim_batch(ac, vv.ravel(), hh.ravel(), env.mass, throttle=1.0)
     roc = (vv.ravel() * np.sin(res["gamma"]))
     vs = np.interp(hh.ravel(), env.altitude, env.stall_speed)
-    bad = (res["residual_norm"] > 1e-8) | (vv.ravel() < vs)
+    bad = ~res["converged"] | (vv.ravel() < vs)
     roc[bad] = np.nan
     return vv, hh, roc.reshape(vv.shape)
 
@@ -40,7 +39,7 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
     Parameters
     ----------
     env : :class:`hera_sym.envelope.Envelope`
-    path : file to write (PNG; an SVG is written beside it), or None
+    path : file to write (.png, with an .svg beside it; or .svg, .pdf), or None
     trajectories : optional list of ``(label, V [m/s] array, h [m] array)`` drawn on top
     roc : optional precomputed ``roc_map`` result
 
@@ -78,7 +77,8 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=130)
-        fig.savefig(path.with_suffix(".svg"))
+        if path.suffix.lower() == ".png":
+            fig.savefig(path.with_suffix(".svg"))
     return fig
 
 
@@ -105,8 +105,3 @@ def trim_curves_figure(ac, speeds, altitudes, mass, path=None):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=130)
     return fig
-
-
-def deg(x):
-    """Radians to degrees for arrays and floats."""
-    return np.degrees(x) if isinstance(x, np.ndarray) else math.degrees(x)

@@ -34,7 +34,8 @@ class OperatingPoint:
     Attributes
     ----------
     speed [m/s], altitude [m], mass [kg], gamma [rad], alpha [rad], theta [rad],
-    elevator [rad], throttle [-], x, u, p : arrays, residual_norm [-], success : bool,
+    elevator [rad], throttle [-], x, u, p : arrays, residual_norm : 2-norm of
+    (u_dot, w_dot [m/s^2], q_dot [rad/s^2]), success : bool,
     status : str, outputs : dict of plant outputs (SI, see ``plant.OUTPUT_UNITS``),
     warnings : list of str (table queries outside the data: an error when checked),
     advisories : list of str (operating limits exceeded, e.g. V_MO/M_MO), variant : str
@@ -115,20 +116,21 @@ def _guess(ac, speed, altitude, mass, gamma, p):
     return np.radians(alpha_deg), np.radians(de_deg)
 
 
-def _check_request(ac, altitude, mass, speed=None):
+def _check_request(ac, altitude, mass, speed=None, p=None):
     lo, hi = ac.dataset.tables["thrust"].ranges[2]
     if not lo <= altitude <= hi:
         raise TrimError(f"data range: altitude {altitude:g} m is outside the propulsion data "
                         f"[{lo:g}, {hi:g}] m", "data range",
                         lo - altitude if altitude < lo else altitude - hi)
-    m0, mtom = ac.zero_fuel_mass, ac.mtom
+    m0 = ac.zero_fuel_mass if p is None else float(p[0])
+    mtom = ac.mtom
     if mass > mtom * (1 + 1e-12):
         raise TrimError(f"mass: {mass:g} kg is above the maximum take-off mass {mtom:g} kg",
                         "mass", mass - mtom)
     if mass < m0:
         raise TrimError(f"mass: {mass:g} kg is below the zero-fuel mass {m0:g} kg", "mass",
                         m0 - mass)
-    m_ker, m_h2 = ac.fuel_split(mass)
+    m_ker, m_h2 = ac.fuel_split(mass, m0)
     cap = ac.const["mass"]
     for name, val, key in (("kerosene", m_ker, "kerosene_capacity"),
                            ("hydrogen", m_h2, "hydrogen_capacity")):
@@ -144,8 +146,6 @@ def _variant(speed, gamma, throttle):
     for name, fixed in eq.VARIANTS.items():
         if all(given[f] for f in fixed) and sum(given.values()) == 2:
             return name
-    if given["V"] and not given["delta_T"]:
-        return "speed"
     raise TrimError("trim needs two of speed, gamma and throttle (speed and gamma, speed and "
                     "throttle, or gamma and throttle)", "request")
 
@@ -181,7 +181,7 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     variant = _variant(speed, gamma, throttle)
     p = np.asarray(ac.p_default if p is None else p, float)
     mass = ac.default_mass() if mass is None else float(mass)
-    _check_request(ac, altitude, mass, speed)
+    _check_request(ac, altitude, mass, speed, p)
     if throttle is not None and not 0.0 <= throttle <= 1.0:
         raise TrimError(f"throttle: {throttle:g} is outside [0, 1] (idle to full throttle)",
                         "throttle", max(-throttle, throttle - 1.0))
@@ -266,11 +266,11 @@ def _raise_if_infeasible(ac, op):
     if not problems:
         return
     if op.variant != "free_speed" or not op.success:
-        from hera_sym.envelope import stall_speed
+        from hera_sym.envelope import EnvelopeError, stall_speed
 
         try:
             vs = stall_speed(ac, op.altitude, op.mass, p=op.p).speed
-        except TrimError:
+        except EnvelopeError:
             vs = float("nan")
         speed = op.speed if op.variant != "free_speed" else float("nan")
         if math.isfinite(vs) and speed < vs:
@@ -366,10 +366,12 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
     """Trim many (V, h, m, gamma) points with one mapped rootfinder (nothing rebuilt).
 
     Parameters are broadcast to a common 1-D shape. Returns a dict of arrays: ``alpha``,
-    ``delta_e``, ``delta_T`` [rad, rad, -], ``gamma`` [rad], ``residual_norm`` and ``success``
-    (bool: converged and inside 0 <= delta_T <= 1 and below the stall angle). Infeasible
-    points are flagged, not raised. With ``throttle`` given (scalar or array), the flight-path
-    angle is solved for instead of the throttle (given-throttle variant).
+    ``delta_e``, ``delta_T`` [rad, rad, -], ``gamma`` [rad], ``residual_norm``, ``converged``
+    (residual below ``RESIDUAL_TOL``) and ``success`` (converged, 0 <= delta_T <= 1, below the
+    stall angle and within the elevator limits, as :func:`trim` checks). Infeasible points
+    are flagged, not raised; table-range warnings are not checked here. With ``throttle``
+    given (scalar or array), the flight-path angle is solved for instead of the throttle
+    (given-throttle variant).
     """
     p = np.asarray(ac.p_default if p is None else p, float)
     v = np.atleast_1d(np.asarray(speeds, float))
@@ -394,11 +396,13 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
         dt_out, gam_out = zf[2], gm.copy()
     else:
         dt_out, gam_out = dtv.copy(), zf[2]
-    ok = ((rnorm < RESIDUAL_TOL) & (dt_out >= 0.0) & (dt_out <= 1.0) & (zf[0] <= a_stall)
-          & np.all(np.isfinite(zf), axis=0))
+    converged = (rnorm < RESIDUAL_TOL) & np.all(np.isfinite(zf), axis=0)
+    de_min, de_max = ac.operating_limits()[2:4]
+    ok = (converged & (dt_out >= -1e-9) & (dt_out <= 1.0 + 1e-9) & (zf[0] <= a_stall)
+          & (zf[1] >= de_min) & (zf[1] <= de_max))
     return {"speed": v.copy(), "altitude": h.copy(), "mass": m.copy(), "gamma": gam_out,
             "alpha": zf[0], "delta_e": zf[1], "delta_T": dt_out, "residual_norm": rnorm,
-            "success": ok}
+            "converged": converged, "success": ok}
 
 
 def trim_sensitivity(ac, op):
@@ -417,8 +421,7 @@ def trim_sensitivity(ac, op):
                     "gamma": op.gamma, "V": op.speed}[n] for n in free])
     _, jac = eq.sensitivity_function(ac, variant)(z0, pp)
     jac = np.array(jac)
-    share = 1.0 - ac.fuel_split(op.mass, op.p[0])[0] / (op.mass - op.p[0]) \
-        if op.mass > op.p[0] else 0.0
+    share = ac.hydrogen_share
     dmass = jac[:, 3] * (1.0 - share) + jac[:, 4] * share
     names = {"V": "speed", "gamma": "gamma", "delta_T": "throttle"}
     out = {}

@@ -131,11 +131,19 @@ def test_interpolated_gains_meet_the_floor_off_grid(small):
 
 def test_interpolants_reproduce_the_tables(small):
     out, _, gs = small
-    f = gain_interpolants(out)
+    ts = gain_interpolants(out)
     for n in GAIN_NAMES:
         for i, v in enumerate(gs.speeds_mps):
             for j, h in enumerate(gs.altitudes_m):
-                assert float(f[n]([v, h])) == pytest.approx(gs.gains[n][i, j], rel=1e-9)
+                edge = i in (0, len(gs.speeds_mps) - 1) or j in (0, len(gs.altitudes_m) - 1)
+                # the smooth range clip moves a query on the edge of the grid by 0.1 % of the
+                # range, and one inside it by (clip width)^2 / (4 distance to the edge)
+                rel = 5e-3 if edge else 2e-5
+                assert float(ts(n, v, h)) == pytest.approx(gs.gains[n][i, j], rel=rel)
+        # outside the grid the gain holds its edge value instead of dropping to zero
+        v_out, h_out = gs.speeds_mps[-1] + 30.0, gs.altitudes_m[-1] + 2000.0
+        edge = float(ts(n, gs.speeds_mps[-1], gs.altitudes_m[-1]))
+        assert float(ts(n, v_out, h_out)) == pytest.approx(edge, rel=5e-3)
 
 
 def _linear(axes, values, pts):

@@ -286,7 +286,7 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     -------
     GridResult
     """
-    from hera_sym.envelope import stall_speed
+    from hera_sym.envelope import EnvelopeError, stall_speed
     from hera_sym.plant import Aircraft
     from tuning.plants import Gains
     from tuning.smoothing import smooth_fill_log
@@ -301,7 +301,7 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     for h in altitudes:
         try:
             vs[h] = stall_speed(ac, h, mass).speed
-        except TrimError:
+        except EnvelopeError:
             vs[h] = math.nan  # the trim then decides alone
     nv, nh = len(speeds), len(altitudes)
     tasks = [(i * nh + j, float(v), float(h), mass, vs[h], spec)

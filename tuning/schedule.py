@@ -101,18 +101,20 @@ def load_gain_set(folder=None):
 
 
 def gain_interpolants(folder=None, tables=None):
-    """``{name: casadi.Function}``: B-spline ``K(vertcat(V, h))`` of each gain table."""
-    from hera_sym.tables import bspline_interpolant
+    """The gain tables as a :class:`hera_sym.tables.TableSet`: B-spline interpolants
+    ``ts(name, V [m/s], h [m])`` with the same smooth range clip as every other table (a bare
+    CasADi B-spline returns 0 outside its knots), as the controller reads them."""
+    from hera_sym.tables import TableSet
 
-    tables = load_gain_tables(folder) if tables is None else tables
-    return {n: bspline_interpolant(f"gain_{n}", t.axes, t.values) for n, t in tables.items()}
+    return TableSet(load_gain_tables(folder) if tables is None else tables)
 
 
 def interpolate_gains(interpolants, speed, altitude):
-    """:class:`tuning.plants.Gains` at (speed [m/s], altitude [m]) from the interpolants."""
+    """:class:`tuning.plants.Gains` at (speed [m/s], altitude [m]) from
+    :func:`gain_interpolants`."""
     from tuning.plants import Gains
 
-    return Gains(**{n: float(f([speed, altitude])) for n, f in interpolants.items()})
+    return Gains(**{n: float(interpolants(n, speed, altitude)) for n in GAIN_NAMES})
 
 
 def check_between(points, folder=None, dataset=None, mass=None, spec=DEFAULT_SPEC):
@@ -130,8 +132,7 @@ def check_between(points, folder=None, dataset=None, mass=None, spec=DEFAULT_SPE
     exists and V >= 1.1 V_S), ``stall_speed_mps`` and the check of
     :func:`tuning.design.verify` (``None`` where no level trim exists).
     """
-    from hera_sym.envelope import stall_speed
-    from hera_sym.errors import TrimError
+    from hera_sym.envelope import EnvelopeError, stall_speed
     from hera_sym.plant import Aircraft
     from tuning.grid import check_record
     from tuning.spec import STALL_SPEED_FACTOR
@@ -146,7 +147,7 @@ def check_between(points, folder=None, dataset=None, mass=None, spec=DEFAULT_SPE
         if h not in vs:
             try:
                 vs[h] = stall_speed(ac, h, mass).speed
-            except TrimError:
+            except EnvelopeError:
                 vs[h] = float("nan")
         g = interpolate_gains(interps, v, h)
         chk = check_record(ac, v, h, mass, spec, g)
