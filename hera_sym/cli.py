@@ -11,6 +11,7 @@ import math
 import sys
 from pathlib import Path
 
+from hera_sym.data import json_safe
 from hera_sym.errors import HeraError
 
 
@@ -257,28 +258,10 @@ def main(argv=None):
         print(f"hera {args.command}: interrupted", file=sys.stderr)
         return 130
     if isinstance(result, dict):
-        print(json.dumps(_finite(result), indent=2, allow_nan=False, default=_json_default))
+        print(json.dumps(json_safe(result), indent=2, allow_nan=False, default=str))
     elif result:
         print(result)
     return 0
-
-
-def _finite(obj):
-    """JSON cannot hold inf or NaN: they become null (e.g. the period of a real mode)."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def _json_default(obj):
-    try:
-        return float(obj)
-    except (TypeError, ValueError):
-        return str(obj)
 
 
 if __name__ == "__main__":

@@ -287,11 +287,35 @@ def load_aircraft_toml(path):
     return out
 
 
-def write_table(path, axes_spec, value_spec, axes, values):
+def json_safe(obj, digits=None):
+    """A JSON-ready copy of ``obj``: numpy scalars and arrays to Python, inf and NaN to None
+    (JSON has neither; e.g. the period of a real mode), floats optionally rounded to
+    ``digits`` significant digits."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [json_safe(v, digits) for v in (obj.tolist() if isinstance(obj, np.ndarray)
+                                                else obj)]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        if not math.isfinite(x):
+            return None
+        return float(f"{x:.{digits}g}") if digits else x
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_table(path, axes_spec, value_spec, axes, values, digits=10):
     """Write a table in the long CSV format read by :func:`load_table` (first axis slowest).
 
     ``axes_spec``: [(column, unit)] per axis; ``value_spec``: (column, unit); ``axes``: 1-D
-    breakpoint arrays; ``values``: array of shape ``tuple(len(a) for a in axes)``.
+    breakpoint arrays; ``values``: array of shape ``tuple(len(a) for a in axes)``;
+    ``digits``: significant digits written. Returns the path.
     """
     values = np.asarray(values, float)
     shape = tuple(len(a) for a in axes)
@@ -302,9 +326,11 @@ def write_table(path, axes_spec, value_spec, axes, values):
     grids = np.meshgrid(*[np.asarray(a, float) for a in axes], indexing="ij")
     cols = [g.ravel() for g in grids] + [values.ravel()]
     header = ",".join(f"{c} [{u}]" for c, u in list(axes_spec) + [value_spec])
-    lines = [header] + [",".join(f"{x:.10g}" for x in row) for row in zip(*cols, strict=True)]
+    lines = [header] + [",".join(f"{x:.{digits}g}" for x in row)
+                        for row in zip(*cols, strict=True)]
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)
 
 
 @lru_cache(maxsize=8)

@@ -32,11 +32,11 @@ Files written to the gains folder (default ``<dataset>/gains``):
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
+from hera_sym.data import json_safe, write_table
 from tuning.spec import GAIN_DESCRIPTIONS, GAIN_NAMES, GAIN_UNITS
 
 TABLE_AXES = [("airspeed", "m/s"), ("altitude", "m")]
@@ -57,39 +57,16 @@ MAT_LAYOUT = ("2-D lookup tables over (airspeed V [m/s], altitude h [m]): rows =
               "altitudes_m, u1 = V, u2 = h). Units in the struct 'units'.")
 
 
-def _fmt(x):
-    return f"{float(x):.12g}"
-
-
 def write_csv(path, speeds, altitudes, name, values):
-    """One gain table in the long dataset format (airspeed slowest)."""
-    values = np.asarray(values, float)
-    if values.shape != (len(speeds), len(altitudes)) or not np.all(np.isfinite(values)):
-        raise ValueError(f"{name}: expected a finite {len(speeds)} x {len(altitudes)} table")
-    lines = [f"airspeed [m/s],altitude [m],{name} [{GAIN_UNITS[name]}]"]
-    for i, v in enumerate(speeds):
-        for j, h in enumerate(altitudes):
-            lines.append(f"{_fmt(v)},{_fmt(h)},{_fmt(values[i, j])}")
-    Path(path).write_text("\n".join(lines) + "\n")
-    return Path(path)
+    """One gain table in the long dataset format (airspeed slowest), 12 significant digits
+    (the numbers every check uses, see ``tuning.grid``)."""
+    return write_table(path, TABLE_AXES, (name, GAIN_UNITS[name]), [speeds, altitudes],
+                       values, digits=12)
 
 
 def _clean(obj):
-    """JSON-safe copy: inf/nan -> None, numpy -> Python, floats to 8 significant digits."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        x = float(obj)
-        return float(f"{x:.8g}") if math.isfinite(x) else None
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    return obj
+    """JSON-safe copy with floats at 8 significant digits (records.json)."""
+    return json_safe(obj, digits=8)
 
 
 def write_records(path, result):
