@@ -218,13 +218,9 @@ def load_table(path, axes_spec, value_spec, name=None):
     n = min(len(expected), data.shape[0])
     bad = np.nonzero(np.any(data[:n, :naxes] != expected[:n], axis=1))[0]
     if bad.size:
+        # (consecutive repeats were refused above: this is a gap in the grid)
         j = int(bad[0])
         line = rows[j][0]
-        if j > 0 and np.all(data[j, :naxes] == data[j - 1, :naxes]):
-            point = ", ".join(f"{c} = {v:g}" for c, v in zip(names, data[j, :naxes],
-                                                              strict=True))
-            raise DataError(f"{path}: line {line}: repeated grid point ({point}), same as line "
-                            f"{rows[j - 1][0]}")
         k = int(np.nonzero(data[j, :naxes] != expected[j])[0][0])
         raise DataError(f"{path}: line {line}: {names[k]} = {data[j, k]:g} where "
                         f"{expected[j, k]:g} was expected (breakpoints must be increasing, on a "

@@ -241,16 +241,6 @@ class PointPlant:
         s = sys.sub([inj], [ctrl])
         return LinearSystem(s.a, s.b, -s.c, -s.d, s.inputs, s.outputs)
 
-    def thrust_design_plant(self):
-        """``T/delta_T,cmd = (dT/d delta_T)/(tau_P s + 1)`` with the loop delay, as a
-        ``control.StateSpace`` (the plant the throttle PI is designed on)."""
-        import control
-
-        lag = control.tf([self.thrust_gain_n], [self.power_time_constant_s, 1.0])
-        if self.delay_s > 0 and self.pade_order > 0:
-            lag = lag * control.tf(*control.pade(self.delay_s, self.pade_order))
-        return control.ss(lag)
-
     def airframe_pitch_tf(self):
         """theta/delta_e of the airframe alone (throttle held, no lags) as
         ``control.StateSpace``: the classical attitude transfer function for the record."""
