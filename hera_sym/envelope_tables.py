@@ -13,7 +13,9 @@ Regenerate with one command: ``hera envelope --write-tables`` (or
 gamma_max is the full-throttle steady flight-path angle. It is tabulated against V/V_S rather
 than V: the curve bends sharply just above the stall, and on a V/V_S axis that bend sits at
 the same place for every (h, m), so the B-spline follows it instead of smearing it across the
-mass and altitude axes. :func:`gamma_max` composes the two tables into gamma_max(h, V, m).
+mass and altitude axes; :func:`hera_sym.envelope_schedule.gamma_max` composes the two tables
+into gamma_max(h, V, m). This module computes and writes the tables (numeric: it solves the
+envelope); :mod:`hera_sym.envelope_schedule` reads them (no solver needed).
 Below V_S no steady flight exists; there the table continues the curve linearly with its
 slope at V_S (a C1 extension: a kink there would make the B-spline ring above V_S).
 """
@@ -24,24 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_sym.data import load_table, write_table
+from hera_sym.data import write_table
 from hera_sym.envelope import EnvelopeError, max_speed, solve_boundary
-from hera_sym.tables import TableSet
+from hera_sym.envelope_schedule import ENVELOPE_FILES
 from hera_sym.trim import trim_batch
 
 ALTITUDES = np.arange(0.0, 10000.0 + 1.0, 1000.0)  # [m]
 SPEED_RATIOS = np.round(np.arange(0.5, 2.3 + 1e-9, 0.025), 10)  # V/V_S [-]
 N_MASSES = 5
-
-SPEC_2D = [("altitude", "m"), ("mass", "kg")]
-SPEC_3D = [("altitude", "m"), ("speed_ratio", "-"), ("mass", "kg")]
-ENVELOPE_FILES = {
-    "V_min": ("envelope_stall_speed.csv", SPEC_2D, ("V_S", "m/s")),
-    "V_max": ("envelope_max_speed.csv", SPEC_2D, ("V_max", "m/s")),
-    "V_y": ("envelope_best_climb_speed.csv", SPEC_2D, ("V_y", "m/s")),
-    "gamma_max": ("envelope_gamma_max.csv", SPEC_3D, ("gamma_max", "rad")),
-}
-
 
 def default_masses(ac):
     """Mass breakpoints [kg] from the zero-fuel mass to MTOM."""
@@ -118,20 +110,3 @@ def write_envelope_tables(ac, folder=None, **grid):
         write_table(path, spec, value, axes, values)
         paths.append(path)
     return paths
-
-
-def load_envelope_tables(folder):
-    """Read the envelope tables of ``folder`` as a :class:`~hera_sym.tables.TableSet`
-    (B-spline interpolants with smooth range clipping): ``ts("V_min", h, m)``,
-    ``ts("V_max", h, m)``, ``ts("V_y", h, m)`` [m/s] and ``ts("gamma_max", h, V/V_S, m)``
-    [rad]; :func:`gamma_max` gives gamma_max(h, V, m)."""
-    folder = Path(folder)
-    tabs = {name: load_table(folder / fname, spec, value, name=name)
-            for name, (fname, spec, value) in ENVELOPE_FILES.items()}
-    return TableSet(tabs)
-
-
-def gamma_max(ts, altitude, speed, mass):
-    """gamma_max(h [m], V [m/s], m [kg]) [rad] from the envelope tables ``ts`` (floats or
-    CasADi expressions): the gamma_max table at V / V_min(h, m)."""
-    return ts("gamma_max", altitude, speed / ts("V_min", altitude, mass), mass)

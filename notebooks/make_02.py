@@ -52,7 +52,7 @@ from hera_sym import Aircraft
 from hera_sym.atmosphere import density
 from hera_sym.envelope import (DESIGN_PARAMS, SERVICE_ROC, ceilings, envelope, max_speed,
                                solve_boundary, stall_speed)
-from hera_sym.envelope_tables import gamma_max, load_envelope_tables
+from hera_sym.envelope_schedule import gamma_max, load_envelope_tables
 from hera_sym.plots import envelope_figure, roc_map
 from hera_sym.trim import trim_batch
 

@@ -20,7 +20,7 @@ from hera_sym.envelope import (
     stall_speed,
     tas_from_cas,
 )
-from hera_sym.envelope_tables import gamma_max, load_envelope_tables
+from hera_sym.envelope_schedule import gamma_max, load_envelope_tables
 from hera_sym.trim import trim, trim_batch
 
 
