@@ -102,6 +102,8 @@ def _trim_run(args):
                      f"period {m['period_s']:.1f} s"))
     for w in out["warnings"]:
         rows.append(("warning", w))
+    for w in out["advisories"]:
+        rows.append(("advisory", w))
     return "\n".join(f"{k:>15}  {v}" for k, v in rows)
 
 
