@@ -58,7 +58,7 @@ from tuning.cli import parse_range
 from tuning.export import write_all
 from tuning.grid import design_grid
 from tuning.plots import corner_points, corner_steps_figure, margins_figure, surface_figure
-from tuning.schedule import check_between, load_gain_set, midpoints
+from tuning.schedule import check_between, designed_cell_centres, load_gain_set
 from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS, GAIN_NAMES
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
@@ -164,12 +164,7 @@ cell whose four corners were designed, trim the aircraft, interpolate the gains 
 them with python-control against the same floor and target.
 """),
     ("code", r"""
-des = gs.status == "designed"
-cells = []
-for i in range(len(gs.speeds_mps) - 1):
-    for j in range(len(gs.altitudes_m) - 1):
-        if des[i:i + 2, j:j + 2].all():
-            cells.append(midpoints(gs.speeds_mps[i:i + 2], gs.altitudes_m[j:j + 2])[0])
+cells = designed_cell_centres(gs)
 checks = [r for r in check_between(cells, folder=folder, spec=spec) if r["flyable"]]
 pm = [r["check"]["pitch"]["margins"]["phase_margin_deg"] for r in checks]
 gm = [r["check"]["pitch"]["margins"]["gain_margin_db"] for r in checks]

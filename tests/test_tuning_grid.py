@@ -16,6 +16,7 @@ from tuning import cli
 from tuning.export import JSBSIM_COLUMN, JSBSIM_ROW, TABLE_AXES, read_jsbsim
 from tuning.schedule import (
     check_between,
+    designed_cell_centres,
     gain_interpolants,
     gains_folder,
     load_gain_set,
@@ -111,12 +112,7 @@ def test_interpolated_gains_meet_the_floor_off_grid(small):
     """casadi 'bspline' interpolants over the tables, as the controller builds them, at the
     cell centres whose four corners were designed and which are inside the envelope."""
     out, _, gs = small
-    des = gs.status == "designed"
-    pts = []
-    for i in range(len(gs.speeds_mps) - 1):
-        for j in range(len(gs.altitudes_m) - 1):
-            if des[i:i + 2, j:j + 2].all():
-                pts.append(midpoints(gs.speeds_mps[i:i + 2], gs.altitudes_m[j:j + 2])[0])
+    pts = designed_cell_centres(gs)
     assert len(pts) >= 4
     res = check_between(pts, folder=out)
     flyable = [r for r in res if r["flyable"]]

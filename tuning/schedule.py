@@ -163,3 +163,13 @@ def midpoints(speeds, altitudes):
     sv = 0.5 * (np.asarray(speeds)[1:] + np.asarray(speeds)[:-1])
     sh = 0.5 * (np.asarray(altitudes)[1:] + np.asarray(altitudes)[:-1])
     return [(float(v), float(h)) for v in sv for h in sh]
+
+
+def designed_cell_centres(gs):
+    """Centres (V [m/s], h [m]) of the grid cells of the :class:`GainSet` ``gs`` whose four
+    corners were designed: where interpolated gains are checked between grid points."""
+    des = np.asarray(gs.status) == "designed"
+    v, h = np.asarray(gs.speeds_mps), np.asarray(gs.altitudes_m)
+    return [((v[i] + v[i + 1]) / 2.0, (h[j] + h[j + 1]) / 2.0)
+            for i in range(len(v) - 1) for j in range(len(h) - 1)
+            if des[i:i + 2, j:j + 2].all()]
