@@ -44,8 +44,9 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hera_sym import Aircraft, TrimError, linearize, trim, trim_batch
-from hera_sym.linearize import matrices, modes
+from hera_sym import Aircraft, TrimError, trim_batch
+from hera_sym.linearize import linearize, matrices, modes
+from hera_sym.trim import trim
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3})

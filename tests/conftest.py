@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hera_sym import Aircraft, trim
+from hera_sym import Aircraft
+from hera_sym.trim import trim
 
 
 @pytest.fixture(scope="session")

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from hera_sym import trim
 from hera_sym.cli import main
+from hera_sym.trim import trim
 
 TRIM_KEYS = {
     "speed_mps", "altitude_m", "mass_kg", "gamma_deg", "alpha_deg", "theta_deg",

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hera_sym import OperatingPoint, TrimError, trim, trim_batch
+from hera_sym import OperatingPoint, TrimError, trim_batch
 from hera_sym.envelope import stall_speed
-from hera_sym.trim import RESIDUAL_TOL, trim_sensitivity
+from hera_sym.trim import RESIDUAL_TOL, trim, trim_sensitivity
 
 G = 9.80665
 
