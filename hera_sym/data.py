@@ -21,58 +21,147 @@ import numpy as np
 
 from hera_sym.errors import DataError
 
-DEFAULT_DATASET = Path(__file__).resolve().parent.parent / "tables" / "uera"
 
-# aircraft.toml schema: section -> key -> (unit, must be positive)
+def _bundled_dataset():
+    """The bundled UERA dataset folder.
+
+    ``tables/`` of the repository is installed as the package ``hera_sym.bundled`` (a
+    ``package-dir`` mapping in ``pyproject.toml``), so the same files are found through
+    :mod:`importlib.resources` in a wheel, an editable install and a source checkout on
+    ``sys.path`` alike; without any install the repository folder is used directly.
+    """
+    try:
+        from importlib.resources import files
+
+        return Path(str(files("hera_sym.bundled") / "uera"))
+    except ModuleNotFoundError:  # a source tree that was never installed
+        return Path(__file__).resolve().parent.parent / "tables" / "uera"
+
+
+DEFAULT_DATASET = _bundled_dataset()
+
+
+@dataclass(frozen=True)
+class Range:
+    """A plausible interval of one quantity, in ``unit`` (validation metadata, not data).
+
+    Written in interval notation (``"(0, 1]"``: open below, closed above); ``integer`` marks a
+    count. ``span`` (axes only) is the least extent ``last - first`` a breakpoint axis must
+    have, and ``cover`` an interval its breakpoints must enclose: both catch a column written
+    in the wrong unit (radians under ``[deg]``, km under ``[m]``).
+    """
+
+    text: str
+    unit: str
+    integer: bool = False
+    span: float = 0.0
+    cover: tuple = ()
+
+    @property
+    def bounds(self):
+        """(lo, hi, lo_open, hi_open)."""
+        lo, hi = self.text[1:-1].split(",")
+        return float(lo), float(hi), self.text[0] == "(", self.text[-1] == ")"
+
+    def contains(self, v):
+        """Elementwise: is ``v`` inside the interval (and an integer when required)?"""
+        lo, hi, lo_open, hi_open = self.bounds
+        v = np.asarray(v, float)
+        ok = (v > lo if lo_open else v >= lo) & (v < hi if hi_open else v <= hi)
+        if self.integer:
+            ok &= v == np.round(v)
+        return ok
+
+    def __str__(self):
+        unit = "" if self.unit == "-" else f" {self.unit}"
+        return f"{self.text}{unit}" + (" (an integer)" if self.integer else "")
+
+
+# aircraft.toml schema: section -> key -> plausible Range (with the unit the file must use).
+# Loose enough for any regional turboprop (a 5 t twin to a 70 t military transport), tight
+# enough to refuse a value in the wrong unit (kW under W, lb*ft^2 under kg*m^2, percent).
 AIRCRAFT_SCHEMA = {
     "geometry": {
-        "length": ("m", True),
-        "wing_span": ("m", True),
-        "wing_area": ("m^2", True),
-        "mean_chord": ("m", True),
-        "thrust_eccentricity": ("m", False),
-        "thrust_inclination": ("deg", False),
+        "length": Range("[3, 80]", "m"),
+        "wing_span": Range("[3, 80]", "m"),
+        "wing_area": Range("[3, 500]", "m^2"),
+        "mean_chord": Range("[0.2, 15]", "m"),
+        "thrust_eccentricity": Range("[-5, 5]", "m"),
+        "thrust_inclination": Range("[-15, 15]", "deg"),
     },
     "mass": {
-        "mtom": ("kg", True),
-        "zero_fuel_mass": ("kg", True),
-        "kerosene_capacity": ("kg", True),
-        "hydrogen_capacity": ("kg", True),
-        "kerosene_default": ("kg", False),
-        "hydrogen_default": ("kg", False),
-        "pitch_inertia_mtom": ("kg*m^2", True),
+        "mtom": Range("[500, 200000]", "kg"),
+        "zero_fuel_mass": Range("(0, 200000]", "kg"),
+        "kerosene_capacity": Range("(0, 100000]", "kg"),
+        "hydrogen_capacity": Range("(0, 100000]", "kg"),
+        "kerosene_default": Range("[0, 100000]", "kg"),
+        "hydrogen_default": Range("[0, 100000]", "kg"),
+        "pitch_inertia_mtom": Range("[1000, 1e8]", "kg*m^2"),
     },
     "aero": {
-        "CL_alphadot": ("1/rad", False),
-        "CL_q": ("1/rad", False),
-        "CM_alphadot": ("1/rad", False),
-        "CM_q": ("1/rad", False),
+        "CL_alphadot": Range("[-5, 15]", "1/rad"),
+        "CL_q": Range("[-5, 25]", "1/rad"),
+        "CM_alphadot": Range("[-50, 0]", "1/rad"),  # damping: never positive
+        "CM_q": Range("[-150, 0)", "1/rad"),  # pitch damping: negative
     },
     "propulsion": {
-        "units": ("-", True),
-        "thermal_power_sl": ("W", True),
-        "electric_power": ("W", True),
-        "gearbox_efficiency": ("-", True),
-        "thermal_idle_power": ("W", False),
-        "propeller_diameter": ("m", True),
+        "units": Range("[1, 8]", "-", integer=True),
+        "thermal_power_sl": Range("[50000, 2e7]", "W"),
+        "electric_power": Range("(0, 2e7]", "W"),
+        "gearbox_efficiency": Range("[0.5, 1]", "-"),
+        "thermal_idle_power": Range("[0, 2e6]", "W"),
+        "propeller_diameter": Range("[0.5, 8]", "m"),
     },
     "limits": {
-        "max_operating_cas": ("m/s", True),
-        "max_operating_mach": ("-", True),
-        "max_elevator": ("deg", False),
-        "min_elevator": ("deg", False),
+        "max_operating_cas": Range("[30, 250]", "m/s"),
+        "max_operating_mach": Range("(0, 0.95]", "-"),
+        "max_elevator": Range("[-45, 45]", "deg"),
+        "min_elevator": Range("[-45, 45]", "deg"),
     },
     "actuators": {
-        "elevator_time_constant": ("s", True),
-        "power_time_constant": ("s", True),
+        "elevator_time_constant": Range("(0, 2]", "s"),
+        "power_time_constant": Range("(0, 30]", "s"),
     },
 }
 
-# plausible range of each table's values (a typo such as 1e300 is refused on load)
-VALUE_RANGES = {
-    "CL": (-5.0, 5.0), "CD": (0.0, 5.0), "CM": (-5.0, 5.0), "P_TE_max": (0.0, 1e9),
-    "P_EM_max": (0.0, 1e9), "Phi": (-2.0, 2.0), "thrust": (-1e7, 1e7),
-    "fuel_kerosene": (-10.0, 10.0), "fuel_hydrogen": (-10.0, 10.0),
+# plausible ranges of quantities derived from several constants or tables (checked on load)
+DERIVED_RANGES = {
+    # mean_chord / (S / b): 1 for a rectangular wing, 4/3 for a pointed one (MAC)
+    "chord_ratio": Range("[0.85, 1.4]", "-"),
+    "aspect_ratio": Range("[4, 20]", "-"),  # b^2 / S
+    "wing_loading": Range("[100, 700]", "kg/m^2"),  # MTOM / S
+    "zero_fuel_fraction": Range("[0.4, 1)", "-"),  # zero_fuel_mass / MTOM
+    # radius of gyration in pitch at MTOM over the length, sqrt(I_yy / MTOM) / length
+    "gyration_ratio": Range("[0.07, 0.35]", "-"),
+    # installed shaft power over MTOM, units * eta_GB * (P_TE + P_EM) / MTOM
+    "power_loading": Range("[50, 800]", "W/kg"),
+    "idle_fraction": Range("[0, 0.5]", "-"),  # thermal_idle_power / thermal_power_sl
+    # the power tables at sea level, Mach 0 over the ratings of aircraft.toml
+    "rating_ratio": Range("[0.8, 1.25]", "-"),
+    # actuator-disk figure of merit T (V + v_i) / P_sh at P_sh > 0 (ideal propeller: 1)
+    "figure_of_merit": Range("[0.3, 1]", "-"),
+    # kerosene flow over thermal power at >= half the power axis (0.11-0.72 kg/kWh)
+    "kerosene_specific": Range("[3e-8, 2e-7]", "kg/J"),
+    # hydrogen flow over electric power at >= half the power axis: 1 / (eta * 120 MJ/kg)
+    "hydrogen_specific": Range("[8e-9, 5e-8]", "kg/J"),
+}
+
+# plausible range of every table column, by column name (axes and values alike)
+COLUMN_RANGES = {
+    "alpha": Range("[-90, 90]", "deg", span=10.0),
+    "delta_e": Range("[-60, 60]", "deg", span=10.0),
+    "C_L": Range("[-4, 4]", "-"), "C_D": Range("(0, 3]", "-"), "C_M": Range("[-4, 4]", "-"),
+    "altitude": Range("[-2000, 20000]", "m", span=1000.0),
+    "mach": Range("[0, 1.5]", "-", span=0.2),
+    "throttle": Range("[-0.5, 1.5]", "-", cover=(0.0, 1.0)),
+    "airspeed": Range("[0, 400]", "m/s", span=50.0),
+    "shaft_power": Range("[-5e7, 5e7]", "W", span=1e5),
+    "thermal_power": Range("[-5e7, 5e7]", "W", span=1e5),
+    "electric_power": Range("[-5e7, 5e7]", "W", span=1e5),
+    "P_TE_max": Range("[10000, 5e7]", "W"), "P_EM_max": Range("[1000, 5e7]", "W"),
+    "Phi": Range("[-2, 2]", "-"),
+    "thrust": Range("[-3e5, 3e5]", "N"),  # per propulsive unit
+    "kerosene_flow": Range("[-5, 5]", "kg/s"), "hydrogen_flow": Range("[-1, 1]", "kg/s"),
 }
 
 # table name -> (file, [(axis column, unit)], (value column, unit))
@@ -104,6 +193,7 @@ class Table:
     axes : list of 1-D arrays, strictly increasing breakpoints in the axis units
     axis_names, axis_units : lists of str
     values : ndarray of shape ``tuple(len(a) for a in axes)``, in ``value_unit``
+    lines : ndarray of int of the same shape: the file line of each grid point
     """
 
     name: str
@@ -114,6 +204,7 @@ class Table:
     value_name: str
     value_unit: str
     values: np.ndarray
+    lines: np.ndarray = None
 
     @property
     def ranges(self):
@@ -133,7 +224,8 @@ class Dataset:
 
 def _read_text(path):
     try:
-        return Path(path).read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (as some spreadsheet programs write) is accepted
+        return Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as err:
         raise DataError(f"{path}: not UTF-8 text (byte {err.start}), expected a text file") \
             from None
@@ -235,11 +327,16 @@ def load_table(path, axes_spec, value_spec, name=None):
     return Table(name=name or path.stem, path=path, axes=axes,
                  axis_names=[a[0] for a in axes_spec], axis_units=[a[1] for a in axes_spec],
                  value_name=value_spec[0], value_unit=value_spec[1],
-                 values=data[:, -1].reshape(shape))
+                 values=data[:, -1].reshape(shape),
+                 lines=np.array([r[0] for r in rows]).reshape(shape))
 
 
 def load_aircraft_toml(path):
-    """Read ``aircraft.toml``; return ``{section: {key: float}}`` in the schema units."""
+    """Read ``aircraft.toml``; return ``{section: {key: float}}`` in the schema units.
+
+    Every value must lie in its plausible :class:`Range` of :data:`AIRCRAFT_SCHEMA`, and the
+    constants must agree with each other (:func:`check_constants`).
+    """
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: file not found")
@@ -256,12 +353,15 @@ def load_aircraft_toml(path):
         got = raw.get(section)
         if got is None:
             raise DataError(f"{path}: missing section [{section}]")
+        if not isinstance(got, dict):
+            raise DataError(f"{path}: [{section}] must be a table of keys")
         for key in got:
             if key not in keys:
                 raise DataError(f"{path}: [{section}] unknown key '{key}', expected one of "
                                 f"{', '.join(keys)}")
         out[section] = {}
-        for key, (unit, positive) in keys.items():
+        for key, rng in keys.items():
+            unit = rng.unit
             where = f"{path}: [{section}] {key}"
             if key not in got:
                 raise DataError(f"{where}: missing, expected {{ value = ..., unit = \"{unit}\" }}")
@@ -273,14 +373,63 @@ def load_aircraft_toml(path):
             val = entry["value"]
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
                 raise DataError(f"{where}: value {val!r} is not a finite number")
-            if positive and val <= 0:
-                raise DataError(f"{where}: value {val} must be positive")
+            if not rng.contains(val):
+                raise DataError(f"{where}: value {val:g}{_u(unit)} is outside the plausible "
+                                f"range {rng}")
             out[section][key] = float(val)
-    m = out["mass"]
+    check_constants(path, out)
+    return out
+
+
+def _refuse(path, what, rng, value, hint=""):
+    if not rng.contains(value):
+        raise DataError(f"{path}: {what} = {value:.4g} is outside the plausible range "
+                        f"{rng}{hint}")
+
+
+def check_constants(path, const):
+    """Cross-checks of ``aircraft.toml`` (``const`` as returned by the loader): geometry,
+    mass and power ratios within :data:`DERIVED_RANGES`, elevator limits in order, and the
+    default fuel load within the tanks and MTOM. Raises :class:`DataError` naming the keys."""
+    geo, m, prop, lim = const["geometry"], const["mass"], const["propulsion"], const["limits"]
+    r = DERIVED_RANGES
+    _refuse(path, "[geometry] mean_chord / (wing_area / wing_span)", r["chord_ratio"],
+            geo["mean_chord"] * geo["wing_span"] / geo["wing_area"],
+            f" (mean_chord {geo['mean_chord']:g} m, S/b {geo['wing_area'] / geo['wing_span']:.4g}"
+            " m)")
+    _refuse(path, "[geometry] aspect ratio wing_span^2 / wing_area", r["aspect_ratio"],
+            geo["wing_span"] ** 2 / geo["wing_area"])
+    _refuse(path, "[mass] mtom / [geometry] wing_area (wing loading)", r["wing_loading"],
+            m["mtom"] / geo["wing_area"])
     if m["zero_fuel_mass"] >= m["mtom"]:
         raise DataError(f"{path}: [mass] zero_fuel_mass {m['zero_fuel_mass']:g} kg must be below "
                         f"mtom {m['mtom']:g} kg")
-    return out
+    _refuse(path, "[mass] zero_fuel_mass / mtom", r["zero_fuel_fraction"],
+            m["zero_fuel_mass"] / m["mtom"])
+    _refuse(path, "[mass] sqrt(pitch_inertia_mtom / mtom) / [geometry] length (radius of "
+            "gyration over length)", r["gyration_ratio"],
+            math.sqrt(m["pitch_inertia_mtom"] / m["mtom"]) / geo["length"])
+    for fuel in ("kerosene", "hydrogen"):
+        if m[f"{fuel}_default"] > m[f"{fuel}_capacity"]:
+            raise DataError(f"{path}: [mass] {fuel}_default {m[f'{fuel}_default']:g} kg is above "
+                            f"{fuel}_capacity {m[f'{fuel}_capacity']:g} kg")
+    fuel = m["kerosene_default"] + m["hydrogen_default"]
+    if not fuel > 0:
+        raise DataError(f"{path}: [mass] kerosene_default + hydrogen_default must be positive "
+                        "(their ratio splits every fuel load)")
+    if m["zero_fuel_mass"] + fuel > m["mtom"]:
+        raise DataError(f"{path}: [mass] zero_fuel_mass + kerosene_default + hydrogen_default = "
+                        f"{m['zero_fuel_mass'] + fuel:g} kg is above mtom {m['mtom']:g} kg")
+    shaft = prop["units"] * prop["gearbox_efficiency"] * (prop["thermal_power_sl"]
+                                                          + prop["electric_power"])
+    _refuse(path, "[propulsion] units * gearbox_efficiency * (thermal_power_sl + "
+            "electric_power) / [mass] mtom", r["power_loading"], shaft / m["mtom"])
+    _refuse(path, "[propulsion] thermal_idle_power / thermal_power_sl", r["idle_fraction"],
+            prop["thermal_idle_power"] / prop["thermal_power_sl"])
+    if not lim["min_elevator"] < 0.0 < lim["max_elevator"]:
+        raise DataError(f"{path}: [limits] min_elevator {lim['min_elevator']:g} deg and "
+                        f"max_elevator {lim['max_elevator']:g} deg: expected min_elevator < 0 < "
+                        "max_elevator (trailing edge up < 0 < trailing edge down)")
 
 
 def json_safe(obj, digits=None):
@@ -329,6 +478,109 @@ def write_table(path, axes_spec, value_spec, axes, values, digits=10):
     return Path(path)
 
 
+def _u(unit):
+    return "" if unit == "-" else f" {unit}"
+
+
+def check_table(tab, ranges=None):
+    """Refuse a table whose breakpoints or values leave their plausible :class:`Range`.
+
+    ``ranges``: column name -> Range (default :data:`COLUMN_RANGES`; columns without an
+    entry are not checked). Each axis must also span ``Range.span`` and enclose
+    ``Range.cover``. Raises :class:`DataError` naming the file, the line and the column.
+    """
+    ranges = COLUMN_RANGES if ranges is None else ranges
+    lines = tab.lines if tab.lines is not None else np.zeros(tab.values.shape, int)
+    for k, (col, unit, axis) in enumerate(zip(tab.axis_names, tab.axis_units, tab.axes,
+                                              strict=True)):
+        rng = ranges.get(col)
+        if rng is None:
+            continue
+        bad = np.nonzero(~rng.contains(axis))[0]
+        if bad.size:
+            i = int(bad[0])
+            line = int(np.take(lines, i, axis=k).ravel()[0])
+            raise DataError(f"{tab.path}: line {line}: breakpoint {col} = {axis[i]:g}{_u(unit)} "
+                            f"is outside the plausible range {rng}")
+        extent = float(axis[-1] - axis[0])
+        if extent < rng.span:
+            raise DataError(f"{tab.path}: line 1: axis {col} spans only {extent:g}{_u(unit)} "
+                            f"({axis[0]:g} to {axis[-1]:g}), expected at least {rng.span:g}"
+                            f"{_u(unit)} (a value in another unit?)")
+        if rng.cover and not (axis[0] <= rng.cover[0] and axis[-1] >= rng.cover[1]):
+            raise DataError(f"{tab.path}: line 1: axis {col} runs {axis[0]:g} to {axis[-1]:g}"
+                            f"{_u(unit)}, expected it to cover [{rng.cover[0]:g}, "
+                            f"{rng.cover[1]:g}]{_u(unit)}")
+    rng = ranges.get(tab.value_name)
+    if rng is not None:
+        bad = np.argwhere(~rng.contains(tab.values))
+        if bad.size:
+            _refuse_point(tab, tuple(bad[0]), f"{tab.value_name} = "
+                          f"{tab.values[tuple(bad[0])]:g}{_u(tab.value_unit)}", rng)
+
+
+def _refuse_point(tab, idx, what, rng):
+    pos = ", ".join(f"{n} = {a[i]:g}" for n, a, i in zip(tab.axis_names, tab.axes, idx,
+                                                         strict=True))
+    line = f"line {int(tab.lines[idx])}: " if tab.lines is not None else ""
+    raise DataError(f"{tab.path}: {line}{what} at ({pos}) is outside the plausible range {rng}")
+
+
+def check_dataset(const, tables, toml_path):
+    """Cross-checks between ``aircraft.toml`` and the tables (:data:`DERIVED_RANGES`): the
+    power tables agree with the ratings, the thrust table with an actuator disk of the
+    propeller diameter, the fuel tables with plausible specific consumptions, and the
+    elevator limits lie inside the aero tables' delta_e axis."""
+    from hera_sym.atmosphere import density
+
+    r = DERIVED_RANGES
+    prop = const["propulsion"]
+    for name, key in (("P_TE_max", "thermal_power_sl"), ("P_EM_max", "electric_power")):
+        tab = tables[name]
+        h, mach = tab.axes
+        if h[0] <= 0.0 <= h[-1] and mach[0] <= 0.0:
+            col = tab.values[:, 0]
+            ratio = float(np.interp(0.0, h, col)) / prop[key]
+            if not r["rating_ratio"].contains(ratio):
+                raise DataError(f"{tab.path}: {name} at sea level, Mach {mach[0]:g} is "
+                                f"{np.interp(0.0, h, col):.4g} W, {ratio:.3g} x [propulsion] {key} "
+                                f"{prop[key]:g} W of {toml_path}: expected a ratio in "
+                                f"{r['rating_ratio']}")
+    tab = tables["thrust"]
+    v, p, h = np.meshgrid(*tab.axes, indexing="ij")
+    rho = np.asarray(density(tab.axes[2]), float).ravel()[None, None, :] * np.ones_like(v)
+    area = math.pi * prop["propeller_diameter"] ** 2 / 4.0
+    t = tab.values
+    pos = p > 0.0
+    tp = np.maximum(t, 0.0)
+    vi = 0.5 * (-v + np.sqrt(v * v + 2.0 * tp / (rho * area)))
+    fom = np.where(pos, tp * (v + vi) / np.where(pos, p, 1.0), 0.5)
+    bad = np.argwhere(pos & ~r["figure_of_merit"].contains(fom))
+    if bad.size:
+        idx = tuple(bad[0])
+        _refuse_point(tab, idx, f"thrust {t[idx]:g} N: actuator-disk figure of merit "
+                      f"T (V + v_i) / P_sh = {fom[idx]:.3g} (propeller_diameter "
+                      f"{prop['propeller_diameter']:g} m)", r["figure_of_merit"])
+    for name, rng in (("fuel_kerosene", r["kerosene_specific"]),
+                      ("fuel_hydrogen", r["hydrogen_specific"])):
+        tab = tables[name]
+        power = tab.axes[0].reshape((-1,) + (1,) * (tab.values.ndim - 1))
+        high = np.broadcast_to(power >= 0.5 * tab.axes[0][-1], tab.values.shape)
+        spec = tab.values / np.where(power > 0.0, power, 1.0)
+        bad = np.argwhere(high & ~rng.contains(spec))
+        if tab.axes[0][-1] > 0.0 and bad.size:
+            idx = tuple(bad[0])
+            _refuse_point(tab, idx, f"{tab.value_name} per W = {spec[idx]:.3g} kg/J", rng)
+    lim = const["limits"]
+    for name in ("CL", "CD", "CM"):
+        tab = tables[name]
+        lo, hi = tab.ranges[1]
+        if not (lo <= lim["min_elevator"] and lim["max_elevator"] <= hi):
+            raise DataError(f"{toml_path}: [limits] min_elevator {lim['min_elevator']:g} deg to "
+                            f"max_elevator {lim['max_elevator']:g} deg: expected inside the "
+                            f"delta_e data [{lo:g}, {hi:g}] deg of {tab.path.name}")
+
+
 @lru_cache(maxsize=8)
 def load_dataset(path=None):
     """Load and validate the dataset folder ``path`` (default: the bundled UERA data).
@@ -342,13 +594,7 @@ def load_dataset(path=None):
     tables = {}
     for name, (fname, axes, value) in TABLE_SCHEMA.items():
         tab = load_table(path / fname, axes, value, name=name)
-        lo, hi = VALUE_RANGES[name]
-        bad = np.argwhere((tab.values < lo) | (tab.values > hi))
-        if bad.size:
-            idx = tuple(bad[0])
-            pos = ", ".join(f"{n} = {a[i]:g}" for n, a, i in zip(tab.axis_names, tab.axes, idx,
-                                                                 strict=True))
-            raise DataError(f"{tab.path}: {value[0]} = {tab.values[idx]:g} at ({pos}) is outside "
-                            f"the plausible range [{lo:g}, {hi:g}] {value[1]}")
+        check_table(tab)
         tables[name] = tab
+    check_dataset(const, tables, path / "aircraft.toml")
     return Dataset(path=path, const=const, tables=tables)

@@ -266,7 +266,7 @@ def test_non_positive_toml_value(dataset_copy, section, key, value):
     write_toml(dataset_copy, data)
     msg = load_error(dataset_copy)
     assert str(dataset_copy / "aircraft.toml") in msg
-    assert key in msg and "positive" in msg
+    assert f"[{section}] {key}: value {value:g}" in msg and "plausible range" in msg
 
 
 def test_non_numeric_toml_value(dataset_copy):
