@@ -1,8 +1,10 @@
 """Linearization at a trim point and longitudinal mode identification.
 
 ``linearize(ac, op)`` returns a ``control.StateSpace`` with the plant's eight states, the two
-inputs and a set of outputs (V, alpha, gamma, h, theta, q, thrust, E_dot), named with their
-units. The Jacobians are exact (CasADi algorithmic differentiation), built once per aircraft.
+inputs and a set of outputs (V, alpha, gamma, h, theta, q, thrust, E_dot) with plain signal
+names (``theta``, so ``find_state``, ``interconnect`` and name indexing work); the units are
+beside them in the system's ``signal_units`` dict (also :func:`signal_units`). The Jacobians
+are exact (CasADi algorithmic differentiation), built once per aircraft.
 
 Modes are identified on the rigid-body block [u, w, q, theta, z_E]: the complex pair of
 highest natural frequency is the short period, the one of lowest is the phugoid.
@@ -41,17 +43,27 @@ def matrices(ac, x, u, p=None):
     return tuple(np.array(m) for m in jacobian_function(ac)(x, u, p))
 
 
+def signal_units():
+    """``{signal name: unit}`` for the states, inputs and outputs of :func:`linearize`."""
+    units = dict(zip(STATE_NAMES, STATE_UNITS, strict=True))
+    units.update(zip(INPUT_NAMES, INPUT_UNITS, strict=True))
+    units.update({n: OUTPUT_UNITS[n] for n in LIN_OUTPUTS})
+    return units
+
+
 def linearize(ac, op):
-    """``control.StateSpace`` of the plant linearized at the operating point ``op``."""
+    """``control.StateSpace`` of the plant linearized at the operating point ``op``.
+
+    States, inputs and outputs carry plain names (``sys.find_state("theta")``); their units
+    are in ``sys.signal_units`` ({name: unit}).
+    """
     import control
 
     a, b, c, d = matrices(ac, op.x, op.u, op.p)
-    return control.ss(
-        a, b, c, d,
-        states=[f"{n} [{un}]" for n, un in zip(STATE_NAMES, STATE_UNITS, strict=True)],
-        inputs=[f"{n} [{un}]" for n, un in zip(INPUT_NAMES, INPUT_UNITS, strict=True)],
-        outputs=[f"{n} [{OUTPUT_UNITS[n]}]" for n in LIN_OUTPUTS],
-        name="hera_plant")
+    sys = control.ss(a, b, c, d, states=list(STATE_NAMES), inputs=list(INPUT_NAMES),
+                     outputs=list(LIN_OUTPUTS), name="hera_plant")
+    sys.signal_units = signal_units()
+    return sys
 
 
 @dataclass

@@ -10,7 +10,14 @@ Design parameters p (defaults from ``aircraft.toml``)::
     p = [m_0 zero-fuel mass [kg], S wing area [m^2], lift scale [-],
          thermal power scale [-], electric power scale [-]]
 
-I_yy scales with the total mass: I_yy = I_yy(MTOM) * m / MTOM.
+I_yy scales with the total mass: I_yy = I_yy(MTOM) * m / MTOM. The vectors are declared once
+as :class:`~hera_sym.signals.NamedVector` (``STATES``, ``INPUTS``, ``PARAMS``); nothing here
+slices them by position.
+
+Empty tanks: the plant does not model a flame-out (a fuel cut is a switch, and the closed loop
+is smooth), so a fuel state would keep falling below zero. The outputs ``fuel_kerosene`` and
+``fuel_h2`` [kg] expose what remains; the simulation watches them and stops with a named
+error at the time a tank runs dry.
 
 The alpha-dot terms of Eq. A2-A3 make Eq. 1 implicit in (u_dot, w_dot). They are linear in
 alpha_dot: with lambda = qbar S C_L,alphadot c/(2V) and alpha_dot0 the rate computed without
@@ -28,15 +35,34 @@ import numpy as np
 from hera_sym import aero, propulsion
 from hera_sym.atmosphere import G0, cas_from_tas, isa
 from hera_sym.data import load_dataset
+from hera_sym.signals import NamedVector, Signal
 from hera_sym.tables import TableSet, out_of_range
 
-STATE_NAMES = ("u", "w", "q", "x_E", "z_E", "theta", "m_ker", "m_H2")
-STATE_UNITS = ("m/s", "m/s", "rad/s", "m", "m", "rad", "kg", "kg")
-INPUT_NAMES = ("delta_e", "delta_T")
-INPUT_UNITS = ("rad", "-")
-PARAM_NAMES = ("zero_fuel_mass", "wing_area", "lift_scale", "thermal_power_scale",
-               "electric_power_scale")
-PARAM_UNITS = ("kg", "m^2", "-", "-", "-")
+STATES = NamedVector("x", [
+    Signal("u", "m/s", description="body-axis forward velocity"),
+    Signal("w", "m/s", description="body-axis downward velocity"),
+    Signal("q", "rad/s", description="pitch rate"),
+    Signal("x_E", "m", description="north position (Earth axes)"),
+    Signal("z_E", "m", description="down position (Earth axes), h = -z_E"),
+    Signal("theta", "rad", description="pitch attitude"),
+    Signal("m_ker", "kg", description="kerosene on board"),
+    Signal("m_H2", "kg", description="hydrogen on board"),
+])
+INPUTS = NamedVector("u", [
+    Signal("delta_e", "rad", description="elevator deflection, trailing edge down > 0"),
+    Signal("delta_T", "-", description="throttle, Eq. 13"),
+])
+# defaults of the first two come from the dataset (Aircraft.params)
+PARAMS = NamedVector("p", [
+    Signal("zero_fuel_mass", "kg", description="zero-fuel mass m_0 (payload included)"),
+    Signal("wing_area", "m^2", description="wing reference area S"),
+    Signal("lift_scale", "-", 1.0, "multiplier of the lift table (scales C_L,max)"),
+    Signal("thermal_power_scale", "-", 1.0, "multiplier of P_TE,max"),
+    Signal("electric_power_scale", "-", 1.0, "multiplier of P_EM,max"),
+])
+STATE_NAMES, STATE_UNITS = STATES.names, STATES.units
+INPUT_NAMES, INPUT_UNITS = INPUTS.names, INPUTS.units
+PARAM_NAMES, PARAM_UNITS = PARAMS.names, PARAMS.units
 OUTPUT_UNITS = {
     "V": "m/s", "alpha": "rad", "gamma": "rad", "h": "m", "theta": "rad", "q": "rad/s",
     "mach": "-", "cas": "m/s", "mass": "kg", "Iyy": "kg*m^2", "thrust": "N", "drag": "N",
@@ -44,6 +70,7 @@ OUTPUT_UNITS = {
     "P_EM": "W", "P_sh": "W", "P_TE_max": "W", "P_EM_max": "W", "Phi": "-",
     "mdot_ker": "kg/s", "mdot_h2": "kg/s", "load_factor": "-", "V_dot": "m/s^2",
     "h_dot": "m/s", "E_dot": "-", "rho": "kg/m^3", "qbar": "Pa",
+    "fuel_kerosene": "kg", "fuel_h2": "kg",
 }
 
 
@@ -51,9 +78,12 @@ def _forces_and_rates(const, tables, x, u, p):
     """Symbolic right-hand side and named outputs (dict)."""
     geo, mass_c, aero_c, prop_c = (const["geometry"], const["mass"], const["aero"],
                                    const["propulsion"])
-    uu, ww, q, _xe, ze, theta, m_ker, m_h2 = ca.vertsplit(x)
-    de, dt = ca.vertsplit(u)
-    m_zf, area, lift_scale, k_te, k_em = ca.vertsplit(p)
+    xs, us, ps = STATES.unpack(x), INPUTS.unpack(u), PARAMS.unpack(p)
+    uu, ww, q, ze, theta = xs["u"], xs["w"], xs["q"], xs["z_E"], xs["theta"]
+    m_ker, m_h2 = xs["m_ker"], xs["m_H2"]
+    de, dt = us["delta_e"], us["delta_T"]
+    m_zf, area, lift_scale = ps["zero_fuel_mass"], ps["wing_area"], ps["lift_scale"]
+    k_te, k_em = ps["thermal_power_scale"], ps["electric_power_scale"]
     chord = geo["mean_chord"]
     e_t = geo["thrust_eccentricity"]
     mu_t = math.radians(geo["thrust_inclination"])
@@ -87,9 +117,11 @@ def _forces_and_rates(const, tables, x, u, p):
     cm = cm0 + dcm_q + cm_ad * adot
     qdot = (qbar * area * chord * cm + thrust * e_t) / iyy  # Eq. 1, 6-8
     gamma = theta - alpha
-    xdot = ca.vertcat(udot, wdot, qdot,
-                      speed * ca.cos(gamma), -speed * ca.sin(gamma), q,  # Eq. 9
-                      -pp["mdot_ker"], -pp["mdot_h2"])  # Eq. 12
+    xdot = STATES.vertcat({
+        "u": udot, "w": wdot, "q": qdot,
+        "x_E": speed * ca.cos(gamma), "z_E": -speed * ca.sin(gamma), "theta": q,  # Eq. 9
+        "m_ker": -pp["mdot_ker"], "m_H2": -pp["mdot_h2"],  # Eq. 12
+    })
     vdot = (uu * udot + ww * wdot) / speed
     hdot = speed * ca.sin(gamma)
     lift = qbar * area * cl
@@ -104,6 +136,7 @@ def _forces_and_rates(const, tables, x, u, p):
         "mdot_ker": pp["mdot_ker"], "mdot_h2": pp["mdot_h2"],
         "load_factor": -fz_total / (mass * G0), "V_dot": vdot, "h_dot": hdot,
         "E_dot": hdot / speed + vdot / G0, "rho": rho, "qbar": qbar,
+        "fuel_kerosene": m_ker, "fuel_h2": m_h2,
     }
     return xdot, out
 
@@ -122,17 +155,18 @@ class Aircraft:
         ``outputs(x, u, p)`` with one named output per key of ``OUTPUT_UNITS``.
     queries : casadi.Function
         ``queries(x, u, p) -> raw table query values``; see :meth:`data_violations`.
+    params : NamedVector
+        The design parameters with this dataset's defaults (``PARAMS`` with the zero-fuel
+        mass and wing area of ``aircraft.toml``).
     p_default : ndarray
-        Default design parameters from ``aircraft.toml``.
+        ``params.defaults``.
     """
 
     def __init__(self, dataset):
         self.dataset = dataset
         self.const = dataset.const
         self.tables = TableSet(dataset)
-        x = ca.SX.sym("x", len(STATE_NAMES))
-        u = ca.SX.sym("u", len(INPUT_NAMES))
-        p = ca.SX.sym("p", len(PARAM_NAMES))
+        x, u, p = STATES.sym(), INPUTS.sym(), PARAMS.sym()
         xdot, out = _forces_and_rates(self.const, self.tables, x, u, p)
         self.x_sym, self.u_sym, self.p_sym = x, u, p
         self.xdot_sym, self.out_sym = xdot, out
@@ -157,9 +191,10 @@ class Aircraft:
         self.query_low = np.array(lows)
         self.query_high = np.array(highs)
         self.queries = ca.Function("queries", [x, u, p], [ca.vertcat(*exprs)], names_in, ["q"])
-        m = self.const["mass"]
-        self.p_default = np.array([m["zero_fuel_mass"], self.const["geometry"]["wing_area"],
-                                   1.0, 1.0, 1.0])
+        self.params = PARAMS.with_defaults({
+            "zero_fuel_mass": self.const["mass"]["zero_fuel_mass"],
+            "wing_area": self.const["geometry"]["wing_area"]})
+        self.p_default = self.params.defaults
         self._cache = {}
 
     @classmethod

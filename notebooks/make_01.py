@@ -77,8 +77,8 @@ for key in ("alpha_deg", "elevator_deg", "throttle", "hybridization", "thrust_n"
     print(f"{key:26s} {s[key]: .5g}")
 
 sys_lin = linearize(ac, op)
-print("states:", ", ".join(sys_lin.state_labels))
-print("inputs:", ", ".join(sys_lin.input_labels))
+print("states:", ", ".join(f"{n} [{sys_lin.signal_units[n]}]" for n in sys_lin.state_labels))
+print("inputs:", ", ".join(f"{n} [{sys_lin.signal_units[n]}]" for n in sys_lin.input_labels))
 for m in modes(matrices(ac, x, u)[0]):
     print(f"{m.name:13s} wn = {m.wn_radps:.3f} rad/s, zeta = {m.zeta:.3f}, "
           f"period = {m.period_s:.1f} s")

@@ -89,10 +89,15 @@ def test_linearize_returns_named_statespace(ac, cruise_op):
     sys = linearize(ac, cruise_op)
     assert isinstance(sys, control.StateSpace)
     assert sys.nstates == len(STATE_NAMES) and sys.ninputs == len(INPUT_NAMES)
-    assert [s.split()[0] for s in sys.state_labels] == list(STATE_NAMES)
-    assert [s.split()[0] for s in sys.input_labels] == list(INPUT_NAMES)
-    assert [s.split()[0] for s in sys.output_labels] == list(LIN_OUTPUTS)
-    assert all("[" in s for s in sys.state_labels)  # units in the names
+    assert list(sys.state_labels) == list(STATE_NAMES)  # plain names, units beside them
+    assert list(sys.input_labels) == list(INPUT_NAMES)
+    assert list(sys.output_labels) == list(LIN_OUTPUTS)
+    assert sys.signal_units["theta"] == "rad" and sys.signal_units["thrust"] == "N"
+    assert set(sys.signal_units) == set(STATE_NAMES) | set(INPUT_NAMES) | set(LIN_OUTPUTS)
+    # python-control finds the signals by name
+    assert sys.find_state("theta") == STATE_NAMES.index("theta")
+    assert sys.find_input("delta_T") == 1
+    assert sys["theta", "delta_e"].D.shape == (1, 1)
     a = matrices(ac, cruise_op.x, cruise_op.u, cruise_op.p)[0]
     assert np.allclose(sys.A, a, rtol=0, atol=0)
     # the package-level wrapper is the same linearization

@@ -6,8 +6,10 @@ Model of one point (all SI, angles in rad)::
                                                                  +--> airframe --> theta, q, T
     delta_T,cmd --> [delay] --> [1/(tau_P s + 1)] --> delta_T --+
 
-* airframe: the rigid-body block ``[u, w, q, theta]`` of ``hera_sym.linearize.matrices``
-  (inputs delta_e, delta_T; outputs theta, q and thrust). Dropped states: x_E (unobservable),
+* every matrix is a block of the exact Jacobians of the actuated plant
+  (``hera_sym.actuated``, the plant the closed loop integrates) at the trim:
+* airframe: the rigid-body block ``[u, w, q, theta]`` (inputs: the actuator positions
+  delta_e, delta_T; outputs theta, q and thrust). Dropped states: x_E (unobservable),
   z_E (the height mode through the density gradient, time constant > 1000 s, an outer-loop
   matter) and the fuel masses (hours): they are frozen at the scheduled point.
 * thrust: the thrust output of the linearization, ``T = C_T x + D_T u``; its D entry
@@ -15,7 +17,8 @@ Model of one point (all SI, angles in rad)::
   is the lag ``power_time_constant`` of ``aircraft.toml`` [actuators] between delta_T and the
   shaft power. The throttle PI is designed on ``T/delta_T = (dT/d delta_T)/(tau_P s + 1)`` and
   checked on the full coupled model (thrust also changes with airspeed).
-* actuators: first-order lags ``elevator_time_constant`` and ``power_time_constant``.
+* actuators: the actuated plant's first-order lags ``elevator_time_constant`` and
+  ``power_time_constant`` (its smooth position and rate limits have unit slope at a trim).
 * delay: ``DesignSpec.loop_delay_s`` as a Pade approximant on both commands.
 
 How the other loop is treated: each loop is designed and checked with the other inner loop
@@ -38,12 +41,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hera_sym.linearize import LIN_OUTPUTS, matrices
+from hera_sym.actuated import actuated_plant
 from hera_sym.plant import STATE_NAMES
 
 AIRFRAME_STATES = ("u", "w", "q", "theta")
-_IDX = [STATE_NAMES.index(s) for s in AIRFRAME_STATES]
-_OUT = {k: LIN_OUTPUTS.index(k) for k in ("theta", "q", "thrust")}
+ACT_STATES = AIRFRAME_STATES + ("delta_e", "delta_T")  # the actuated states the loops see
+ACT_OUTPUTS = ("theta", "q", "thrust", "delta_e", "delta_T")
 
 LOOP_INPUTS = ("theta_c", "T_c", "delta_e_inject", "delta_T_inject")
 LOOP_OUTPUTS = ("theta", "q", "thrust", "delta_e", "delta_T", "pitch_ctrl", "throttle_ctrl")
@@ -130,6 +133,10 @@ class PointPlant:
     thrust_gain_n : dT/d delta_T at fixed airspeed [N]
     elevator_time_constant_s, power_time_constant_s, delay_s : lags [s]
     pade_order : order of the delay approximant
+    a_act [6x6], b_act [6x2], c_act [5x6] : the actuated plant on the states
+        (u, w, q, theta, delta_e, delta_T), inputs (delta_e_cmd, delta_T_cmd), outputs
+        (theta, q, thrust, delta_e, delta_T): exact Jacobians of ``hera_sym.actuated``
+        (assembled from the airframe block and the lags when not given)
     """
 
     speed_mps: float
@@ -145,6 +152,32 @@ class PointPlant:
     power_time_constant_s: float
     delay_s: float
     pade_order: int
+    a_act: np.ndarray | None = None
+    b_act: np.ndarray | None = None
+    c_act: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.a_act is None:  # an analytic plant given by its airframe block alone
+            self.a_act, self.b_act, self.c_act = self.assembled_actuated()
+
+    def assembled_actuated(self):
+        """(a_act, b_act, c_act) assembled by hand from the airframe block and the two
+        first-order lags: for analytic test plants, and to cross-check the Jacobians of
+        the actuated plant (:func:`point_plant` does not use it)."""
+        na = self.a_air.shape[0]
+        a = np.zeros((na + 2, na + 2))
+        b = np.zeros((na + 2, 2))
+        a[:na, :na] = self.a_air
+        a[:na, na:] = self.b_air
+        for k, tau in enumerate((self.elevator_time_constant_s, self.power_time_constant_s)):
+            a[na + k, na + k] = -1.0 / tau
+            b[na + k, k] = 1.0 / tau
+        c = np.zeros((5, na + 2))
+        c[:3, :na] = self.c_air
+        c[:3, na:] = self.d_air
+        c[3, na] = 1.0
+        c[4, na + 1] = 1.0
+        return a, b, c
 
     @property
     def elevator_power(self):
@@ -161,30 +194,22 @@ class PointPlant:
         return cached
 
     def _build_augmented(self):
+        # the loop delay (a Pade approximant per command) in front of the actuated plant
         ad, bd, cd, dd = pade_ss(self.delay_s, self.pade_order)
         nd = ad.shape[0]
-        na = self.a_air.shape[0]
-        n = na + 2 * (nd + 1)
-        ie_d, ie_a = na, na + nd  # elevator delay states start, elevator actuator state
-        it_d, it_a = ie_a + 1, ie_a + 1 + nd
+        na = self.a_act.shape[0]
+        n = na + 2 * nd
         a = np.zeros((n, n))
         b = np.zeros((n, 2))
-        a[:na, :na] = self.a_air
-        a[:na, ie_a] = self.b_air[:, 0]
-        a[:na, it_a] = self.b_air[:, 1]
-        for k, (i_d, i_a, tau) in enumerate(((ie_d, ie_a, self.elevator_time_constant_s),
-                                             (it_d, it_a, self.power_time_constant_s))):
-            a[i_d:i_d + nd, i_d:i_d + nd] = ad
-            b[i_d:i_d + nd, k] = bd[:, 0]
-            a[i_a, i_d:i_d + nd] = cd[0] / tau
-            a[i_a, i_a] = -1.0 / tau
-            b[i_a, k] = dd[0, 0] / tau
+        a[:na, :na] = self.a_act
+        for k in range(2):
+            i0 = na + k * nd
+            a[i0:i0 + nd, i0:i0 + nd] = ad
+            b[i0:i0 + nd, k] = bd[:, 0]
+            a[:na, i0:i0 + nd] = np.outer(self.b_act[:, k], cd[0])
+            b[:na, k] = self.b_act[:, k] * dd[0, 0]
         c = np.zeros((5, n))
-        c[0:3, :na] = self.c_air
-        c[0:3, ie_a] = self.d_air[:, 0]
-        c[0:3, it_a] = self.d_air[:, 1]
-        c[3, ie_a] = 1.0
-        c[4, it_a] = 1.0
+        c[:, :na] = self.c_act
         return LinearSystem(a, b, c, np.zeros((5, 2)), ("delta_e_cmd", "delta_T_cmd"),
                             ("theta", "q", "thrust", "delta_e", "delta_T"))
 
@@ -253,15 +278,23 @@ class PointPlant:
 def point_plant(ac, op, spec):
     """:class:`PointPlant` at the operating point ``op`` of aircraft ``ac``.
 
-    ``spec`` is a :class:`tuning.spec.DesignSpec` (for the loop delay).
+    Every matrix is a block of the exact Jacobians of the actuated plant
+    (:mod:`hera_sym.actuated`) at the trim, actuators at the trim inputs. ``spec`` is a
+    :class:`tuning.spec.DesignSpec` (for the loop delay).
     """
-    a, b, c, d = matrices(ac, op.x, op.u, op.p)
-    rows = [_OUT["theta"], _OUT["q"], _OUT["thrust"]]
+    plant = actuated_plant(ac)
+    x, u = plant.trim_state(op)
+    a, b, c, d = plant.linear(x, u, op.p, outputs=ACT_OUTPUTS)
+    idx = plant.states.indices(ACT_STATES)
+    air = idx[:len(AIRFRAME_STATES)]
+    pos = idx[len(AIRFRAME_STATES):]
     act = ac.const["actuators"]
     return PointPlant(
         speed_mps=float(op.speed), altitude_m=float(op.altitude), mass_kg=float(op.mass),
-        a_air=a[np.ix_(_IDX, _IDX)], b_air=b[_IDX, :], c_air=c[np.ix_(rows, _IDX)],
-        d_air=d[rows, :], a_full=a, thrust_gain_n=float(d[_OUT["thrust"], 1]),
+        a_air=a[np.ix_(air, air)], b_air=a[np.ix_(air, pos)], c_air=c[np.ix_(range(3), air)],
+        d_air=c[np.ix_(range(3), pos)], a_full=a[:len(STATE_NAMES), :len(STATE_NAMES)],
+        thrust_gain_n=float(c[ACT_OUTPUTS.index("thrust"), pos[1]]),
         elevator_time_constant_s=float(act["elevator_time_constant"]),
         power_time_constant_s=float(act["power_time_constant"]),
-        delay_s=float(spec.loop_delay_s), pade_order=int(spec.pade_order))
+        delay_s=float(spec.loop_delay_s), pade_order=int(spec.pade_order),
+        a_act=a[np.ix_(idx, idx)], b_act=b[idx, :], c_act=c[:, idx])

@@ -1,0 +1,82 @@
+"""hera_sym.signals: named vectors packed to and from numpy, SX and MX."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hera_sym.plant import PARAMS, STATES
+from hera_sym.signals import NamedVector, Signal
+
+VEC = NamedVector("demo", [Signal("a", "m", 1.0), Signal("b", "rad", 2.0, lower=-1.0,
+                                                             upper=3.0),
+                           Signal("c", "-")])
+
+
+def test_names_units_defaults():
+    assert VEC.names == ("a", "b", "c") and VEC.units == ("m", "rad", "-")
+    assert np.array_equal(VEC.defaults[:2], [1.0, 2.0]) and math.isnan(VEC.defaults[2])
+    assert VEC.index("b") == 1 and "c" in VEC and "z" not in VEC and len(VEC) == 3
+    assert VEC.labels() == ["a [m]", "b [rad]", "c [-]"]
+
+
+def test_pack_numpy_with_defaults_and_base():
+    v = VEC.pack({"c": 5.0})
+    assert np.array_equal(v, [1.0, 2.0, 5.0])
+    assert np.array_equal(VEC.pack({"a": -1.0}, base=v), [-1.0, 2.0, 5.0])
+    with pytest.raises(ValueError, match="no value for 'c'"):
+        VEC.pack({})
+    with pytest.raises(KeyError, match="unknown signal 'zz'"):
+        VEC.pack({"zz": 1.0, "c": 0.0})
+
+
+@pytest.mark.parametrize("kind", [ca.SX, ca.MX])
+def test_unpack_and_vertcat_symbolic(kind):
+    x = VEC.sym(kind)
+    parts = VEC.unpack(x)
+    expr = parts["a"] * 2.0 + parts["c"]
+    f = ca.Function("f", [x], [expr, VEC.vertcat({"a": parts["c"], "b": parts["b"],
+                                                  "c": parts["a"]})])
+    y, z = f([1.0, 2.0, 3.0])
+    assert float(y) == 5.0 and np.array_equal(np.array(z).ravel(), [3.0, 2.0, 1.0])
+
+
+def test_unpack_numpy_batch():
+    batch = np.arange(6.0).reshape(3, 2)  # one column per sample
+    d = VEC.unpack(batch)
+    assert np.array_equal(d["b"], [2.0, 3.0])
+    with pytest.raises(ValueError, match="expected 3"):
+        VEC.unpack(np.zeros(4))
+
+
+def test_check_ranges():
+    VEC.check([0.0, 2.9, 1.0])
+    with pytest.raises(ValueError, match="b = 4 rad is outside"):
+        VEC.check([0.0, 4.0, 1.0])
+    with pytest.raises(ValueError, match="a is nan"):
+        VEC.check([math.nan, 0.0, 1.0])
+
+
+def test_derived_vectors():
+    v2 = VEC.with_defaults({"c": 7.0})
+    assert v2.defaults[2] == 7.0 and math.isnan(VEC.defaults[2])
+    assert VEC.subset(["c", "a"]).names == ("c", "a")
+    joined = VEC + NamedVector("more", [Signal("d", "s", 0.0)])
+    assert joined.names == ("a", "b", "c", "d")
+    with pytest.raises(ValueError, match="repeated"):
+        VEC + VEC  # noqa: B018
+
+
+def test_plant_vectors_carry_the_dataset_defaults(ac):
+    assert ac.params.names == PARAMS.names
+    assert ac.p_default[ac.params.index("wing_area")] == ac.const["geometry"]["wing_area"]
+    assert ac.p_default[ac.params.index("lift_scale")] == 1.0
+    assert STATES.unit("theta") == "rad" and STATES.index("m_H2") == 7
+
+
+def test_fuel_remaining_outputs(ac, cruise_op):
+    """What is left in each tank is an output (the simulation stops when one runs dry)."""
+    out = ac.evaluate(cruise_op.x, cruise_op.u, cruise_op.p)
+    assert out["fuel_kerosene"] == cruise_op.x[STATES.index("m_ker")]
+    assert out["fuel_h2"] == cruise_op.x[STATES.index("m_H2")]
