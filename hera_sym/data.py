@@ -140,6 +140,14 @@ DERIVED_RANGES = {
     "rating_ratio": Range("[0.8, 1.25]", "-"),
     # actuator-disk figure of merit T (V + v_i) / P_sh at P_sh > 0 (ideal propeller: 1)
     "figure_of_merit": Range("[0.3, 1]", "-"),
+    # aero slopes at alpha = delta_e = 0 (central differences over +-2 deg): lift-curve
+    # slope, static stability (C_M falls with alpha) and elevator power (C_M falls with a
+    # trailing-edge-down elevator); a flipped sign or a radian axis fails them
+    "lift_slope": Range("[2, 8]", "1/rad"),
+    "pitch_stiffness": Range("[-8, 0)", "1/rad"),
+    "elevator_power": Range("[-6, 0)", "1/rad"),
+    # Phi = P_EM / (P_TE + P_EM) between idle and full throttle
+    "split_fraction": Range("[0, 1]", "-"),
     # kerosene flow over thermal power at >= half the power axis (0.11-0.72 kg/kWh)
     "kerosene_specific": Range("[3e-8, 2e-7]", "kg/J"),
     # hydrogen flow over electric power at >= half the power axis: 1 / (eta * 120 MJ/kg)
@@ -526,6 +534,23 @@ def _refuse_point(tab, idx, what, rng):
     raise DataError(f"{tab.path}: {line}{what} at ({pos}) is outside the plausible range {rng}")
 
 
+def _slope_at_zero(tab, axis, step_deg=2.0):
+    """d value / d (axis k) [per rad] of an (alpha, delta_e) table at alpha = delta_e = 0,
+    by linear interpolation at +-step_deg; None when the table does not reach there."""
+    a, d = tab.axes
+    if not (a[0] <= -step_deg and a[-1] >= step_deg and d[0] <= -step_deg
+            and d[-1] >= step_deg):
+        return None
+
+    def at(al, de):
+        col = np.array([np.interp(de, d, row) for row in tab.values])
+        return float(np.interp(al, a, col))
+
+    h = step_deg
+    diff = at(h, 0.0) - at(-h, 0.0) if axis == 0 else at(0.0, h) - at(0.0, -h)
+    return diff / math.radians(2.0 * h)
+
+
 def check_dataset(const, tables, toml_path):
     """Cross-checks between ``aircraft.toml`` and the tables (:data:`DERIVED_RANGES`): the
     power tables agree with the ratings, the thrust table with an actuator disk of the
@@ -571,6 +596,22 @@ def check_dataset(const, tables, toml_path):
         if tab.axes[0][-1] > 0.0 and bad.size:
             idx = tuple(bad[0])
             _refuse_point(tab, idx, f"{tab.value_name} per W = {spec[idx]:.3g} kg/J", rng)
+    for name, col, key in (("CL", 0, "lift_slope"), ("CM", 0, "pitch_stiffness"),
+                           ("CM", 1, "elevator_power")):
+        tab = tables[name]
+        slope = _slope_at_zero(tab, col)
+        if slope is not None and not r[key].contains(slope):
+            raise DataError(f"{tab.path}: d{tab.value_name}/d{tab.axis_names[col]} at alpha = "
+                            f"delta_e = 0 is {slope:.3g} 1/rad, outside the plausible range "
+                            f"{r[key]} ({key.replace('_', ' ')})")
+    tab = tables["Phi"]
+    throttle = tab.axes[0]
+    inside = (throttle >= 0.0) & (throttle <= 1.0)
+    bad = np.argwhere(~r["split_fraction"].contains(tab.values) & inside[:, None, None])
+    if bad.size:
+        idx = tuple(bad[0])
+        _refuse_point(tab, idx, f"Phi = {tab.values[idx]:g} between idle and full throttle",
+                      r["split_fraction"])
     lim = const["limits"]
     for name in ("CL", "CD", "CM"):
         tab = tables[name]
