@@ -2,10 +2,13 @@
 
 Out-of-range queries: a CasADi B-spline returns 0 outside its knots, which would silently
 poison a simulation. Each query is therefore smoothly clipped into the table's range with
-:func:`hera_sym.smooth.smooth_clip` (identity inside, bending over 0.2 % of the range at
-the edges). The table data extend well beyond the flyable envelope, so the clip only acts for
-states the aircraft cannot hold; the raw queries are exposed (``queries``) so that trim and
-simulation can report when they leave the data.
+:func:`hera_sym.smooth.smooth_clip` (a softplus clip of width w = 0.2 % of the axis range):
+exact to rounding more than about 37 w (7 % of the range) inside an edge, w exp(-d/w) at a
+distance d from it, w ln 2 inside at the edge itself, and flat at the edge value beyond it.
+The table data extend well beyond the flyable envelope, so the clip only acts for states the
+aircraft cannot hold (sea level, idle, full throttle and a motor at zero power are all more
+than 30 w inside, so they are read exactly); the raw queries are exposed (``queries``) so that
+trim and simulation can report when they leave the data.
 """
 
 from __future__ import annotations

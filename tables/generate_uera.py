@@ -81,8 +81,13 @@ GRID = {
 
 
 def isa_density_sound(h):
-    """ISA density [kg/m^3] and speed of sound [m/s] at geopotential altitude h [m] (<= 20 km)."""
+    """ISA density [kg/m^3] and speed of sound [m/s] at geometric altitude h [m] (<= 20 km).
+
+    The tables' altitude axes are geometric altitudes (as in the plant); the ISA layer
+    formulas take the geopotential altitude R_E h / (R_E + h), R_E = 6 356 766 m (ISO 2533).
+    """
     h = np.asarray(h, dtype=float)
+    h = 6356766.0 * h / (6356766.0 + h)
     t0, p0, lapse, r, g = 288.15, 101325.0, 0.0065, 287.05287, 9.80665
     t11 = t0 - lapse * 11000.0
     p11 = p0 * (t11 / t0) ** (g / (r * lapse))
