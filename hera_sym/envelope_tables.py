@@ -1,14 +1,23 @@
-"""Smooth envelope tables for the controller: V_min(h, m), V_max(h, m), V_y(h, m) and
-gamma_max(h, V, m), written to the dataset folder and read back as B-spline interpolants.
+"""Smooth envelope tables for the controller, computed on the model (numeric side).
 
-Regenerate with one command: ``hera envelope --write-tables`` (or
+Regenerate with one command: ``hera envelope --write-tables DIR`` (or
 :func:`write_envelope_tables`). The files use the dataset's table format:
 
-* ``envelope_stall_speed.csv``      altitude [m], mass [kg] -> V_S [m/s]
-* ``envelope_max_speed.csv``        altitude [m], mass [kg] -> V_max [m/s]
-* ``envelope_best_climb_speed.csv`` altitude [m], mass [kg] -> V_y [m/s]
-* ``envelope_gamma_max.csv``        altitude [m], speed_ratio V/V_S [-], mass [kg]
-                                    -> gamma_max [rad]
+* ``envelope_stall_speed.csv``       altitude [m], mass [kg] -> V_S [m/s] (1-g stall; the
+                                     thrust it needs is not limited to full throttle)
+* ``envelope_min_level_speed.csv``   altitude [m], mass [kg] -> V_min_level [m/s] (least
+                                     level speed with delta_T <= 1; > V_S near the ceiling)
+* ``envelope_max_thrust_speed.csv``  altitude [m], mass [kg] -> V_max_thrust [m/s]
+                                     (thrust-limited maximum level speed)
+* ``envelope_best_climb_speed.csv``  altitude [m], mass [kg] -> V_y [m/s]
+* ``envelope_gamma_max.csv``         altitude [m], speed_ratio V/V_S [-], mass [kg]
+                                     -> gamma_max [rad]
+
+Each limit is tabulated alone, so that every table is a smooth function of (h, m) a B-spline
+follows; the corners where two limits cross (V_S and the minimum level speed near the ceiling,
+the thrust limit and V_MO/M_MO) are taken by the smooth min/max of
+:mod:`hera_sym.envelope_schedule` where the controller uses them. The operating limit V_MO/M_MO
+is computed there from the atmosphere, not tabulated.
 
 gamma_max is the full-throttle steady flight-path angle. It is tabulated against V/V_S rather
 than V: the curve bends sharply just above the stall, and on a V/V_S axis that bend sits at
@@ -27,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.data import write_table
-from hera_sym.envelope import EnvelopeError, max_speed, solve_boundary
+from hera_sym.envelope import EnvelopeError, solve_boundary
 from hera_sym.envelope_schedule import ENVELOPE_FILES
 from hera_sym.trim import trim_batch
 
@@ -45,22 +54,26 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
     masses = default_masses(ac) if masses is None else np.asarray(masses, float)
     na, nm = len(altitudes), len(masses)
     vmin = np.zeros((na, nm))
+    vlev = np.zeros((na, nm))
     vmax = np.zeros((na, nm))
     vy = np.zeros((na, nm))
     for j, m in enumerate(masses):
         prev = {}
         for i, h in enumerate(altitudes):
             out = {}
-            for kind in ("stall", "roc"):
+            for kind in ("stall", "min_level", "max_level", "roc"):
                 x0 = None
                 if kind in prev:
                     x0 = prev[kind].copy()
                     x0[5] = h / 1000.0
+                elif kind == "min_level":
+                    x0 = out["stall"].w.copy()
                 out[kind] = solve_boundary(ac, kind, m, h, x0=x0)
                 prev[kind] = out[kind].w
             vmin[i, j] = out["stall"].value
+            vlev[i, j] = out["min_level"].value
+            vmax[i, j] = out["max_level"].value
             vy[i, j] = out["roc"].speed
-            vmax[i, j] = max_speed(ac, h, m)[0]
     hh, rr, mm = np.meshgrid(altitudes, ratios, masses, indexing="ij")
     vv = rr * vmin[:, None, :]
     res = trim_batch(ac, vv.ravel(), hh.ravel(), mm.ravel(), throttle=1.0)
@@ -92,15 +105,17 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
     ext = g1.reshape(shape) + slope.reshape(shape) * (rr - r1.reshape(shape))
     gam = np.where(below, ext, gam)
     return {
-        "V_min": ([altitudes, masses], vmin),
-        "V_max": ([altitudes, masses], vmax),
+        "V_S": ([altitudes, masses], vmin),
+        "V_min_level": ([altitudes, masses], vlev),
+        "V_max_thrust": ([altitudes, masses], vmax),
         "V_y": ([altitudes, masses], vy),
         "gamma_max": ([altitudes, ratios, masses], gam),
     }
 
 
 def write_envelope_tables(ac, folder=None, **grid):
-    """Compute and write the envelope tables; returns the list of paths written."""
+    """Compute and write the envelope tables into ``folder`` (default: the dataset folder);
+    returns the list of paths written."""
     folder = Path(folder) if folder is not None else ac.dataset.path
     data = compute_envelope_tables(ac, **grid)
     paths = []

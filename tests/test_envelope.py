@@ -20,7 +20,20 @@ from hera_sym.envelope import (
     stall_speed,
     tas_from_cas,
 )
-from hera_sym.envelope_schedule import gamma_max, load_envelope_tables
+from hera_sym.envelope_schedule import (
+    ENVELOPE_FILES,
+    SPEED_WIDTH,
+    best_climb_speed,
+    gamma_max,
+    load_envelope_tables,
+    max_thrust_speed,
+    min_level_speed,
+    operating_speed,
+    protection_max_speed,
+    protection_min_speed,
+)
+from hera_sym.envelope_schedule import stall_speed as table_stall_speed
+from hera_sym.errors import DataError
 from hera_sym.trim import trim, trim_batch
 
 
@@ -147,19 +160,138 @@ def test_electric_power_raises_the_ceiling(ceil):
     assert service.sensitivities["mass_kg"] < 0
 
 
-def test_envelope_tables_match_direct_solves_off_grid(ac):
-    ts = load_envelope_tables(ac.dataset.path)
-    for h, m in [(4500.0, 25100.0), (1700.0, 23300.0), (8600.0, 27000.0), (9500.0, 26200.0)]:
-        vs = stall_speed(ac, h, m).speed
-        assert float(ts("V_min", h, m)) == pytest.approx(vs, rel=2e-3)
-        vy = solve_boundary(ac, "roc", m, h).speed
-        assert float(ts("V_y", h, m)) == pytest.approx(vy, rel=5e-3)
-        vmax = max_speed(ac, h, m)[0]
-        assert float(ts("V_max", h, m)) == pytest.approx(vmax, rel=1e-2)
-        # just above V_S (where the curve bends sharply) up to fast cruise
-        for v in (1.01 * vs, 1.02 * vs, 1.1 * vs, 1.3 * vs, 1.6 * vs):
-            g = trim(ac, speed=v, altitude=h, mass=m, throttle=1.0).gamma
-            assert float(gamma_max(ts, h, v, m)) == pytest.approx(g, abs=math.radians(0.05))
+# measured accuracy of the committed tables against direct solves off the grid (README)
+TABLE_RTOL = {"V_S": 5e-5, "V_min_level": 2e-3, "V_max_thrust": 1e-3, "V_y": 1e-4}
+OFF_GRID = [(4500.0, 25100.0), (1700.0, 23300.0), (8600.0, 27000.0), (9500.0, 26200.0),
+            (9800.0, 27500.0)]
+
+
+@pytest.fixture(scope="module")
+def ts(ac):
+    return load_envelope_tables(ac.dataset.path)
+
+
+@pytest.mark.parametrize(("h", "m"), OFF_GRID)
+def test_envelope_tables_match_direct_solves_off_grid(ac, ts, h, m):
+    vs = stall_speed(ac, h, m).speed
+    vl = solve_boundary(ac, "min_level", m, h).value
+    vt = solve_boundary(ac, "max_level", m, h).value
+    vy = solve_boundary(ac, "roc", m, h).speed
+    assert float(table_stall_speed(ts, h, m)) == pytest.approx(vs, rel=TABLE_RTOL["V_S"])
+    assert float(min_level_speed(ts, h, m)) == pytest.approx(vl, rel=TABLE_RTOL["V_min_level"])
+    assert float(max_thrust_speed(ts, h, m)) == pytest.approx(vt, rel=TABLE_RTOL["V_max_thrust"])
+    assert float(best_climb_speed(ts, h, m)) == pytest.approx(vy, rel=TABLE_RTOL["V_y"])
+    # the protection boundaries: the smooth max/min of the separate limits, biased by at
+    # most SPEED_WIDTH ln 2 to the safe side where the two limits meet
+    bias = SPEED_WIDTH * math.log(2.0)
+    vmin = float(protection_min_speed(ts, h, m))
+    assert max(vs, vl) - 0.2 < vmin < max(vs, vl) + bias + 0.2
+    vmax = float(protection_max_speed(ts, h, m))
+    assert min(vt, operating_speed_limit(ac, h)) - bias - 0.2 < vmax
+    assert vmax < min(vt, operating_speed_limit(ac, h)) + 0.2
+    # just above V_S (where the curve bends sharply) up to fast cruise
+    for v in (1.01 * vs, 1.02 * vs, 1.1 * vs, 1.3 * vs, 1.6 * vs):
+        g = trim(ac, speed=v, altitude=h, mass=m, throttle=1.0).gamma
+        assert float(gamma_max(ts, h, v, m)) == pytest.approx(g, abs=math.radians(0.05))
+
+
+def test_minimum_level_speed_above_stall_near_the_ceiling(ac, ts):
+    """At 10 000 m and MTOM the 1-g stall needs more than full throttle: the slowest flyable
+    level speed is higher, and the protection uses it."""
+    vs = stall_speed(ac, 10000.0, ac.mtom)
+    assert vs.throttle > 1.05
+    vl = solve_boundary(ac, "min_level", ac.mtom, 10000.0)
+    assert vl.throttle == pytest.approx(1.0, abs=1e-6)
+    assert vl.value > vs.value + 1.0
+    assert float(protection_min_speed(ts, 10000.0, ac.mtom)) == pytest.approx(vl.value, abs=0.3)
+    # low down both are the same speed, and the protection is V_S + SPEED_WIDTH ln 2
+    v0 = stall_speed(ac, 1000.0, ac.mtom).value
+    assert float(protection_min_speed(ts, 1000.0, ac.mtom)) == pytest.approx(
+        v0 + SPEED_WIDTH * math.log(2.0), abs=0.01)
+
+
+def test_operating_limit_from_the_atmosphere(ac, ts):
+    for h in (0.0, 3000.0, 7000.0, 9000.0):
+        assert float(operating_speed(ts, h)) == pytest.approx(operating_speed_limit(ac, h),
+                                                              abs=1e-9)
+    # V_MO binds low down, so the protection's V_max is V_MO there
+    assert float(protection_max_speed(ts, 0.0, 26000.0)) == pytest.approx(128.6, rel=1e-9)
+
+
+def test_protection_boundaries_symbolic_sx_and_mx(ts):
+    import casadi as ca
+
+    for sym in (ca.SX, ca.MX):
+        h, v, m = sym.sym("h"), sym.sym("V"), sym.sym("m")
+        outs = [protection_min_speed(ts, h, m), protection_max_speed(ts, h, m),
+                table_stall_speed(ts, h, m), gamma_max(ts, h, v, m)]
+        fun = ca.Function("env", [h, v, m], outs + [ca.jacobian(o, ca.vertcat(h, v, m))
+                                                    for o in outs])
+        res = fun(6000.0, 120.0, 26000.0)
+        floats = [protection_min_speed(ts, 6000.0, 26000.0),
+                  protection_max_speed(ts, 6000.0, 26000.0),
+                  table_stall_speed(ts, 6000.0, 26000.0), gamma_max(ts, 6000.0, 120.0, 26000.0)]
+        for a, b in zip(res[:4], floats, strict=True):
+            assert float(a) == pytest.approx(float(b), rel=1e-12)
+        assert all(np.all(np.isfinite(np.array(r))) for r in res)
+        # stall speed grows with altitude and mass; gamma_max falls with altitude
+        dvs = np.array(res[6]).ravel()
+        assert dvs[0] > 0 and dvs[2] > 0 and np.array(res[7]).ravel()[0] < 0
+
+
+def _copy_tables(ac, tmp_path):
+    import shutil
+
+    for fname, _, _ in ENVELOPE_FILES.values():
+        shutil.copy(ac.dataset.path / fname, tmp_path / fname)
+    shutil.copy(ac.dataset.path / "aircraft.toml", tmp_path / "aircraft.toml")
+
+
+def _corrupt(path, line, value):
+    lines = path.read_text().splitlines()
+    cells = lines[line - 1].split(",")
+    cells[-1] = value
+    lines[line - 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(("fname", "line", "value", "words"), [
+    ("envelope_max_thrust_speed.csv", 7, "1e30", ["line 7", "plausible range"]),
+    ("envelope_best_climb_speed.csv", 3, "-5", ["line 3", "plausible range"]),
+    ("envelope_best_climb_speed.csv", 4, "20", ["line 4", "below the stall speed"]),
+    ("envelope_stall_speed.csv", 2, "6500", ["line 2", "plausible range"]),
+    ("envelope_gamma_max.csv", 10, "5.7", ["line 10", "plausible range"]),
+])
+def test_envelope_reader_refuses_implausible_values(ac, tmp_path, fname, line, value, words):
+    _copy_tables(ac, tmp_path)
+    _corrupt(tmp_path / fname, line, value)
+    with pytest.raises(DataError) as err:
+        load_envelope_tables(tmp_path)
+    msg = str(err.value)
+    assert "\n" not in msg and fname in msg
+    for w in words:
+        assert w in msg, msg
+
+
+def test_envelope_reader_refuses_an_axis_in_the_wrong_unit(ac, tmp_path):
+    _copy_tables(ac, tmp_path)
+    path = tmp_path / "envelope_stall_speed.csv"
+    lines = path.read_text().splitlines()
+    # masses in tonnes under a [kg] header
+    out = [lines[0]] + [",".join([c.split(",")[0], f"{float(c.split(',')[1]) / 1e3:g}",
+                                  c.split(",")[2]]) for c in lines[1:]]
+    path.write_text("\n".join(out) + "\n")
+    with pytest.raises(DataError, match="axis 'mass \\[kg\\]'"):
+        load_envelope_tables(tmp_path)
+
+
+def test_envelope_reader_needs_the_operating_limits(ac, tmp_path):
+    _copy_tables(ac, tmp_path)
+    (tmp_path / "aircraft.toml").unlink()
+    with pytest.raises(DataError, match="limits="):
+        load_envelope_tables(tmp_path)
+    ts = load_envelope_tables(tmp_path, limits=(128.6, 0.55))
+    assert ts.vmo_cas == 128.6 and ts.mmo == 0.55
 
 
 def test_envelope_grid_and_json(ac, capsys):
