@@ -23,6 +23,10 @@ from hera_sym.atmosphere import G0, density
 from hera_sym.errors import TrimError
 
 RESIDUAL_TOL = 1e-9  # largest accepted residual norm [m/s^2, rad/s^2]
+# largest |gamma| a trim request may ask for [rad]: no transport aircraft holds a steeper
+# steady flight path, and angles are not wrapped (360 deg is refused, not level flight)
+GAMMA_LIMIT = math.radians(45.0)
+SCAN_POINTS = 40  # speeds of the free-speed trim's bracketing scan [-]
 
 
 @dataclass
@@ -116,7 +120,33 @@ def _guess(ac, speed, altitude, mass, gamma, p):
     return np.radians(alpha_deg), np.radians(de_deg)
 
 
+def _check_numbers(speed, altitude, mass, gamma, throttle):
+    """Refuse a request whose values are not finite real numbers, or whose flight-path angle
+    is beyond :data:`GAMMA_LIMIT` (TrimError ``request``), before any solver sees them."""
+    for name, val, unit in (("speed", speed, "m/s"), ("altitude", altitude, "m"),
+                            ("mass", mass, "kg"), ("gamma", gamma, "rad"),
+                            ("throttle", throttle, "-")):
+        if val is None:
+            continue
+        try:
+            ok = not isinstance(val, (bool, str)) and math.isfinite(val)
+        except TypeError:
+            ok = False
+        if not ok:
+            raise TrimError(f"request: {name} {val!r} is not a finite number [{unit}]",
+                            "request")
+    if gamma is not None and abs(gamma) > GAMMA_LIMIT:
+        raise TrimError(f"request: gamma {math.degrees(gamma):g} deg is outside "
+                        f"[-{math.degrees(GAMMA_LIMIT):g}, {math.degrees(GAMMA_LIMIT):g}] deg "
+                        "(a steady flight-path angle; angles are not wrapped)", "request",
+                        math.degrees(abs(gamma) - GAMMA_LIMIT))
+
+
 def _check_request(ac, altitude, mass, speed=None, p=None):
+    v_lo, v_hi = ac.dataset.tables["thrust"].ranges[0]
+    if speed is not None and speed > v_hi:
+        raise TrimError(f"data range: speed {speed:g} m/s is outside the propulsion data "
+                        f"[{v_lo:g}, {v_hi:g}] m/s", "data range", speed - v_hi)
     lo, hi = ac.dataset.tables["thrust"].ranges[2]
     if not lo <= altitude <= hi:
         raise TrimError(f"data range: altitude {altitude:g} m is outside the propulsion data "
@@ -178,8 +208,11 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     """
     if speed is not None and gamma is None and throttle is None:
         gamma = 0.0
+    _check_numbers(speed, altitude, mass, gamma, throttle)
     variant = _variant(speed, gamma, throttle)
     p = np.asarray(ac.p_default if p is None else p, float)
+    if not np.all(np.isfinite(p)):
+        raise TrimError("request: the design parameters p must be finite numbers", "request")
     mass = ac.default_mass() if mass is None else float(mass)
     _check_request(ac, altitude, mass, speed, p)
     if throttle is not None and not 0.0 <= throttle <= 1.0:
@@ -188,14 +221,90 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     pp = _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p)
     if guess is None:
         guess = _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p)
-    g = eq.rootfinder(ac, variant)
-    zf = np.array(g(guess, pp)).ravel()
-    stats = g.stats()
-    op = _make_op(ac, variant, zf, pp, altitude, mass, p, bool(stats.get("success", False)),
-                  str(stats.get("return_status", "")))
+    op = _solve(ac, variant, guess, pp, altitude, mass, p)
+    if variant == "free_speed" and not _feasible(ac, op):
+        op = _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check)
     if check:
         _raise_if_infeasible(ac, op)
     return op
+
+
+def _solve(ac, variant, guess, pp, altitude, mass, p):
+    g = eq.rootfinder(ac, variant)
+    zf = np.array(g(guess, pp)).ravel()
+    stats = g.stats()
+    return _make_op(ac, variant, zf, pp, altitude, mass, p, bool(stats.get("success", False)),
+                    str(stats.get("return_status", "")))
+
+
+def _feasible(ac, op):
+    """Converged, within throttle, stall and elevator limits and inside the data."""
+    de_min, de_max = ac.operating_limits()[2:4]
+    return (op.success and -1e-9 <= op.throttle <= 1.0 + 1e-9
+            and op.alpha <= _alpha_stall_table(ac) and de_min <= op.elevator <= de_max
+            and not op.warnings)
+
+
+def _speed_scan_range(ac, altitude, mass, gamma, p):
+    """Speeds [m/s] the free-speed scan covers: from 0.9 x a C_L,max stall estimate to the
+    data's speed range (the thrust table's airspeed axis and the power tables' Mach axis)."""
+    from hera_sym.atmosphere import sound_speed
+
+    tabs = ac.dataset.tables
+    v_lo, v_hi = tabs["thrust"].ranges[0]
+    m_hi = min(tabs["P_TE_max"].ranges[1][1], tabs["P_EM_max"].ranges[1][1],
+               tabs["Phi"].ranges[2][1])
+    v_hi = min(v_hi, m_hi * float(sound_speed(altitude))) * (1.0 - 1e-6)
+    clmax = p[2] * float(np.max(tabs["CL"].values))
+    vs = math.sqrt(2.0 * mass * G0 * math.cos(gamma)
+                   / (float(density(altitude)) * p[1] * clmax))
+    return max(0.9 * vs, v_lo, 1.0), v_hi
+
+
+def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check):
+    """Free-speed trim when the direct Newton solve fails: the given-(V, gamma) trim's
+    throttle over a speed scan brackets the speed where it equals ``throttle`` (a trim at
+    any speed exists iff that curve reaches it); the fastest crossing (the front side) is
+    polished by the Newton solve. Without a crossing, raises the classified TrimError
+    (when ``check``) or returns the failed ``op``."""
+    v_lo, v_hi = _speed_scan_range(ac, altitude, mass, gamma, p)
+    where = f"at {altitude:g} m and {mass:g} kg"
+    if not v_lo < v_hi:
+        if check:
+            raise TrimError(f"stall: the stall speed ({v_lo:.1f} m/s) is above the data's speed "
+                            f"range (up to {v_hi:.1f} m/s) {where}", "stall", v_lo - v_hi)
+        return op
+    v = np.linspace(v_lo, v_hi, SCAN_POINTS)
+    with np.errstate(all="ignore"):
+        b = trim_batch(ac, v, altitude, mass, gamma, p=p)
+    ok = b["converged"] & (b["alpha"] <= _alpha_stall_table(ac))
+    dt = np.where(ok, b["delta_T"], np.nan)
+    d = dt - throttle
+    cross = np.nonzero(ok[:-1] & ok[1:] & (np.sign(d[:-1]) != np.sign(d[1:])))[0]
+    if cross.size:
+        i = int(cross[-1])
+        t = d[i] / (d[i] - d[i + 1])
+        guess = np.array([(1 - t) * b["alpha"][i] + t * b["alpha"][i + 1],
+                          (1 - t) * b["delta_e"][i] + t * b["delta_e"][i + 1],
+                          (1 - t) * v[i] + t * v[i + 1]])
+        return _solve(ac, "free_speed", guess, pp, altitude, mass, p)
+    if not check:
+        return op
+    g_deg = math.degrees(gamma)
+    if not ok.any():
+        _raise_if_gamma_out_of_reach(ac, v, altitude, mass, gamma, throttle, p, where)
+        return op
+    k_min, k_max = int(np.nanargmin(dt)), int(np.nanargmax(dt))
+    vs = float(v[ok][0])
+    if throttle < dt[k_min]:
+        raise TrimError(f"thrust: throttle {throttle:.4g} cannot hold gamma {g_deg:.2f} deg "
+                        f"{where} at any speed from {vs:.1f} to {v[ok][-1]:.1f} m/s; the least "
+                        f"throttle that can is {dt[k_min]:.3f}, at {v[k_min]:.1f} m/s", "thrust",
+                        float(dt[k_min] - throttle))
+    raise TrimError(f"data range: throttle {throttle:.4g} at gamma {g_deg:.2f} deg {where} "
+                    f"would fly faster than the data's speed range (up to {v[ok][-1]:.1f} m/s, "
+                    f"where it needs only throttle {dt[k_max]:.3f})", "data range",
+                    float(throttle - dt[k_max]))
 
 
 def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
@@ -275,7 +384,8 @@ def _raise_if_infeasible(ac, op):
         speed = op.speed if op.variant != "free_speed" else float("nan")
         if math.isfinite(vs) and speed < vs:
             raise TrimError(f"stall: {speed:.1f} m/s is below the stall speed {vs:.1f} m/s "
-                            f"{where} (by {vs - speed:.1f} m/s)", "stall", vs - speed)
+                            f"{where} (by {vs - speed:.1f} m/s){_ceiling_note(ac, op)}", "stall",
+                            vs - speed)
     if op.variant == "speed" and not op.success:
         _raise_if_beyond_throttle(ac, op, where)
     if op.variant == "free_speed" and not op.success:
@@ -300,8 +410,41 @@ def _raise_if_infeasible(ac, op):
                         math.degrees(abs(op.elevator - lim)))
     if op.warnings:
         raise TrimError("data range: " + "; ".join(op.warnings), "data range")
+    if op.variant == "speed" and not op.success:
+        note = _ceiling_note(ac, op)
+        if note:  # no level trim at any speed up here: the thrust limit, not the solver
+            raise TrimError(f"thrust: no level trim at {op.speed:.1f} m/s {where}{note}",
+                            "thrust")
     raise TrimError(f"solver: trim did not converge {where} (residual {op.residual_norm:.2e}, "
                     f"{op.status})", "solver", op.residual_norm)
+
+
+def _raise_if_gamma_out_of_reach(ac, v, altitude, mass, gamma, throttle, p, where):
+    """For a free-speed trim whose throttle curve could not be scanned (|gamma| so steep
+    that no given-speed trim converges): the flight-path angles ``throttle`` gives over the
+    speeds ``v``; raise if ``gamma`` lies outside them."""
+    with np.errstate(all="ignore"):
+        b = trim_batch(ac, v, altitude, mass, p=p, throttle=throttle)
+    ok = b["converged"] & (b["alpha"] <= _alpha_stall_table(ac))
+    if not ok.any():
+        return
+    gam = np.where(ok, b["gamma"], np.nan)
+    g_deg, k_max, k_min = math.degrees(gamma), int(np.nanargmax(gam)), int(np.nanargmin(gam))
+    if gamma > gam[k_max]:
+        raise TrimError(f"thrust: throttle {throttle:.4g} cannot hold gamma {g_deg:.2f} deg "
+                        f"{where} at any speed from {v[ok][0]:.1f} to {v[ok][-1]:.1f} m/s; it "
+                        f"climbs at most {math.degrees(gam[k_max]):.2f} deg, at {v[k_max]:.1f} "
+                        "m/s", "thrust", math.degrees(gamma - gam[k_max]))
+    if gamma < gam[k_min]:
+        steep = math.degrees(gam[k_min] - gamma)
+        if throttle <= 1e-9:
+            raise TrimError(f"idle: gamma {g_deg:.2f} deg is steeper than the idle glide at any "
+                            f"speed up to {v[ok][-1]:.1f} m/s {where} (the steepest is "
+                            f"{math.degrees(gam[k_min]):.2f} deg)", "idle", steep)
+        raise TrimError(f"data range: throttle {throttle:.4g} at gamma {g_deg:.2f} deg {where} "
+                        f"would fly faster than the data's speed range (up to {v[ok][-1]:.1f} "
+                        f"m/s, where it descends at {math.degrees(gam[k_min]):.2f} deg)",
+                        "data range", steep)
 
 
 def _ceiling_note(ac, op):
