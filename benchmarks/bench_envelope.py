@@ -48,7 +48,7 @@ def main():
     t0 = time.perf_counter()
     data = compute_envelope_tables(ac)
     t_tab = time.perf_counter() - t0
-    n = data["V_min"][1].size
+    n = data["V_S"][1].size
     print(f"envelope tables ({n} (h, m) points + {data['gamma_max'][1].size} gamma_max "
           f"points): {t_tab:.2f} s (one run)")
     walls = []

@@ -52,7 +52,8 @@ from hera_sym import Aircraft
 from hera_sym.atmosphere import density
 from hera_sym.envelope import (DESIGN_PARAMS, SERVICE_ROC, ceilings, envelope, max_speed,
                                solve_boundary, stall_speed)
-from hera_sym.envelope_schedule import gamma_max, load_envelope_tables
+from hera_sym.envelope_schedule import (gamma_max, load_envelope_tables, protection_max_speed,
+                                        protection_min_speed)
 from hera_sym.plots import envelope_figure, roc_map
 from hera_sym.trim import trim_batch
 
@@ -394,12 +395,14 @@ argument, as done above.
 ## 4. The controller's envelope tables
 
 The envelope protection needs $V_{min}(h, m)$, $V_{max}(h, m)$, $V_y(h, m)$ and
-$\gamma_{max}(h, V, m)$ inside the closed loop, where an NLP solve is not an option. They are
-tabulated once (`hera envelope --write-tables`) on a grid of 0–10 000 m, 50–200 m/s and five
-masses from $m_0$ to MTOM, and read back as B-spline interpolants (`load_envelope_tables`), so
-the controller stays smooth. Below $V_{\gamma_{max}}$ the $\gamma_{max}$ table holds its value at
-the stall (no steady flight exists there), so the limit is continuous and never looser than the
-real one. Compared here with direct solves at points off the grid:
+$\gamma_{max}(h, V, m)$ inside the closed loop, where an NLP solve is not an option. Each limit
+is tabulated alone (`hera envelope --write-tables DIR`) on a grid of 0–10 000 m and five masses
+from $m_0$ to MTOM: the 1-g stall speed $V_S$, the full-throttle minimum level speed, the
+thrust-limited maximum speed, $V_y$, and $\gamma_{max}$ over $V/V_S$. They are read back as
+B-spline interpolants (`load_envelope_tables`). The protection's $V_{min}$ is the smooth max of
+$V_S$ and the minimum level speed (they differ only near the ceiling), its $V_{max}$ the smooth
+min of the thrust limit and $V_{MO}/M_{MO}$ (computed from the atmosphere), so no table has to
+follow a corner. Compared here with direct solves at points off the grid:
 """),
     ("code", r"""
 ts = load_envelope_tables(ac.dataset.path)
@@ -410,26 +413,27 @@ print(f"{'h [m]':>7s} {'m [kg]':>7s} | {'V_min tab/NLP [m/s]':>20s} | "
       f"{'V_max tab/NLP [m/s]':>20s} | {'V_y tab/NLP [m/s]':>18s} | "
       f"{'gamma_max(V_y) tab/trim [deg]':>30s}")
 for h, m in points:
-    vs = stall_speed(ac, h, m).value
+    vs = max(stall_speed(ac, h, m).value, solve_boundary(ac, "min_level", m, h).value)
     vmax = max_speed(ac, h, m)[0]
     vy = solve_boundary(ac, "roc", m, h).speed
     g_vy = trim_batch(ac, vy, h, m, throttle=1.0)["gamma"][0]
-    tab = {k: float(ts(k, h, m)) for k in ("V_min", "V_max", "V_y")}
+    tab = {"V_min": float(protection_min_speed(ts, h, m)),
+           "V_max": float(protection_max_speed(ts, h, m)), "V_y": float(ts("V_y", h, m))}
     g_tab = float(gamma_max(ts, h, vy, m))
     print(f"{h:7.0f} {m:7.0f} | {tab['V_min']:9.2f} {vs:9.2f} | {tab['V_max']:9.2f} "
           f"{vmax:9.2f} | {tab['V_y']:8.2f} {vy:8.2f} | {math.degrees(g_tab):14.3f} "
           f"{math.degrees(g_vy):14.3f}")
     assert abs(tab["V_min"] / vs - 1.0) < 0.01
-    assert abs(tab["V_max"] / vmax - 1.0) < 0.02   # V_max has a kink (min of two limits)
+    assert abs(tab["V_max"] / vmax - 1.0) < 0.005
     assert abs(tab["V_y"] / vy - 1.0) < 0.02
     assert abs(g_tab - g_vy) < math.radians(0.5)
 print(f"\nnotebook ran in {time.perf_counter() - t_start:.1f} s")
 """),
     ("md", r"""
-The tables reproduce the solves to a fraction of a per cent in speed and a few hundredths of a
-degree in flight-path angle, apart from the corner of $V_{max}$ where the thrust limit and
-$V_{MO}$ cross, which the B-spline rounds off. Regenerate them after any change to the
-aircraft data.
+The tables reproduce the solves to about 1e-5 (V_S, V_y) and 0.1 % (the minimum level and
+thrust-limited speeds, near the ceiling) and a few hundredths of a degree in flight-path angle;
+the smooth max/min sits 0.17 m/s on the safe side where the two limits meet. Regenerate them
+after any change to the aircraft data.
 """),
 ]
 
