@@ -12,8 +12,9 @@ Power-split limits. The Phi table was made for the rated powers of ``aircraft.to
 design parameters scale the ratings, the table's P_EM could make one machine exceed its scaled
 rating. P_EM is therefore held smoothly inside [P_tot - P_TE,max, P_EM,max] (softplus clip of
 width ``SPLIT_WIDTH``), and the clip's own deviation at the *nominal* ratings (same throttle,
-h, M) is subtracted. So at the nominal ratings the split is exactly the table's (to rounding:
-``c(x) - c(x)`` with identical operands), while for scaled ratings the limits hold to within
+h, M) is subtracted (and so is the same difference at idle, so P_EM = 0 exactly at
+delta_T = 0 for any ratings). So at the nominal ratings the split is exactly the table's
+(``c(x) - c(x)`` with identical operands), while for scaled ratings the limits hold to within
 the nominal deviation (at most ``SPLIT_WIDTH * ln 2`` = 0.7 kW, where the table sits on the
 motor cap). The derivatives with respect to the scales see the limits.
 """
@@ -65,7 +66,11 @@ def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
     # limits at the scaled ratings, minus their deviation at the nominal ones (module doc)
     p_total_nom = throttle * (p_te_nom + p_em_nom)
     p_em = (p_em_table + _split_correction(p_em_table, p_total, p_te_max, p_em_max)
-            - _split_correction(phi_table * p_total_nom, p_total_nom, p_te_nom, p_em_nom))
+            - _split_correction(phi_table * p_total_nom, p_total_nom, p_te_nom, p_em_nom)
+            # the same difference at idle (a rounding-level residue for scaled ratings), so
+            # that the motor is exactly off at delta_T = 0 for any ratings
+            - _split_correction(0.0, 0.0, p_te_max, p_em_max)
+            + _split_correction(0.0, 0.0, p_te_nom, p_em_nom))
     p_te_prop = p_total - p_em
     p_te = p_te_prop + prop_const["thermal_idle_power"]
     phi = p_em / smooth_max(p_total, 1.0, 1.0)  # Eq. 14, 0 at idle
