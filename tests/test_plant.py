@@ -327,3 +327,66 @@ def test_more_throttle_more_thrust_and_hybrid_share(ac, generic_point):
     assert full["P_TE"] + full["P_EM"] == pytest.approx(full["P_TE_max"] + full["P_EM_max"],
                                                         rel=1e-9)
     assert full["Phi"] == pytest.approx(full["P_EM"] / (full["P_TE"] + full["P_EM"]), rel=1e-9)
+
+
+# -- exact table reads (issue 7, part 9) and the thermal idle power (part 4) ---------------
+def test_idle_reads_the_tables_exactly(ac):
+    """At delta_T = 0 thrust and hydrogen flow are what the tables say at zero power (to
+    rounding) and the kerosene flow is the table's at the idle power: the softplus clip is
+    exact more than ~37 widths inside an edge (tables.py)."""
+    pr = ac.const["propulsion"]
+    n = pr["units"]
+    for h, v in ((0.0, 100.0), (6000.0, 120.0)):
+        x = np.array([v, 0.0, 0.0, 0.0, -h, 0.0, 3000.0, 400.0])
+        o = ac.evaluate(x, [0.0, 0.0])
+        assert o["P_EM"] == 0.0 and o["P_TE_prop"] == 0.0 and o["Phi"] == 0.0
+        assert o["P_TE"] == pr["thermal_idle_power"]
+        assert o["thrust"] == pytest.approx(n * table_raw(ac, "thrust", v, 0.0, h), abs=1e-9)
+        assert abs(o["thrust"]) < 1e-6  # was 0.49 N with the algebraic clip
+        assert abs(o["mdot_h2"]) < 1e-15  # was 0.6 g/h
+        ker = n * table_raw(ac, "fuel_kerosene", pr["thermal_idle_power"], h)
+        assert o["mdot_ker"] == pytest.approx(ker, rel=1e-13)
+
+
+def test_interior_query_equals_the_raw_bspline(ac):
+    """Inside the data the clipped query is the raw B-spline to ~1e-12 (relative)."""
+    x = np.array([110.0, 6.0, 0.0, 0.0, -3500.0, 0.04, 3000.0, 400.0])
+    u = [math.radians(-2.0), 0.55]
+    o = ac.evaluate(x, u)
+    a_deg, de_deg = math.degrees(o["alpha"]), -2.0
+    assert o["CD"] == pytest.approx(table_raw(ac, "CD", a_deg, de_deg), rel=1e-12)
+    thrust = ac.const["propulsion"]["units"] * table_raw(ac, "thrust", o["V"], o["P_sh"], 3500.0)
+    assert o["thrust"] == pytest.approx(thrust, rel=1e-12)
+    assert o["P_TE_max"] == pytest.approx(table_raw(ac, "P_TE_max", 3500.0, o["mach"]),
+                                          rel=1e-12)
+
+
+@pytest.mark.parametrize("dt", [0.3, 0.65, 0.9, 0.99, 1.0])
+def test_power_split_is_the_table_at_nominal_ratings(ac, dt):
+    """At the nominal ratings P_EM is Phi_table * delta_T * P_max exactly (the split limits
+    move it by 0 W; they moved it by up to 499 W), and Eq. 13 holds on the propulsive part."""
+    x = np.array([120.0, 5.0, 0.0, 0.0, -4000.0, 0.05, 3000.0, 400.0])
+    o = ac.evaluate(x, [0.0, dt])
+    p_tot = dt * (o["P_TE_max"] + o["P_EM_max"])
+    p_em = table_raw(ac, "Phi", dt, 4000.0, o["mach"]) * p_tot
+    assert o["P_EM"] == pytest.approx(p_em, rel=1e-12, abs=1e-6)
+    assert o["P_TE_prop"] + o["P_EM"] == pytest.approx(p_tot, rel=1e-12)
+    assert o["P_TE"] - o["P_TE_prop"] == pytest.approx(
+        ac.const["propulsion"]["thermal_idle_power"], rel=1e-9)
+    assert o["Phi"] == pytest.approx(o["P_EM"] / (o["P_TE_prop"] + o["P_EM"]), rel=1e-9)
+
+
+@pytest.mark.parametrize("scales", [(1.1, 1.0), (1.0, 1.2), (0.9, 0.8), (0.7, 1.3)])
+def test_split_limits_hold_for_scaled_ratings(ac, scales):
+    """With scaled ratings neither machine exceeds its rating by more than the documented
+    SPLIT_WIDTH ln 2 (0.7 kW)."""
+    p = ac.p_default.copy()
+    p[3], p[4] = scales
+    tol = SPLIT_WIDTH * math.log(2.0) + 1.0
+    for h in (0.0, 6000.0):
+        x = np.array([120.0, 5.0, 0.0, 0.0, -h, 0.05, 3000.0, 400.0])
+        for dt in np.linspace(0.0, 1.0, 21):
+            o = ac.evaluate(x, [0.0, dt], p)
+            assert o["P_EM"] <= o["P_EM_max"] + tol
+            assert o["P_TE_prop"] <= o["P_TE_max"] + tol
+            assert o["P_EM"] >= -tol and o["P_TE_prop"] >= -tol
