@@ -8,7 +8,11 @@ Three variants (see :mod:`hera_sym.equilibrium`):
 
 Each returns an :class:`OperatingPoint`; an infeasible request raises
 :class:`~hera_sym.errors.TrimError` naming the violated limit (``stall``, ``thrust``,
-``idle``, ``elevator``, ``mass``, ``data range``) and by how much.
+``idle``, ``elevator``, ``mass``, ``data range``, ``request``) and by how much. Inputs are
+checked (finite, |gamma| <= :data:`GAMMA_LIMIT`) before any solver runs. A free-speed trim
+that the direct Newton solve misses is bracketed by a scan of the given-speed trim's throttle
+over the speeds between the stall and the data's speed range: a trim exists iff that curve
+reaches the requested throttle; the fastest (front-side) crossing is polished by Newton.
 """
 
 from __future__ import annotations
