@@ -136,3 +136,31 @@ def test_monte_carlo_box_and_ceilings(ac, m, vs, dt_vs, service, absolute):
     sc, ab = ceilings(ac, m)
     assert sc.value == pytest.approx(service, abs=30.0)
     assert ab.value == pytest.approx(absolute, abs=30.0)
+
+
+def test_readme_lists_the_trim_json_keys_and_the_demo_figures(ac):
+    """README claims: the `hera trim --json` key list and the cruise line of the demo."""
+    import json
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    para = readme[readme.index("The JSON object holds"):readme.index("An infeasible request")]
+    listed = set(re.findall(r"[a-z_0-9]+", para))
+    hera = Path(sys.executable).parent / "hera"  # the installed command
+    out = subprocess.run([str(hera), "trim", "--speed", "100", "--altitude", "3000", "--json"],
+                         capture_output=True, text=True, check=True).stdout
+    d = json.loads(out)
+    assert set(d) <= listed, set(d) - listed
+    assert set(d["modes"][0]) <= listed
+    # the demo's cruise line: 140 m/s, 6000 m at 26 000 kg
+    op = trim(ac, speed=140.0, altitude=6000.0, mass=MASS)
+    s = op.summary()
+    line = next(ln for ln in readme.splitlines() if re.match(r"\s+140\s+6000\s", ln))
+    cells = line.split()
+    assert float(cells[2]) == pytest.approx(s["alpha_deg"], abs=0.006)
+    assert float(cells[4]) == pytest.approx(s["throttle"], abs=0.0006)
+    assert float(cells[5]) == pytest.approx(s["hybridization"], abs=0.0006)
+    assert float(cells[7]) == pytest.approx(s["fuel_flow_kerosene_kgps"] * 3600, abs=0.06)
