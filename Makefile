@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/python -m hera_sym.demo --out out
 
 test: $(STAMP)
-	$(BIN)/ruff check hera_sym tuning tests benchmarks tables
+	$(BIN)/ruff check hera hera_sym tuning tests benchmarks tables
 	$(BIN)/python tables/generate_uera.py --check
 	$(BIN)/python -m pytest -q
 
@@ -24,16 +24,18 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check hera_sym tuning tests benchmarks tables
+	$(BIN)/ruff check hera hera_sym tuning tests benchmarks tables
 
-# the whole data chain, in dependency order: dataset -> envelope tables -> gain tables
+# the committed data chain, in dependency order: dataset -> envelope tables -> gain tables.
+# No command writes into the repository unless told to: the folders are named here.
 tables: $(STAMP)
 	$(BIN)/python tables/generate_uera.py
-	$(BIN)/hera envelope --write-tables
-	$(BIN)/hera gains
+	$(BIN)/hera envelope --write-tables tables/uera
+	$(BIN)/hera gains --out tables/uera/gains
 
+# a gain set and its plots to look at, outside the committed data
 gains: $(STAMP)
-	$(BIN)/hera gains --plots out/gains
+	$(BIN)/hera gains --out out/gains --plots out/gains_plots
 
 clean:
 	rm -rf out .pytest_cache

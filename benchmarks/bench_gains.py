@@ -35,8 +35,9 @@ def main():
     from hera_sym.trim import trim
     from tuning.cli import parse_range
     from tuning.design import PitchProblem, design_point, verify
-    from tuning.grid import design_grid, design_record
+    from tuning.grid import design_grid
     from tuning.plants import point_plant
+    from tuning.point import design_record
     from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
 
     spec = DEFAULT_SPEC

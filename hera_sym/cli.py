@@ -1,6 +1,12 @@
 """``hera`` command line: parse, call the library, write. Errors are one line on stderr.
 
-Subcommands register themselves in ``COMMANDS`` (name -> (add_arguments, run)).
+The model's subcommands (``trim``, ``envelope``) are registered in :data:`COMMANDS`
+(name -> (help, add_arguments, run)). Other packages add theirs without this module importing
+them: the ``hera`` console script (:mod:`hera.cli`) passes ``COMMANDS`` plus ``tuning``'s
+``hera gains`` to :func:`main`.
+
+Exit status: 0 on success, 2 for a usage, data or solver error (one line on stderr), 130
+when interrupted (Ctrl-C, SIGINT), 143 when terminated (SIGTERM).
 """
 
 from __future__ import annotations
@@ -8,15 +14,26 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import tempfile
+import threading
 from pathlib import Path
 
 from hera_sym.data import json_safe
 from hera_sym.errors import HeraError
 
+# largest --n-altitudes of hera envelope (the default 40 takes about 0.8 s, 1000 about 20 s)
+MAX_ENVELOPE_ALTITUDES = 1000
+ENVELOPE_TABLES_DIR = "envelope_tables"  # --write-tables without DIR: under the current folder
+
 
 class UsageError(HeraError):
     """A command-line flag has a bad value."""
+
+
+class Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so a command stops like on Ctrl-C."""
 
 
 def _positive(name):
@@ -44,7 +61,8 @@ def _number(name):
 
 
 def _add_common(sp):
-    sp.add_argument("--dataset", default=None, help="dataset folder (default: tables/uera)")
+    sp.add_argument("--dataset", default=None,
+                    help="dataset folder (default: the bundled UERA dataset)")
     sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sp.add_argument("--debug", action="store_true", help="show tracebacks")
 
@@ -114,12 +132,13 @@ def _envelope_args(sp):
                          "default fuel load, 26000 for tables/uera)")
     sp.add_argument("--n-altitudes", type=int, default=40, dest="altitudes", metavar="N",
                     help="number of altitudes from sea level to the absolute ceiling "
-                         "(default 40)")
+                         f"(2 to {MAX_ENVELOPE_ALTITUDES}, default 40)")
     sp.add_argument("--plot", default=None, metavar="FILE",
                     help="write the (V, h) envelope picture to FILE (.png, plus an .svg)")
-    sp.add_argument("--write-tables", nargs="?", const="", default=None, metavar="DIR",
-                    help="also regenerate the controller's envelope tables (default: the "
-                         "dataset folder)")
+    sp.add_argument("--write-tables", nargs="?", const=ENVELOPE_TABLES_DIR, default=None,
+                    metavar="DIR",
+                    help="also write the controller's envelope tables to DIR (default: "
+                         f"./{ENVELOPE_TABLES_DIR}; 'make tables' names the dataset folder)")
 
 
 def _envelope_run(args):
@@ -134,16 +153,16 @@ def _envelope_run(args):
     if args.plot:
         check_writable(Path(args.plot).parent, f"--plot {args.plot}")
     if args.write_tables is not None:
-        folder = Path(args.write_tables or ac.dataset.path)
-        check_writable(folder, f"--write-tables {folder}")
+        check_writable(Path(args.write_tables), f"--write-tables {args.write_tables}")
     if args.mass > ac.mtom:
         raise UsageError(f"--mass {args.mass:g} kg is above the maximum take-off mass "
                          f"{ac.mtom:g} kg")
     if args.mass < ac.zero_fuel_mass:
         raise UsageError(f"--mass {args.mass:g} kg is below the zero-fuel mass "
                          f"{ac.zero_fuel_mass:g} kg")
-    if args.altitudes < 2:
-        raise UsageError(f"--n-altitudes expects at least 2, got {args.altitudes}")
+    if not 2 <= args.altitudes <= MAX_ENVELOPE_ALTITUDES:
+        raise UsageError(f"--n-altitudes expects 2 to {MAX_ENVELOPE_ALTITUDES}, got "
+                         f"{args.altitudes}")
     env = envelope(ac, args.mass, n_altitudes=args.altitudes)
     out = env.summary()
     files = []
@@ -156,8 +175,12 @@ def _envelope_run(args):
             files.append(str(Path(args.plot).with_suffix(".svg")))
     if args.write_tables is not None:
         from hera_sym.envelope_tables import write_envelope_tables
+        from hera_sym.outputs import staged_files
 
-        files += [str(p) for p in write_envelope_tables(ac, args.write_tables or None)]
+        folder = Path(args.write_tables)
+        with staged_files(folder) as tmp:  # every table computed and written, then renamed
+            names = [p.name for p in write_envelope_tables(ac, tmp)]
+        files += [str(folder / n) for n in names]
     out["files"] = files
     if args.json:
         return out
@@ -181,39 +204,25 @@ def _envelope_run(args):
 
 
 def check_writable(folder, flag):
-    """Create ``folder`` and check it is writable before any work is done."""
+    """Create ``folder`` and check it is writable before any work is done.
+
+    The probe file has a unique name (:func:`tempfile.mkstemp`), so concurrent runs writing
+    to the same folder do not remove each other's probe. Raises :class:`UsageError` naming
+    ``flag``.
+    """
+    folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".hera_write_test"
-        probe.write_text("")
-        probe.unlink()
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".hera-write-test-"):
+            pass
     except OSError as err:
         raise UsageError(f"{flag}: cannot write to {folder} ({err.strerror or err})") from None
-
-
-# -- hera gains (the tuning package) -------------------------------------------------------
-def _gains_args(sp):
-    try:
-        from tuning import cli as tcli
-    except ImportError:  # tuning package not installed: hera gains reports it when run
-        return
-    tcli.add_arguments(sp)
-
-
-def _gains_run(args):
-    try:
-        from tuning import cli as tcli
-    except ImportError as err:
-        raise UsageError(f"the tuning package is not available ({err})") from None
-
-    return tcli.run(args)
 
 
 COMMANDS = {
     "trim": ("trim and linearize at one flight condition", _trim_args, _trim_run),
     "envelope": ("flight envelope: stall and maximum speeds, climb, ceilings",
                  _envelope_args, _envelope_run),
-    "gains": ("design the scheduled inner-loop gain tables", _gains_args, _gains_run),
 }
 
 
@@ -224,26 +233,40 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser():
-    """The ``hera`` argument parser with every registered subcommand."""
-    ap = _Parser(prog="hera", description="Hybrid-electric regional aircraft toolchain: trim, "
-                 "envelope, gains.")
+def build_parser(commands=None):
+    """The ``hera`` argument parser with the subcommands of ``commands`` (default
+    :data:`COMMANDS`): ``{name: (help, add_arguments(subparser), run(args))}``."""
+    commands = COMMANDS if commands is None else commands
+    ap = _Parser(prog="hera", description="Hybrid-electric regional aircraft toolchain: "
+                 + ", ".join(commands) + ".")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
                             parser_class=_Parser)
-    for name, (help_text, add_args, _run) in COMMANDS.items():
+    for name, (help_text, add_args, _run) in commands.items():
         sp = sub.add_parser(name, help=help_text, description=help_text)
         _add_common(sp)
         add_args(sp)
     return ap
 
 
-def main(argv=None):
-    """Entry point of the ``hera`` console script; returns the exit status."""
-    ap = build_parser()
+def _terminate(signum, frame):
+    raise Terminated()
+
+
+def main(argv=None, commands=None):
+    """Run one ``hera`` subcommand of ``commands`` (default :data:`COMMANDS`) with the
+    arguments ``argv`` (default ``sys.argv[1:]``); returns the exit status (see the module
+    docstring)."""
+    commands = COMMANDS if commands is None else commands
+    ap = build_parser(commands)
     args = ap.parse_args(argv)
-    run = COMMANDS[args.command][2]
+    run = commands[args.command][2]
+    in_main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _terminate) if in_main else None
     try:
         result = run(args)
+    except Terminated:
+        print(f"hera {args.command}: terminated", file=sys.stderr)
+        return 143
     except HeraError as err:
         if args.debug:
             raise
@@ -259,6 +282,9 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"hera {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
     if isinstance(result, dict):
         print(json.dumps(json_safe(result), indent=2, allow_nan=False, default=str))
     elif result:

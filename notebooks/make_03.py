@@ -54,12 +54,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import display
 
+from hera_sym.gain_schedule import GAIN_NAMES, load_gain_set
 from tuning.cli import parse_range
 from tuning.export import write_all
 from tuning.grid import design_grid
 from tuning.plots import corner_points, corner_steps_figure, margins_figure, surface_figure
-from tuning.schedule import check_between, designed_cell_centres, load_gain_set
-from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS, GAIN_NAMES
+from tuning.schedule import check_between, designed_cell_centres
+from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 SPEEDS = parse_range("80:140:20" if SMALL else DEFAULT_SPEEDS, "--speeds")
@@ -80,15 +81,18 @@ print("robustness floor:", spec.floor, f"| loop delay {spec.loop_delay_s} s")
     ("md", r"""
 ## Design the grid
 
-`design_grid` is what `hera gains` runs: two worker processes, one record per point. The
-tables go to a temporary folder here (the committed defaults in `tables/uera/gains/` are
-written by `hera gains` itself).
+`design_grid` is what `hera gains` runs: two worker processes, one record per point.
+`write_all` writes the whole gain set (tables, records, `.mat`, JSBSim XML) into a folder
+beside the target and renames it into place. The set goes to a temporary folder here (the
+committed defaults in `tables/uera/gains/` are written by `make tables`, which runs
+`hera gains --out tables/uera/gains`). `hera_sym.gain_schedule` reads it back, as the
+controller will.
 """),
     ("code", r"""
 t0 = time.perf_counter()
 result = design_grid(SPEEDS, ALTITUDES, jobs=2)
 tmp = tempfile.TemporaryDirectory(prefix="hera_gains_")   # removed when the kernel exits
-folder = tmp.name
+folder = os.path.join(tmp.name, "gains")
 files = write_all(result, folder)
 summary = result.summary()
 p = summary["points"]

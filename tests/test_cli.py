@@ -159,3 +159,117 @@ def test_plot_suffix_checked_before_work(capsys):
     assert main(["envelope", "--plot", "envelope.txt"]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--plot" in err[0]
+
+
+# -- the hera console script: registry, limits, outputs, signals ---------------------------
+def test_hera_registers_gains_one_way(capsys):
+    """``hera`` (hera.cli) has the model's commands and tuning's; hera_sym.cli alone does not
+    know about gains (it never imports tuning)."""
+    from hera.cli import COMMANDS
+    from hera.cli import main as hera_main
+    from hera_sym.cli import COMMANDS as MODEL_COMMANDS
+
+    assert {"trim", "envelope", "gains"} <= set(COMMANDS)
+    assert "gains" not in MODEL_COMMANDS
+    with pytest.raises(SystemExit) as exc:
+        hera_main(["--help"])
+    assert exc.value.code == 0 and "gains" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["gains", "--speeds", "70:160:1e-9"], "--speeds"),
+    (["gains", "--speeds", "70:160:0.001"], "--speeds"),
+    (["gains", "--altitudes", "0:8000:1e-300"], "--altitudes"),
+    (["gains", "--speeds", ",".join(str(70 + k) for k in range(300))], "--speeds"),
+    (["gains", "--speeds", "70:160:1", "--altitudes", "0:8000:100"], "--speeds/--altitudes"),
+    (["envelope", "--n-altitudes", "100000"], "--n-altitudes"),
+])
+def test_sizes_past_the_limit_are_refused(capsys, argv, flag):
+    from hera.cli import main as hera_main
+
+    assert hera_main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0], err
+    assert "at most" in err[0] or "2 to 1000" in err[0], err
+
+
+def test_writability_probe_is_unique(tmp_path):
+    """Many concurrent checks of one folder all pass (a fixed probe name makes one run delete
+    another's probe)."""
+    import threading
+
+    from hera_sym.cli import check_writable
+
+    errors = []
+
+    def probe():
+        for _ in range(50):
+            try:
+                check_writable(tmp_path, "--out")
+            except Exception as err:  # collected and reported below
+                errors.append(err)
+
+    threads = [threading.Thread(target=probe) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and list(tmp_path.iterdir()) == []
+
+
+def test_envelope_tables_written_whole_to_the_named_folder(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["envelope", "--n-altitudes", "3", "--write-tables", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    folder = tmp_path / "envelope_tables"  # the documented default, under the current folder
+    assert sorted(Path(f).name for f in res["files"]) == sorted(p.name for p in
+                                                                 folder.iterdir())
+    assert all(Path(f).parent.resolve() == folder.resolve() for f in res["files"])
+    assert len(res["files"]) >= 4
+
+
+def _children(pid):
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.parametrize("sig,code,word", [("SIGINT", 130, "interrupted"),
+                                           ("SIGTERM", 143, "terminated")])
+def test_gains_stops_on_a_signal_in_one_line(tmp_path, sig, code, word):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) or SIGTERM to the
+    parent while the workers run: one line on stderr, exit 130 / 143, no partial set."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "gains"
+    proc = subprocess.Popen([_console_script(), "gains", "--out", str(out), "--jobs", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(_children(proc.pid)) < 2 and proc.poll() is None:
+            assert time.monotonic() < deadline, "the worker pool never started"
+            time.sleep(0.1)
+        assert proc.poll() is None
+        time.sleep(0.5)  # the workers are designing points now
+        if sig == "SIGINT":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == code, err
+    assert err.strip().splitlines() == [f"hera gains: {word}"], err
+    assert not out.exists() and list(tmp_path.iterdir()) == []

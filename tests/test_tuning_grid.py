@@ -1,9 +1,10 @@
-"""tuning.grid, tuning.export, tuning.schedule, tuning.cli on a small grid, and the committed
-default tables."""
+"""tuning.grid, tuning.export, tuning.schedule, tuning.cli on a small grid, the gain-set
+reader hera_sym.gain_schedule, and the committed default tables."""
 
 import argparse
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -11,20 +12,23 @@ from scipy.interpolate import RegularGridInterpolator
 from scipy.io import loadmat
 
 from hera_sym.data import load_table
-from hera_sym.errors import HeraError
-from tuning import cli
-from tuning.export import JSBSIM_COLUMN, JSBSIM_ROW, TABLE_AXES, read_jsbsim
-from tuning.schedule import (
-    check_between,
-    designed_cell_centres,
-    gain_interpolants,
+from hera_sym.errors import DataError, HeraError
+from hera_sym.gain_schedule import (
+    GAIN_FILES,
+    GAIN_NAMES,
+    GAIN_UNITS,
+    RECORDS_FILE,
+    TABLE_AXES,
     gains_folder,
+    load_gain_schedule,
     load_gain_set,
     load_gain_tables,
-    midpoints,
     stale_reason,
 )
-from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS, GAIN_NAMES, GAIN_UNITS
+from tuning import cli
+from tuning.export import JSBSIM_COLUMN, JSBSIM_ROW, read_jsbsim, write_all
+from tuning.schedule import check_between, designed_cell_centres, midpoints
+from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
 
 # 80 m/s is below 1.1 V_S from 3000 m up and cannot be trimmed at 6000 m: outside points
 SPEEDS = "80:140:20"
@@ -42,11 +46,28 @@ def make_args(argv):
 
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
-    out = tmp_path_factory.mktemp("gains")
-    summary = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--out", str(out),
-                                 "--json"]))
-    return out, summary, load_gain_set(out)
+def small_run(tmp_path_factory):
+    """``hera gains`` on the small grid: (folder, JSON summary, GainSet, GridResult)."""
+    import tuning.grid
+
+    out = tmp_path_factory.mktemp("gains") / "set"
+    results = []
+
+    def capture(*args, **kwargs):
+        results.append(design_grid(*args, **kwargs))
+        return results[-1]
+
+    design_grid = tuning.grid.design_grid
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tuning.grid, "design_grid", capture)
+        summary = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--out",
+                                     str(out), "--json"]))
+    return out, summary, load_gain_set(out), results[0]
+
+
+@pytest.fixture(scope="module")
+def small(small_run):
+    return small_run[:3]
 
 
 def test_cli_json_summary(small):
@@ -64,7 +85,8 @@ def test_cli_json_summary(small):
     assert 0 < s["rise_time_s"]["min"] <= s["rise_time_s"]["max"]
     names = {f.rsplit("/", 1)[-1] for f in s["files"]}
     assert {f"{n}.csv" for n in GAIN_NAMES} | {"gains.mat", "gains_jsbsim.xml",
-                                                "records.json"} == names
+                                                "records.json", "README.md"} == names
+    assert {p.name for p in out.iterdir()} == names  # the set and nothing else
 
 
 def test_outside_points_are_reported_not_crashed(small):
@@ -127,7 +149,7 @@ def test_interpolated_gains_meet_the_floor_off_grid(small):
 
 def test_interpolants_reproduce_the_tables(small):
     out, _, gs = small
-    ts = gain_interpolants(out)
+    ts = load_gain_schedule(out)
     for n in GAIN_NAMES:
         for i, v in enumerate(gs.speeds_mps):
             for j, h in enumerate(gs.altitudes_m):
@@ -200,7 +222,7 @@ def test_records_json_is_complete(small):
 
 def test_design_record_outside_the_data_is_reported():
     from hera_sym.plant import Aircraft
-    from tuning.grid import design_record
+    from tuning.point import design_record
 
     ac = Aircraft.load()
     rec = design_record(ac, 120.0, 30000.0, ac.default_mass(), float("nan"), DEFAULT_SPEC)
@@ -282,3 +304,154 @@ def test_no_progress_bar_off_a_terminal():
     from tuning.grid import _NoBar, _progress_bar
 
     assert isinstance(_progress_bar(False, "x", 3), _NoBar)
+
+
+# -- whole sets, byte-identical regeneration, the reader's checks ---------------------------
+def _bytes(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_default_regeneration_is_byte_identical(tmp_path):
+    """The committed default set, regenerated with the same code and data, is the same bytes:
+    no wall-clock times in records.json, no timestamp in the .mat header. Fails when the
+    plant or the data changed since the set was written: regenerate it with 'make tables'."""
+    out = tmp_path / "gains"
+    cli.run(make_args(["--out", str(out), "--json"]))
+    new, old = _bytes(out), _bytes(gains_folder())
+    assert sorted(new) == sorted(old)
+    for name in new:
+        assert new[name] == old[name], f"{name} differs from tables/uera/gains/{name}"
+
+
+def test_written_set_has_no_run_dependent_bytes(small_run, tmp_path):
+    out, _, _, result = small_run
+    write_all(result, tmp_path / "again")
+    assert _bytes(tmp_path / "again") == _bytes(out)
+    mat = (out / "gains.mat").read_bytes()[:116]
+    assert mat.startswith(b"MATLAB 5.0 MAT-file, written by hera gains")
+    assert b"Created on" not in mat
+    text = (out / RECORDS_FILE).read_text()
+    for key in ('"elapsed_s"', '"time_s"', '"jobs"'):
+        assert key not in text
+
+
+def test_write_replaces_the_folder_whole(small_run, tmp_path):
+    out, _, _, result = small_run
+    target = tmp_path / "gains"
+    shutil.copytree(out, target)
+    (target / "K_thetaP.csv").write_text("left over from an older set\n")
+    (target / "stray.txt").write_text("x")
+    write_all(result, target)
+    assert _bytes(target) == _bytes(out)  # the stray file went with the old set
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gains"]  # no temporary folder
+
+
+def test_failed_write_leaves_the_old_set(small_run, tmp_path, monkeypatch):
+    import tuning.export
+
+    out, _, _, result = small_run
+    target = tmp_path / "gains"
+    shutil.copytree(out, target)
+    before = _bytes(target)
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt  # as a Ctrl-C in the middle of the write
+
+    monkeypatch.setattr(tuning.export, "write_jsbsim", boom)
+    with pytest.raises(KeyboardInterrupt):
+        write_all(result, target)
+    assert _bytes(target) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gains"]
+
+
+def test_default_out_is_under_the_current_folder(small_run, tmp_path, monkeypatch):
+    import tuning.grid
+
+    committed = _bytes(gains_folder())
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(tuning.grid, "design_grid", lambda *a, **k: small_run[3])
+    s = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--json"]))
+    assert {p.name for p in (tmp_path / "gains").iterdir()} == {
+        f.rsplit("/", 1)[-1] for f in s["files"]}
+    assert _bytes(gains_folder()) == committed  # the bundled set is not touched
+
+
+def _reseal(folder):
+    """Recompute the set id and hashes of records.json after an edit (to reach the value
+    checks behind the set check)."""
+    from hera_sym.gain_schedule import file_sha256, gain_set_id
+
+    path = folder / RECORDS_FILE
+    doc = json.loads(path.read_text())
+    doc["set_id"] = gain_set_id(folder)
+    doc["files"] = {n: file_sha256(folder / n) for n in doc["files"]}
+    path.write_text(json.dumps(doc))
+
+
+def _scale_column(folder, name, column, factor, row=None):
+    path = folder / GAIN_FILES[name]
+    lines = path.read_text().splitlines()
+    for i in range(1, len(lines)):
+        if row is None or i == row:
+            cells = lines[i].split(",")
+            cells[column] = repr(float(cells[column]) * factor)
+            lines[i] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _edit_json(folder, fn):
+    path = folder / RECORDS_FILE
+    doc = json.loads(path.read_text())
+    fn(doc)
+    path.write_text(json.dumps(doc))
+
+
+CORRUPTIONS = {
+    # a set mixed from two runs / edited by hand
+    "table edited": (lambda f: _scale_column(f, "K_dTI", 2, 1.01, row=3),
+                     "records.json", "key 'set_id'"),
+    "mat from another run": (lambda f: (f / "gains.mat").write_bytes(
+        (f / "gains.mat").read_bytes() + b"\0"), "gains.mat", "does not belong"),
+    "xml missing": (lambda f: (f / "gains_jsbsim.xml").unlink(), "gains_jsbsim.xml",
+                    "not found"),
+    "records missing": (lambda f: (f / RECORDS_FILE).unlink(), "records.json", "not found"),
+    "old records format": (lambda f: _edit_json(f, lambda d: d.update(format="v1")),
+                           "records.json", "key 'format'"),
+    # values on the wrong scale (the set resealed, so only the value checks can catch them)
+    "throttle gain per kN": (lambda f: (_scale_column(f, "K_dTP", 2, 1000.0), _reseal(f)),
+                             "K_dTP.csv", "line 2"),
+    "negative gain": (lambda f: (_scale_column(f, "K_thetaI", 2, -1.0, row=5), _reseal(f)),
+                      "K_thetaI.csv", "line 6"),
+    "gain 1e30": (lambda f: (_scale_column(f, "K_thetaD", 2, 1e30, row=7), _reseal(f)),
+                  "K_thetaD.csv", "line 8"),
+    "altitude in feet": (lambda f: ([_scale_column(f, n, 1, 1 / 0.3048) for n in GAIN_NAMES],
+                                    _reseal(f)), "K_thetaP.csv", "altitude breakpoint"),
+    "speed 1e30": (lambda f: ([_scale_column(f, n, 0, 1e30 / 140.0) for n in GAIN_NAMES],
+                              _reseal(f)), "K_thetaP.csv", "airspeed breakpoint"),
+    "grid of the records differs": (
+        lambda f: (_edit_json(f, lambda d: d["grid"]["speeds_mps"].__setitem__(0, 81.0)),
+                   _reseal(f)), "records.json", "key 'grid.speeds_mps'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CORRUPTIONS))
+def test_reader_refuses_a_corrupted_set(small, tmp_path, case):
+    out, _, _ = small
+    folder = tmp_path / "gains"
+    shutil.copytree(out, folder)
+    corrupt, filename, what = CORRUPTIONS[case]
+    corrupt(folder)
+    for reader in (load_gain_schedule, load_gain_set):
+        with pytest.raises(DataError) as err:
+            reader(folder)
+        msg = str(err.value)
+        assert len(msg.splitlines()) == 1, msg
+        assert filename in msg and what in msg, msg
+
+
+def test_reader_accepts_the_written_set(small):
+    out, _, gs = small
+    ts = load_gain_schedule(out)
+    assert float(ts("K_thetaP", 100.0, 2000.0)) == pytest.approx(
+        gs.gains["K_thetaP"][1, 1], rel=2e-5)
+    assert len(gs.set_id) == 64 and gs.set_id in (out / "README.md").read_text()

@@ -1,10 +1,17 @@
 """``hera gains``: design the scheduled inner-loop gains over a (V, h) grid and write the tables.
 
-Registered by ``hera_sym.cli`` as a subcommand (the caller adds ``--dataset``, ``--json`` and
-``--debug``)::
+:data:`COMMANDS` registers the subcommand for the ``hera`` console script (:mod:`hera.cli`,
+which adds ``--dataset``, ``--json`` and ``--debug``); ``python -m tuning.cli`` runs it
+alone::
 
     hera gains [--mass M] [--speeds 70:160:10] [--altitudes 0:8000:1000] [--out DIR]
                [--plots DIR] [--jobs N] [--json]
+
+The gain set is written to ``--out`` (default ``./gains``, under the current folder; never
+into the dataset or the installed package unless named), whole: into a temporary folder
+beside it, renamed into place when complete (:mod:`hera_sym.outputs`). A grid has at most
+:data:`MAX_BREAKPOINTS` breakpoints per axis and :data:`MAX_POINTS` points. Ctrl-C or SIGTERM
+stop the workers and print one line (exit 130 or 143).
 
 With ``--json`` :func:`run` returns the summary dict (printed as one JSON object): ``grid``
 (``speeds_mps``, ``altitudes_m``), ``mass_kg``, ``points`` (``total``, ``designed``,
@@ -25,6 +32,9 @@ from hera_sym.errors import HeraError
 from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
 
 MIN_BREAKPOINTS = 4  # a cubic B-spline axis needs at least 4 breakpoints
+MAX_BREAKPOINTS = 200  # per axis
+MAX_POINTS = 5000  # per grid: about 6 minutes on two processes (the default 90 take 7 s)
+DEFAULT_OUT = "gains"  # under the current folder
 HELP = "design the scheduled inner-loop gains over a (V, h) grid and write the tables"
 
 
@@ -51,10 +61,18 @@ def parse_range(text, flag, positive=False, example=None):
                 raise ValueError
             if step <= 0 or stop <= start:
                 raise GainsUsageError(f"{form}, got '{text}' (needs stop > start and step > 0)")
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            count = (stop - start) / step
+            if not count < MAX_BREAKPOINTS:  # also inf: checked before anything is allocated
+                raise GainsUsageError(f"{flag}: '{text}' gives {_count(count)} breakpoints, at "
+                                      f"most {MAX_BREAKPOINTS} are allowed")
+            n = int(math.floor(count + 1e-9)) + 1
             vals = start + step * np.arange(n)
         else:
-            vals = np.array([float(p) for p in text.split(",")])
+            parts = text.split(",")
+            if len(parts) > MAX_BREAKPOINTS:
+                raise GainsUsageError(f"{flag}: {len(parts)} breakpoints, at most "
+                                      f"{MAX_BREAKPOINTS} are allowed")
+            vals = np.array([float(p) for p in parts])
             if not np.all(np.isfinite(vals)):
                 raise ValueError
     except ValueError:
@@ -69,6 +87,10 @@ def parse_range(text, flag, positive=False, example=None):
     return vals
 
 
+def _count(x):
+    return f"{math.floor(x) + 1:.0f}" if math.isfinite(x) else "infinitely many"
+
+
 def add_arguments(parser):
     """Add the ``hera gains`` flags to an argparse (sub)parser."""
     parser.add_argument("--mass", type=float, default=None,
@@ -79,8 +101,9 @@ def add_arguments(parser):
     parser.add_argument("--altitudes", default=DEFAULT_ALTITUDES,
                         help=f"altitudes [m], start:stop:step or a list "
                              f"(default {DEFAULT_ALTITUDES})")
-    parser.add_argument("--out", default=None,
-                        help="folder for the tables (default: <dataset>/gains)")
+    parser.add_argument("--out", default=DEFAULT_OUT,
+                        help=f"folder of the gain set, replaced whole (default: ./{DEFAULT_OUT} "
+                             "under the current folder; 'make tables' names tables/uera/gains)")
     parser.add_argument("--plots", default=None, metavar="DIR",
                         help="also write the gain surfaces, margins map and corner steps "
                              "(PNG) to DIR")
@@ -90,13 +113,17 @@ def add_arguments(parser):
 
 def run(args):
     """Run ``hera gains``; returns the summary dict with ``--json``, else a short text."""
+    from hera_sym.cli import check_writable
     from hera_sym.plant import Aircraft
     from tuning.export import write_all
     from tuning.grid import design_grid
-    from tuning.schedule import gains_folder
 
     speeds = parse_range(args.speeds, "--speeds", positive=True)
     altitudes = parse_range(args.altitudes, "--altitudes")
+    if len(speeds) * len(altitudes) > MAX_POINTS:
+        raise GainsUsageError(f"--speeds/--altitudes: {len(speeds)} x {len(altitudes)} = "
+                              f"{len(speeds) * len(altitudes)} grid points, at most "
+                              f"{MAX_POINTS} are allowed")
     if args.jobs < 1:
         raise GainsUsageError(f"--jobs: expected a positive integer, got {args.jobs}")
     dataset = getattr(args, "dataset", None)
@@ -106,10 +133,11 @@ def run(args):
         if not (math.isfinite(args.mass) and m0 <= args.mass <= mtom):
             raise GainsUsageError(f"--mass: {args.mass:g} kg is outside [{m0:g}, {mtom:g}] kg "
                                   "(zero-fuel mass to MTOM)")
-    out = args.out if args.out is not None else gains_folder(dataset)
-    from hera_sym.cli import check_writable
-
-    check_writable(Path(out), "--out")  # before the design, so a bad folder loses no work
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise GainsUsageError(f"--out {out}: expected a folder, found a file")
+    # the set is written into a temporary folder beside --out: that parent must be writable
+    check_writable(out.absolute().parent, f"--out {out}")  # before the design: no work lost
     if args.plots:
         check_writable(Path(args.plots), "--plots")
     result = design_grid(speeds, altitudes, mass=args.mass, dataset=dataset, jobs=args.jobs,
@@ -160,11 +188,14 @@ def _folders(files):
     return ", ".join(sorted({str(Path(f).parent) for f in files}))
 
 
+COMMANDS = {"gains": (HELP, add_arguments, run)}
+
+
 def main(argv=None):
     """``python -m tuning.cli [flags]``: the same as ``hera gains [flags]``."""
     from hera_sym.cli import main as hera_main
 
-    return hera_main(["gains", *(sys.argv[1:] if argv is None else argv)])
+    return hera_main(["gains", *(sys.argv[1:] if argv is None else argv)], commands=COMMANDS)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,13 @@
-"""Write and read the gain tables: project CSV tables, per-point records, MATLAB and JSBSim.
+"""Write a gain set: project CSV tables, per-point records, MATLAB, JSBSim and a README.
 
-Files written to the gains folder (default ``<dataset>/gains``):
+The schema (file names, axes, units, set id) is :mod:`hera_sym.gain_schedule`, which also
+reads the set back; this module only writes. :func:`write_all` writes every file into a
+temporary folder beside the target and then puts the finished set in its place
+(:func:`hera_sym.outputs.staged_folder`): a kill at any moment leaves the old set or the new
+one. Writing the same result twice gives the same bytes (no wall-clock data, no timestamp in
+the ``.mat`` header).
+
+Files of a gain set (the folder named by ``hera gains --out``):
 
 ``K_thetaP.csv`` ... ``K_dTI.csv``
     One long-format table per gain in the dataset format (``tables/README.md``): header
@@ -11,7 +18,8 @@ Files written to the gains folder (default ``<dataset>/gains``):
 ``records.json``
     Every grid point: status (designed / failed / outside) and reason, trim, plant poles and
     zeros, designed and tabulated gains, closed-loop poles, margins, step metrics and
-    pass/fail; plus the design specification, the grid and the fill rule.
+    pass/fail; plus the design specification, the grid, the fill rule, the fingerprint of the
+    aircraft data, the set id and the SHA-256 of every other file of the set.
 ``gains.mat`` (``scipy.io.savemat``, MATLAB 5 format)
     For Simulink 2-D Lookup Table blocks: ``speeds_mps`` (1 x nV, Breakpoints 1),
     ``altitudes_m`` (1 x nh, Breakpoints 2) and one nV x nh matrix per gain with **rows =
@@ -19,7 +27,8 @@ Files written to the gains folder (default ``<dataset>/gains``):
     Table data to ``K_thetaP``, Breakpoints 1 to ``speeds_mps`` and Breakpoints 2 to
     ``altitudes_m``, with the block inputs u1 = V [m/s] and u2 = h [m]. Also ``designed``
     (nV x nh, 1 where the point was designed, 0 where filled), ``mass_kg``, ``units``
-    (struct of unit strings) and ``layout`` (this description).
+    (struct of unit strings), ``layout`` (this description) and ``set_id``. The 116-byte
+    text header names the writer and the set instead of a creation time.
 ``gains_jsbsim.xml``
     A JSBSim ``<system>`` with one ``<fcs_function name="fcs/hera/K_...">`` per gain, each a 2-D
     ``<table>`` with ``<independentVar lookup="row">velocities/vt-fps</independentVar>`` and
@@ -27,22 +36,40 @@ Files written to the gains folder (default ``<dataset>/gains``):
     English units, so the breakpoints are in ft/s and ft and the throttle gains per lbf
     (K_dTP [1/lbf], K_dTI [1/(lbf*s)]); the pitch gains are per radian as in the CSV tables.
     JSBSim interpolates linearly and holds the edge values outside the table.
+``README.md``
+    What the files are, the control laws, the grid, the design mass and the set id.
 """
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import numpy as np
 
 from hera_sym.data import json_safe, write_table
-from tuning.spec import GAIN_DESCRIPTIONS, GAIN_NAMES, GAIN_UNITS
+from hera_sym.gain_schedule import (
+    GAIN_DESCRIPTIONS,
+    GAIN_FILES,
+    GAIN_NAMES,
+    GAIN_UNITS,
+    JSBSIM_FILE,
+    MAT_FILE,
+    README_FILE,
+    RECORDS_FILE,
+    RECORDS_FORMAT,
+    TABLE_AXES,
+    file_sha256,
+    gain_set_id,
+)
+from hera_sym.outputs import staged_folder
 
-TABLE_AXES = [("airspeed", "m/s"), ("altitude", "m")]
-RECORDS_FILE = "records.json"
-MAT_FILE = "gains.mat"
-JSBSIM_FILE = "gains_jsbsim.xml"
+RECORD_DIGITS = 8  # significant digits of the floats of records.json
+# keys of a GridResult summary and of a point's design that depend on the run, not the design
+RUN_KEYS = ("elapsed_s", "jobs", "files")
+RUN_DESIGN_KEYS = ("time_s",)
+MAT_HEADER_BYTES = 116  # the text part of a MATLAB 5 header
 FT = 0.3048  # [m]
 LBF = 4.4482216152605  # [N]
 # JSBSim unit conversion of each gain: value_jsbsim = value_si * factor
@@ -65,14 +92,32 @@ def write_csv(path, speeds, altitudes, name, values):
 
 
 def _clean(obj):
-    """JSON-safe copy with floats at 8 significant digits (records.json)."""
-    return json_safe(obj, digits=8)
+    """JSON-safe copy with floats at RECORD_DIGITS significant digits (records.json)."""
+    return json_safe(obj, digits=RECORD_DIGITS)
 
 
-def write_records(path, result):
-    """``records.json`` of a :class:`tuning.grid.GridResult`."""
+def _point(rec):
+    """A point record without its wall-clock data."""
+    if "design" not in rec:
+        return rec
+    design = {k: v for k, v in rec["design"].items() if k not in RUN_DESIGN_KEYS}
+    return {**rec, "design": design}
+
+
+def write_records(path, result, set_id, files):
+    """``records.json`` of a :class:`tuning.grid.GridResult`.
+
+    Parameters
+    ----------
+    path : output file
+    result : tuning.grid.GridResult
+    set_id : :func:`hera_sym.gain_schedule.gain_set_id` of the CSV tables written with it
+    files : {file name: SHA-256} of the other files of the set
+    """
     doc = {
-        "format": "hera gain-schedule records, version 1",
+        "format": RECORDS_FORMAT,
+        "set_id": set_id,
+        "files": dict(sorted(files.items())),
         "description": "Inner-loop gains designed by tuning (hera gains). Gains: "
                        + "; ".join(f"{n} [{GAIN_UNITS[n]}]: {GAIN_DESCRIPTIONS[n]}"
                                    for n in GAIN_NAMES),
@@ -84,18 +129,24 @@ def write_records(path, result):
         "fill_rule": "gains of points that are outside the envelope or missed the target are "
                      "filled, and designed gains regularized, by the thin-plate penalized "
                      "least squares in log space of tuning.smoothing",
-        "summary": {k: v for k, v in result.summary().items() if k != "files"},
+        "summary": {k: v for k, v in result.summary().items() if k not in RUN_KEYS},
     }
     # readable header, then one compact line per grid point (diff-friendly, a third the size)
     head = json.dumps(_clean(doc), indent=1, allow_nan=False)
-    pts = ",\n".join("  " + json.dumps(_clean(r), allow_nan=False, separators=(",", ":"))
+    pts = ",\n".join("  " + json.dumps(_clean(_point(r)), allow_nan=False,
+                                       separators=(",", ":"))
                      for r in result.records)
     Path(path).write_text(head[:-2] + ',\n "points": [\n' + pts + "\n ]\n}\n")
     return Path(path)
 
 
-def write_mat(path, result):
-    """``gains.mat`` for Simulink 2-D Lookup Table blocks (module docstring)."""
+def write_mat(path, result, set_id=""):
+    """``gains.mat`` for Simulink 2-D Lookup Table blocks (module docstring).
+
+    ``scipy.io.savemat`` puts its creation time into the 116-byte text header; the header is
+    replaced by a fixed text naming the writer and ``set_id``, so the bytes depend on the
+    data only.
+    """
     from scipy.io import savemat
 
     data = {n: np.asarray(result.gains[n], float) for n in GAIN_NAMES}
@@ -107,19 +158,26 @@ def write_mat(path, result):
         units={**{n: GAIN_UNITS[n] for n in GAIN_NAMES}, "speeds_mps": "m/s",
                "altitudes_m": "m"},
         layout=MAT_LAYOUT,
+        set_id=set_id,
     )
-    savemat(str(path), data, oned_as="row")
+    buf = io.BytesIO()
+    savemat(buf, data, oned_as="row")
+    raw = bytearray(buf.getvalue())
+    text = (f"MATLAB 5.0 MAT-file, written by hera gains (tuning.export), gain set "
+            f"{set_id[:16]}").encode("ascii")
+    raw[:MAT_HEADER_BYTES] = text[:MAT_HEADER_BYTES].ljust(MAT_HEADER_BYTES, b" ")
+    Path(path).write_bytes(bytes(raw))
     return Path(path)
 
 
-def jsbsim_xml(speeds, altitudes, gains, mass_kg):
+def jsbsim_xml(speeds, altitudes, gains, mass_kg, set_id=""):
     """Text of the JSBSim system file (module docstring)."""
     rows_fps = np.asarray(speeds, float) / FT
     cols_ft = np.asarray(altitudes, float) / FT
     out = ['<?xml version="1.0" encoding="utf-8"?>',
            "<!--",
            "  hera scheduled inner-loop gains (tuning, hera gains), design mass "
-           f"{mass_kg:g} kg.",
+           f"{mass_kg:g} kg, gain set {set_id}.",
            f"  Rows: true airspeed {JSBSIM_ROW} [ft/s]; columns: altitude {JSBSIM_COLUMN} [ft].",
            "  Control laws (errors are actual - commanded, delta_e > 0 trailing edge down):",
            "    delta_e [rad] = K_thetaP (theta - theta_c) + K_thetaI int(theta - theta_c) dt"
@@ -149,10 +207,62 @@ def jsbsim_xml(speeds, altitudes, gains, mass_kg):
     return "\n".join(out)
 
 
-def write_jsbsim(path, result):
+def write_jsbsim(path, result, set_id=""):
     """``gains_jsbsim.xml`` of a :class:`tuning.grid.GridResult`."""
     Path(path).write_text(jsbsim_xml(result.speeds_mps, result.altitudes_m, result.gains,
-                                     result.mass_kg))
+                                     result.mass_kg, set_id))
+    return Path(path)
+
+
+def readme_text(result, set_id):
+    """Text of the set's ``README.md``: the files, the control laws, grid, mass, set id."""
+    v, h = np.asarray(result.speeds_mps), np.asarray(result.altitudes_m)
+    rows = "\n".join(f"| `{GAIN_FILES[n]}` | {GAIN_DESCRIPTIONS[n]} [{GAIN_UNITS[n]}] |"
+                     for n in GAIN_NAMES)
+    others = [
+        (RECORDS_FILE, "per grid point: status and reason, trim, plant poles and zeros, designed "
+                       "and tabulated gains, closed-loop poles, margins, step metrics, "
+                       "pass/fail; the design specification, the fill rule, the set id and the "
+                       "SHA-256 of the other files"),
+        (MAT_FILE, "Simulink 2-D Lookup Table data: `speeds_mps` (Breakpoints 1), "
+                   "`altitudes_m` (Breakpoints 2), one matrix per gain with rows = airspeed, "
+                   "columns = altitude; `designed`, `mass_kg`, `units`, `layout`, `set_id`"),
+        (JSBSIM_FILE, f"JSBSim `<system>`: one `<fcs_function>` with a 2-D `<table>` per gain; "
+                      f"rows `{JSBSIM_ROW}` [ft/s], columns `{JSBSIM_COLUMN}` [ft], throttle "
+                      "gains per lbf"),
+    ]
+    other_rows = "\n".join(f"| `{name}` | {text} |" for name, text in others)
+    return f"""# Scheduled inner-loop gains
+
+Written by `hera gains` (package `tuning`): {len(v)} airspeeds {v[0]:g} to {v[-1]:g} m/s x
+{len(h)} altitudes {h[0]:g} to {h[-1]:g} m, design mass {result.mass_kg:g} kg. Every file of
+this folder belongs to gain set `{set_id}` (the SHA-256 of the five CSV tables);
+`hera_sym.gain_schedule` refuses a folder whose files do not match `records.json`, and
+`hera_sym.gain_schedule.stale_reason()` says when the aircraft data changed since. The
+committed set of the bundled dataset is regenerated by `make tables` (or
+`hera gains --out tables/uera/gains`).
+
+Control laws (errors are actual - commanded; delta_e > 0 trailing edge down):
+
+    delta_e [rad] = K_thetaP (theta - theta_c) + K_thetaI int(theta - theta_c) dt + K_thetaD q
+    delta_T [-]   = K_dTP (T_c - T) + K_dTI int(T_c - T) dt
+
+| file | content |
+|---|---|
+{rows}
+{other_rows}
+
+CSV tables follow the dataset format: header `airspeed [m/s],altitude [m],K_thetaP [-]`, one
+row per point of the full grid, airspeed varying slowest, all values finite. Points outside the
+envelope (no level trim, or V < 1.1 V_S) are filled, and designed points lightly regularized,
+by a thin-plate (second-difference) penalized least-squares fit in log space; `records.json`
+says which points are filled and why.
+"""
+
+
+def write_readme(path, result, set_id):
+    """``README.md`` of the set (:func:`readme_text`)."""
+    Path(path).write_text(readme_text(result, set_id), encoding="utf-8")
     return Path(path)
 
 
@@ -177,13 +287,26 @@ def read_jsbsim(path):
 
 
 def write_all(result, folder):
-    """Write every file of the module docstring to ``folder``; returns the paths."""
+    """Write the gain set of ``result`` (:class:`tuning.grid.GridResult`) as the folder
+    ``folder``, replacing any set there whole (module docstring).
+
+    Returns
+    -------
+    list of Path
+        The files of the set, in ``folder``; also stored as ``result.files``.
+    """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    files = [write_csv(folder / f"{n}.csv", result.speeds_mps, result.altitudes_m, n,
-                       result.gains[n]) for n in GAIN_NAMES]
-    files.append(write_mat(folder / MAT_FILE, result))
-    files.append(write_jsbsim(folder / JSBSIM_FILE, result))
-    result.files = files + [folder / RECORDS_FILE]
-    write_records(folder / RECORDS_FILE, result)
+    with staged_folder(folder) as tmp:
+        for n in GAIN_NAMES:
+            write_csv(tmp / GAIN_FILES[n], result.speeds_mps, result.altitudes_m, n,
+                      result.gains[n])
+        set_id = gain_set_id(tmp)
+        write_mat(tmp / MAT_FILE, result, set_id)
+        write_jsbsim(tmp / JSBSIM_FILE, result, set_id)
+        write_readme(tmp / README_FILE, result, set_id)
+        others = (MAT_FILE, JSBSIM_FILE, README_FILE)
+        write_records(tmp / RECORDS_FILE, result, set_id,
+                      {name: file_sha256(tmp / name) for name in others})
+    names = [GAIN_FILES[n] for n in GAIN_NAMES] + list(others) + [RECORDS_FILE]
+    result.files = [folder / name for name in names]
     return result.files

@@ -15,19 +15,29 @@ For each point of the full grid at one mass:
    designed point still meets the floor and the target with its tabulated gains.
 
 Points are processed by a ``multiprocessing.Pool`` (two workers by default); every worker
-loads the aircraft once (``Aircraft.load`` is cached, in memory and on disk).
+loads the aircraft once (``Aircraft.load`` is cached, in memory and on disk). The per-point
+work is :mod:`tuning.point`. Workers ignore Ctrl-C and die quietly on SIGTERM: the parent
+alone handles an interrupt, stops the pool and reports it in one line (``hera gains`` exits
+130 or 143).
 """
 
 from __future__ import annotations
 
 import math
+import signal
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from hera_sym.errors import HeraError, TrimError
-from tuning.spec import DEFAULT_SPEC, GAIN_NAMES, STALL_SPEED_FACTOR
+from hera_sym.data import json_safe
+from hera_sym.errors import HeraError
+from hera_sym.gain_schedule import GAIN_NAMES, dataset_fingerprint
+from tuning.point import check_record, design_record
+from tuning.spec import DEFAULT_SPEC
+
+SUMMARY_DIGITS = 8  # significant digits of the floats of the summary (and records.json)
+_INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
 
 _AC = None  # the aircraft of this (worker) process
 
@@ -39,13 +49,19 @@ class GridError(HeraError):
 _BLAS_LIMIT = None
 
 
-def _init_worker(dataset, single_thread_blas=False):
+def _init_worker(dataset, single_thread_blas=False, worker=False):
     """Load the aircraft in a worker; with several workers, one BLAS thread each (two
     processes each running a two-thread BLAS on two cores oversubscribe them: measured
-    24 s instead of 17 s for the default grid)."""
+    24 s instead of 17 s for the default grid). A pool worker (``worker``) ignores SIGINT
+    and takes the default action on SIGTERM, then unblocks both (the parent blocked them
+    around the fork, so no signal reaches a worker before this)."""
     global _AC, _BLAS_LIMIT
     from hera_sym.plant import Aircraft
 
+    if worker:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _INTERRUPTS)
     if single_thread_blas:
         # load every BLAS the tasks use first: the limit only reaches loaded libraries
         import control  # noqa: F401
@@ -55,101 +71,6 @@ def _init_worker(dataset, single_thread_blas=False):
 
         _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
     _AC = Aircraft.load(dataset)
-
-
-def _complex_list(values):
-    return [[float(np.real(v)), float(np.imag(v))] for v in
-            sorted(np.atleast_1d(values), key=lambda z: (np.real(z), np.imag(z)))]
-
-
-def _trim_record(op, ac):
-    s = op.summary()
-    keys = ("speed_mps", "altitude_m", "mass_kg", "alpha_deg", "theta_deg", "elevator_deg",
-            "throttle", "thrust_n", "drag_n", "cas_mps", "mach", "lift_coefficient")
-    rec = {k: s[k] for k in keys}
-    rec["dynamic_pressure_pa"] = op.outputs["qbar"]
-    rec["warnings"] = list(op.advisories) + list(op.warnings)  # V_MO/M_MO, data range
-    return rec
-
-
-def _plant_record(plant):
-    import control
-
-    from hera_sym.linearize import modes
-
-    air = plant.airframe_pitch_tf()
-    return {
-        "airframe_theta_per_delta_e": {
-            "poles": _complex_list(np.linalg.eigvals(plant.a_air)),
-            "zeros": _complex_list(control.zeros(air)),
-            "dc_gain": float(np.real(control.dcgain(air))),
-        },
-        "modes": [m.as_dict() for m in modes(plant.a_full)],
-        "elevator_power_per_s2": plant.elevator_power,
-        "thrust_per_delta_T": {"gain_n": plant.thrust_gain_n,
-                               "poles": [[-1.0 / plant.power_time_constant_s, 0.0]],
-                               "time_constant_s": plant.power_time_constant_s},
-        "elevator_time_constant_s": plant.elevator_time_constant_s,
-        "loop_delay_s": plant.delay_s,
-    }
-
-
-def _trim(ac, speed, altitude, mass):
-    from hera_sym.trim import trim
-
-    return trim(ac, speed=speed, altitude=altitude, mass=mass)
-
-
-def design_record(ac, speed, altitude, mass, stall_speed, spec):
-    """Trim, envelope check, plant and design of one grid point: the point's record (dict).
-
-    ``status`` is ``designed`` (meets floor and target), ``failed`` (flyable, design misses;
-    ``reason`` lists why) or ``outside`` (no level trim, or V < 1.1 V_S; ``reason``).
-    """
-    from tuning.design import design_point, verify
-    from tuning.plants import point_plant
-
-    rec = {"speed_mps": float(speed), "altitude_m": float(altitude), "mass_kg": float(mass),
-           "stall_speed_mps": _num(stall_speed), "status": None, "reason": ""}
-    try:
-        op = _trim(ac, speed, altitude, mass)
-    except TrimError as err:
-        rec.update(status="outside", reason=f"no level trim ({err.limit}): {err}")
-        return rec
-    rec["trim"] = _trim_record(op, ac)
-    plant = point_plant(ac, op, spec)
-    rec["plant"] = _plant_record(plant)
-    vmin = STALL_SPEED_FACTOR * stall_speed
-    if math.isfinite(vmin) and speed < vmin:
-        rec.update(status="outside",
-                   reason=f"below {STALL_SPEED_FACTOR:g} V_S: {speed:g} m/s < "
-                          f"{vmin:.2f} m/s (V_S {stall_speed:.2f} m/s at {altitude:g} m)")
-        return rec
-    t0 = time.perf_counter()
-    gains, info = design_point(plant, spec)
-    check = verify(plant, gains, spec)
-    brief = {k: v for k, v in check.items() if k != "closed_loop_poles"}
-    rec["design"] = {"gains": gains.as_dict(), "cost": info["cost"],
-                     "evaluations": info["evaluations"],
-                     "time_s": time.perf_counter() - t0, "check": brief}
-    if check["meets_floor"] and check["meets_target"]:
-        rec["status"] = "designed"
-    else:
-        rec.update(status="failed", reason="design misses: " + "; ".join(check["failures"]))
-    return rec
-
-
-def check_record(ac, speed, altitude, mass, spec, gains):
-    """python-control check of tabulated ``gains`` at a point; None if it cannot be
-    trimmed."""
-    from tuning.design import verify
-    from tuning.plants import point_plant
-
-    try:
-        op = _trim(ac, speed, altitude, mass)
-    except TrimError:
-        return None
-    return verify(point_plant(ac, op, spec), gains, spec)
 
 
 def _design_task(args):
@@ -164,11 +85,6 @@ def _check_task(args):
 
 def _round(a):
     return np.vectorize(lambda x: float(f"{x:.12g}"))(np.asarray(a, float))
-
-
-def _num(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 @dataclass
@@ -222,7 +138,14 @@ def _pool_map(fn, tasks, jobs, dataset, progress, label):
         else:
             import multiprocessing as mp
 
-            with mp.Pool(jobs, initializer=_init_worker, initargs=(dataset, True)) as pool:
+            # workers start with SIGINT and SIGTERM blocked and set their own handlers
+            # before unblocking them; a signal meanwhile waits for the parent
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)
+            try:
+                pool = mp.Pool(jobs, initializer=_init_worker, initargs=(dataset, True, True))
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            with pool:  # leaving it (also by an exception) terminates the workers
                 for i, r in pool.imap_unordered(fn, tasks, chunksize=1):
                     out[i] = r
                     bar.advance()
@@ -339,8 +262,6 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
                          and c["meets_target"])
         if r["status"] == "designed" and not r["pass"]:
             r["reason"] = "tabulated gains miss: " + "; ".join(c["failures"] if c else [])
-    from tuning.schedule import dataset_fingerprint
-
     return GridResult(speeds_mps=speeds, altitudes_m=altitudes, mass_kg=mass, spec=spec,
                       records=records, gains=tab, status=status, smoothing_weight=mu,
                       elapsed_s=time.perf_counter() - t0, jobs=jobs,
@@ -390,9 +311,7 @@ def summarize(result):
     n_fail = sum(r["status"] == "failed" for r in recs)
     change = [abs(r["gains"][n] / r["design"]["gains"][n] - 1.0) for r in designed
               for n in GAIN_NAMES]
-    from tuning.export import _clean
-
-    return _clean({
+    return json_safe({
         "grid": {"speeds_mps": [float(v) for v in result.speeds_mps],
                  "altitudes_m": [float(h) for h in result.altitudes_m]},
         "mass_kg": result.mass_kg,
@@ -411,4 +330,4 @@ def summarize(result):
         "elapsed_s": result.elapsed_s,
         "jobs": result.jobs,
         "files": [str(f) for f in result.files],
-    })
+    }, digits=SUMMARY_DIGITS)

@@ -2,7 +2,7 @@
 
 Figures are built with matplotlib's object-oriented API (no pyplot, so a notebook or script
 keeps its backend; display or save the returned Figure), as in ``hera_sym.plots``.
-Every function takes a :class:`tuning.grid.GridResult` or a :class:`tuning.schedule.GainSet`
+Every function takes a :class:`tuning.grid.GridResult` or a :class:`hera_sym.gain_schedule.GainSet`
 (anything with ``speeds_mps``, ``altitudes_m``, ``gains``, ``status``, ``records``,
 ``mass_kg``) and returns a matplotlib figure; :func:`write_plots` saves them all.
 """
@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tuning.spec import DEFAULT_SPEC, GAIN_NAMES, GAIN_UNITS
+from hera_sym.gain_schedule import GAIN_NAMES, GAIN_UNITS
+from tuning.spec import DEFAULT_SPEC
 
 _TEX = {"K_thetaP": r"$K_{\theta P}$", "K_thetaI": r"$K_{\theta I}$",
         "K_thetaD": r"$K_{\theta D}$", "K_dTP": r"$K_{\delta TP}$", "K_dTI": r"$K_{\delta TI}$"}

@@ -30,22 +30,14 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+# the gain-table schema lives with its reader in hera_sym (tuning writes, hera_sym reads);
+# re-exported here for the design code
+from hera_sym.gain_schedule import GAIN_DESCRIPTIONS, GAIN_NAMES, GAIN_UNITS  # noqa: F401
+
 # default grid (hera gains --speeds 70:160:10 --altitudes 0:8000:1000)
 DEFAULT_SPEEDS = "70:160:10"  # true airspeed [m/s], start:stop:step, stop included
 DEFAULT_ALTITUDES = "0:8000:1000"  # altitude [m]
 STALL_SPEED_FACTOR = 1.1  # a point is flyable when V >= 1.1 V_S (and a level trim exists)
-GAIN_NAMES = ("K_thetaP", "K_thetaI", "K_thetaD", "K_dTP", "K_dTI")
-GAIN_UNITS = {"K_thetaP": "-", "K_thetaI": "1/s", "K_thetaD": "s", "K_dTP": "1/N",
-              "K_dTI": "1/(N*s)"}
-GAIN_DESCRIPTIONS = {
-    "K_thetaP": "pitch PID proportional gain: delta_e [rad] per (theta - theta_c) [rad]",
-    "K_thetaI": "pitch PID integral gain: delta_e [rad] per integral of (theta - theta_c) "
-                "[rad*s]",
-    "K_thetaD": "pitch PID derivative gain on the measured pitch rate: delta_e [rad] per q "
-                "[rad/s]",
-    "K_dTP": "throttle PI proportional gain: delta_T [-] per (T_c - T) [N]",
-    "K_dTI": "throttle PI integral gain: delta_T [-] per integral of (T_c - T) [N*s]",
-}
 
 
 @dataclass(frozen=True)
