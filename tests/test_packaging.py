@@ -1,0 +1,125 @@
+"""The wheel: built from a copy of the working tree, installed into a fresh virtual
+environment, used from a folder outside the repository.
+
+The fresh environment reuses the dependencies (casadi, numpy, control, ...) of the test
+environment through a path line in a ``.pth`` file (the path is put on ``sys.path``, the
+``.pth`` files found there are not run, so the test environment's editable install of hera is
+not active), so nothing is downloaded; hera itself comes only from the wheel. The wheel is
+built without build isolation when setuptools >= 68 and wheel are installed (``pip install
+-e '.[test]'`` installs them), else pip fetches them from the package index.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SOURCES = ["pyproject.toml", "README.md", "LICENSE", "hera", "hera_sym", "tuning", "tables"]
+SKIP = shutil.ignore_patterns("__pycache__", "*.pyc", ".*", "*.egg-info", "build")
+
+
+def _can_build_offline():
+    try:
+        import setuptools
+        import wheel  # noqa: F401
+    except ImportError:
+        return False
+    return int(setuptools.__version__.split(".")[0]) >= 68
+
+
+def _run(cmd, cwd, env=None, timeout=300):
+    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+    assert proc.returncode == 0, f"{' '.join(map(str, cmd))}\n{proc.stdout}\n{proc.stderr}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """(wheel path, environment folder, a work folder outside the repository, env vars)."""
+    base = tmp_path_factory.mktemp("packaging")
+    src = base / "src"  # a copy: building writes build/ and *.egg-info beside the sources
+    src.mkdir()
+    for name in SOURCES:
+        path = ROOT / name
+        if path.is_dir():
+            shutil.copytree(path, src / name, ignore=SKIP)
+        elif path.exists():
+            shutil.copy2(path, src / name)
+    dist = base / "dist"
+    build = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", dist, src]
+    if _can_build_offline():
+        build.insert(5, "--no-build-isolation")
+    _run(build, cwd=base)
+    (whl,) = dist.glob("hera-*.whl")
+
+    env_dir = base / "env"
+    _run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", "--without-pip",
+          env_dir], cwd=base)
+    py = env_dir / "bin" / "python"
+    site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                     cwd=base).stdout.strip())
+    (site / "zz_test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env.update(PYTHONNOUSERSITE="1", HERA_CACHE=str(base / "cache"))
+    _run([py, "-m", "pip", "install", "-q", "--no-deps", "--ignore-installed", whl],
+         cwd=base, env=env)
+    work = base / "elsewhere"
+    work.mkdir()
+    return whl, env_dir, work, env
+
+
+def test_wheel_contains_the_bundled_dataset(installed):
+    whl = installed[0]
+    names = set(zipfile.ZipFile(whl).namelist())
+    data = "hera_sym/bundled/uera/"
+    for name in ("aircraft.toml", "aero_lift.csv", "thrust.csv", "envelope_stall_speed.csv",
+                 "gains/K_thetaP.csv", "gains/records.json", "gains/gains.mat"):
+        assert data + name in names, name
+    assert "hera/cli.py" in names and "tuning/cli.py" in names
+    assert not any(n.startswith(("tests/", "notebooks/", "benchmarks/")) for n in names)
+
+
+def test_installed_hera_trim_json(installed):
+    _, env_dir, work, env = installed
+    proc = _run([env_dir / "bin" / "hera", "trim", "--speed", "100", "--altitude", "3000",
+                 "--json"], cwd=work, env=env)
+    res = json.loads(proc.stdout)
+    assert res["speed_mps"] == 100.0 and res["altitude_m"] == 3000.0
+    assert 0.0 < res["throttle"] < 1.0
+    assert res["residual_norm"] < 1e-9
+    assert 0.0 < res["alpha_deg"] < 15.0 and res["thrust_n"] > 0
+    assert list(work.iterdir()) == []  # nothing written where it ran
+
+
+def test_installed_import_reads_the_packaged_data(installed):
+    _, env_dir, work, env = installed
+    code = """
+import json
+import hera_sym, tuning, hera.cli
+from hera_sym.data import DEFAULT_DATASET
+from hera_sym.gain_schedule import load_gain_schedule
+from hera_sym.trim import trim
+ac = hera_sym.Aircraft.load()
+op = trim(ac, speed=120.0, altitude=5000.0, mass=26000.0)
+ts = load_gain_schedule()
+print(json.dumps({"modules": [hera_sym.__file__, tuning.__file__, hera.cli.__file__],
+                  "dataset": str(DEFAULT_DATASET), "throttle": op.throttle,
+                  "K_thetaP": float(ts("K_thetaP", 120.0, 5000.0))}))
+"""
+    res = json.loads(_run([env_dir / "bin" / "python", "-c", code], cwd=work,
+                          env=env).stdout)
+    site = str(env_dir.resolve())
+    for path in res["modules"] + [res["dataset"]]:
+        assert Path(path).resolve().as_posix().startswith(site), path  # not the repository
+    assert res["dataset"].endswith("hera_sym/bundled/uera")
+    assert 0.0 < res["throttle"] < 1.0 and res["K_thetaP"] > 0
