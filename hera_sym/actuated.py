@@ -67,6 +67,20 @@ def actuator_rates(const, positions, commands):
     return rates, {"delta_e_target": targets["delta_e"], "delta_T_target": targets["delta_T"]}
 
 
+def airframe_expressions(ac, x, p):
+    """The plant part of the actuated plant: the derivative of the eight plant states and the
+    plant's named outputs at the actuator positions of ``x`` (:data:`ACTUATED_STATES`), plus
+    the positions ``delta_e``, ``delta_T``. Independent of the commands (no algebraic loop
+    for a controller that reads these outputs)."""
+    xs = ACTUATED_STATES.unpack(x)
+    pos = {k: xs[k] for k in ACTUATORS.names}
+    x_plant = STATES.vertcat({k: xs[k] for k in STATES.names})
+    u_plant = INPUTS.vertcat(pos)
+    out = dict(zip(ac.output_names, ac.outputs(x_plant, u_plant, p), strict=True))
+    out.update(pos)
+    return ac.f(x_plant, u_plant, p), out
+
+
 def actuated_expressions(ac, x, u, p):
     """Symbolic right-hand side and named outputs of the actuated plant.
 
@@ -82,18 +96,11 @@ def actuated_expressions(ac, x, u, p):
     (xdot, outputs) : the state derivative (10) and a dict of the plant's outputs at the
     actuator positions plus ``delta_e``, ``delta_T`` and their clipped targets.
     """
-    xs = ACTUATED_STATES.unpack(x)
-    pos = {k: xs[k] for k in ACTUATORS.names}
-    x_plant = STATES.vertcat({k: xs[k] for k in STATES.names})
-    u_plant = INPUTS.vertcat(pos)
-    xdot_plant = ac.f(x_plant, u_plant, p)
-    outs = ac.outputs(x_plant, u_plant, p)
+    xdot_plant, out = airframe_expressions(ac, x, p)
+    pos = {k: out[k] for k in ACTUATORS.names}
     rates, targets = actuator_rates(ac.const, pos, COMMANDS.unpack(u))
-    xdot = ca.vertcat(xdot_plant, ACTUATORS.vertcat(rates))
-    out = dict(zip(ac.output_names, outs, strict=True))
-    out.update(pos)
     out.update(targets)
-    return xdot, out
+    return ca.vertcat(xdot_plant, ACTUATORS.vertcat(rates)), out
 
 
 class ActuatedPlant:

@@ -1,0 +1,318 @@
+"""Closed-loop simulation: the closed loop integrated by CVODES (numeric driver).
+
+:class:`Simulator` builds one CasADi integrator per closed loop, on a normalized time grid
+(the chunk length is a parameter), and reuses it for every run and every phase: scenario,
+setpoints, controller parameters and the initial trim enter as parameters and initial state,
+nothing is rebuilt. A run integrates chunk by chunk; after each chunk it checks the phase's
+end condition, non-finite states, tables left and empty tanks. A failure stops the run with a
+one-line reason naming the time, the state and the cause, and keeps the results up to then.
+
+Outputs: :class:`SimulationResult` with the time histories of the states and of every named
+output of the closed loop (``hera_sym.closed_loop.OUTPUT_UNITS``), CSV with unit-bearing
+headers, and the summary of ``hera sim --json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hera_sym.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
+from hera_sym.plant import STATES
+from hera_sym.trim import trim
+
+CHUNK_OUTPUTS = 100  # output points per integrator call
+DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000}
+SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
+
+
+@dataclass
+class SimulationResult:
+    """Time histories of one run.
+
+    Attributes
+    ----------
+    scenario : str
+    t : (N,) time [s]
+    x : (N, nx) closed-loop states (``hera_sym.closed_loop.CL_STATES``)
+    y : dict name -> (N,) outputs in the units of ``hera_sym.closed_loop.OUTPUT_UNITS``
+    setpoints : (N, 3) h_c [m], V_c [m/s], track_vy [-] in force at each time
+    phase : (N,) index of the phase in force
+    error : str, empty when the run finished
+    notes : list of str (e.g. a phase whose targets were not reached)
+    wall_time_s : float, integration and output evaluation
+    """
+
+    scenario: str
+    t: np.ndarray
+    x: np.ndarray
+    y: dict
+    setpoints: np.ndarray
+    phase: np.ndarray
+    error: str = ""
+    notes: list = field(default_factory=list)
+    wall_time_s: float = 0.0
+    nonsmooth_ops: int = 0
+
+    def state(self, name):
+        """Time history of one closed-loop state."""
+        return self.x[:, CL_STATES.index(name)]
+
+    def summary(self):
+        """The ``hera sim --json`` object (SI; angles in degrees where the key says so)."""
+        y, t = self.y, self.t
+        sat = y["sat_hi"] + y["sat_lo"]
+        free = sat < 1.0 - SATURATED
+        dt = np.diff(t, prepend=t[0])
+        phi = float(np.sum(y["Phi"][free] * dt[free]) / np.sum(dt[free])) if np.any(
+            free[1:]) else float("nan")
+        return {
+            "scenario": self.scenario,
+            "duration_s": float(t[-1] - t[0]),
+            "range_km": float((y_state(self, "x_E")[-1] - y_state(self, "x_E")[0]) / 1e3),
+            "fuel_kerosene_kg": float(y["fuel_kerosene"][0] - y["fuel_kerosene"][-1]),
+            "fuel_h2_kg": float(y["fuel_h2"][0] - y["fuel_h2"][-1]),
+            "hybridization_mean": phi,
+            "min_speed_ratio_stall": float(np.min(y["speed_ratio_stall"])),
+            "max_altitude_m": float(np.max(y["h"])),
+            "min_altitude_m": float(np.min(y["h"])),
+            "final_altitude_m": float(y["h"][-1]),
+            "final_speed_mps": float(y["V"][-1]),
+            "max_theta_deg": math.degrees(float(np.max(y["theta"]))),
+            "min_theta_deg": math.degrees(float(np.min(y["theta"]))),
+            "soecp_time_s": float(np.sum(dt[y["soecp"] > SATURATED])),
+            "poecp_time_s": float(np.sum(dt[y["poecp"] > SATURATED])),
+            "nonsmooth_ops": int(self.nonsmooth_ops),
+            "error": self.error or None,
+            "notes": list(self.notes),
+            "wall_time_s": float(self.wall_time_s),
+        }
+
+    def write_csv(self, path):
+        """All outputs and states, one row per time, header ``name [unit]``."""
+        names = list(self.y)
+        header = ["t [s]"] + [f"{n} [{OUTPUT_UNITS.get(n, '-')}]" for n in names] + \
+            [f"{s.name} [{s.unit}]" for s in CL_STATES if s.name not in self.y] + \
+            ["h_c [m]", "V_c [m/s]", "phase [-]"]
+        extra = [i for i, s in enumerate(CL_STATES) if s.name not in self.y]
+        path = Path(path)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for k in range(len(self.t)):
+                w.writerow([f"{self.t[k]:.6g}"] + [f"{self.y[n][k]:.10g}" for n in names]
+                           + [f"{self.x[k, i]:.10g}" for i in extra]
+                           + [f"{self.setpoints[k, 0]:.6g}", f"{self.setpoints[k, 1]:.6g}",
+                              str(int(self.phase[k]))])
+        return path
+
+
+def y_state(res, name):
+    """A state's history from the result (the closed-loop state vector)."""
+    return res.state(name)
+
+
+class SimulationError(RuntimeError):
+    """Raised by :meth:`Simulator.run` with ``strict=True``; carries the partial result."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+class Simulator:
+    """A closed-loop simulator built once per closed loop and reused for every run.
+
+    Parameters
+    ----------
+    cl : hera_sym.closed_loop.ClosedLoop
+    options : dict, CVODES options (default :data:`DEFAULT_OPTIONS`)
+    chunk_outputs : output points per integrator call
+    """
+
+    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS):
+        self.cl = cl
+        self.options = dict(DEFAULT_OPTIONS if options is None else options)
+        self.m = int(chunk_outputs)
+        x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
+        span = ca.SX.sym("span")  # chunk length [s]: the ODE runs on tau in [0, 1]
+        grid = np.linspace(0.0, 1.0, self.m + 1)[1:]
+        self.integrator = ca.integrator(
+            "closed_loop_sim", "cvodes",
+            {"x": x, "p": ca.vertcat(r, c, p, span), "ode": span * cl.xdot_sym},
+            0.0, grid, self.options)
+        self.outputs = cl.outputs.map(self.m)
+        ac = cl.aircraft
+        xs = CL_STATES.unpack(x)
+        xp = STATES.vertcat({k: xs[k] for k in STATES.names})
+        self.queries = ca.Function("sim_queries", [x, p],
+                                   [ac.queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]),
+                                               p)]).map(self.m)
+        from hera_sym.graph import nonsmooth_operations
+
+        self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
+
+    def initial_state(self, speed, altitude, mass, c, p=None):
+        """Closed-loop state at the level trim (speed [m/s], altitude [m], mass [kg])."""
+        ac = self.cl.aircraft
+        op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
+        return self.cl.initial_state(op, c), op
+
+    def run(self, scenario, c=None, p=None, x0=None, strict=False):
+        """Simulate a :class:`hera_sym.scenarios.Scenario`; returns a
+        :class:`SimulationResult` (``error`` set if the run stopped early, or a
+        :class:`SimulationError` with ``strict``)."""
+        cl = self.cl
+        c = cl.controller_defaults() if c is None else np.asarray(c, float)
+        p = cl.params.defaults if p is None else np.asarray(p, float)
+        mass = scenario.mass_kg if scenario.mass_kg is not None else \
+            cl.aircraft.default_mass()
+        t_wall = time.perf_counter()
+        if x0 is None:
+            x0, _ = self.initial_state(scenario.speed_mps, scenario.altitude_m, mass, c, p)
+        dt = scenario.output_step_s
+        span = self.m * dt
+        ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
+        t, x, k = 0.0, np.asarray(x0, float), 0
+        phase_start, reached_at = 0.0, None
+        error, notes = "", []
+        r = self._setpoint(scenario.phases[0])
+        first = self._eval_outputs(x[:, None], r, c, p)[:, :1]
+        ys.append(first.T)
+        rs.append(r[None, :])
+        ph.append(np.array([0]))
+        while t < scenario.duration_s - 1e-9 and not error:
+            phase = scenario.phases[k]
+            r = self._setpoint(phase)
+            try:
+                sol = self.integrator(x0=x, p=np.concatenate([r, c, p, [span]]))
+                xf = np.array(sol["xf"])
+            except RuntimeError as err:
+                error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
+                         f"(h = {self._h(x):.1f} m, V = {self._v(x):.2f} m/s): "
+                         f"{str(err).splitlines()[0][:160]}")
+                break
+            tt = t + dt * np.arange(1, self.m + 1)
+            y = self._eval_outputs(xf, r, c, p)
+            n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, p,
+                                                         phase_start, reached_at)
+            reached_at = next_phase.get("reached_at", reached_at)
+            ts.append(tt[:n_keep])
+            xs.append(xf[:, :n_keep].T)
+            ys.append(y[:, :n_keep].T)
+            rs.append(np.repeat(r[None, :], n_keep, axis=0))
+            ph.append(np.full(n_keep, k))
+            if stop_reason:
+                error = stop_reason
+                break
+            t = float(tt[n_keep - 1])
+            x = xf[:, n_keep - 1]
+            if next_phase.get("advance"):
+                k += 1
+                phase_start, reached_at = t, None
+        if not error and k < len(scenario.phases) - 1:
+            notes.append(f"phase {k + 1} of {len(scenario.phases)} was in force at the end "
+                         f"({scenario.duration_s:g} s): later phases never started")
+        tcat = np.concatenate(ts)
+        keep = tcat <= scenario.duration_s + 1e-9
+        yarr = np.concatenate(ys)[keep]
+        res = SimulationResult(
+            scenario=scenario.name, t=tcat[keep], x=np.concatenate(xs)[keep],
+            y={n: yarr[:, i] for i, n in enumerate(cl.output_names)},
+            setpoints=np.concatenate(rs)[keep], phase=np.concatenate(ph)[keep], error=error,
+            notes=notes, wall_time_s=time.perf_counter() - t_wall,
+            nonsmooth_ops=self.nonsmooth_ops)
+        if error and strict:
+            raise SimulationError(error, res)
+        return res
+
+    # -- helpers ----------------------------------------------------------------------------
+    @staticmethod
+    def _setpoint(phase):
+        return SETPOINTS.pack({"h_c": phase.altitude_m,
+                               "V_c": phase.speed_mps if phase.speed_mps is not None else 0.0,
+                               "track_vy": 1.0 if phase.track_vy else 0.0})
+
+    def _eval_outputs(self, xf, r, c, p):
+        n = xf.shape[1]
+        if n != self.m:
+            pad = np.repeat(xf[:, -1:], self.m - n, axis=1)
+            xf = np.hstack([xf, pad])
+        vals = self.outputs(xf, r, c, p)
+        return np.vstack([np.array(v).reshape(1, -1) for v in vals])[:, :n]
+
+    @staticmethod
+    def _h(x):
+        return -float(x[CL_STATES.index("z_E")])
+
+    @staticmethod
+    def _v(x):
+        return math.hypot(float(x[CL_STATES.index("u")]), float(x[CL_STATES.index("w")]))
+
+    def _scan(self, scenario, k, phase, tt, xf, y, p, phase_start, reached_at):
+        """How many outputs of the chunk to keep, a stop reason, and phase changes."""
+        names = self.cl.output_names
+        h, v = y[names.index("h")], y[names.index("V")]
+        # failures: non-finite state, empty tank, table left
+        bad = ~np.all(np.isfinite(xf), axis=0)
+        ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
+        dry = (ker < 0.0) | (h2 < 0.0)
+        q = np.array(self.queries(xf, p))
+        out = (q < self.cl.aircraft.query_low[:, None]) | (q > self.cl.aircraft.query_high[:, None])
+        fail = bad | dry | np.any(out, axis=0)
+        n_fail = int(np.argmax(fail)) if np.any(fail) else None
+        # phase end
+        last = k == len(scenario.phases) - 1
+        n_end, info = None, {}
+        if not last:
+            if phase.until == "time":
+                hit = np.nonzero(tt >= phase_start + phase.duration_s - 1e-9)[0]
+                if hit.size:
+                    n_end = int(hit[0])
+            else:
+                v_c = y[names.index("V_c_eff")]
+                ok = (np.abs(h - phase.altitude_m) <= phase.altitude_tolerance_m) & \
+                    (np.abs(v - v_c) <= phase.speed_tolerance_mps)
+                if reached_at is None and np.any(ok):
+                    reached_at = float(tt[int(np.argmax(ok))])
+                    info["reached_at"] = reached_at
+                if reached_at is not None:
+                    hit = np.nonzero(tt >= reached_at + phase.hold_s - 1e-9)[0]
+                    if hit.size:
+                        n_end = int(hit[0])
+                if math.isfinite(phase.duration_s):
+                    hit = np.nonzero(tt >= phase_start + phase.duration_s - 1e-9)[0]
+                    if hit.size and (n_end is None or hit[0] < n_end):
+                        n_end = int(hit[0])
+        if n_fail is not None and (n_end is None or n_fail <= n_end):
+            j = n_fail
+            what = ("a state is not finite" if bad[j] else
+                    "the kerosene tank ran dry" if ker[j] < 0.0 else
+                    "the hydrogen tank ran dry" if h2[j] < 0.0 else
+                    "a table query left the data: " + "; ".join(
+                        self.cl.aircraft.data_violations(xf[:8, j], xf[8:10, j], p)[:2]))
+            reason = (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
+                      f"phase {k + 1}): {what}")
+            return max(j, 1), reason, info
+        if n_end is not None:
+            info["advance"] = True
+            return n_end + 1, "", info
+        return self.m, "", info
+
+
+def simulator(ac, controller_file=None, envelope_folder=None, gains_folder=None,
+              options=None):
+    """The :class:`Simulator` of ``ac`` (cached per folders and options) and the controller
+    parameters (defaults, or overridden by ``controller_file``)."""
+    cl = closed_loop(ac, envelope_folder, gains_folder)
+    key = ("simulator", str(envelope_folder), str(gains_folder),
+           tuple(sorted((options or {}).items())))
+    if key not in ac._cache:
+        ac._cache[key] = Simulator(cl, options)
+    return ac._cache[key], cl.controller_defaults(controller_file)

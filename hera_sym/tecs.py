@@ -1,0 +1,98 @@
+"""TECS core with control authority allocation and anti-windup (paper Eq. 15-21, Fig. 3,
+Sect. 4.3-4.4): commands (gamma_c, (Vdot/g)_c) -> thrust command T_c and pitch command theta_c.
+
+Errors are actual minus commanded. With the measured specific energy rate and distribution
+rate (Eq. 16, 19; gamma taken as hdot/V)::
+
+    E_dot = hdot/V + Vdot/g0,        L_dot = Vdot/g0 - hdot/V
+
+the laws are (proportional terms on the measured rates, integral terms on the errors, Eq. 20-21,
+K_EP = K_TP and K_EI = K_TI)::
+
+    T_c     = W (xi_T - K_TP E_dot),           d xi_T / dt = -K_TI eps_E      (W = m g0)
+    theta_c = xi_L + K_TP L_dot_w,             d xi_L / dt = +K_TI eps_L_w
+
+A positive altitude step (gamma_c > 0) makes eps_E < 0 (more thrust) and eps_L > 0 (nose up).
+
+Control authority allocation: the distribution law weighs speed against path,
+``L_dot_w = w Vdot/g0 - (2 - w) hdot/V`` (and likewise its error), with the speed weight
+``w = 1 + sigma_SoECP - sigma_PoECP``: 1 nominal (Eq. 19), 2 speed only (SoECP), 0 path only
+(PoECP). With sigma_sat the activation of the thrust-command saturation (high or low) and
+sigma_g that of gamma_c > (Vdot/g)_c (the paper's gamma_c > E_dot_c / 2)::
+
+    sigma_SoECP = sigma_sat sigma_g,     sigma_PoECP = sigma_sat (1 - sigma_g)
+
+Thrust limits: T_c is smoothly clipped to [T_idle(V, h), T_max(V, h)], what the power plant
+gives at delta_T = 0 and 1 at the current speed and altitude (the plant's own propulsion
+expressions). Anti-windup: an integrator stops integrating in the direction that deepens the
+saturation of its output (products of tanh activations; nothing switches).
+"""
+
+from __future__ import annotations
+
+from hera_sym.atmosphere import G0
+from hera_sym.smooth import smooth_clip, step
+
+
+def windup_factor(sat_hi, sat_lo, rate, width):
+    """Smooth anti-windup factor in [0, 1] for an integrator whose positive ``rate`` raises
+    an output that is saturated high with activation ``sat_hi`` (and low with ``sat_lo``):
+    ~0 when the rate would deepen the active saturation, ~1 otherwise."""
+    return (1.0 - sat_hi * step(rate, width)) * (1.0 - sat_lo * step(-rate, width))
+
+
+def tecs_core(c, cmd, meas, xi, thrust_limits):
+    """The TECS core as expressions.
+
+    Parameters
+    ----------
+    c : controller parameters (dict)
+    cmd : output of :func:`hera_sym.commands.normalized_commands` (``gamma_c``, ``accel_c``)
+    meas : dict ``V`` [m/s], ``h_dot`` [m/s], ``V_dot`` [m/s^2], ``mass`` [kg]
+    xi : dict of the integrator states ``xi_T`` [-] (thrust per weight) and ``xi_L`` [rad]
+    thrust_limits : (T_idle, T_max) [N]
+
+    Returns
+    -------
+    (rates, out): ``rates`` the integrator derivatives {xi_T [1/s], xi_L [rad/s]}; ``out``
+    a dict with ``T_c``, ``T_c_raw``, ``T_idle``, ``T_max`` [N], ``theta_c``,
+    ``theta_c_raw`` [rad], ``E_dot``, ``L_dot``, ``E_dot_c``, ``L_dot_c``, ``eps_E``,
+    ``eps_L`` [-], the activations ``sat_hi``, ``sat_lo``, ``soecp``, ``poecp`` [-] and the
+    speed weight ``speed_weight`` [-].
+    """
+    v, weight = meas["V"], meas["mass"] * G0
+    gam, acc = meas["h_dot"] / v, meas["V_dot"] / G0
+    gam_c, acc_c = cmd["gamma_c"], cmd["accel_c"]
+    e_dot, e_dot_c = gam + acc, gam_c + acc_c  # Eq. 16
+    eps_e = e_dot - e_dot_c
+    t_idle, t_max = thrust_limits
+    w_t = c["thrust_width"]
+    t_raw = weight * (xi["xi_T"] - c["K_TP"] * e_dot)  # Eq. 20
+    t_c = smooth_clip(t_raw, t_idle, t_max, w_t)
+    sat_hi, sat_lo = step(t_raw - t_max, w_t), step(t_idle - t_raw, w_t)
+    # control authority allocation (Sect. 4.3-4.4)
+    sigma_g = step(gam_c - acc_c, c["caa_width"])
+    soecp = (sat_hi + sat_lo) * sigma_g
+    poecp = (sat_hi + sat_lo) * (1.0 - sigma_g)
+    w = 1.0 + soecp - poecp
+    l_dot = w * acc - (2.0 - w) * gam  # Eq. 19, weighted
+    l_dot_c = w * acc_c - (2.0 - w) * gam_c
+    eps_l = l_dot - l_dot_c
+    th_raw = xi["xi_L"] + c["K_TP"] * l_dot  # Eq. 21, K_EP = K_TP
+    th_c = smooth_clip(th_raw, c["theta_c_min"], c["theta_c_max"], c["angle_width"])
+    th_hi = step(th_raw - c["theta_c_max"], c["angle_width"])
+    th_lo = step(c["theta_c_min"] - th_raw, c["angle_width"])
+    rate_t = -c["K_TI"] * eps_e
+    rate_l = c["K_TI"] * eps_l  # K_EI = K_TI
+    rates = {
+        "xi_T": rate_t * windup_factor(sat_hi, sat_lo, rate_t, c["K_TI"]
+                                       * c["energy_rate_width"]),
+        "xi_L": rate_l * windup_factor(th_hi, th_lo, rate_l, c["K_TI"]
+                                       * c["energy_rate_width"]),
+    }
+    out = {"T_c": t_c, "T_c_raw": t_raw, "T_idle": t_idle, "T_max": t_max,
+           "theta_c": th_c, "theta_c_raw": th_raw, "E_dot": e_dot, "L_dot": acc - gam,
+           "E_dot_c": e_dot_c, "L_dot_c": acc_c - gam_c, "eps_E": eps_e, "eps_L": eps_l,
+           "sat_hi": sat_hi, "sat_lo": sat_lo, "soecp": soecp, "poecp": poecp,
+           "speed_weight": w}
+    return rates, out
