@@ -18,7 +18,8 @@ R = 287.05287
 
 
 # -- independent reference -----------------------------------------------------------------
-def isa_troposphere(h):
+def isa_troposphere(z):
+    h = 6356766.0 * z / (6356766.0 + z)  # geometric -> geopotential altitude (ISO 2533)
     t = 288.15 - 0.0065 * h
     p = 101325.0 * (t / 288.15) ** (G / (R * 0.0065))
     return p / (R * t), math.sqrt(1.4 * R * t)
@@ -29,10 +30,12 @@ def smooth_clip(x, lo, hi, w=None):
     range, bending over ``CLIP_FRACTION`` of the range at the edges (or over ``w``)."""
     w = CLIP_FRACTION * (hi - lo) if w is None else w
 
-    def ramp(z):
-        return 0.5 * (z + math.sqrt(z * z + w * w))
+    return lo + softplus(x - lo, w) - softplus(x - hi, w)
 
-    return lo + ramp(x - lo) - ramp(x - hi)
+
+def softplus(z, w):
+    """Documented smooth ramp (smooth.py): w log(1 + exp(z/w)), overflow-safe."""
+    return max(z, 0.0) + w * math.log1p(math.exp(-abs(z) / w))
 
 
 def table(ac, name, *args):
@@ -83,13 +86,23 @@ def reference_rhs(ac, x, u, p):
     p_tot = dt * (p_te_max + p_em_max)
     phi_table = table(ac, "Phi", dt, h, mach)
     # the documented split limits (propulsion.py): P_EM within [P_tot - P_TE,max, P_EM,max]
-    p_em = (smooth_clip(phi_table * p_tot, p_tot - p_te_max, p_em_max, SPLIT_WIDTH)
-            - smooth_clip(0.0, -p_te_max, p_em_max, SPLIT_WIDTH))
-    p_te = p_tot - p_em
-    phi = p_em / (1.0 + 0.5 * ((p_tot - 1.0) + math.sqrt((p_tot - 1.0) ** 2 + 1.0)))
+    # the split limits at the scaled ratings minus their deviation at the nominal ones and
+    # at idle (propulsion.py): exactly the table's split at the nominal ratings
+    p_te_nom, p_em_nom = p_te_max / k_te, p_em_max / k_em
+
+    def corr(x, tot, te, em):
+        return smooth_clip(x, tot - te, em, SPLIT_WIDTH) - x
+
+    p_tot_nom = dt * (p_te_nom + p_em_nom)
+    p_em = (phi_table * p_tot + corr(phi_table * p_tot, p_tot, p_te_max, p_em_max)
+            - corr(phi_table * p_tot_nom, p_tot_nom, p_te_nom, p_em_nom)
+            - corr(0.0, 0.0, p_te_max, p_em_max) + corr(0.0, 0.0, p_te_nom, p_em_nom))
+    p_te_prop = p_tot - p_em
+    p_te = p_te_prop + pr["thermal_idle_power"]  # the thermal engine's output, idle included
+    phi = p_em / (1.0 + softplus(p_tot - 1.0, 1.0))
     p_sh = pr["gearbox_efficiency"] * p_tot
     thrust = n * table(ac, "thrust", v, p_sh, h)
-    mdot_ker = n * table(ac, "fuel_kerosene", p_te + pr["thermal_idle_power"], h)
+    mdot_ker = n * table(ac, "fuel_kerosene", p_te, h)
     mdot_h2 = n * table(ac, "fuel_hydrogen", p_em)
 
     # Eq. 1-5 without the alpha-dot lift
@@ -111,7 +124,7 @@ def reference_rhs(ac, x, u, p):
     xdot = np.array([udot, wdot, qdot, v * math.cos(gamma), -v * math.sin(gamma), q,
                      -mdot_ker, -mdot_h2])
     extra = {"alpha_dot": adot, "thrust": thrust, "drag": drag, "Phi": phi, "P_EM": p_em,
-             "P_TE": p_te, "mach": mach}
+             "P_TE": p_te, "P_TE_prop": p_te_prop, "mach": mach}
     return xdot, extra
 
 
@@ -258,7 +271,7 @@ def test_power_ratings_respected_at_full_throttle(ac, altitude):
     x = np.array([120.0, 5.0, 0.0, 0.0, -altitude, 0.05, 3000.0, 400.0])
     full = ac.evaluate(x, [0.0, 1.0])
     assert full["P_EM"] <= full["P_EM_max"] * (1.0 + 1e-3)
-    assert full["P_TE"] <= full["P_TE_max"] * (1.0 + 1e-3)
+    assert full["P_TE_prop"] <= full["P_TE_max"] * (1.0 + 1e-3)
 
 
 def test_sea_level_power_matches_data(ac):
@@ -324,9 +337,10 @@ def test_more_throttle_more_thrust_and_hybrid_share(ac, generic_point):
     assert np.all(np.diff(thrust) > 0)
     full = ac.evaluate(x, [u[0], 1.0], p)
     # Eq. 13: delta_T is the share of the available power
-    assert full["P_TE"] + full["P_EM"] == pytest.approx(full["P_TE_max"] + full["P_EM_max"],
-                                                        rel=1e-9)
-    assert full["Phi"] == pytest.approx(full["P_EM"] / (full["P_TE"] + full["P_EM"]), rel=1e-9)
+    assert full["P_TE_prop"] + full["P_EM"] == pytest.approx(
+        full["P_TE_max"] + full["P_EM_max"], rel=1e-9)
+    assert full["Phi"] == pytest.approx(full["P_EM"] / (full["P_TE_prop"] + full["P_EM"]),
+                                        rel=1e-9)
 
 
 # -- exact table reads (issue 7, part 9) and the thermal idle power (part 4) ---------------
