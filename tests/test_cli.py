@@ -46,8 +46,11 @@ def test_trim_json(capsys, ac):
     assert res["throttle"] == pytest.approx(op.throttle, rel=1e-9)
     assert res["alpha_deg"] == pytest.approx(math.degrees(op.alpha), rel=1e-9)
     assert res["elevator_deg"] == pytest.approx(math.degrees(op.elevator), rel=1e-9)
-    # consistent power split (Eq. 14) and positive flows
-    p_te, p_em = res["power_thermal_w"], res["power_electric_w"]
+    # consistent power split (Eq. 14: propulsive powers; power_thermal_w also holds the idle
+    # offtake to on-board systems) and positive flows
+    prop = ac.const["propulsion"]
+    p_idle = prop["thermal_idle_power"] * prop["units"]
+    p_te, p_em = res["power_thermal_w"] - p_idle, res["power_electric_w"]
     assert res["hybridization"] == pytest.approx(p_em / (p_te + p_em), rel=1e-9)
     assert res["fuel_flow_kerosene_kgps"] > 0 and res["fuel_flow_h2_kgps"] > 0
     assert res["thrust_n"] > 0
