@@ -49,6 +49,7 @@ INTEGRATORS = NamedVector("xi", [
     Signal("xi_dT", "-", description="throttle PI integrator"),
 ])
 CL_STATES = NamedVector("x", ACTUATED_STATES.signals + INTEGRATORS.signals)
+POLE_EXCLUDED = ("x_E", "m_ker", "m_H2")
 SETPOINTS = NamedVector("r", [
     Signal("h_c", "m", description="altitude setpoint"),
     Signal("V_c", "m/s", description="airspeed setpoint (true airspeed)"),
@@ -204,6 +205,23 @@ class ClosedLoop:
             "xi_e": float(op.u[0]), "xi_dT": float(op.u[1])})
         sol = self._init(x0=guess, p=np.concatenate([x_act, r, c, op.p]))
         return np.concatenate([x_act, np.array(sol["x"]).ravel()])
+
+    def jacobian(self):
+        """``J(x, r, c, p) -> dxdot/dx`` of the closed loop (exact, built once)."""
+        if "_jacobian_fn" not in self.__dict__:
+            self.__dict__["_jacobian_fn"] = ca.Function(
+                "closed_loop_jacobian", [self.x_sym, self.r_sym, self.c_sym, self.p_sym],
+                [ca.jacobian(self.xdot_sym, self.x_sym)], ["x", "r", "c", "p"], ["A"])
+        return self.__dict__["_jacobian_fn"]
+
+    def poles(self, x, r, c, p=None):
+        """Closed-loop eigenvalues [1/s] at the state ``x`` (e.g. :meth:`initial_state`),
+        from the exact Jacobian, without the states that integrate and feed nothing back
+        (x_E, and the fuel masses, whose slow depletion is a drift, not a mode)."""
+        p = self.params.defaults if p is None else p
+        a = np.array(self.jacobian()(x, r, c, p))
+        keep = [i for i, n in enumerate(CL_STATES.names) if n not in POLE_EXCLUDED]
+        return np.linalg.eigvals(a[np.ix_(keep, keep)])
 
     def evaluate(self, x, r, c, p=None):
         """Named outputs at one point as a dict of floats."""

@@ -70,7 +70,7 @@ CONTROLLER = NamedVector("c", [
            "of its activations", lower=1.0, upper=1e5),
     Signal("angle_width", "rad", description="width of the gamma_c and theta_c limits",
            lower=1e-5, upper=0.1),
-    Signal("caa_width", "-", description="width of the CAA test gamma_c > (Vdot/g)_c",
+    Signal("caa_width", "-", description="width of the CAA test gamma_c > E_dot / 2",
            lower=1e-5, upper=0.1),
     Signal("energy_rate_width", "-", description="width of the anti-windup direction "
            "tests on the energy-rate errors", lower=1e-6, upper=0.1),

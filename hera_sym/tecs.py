@@ -18,20 +18,28 @@ Control authority allocation: the distribution law weighs speed against path,
 ``L_dot_w = w Vdot/g0 - (2 - w) hdot/V`` (and likewise its error), with the speed weight
 ``w = 1 + sigma_SoECP - sigma_PoECP``: 1 nominal (Eq. 19), 2 speed only (SoECP), 0 path only
 (PoECP). With sigma_sat the activation of the thrust-command saturation (high or low) and
-sigma_g that of gamma_c > (Vdot/g)_c (the paper's gamma_c > E_dot_c / 2)::
+sigma_g that of gamma_c > E_dot / 2 with the measured E_dot (the paper's test, Sect. 4.3).
+With the commanded rate instead (gamma_c > E_dot_c / 2, i.e. gamma_c > (Vdot/g)_c) the
+allocation drives the state onto its own boundary: in an idle descent under PoECP the speed
+wanders up until (Vdot/g)_c = -K eps_V / g0 falls to gamma_c, and the allocation then hovers
+half-way between path and speed priority::
 
     sigma_SoECP = sigma_sat sigma_g,     sigma_PoECP = sigma_sat (1 - sigma_g)
 
 Thrust limits: T_c is smoothly clipped to [T_idle(V, h), T_max(V, h)], what the power plant
 gives at delta_T = 0 and 1 at the current speed and altitude (the plant's own propulsion
 expressions). Anti-windup: an integrator stops integrating in the direction that deepens the
-saturation of its output (products of tanh activations; nothing switches).
+saturation of its output (products of tanh activations; nothing switches), centred
+``AW_OFFSET`` widths past the limit so that a saturated command rests where the saturation's
+own activation (which drives the CAA) is ~1.
 """
 
 from __future__ import annotations
 
 from hera_sym.atmosphere import G0
 from hera_sym.smooth import smooth_clip, step
+
+AW_OFFSET = 3.0  # [widths] where past a limit an integrator stops winding up
 
 
 def windup_factor(sat_hi, sat_lo, rate, width):
@@ -70,8 +78,12 @@ def tecs_core(c, cmd, meas, xi, thrust_limits):
     t_raw = weight * (xi["xi_T"] - c["K_TP"] * e_dot)  # Eq. 20
     t_c = smooth_clip(t_raw, t_idle, t_max, w_t)
     sat_hi, sat_lo = step(t_raw - t_max, w_t), step(t_idle - t_raw, w_t)
+    # the anti-windup engages AW_OFFSET widths past the limit, so a saturated command settles
+    # where its activation (above) is ~1, not half-way
+    aw_hi = step(t_raw - t_max - AW_OFFSET * w_t, w_t)
+    aw_lo = step(t_idle - t_raw - AW_OFFSET * w_t, w_t)
     # control authority allocation (Sect. 4.3-4.4)
-    sigma_g = step(gam_c - acc_c, c["caa_width"])
+    sigma_g = step(gam_c - 0.5 * e_dot, c["caa_width"])  # gamma_c > E_dot / 2, measured
     soecp = (sat_hi + sat_lo) * sigma_g
     poecp = (sat_hi + sat_lo) * (1.0 - sigma_g)
     w = 1.0 + soecp - poecp
@@ -80,12 +92,13 @@ def tecs_core(c, cmd, meas, xi, thrust_limits):
     eps_l = l_dot - l_dot_c
     th_raw = xi["xi_L"] + c["K_TP"] * l_dot  # Eq. 21, K_EP = K_TP
     th_c = smooth_clip(th_raw, c["theta_c_min"], c["theta_c_max"], c["angle_width"])
-    th_hi = step(th_raw - c["theta_c_max"], c["angle_width"])
-    th_lo = step(c["theta_c_min"] - th_raw, c["angle_width"])
+    w_a = c["angle_width"]
+    th_hi = step(th_raw - c["theta_c_max"] - AW_OFFSET * w_a, w_a)
+    th_lo = step(c["theta_c_min"] - th_raw - AW_OFFSET * w_a, w_a)
     rate_t = -c["K_TI"] * eps_e
     rate_l = c["K_TI"] * eps_l  # K_EI = K_TI
     rates = {
-        "xi_T": rate_t * windup_factor(sat_hi, sat_lo, rate_t, c["K_TI"]
+        "xi_T": rate_t * windup_factor(aw_hi, aw_lo, rate_t, c["K_TI"]
                                        * c["energy_rate_width"]),
         "xi_L": rate_l * windup_factor(th_hi, th_lo, rate_l, c["K_TI"]
                                        * c["energy_rate_width"]),

@@ -1,0 +1,176 @@
+"""The closed loop: smoothness, bumpless trims, signs, stability, named parameters."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+from graph_check import nonsmooth_operations
+
+from hera_sym.closed_loop import CL_STATES, SETPOINTS, closed_loop
+from hera_sym.controller_params import CONTROLLER, load_controller, write_controller
+from hera_sym.errors import DataError
+from hera_sym.gain_schedule import load_gain_set
+from hera_sym.scenarios import Phase, Scenario
+from hera_sym.simulate import simulator
+from hera_sym.trim import trim
+
+
+@pytest.fixture(scope="module")
+def cl(ac):
+    return closed_loop(ac)
+
+
+@pytest.fixture(scope="module")
+def sim(ac):
+    return simulator(ac)
+
+
+def test_closed_loop_graph_is_smooth(cl):
+    """No switch, comparison, min/max, abs or linear table anywhere in the closed loop and in
+    the functions it calls (B-spline tables only)."""
+    assert nonsmooth_operations(cl.f) == []
+    assert nonsmooth_operations(cl.outputs) == []
+    assert nonsmooth_operations(cl.jacobian()) == []
+
+
+def test_the_graph_check_would_see_a_switch(cl):
+    """The walk is not vacuous: the same closed loop with one fmax in it is flagged."""
+    x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
+    bad = ca.Function("bad", [x, r, c, p], [ca.fmax(cl.xdot_sym, 0.0)])
+    assert any("OP_FMAX" in s for s in nonsmooth_operations(bad))
+
+
+def test_vectors_are_named(cl):
+    assert CL_STATES.names[-4:] == ("xi_T", "xi_L", "xi_e", "xi_dT")
+    assert cl.f.size1_in(0) == len(CL_STATES) and cl.f.size1_in(2) == len(CONTROLLER)
+    assert SETPOINTS.names == ("h_c", "V_c", "track_vy")
+    assert set(cl.output_names) >= {"gamma_c", "accel_c", "T_c", "theta_c", "E_dot", "L_dot",
+                                    "sigma_vmin", "sigma_vmax", "soecp", "poecp", "P_TE",
+                                    "P_EM", "Phi", "fuel_kerosene", "fuel_h2",
+                                    "speed_ratio_stall"}
+
+
+# points over altitude and mass where the paper's protection sigmoids (Eq. 24-25, tanh tails
+# that never vanish) add less than 2e-5 g to (Vdot/g)_c; nearer V_min or V_max they command a
+# small steady acceleration by design, and the aircraft follows it
+HOLD_POINTS = [(92.0, 500.0, 26000.0), (98.0, 1500.0, 27000.0), (105.0, 3000.0, 26000.0),
+               (110.0, 4000.0, 26000.0), (118.0, 6000.0, 24500.0)]
+
+
+@pytest.mark.parametrize("speed, altitude, mass", HOLD_POINTS)
+def test_start_from_a_trim_is_bumpless(ac, sim, speed, altitude, mass):
+    """Unchanged setpoints: altitude within 0.05 m and speed within 0.005 m/s for 60 s while
+    the aircraft burns fuel."""
+    s, c = sim
+    op = trim(ac, speed=speed, altitude=altitude, mass=mass)
+    e = s.cl.evaluate(s.cl.initial_state(op, c), SETPOINTS.pack({"h_c": altitude,
+                                                                  "V_c": speed}), c, op.p)
+    assert abs(0.1 * (e["sigma_vmin"] - e["sigma_vmax"])) < 2e-5  # the premise
+    sc = Scenario(name="hold", description="", path=None, duration_s=60.0, output_step_s=0.5,
+                  speed_mps=speed, altitude_m=altitude, mass_kg=mass,
+                  phases=(Phase(altitude_m=altitude, speed_mps=speed),))
+    res = s.run(sc, c)
+    assert not res.error
+    assert np.max(np.abs(res.y["h"] - altitude)) < 0.05
+    assert np.max(np.abs(res.y["V"] - speed)) < 0.005
+    burnt = res.y["mass"][0] - res.y["mass"][-1]
+    assert burnt > 1.0  # kg: the mass really changes while it holds
+
+
+def test_initial_state_zeroes_every_controller_and_actuator_rate(ac, cl):
+    c = cl.controller_defaults()
+    op = trim(ac, speed=105.0, altitude=3000.0, mass=26000.0)
+    x0 = cl.initial_state(op, c)
+    r = SETPOINTS.pack({"h_c": 3000.0, "V_c": 105.0})
+    xdot = np.array(cl.f(x0, r, c, op.p)[0]).ravel()
+    for name in ("u", "w", "q", "theta", "delta_e", "delta_T", "xi_e", "xi_dT"):
+        assert abs(xdot[CL_STATES.index(name)]) < 1e-9, name
+    # the TECS integrators see only the protection's tanh tail (Eq. 23-25), a steady
+    # (Vdot/g)_c of 1e-5 here
+    e = cl.evaluate(x0, r, c, op.p)
+    k_ti = c[CONTROLLER.index("K_TI")]
+    assert xdot[CL_STATES.index("xi_T")] == pytest.approx(k_ti * e["accel_c"], abs=1e-12)
+    assert xdot[CL_STATES.index("xi_L")] == pytest.approx(-k_ti * e["accel_c"], abs=1e-12)
+    assert abs(e["accel_c"]) < 2e-5
+
+
+def test_positive_altitude_step_pitches_up_and_adds_thrust(ac, cl):
+    c = cl.controller_defaults()
+    op = trim(ac, speed=105.0, altitude=3000.0, mass=26000.0)
+    x0 = cl.initial_state(op, c)
+    hold = cl.evaluate(x0, SETPOINTS.pack({"h_c": 3000.0, "V_c": 105.0}), c, op.p)
+    step = SETPOINTS.pack({"h_c": 3010.0, "V_c": 105.0})
+    xdot = np.array(cl.f(x0, step, c, op.p)[0]).ravel()
+    after = cl.evaluate(x0, step, c, op.p)
+    assert after["gamma_c"] > 0.0
+    # the integrators move the commands: more thrust, nose up
+    assert xdot[CL_STATES.index("xi_T")] > 0.0 and xdot[CL_STATES.index("xi_L")] > 0.0
+    dt = 0.5
+    x1 = x0 + dt * xdot
+    later = cl.evaluate(x1, step, c, op.p)
+    assert later["T_c"] > hold["T_c"] and later["theta_c"] > hold["theta_c"]
+
+
+def test_scheduled_closed_loop_is_stable_at_every_designed_point(ac, cl):
+    """Exact closed-loop Jacobian at a trim at each designed point of the gain grid: every
+    eigenvalue in the left half plane (x_E and the fuel masses excluded)."""
+    gs = load_gain_set()
+    c = cl.controller_defaults()
+    worst, count = -np.inf, 0
+    for i, v in enumerate(gs.speeds_mps):
+        for j, h in enumerate(gs.altitudes_m):
+            if gs.status[i, j] != "designed":
+                continue
+            op = trim(ac, speed=float(v), altitude=float(h), mass=gs.mass_kg)
+            x0 = cl.initial_state(op, c)
+            lam = cl.poles(x0, SETPOINTS.pack({"h_c": float(h), "V_c": float(v)}), c, op.p)
+            worst = max(worst, float(np.max(lam.real)))
+            count += 1
+    assert count > 30
+    assert worst < -1e-3
+
+
+def test_parameters_change_without_rebuilding(ac, sim):
+    s, c = sim
+    integrator = s.integrator
+    sc = Scenario(name="step", description="", path=None, duration_s=40.0, output_step_s=0.5,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=26000.0,
+                  phases=(Phase(altitude_m=3010.0, speed_mps=105.0),))
+    slow = c.copy()
+    slow[CONTROLLER.index("K")] = 0.02
+    a, b = s.run(sc, c), s.run(sc, slow)
+    assert s.integrator is integrator
+    assert simulator(ac)[0] is s
+    # a lower commands gain climbs more slowly
+    assert b.y["h"][-1] < a.y["h"][-1] - 1.0
+
+
+def test_controller_file_overrides_and_validates(tmp_path, ac):
+    base = load_controller(ac.dataset.path)
+    user = tmp_path / "mine.toml"
+    user.write_text('K_TP = { value = 1.5, unit = "-" }\ntheta_c_max = { value = 12, unit = '
+                    '"deg" }\n')
+    got = load_controller(ac.dataset.path, user)
+    assert got[CONTROLLER.index("K_TP")] == 1.5
+    assert got[CONTROLLER.index("theta_c_max")] == pytest.approx(math.radians(12.0))
+    assert got[CONTROLLER.index("K")] == base[CONTROLLER.index("K")]
+    # a written file reads back exactly
+    out = write_controller(tmp_path / "all.toml", got)
+    assert np.array_equal(load_controller(ac.dataset.path, out), got)
+
+
+@pytest.mark.parametrize("text, match", [
+    ('K_XX = { value = 1.0, unit = "-" }', "unknown key 'K_XX'"),
+    ('K_TP = { value = 1.0, unit = "1/s" }', "unit '1/s', expected '-'"),
+    ('theta_c_max = { value = 15.0, unit = "rad" }', "outside the plausible range"),
+    ('K = { value = nan, unit = "1/s" }', "not a finite number"),
+    ('K = 0.1', "expected { value"),
+    ('K = { value = 0.1 ', "not valid TOML"),
+])
+def test_bad_controller_files_get_one_line_errors(tmp_path, ac, text, match):
+    user = tmp_path / "bad.toml"
+    user.write_text(text + "\n")
+    with pytest.raises(DataError, match=match) as err:
+        load_controller(ac.dataset.path, user)
+    assert str(user) in str(err.value) and "\n" not in str(err.value)

@@ -1,0 +1,192 @@
+"""Closed-loop behaviour of the shipped scenarios (paper Sect. 4.1-4.5), accuracy, failures."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hera_sym.errors import DataError
+from hera_sym.scenarios import Phase, Scenario, load_scenario, shipped_scenarios
+from hera_sym.simulate import SimulationError, simulator
+
+RESULTS = {}
+
+
+@pytest.fixture(scope="module")
+def sim(ac):
+    return simulator(ac)
+
+
+@pytest.fixture(scope="module")
+def run(sim):
+    s, c = sim
+
+    def get(name):
+        if name not in RESULTS:
+            RESULTS[name] = s.run(load_scenario(name), c)
+        return RESULTS[name]
+    return get
+
+
+def test_shipped_scenarios():
+    assert set(shipped_scenarios()) == {"decoupling-speed", "decoupling-altitude",
+                                        "climb-stall-protection", "climb-max-roc", "descent",
+                                        "mission"}
+
+
+def test_decoupling_speed_step_keeps_the_altitude(run):
+    res = run("decoupling-speed")
+    assert not res.error
+    assert abs(res.y["h"][-1] - 3000.0) < 0.5
+    assert abs(res.y["V"][-1] - 107.0) < 0.05  # reached within the 120 s
+    assert res.t[-1] == pytest.approx(120.0)
+
+
+def test_decoupling_altitude_step_keeps_the_speed(run):
+    res = run("decoupling-altitude")
+    assert abs(res.y["V"][-1] - 105.0) < 0.1
+    assert abs(res.y["h"][-1] - 3010.0) < 0.2
+
+
+def test_energy_rates_have_the_same_dynamics(run):
+    """Sect. 4.1: for a path or a speed command the errors of E_dot and L_dot decay alike,
+    both commands (thrust and pitch) move at once."""
+    res = run("decoupling-altitude")
+    early = res.t < 5.0
+    assert np.max(res.y["T_c"][early]) > res.y["T_c"][0] + 100.0
+    assert np.max(res.y["theta_c"][early]) > res.y["theta_c"][0] + math.radians(0.05)
+
+
+def test_stall_protection_climb(run):
+    res = run("climb-stall-protection")
+    assert not res.error
+    ratio = res.y["speed_ratio_stall"]
+    assert np.min(ratio) > 1.1
+    # the speed setpoint (82 m/s) is below V_S at 6000 m: the protection overrides it
+    assert np.max(res.y["sigma_vmin"]) > 0.5
+    assert res.y["V"][-1] > 82.0 + 5.0
+    # comfort limits on the command; the attitude follows within the inner loop's overshoot
+    assert np.all(res.y["theta_c"] <= math.radians(15.0) + 1e-9)
+    assert np.all(res.y["theta_c"] >= math.radians(-5.0) - 1e-9)
+    assert np.max(res.y["theta"]) < math.radians(15.5)
+    assert np.min(res.y["theta"]) > math.radians(-5.0)
+    # reaches 6000 m and levels off
+    assert abs(res.y["h"][-1] - 6000.0) < 2.0 and abs(res.y["h_dot"][-1]) < 0.05
+
+
+def test_fastest_climb_tracks_vy_at_full_throttle(run):
+    res = run("climb-max-roc")
+    climb = (res.y["h"] > 1100.0) & (res.y["h"] < 5800.0)
+    assert np.mean(res.y["delta_T"][climb] > 0.98) > 0.6  # throttle saturated most of it
+    assert np.max(res.y["soecp"][climb]) > 0.9  # speed-on-elevator priority
+    err = res.y["V"][climb] - res.y["V_y"][climb]
+    assert np.median(np.abs(err)) < 1.0 and np.max(np.abs(err)) < 5.0
+    assert abs(res.y["h"][-1] - 6000.0) < 2.0
+
+
+def test_descent_at_idle_with_path_priority(run):
+    res = run("descent")
+    descending = (res.y["h"] < 5500.0) & (res.y["h"] > 1500.0)
+    assert np.mean(res.y["delta_T"][descending] < 0.02) > 0.5  # idle
+    assert np.max(res.y["poecp"][descending]) > 0.9
+    assert np.min(res.y["h"]) > 1000.0 - 50.0  # undershoot below 50 m
+    assert abs(res.y["h"][-1] - 1000.0) < 2.0
+    # the thermal engine keeps its idle power, the motor is off (Sect. 4.4)
+    idle = descending & (res.y["delta_T"] < 0.01)
+    assert np.all(res.y["P_TE"][idle] > 0.9 * 1.2e5) and np.all(res.y["P_EM"][idle] < 2e3)
+
+
+def test_mission_profile(run):
+    """Table 2: every setpoint reached in order; about 400 km in about an hour; Phi between
+    0.6 and 0.7 while the thrust command is not saturated."""
+    res = run("mission")
+    assert not res.error and not res.notes
+    assert list(np.unique(res.phase)) == [0, 1, 2, 3, 4]
+    assert np.all(np.diff(res.phase) >= 0)
+    s = res.summary()
+    assert 350.0 < s["range_km"] < 470.0
+    assert res.t[-1] == pytest.approx(3600.0)
+    assert 0.6 <= s["hybridization_mean"] <= 0.7
+    assert abs(s["final_altitude_m"] - 500.0) < 2.0 and abs(s["final_speed_mps"] - 90.0) < 0.5
+    for k, (h, v) in enumerate([(1500, 100), (6000, 110), (6000, 140), (3000, 120)]):
+        end = np.nonzero(res.phase == k)[0][-1]
+        if k != 2:  # the cruise ends after its time, the others on their targets
+            assert abs(res.y["h"][end] - h) <= 10.0 and abs(res.y["V"][end] - v) <= 1.0
+    assert s["soecp_time_s"] > 0 and s["poecp_time_s"] > 0
+    assert s["nonsmooth_ops"] == 0
+
+
+def test_default_tolerances_match_a_tight_solve(ac, run):
+    """Accuracy over the mission: altitude within 0.1 m, speed within 0.01 m/s of a solve
+    with tolerances a thousand times tighter."""
+    ref = run("mission")
+    tight, c = simulator(ac, options={"abstol": 1e-9, "reltol": 1e-10,
+                                      "max_num_steps": 1000000})
+    res = tight.run(load_scenario("mission"), c)
+    n = min(len(res.t), len(ref.t))
+    assert np.array_equal(res.phase[:n], ref.phase[:n])
+    assert np.max(np.abs(res.y["h"][:n] - ref.y["h"][:n])) < 0.1
+    assert np.max(np.abs(res.y["V"][:n] - ref.y["V"][:n])) < 0.01
+
+
+def test_a_tank_run_dry_stops_the_run_with_its_time(ac, sim):
+    s, c = sim
+    m0 = ac.zero_fuel_mass
+    sc = Scenario(name="dry", description="", path=None, duration_s=600.0, output_step_s=0.5,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=m0 + 5.0,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=105.0),))
+    res = s.run(sc, c)
+    assert "tank ran dry" in res.error and "t = " in res.error
+    assert 10.0 < res.t[-1] < 600.0
+    tank = "fuel_h2" if "hydrogen" in res.error else "fuel_kerosene"
+    assert -0.01 <= res.y[tank][-1] < 0.01  # stopped when it ran out
+    assert len(res.t) == len(res.y["h"])  # the results up to then are kept
+    with pytest.raises(SimulationError) as err:
+        s.run(sc, c, strict=True)
+    assert err.value.result.t[-1] == res.t[-1]
+
+
+def test_a_table_left_stops_the_run(ac, sim):
+    """A state outside the aircraft data (here 13.5 km, above the tables' 13 km) stops the
+    run at once with the query named, instead of flying on the clipped tables."""
+    s, c = sim
+    from hera_sym.closed_loop import CL_STATES
+    from hera_sym.trim import trim
+
+    op = trim(ac, speed=105.0, altitude=3000.0, mass=26000.0)
+    x0 = s.cl.initial_state(op, c)
+    x0[CL_STATES.index("z_E")] = -13500.0
+    sc = Scenario(name="high", description="", path=None, duration_s=100.0, output_step_s=0.5,
+                  speed_mps=105.0, altitude_m=13500.0, mass_kg=26000.0,
+                  phases=(Phase(altitude_m=13500.0, speed_mps=105.0),))
+    res = s.run(sc, c, x0=x0)
+    assert "left the data" in res.error and "altitude" in res.error
+    assert res.t[-1] <= 1.0
+
+
+@pytest.mark.parametrize("text, match", [
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n", "missing key .phase."),
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\n", "either speed_mps"),
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed = \"fast\"\n", "expected \"V_y\""),
+    ("duration_s = 10\n[initial]\nspeed_mps = 1e4\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed_mps = 100\n", "speed_mps: 10000 m/s is outside"),
+    ("duration_s = 10\nspeed = 3\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed_mps = 100\n", "unknown key 'speed'"),
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed_mps = 100\nuntil = \"time\"\n", "needs duration_s"),
+    ("duration_s = nan\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed_mps = 100\n", "not a finite number"),
+])
+def test_bad_scenarios_get_one_line_errors(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(DataError, match=match) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_unknown_scenario_name_lists_the_shipped_ones():
+    with pytest.raises(DataError, match="shipped: .*mission"):
+        load_scenario("no-such-scenario")
