@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import casadi as ca
 
+from hera_sym.plant import INPUTS, PARAMS, STATES
+from hera_sym.signals import NamedVector, Signal
+
 Z_NAMES = ("alpha", "delta_e", "delta_T", "gamma", "V")
 # variant -> names of the fixed trim variables (the other three are solved for)
 VARIANTS = {
@@ -19,18 +22,38 @@ VARIANTS = {
     "throttle": ("delta_T", "V"),  # given V and delta_T: alpha, delta_e, gamma
     "free_speed": ("delta_T", "gamma"),  # given gamma and delta_T: alpha, delta_e, V
 }
-# operating-point parameters after the two fixed values: h [m], m_ker [kg], m_H2 [kg], p[5]
-N_OP = 3
+Z_UNITS = {"alpha": "rad", "delta_e": "rad", "delta_T": "-", "gamma": "rad", "V": "m/s"}
+# operating-point parameters after the two fixed trim values (see op_vector)
+OP_SIGNALS = (Signal("altitude", "m"), Signal("m_ker", "kg"), Signal("m_H2", "kg"))
+N_OP = len(OP_SIGNALS)
 NEWTON_OPTS = {"abstol": 1e-11, "max_iter": 30, "error_on_fail": False}
+
+
+def op_vector(variant):
+    """The operating-point parameter vector ``P`` of a trim variant (a NamedVector): the two
+    fixed trim values (``VARIANTS[variant]``), altitude [m], the fuel masses [kg], then the
+    plant's design parameters."""
+    fixed = [Signal(n, Z_UNITS[n]) for n in VARIANTS[variant]]
+    return NamedVector("P", fixed + list(OP_SIGNALS) + list(PARAMS.signals))
 
 
 def state_from_trim(z, h, m_ker, m_h2):
     """State vector x and input u (CasADi or numeric) of the trim variables z."""
-    alpha, de, dt, gamma, v = (z[i] for i in range(5))
-    x = ca.vertcat(v * ca.cos(alpha), v * ca.sin(alpha), 0.0, 0.0, -h, alpha + gamma,
-                   m_ker, m_h2)
-    u = ca.vertcat(de, dt)
+    zz = dict(zip(Z_NAMES, (z[i] for i in range(len(Z_NAMES))), strict=True))
+    v, alpha = zz["V"], zz["alpha"]
+    x = STATES.vertcat({"u": v * ca.cos(alpha), "w": v * ca.sin(alpha), "q": 0.0, "x_E": 0.0,
+                        "z_E": -h, "theta": alpha + zz["gamma"], "m_ker": m_ker,
+                        "m_H2": m_h2})
+    u = INPUTS.vertcat({"delta_e": zz["delta_e"], "delta_T": zz["delta_T"]})
     return x, u
+
+
+def _unpack_op(variant, pp):
+    """(fixed values, altitude, m_ker, m_H2, design parameters) of a symbolic ``P``."""
+    ps = op_vector(variant).unpack(pp)
+    fixed = [ps[n] for n in VARIANTS[variant]]
+    p = PARAMS.vertcat({k: ps[k] for k in PARAMS.names})
+    return fixed, ps["altitude"], ps["m_ker"], ps["m_H2"], p
 
 
 def trim_residual(ac, z, h, m_ker, m_h2, p):
@@ -57,13 +80,14 @@ def assemble_z(variant, zfree, fixed_vals):
 
 
 def residual_function(ac, variant):
-    """``R(zfree[3], P) -> residual[3]`` with ``P = [fixed(2), h, m_ker, m_H2, p(5)]``."""
+    """``R(zfree[3], P) -> residual[3]`` with ``P`` the :func:`op_vector` of the variant."""
     key = ("residual", variant)
     if key not in ac._cache:
         zf = ca.SX.sym("zfree", 3)
-        pp = ca.SX.sym("P", 2 + N_OP + len(ac.p_default))
-        z = assemble_z(variant, ca.vertsplit(zf), ca.vertsplit(pp[0:2]))
-        r = trim_residual(ac, z, pp[2], pp[3], pp[4], pp[5:])
+        pp = op_vector(variant).sym()
+        fixed, h, m_ker, m_h2, p = _unpack_op(variant, pp)
+        z = assemble_z(variant, ca.vertsplit(zf), fixed)
+        r = trim_residual(ac, z, h, m_ker, m_h2, p)
         ac._cache[key] = ca.Function(f"trim_residual_{variant}", [zf, pp], [r],
                                      ["zfree", "P"], ["r"])
     return ac._cache[key]
@@ -75,10 +99,10 @@ def post_function(ac, variant):
     key = ("post", variant)
     if key not in ac._cache:
         zf = ca.SX.sym("zfree", 3)
-        pp = ca.SX.sym("P", 2 + N_OP + len(ac.p_default))
-        z = assemble_z(variant, ca.vertsplit(zf), ca.vertsplit(pp[0:2]))
-        x, u = state_from_trim(z, pp[2], pp[3], pp[4])
-        p = pp[5:]
+        pp = op_vector(variant).sym()
+        fixed, h, m_ker, m_h2, p = _unpack_op(variant, pp)
+        z = assemble_z(variant, ca.vertsplit(zf), fixed)
+        x, u = state_from_trim(z, h, m_ker, m_h2)
         y = ca.vertcat(*ac.outputs(x, u, p))
         ac._cache[key] = ca.Function(
             f"trim_post_{variant}", [zf, pp],
