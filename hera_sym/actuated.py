@@ -14,8 +14,8 @@ Parameters: the plant's design parameters (``hera_sym.plant.PARAMS``).
 Each actuator is a first-order lag towards its smoothly clipped command,
 ``d(delta)/dt = R tanh(((clip(cmd) - delta) / tau) / R)``: the lag time constant ``tau`` from
 ``aircraft.toml [actuators]``; the position limits from ``[limits]`` (elevator) and [0, 1]
-(throttle); a rate limit ``R`` [rad/s or 1/s] where ``[actuators]`` gives one
-(``elevator_rate_limit``, ``power_rate_limit``), none otherwise. The tanh limiter has unit slope
+(throttle); a rate limit ``R`` where ``[actuators]`` gives one (``elevator_rate_limit``
+[deg/s in the file], ``power_rate_limit`` [1/s]), none otherwise. The tanh limiter has unit slope
 at zero rate, so the linearization at a trim is the plain lag. A position starting inside its
 limits stays inside them. Everything is smooth (``hera_sym.smooth``).
 """
@@ -57,7 +57,9 @@ def actuator_rates(const, positions, commands):
         "delta_T": smooth_clip(commands["delta_T_cmd"], 0.0, 1.0, THROTTLE_CLIP_WIDTH),
     }
     taus = {"delta_e": act["elevator_time_constant"], "delta_T": act["power_time_constant"]}
-    limits = {"delta_e": act.get("elevator_rate_limit"), "delta_T": act.get("power_rate_limit")}
+    limits = {"delta_e": (math.radians(act["elevator_rate_limit"])
+                          if "elevator_rate_limit" in act else None),
+              "delta_T": act.get("power_rate_limit")}
     rates = {}
     for k in ("delta_e", "delta_T"):
         r = (targets[k] - positions[k]) / taus[k]

@@ -121,8 +121,12 @@ AIRCRAFT_SCHEMA = {
     "actuators": {
         "elevator_time_constant": Range("(0, 2]", "s"),
         "power_time_constant": Range("(0, 30]", "s"),
+        "elevator_rate_limit": Range("(0, 300]", "deg/s"),
+        "power_rate_limit": Range("(0, 20]", "1/s"),
     },
 }
+# keys a dataset may leave out (the actuated plant then applies no rate limit)
+OPTIONAL_KEYS = {("actuators", "elevator_rate_limit"), ("actuators", "power_rate_limit")}
 
 # plausible ranges of quantities derived from several constants or tables (checked on load)
 DERIVED_RANGES = {
@@ -371,6 +375,8 @@ def load_aircraft_toml(path):
         for key, rng in keys.items():
             unit = rng.unit
             where = f"{path}: [{section}] {key}"
+            if key not in got and (section, key) in OPTIONAL_KEYS:
+                continue
             if key not in got:
                 raise DataError(f"{where}: missing, expected {{ value = ..., unit = \"{unit}\" }}")
             entry = got[key]

@@ -87,11 +87,18 @@ def test_position_limits_hold_for_saturated_commands(ac, plant, cruise_op):
 
 
 def test_rate_limit_where_the_data_gives_one(ac):
+    assert ac.const["actuators"]["elevator_rate_limit"] == 40.0  # [deg/s], aircraft.toml
     const = {k: dict(v) for k, v in ac.const.items()}
-    const["actuators"]["elevator_rate_limit"] = math.radians(30.0)
+    const["actuators"]["elevator_rate_limit"] = 30.0
     rates, _ = actuator_rates(const, {"delta_e": 0.0, "delta_T": 0.5},
                               {"delta_e_cmd": math.radians(15.0), "delta_T_cmd": 0.5})
     assert 0.99 * math.radians(30.0) < float(rates["delta_e"]) < math.radians(30.0)
+    # without the key there is no limit: the plain lag
+    del const["actuators"]["elevator_rate_limit"]
+    free, _ = actuator_rates(const, {"delta_e": 0.0, "delta_T": 0.5},
+                             {"delta_e_cmd": math.radians(15.0), "delta_T_cmd": 0.5})
+    tau = const["actuators"]["elevator_time_constant"]
+    assert float(free["delta_e"]) == pytest.approx(math.radians(15.0) / tau, rel=1e-4)
     # a small step is not slowed: the limiter has unit slope at rest
     small, _ = actuator_rates(const, {"delta_e": 0.0, "delta_T": 0.5},
                               {"delta_e_cmd": 1e-5, "delta_T_cmd": 0.5})

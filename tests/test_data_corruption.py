@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 
 from hera_sym import Aircraft, DataError
-from hera_sym.data import AIRCRAFT_SCHEMA, COLUMN_RANGES, DEFAULT_DATASET, load_dataset
+from hera_sym.data import (
+    AIRCRAFT_SCHEMA,
+    COLUMN_RANGES,
+    DEFAULT_DATASET,
+    OPTIONAL_KEYS,
+    load_dataset,
+)
 
 TOML = "aircraft.toml"
 
@@ -222,6 +228,8 @@ def test_bundled_dataset_is_inside_every_range():
     ds = load_dataset()
     for section, keys in AIRCRAFT_SCHEMA.items():
         for key, rng in keys.items():
+            if (section, key) in OPTIONAL_KEYS and key not in ds.const[section]:
+                continue
             assert rng.contains(ds.const[section][key]), (section, key)
     for tab in ds.tables.values():
         for name, axis in zip(tab.axis_names, tab.axes, strict=True):
