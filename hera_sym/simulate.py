@@ -30,6 +30,8 @@ from hera_sym.trim import trim
 CHUNK_OUTPUTS = 100  # output points per integrator call
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
+_PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
+_ACT = CL_STATES.indices(("delta_e", "delta_T"))
 
 
 @dataclass
@@ -296,7 +298,7 @@ class Simulator:
                     "the kerosene tank ran dry" if ker[j] < 0.0 else
                     "the hydrogen tank ran dry" if h2[j] < 0.0 else
                     "a table query left the data: " + "; ".join(
-                        self.cl.aircraft.data_violations(xf[:8, j], xf[8:10, j], p)[:2]))
+                        self.cl.aircraft.data_violations(xf[_PLANT, j], xf[_ACT, j], p)[:2]))
             reason = (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
                       f"phase {k + 1}): {what}")
             return max(j, 1), reason, info
