@@ -22,24 +22,35 @@ sigma_g that of gamma_c > E_dot / 2 with the measured E_dot (the paper's test, S
 With the commanded rate instead (gamma_c > E_dot_c / 2, i.e. gamma_c > (Vdot/g)_c) the
 allocation drives the state onto its own boundary: in an idle descent under PoECP the speed
 wanders up until (Vdot/g)_c = -K eps_V / g0 falls to gamma_c, and the allocation then hovers
-half-way between path and speed priority::
+half-way between path and speed priority. The airspeed protection overrides the allocation
+(sigma_p = 1 - (1 - sigma_Vmin)(1 - sigma_Vmax)): with path priority alone the elevator would
+ignore the recovery command of Eq. 23 and an idle descent would overspeed::
 
-    sigma_SoECP = sigma_sat sigma_g,     sigma_PoECP = sigma_sat (1 - sigma_g)
+    sigma_SoECP = sigma_sat (1 - (1 - sigma_g)(1 - sigma_p))
+    sigma_PoECP = sigma_sat (1 - sigma_g)(1 - sigma_p)
 
 Thrust limits: T_c is smoothly clipped to [T_idle(V, h), T_max(V, h)], what the power plant
 gives at delta_T = 0 and 1 at the current speed and altitude (the plant's own propulsion
 expressions). Anti-windup: an integrator stops integrating in the direction that deepens the
 saturation of its output (products of tanh activations; nothing switches), centred
 ``AW_OFFSET`` widths past the limit so that a saturated command rests where the saturation's
-own activation (which drives the CAA) is ~1.
+own activation (which drives the CAA) is ~1; a back-calculation (time constant ``AW_TIME``)
+pulls a command back once it is ``AW_THRUST_MARGIN`` of the thrust range (``AW_ANGLE_MARGIN``
+for theta_c) past its limit, so it does not wind up when the limit itself moves (T_max falls
+by 40 % in a climb to 6000 m) yet stays saturated through the fluctuations of the
+proportional term (a tighter margin made the saturation and the SoECP chatter at 0.25 Hz in
+the fastest climb).
 """
 
 from __future__ import annotations
 
 from hera_sym.atmosphere import G0
-from hera_sym.smooth import smooth_clip, step
+from hera_sym.smooth import ramp, smooth_clip, step
 
 AW_OFFSET = 3.0  # [widths] where past a limit an integrator stops winding up
+AW_TIME = 2.0  # [s] back-calculation time constant beyond the margins below
+AW_THRUST_MARGIN = 0.15  # [-] of the thrust range (T_max - T_idle) past a thrust limit
+AW_ANGLE_MARGIN = 0.035  # [rad] (2 deg) past a pitch-command limit
 
 
 def windup_factor(sat_hi, sat_lo, rate, width):
@@ -82,10 +93,12 @@ def tecs_core(c, cmd, meas, xi, thrust_limits):
     # where its activation (above) is ~1, not half-way
     aw_hi = step(t_raw - t_max - AW_OFFSET * w_t, w_t)
     aw_lo = step(t_idle - t_raw - AW_OFFSET * w_t, w_t)
-    # control authority allocation (Sect. 4.3-4.4)
+    # control authority allocation (Sect. 4.3-4.4); the airspeed protection overrides it:
+    # while sigma_Vmin or sigma_Vmax is engaged, a saturated thrust gives speed priority
     sigma_g = step(gam_c - 0.5 * e_dot, c["caa_width"])  # gamma_c > E_dot / 2, measured
-    soecp = (sat_hi + sat_lo) * sigma_g
-    poecp = (sat_hi + sat_lo) * (1.0 - sigma_g)
+    sigma_p = 1.0 - (1.0 - cmd["sigma_vmin"]) * (1.0 - cmd["sigma_vmax"])
+    soecp = (sat_hi + sat_lo) * (1.0 - (1.0 - sigma_g) * (1.0 - sigma_p))
+    poecp = (sat_hi + sat_lo) * (1.0 - sigma_g) * (1.0 - sigma_p)
     w = 1.0 + soecp - poecp
     l_dot = w * acc - (2.0 - w) * gam  # Eq. 19, weighted
     l_dot_c = w * acc_c - (2.0 - w) * gam_c
@@ -97,11 +110,20 @@ def tecs_core(c, cmd, meas, xi, thrust_limits):
     th_lo = step(c["theta_c_min"] - th_raw - AW_OFFSET * w_a, w_a)
     rate_t = -c["K_TI"] * eps_e
     rate_l = c["K_TI"] * eps_l  # K_EI = K_TI
+    # back-calculation: a command pushed far past its limit (by a limit that moves, e.g. T_max
+    # falling in a climb) is pulled back with time constant AW_TIME; the margin keeps the
+    # saturation (and the CAA it drives) engaged through the energy-rate fluctuations of the
+    # proportional term; the softplus excess is zero to rounding short of the margin
+    m_t = AW_THRUST_MARGIN * (t_max - t_idle)
+    back_t = (ramp(t_idle - m_t - t_raw, w_t) - ramp(t_raw - t_max - m_t, w_t)) \
+        / (weight * AW_TIME)
+    back_l = (ramp(c["theta_c_min"] - AW_ANGLE_MARGIN - th_raw, w_a)
+              - ramp(th_raw - c["theta_c_max"] - AW_ANGLE_MARGIN, w_a)) / AW_TIME
     rates = {
         "xi_T": rate_t * windup_factor(aw_hi, aw_lo, rate_t, c["K_TI"]
-                                       * c["energy_rate_width"]),
+                                       * c["energy_rate_width"]) + back_t,
         "xi_L": rate_l * windup_factor(th_hi, th_lo, rate_l, c["K_TI"]
-                                       * c["energy_rate_width"]),
+                                       * c["energy_rate_width"]) + back_l,
     }
     out = {"T_c": t_c, "T_c_raw": t_raw, "T_idle": t_idle, "T_max": t_max,
            "theta_c": th_c, "theta_c_raw": th_raw, "E_dot": e_dot, "L_dot": acc - gam,
