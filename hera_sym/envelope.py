@@ -32,19 +32,32 @@ import numpy as np
 from hera_sym import equilibrium as eq
 from hera_sym.atmosphere import G0, density, isa, tas_from_cas
 from hera_sym.errors import HeraError
+from hera_sym.plant import PARAMS
 
 SERVICE_ROC = 200.0 * 0.3048 / 60.0  # residual rate of climb at the service ceiling [m/s]
 GAMMA_BOUND = math.radians(35.0)  # |gamma| bound of the envelope NLP [rad]
 MIN_SPEED = 20.0  # lowest speed the envelope NLP considers [m/s]
-DESIGN_PARAMS = ("mass_kg", "wing_area_m2", "lift_scale", "thermal_power_w",
-                 "electric_power_w")
-# weights on [V/100, gamma, ROC/10, h/1000, delta_T]; positive = minimize
-_WEIGHTS = {
-    "stall": (1.0, 0.0, 0.0, 0.0, 0.0), "min_level": (1.0, 0.0, 0.0, 0.0, 0.0),
-    "max_level": (-1.0, 0.0, 0.0, 0.0, 0.0), "gamma_max": (0.0, -1.0, 0.0, 0.0, 0.0),
-    "roc": (0.0, 0.0, -1.0, 0.0, 0.0), "ceiling": (0.0, 0.0, 0.0, -1.0, 0.0),
-    "min_throttle": (0.0, 0.0, 0.0, 0.0, 1.0),
+# sensitivity key -> (design parameter of PARAMS, the dataset constant it scales, if any)
+_SENSITIVITY_OF = {
+    "mass_kg": ("zero_fuel_mass", None), "wing_area_m2": ("wing_area", None),
+    "lift_scale": ("lift_scale", None),
+    "thermal_power_w": ("thermal_power_scale", "thermal_power_sl"),
+    "electric_power_w": ("electric_power_scale", "electric_power"),
 }
+DESIGN_PARAMS = tuple(_SENSITIVITY_OF)
+_P_M0, _P_S, _P_CL = PARAMS.indices(("zero_fuel_mass", "wing_area", "lift_scale"))
+# objective weights (equilibrium.ENV_WEIGHTS, the others 0); positive = minimize
+_WEIGHTS = {kind: eq.ENV_WEIGHTS.pack(w) for kind, w in {
+    "stall": {"weight_speed": 1.0}, "min_level": {"weight_speed": 1.0},
+    "max_level": {"weight_speed": -1.0}, "gamma_max": {"weight_gamma": -1.0},
+    "roc": {"weight_roc": -1.0}, "ceiling": {"weight_altitude": -1.0},
+    "min_throttle": {"weight_throttle": 1.0},
+}.items()}
+# constraint bounds (equilibrium.ENV_CONSTRAINTS): trim equations = 0, rate of climb free
+# unless a ceiling bounds it from below
+_LBG = eq.ENV_CONSTRAINTS.pack({"u_dot": 0.0, "w_dot": 0.0, "q_dot": 0.0, "roc": -np.inf})
+_UBG = eq.ENV_CONSTRAINTS.pack({"u_dot": 0.0, "w_dot": 0.0, "q_dot": 0.0, "roc": np.inf})
+_G_ROC = eq.ENV_CONSTRAINTS.index("roc")
 # the value reported, as (scale, sign) applied to the optimal objective
 _VALUE = {
     "stall": eq.ENV_SCALE_V, "min_level": eq.ENV_SCALE_V, "max_level": -eq.ENV_SCALE_V,
@@ -70,6 +83,8 @@ class Boundary:
     sensitivities : d value / d design parameter, keys ``DESIGN_PARAMS``: per kg of total
         mass (zero-fuel mass raised at a fixed fuel load), per m^2 of wing area, per unit of
         lift scale, per W of rated thermal and of rated electric power per unit
+    w : the scaled NLP solution (an :data:`hera_sym.equilibrium.ENV_VARS` array), a warm
+        start for a neighbouring boundary
     """
 
     kind: str
@@ -116,8 +131,8 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
         raise EnvelopeError(f"envelope: altitude {altitude:g} m is outside the propulsion data "
                             f"[{h_lo:g}, {h_hi:g}] m")
     solver = eq.envelope_nlp(ac)
-    m_ker, m_h2 = ac.fuel_split(mass, p[0])
-    par = np.concatenate([[m_ker, m_h2], p, _WEIGHTS[kind]])
+    m_ker, m_h2 = ac.fuel_split(mass, p[_P_M0])
+    par = eq.env_params(m_ker, m_h2, p, _WEIGHTS[kind])
     de_min, de_max = ac.operating_limits()[2:4]
     if alpha_max is None:
         alpha_max = math.inf if kind == "stall" else stall_alpha(ac)
@@ -126,24 +141,26 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     v_lo, v_hi = ac.dataset.tables["thrust"].ranges[0]
     a_lo, a_hi = (math.radians(x) for x in ac.dataset.tables["CL"].ranges[0])
     t_lo, t_hi = ac.dataset.tables["Phi"].ranges[0]
-    lbx = [a_lo, de_min, 0.0, -GAMMA_BOUND, max(v_lo, MIN_SPEED) / eq.ENV_SCALE_V,
-           h_lo / eq.ENV_SCALE_H]
-    ubx = [min(alpha_max, a_hi), de_max, t_hi if kind == "stall" else 1.0, GAMMA_BOUND,
-           v_hi / eq.ENV_SCALE_V, h_hi / eq.ENV_SCALE_H]
-    lbg = [0.0, 0.0, 0.0, -np.inf]
-    ubg = [0.0, 0.0, 0.0, np.inf]
+    # bounds in SI (equilibrium.env_pack scales them)
+    lbx = {"alpha": a_lo, "delta_e": de_min, "delta_T": 0.0, "gamma": -GAMMA_BOUND,
+           "V": max(v_lo, MIN_SPEED), "h": h_lo}
+    ubx = {"alpha": min(alpha_max, a_hi), "delta_e": de_max,
+           "delta_T": t_hi if kind == "stall" else 1.0, "gamma": GAMMA_BOUND, "V": v_hi,
+           "h": h_hi}
+    lbg = _LBG.copy()
     if kind in ("stall", "min_level", "max_level"):
-        lbx[3] = ubx[3] = 0.0
+        lbx["gamma"] = ubx["gamma"] = 0.0
     if kind == "min_throttle":
-        lbx[3] = ubx[3] = gamma
-        lbx[2] = t_lo  # so that "less than idle" is an answer, not an infeasible NLP
+        lbx["gamma"] = ubx["gamma"] = gamma
+        lbx["delta_T"] = t_lo  # so that "less than idle" is an answer, not an infeasible NLP
     if kind != "ceiling":
-        lbx[5] = ubx[5] = altitude / eq.ENV_SCALE_H
+        lbx["h"] = ubx["h"] = altitude
     else:
-        lbg[3] = SERVICE_ROC if roc is None else roc
+        lbg[_G_ROC] = SERVICE_ROC if roc is None else roc
     if x0 is None:
         x0 = _initial(ac, kind, mass, altitude, p)
-    sol = solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    sol = solver(x0=x0, p=par, lbx=eq.env_pack(lbx), ubx=eq.env_pack(ubx),
+                 lbg=lbg, ubg=_UBG)
     st = solver.stats()
     w = np.array(sol["x"]).ravel()
     where = f"{mass:g} kg" + (f" and {altitude:g} m" if altitude is not None else "")
@@ -152,16 +169,17 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
                             f"({st.get('return_status')})")
     scale = _VALUE[kind]
     value = scale * float(sol["f"])
-    lam_p = np.array(sol["lam_p"]).ravel()[2:2 + len(p)]
-    d = -scale * lam_p  # d(value)/dp: lam_p is minus the objective's gradient in p
+    lam_p = np.array(sol["lam_p"]).ravel()  # an ENV_PARAMS vector
     prop = ac.const["propulsion"]
-    sens = {"mass_kg": d[0], "wing_area_m2": d[1], "lift_scale": d[2],
-            "thermal_power_w": d[3] / prop["thermal_power_sl"],
-            "electric_power_w": d[4] / prop["electric_power"]}
-    return Boundary(kind=kind, value=value, speed=w[4] * eq.ENV_SCALE_V,
-                    altitude=w[5] * eq.ENV_SCALE_H, alpha=w[0], elevator=w[1],
-                    throttle=w[2], gamma=w[3], mass=float(mass),
-                    sensitivities={k: float(v) for k, v in sens.items()}, w=w)
+    sens = {}
+    for key, (name, rated) in _SENSITIVITY_OF.items():
+        # d(value)/dp: lam_p is minus the objective's gradient in p
+        d = -scale * lam_p[eq.ENV_PARAMS.index(name)]
+        sens[key] = float(d if rated is None else d / prop[rated])
+    pt = eq.env_point(w)
+    return Boundary(kind=kind, value=value, speed=pt["V"], altitude=pt["h"], alpha=pt["alpha"],
+                    elevator=pt["delta_e"], throttle=pt["delta_T"], gamma=pt["gamma"],
+                    mass=float(mass), sensitivities=sens, w=w)
 
 
 def stall_alpha(ac):
@@ -175,13 +193,13 @@ def stall_alpha(ac):
 def _initial(ac, kind, mass, altitude, p):
     h = 3000.0 if altitude is None else altitude
     tab = ac.dataset.tables["CL"]
-    clmax = float(np.max(tab.values)) * p[2]
-    vs = math.sqrt(2.0 * mass * G0 / (float(density(h)) * p[1] * clmax))
+    clmax = float(np.max(tab.values)) * p[_P_CL]
+    vs = math.sqrt(2.0 * mass * G0 / (float(density(h)) * p[_P_S] * clmax))
     v = {"stall": 1.05, "min_level": 1.05, "max_level": 2.2, "gamma_max": 1.1,
          "roc": 1.4, "ceiling": 1.4, "min_throttle": 1.4}[kind] * vs
     a_deg = {"stall": 13.0, "min_level": 13.0, "gamma_max": 13.0}.get(kind, 4.0)
-    return [math.radians(a_deg), math.radians(-4.0), 0.6, 0.0, v / eq.ENV_SCALE_V,
-            h / eq.ENV_SCALE_H]
+    return eq.env_pack({"alpha": math.radians(a_deg), "delta_e": math.radians(-4.0),
+                        "delta_T": 0.6, "gamma": 0.0, "V": v, "h": h})
 
 
 def stall_speed(ac, altitude, mass, p=None):
@@ -287,10 +305,7 @@ def envelope(ac, mass, n_altitudes=40, p=None):
             # warm start from the previous altitude, then a cold start, then the ceiling point
             starts = []
             for w in (prev.get(kind), None, absolute.w):
-                if w is not None:
-                    w = w.copy()
-                    w[5] = h / eq.ENV_SCALE_H
-                starts.append(w)
+                starts.append(None if w is None else eq.env_pack({"h": h}, base=w))
             b = _solve_first(ac, kind, mass, h, p, starts)
             prev[kind] = b.w
             res[kind].append(b)

@@ -38,6 +38,7 @@ import numpy as np
 from hera_sym.data import write_table
 from hera_sym.envelope import EnvelopeError, solve_boundary
 from hera_sym.envelope_schedule import ENVELOPE_FILES
+from hera_sym.equilibrium import env_pack
 from hera_sym.trim import trim_batch
 
 ALTITUDES = np.arange(0.0, 10000.0 + 1.0, 1000.0)  # [m]
@@ -63,9 +64,8 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
             out = {}
             for kind in ("stall", "min_level", "max_level", "roc"):
                 x0 = None
-                if kind in prev:
-                    x0 = prev[kind].copy()
-                    x0[5] = h / 1000.0
+                if kind in prev:  # warm start from the previous altitude, moved to h
+                    x0 = env_pack({"h": h}, base=prev[kind])
                 elif kind == "min_level":
                     x0 = out["stall"].w.copy()
                 out[kind] = solve_boundary(ac, kind, m, h, x0=x0)

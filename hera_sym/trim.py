@@ -25,12 +25,15 @@ import numpy as np
 from hera_sym import equilibrium as eq
 from hera_sym.atmosphere import G0, density
 from hera_sym.errors import TrimError
+from hera_sym.plant import PARAMS
 
 RESIDUAL_TOL = 1e-9  # largest accepted residual norm [m/s^2, rad/s^2]
 # largest |gamma| a trim request may ask for [rad]: no transport aircraft holds a steeper
 # steady flight path, and angles are not wrapped (360 deg is refused, not level flight)
 GAMMA_LIMIT = math.radians(45.0)
 SCAN_POINTS = 40  # speeds of the free-speed trim's bracketing scan [-]
+# positions of the design parameters this module reads (p is a PARAMS vector)
+_P_M0, _P_S, _P_CL = PARAMS.indices(("zero_fuel_mass", "wing_area", "lift_scale"))
 
 
 @dataclass
@@ -110,8 +113,8 @@ def _guess(ac, speed, altitude, mass, gamma, p):
         *(np.atleast_1d(np.asarray(a, float)) for a in (speed, altitude, mass, gamma)))
     j0 = int(np.argmin(np.abs(de)))
     rho = np.asarray(density(altitude), float).reshape(altitude.shape)
-    cl_needed = mass * G0 * np.cos(gamma) / (0.5 * rho * speed**2 * p[1])
-    cl_curve = p[2] * tab_cl.values[:, j0]
+    cl_needed = mass * G0 * np.cos(gamma) / (0.5 * rho * speed**2 * p[_P_S])
+    cl_curve = p[_P_CL] * tab_cl.values[:, j0]
     i_max = int(np.argmax(cl_curve))
     i_min = int(np.argmin(cl_curve[: i_max + 1]))
     cl_needed = np.minimum(cl_needed, cl_curve[i_max])
@@ -156,7 +159,7 @@ def _check_request(ac, altitude, mass, speed=None, p=None):
         raise TrimError(f"data range: altitude {altitude:g} m is outside the propulsion data "
                         f"[{lo:g}, {hi:g}] m", "data range",
                         lo - altitude if altitude < lo else altitude - hi)
-    m0 = ac.zero_fuel_mass if p is None else float(p[0])
+    m0 = ac.zero_fuel_mass if p is None else float(p[_P_M0])
     mtom = ac.mtom
     if mass > mtom * (1 + 1e-12):
         raise TrimError(f"mass: {mass:g} kg is above the maximum take-off mass {mtom:g} kg",
@@ -185,10 +188,10 @@ def _variant(speed, gamma, throttle):
 
 
 def _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p):
-    vals = {"V": speed, "gamma": gamma, "delta_T": throttle}
-    fixed = [vals[n] for n in eq.VARIANTS[variant]]
-    m_ker, m_h2 = ac.fuel_split(mass, p[0])
-    return np.concatenate([fixed, [altitude, m_ker, m_h2], p])
+    """The numeric P (:func:`~hera_sym.equilibrium.op_vector`) of one operating point."""
+    m_ker, m_h2 = ac.fuel_split(mass, p[_P_M0])
+    return eq.pack_op(variant, {"V": speed, "gamma": gamma, "delta_T": throttle,
+                                "altitude": altitude, "m_ker": m_ker, "m_H2": m_h2}, p)
 
 
 def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=None,
@@ -203,7 +206,8 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     gamma : flight-path angle [rad] (default 0 when throttle is not given)
     throttle : delta_T [-] (given-throttle and free-speed variants)
     p : design parameters (default ``ac.p_default``)
-    guess : optional initial [alpha, delta_e, third unknown]
+    guess : optional initial unknowns (an ``equilibrium.free_vector(variant)`` array:
+        alpha, delta_e, then the third unknown)
     check : raise :class:`TrimError` on an infeasible point (True) or return it flagged
 
     Returns
@@ -259,9 +263,9 @@ def _speed_scan_range(ac, altitude, mass, gamma, p):
     m_hi = min(tabs["P_TE_max"].ranges[1][1], tabs["P_EM_max"].ranges[1][1],
                tabs["Phi"].ranges[2][1])
     v_hi = min(v_hi, m_hi * float(sound_speed(altitude))) * (1.0 - 1e-6)
-    clmax = p[2] * float(np.max(tabs["CL"].values))
+    clmax = p[_P_CL] * float(np.max(tabs["CL"].values))
     vs = math.sqrt(2.0 * mass * G0 * math.cos(gamma)
-                   / (float(density(altitude)) * p[1] * clmax))
+                   / (float(density(altitude)) * p[_P_S] * clmax))
     return max(0.9 * vs, v_lo, 1.0), v_hi
 
 
@@ -288,9 +292,10 @@ def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check):
     if cross.size:
         i = int(cross[-1])
         t = d[i] / (d[i] - d[i + 1])
-        guess = np.array([(1 - t) * b["alpha"][i] + t * b["alpha"][i + 1],
-                          (1 - t) * b["delta_e"][i] + t * b["delta_e"][i + 1],
-                          (1 - t) * v[i] + t * v[i + 1]])
+        guess = eq.pack_free("free_speed", {
+            "alpha": (1 - t) * b["alpha"][i] + t * b["alpha"][i + 1],
+            "delta_e": (1 - t) * b["delta_e"][i] + t * b["delta_e"][i + 1],
+            "V": (1 - t) * v[i] + t * v[i + 1]})
         return _solve(ac, "free_speed", guess, pp, altitude, mass, p)
     if not check:
         return op
@@ -314,19 +319,20 @@ def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check):
 def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
     g0 = gamma if gamma is not None else 0.0
     if speed is None:  # free speed: start on the front side, 1.6 x a C_L,max speed estimate
-        clmax = p[2] * float(np.max(ac.dataset.tables["CL"].values))
-        vs = math.sqrt(2.0 * mass * G0 / (float(density(altitude)) * p[1] * clmax))
+        clmax = p[_P_CL] * float(np.max(ac.dataset.tables["CL"].values))
+        vs = math.sqrt(2.0 * mass * G0 / (float(density(altitude)) * p[_P_S] * clmax))
     v0 = speed if speed is not None else 1.6 * vs
     a0, de0 = _guess(ac, v0, altitude, mass, g0, p)
-    third = {"speed": 0.5, "throttle": 0.0, "free_speed": v0}[variant]
-    return np.array([a0[0], de0[0], third])
+    third, value = {"speed": ("delta_T", 0.5), "throttle": ("gamma", 0.0),
+                    "free_speed": ("V", v0)}[variant]
+    return eq.pack_free(variant, {"alpha": a0[0], "delta_e": de0[0], third: value})
 
 
 def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
     from hera_sym.tables import out_of_range
 
-    z = eq.assemble_z(variant, list(zf), list(pp[0:2]))
-    alpha, de, dt, gamma, v = (float(c) for c in z)
+    z = eq.trim_values(variant, zf, pp)
+    alpha, de, dt, gamma, v = (z[n] for n in ("alpha", "delta_e", "delta_T", "gamma", "V"))
     post = eq.post_function(ac, variant)(zf, pp)
     x, u, res, y, q = (np.array(a, dtype=float).ravel() for a in post)
     rnorm = float(np.linalg.norm(res))
@@ -529,26 +535,30 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
     v, h, m, gm, dtv = np.broadcast_arrays(v, h, m, gm, dtv)
     n = v.size
     variant = "speed" if throttle is None else "throttle"
-    m_ker, m_h2 = ac.fuel_split(m, p[0])
-    first = gm if throttle is None else dtv
-    pp = np.vstack([first, v, h, m_ker, m_h2, np.tile(p[:, None], (1, n))])
-    g0 = np.zeros((3, n))
-    g0[0], g0[1] = _guess(ac, v, h, m, gm, p)
-    g0[2, :] = 0.5 if throttle is None else 0.0
+    m_ker, m_h2 = ac.fuel_split(m, p[_P_M0])
+    pp = eq.pack_op(variant, {"V": v, "gamma": gm, "delta_T": dtv, "altitude": h,
+                              "m_ker": m_ker, "m_H2": m_h2}, p)
+    free = eq.free_vector(variant)
+    third = "delta_T" if throttle is None else "gamma"
+    g0 = np.zeros((len(free), n))
+    g0[free.index("alpha")], g0[free.index("delta_e")] = _guess(ac, v, h, m, gm, p)
+    g0[free.index(third), :] = 0.5 if throttle is None else 0.0
     zf = np.array(eq.rootfinder_map(ac, variant, n)(g0, pp))
     res = np.array(eq.residual_map(ac, variant, n)(zf, pp))
     rnorm = np.linalg.norm(res, axis=0)
     a_stall = _alpha_stall_table(ac)
+    zs = free.unpack(zf)
     if throttle is None:
-        dt_out, gam_out = zf[2], gm.copy()
+        dt_out, gam_out = zs["delta_T"], gm.copy()
     else:
-        dt_out, gam_out = dtv.copy(), zf[2]
+        dt_out, gam_out = dtv.copy(), zs["gamma"]
     converged = (rnorm < RESIDUAL_TOL) & np.all(np.isfinite(zf), axis=0)
     de_min, de_max = ac.operating_limits()[2:4]
-    ok = (converged & (dt_out >= -1e-9) & (dt_out <= 1.0 + 1e-9) & (zf[0] <= a_stall)
-          & (zf[1] >= de_min) & (zf[1] <= de_max))
+    alpha, de = zs["alpha"], zs["delta_e"]
+    ok = (converged & (dt_out >= -1e-9) & (dt_out <= 1.0 + 1e-9) & (alpha <= a_stall)
+          & (de >= de_min) & (de <= de_max))
     return {"speed": v.copy(), "altitude": h.copy(), "mass": m.copy(), "gamma": gam_out,
-            "alpha": zf[0], "delta_e": zf[1], "delta_T": dt_out, "residual_norm": rnorm,
+            "alpha": alpha, "delta_e": de, "delta_T": dt_out, "residual_norm": rnorm,
             "converged": converged, "success": ok}
 
 
@@ -560,20 +570,19 @@ def trim_sensitivity(ac, op):
     ``op.variant``, by the implicit function theorem through CasADi.
     """
     variant = op.variant
-    free, fixed = eq._split(variant)
-    vals = {"V": op.speed, "gamma": op.gamma, "delta_T": op.throttle}
-    pp = _op_params(ac, variant, vals["V"], vals["gamma"], vals["delta_T"], op.altitude,
-                    op.mass, op.p)
-    z0 = np.array([{"alpha": op.alpha, "delta_e": op.elevator, "delta_T": op.throttle,
-                    "gamma": op.gamma, "V": op.speed}[n] for n in free])
+    free, pvec = eq.free_vector(variant), eq.op_vector(variant)
+    pp = _op_params(ac, variant, op.speed, op.gamma, op.throttle, op.altitude, op.mass, op.p)
+    z = {"alpha": op.alpha, "delta_e": op.elevator, "delta_T": op.throttle, "gamma": op.gamma,
+         "V": op.speed}
+    z0 = eq.pack_free(variant, {n: z[n] for n in free.names})
     _, jac = eq.sensitivity_function(ac, variant)(z0, pp)
-    jac = np.array(jac)
+    cols = pvec.unpack(np.array(jac).T)  # {P name: d zfree / d that entry}
     share = ac.hydrogen_share
-    dmass = jac[:, 3] * (1.0 - share) + jac[:, 4] * share
+    dmass = cols["m_ker"] * (1.0 - share) + cols["m_H2"] * share
     names = {"V": "speed", "gamma": "gamma", "delta_T": "throttle"}
     out = {}
-    for i, n in enumerate(free):
-        d = {names[fixed[0]]: float(jac[i, 0]), names[fixed[1]]: float(jac[i, 1]),
-             "altitude": float(jac[i, 2]), "mass": float(dmass[i])}
+    for i, n in enumerate(free.names):
+        d = {names[f]: float(cols[f][i]) for f in eq.VARIANTS[variant]}
+        d.update(altitude=float(cols["altitude"][i]), mass=float(dmass[i]))
         out[n] = d
     return out

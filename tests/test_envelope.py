@@ -34,6 +34,7 @@ from hera_sym.envelope_schedule import (
 )
 from hera_sym.envelope_schedule import stall_speed as table_stall_speed
 from hera_sym.errors import DataError
+from hera_sym.plant import PARAMS
 from hera_sym.trim import trim, trim_batch
 
 
@@ -137,21 +138,57 @@ def test_sensitivities_against_finite_differences(ac, kind, altitude):
     m = 26000.0
     b = solve_boundary(ac, kind, m, altitude)
     prop = ac.const["propulsion"]
-    steps = [20.0, 0.2, 1e-3, 1e-3, 1e-3]
-    per = [1.0, 1.0, 1.0, prop["thermal_power_sl"], prop["electric_power"]]
-    for k, name in enumerate(DESIGN_PARAMS):
-        p_hi = ac.p_default.copy()
-        p_lo = ac.p_default.copy()
-        p_hi[k] += steps[k]
-        p_lo[k] -= steps[k]
-        m_hi = m + steps[k] if k == 0 else m
-        m_lo = m - steps[k] if k == 0 else m
+    # sensitivity key -> (design parameter, step, its size per unit of the parameter)
+    cases = {"mass_kg": ("zero_fuel_mass", 20.0, 1.0), "wing_area_m2": ("wing_area", 0.2, 1.0),
+             "lift_scale": ("lift_scale", 1e-3, 1.0),
+             "thermal_power_w": ("thermal_power_scale", 1e-3, prop["thermal_power_sl"]),
+             "electric_power_w": ("electric_power_scale", 1e-3, prop["electric_power"])}
+    assert set(cases) == set(DESIGN_PARAMS) == set(b.sensitivities)
+    base = ac.params.defaults
+    for name, (param, step, per) in cases.items():
+        p_hi = ac.params.pack({param: base[PARAMS.index(param)] + step})
+        p_lo = ac.params.pack({param: base[PARAMS.index(param)] - step})
         # mass: the zero-fuel mass rises at fixed fuel, so the total mass rises with it
-        v_hi = solve_boundary(ac, kind, m_hi, altitude, p=p_hi, x0=b.w).value
-        v_lo = solve_boundary(ac, kind, m_lo, altitude, p=p_lo, x0=b.w).value
-        fd = (v_hi - v_lo) / (2 * steps[k]) / per[k]
+        dm = step if param == "zero_fuel_mass" else 0.0
+        v_hi = solve_boundary(ac, kind, m + dm, altitude, p=p_hi, x0=b.w).value
+        v_lo = solve_boundary(ac, kind, m - dm, altitude, p=p_lo, x0=b.w).value
+        fd = (v_hi - v_lo) / (2 * step) / per
         an = b.sensitivities[name]
         assert an == pytest.approx(fd, rel=2e-3, abs=1e-9 * max(1.0, abs(fd))), name
+
+
+def test_envelope_nlp_vectors_are_named(ac):
+    """The NLP's variables, parameters and constraints are the named vectors of equilibrium,
+    and a boundary's fields are read from them by name."""
+    from hera_sym import equilibrium as eq
+
+    nlp = eq.envelope_nlp(ac)
+    assert nlp.size1_in("x0") == len(eq.ENV_VARS)
+    assert nlp.size1_in("p") == len(eq.ENV_PARAMS) == 2 + len(PARAMS) + eq.N_ENV_WEIGHTS
+    assert nlp.size1_out("g") == len(eq.ENV_CONSTRAINTS)
+    assert eq.ENV_VARS.unit("speed_scaled") == "hm/s" and eq.ENV_SCALE_V == 100.0
+    assert eq.ENV_VARS.unit("altitude_scaled") == "km" and eq.ENV_SCALE_H == 1000.0
+    w = eq.env_pack({"alpha": 0.1, "delta_e": -0.05, "delta_T": 0.7, "gamma": 0.02,
+                     "V": 123.0, "h": 4567.0})
+    assert eq.ENV_VARS.unpack(w)["speed_scaled"] == 1.23
+    assert eq.env_point(w) == pytest.approx({"alpha": 0.1, "delta_e": -0.05, "delta_T": 0.7,
+                                             "gamma": 0.02, "V": 123.0, "h": 4567.0},
+                                            rel=1e-15)
+    moved = eq.env_pack({"h": 1000.0}, base=w)
+    assert eq.env_point(moved)["h"] == 1000.0 and eq.env_point(w)["h"] == 4567.0
+    par = eq.ENV_PARAMS.unpack(eq.env_params(10.0, 2.0, ac.p_default,
+                                             eq.ENV_WEIGHTS.pack({"weight_roc": -1.0})))
+    assert (par["m_ker"], par["m_H2"], par["weight_roc"], par["weight_speed"]) == (
+        10.0, 2.0, -1.0, 0.0)
+    assert all(par[n] == v for n, v in zip(PARAMS.names, ac.p_default, strict=True))
+    with pytest.raises(KeyError, match="unknown"):
+        eq.env_pack({"speed": 100.0})
+    b = solve_boundary(ac, "roc", 26000.0, 3000.0)
+    pt = eq.env_point(b.w)
+    assert (b.speed, b.altitude, b.gamma, b.throttle) == (pt["V"], pt["h"], pt["gamma"],
+                                                          pt["delta_T"])
+    assert b.altitude == pytest.approx(3000.0, abs=1e-9)
+    assert b.value == pytest.approx(b.speed * math.sin(b.gamma), rel=1e-9)
 
 
 def test_electric_power_raises_the_ceiling(ceil):

@@ -144,6 +144,38 @@ def test_trim_variants_round_trip(ac, speed, gamma_deg):
     assert free.throttle == base.throttle
 
 
+def test_trim_parameter_vectors_are_packed_by_name(ac, cruise_op):
+    """P and zfree of every variant are filled by name (equilibrium.pack_op / pack_free), for
+    one point and for a batch, and trim_values reads the five trim variables back."""
+    from hera_sym import equilibrium as eq
+    from hera_sym.plant import PARAMS, STATES
+
+    p = ac.params.pack({"wing_area": 70.0, "lift_scale": 1.1})
+    vals = {"V": 120.0, "gamma": 0.01, "delta_T": 0.6, "altitude": 3000.0, "m_ker": 2000.0,
+            "m_H2": 400.0}
+    for variant, fixed in eq.VARIANTS.items():
+        vec, free = eq.op_vector(variant), eq.free_vector(variant)
+        pp = vec.unpack(eq.pack_op(variant, vals, p))
+        assert all(pp[n] == vals[n] for n in (*fixed, "altitude", "m_ker", "m_H2"))
+        assert all(pp[n] == v for n, v in zip(PARAMS.names, p, strict=True))
+        batch = eq.pack_op(variant, {**vals, "altitude": np.array([0.0, 1000.0, 2000.0])}, p)
+        assert batch.shape == (len(vec), 3)
+        assert np.all(batch[vec.index("altitude")] == [0.0, 1000.0, 2000.0])
+        assert np.all(batch[vec.index("wing_area")] == 70.0)
+        z = {"alpha": 0.05, "delta_e": -0.02, "delta_T": 0.6, "gamma": 0.01, "V": 120.0}
+        zf = eq.pack_free(variant, {n: z[n] for n in free.names})
+        assert free.unpack(zf) == {n: z[n] for n in free.names}
+        assert eq.trim_values(variant, zf, eq.pack_op(variant, vals, p)) == z
+    xs = STATES.unpack(cruise_op.x)
+    assert eq.RESIDUAL.names == ("u_dot", "w_dot", "q_dot")
+    r = np.array(eq.post_function(ac, "speed")(
+        eq.pack_free("speed", {"alpha": cruise_op.alpha, "delta_e": cruise_op.elevator,
+                               "delta_T": cruise_op.throttle}),
+        eq.pack_op("speed", {"V": cruise_op.speed, "gamma": 0.0, "altitude": cruise_op.altitude,
+                             "m_ker": xs["m_ker"], "m_H2": xs["m_H2"]}, cruise_op.p))[2]).ravel()
+    assert np.linalg.norm(r) == pytest.approx(cruise_op.residual_norm, abs=1e-15)
+
+
 def test_trim_request_needs_two_of_three(ac):
     with pytest.raises(TrimError):
         trim(ac, altitude=3000.0, mass=26000.0, gamma=0.0)
