@@ -14,7 +14,9 @@ import numpy as np
 from hera_sym.trim import trim_batch
 
 
-def _figure(**kw):
+def new_figure(**kw):
+    """A matplotlib ``Figure`` built without pyplot (notebooks keep their backend, nothing is
+    left open); ``kw`` go to ``Figure``."""
     from matplotlib.figure import Figure
 
     return Figure(**kw)
@@ -45,7 +47,7 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
 
     Returns the matplotlib Figure.
     """
-    fig = _figure(figsize=(7.5, 5.5), layout="constrained")
+    fig = new_figure(figsize=(7.5, 5.5), layout="constrained")
     ax = fig.subplots()
     vv, hh, rr = roc if roc is not None else roc_map(ac, env)
     rr = np.where(vv <= np.interp(hh, env.altitude, env.max_speed), rr, np.nan)
@@ -84,7 +86,7 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
 
 def trim_curves_figure(ac, speeds, altitudes, mass, path=None):
     """alpha, elevator and throttle versus V at a few altitudes (level flight)."""
-    fig = _figure(figsize=(7, 8), layout="constrained")
+    fig = new_figure(figsize=(7, 8), layout="constrained")
     axs = fig.subplots(3, 1, sharex=True)
     for h in altitudes:
         res = trim_batch(ac, speeds, h, mass)

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_sym.plots import _figure, envelope_figure
+from hera_sym.plots import envelope_figure, new_figure
 
 # Decoupling-type scenario: setpoint changes at most this large (Sect. 4.1, Fig. 6).
 DECOUPLING_MAX_DH = 100.0  # [m]
@@ -119,7 +119,7 @@ def decoupling_figure(res, path=None):
     matplotlib.figure.Figure
     """
     y, t = res.y, res.t
-    fig = _figure(figsize=(10, 8), layout="constrained")
+    fig = new_figure(figsize=(10, 8), layout="constrained")
     axs = fig.subplots(3, 2, sharex=True)
     a = axs[0, 0]
     a.plot(t, y["V"], label="V")
@@ -169,7 +169,7 @@ def profile_figure(res, path=None):
     matplotlib.figure.Figure
     """
     y, t = res.y, res.t
-    fig = _figure(figsize=(8, 11), layout="constrained")
+    fig = new_figure(figsize=(8, 11), layout="constrained")
     axs = fig.subplots(5, 1, sharex=True)
     a = axs[0]
     a.plot(t, y["h"], label="h")
@@ -221,7 +221,7 @@ def powerplant_figure(res, path=None):
     matplotlib.figure.Figure
     """
     y, t = res.y, res.t
-    fig = _figure(figsize=(8, 11), layout="constrained")
+    fig = new_figure(figsize=(8, 11), layout="constrained")
     axs = fig.subplots(5, 1, sharex=True)
     axs[0].plot(t, y["delta_T"], label="δ_T")
     axs[0].set_ylabel("throttle δ_T [-]")
@@ -267,7 +267,7 @@ def caa_figure(res, path=None):
     matplotlib.figure.Figure
     """
     y, t = res.y, res.t
-    fig = _figure(figsize=(8, 9), layout="constrained")
+    fig = new_figure(figsize=(8, 9), layout="constrained")
     axs = fig.subplots(4, 1, sharex=True)
     a = axs[0]
     a.plot(t, y["T_c"] / 1e3, label="T_c")
@@ -318,7 +318,7 @@ def range_figure(res, path=None, phi_band=(0.6, 0.7)):
     """
     y = res.y
     x = range_km(res)
-    fig = _figure(figsize=(8, 6), layout="constrained")
+    fig = new_figure(figsize=(8, 6), layout="constrained")
     axs = fig.subplots(2, 1, sharex=True)
     axs[0].plot(x, y["h"], label="h")
     axs[0].plot(x, altitude_command(res), "k--", lw=1, label="h_c")
