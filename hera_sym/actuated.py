@@ -144,8 +144,9 @@ class ActuatedPlant:
         """(x [10], u [2]) of the actuated plant at a trim ``op``: the actuators at the trim
         inputs and the commands equal to them (an equilibrium: every rate is zero to
         rounding, as the command clip is exact away from the limits)."""
-        x = np.concatenate([np.asarray(op.x, float), np.asarray(op.u, float)])
-        return x, np.asarray(op.u, float).copy()
+        pos = ACTUATORS.unpack(np.asarray(op.u, float))
+        x = ACTUATED_STATES.pack({**STATES.unpack(np.asarray(op.x, float)), **pos})
+        return x, COMMANDS.pack({"delta_e_cmd": pos["delta_e"], "delta_T_cmd": pos["delta_T"]})
 
     def output_jacobians(self, names):
         """``(x, u, p) -> (C, D)`` for the outputs ``names`` (a tuple; built once per tuple)."""

@@ -37,7 +37,7 @@ from hera_sym.commands import normalized_commands
 from hera_sym.controller_params import CONTROLLER
 from hera_sym.gain_schedule import load_gain_schedule
 from hera_sym.inner_loops import inner_loops
-from hera_sym.plant import PARAMS
+from hera_sym.plant import PARAMS, STATES
 from hera_sym.propulsion import powerplant
 from hera_sym.signals import NamedVector, Signal
 from hera_sym.tecs import tecs_core
@@ -68,6 +68,8 @@ CONTROL_UNITS = {
     "K_dTI": "1/(N*s)", "V_S": "m/s", "speed_ratio_stall": "-", "V_y": "m/s",
 }
 OUTPUT_UNITS = {**ACTUATED_OUTPUT_UNITS, **CONTROL_UNITS}
+# parameters of the bumpless-start rootfinder: the actuated state and every closed-loop input
+INIT_PARAMS = ACTUATED_STATES + SETPOINTS + CONTROLLER + PARAMS
 
 
 class EnvelopeLimits:
@@ -183,7 +185,7 @@ class ClosedLoop:
         ``r`` defaults to holding the trim (h_c = h, V_c = V).
         """
         r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed}) if r is None else r
-        x_act = np.concatenate([op.x, op.u])
+        x_act = ACTUATED_STATES.pack({**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)})
         if self._init is None:
             xi = INTEGRATORS.sym()
             xa = ACTUATED_STATES.sym()
@@ -193,18 +195,25 @@ class ClosedLoop:
             res = ca.vertcat(y["T_c"] - y["thrust"], y["theta_c"] - y["theta"],
                              y["delta_e_cmd"] - xa[ACTUATED_STATES.index("delta_e")],
                              y["delta_T_cmd"] - xa[ACTUATED_STATES.index("delta_T")])
-            par = ca.vertcat(xa, self.r_sym, self.c_sym, self.p_sym)
+            par = INIT_PARAMS.vertcat({**ACTUATED_STATES.unpack(xa),
+                                       **SETPOINTS.unpack(self.r_sym),
+                                       **CONTROLLER.unpack(self.c_sym),
+                                       **PARAMS.unpack(self.p_sym)})
             self._init = ca.rootfinder("cl_init", "newton",
                                        {"x": xi, "p": par, "g": res},
                                        {"abstol": 1e-12, "max_iter": 30})
-        y0 = self.evaluate(np.concatenate([x_act, np.zeros(len(INTEGRATORS))]), r, c, op.p)
+        y0 = self.evaluate(CL_STATES.pack(ACTUATED_STATES.unpack(x_act),
+                                          base=np.zeros(len(CL_STATES))), r, c, op.p)
         guess = INTEGRATORS.pack({
             "xi_T": y0["thrust"] / (y0["mass"] * G0) + c[CONTROLLER.index("K_TP")]
             * y0["E_dot"],
             "xi_L": y0["theta"] - c[CONTROLLER.index("K_TP")] * y0["L_dot"],
-            "xi_e": float(op.u[0]), "xi_dT": float(op.u[1])})
-        sol = self._init(x0=guess, p=np.concatenate([x_act, r, c, op.p]))
-        return np.concatenate([x_act, np.array(sol["x"]).ravel()])
+            "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
+        par = INIT_PARAMS.pack({**ACTUATED_STATES.unpack(x_act), **SETPOINTS.unpack(r),
+                                **CONTROLLER.unpack(c), **PARAMS.unpack(op.p)})
+        sol = self._init(x0=guess, p=par)
+        return CL_STATES.pack({**ACTUATED_STATES.unpack(x_act),
+                               **INTEGRATORS.unpack(np.array(sol["x"]).ravel())})
 
     def jacobian(self):
         """``J(x, r, c, p) -> dxdot/dx`` of the closed loop (exact, built once)."""

@@ -24,7 +24,9 @@ import casadi as ca
 import numpy as np
 
 from hera_sym.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
-from hera_sym.plant import STATES
+from hera_sym.controller_params import CONTROLLER
+from hera_sym.plant import PARAMS, STATES
+from hera_sym.signals import NamedVector, Signal
 from hera_sym.trim import trim
 
 CHUNK_OUTPUTS = 100  # output points per integrator call
@@ -32,6 +34,9 @@ DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
+# the integrator's parameters: setpoints, controller, plant, and the chunk length
+SIM_PARAMS = SETPOINTS + CONTROLLER + PARAMS + NamedVector("span", [
+    Signal("span", "s", description="length of one integrator call (ODE on tau in [0, 1])")])
 
 
 @dataclass
@@ -147,7 +152,9 @@ class Simulator:
         grid = np.linspace(0.0, 1.0, self.m + 1)[1:]
         self.integrator = ca.integrator(
             "closed_loop_sim", "cvodes",
-            {"x": x, "p": ca.vertcat(r, c, p, span), "ode": span * cl.xdot_sym},
+            {"x": x, "p": SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
+                                              **PARAMS.unpack(p), "span": span}),
+             "ode": span * cl.xdot_sym},
             0.0, grid, self.options)
         self.outputs = cl.outputs.map(self.m)
         ac = cl.aircraft
@@ -193,7 +200,9 @@ class Simulator:
             phase = scenario.phases[k]
             r = self._setpoint(phase)
             try:
-                sol = self.integrator(x0=x, p=np.concatenate([r, c, p, [span]]))
+                sol = self.integrator(x0=x, p=SIM_PARAMS.pack({
+                    **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
+                    "span": span}))
                 xf = np.array(sol["xf"])
             except RuntimeError as err:
                 error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
