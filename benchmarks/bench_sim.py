@@ -1,0 +1,382 @@
+"""Closed-loop simulation speed: the one-time build, then ``mission`` and every other scenario.
+
+Each figure is a median over repeats next to peers measured in the same run; ``ratio`` is peer
+time / hera time for the same simulated time (above 1: hera is faster), so it is also the ratio
+per simulated second. Run with ``.venv/bin/python benchmarks/bench_sim.py`` or
+``.venv/bin/python benchmarks/run.py sim``.
+
+What is timed
+-------------
+* ``Aircraft.load()`` on its own (excluded from the build figure).
+* the build: ``hera_sym.simulate.simulator(ac)`` the first time in the process (closed loop from
+  the envelope and gain tables + the CVODES simulator), then the first ``mission`` run, which
+  pays the integrator's lazy set-up (its Jacobian); a warm rebuild (``ClosedLoop`` +
+  ``Simulator`` again, files in the OS cache) as a median.
+* each run: ``Simulator.run`` complete (initial trim, integration, output evaluation, checks),
+  the figure ``SimulationResult.wall_time_s`` also reports.
+
+Peers
+-----
+* scipy ``solve_ivp`` (LSODA and BDF, ``rtol``/``atol`` = hera's CVODES tolerances) on the same
+  closed-loop right-hand side: per phase a ``casadi.Function`` of (t, x) with the setpoints,
+  controller and plant parameters fixed as constants, and its exact Jacobian (``jac``, also
+  from CasADi). The phase sequence is hera's own: the run is replayed with the setpoints and
+  switch times of hera's result (``res.setpoints`` / ``res.phase``), from hera's initial state,
+  with ``t_eval`` on hera's output grid. scipy evaluates no outputs and no checks, so the
+  comparison favours scipy. The final states are compared for sanity.
+* JSBSim (PyPI ``jsbsim``) flying its ``DHC6`` (Twin Otter, a regional turboprop) at its
+  default 120 Hz for the same simulated time: trimmed level flight at 3000 m and 140 kt true
+  airspeed (JSBSim's longitudinal trim), flown closed loop by a wings leveler (bank and roll
+  rate to aileron) and an altitude hold (altitude error, climb rate and pitch rate to elevator),
+  written as a JSBSim ``<system>`` added to a copy of the model so it runs in JSBSim's own C++
+  at every step; throttle at its trim value. Python calls ``fdm.run()`` once per step.
+  Skipped (with a note) if ``jsbsim`` is not installed.
+
+``HERA_BENCH_REPEAT`` (default 5) sets the repeats of hera's runs; peers use 3 (mission) or
+fewer, as they are slower.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+from timing import median_time, report, verdict  # noqa: E402
+
+from hera_sym.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
+from hera_sym.plant import Aircraft  # noqa: E402
+from hera_sym.scenarios import load_scenario, shipped_scenarios  # noqa: E402
+from hera_sym.simulate import Simulator, simulator  # noqa: E402
+
+REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
+MISSION_TARGET_S = 0.1
+BUILD_TARGET_S = 3.0
+RATIO_TARGET = 20.0
+JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
+
+
+def _timed_once(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+# -- scipy peer ---------------------------------------------------------------------------
+class ScipyReplay:
+    """hera's run replayed with scipy ``solve_ivp``: same right-hand side, setpoints, switch
+    times, initial state, tolerances and output grid."""
+
+    def __init__(self, sim, res, c, p):
+        cl = sim.cl
+        self.tol = (float(sim.options.get("reltol", 1e-7)), float(sim.options.get("abstol", 1e-6)))
+        t_sym, x = ca.SX.sym("t"), ca.SX.sym("x", cl.x_sym.numel())
+        xdot = ca.Function("cl_xdot", [cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym], [cl.xdot_sym])
+        # segments: hera keeps the last point of phase k at the switch time t_s and integrates
+        # phase k + 1 from there
+        switch = np.nonzero(np.diff(res.phase) != 0)[0]
+        starts = np.concatenate([[0], switch])
+        ends = np.concatenate([switch, [res.t.size - 1]])
+        self.segments = []
+        for i0, i1 in zip(starts, ends, strict=True):
+            r = res.setpoints[i1]
+            e = xdot(x, ca.DM(r), ca.DM(c), ca.DM(p))  # numbers fixed: constants in the graph
+            f = ca.Function("rhs", [t_sym, x], [e])
+            jac = ca.Function("rhs_jac", [t_sym, x], [ca.densify(ca.jacobian(e, x))])
+            self.segments.append((float(res.t[i0]), float(res.t[i1]), res.t[i0:i1 + 1], f, jac))
+        self.x0 = np.asarray(res.x[0], float)
+        self.t_end = float(res.t[-1])
+
+    def run(self, method):
+        from scipy.integrate import solve_ivp
+
+        x, xs, nfev, njev = self.x0, [], 0, 0
+        rtol, atol = self.tol
+        for t0, t1, grid, f, jac in self.segments:
+            if t1 <= t0:
+                continue
+            sol = solve_ivp(lambda t, y, f=f: np.array(f(t, y)).ravel(), (t0, t1), x,
+                            method=method, t_eval=grid, rtol=rtol, atol=atol,
+                            jac=lambda t, y, jac=jac: np.array(jac(t, y)))
+            if not sol.success:
+                raise RuntimeError(f"solve_ivp {method} failed at t = {sol.t[-1]:.1f} s: "
+                                   f"{sol.message}")
+            x = sol.y[:, -1]
+            xs.append(sol.y)
+            nfev, njev = nfev + sol.nfev, njev + sol.njev
+        return x, nfev, njev
+
+
+def _state_gap(x_ref, x):
+    """|dh| [m], |dV| [m/s], |dx_E| [m] between two closed-loop states."""
+    i = CL_STATES.index
+
+    def hv(z):
+        return -z[i("z_E")], float(np.hypot(z[i("u")], z[i("w")])), z[i("x_E")]
+
+    a, b = hv(x_ref), hv(x)
+    return tuple(abs(float(u) - float(v)) for u, v in zip(a, b, strict=True))
+
+
+# -- JSBSim peer --------------------------------------------------------------------------
+HOLD_XML = """<?xml version="1.0"?>
+<system name="bench-hold">
+  <property value="0">bench/h0-ft</property>
+  <property value="0">bench/engage</property>
+  <channel name="bench wings leveler and altitude hold">
+    <summer name="bench/h-err-ft">
+      <input>position/h-sl-ft</input> <input>-bench/h0-ft</input>
+    </summer>
+    <fcs_function name="bench/elevator">
+      <function><product><property>bench/engage</property><sum>
+        <product><value>0.001</value><property>bench/h-err-ft</property></product>
+        <product><value>0.005</value><property>velocities/h-dot-fps</property></product>
+        <product><value>0.5</value><property>velocities/q-rad_sec</property></product>
+      </sum></product></function>
+      <clipto><min>-1</min><max>1</max></clipto>
+      <output>fcs/elevator-cmd-norm</output>
+    </fcs_function>
+    <fcs_function name="bench/aileron">
+      <function><product><property>bench/engage</property><sum>
+        <product><value>-1.0</value><property>attitude/phi-rad</property></product>
+        <product><value>-0.3</value><property>velocities/p-rad_sec</property></product>
+      </sum></product></function>
+      <clipto><min>-1</min><max>1</max></clipto>
+      <output>fcs/aileron-cmd-norm</output>
+    </fcs_function>
+  </channel>
+</system>
+"""
+
+
+class JsbsimPeer:
+    """JSBSim's DHC6 with the hold system above, in a temporary copy of its data folder."""
+
+    def __init__(self, jsbsim):
+        self.jsbsim = jsbsim
+        jsbsim.FGJSBBase().debug_lvl = 0  # no banner
+        src = Path(jsbsim.get_default_root_dir())
+        self.root = Path(tempfile.mkdtemp(prefix="hera_bench_jsbsim_"))
+        shutil.copytree(src / "aircraft" / "DHC6", self.root / "aircraft" / "DHC6")
+        for sub in ("engine", "systems"):
+            if (src / sub).is_dir():
+                shutil.copytree(src / sub, self.root / sub)
+        model = self.root / "aircraft" / "DHC6"
+        (model / "Systems" / "bench_hold.xml").write_text(HOLD_XML)
+        xml = (model / "DHC6.xml").read_text()
+        anchor = '<system file="Flaps.xml"/>'
+        if anchor not in xml:
+            raise RuntimeError("DHC6.xml has no Flaps system to anchor the hold system")
+        (model / "DHC6.xml").write_text(
+            xml.replace(anchor, anchor + '\n    <system file="bench_hold.xml"/>'))
+
+    def close(self):
+        shutil.rmtree(self.root, ignore_errors=True)
+
+    def trimmed(self):
+        fdm = self.jsbsim.FGFDMExec(str(self.root))
+        fdm.set_debug_level(0)
+        fdm.load_model("DHC6")
+        h_ft = JSB_ALTITUDE_M / 0.3048
+        fdm["ic/h-sl-ft"] = h_ft
+        fdm["ic/vt-kts"] = JSB_SPEED_KT
+        fdm["ic/gamma-deg"] = 0.0
+        fdm["bench/h0-ft"] = h_ft
+        for i in range(2):
+            fdm[f"fcs/mixture-cmd-norm[{i}]"] = 1.0
+            fdm[f"fcs/throttle-cmd-norm[{i}]"] = 0.6
+        fdm["propulsion/set-running"] = -1
+        fdm.run_ic()
+        fdm["simulation/do_simple_trim"] = 0  # longitudinal trim
+        fdm["bench/engage"] = 1.0
+        return fdm
+
+    def fly(self, duration_s):
+        """Wall time [s] of stepping a trimmed DHC6 for ``duration_s`` (trim excluded), and
+        the aircraft's state at the end."""
+        fdm = self.trimmed()
+        n = int(round(duration_s / fdm.get_delta_t()))
+        run = fdm.run
+        t0 = time.perf_counter()
+        for _ in range(n):
+            run()
+        wall = time.perf_counter() - t0
+        state = {"t": fdm.get_sim_time(), "h": fdm["position/h-sl-ft"] * 0.3048,
+                 "V": fdm["velocities/vt-fps"] * 0.3048, "phi": fdm["attitude/phi-deg"],
+                 "rate": 1.0 / fdm.get_delta_t()}
+        return wall, state
+
+
+# -- the benchmark ------------------------------------------------------------------------
+def bench_build(ac):
+    print("-- build (Aircraft.load excluded): simulator(ac) = closed loop + CVODES simulator",
+          flush=True)
+    t_build, (sim, c) = _timed_once(lambda: simulator(ac))
+    mission = load_scenario("mission")
+    t_first, res = _timed_once(lambda: sim.run(mission, c))
+
+    def rebuild():
+        Simulator(ClosedLoop(ac))
+
+    t_rebuild = median_time(rebuild, repeat=3)
+    print(f"  simulator(ac), first in this process: {t_build:.3f} s; first mission run "
+          f"(pays the integrator's lazy set-up): {t_first:.3f} s; warm rebuild (median of 3): "
+          f"{t_rebuild:.3f} s", flush=True)
+    ok = verdict("build (first simulator(ac))", t_build, BUILD_TARGET_S, unit="s")
+    ok_first = verdict("build + first mission run", t_build + t_first, BUILD_TARGET_S, unit="s")
+    return sim, c, ok and ok_first, res
+
+
+def _breakdown(sim, scenario, c):
+    """Where one run's time goes: integrator calls, output and query maps, the rest."""
+    acc = {"integrator": 0.0, "outputs": 0.0, "queries": 0.0}
+    stats = dict.fromkeys(("nsteps", "nfevals", "nlinsetups", "netfails", "nncfails"), 0)
+    calls = {"n": 0}
+    orig = {k: getattr(sim, k) for k in acc}
+
+    def wrap(name, fn):
+        def call(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = fn(*args, **kwargs)
+            acc[name] += time.perf_counter() - t0
+            if name == "integrator":
+                calls["n"] += 1
+                st = fn.stats()
+                for k in stats:
+                    stats[k] += int(st.get(k, 0))
+            return out
+        return call
+
+    try:
+        for k, fn in orig.items():
+            setattr(sim, k, wrap(k, fn))
+        t0 = time.perf_counter()
+        sim.run(scenario, c)
+        total = time.perf_counter() - t0
+    except Exception as err:  # pragma: no cover - only if the simulator's internals change
+        print(f"  breakdown skipped: {err!r}", flush=True)
+        return
+    finally:
+        for k, fn in orig.items():
+            setattr(sim, k, fn)
+    if calls["n"] == 0:  # the simulator no longer calls these attributes
+        print(f"  breakdown skipped: one {scenario.name} run took {total * 1e3:.0f} ms but made "
+              "no call through Simulator.integrator/outputs/queries", flush=True)
+        return
+    rest = total - sum(acc.values())
+    print(f"  breakdown of one {scenario.name} run ({total * 1e3:.0f} ms): CVODES "
+          f"{acc['integrator'] * 1e3:.0f} ms in {calls['n']} calls, outputs map "
+          f"{acc['outputs'] * 1e3:.0f} ms, table-query map {acc['queries'] * 1e3:.0f} ms, "
+          f"trim + Python {rest * 1e3:.0f} ms", flush=True)
+    print("  CVODES: " + ", ".join(f"{k} {v}" for k, v in stats.items()), flush=True)
+
+
+def bench_runs(sim, c, jsb):
+    names = ["mission"] + [n for n in shipped_scenarios() if n != "mission"]
+    print(f"-- runs after the build: hera median of {REPEAT}; scipy replay (LSODA, BDF, exact "
+          f"Jacobian); JSBSim DHC6 at its default rate", flush=True)
+    rows, ok = [], {}
+    p = sim.cl.params.defaults
+    for name in names:
+        sc = load_scenario(name)
+        res = sim.run(sc, c)
+        t_sim = float(res.t[-1] - res.t[0])
+        t_hera = median_time(lambda sc=sc: sim.run(sc, c), repeat=REPEAT)
+        label = f"{name} ({t_sim:.0f} s simulated)"
+        report(f"hera {label}", t_hera)
+        print(f"    {t_hera / t_sim * 1e6:.1f} us per simulated second; {res.t.size} outputs"
+              f"{'; ERROR ' + res.error if res.error else ''}", flush=True)
+        peers = {}
+        reps = 3 if name == "mission" else 1
+        replay = ScipyReplay(sim, res, c, p)
+        for method in ("LSODA", "BDF"):
+            try:
+                xf, nfev, njev = replay.run(method)
+            except RuntimeError as err:
+                print(f"    scipy {method}: {err}", flush=True)
+                continue
+            t_peer = median_time(lambda m=method, rp=replay: rp.run(m), repeat=reps)
+            dh, dv, dx = _state_gap(res.x[-1], xf)
+            peers[f"scipy {method}"] = t_peer
+            report(f"  hera {name}", t_hera, f"scipy {method}", t_peer)
+            print(f"    scipy {method}: {nfev} RHS + {njev} Jacobian evaluations; final state "
+                  f"vs hera: |dh| {dh:.2e} m, |dV| {dv:.2e} m/s, |dx_E| {dx:.2e} m", flush=True)
+        if jsb is not None:
+            walls = []
+            for _ in range(reps):
+                wall, st = jsb.fly(t_sim)
+                walls.append(wall)
+            t_peer = statistics.median(walls)
+            peers["JSBSim DHC6"] = t_peer
+            report(f"  hera {name}", t_hera, f"JSBSim DHC6 {st['rate']:.0f} Hz", t_peer)
+            print(f"    JSBSim: {t_peer / t_sim * 1e6:.1f} us per simulated second; after "
+                  f"{st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
+                  f"{st['phi']:.1f} deg", flush=True)
+        if name == "mission":
+            ok["mission"] = verdict("mission after the build", t_hera, MISSION_TARGET_S,
+                                    unit="s")
+            _breakdown(sim, sc, c)
+        rows.append((name, t_sim, t_hera, peers))
+    print("-- per simulated second [us/s] and ratio (peer / hera); target ratio >= "
+          f"{RATIO_TARGET:g}", flush=True)
+    peer_names = sorted({k for _, _, _, pr in rows for k in pr})
+    print(f"  {'scenario':<24}{'hera':>9}" + "".join(f"{k:>24}" for k in peer_names),
+          flush=True)
+    for name, t_sim, t_hera, peers in rows:
+        cells = "".join(
+            f"{peers[k] / t_sim * 1e6:>14.1f} {peers[k] / t_hera:>7.1f}x" if k in peers
+            else f"{'-':>24}" for k in peer_names)
+        print(f"  {name:<24}{t_hera / t_sim * 1e6:>9.1f}" + cells, flush=True)
+    for k in peer_names:
+        ratios = [pr[k] / th for _, _, th, pr in rows if k in pr]
+        worst = min(ratios)
+        good = worst >= RATIO_TARGET
+        print(f"  target >= {RATIO_TARGET:g}x vs {k} per simulated second: worst "
+              f"{worst:.1f}x, mission {rows[0][3].get(k, float('nan')) / rows[0][2]:.1f}x   "
+              f"{'PASS' if good else 'FAIL'}", flush=True)
+        ok[k] = good
+    return ok
+
+
+def main():
+    t0 = time.perf_counter()
+    print("(ratio = peer time / hera time for the same simulated time; above 1 means hera is "
+          "faster)", flush=True)
+    t_load, ac = _timed_once(Aircraft.load)
+    print(f"Aircraft.load(): {t_load * 1e3:.0f} ms (not part of the build figure)", flush=True)
+    sim, c, ok_build, _ = bench_build(ac)
+    jsb = None
+    try:
+        import jsbsim
+
+        jsb = JsbsimPeer(jsbsim)
+        print(f"JSBSim {jsbsim.__version__}: DHC6, trimmed level flight at {JSB_ALTITUDE_M:g} m "
+              f"and {JSB_SPEED_KT:g} kt TAS, wings leveler + altitude hold as a JSBSim system",
+              flush=True)
+    except ImportError:
+        print("JSBSim peer skipped: `pip install jsbsim` (the bench extra)", flush=True)
+    try:
+        results = {"build": ok_build, **bench_runs(sim, c, jsb)}
+    finally:
+        if jsb is not None:
+            jsb.close()
+    passed = [k for k, v in results.items() if v]
+    failed = [k for k, v in results.items() if v is False]
+    print(f"targets: {len(passed)} pass ({', '.join(passed) or '-'}), {len(failed)} fail "
+          f"({', '.join(failed) or '-'}); bench_sim took {time.perf_counter() - t0:.1f} s",
+          flush=True)
+
+
+if __name__ == "__main__":
+    main()
