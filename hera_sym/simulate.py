@@ -15,8 +15,14 @@ headers, and the summary of ``hera sim --json``.
 from __future__ import annotations
 
 import csv
+import hashlib
 import math
+import os
+import shutil
+import subprocess
+import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,7 +35,9 @@ from hera_sym.plant import PARAMS, STATES
 from hera_sym.signals import NamedVector, Signal
 from hera_sym.trim import trim
 
-CHUNK_OUTPUTS = 100  # output points per integrator call
+CHUNK_OUTPUTS = 400  # output points per integrator call
+JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
+JIT_VERSION = "1"  # bump when the generated library's layout changes
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
@@ -143,26 +151,42 @@ class Simulator:
     chunk_outputs : output points per integrator call
     """
 
-    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS):
+    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS, jit=None):
         self.cl = cl
         self.options = dict(DEFAULT_OPTIONS if options is None else options)
         self.m = int(chunk_outputs)
         x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
         span = ca.SX.sym("span")  # chunk length [s]: the ODE runs on tau in [0, 1]
         grid = np.linspace(0.0, 1.0, self.m + 1)[1:]
-        self.integrator = ca.integrator(
-            "closed_loop_sim", "cvodes",
-            {"x": x, "p": SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
-                                              **PARAMS.unpack(p), "span": span}),
-             "ode": span * cl.xdot_sym},
-            0.0, grid, self.options)
-        self.outputs = cl.outputs.map(self.m)
+        pp = SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
+                                 **PARAMS.unpack(p), "span": span})
         ac = cl.aircraft
         xs = CL_STATES.unpack(x)
         xp = STATES.vertcat({k: xs[k] for k in STATES.names})
-        self.queries = ca.Function("sim_queries", [x, p],
-                                   [ac.queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]),
-                                               p)]).map(self.m)
+        q = ac.queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]), p)
+        # one function for every output and table query of a point: one call per chunk
+        point = ca.Function("sim_point", [x, r, c, p], [ca.vertcat(*cl.y_sym.values()), q],
+                            ["x", "r", "c", "p"], ["y", "q"])
+        jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
+        lib = _compiled_closed_loop(cl, point, pp, span) if jit else None
+        if lib is not None:  # ODE, its Jacobian and the outputs as compiled C
+            dae = ca.external("cl_dae", lib)
+            self.integrator = ca.integrator("closed_loop_sim", "cvodes", dae, 0.0, grid,
+                                            self.options)
+            point = ca.external("sim_point", lib)
+        else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
+            self.integrator = ca.integrator(
+                "closed_loop_sim", "cvodes",
+                {"x": x, "p": pp, "ode": ca.cse(span * cl.xdot_sym)},
+                0.0, grid, self.options)
+            point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
+                                ["x", "r", "c", "p"], ["y", "q"])
+        self.compiled = lib is not None
+        self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
+        # numpy in, numpy out (Function.buffer): no DM is built per call
+        self._integrate = _Buffered(self.integrator, ("x0", "p"), ("xf",))
+        self._outputs = _Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
+        self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
         from hera_sym.graph import nonsmooth_operations
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
@@ -192,7 +216,7 @@ class Simulator:
         phase_start, reached_at = 0.0, None
         error, notes = "", []
         r = self._setpoint(scenario.phases[0])
-        first = self._eval_outputs(x[:, None], r, c, p)[:, :1]
+        first, _ = self._point(x=x, r=r, c=c, p=p)
         ys.append(first.T)
         rs.append(r[None, :])
         ph.append(np.array([0]))
@@ -200,18 +224,17 @@ class Simulator:
             phase = scenario.phases[k]
             r = self._setpoint(phase)
             try:
-                sol = self.integrator(x0=x, p=SIM_PARAMS.pack({
+                (xf,) = self._integrate(x0=x, p=SIM_PARAMS.pack({
                     **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
                     "span": span}))
-                xf = np.array(sol["xf"])
             except RuntimeError as err:
                 error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
                          f"(h = {self._h(x):.1f} m, V = {self._v(x):.2f} m/s): "
                          f"{str(err).splitlines()[0][:160]}")
                 break
             tt = t + dt * np.arange(1, self.m + 1)
-            y = self._eval_outputs(xf, r, c, p)
-            n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, p,
+            y, q = self._eval_outputs(xf, r, c, p)
+            n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
                                                          phase_start, reached_at)
             reached_at = next_phase.get("reached_at", reached_at)
             ts.append(tt[:n_keep])
@@ -251,12 +274,9 @@ class Simulator:
                                "track_vy": 1.0 if phase.track_vy else 0.0})
 
     def _eval_outputs(self, xf, r, c, p):
-        n = xf.shape[1]
-        if n != self.m:
-            pad = np.repeat(xf[:, -1:], self.m - n, axis=1)
-            xf = np.hstack([xf, pad])
-        vals = self.outputs(xf, r, c, p)
-        return np.vstack([np.array(v).reshape(1, -1) for v in vals])[:, :n]
+        """Outputs [ny, n] and table queries [nq, n] at the columns of ``xf``."""
+        y, q = self._outputs(x=xf, r=r, c=c, p=p)
+        return y, q
 
     @staticmethod
     def _h(x):
@@ -266,7 +286,7 @@ class Simulator:
     def _v(x):
         return math.hypot(float(x[CL_STATES.index("u")]), float(x[CL_STATES.index("w")]))
 
-    def _scan(self, scenario, k, phase, tt, xf, y, p, phase_start, reached_at):
+    def _scan(self, scenario, k, phase, tt, xf, y, q, p, phase_start, reached_at):
         """How many outputs of the chunk to keep, a stop reason, and phase changes."""
         names = self.cl.output_names
         h, v = y[names.index("h")], y[names.index("V")]
@@ -274,7 +294,6 @@ class Simulator:
         bad = ~np.all(np.isfinite(xf), axis=0)
         ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
         dry = (ker < 0.0) | (h2 < 0.0)
-        q = np.array(self.queries(xf, p))
         out = (q < self.cl.aircraft.query_low[:, None]) | (q > self.cl.aircraft.query_high[:, None])
         fail = bad | dry | np.any(out, axis=0)
         n_fail = int(np.argmax(fail)) if np.any(fail) else None
@@ -315,6 +334,101 @@ class Simulator:
             info["advance"] = True
             return n_end + 1, "", info
         return self.m, "", info
+
+
+class _Buffered:
+    """A casadi.Function evaluated into preallocated numpy arrays (``Function.buffer``).
+
+    Inputs are given by name as arrays of the input's shape, or as a column broadcast over
+    the input's columns; outputs come back as fresh arrays of the outputs' shapes.
+    """
+
+    def __init__(self, fun, inputs, outputs):
+        self.fun = fun
+        self._buf, self._eval = fun.buffer()
+        # casadi stores matrices column-major: hold each one transposed in C order
+        self._in = {n: np.zeros(fun.size_in(n)[::-1]) for n in inputs}
+        self._out = [np.zeros(fun.size_out(n)[::-1]) for n in outputs]
+        for n, a in self._in.items():
+            self._buf.set_arg(fun.index_in(n), memoryview(a))
+        for n, a in zip(outputs, self._out, strict=True):
+            self._buf.set_res(fun.index_out(n), memoryview(a))
+
+    def __call__(self, **args):
+        for n, v in args.items():
+            dst = self._in[n].T
+            v = np.asarray(v, float)
+            if v.size == dst.size:
+                dst[...] = v.reshape(dst.shape)
+            elif v.ndim == 2 and v.shape[0] == dst.shape[0]:  # fewer columns: repeat the last
+                dst[:, :v.shape[1]] = v
+                dst[:, v.shape[1]:] = v[:, -1:]
+            else:
+                dst[...] = v.reshape(-1, 1)
+        self._eval()
+        return tuple(a.T.copy() for a in self._out)
+
+
+def _c_compiler():
+    cc = os.environ.get("CC", "gcc")
+    return shutil.which(cc) or shutil.which("cc")
+
+
+def _compiled_closed_loop(cl, point, pp, span):
+    """Path of a shared library with the closed-loop ODE ``cl_dae`` (CVODES' dae signature,
+    in normalized time), its Jacobian ``jac_cl_dae`` (found by ``casadi.external``) and the
+    per-point outputs ``sim_point``, all with common subexpressions merged (``casadi.cse``),
+    compiled by the system C compiler (``$CC``, else gcc or cc). Cached under
+    ``hera_sym.tables.cache_dir()/jit`` by a hash of the C source of the ODE and the outputs,
+    so a rebuild only loads it. None (and a warning) when there is no compiler or it fails:
+    the caller falls back to CasADi's VM. ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``)
+    skips it."""
+    from hera_sym.tables import cache_dir
+
+    cc = _c_compiler()
+    if cc is None:
+        return None
+    x = cl.x_sym
+    t, empty = ca.SX.sym("t"), ca.SX(0, 1)
+    ode = span * cl.xdot_sym
+    names_in, names_out = ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"]
+    dae_plain = ca.Function("cl_dae", [t, x, empty, pp, empty], [ode, empty, empty, empty],
+                            names_in, names_out)
+    # the key: the C source of the ODE and the outputs as they are (fast to generate, and,
+    # unlike a serialized Function, independent of the derivatives casadi has cached)
+    key = ca.CodeGenerator("key.c", {"with_header": False})
+    key.add(dae_plain)
+    key.add(point)
+    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {cc}".encode())
+    h.update(key.dump().encode())
+    folder = cache_dir() / "jit"
+    lib = folder / f"hera_closed_loop-{h.hexdigest()[:20]}.so"
+    if lib.is_file():
+        return str(lib)
+    dae = ca.Function("cl_dae", [t, x, empty, pp, empty], [ca.cse(ode), empty, empty, empty],
+                      names_in, names_out)
+    jac = dae_plain.jacobian()  # casadi's Jacobian signature, then merged
+    jac_in = jac.sx_in()
+    jac = ca.Function("jac_cl_dae", jac_in, ca.cse(jac.call(jac_in)), jac.name_in(),
+                      jac.name_out())
+    out = ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
+                      point.name_in(), point.name_out())
+    gen = ca.CodeGenerator("hera_closed_loop.c", {"with_header": False})
+    for f in (dae, jac, out):
+        gen.add(f)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / "hera_closed_loop.c"
+            src.write_text(gen.dump())
+            so = Path(tmp) / "lib.so"
+            subprocess.run([cc, *JIT_FLAGS, "-fPIC", "-shared", str(src), "-o", str(so), "-lm"],
+                           check=True, capture_output=True)
+            os.replace(so, lib)
+    except (OSError, subprocess.CalledProcessError) as err:
+        warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used", stacklevel=3)
+        return None
+    return str(lib)
 
 
 def simulator(ac, controller_file=None, envelope_folder=None, gains_folder=None,
