@@ -83,8 +83,10 @@ def test_wheel_contains_the_bundled_dataset(installed):
     names = set(zipfile.ZipFile(whl).namelist())
     data = "hera_sym/bundled/uera/"
     for name in ("aircraft.toml", "aero_lift.csv", "thrust.csv", "envelope_stall_speed.csv",
-                 "gains/K_thetaP.csv", "gains/records.json", "gains/gains.mat"):
+                 "gains/K_thetaP.csv", "gains/records.json", "gains/gains.mat",
+                 "controller.toml"):
         assert data + name in names, name
+    assert "hera_sym/bundled/scenarios/mission.toml" in names
     assert "hera/cli.py" in names and "tuning/cli.py" in names
     assert not any(n.startswith(("tests/", "notebooks/", "benchmarks/")) for n in names)
 
@@ -123,3 +125,17 @@ print(json.dumps({"modules": [hera_sym.__file__, tuning.__file__, hera.cli.__fil
         assert Path(path).resolve().as_posix().startswith(site), path  # not the repository
     assert res["dataset"].endswith("hera_sym/bundled/uera")
     assert 0.0 < res["throttle"] < 1.0 and res["K_thetaP"] > 0
+
+
+def test_installed_hera_sim_reads_the_packaged_scenarios(installed):
+    """The shipped scenarios and controller defaults come from the wheel; the results go
+    where the user says."""
+    _, env_dir, work, env = installed
+    out = work.parent / "sim_out"
+    proc = _run([env_dir / "bin" / "hera", "sim", "decoupling-altitude", "--json", "--out",
+                 out], cwd=work, env=env)
+    res = json.loads(proc.stdout)
+    assert res["scenario"] == "decoupling-altitude" and res["nonsmooth_ops"] == 0
+    assert abs(res["final_altitude_m"] - 3010.0) < 0.2
+    assert (out / "timeseries.csv").is_file()
+    assert list(work.iterdir()) == []
