@@ -1,8 +1,10 @@
 """``make demo``: the main job on the bundled dataset.
 
 Trims and linearizes the aircraft at a few operating points (printing the trim and the
-short-period and phugoid modes), solves the level-flight envelope, regenerates nothing in
-``tables/``, and writes the figures to ``out/``: trim curves and the (V, h) envelope.
+short-period and phugoid modes), solves the level-flight envelope, flies the paper's reference
+mission (Sect. 4.5, Table 2) in closed loop with the TECS, regenerates nothing in ``tables/``,
+and writes the figures to ``out/``: trim curves, the (V, h) envelope, the mission in the
+paper's figure layouts and its trajectory on the envelope (Fig. 16).
 """
 
 from __future__ import annotations
@@ -55,9 +57,33 @@ def main(argv=None):
                        args.mass, f1)
     f2 = args.out / "envelope.png"
     envelope_figure(ac, env, f2)
-    for f in (f1, f2, f2.with_suffix(".svg")):
+    files = [f1, f2, f2.with_suffix(".svg")]
+    files += _mission(ac, env, args.out)
+    for f in files:
         print(f"wrote {f}")
     return 0
+
+
+def _mission(ac, env, out):
+    """Fly the reference mission, print its summary, write its figures (list of paths)."""
+    from hera_sym.scenarios import load_scenario
+    from hera_sym.sim_plots import scenario_figures
+    from hera_sym.simulate import simulator
+
+    sim, c = simulator(ac)
+    res = sim.run(load_scenario("mission"), c)
+    s = res.summary()
+    print(f"mission (Table 2): {s['duration_s']:.0f} s, {s['range_km']:.0f} km, "
+          f"{s['fuel_kerosene_kg']:.0f} kg kerosene + {s['fuel_h2_kg']:.1f} kg H2, "
+          f"hybridization {s['hybridization_mean']:.3f} (thrust not saturated), min V/V_S "
+          f"{s['min_speed_ratio_stall']:.2f}, SoECP {s['soecp_time_s']:.0f} s, PoECP "
+          f"{s['poecp_time_s']:.0f} s, {s['nonsmooth_ops']} non-smooth operations, "
+          f"simulated in {s['wall_time_s']:.2f} s")
+    if res.error:
+        print(f"mission stopped early: {res.error}")
+    path = out / "mission.csv"
+    res.write_csv(path)
+    return [path] + [Path(p) for p in scenario_figures(ac, res, out, env=env)]
 
 
 if __name__ == "__main__":
