@@ -303,6 +303,7 @@ COMMANDS = {
     "envelope": ("flight envelope: stall and maximum speeds, climb, ceilings",
                  _envelope_args, _envelope_run),
     "sim": ("closed-loop TECS simulation of a scenario", _sim_args, _sim_run),
+    "fmu": __import__("hera_sym.fmu_cli", fromlist=["COMMAND"]).COMMAND,
 }
 
 

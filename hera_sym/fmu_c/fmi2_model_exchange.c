@@ -1,0 +1,571 @@
+/*
+ * FMI 2.0 Model Exchange entry points of a hera FMU (written for hera, BSD-3-Clause).
+ *
+ * The model is an ODE without events:  xdot, y = f(x, u, q)  with
+ *   x  continuous states       (NX)      u  inputs (NU)
+ *   q  parameters (NQ: tunable ones first, then fixed ones)
+ *   y  named outputs (NY)
+ * f and its forward directional derivative come from CasADi's C code generation
+ * (hera_fmu_casadi.c, functions HERA_EVAL and HERA_FWD); sizes, value references, start
+ * values, names and the GUID are generated per model (hera_fmu_model.h).
+ *
+ * Every Real variable lives in one array v[] of the instance; its value reference is its
+ * position there:  [x | xdot | u | q | y].  Derivatives and outputs are computed on demand
+ * (a dirty flag is set by every change of time, states, inputs or parameters).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "hera_fmu_casadi.h"
+#include "hera_fmu_model.h"
+
+/* kinds of value references (HERA_VR_KIND) */
+#define K_STATE 0
+#define K_DERIVATIVE 1
+#define K_INPUT 2
+#define K_TUNABLE 3
+#define K_FIXED 4
+#define K_COMPUTED 5
+#define K_HIDDEN 6
+
+#define OFF_X 0
+#define OFF_XDOT (OFF_X + HERA_NX)
+#define OFF_U (OFF_XDOT + HERA_NX)
+#define OFF_Q (OFF_U + HERA_NU)
+#define OFF_Y (OFF_Q + HERA_NQ)
+#define NV (OFF_Y + HERA_NY)
+
+/* at least one entry per array, so empty input sets still compile */
+#define ATLEAST1(n) ((n) > 0 ? (n) : 1)
+
+typedef enum {
+    MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_EVENT, MODE_CONTINUOUS, MODE_TERMINATED,
+    MODE_ERROR
+} Mode;
+
+typedef struct {
+    double time;
+    double v[NV];
+    int mode;
+} Snapshot;
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char *name;
+    int logging;
+    int dirty;
+    Snapshot s;
+    const casadi_real *arg[HERA_SZ_ARG];
+    casadi_real *res[HERA_SZ_RES];
+    casadi_int iw[ATLEAST1(HERA_SZ_IW)];
+    casadi_real w[ATLEAST1(HERA_SZ_W)];
+    double seed_x[HERA_NX], seed_u[ATLEAST1(HERA_NU)];
+    double sens_xdot[HERA_NX], sens_y[ATLEAST1(HERA_NY)];
+} Instance;
+
+static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "continuous-time",
+                                   "terminated", "error"};
+
+/* -- memory and logging ------------------------------------------------------------------ */
+static void *alloc_zero(const fmi2CallbackFunctions *cb, size_t n, size_t size) {
+    if (cb != NULL && cb->allocateMemory != NULL) return cb->allocateMemory(n, size);
+    return calloc(n, size);
+}
+
+static void release(const fmi2CallbackFunctions *cb, void *p) {
+    if (p == NULL) return;
+    if (cb != NULL && cb->freeMemory != NULL) cb->freeMemory(p);
+    else free(p);
+}
+
+static void log_message(Instance *c, fmi2Status status, const char *category, const char *msg) {
+    char text[512];
+    size_t i, n;
+    if (c == NULL || c->cb.logger == NULL) return;
+    if (status == fmi2OK && !c->logging) return;
+    /* the logger takes a printf format: keep the text free of conversions */
+    n = strlen(msg) < sizeof(text) - 1 ? strlen(msg) : sizeof(text) - 1;
+    for (i = 0; i < n; i++) text[i] = msg[i] == '%' ? ' ' : msg[i];
+    text[n] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, text);
+}
+
+static fmi2Status fail(Instance *c, const char *function, const char *what) {
+    char text[400];
+    snprintf(text, sizeof(text), "%s: %s", function, what);
+    log_message(c, fmi2Error, "logStatusError", text);
+    return fmi2Error;
+}
+
+static fmi2Status wrong_mode(Instance *c, const char *function) {
+    char text[200];
+    snprintf(text, sizeof(text), "not allowed in %s mode", MODE_NAMES[c->s.mode]);
+    return fail(c, function, text);
+}
+
+#define ALLOWED(fn, cond) \
+    do { if (c == NULL) return fmi2Error; if (!(cond)) return wrong_mode(c, fn); } while (0)
+
+#define IN_MODE(m) (c->s.mode == (m))
+
+/* -- model evaluation -------------------------------------------------------------------- */
+static fmi2Status evaluate(Instance *c, const char *function) {
+    int i;
+    if (!c->dirty) return fmi2OK;
+    c->arg[0] = c->s.v + OFF_X;
+    c->arg[1] = c->s.v + OFF_U;
+    c->arg[2] = c->s.v + OFF_Q;
+    c->res[0] = c->s.v + OFF_XDOT;
+    c->res[1] = c->s.v + OFF_Y;
+    if (HERA_EVAL(c->arg, c->res, c->iw, c->w, 0) != 0)
+        return fail(c, function, "the model function failed");
+    for (i = 0; i < HERA_NX; i++) {
+        if (!isfinite(c->s.v[OFF_XDOT + i])) {
+            char text[200];
+            snprintf(text, sizeof(text), "the derivative of %s is not finite at t = %g s",
+                     HERA_VR_NAME[OFF_X + i], c->s.time);
+            return fail(c, function, text);
+        }
+    }
+    c->dirty = 0;
+    return fmi2OK;
+}
+
+static void set_start_values(Instance *c) {
+    memcpy(c->s.v, HERA_START, sizeof(c->s.v));
+    c->s.time = 0.0;
+    c->s.mode = MODE_INSTANTIATED;
+    c->dirty = 1;
+}
+
+/* -- common functions -------------------------------------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    Instance *c = (Instance *)comp;
+    (void)nCategories;
+    (void)categories;
+    if (c == NULL) return fmi2Error;
+    c->logging = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    Instance *c;
+    const char *name = instanceName != NULL ? instanceName : HERA_MODEL_IDENTIFIER;
+    (void)fmuResourceLocation; /* everything is embedded: no resources are read */
+    (void)visible;
+    if (functions == NULL) return NULL;
+    c = (Instance *)alloc_zero(functions, 1, sizeof(Instance));
+    if (c == NULL) return NULL;
+    c->cb = *functions;
+    c->logging = loggingOn ? 1 : 0;
+    c->name = (char *)alloc_zero(functions, strlen(name) + 1, 1);
+    if (c->name == NULL) {
+        release(functions, c);
+        return NULL;
+    }
+    strcpy(c->name, name);
+    if (fmuType != fmi2ModelExchange) {
+        fail(c, "fmi2Instantiate", "this FMU supports Model Exchange only");
+        release(functions, c->name);
+        release(functions, c);
+        return NULL;
+    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, HERA_GUID) != 0) {
+        fail(c, "fmi2Instantiate", "the GUID does not match this binary (expected " HERA_GUID ")");
+        release(functions, c->name);
+        release(functions, c);
+        return NULL;
+    }
+    set_start_values(c);
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    fmi2CallbackFunctions cb;
+    if (c == NULL) return;
+    cb = c->cb;
+    release(&cb, c->name);
+    release(&cb, c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    Instance *c = (Instance *)comp;
+    (void)toleranceDefined;
+    (void)tolerance;
+    (void)stopTimeDefined;
+    (void)stopTime;
+    ALLOWED("fmi2SetupExperiment", IN_MODE(MODE_INSTANTIATED));
+    c->s.time = startTime;
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2EnterInitializationMode", IN_MODE(MODE_INSTANTIATED));
+    c->s.mode = MODE_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    fmi2Status st;
+    ALLOWED("fmi2ExitInitializationMode", IN_MODE(MODE_INITIALIZATION));
+    st = evaluate(c, "fmi2ExitInitializationMode");
+    if (st != fmi2OK) {
+        c->s.mode = MODE_ERROR;
+        return st;
+    }
+    c->s.mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2Terminate", IN_MODE(MODE_EVENT) || IN_MODE(MODE_CONTINUOUS));
+    c->s.mode = MODE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    set_start_values(c);
+    return fmi2OK;
+}
+
+/* -- getting and setting values ------------------------------------------------------------ */
+static int settable(const Instance *c, int kind) {
+    switch (kind) {
+    case K_STATE:
+    case K_FIXED:
+        return IN_MODE(MODE_INSTANTIATED) || IN_MODE(MODE_INITIALIZATION);
+    case K_TUNABLE:
+        return IN_MODE(MODE_INSTANTIATED) || IN_MODE(MODE_INITIALIZATION) || IN_MODE(MODE_EVENT);
+    case K_INPUT:
+        return !IN_MODE(MODE_TERMINATED) && !IN_MODE(MODE_ERROR);
+    default:
+        return 0;
+    }
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    Instance *c = (Instance *)comp;
+    size_t i;
+    ALLOWED("fmi2GetReal", !IN_MODE(MODE_ERROR));
+    if (nvr > 0 && (vr == NULL || value == NULL)) return fail(c, "fmi2GetReal", "NULL argument");
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= NV || HERA_VR_KIND[vr[i]] == K_HIDDEN)
+            return fail(c, "fmi2GetReal", "unknown value reference");
+        if (HERA_VR_KIND[vr[i]] == K_DERIVATIVE || HERA_VR_KIND[vr[i]] == K_COMPUTED) {
+            fmi2Status st = evaluate(c, "fmi2GetReal");
+            if (st != fmi2OK) return st;
+        }
+        value[i] = c->s.v[vr[i]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    Instance *c = (Instance *)comp;
+    size_t i;
+    ALLOWED("fmi2SetReal", !IN_MODE(MODE_ERROR) && !IN_MODE(MODE_TERMINATED));
+    if (nvr > 0 && (vr == NULL || value == NULL)) return fail(c, "fmi2SetReal", "NULL argument");
+    for (i = 0; i < nvr; i++) {
+        char text[300];
+        if (vr[i] >= NV || HERA_VR_KIND[vr[i]] == K_HIDDEN)
+            return fail(c, "fmi2SetReal", "unknown value reference");
+        if (!settable(c, HERA_VR_KIND[vr[i]])) {
+            snprintf(text, sizeof(text), "%s cannot be set in %s mode", HERA_VR_NAME[vr[i]],
+                     MODE_NAMES[c->s.mode]);
+            return fail(c, "fmi2SetReal", text);
+        }
+        if (!isfinite(value[i])) {
+            snprintf(text, sizeof(text), "%s: the value is not finite", HERA_VR_NAME[vr[i]]);
+            return fail(c, "fmi2SetReal", text);
+        }
+        c->s.v[vr[i]] = value[i];
+    }
+    if (nvr > 0) c->dirty = 1;
+    return fmi2OK;
+}
+
+/* the model has no Integer, Boolean or String variables */
+fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    Instance *c = (Instance *)comp;
+    (void)vr;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return nvr == 0 ? fmi2OK : fail(c, "fmi2GetInteger", "the model has no Integer variables");
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    Instance *c = (Instance *)comp;
+    (void)vr;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return nvr == 0 ? fmi2OK : fail(c, "fmi2GetBoolean", "the model has no Boolean variables");
+}
+
+fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    Instance *c = (Instance *)comp;
+    (void)vr;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return nvr == 0 ? fmi2OK : fail(c, "fmi2GetString", "the model has no String variables");
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    Instance *c = (Instance *)comp;
+    (void)vr;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return nvr == 0 ? fmi2OK : fail(c, "fmi2SetInteger", "the model has no Integer variables");
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    Instance *c = (Instance *)comp;
+    (void)vr;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return nvr == 0 ? fmi2OK : fail(c, "fmi2SetBoolean", "the model has no Boolean variables");
+}
+
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    Instance *c = (Instance *)comp;
+    (void)vr;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return nvr == 0 ? fmi2OK : fail(c, "fmi2SetString", "the model has no String variables");
+}
+
+/* -- FMU state: a copy of time, mode and every variable -------------------------------------- */
+#define SERIAL_MAGIC "hera-fmu-state-1"
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
+    Instance *c = (Instance *)comp;
+    Snapshot *s;
+    if (c == NULL || state == NULL) return fmi2Error;
+    s = (Snapshot *)*state;
+    if (s == NULL) {
+        s = (Snapshot *)alloc_zero(&c->cb, 1, sizeof(Snapshot));
+        if (s == NULL) return fail(c, "fmi2GetFMUstate", "out of memory");
+    }
+    *s = c->s;
+    *state = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (state == NULL) return fail(c, "fmi2SetFMUstate", "NULL state");
+    c->s = *(const Snapshot *)state;
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state) {
+    Instance *c = (Instance *)comp;
+    if (c == NULL || state == NULL) return fmi2Error;
+    release(&c->cb, *state);
+    *state = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state, size_t *size) {
+    Instance *c = (Instance *)comp;
+    (void)state;
+    if (c == NULL || size == NULL) return fmi2Error;
+    *size = sizeof(SERIAL_MAGIC) + sizeof(HERA_GUID) + sizeof(Snapshot);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate state, fmi2Byte bytes[],
+                                 size_t size) {
+    Instance *c = (Instance *)comp;
+    size_t need = sizeof(SERIAL_MAGIC) + sizeof(HERA_GUID) + sizeof(Snapshot);
+    if (c == NULL) return fmi2Error;
+    if (state == NULL || bytes == NULL || size < need)
+        return fail(c, "fmi2SerializeFMUstate", "bad state or buffer");
+    memcpy(bytes, SERIAL_MAGIC, sizeof(SERIAL_MAGIC));
+    memcpy(bytes + sizeof(SERIAL_MAGIC), HERA_GUID, sizeof(HERA_GUID));
+    memcpy(bytes + sizeof(SERIAL_MAGIC) + sizeof(HERA_GUID), state, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state) {
+    Instance *c = (Instance *)comp;
+    size_t need = sizeof(SERIAL_MAGIC) + sizeof(HERA_GUID) + sizeof(Snapshot);
+    Snapshot *s;
+    if (c == NULL || state == NULL) return fmi2Error;
+    if (bytes == NULL || size != need || memcmp(bytes, SERIAL_MAGIC, sizeof(SERIAL_MAGIC)) != 0
+        || memcmp(bytes + sizeof(SERIAL_MAGIC), HERA_GUID, sizeof(HERA_GUID)) != 0)
+        return fail(c, "fmi2DeSerializeFMUstate", "the bytes are not a state of this FMU");
+    s = (Snapshot *)*state;
+    if (s == NULL) {
+        s = (Snapshot *)alloc_zero(&c->cb, 1, sizeof(Snapshot));
+        if (s == NULL) return fail(c, "fmi2DeSerializeFMUstate", "out of memory");
+    }
+    memcpy(s, bytes + sizeof(SERIAL_MAGIC) + sizeof(HERA_GUID), sizeof(Snapshot));
+    *state = s;
+    return fmi2OK;
+}
+
+/* -- directional derivatives: d(unknowns) = J d(knowns), knowns = states and inputs ----------- */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp,
+                                        const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    Instance *c = (Instance *)comp;
+    size_t i;
+    ALLOWED("fmi2GetDirectionalDerivative", !IN_MODE(MODE_INSTANTIATED)
+            && !IN_MODE(MODE_TERMINATED) && !IN_MODE(MODE_ERROR));
+    memset(c->seed_x, 0, sizeof(c->seed_x));
+    memset(c->seed_u, 0, sizeof(c->seed_u));
+    for (i = 0; i < nKnown; i++) {
+        fmi2ValueReference r = vKnown_ref[i];
+        if (r < NV && HERA_VR_KIND[r] == K_STATE) c->seed_x[r - OFF_X] += dvKnown[i];
+        else if (r < NV && HERA_VR_KIND[r] == K_INPUT) c->seed_u[r - OFF_U] += dvKnown[i];
+        else return fail(c, "fmi2GetDirectionalDerivative",
+                         "a known must be a continuous state or an input");
+    }
+    c->arg[0] = c->s.v + OFF_X;
+    c->arg[1] = c->s.v + OFF_U;
+    c->arg[2] = c->s.v + OFF_Q;
+    c->arg[3] = c->seed_x;
+    c->arg[4] = c->seed_u;
+    c->res[0] = c->sens_xdot;
+    c->res[1] = c->sens_y;
+    if (HERA_FWD(c->arg, c->res, c->iw, c->w, 0) != 0)
+        return fail(c, "fmi2GetDirectionalDerivative", "the derivative function failed");
+    for (i = 0; i < nUnknown; i++) {
+        fmi2ValueReference r = vUnknown_ref[i];
+        int kind = r < NV ? HERA_VR_KIND[r] : K_HIDDEN;
+        if (kind == K_DERIVATIVE) dvUnknown[i] = c->sens_xdot[r - OFF_XDOT];
+        else if (kind == K_COMPUTED) dvUnknown[i] = c->sens_y[r - OFF_Y];
+        else if (kind == K_STATE) dvUnknown[i] = c->seed_x[r - OFF_X];
+        else if (kind == K_INPUT) dvUnknown[i] = c->seed_u[r - OFF_U];
+        else return fail(c, "fmi2GetDirectionalDerivative",
+                         "an unknown must be a derivative, an output or a state");
+    }
+    return fmi2OK;
+}
+
+/* -- Model Exchange ------------------------------------------------------------------------ */
+fmi2Status fmi2EnterEventMode(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2EnterEventMode", IN_MODE(MODE_CONTINUOUS) || IN_MODE(MODE_EVENT));
+    c->s.mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2NewDiscreteStates", IN_MODE(MODE_EVENT));
+    if (info == NULL) return fail(c, "fmi2NewDiscreteStates", "NULL argument");
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2EnterContinuousTimeMode", IN_MODE(MODE_EVENT));
+    c->s.mode = MODE_CONTINUOUS;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    Instance *c = (Instance *)comp;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    ALLOWED("fmi2CompletedIntegratorStep", IN_MODE(MODE_CONTINUOUS));
+    if (enterEventMode != NULL) *enterEventMode = fmi2False;
+    if (terminateSimulation != NULL) *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2SetTime", IN_MODE(MODE_EVENT) || IN_MODE(MODE_CONTINUOUS));
+    c->s.time = time; /* autonomous model: the time enters no equation */
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2SetContinuousStates", IN_MODE(MODE_CONTINUOUS));
+    if (nx != HERA_NX || x == NULL)
+        return fail(c, "fmi2SetContinuousStates", "wrong number of states");
+    memcpy(c->s.v + OFF_X, x, HERA_NX * sizeof(double));
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
+    Instance *c = (Instance *)comp;
+    fmi2Status st;
+    ALLOWED("fmi2GetDerivatives", !IN_MODE(MODE_INSTANTIATED) && !IN_MODE(MODE_ERROR));
+    if (nx != HERA_NX || derivatives == NULL)
+        return fail(c, "fmi2GetDerivatives", "wrong number of states");
+    st = evaluate(c, "fmi2GetDerivatives");
+    if (st != fmi2OK) return st;
+    memcpy(derivatives, c->s.v + OFF_XDOT, HERA_NX * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[], size_t ni) {
+    Instance *c = (Instance *)comp;
+    (void)eventIndicators;
+    if (c == NULL) return fmi2Error;
+    return ni == 0 ? fmi2OK : fail(c, "fmi2GetEventIndicators", "the model has no events");
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
+    Instance *c = (Instance *)comp;
+    ALLOWED("fmi2GetContinuousStates", !IN_MODE(MODE_ERROR));
+    if (nx != HERA_NX || x == NULL)
+        return fail(c, "fmi2GetContinuousStates", "wrong number of states");
+    memcpy(x, c->s.v + OFF_X, HERA_NX * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[],
+                                             size_t nx) {
+    Instance *c = (Instance *)comp;
+    size_t i;
+    if (c == NULL) return fmi2Error;
+    if (nx != HERA_NX || x_nominal == NULL)
+        return fail(c, "fmi2GetNominalsOfContinuousStates", "wrong number of states");
+    for (i = 0; i < nx; i++) x_nominal[i] = HERA_NOMINAL[i];
+    return fmi2OK;
+}
