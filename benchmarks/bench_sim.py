@@ -239,22 +239,21 @@ def bench_build(ac):
 
 
 def _breakdown(sim, scenario, c):
-    """Where one run's time goes: integrator calls, output and query maps, the rest."""
-    acc = {"integrator": 0.0, "outputs": 0.0, "queries": 0.0}
-    stats = dict.fromkeys(("nsteps", "nfevals", "nlinsetups", "netfails", "nncfails"), 0)
+    """Where one run's time goes: integrator calls, the output-and-query map, the rest (trim
+    and Python), by wrapping the simulator's two numpy-buffered calls."""
+    acc = {"_integrate": 0.0, "_outputs": 0.0}
     calls = {"n": 0}
-    orig = {k: getattr(sim, k) for k in acc}
+    orig = {k: getattr(sim, k, None) for k in acc}
+    if any(fn is None for fn in orig.values()):
+        print("  breakdown skipped: the simulator has no _integrate/_outputs calls", flush=True)
+        return
 
     def wrap(name, fn):
         def call(*args, **kwargs):
             t0 = time.perf_counter()
             out = fn(*args, **kwargs)
             acc[name] += time.perf_counter() - t0
-            if name == "integrator":
-                calls["n"] += 1
-                st = fn.stats()
-                for k in stats:
-                    stats[k] += int(st.get(k, 0))
+            calls["n"] += name == "_integrate"
             return out
         return call
 
@@ -264,22 +263,15 @@ def _breakdown(sim, scenario, c):
         t0 = time.perf_counter()
         sim.run(scenario, c)
         total = time.perf_counter() - t0
-    except Exception as err:  # pragma: no cover - only if the simulator's internals change
-        print(f"  breakdown skipped: {err!r}", flush=True)
-        return
     finally:
-        for k, fn in orig.items():
-            setattr(sim, k, fn)
-    if calls["n"] == 0:  # the simulator no longer calls these attributes
-        print(f"  breakdown skipped: one {scenario.name} run took {total * 1e3:.0f} ms but made "
-              "no call through Simulator.integrator/outputs/queries", flush=True)
-        return
+        for k in orig:
+            delattr(sim, k)  # back to the instance attributes set in __init__
+            setattr(sim, k, orig[k])
     rest = total - sum(acc.values())
     print(f"  breakdown of one {scenario.name} run ({total * 1e3:.0f} ms): CVODES "
-          f"{acc['integrator'] * 1e3:.0f} ms in {calls['n']} calls, outputs map "
-          f"{acc['outputs'] * 1e3:.0f} ms, table-query map {acc['queries'] * 1e3:.0f} ms, "
-          f"trim + Python {rest * 1e3:.0f} ms", flush=True)
-    print("  CVODES: " + ", ".join(f"{k} {v}" for k, v in stats.items()), flush=True)
+          f"{acc['_integrate'] * 1e3:.0f} ms in {calls['n']} calls, outputs and table queries "
+          f"{acc['_outputs'] * 1e3:.0f} ms, trim + Python {rest * 1e3:.0f} ms "
+          f"(compiled: {sim.compiled})", flush=True)
 
 
 def bench_runs(sim, c, jsb):
