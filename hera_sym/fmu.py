@@ -746,3 +746,21 @@ def _umask():
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+# -- replaying a hera run through the FMU -----------------------------------------------------
+def replay_inputs(res):
+    """``(start_values, inputs)`` to run the closed-loop FMU like the ``hera sim`` result
+    ``res`` (:class:`hera_sym.simulate.SimulationResult`) in FMPy's ``simulate_fmu``: the
+    initial state by name, and the setpoint schedule as a structured array (``time`` then
+    ``h_c``, ``V_c``, ``track_vy``), piecewise constant (a switch is a repeated time)."""
+    from hera_sym.closed_loop import CL_STATES, SETPOINTS
+
+    start = {n: float(v) for n, v in zip(CL_STATES.names, res.x[0], strict=True)}
+    sp, t = np.asarray(res.setpoints, float), np.asarray(res.t, float)
+    rows = [(t[0], *sp[0])]
+    for i in np.nonzero(np.any(np.diff(sp, axis=0) != 0.0, axis=1))[0]:
+        rows += [(t[i + 1], *sp[i]), (t[i + 1], *sp[i + 1])]
+    rows.append((t[-1], *sp[-1]))
+    dtype = [("time", float)] + [(n, float) for n in SETPOINTS.names]
+    return start, np.array(rows, dtype=dtype)

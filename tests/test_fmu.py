@@ -1,0 +1,423 @@
+"""hera fmu: the FMI 2.0 Model Exchange FMUs, checked with FMPy.
+
+The two FMUs are exported once per module (into a temporary folder). The closed-loop FMU is
+run with FMPy's CVode for two shipped scenarios, its setpoints given as FMU inputs, and
+compared with ``hera sim``; the plant FMU with fixed commands is compared with the actuated
+plant integrated natively (CasADi CVODES). Directional derivatives, FMU states, 200
+instantiate/reset/run cycles (allocations counted through the FMU's memory callbacks, and the
+resident memory before and after) and the one-line errors are checked too.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import tomllib
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (  # noqa: E402
+    FMU2Model,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from hera_sym import fmu, fmu_cli  # noqa: E402
+from hera_sym.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
+from hera_sym.cli import main  # noqa: E402
+from hera_sym.closed_loop import CL_STATES, SETPOINTS, closed_loop  # noqa: E402
+from hera_sym.controller_params import CONTROLLER  # noqa: E402
+from hera_sym.plant import PARAMS  # noqa: E402
+from hera_sym.scenarios import load_scenario  # noqa: E402
+from hera_sym.simulate import simulator  # noqa: E402
+from hera_sym.trim import trim  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ("decoupling-altitude", "climb-stall-protection")
+ISSUE_OUTPUTS = ("V", "h", "theta", "q", "gamma", "delta_e_cmd", "delta_T_cmd", "T_c",
+                 "theta_c", "gamma_c", "P_TE", "P_EM", "P_sh", "Phi", "fuel_kerosene",
+                 "fuel_h2", "speed_ratio_stall", "soecp", "poecp", "sat_hi", "sat_lo")
+
+
+@pytest.fixture(scope="module")
+def fmus(ac, tmp_path_factory):
+    """{what: ExportResult} for both FMUs, exported once."""
+    folder = tmp_path_factory.mktemp("fmu")
+    return {what: fmu.export_fmu(ac, what, folder / f"{what}.fmu") for what in fmu.WHATS}
+
+
+@pytest.fixture(scope="module")
+def hera_runs(ac):
+    sim, c = simulator(ac)
+    return {name: sim.run(load_scenario(name), c) for name in SCENARIOS}
+
+
+def _rss_bytes():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+# -- the archive and its model description ---------------------------------------------------
+@pytest.mark.parametrize("what", fmu.WHATS)
+def test_validate_fmu_reports_no_problems(fmus, what):
+    assert validate_fmu(str(fmus[what].path)) == []
+
+
+@pytest.mark.parametrize("what", fmu.WHATS)
+def test_archive_carries_binary_sources_and_no_event_indicators(fmus, what):
+    res = fmus[what]
+    ident = fmu.IDENTIFIERS[what]
+    names = set(zipfile.ZipFile(res.path).namelist())
+    assert f"binaries/linux64/{ident}.so" in names
+    for src in (fmu.WRAPPER, fmu.CASADI_SOURCE, fmu.MODEL_HEADER, *fmu.FMI_HEADERS):
+        assert f"sources/{src}" in names
+    assert not any(n.startswith("resources/") for n in names)  # everything is embedded
+    md = read_model_description(str(res.path))
+    assert md.fmiVersion == "2.0" and md.guid == res.guid
+    assert md.numberOfEventIndicators == 0
+    assert md.modelExchange.modelIdentifier == ident and md.coSimulation is None
+    assert md.modelExchange.providesDirectionalDerivative
+    root = ET.fromstring(zipfile.ZipFile(res.path).read("modelDescription.xml"))
+    files = [f.get("name") for f in root.find("ModelExchange/SourceFiles")]
+    assert files == [fmu.WRAPPER, fmu.CASADI_SOURCE]
+
+
+def test_closed_loop_variables_follow_the_named_vectors(ac, fmus):
+    md = read_model_description(str(fmus["closed-loop"].path))
+    by = {v.name: v for v in md.modelVariables}
+    cl = closed_loop(ac)
+    c = cl.controller_defaults()
+    states = [d.variable.derivative.name for d in md.derivatives]
+    assert states == list(CL_STATES.names)
+    for s in CL_STATES:
+        assert by[s.name].initial == "exact" and by[s.name].variability == "continuous"
+        assert (by[s.name].unit or "-") == s.unit
+        assert by[s.name].description == s.description
+    assert [v.name for v in md.modelVariables if v.causality == "input"] == list(SETPOINTS.names)
+    assert by["h_c"].unit == "m" and by["V_c"].unit == "m/s"
+    assert float(by["track_vy"].min) == 0.0 and float(by["track_vy"].max) == 1.0
+    tunable = [v for v in md.modelVariables if v.variability == "tunable"]
+    assert [v.name for v in tunable] == list(CONTROLLER.names)
+    assert all(v.causality == "parameter" for v in tunable)
+    np.testing.assert_array_equal([float(v.start) for v in tunable], c)
+    fixed = [v.name for v in md.modelVariables if v.causality == "parameter"
+             and v.variability == "fixed"]
+    assert fixed == list(PARAMS.names)
+    outputs = {o.variable.name for o in md.outputs}
+    assert set(ISSUE_OUTPUTS) <= outputs
+    # every named output of the closed loop is readable, with its unit
+    assert set(cl.output_names) <= set(by)
+    assert by["T_c"].unit == "N" and by["P_EM"].unit == "W" and by["Phi"].unit is None
+    assert by["der(z_E)"].unit == "m/s" and by["der(u)"].unit == "m/s^2"
+    units = {u.name: u for u in md.unitDefinitions}
+    assert units["W"].baseUnit.kg == 1 and units["W"].baseUnit.m == 2
+    assert units["W"].baseUnit.s == -3
+
+
+def test_unit_exponents():
+    assert fmu.unit_exponents("1/(N*s)") == {"kg": -1, "m": -1, "s": 1}
+    assert fmu.unit_exponents("kg*m^2") == {"kg": 1, "m": 2}
+    assert fmu.unit_exponents("m/s^2") == {"m": 1, "s": -2}
+    with pytest.raises(ValueError):
+        fmu.unit_exponents("furlong")
+
+
+def test_controller_file_sets_the_tunable_start_values(ac, tmp_path):
+    user = tmp_path / "ctl.toml"
+    user.write_text('K = { value = 0.07, unit = "1/s" }\n')
+    model = fmu.closed_loop_model(ac, controller_file=user)
+    assert model.tunable.defaults[CONTROLLER.index("K")] == 0.07
+
+
+def test_cli_constants_match_the_library():
+    assert fmu_cli.WHATS == fmu.WHATS and fmu_cli.IDENTIFIERS == fmu.IDENTIFIERS
+    assert (fmu_cli.DEFAULT_SPEED, fmu_cli.DEFAULT_ALTITUDE) == (fmu.DEFAULT_SPEED,
+                                                                  fmu.DEFAULT_ALTITUDE)
+
+
+def test_wrapper_is_package_data():
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "fmu_c/*.c" in cfg["tool"]["setuptools"]["package-data"]["hera_sym"]
+    assert "fmi2Instantiate" in fmu.wrapper_source()
+    extras = cfg["project"]["optional-dependencies"]
+    assert any(d.startswith("fmpy") for d in extras["fmu"])
+    assert any(d.startswith("fmpy") for d in extras["test"])
+
+
+# -- behaviour ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_closed_loop_fmu_matches_hera_sim(fmus, hera_runs, name):
+    res = hera_runs[name]
+    assert not res.error
+    start, inputs = fmu.replay_inputs(res)
+    out = simulate_fmu(str(fmus["closed-loop"].path), stop_time=float(res.t[-1]),
+                       solver="CVode", relative_tolerance=1e-8, output_interval=float(
+                           res.t[1] - res.t[0]), start_values=start, input=inputs,
+                       output=["h", "V", "Phi", "T_c", "soecp"])
+    h = np.interp(res.t, out["time"], out["h"])
+    v = np.interp(res.t, out["time"], out["V"])
+    assert np.max(np.abs(h - res.y["h"])) < 1.0
+    assert np.max(np.abs(v - res.y["V"])) < 0.1
+    assert out["time"][-1] == pytest.approx(res.t[-1])
+    # the compiled outputs are the CasADi outputs (at t = 0, same state)
+    for key in ("Phi", "T_c", "soecp"):
+        assert out[key][0] == pytest.approx(res.y[key][0], rel=1e-9, abs=1e-9)
+
+
+def test_plant_fmu_matches_the_native_plant(ac, fmus):
+    ap = actuated_plant(ac)
+    op = trim(ac, speed=fmu.DEFAULT_SPEED, altitude=fmu.DEFAULT_ALTITUDE,
+              mass=ac.default_mass())
+    x0, u0 = ap.trim_state(op)
+    u = u0 + COMMANDS.pack({"delta_e_cmd": math.radians(-0.3), "delta_T_cmd": 0.08}) \
+        - COMMANDS.pack({"delta_e_cmd": 0.0, "delta_T_cmd": 0.0})
+    grid = np.linspace(0.0, 60.0, 121)
+    integ = ca.integrator("plant", "cvodes", {"x": ap.x_sym, "p": ca.vertcat(ap.u_sym, ap.p_sym),
+                                              "ode": ap.xdot_sym},
+                          0.0, grid[1:], {"abstol": 1e-9, "reltol": 1e-10})
+    xs = np.hstack([x0[:, None], np.array(integ(x0=x0, p=np.concatenate([u, op.p]))["xf"])])
+    h_ref = -xs[ACTUATED_STATES.index("z_E")]
+    v_ref = np.hypot(xs[ACTUATED_STATES.index("u")], xs[ACTUATED_STATES.index("w")])
+    out = simulate_fmu(str(fmus["plant"].path), stop_time=60.0, relative_tolerance=1e-9,
+                       output_interval=0.5, start_values=dict(zip(COMMANDS.names, u,
+                                                                  strict=True)),
+                       output=["h", "V", "theta", "delta_T"])
+    assert np.abs(h_ref[-1] - h_ref[0]) > 20.0  # the commands do move the aircraft
+    np.testing.assert_allclose(out["time"], grid, atol=1e-9)
+    assert np.max(np.abs(out["h"] - h_ref)) < 0.01
+    assert np.max(np.abs(out["V"] - v_ref)) < 1e-3
+    assert np.max(np.abs(out["theta"] - xs[ACTUATED_STATES.index("theta")])) < 1e-5
+
+
+class _CountingCallbacks:
+    """FMI callbacks whose allocations are counted (live blocks and total)."""
+
+    def __init__(self):
+        self.live, self.total, self.messages = set(), 0, []
+        libc = ctypes.CDLL(None)
+        libc.calloc.restype, libc.calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t] * 2
+        libc.free.argtypes = [ctypes.c_void_p]
+        self._libc = libc
+
+        def alloc(n, size):
+            p = libc.calloc(n, size)
+            self.live.add(p)
+            self.total += 1
+            return p
+
+        def release(p):
+            self.live.discard(p)
+            libc.free(p)
+
+        def logger(env, name, status, category, message):
+            self.messages.append(message.decode())
+
+        self.struct = fmi2CallbackFunctions()
+        self.struct.logger = fmi2CallbackLoggerTYPE(logger)
+        self.struct.allocateMemory = fmi2CallbackAllocateMemoryTYPE(alloc)
+        self.struct.freeMemory = fmi2CallbackFreeMemoryTYPE(release)
+
+
+def _model(res, tmp_path, callbacks=None):
+    md = read_model_description(str(res.path))
+    folder = extract(str(res.path), unzipdir=tmp_path / "unzipped")
+    m = FMU2Model(guid=md.guid, unzipDirectory=folder,
+                  modelIdentifier=md.modelExchange.modelIdentifier, instanceName="t")
+    m.instantiate(callbacks=callbacks.struct if callbacks else None)
+    return m, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def test_derivatives_and_directional_derivatives_match_casadi(ac, fmus, tmp_path):
+    cl = closed_loop(ac)
+    c = cl.controller_defaults()
+    c[CONTROLLER.index("K")] *= 1.5  # a tunable parameter changed before initialization
+    op = trim(ac, speed=110.0, altitude=2500.0, mass=ac.default_mass())
+    x = cl.initial_state(op, c) * (1.0 + 0.01 * np.sin(np.arange(len(CL_STATES))))
+    r = SETPOINTS.pack({"h_c": 2600.0, "V_c": 115.0})
+    m, vr = _model(fmus["closed-loop"], tmp_path)
+    try:
+        m.setReal([vr["K"]], [c[CONTROLLER.index("K")]])
+        m.setReal([vr[n] for n in CL_STATES.names], list(x))
+        m.setReal([vr[n] for n in SETPOINTS.names], list(r))
+        m.setupExperiment(startTime=0.0)
+        m.enterInitializationMode()
+        m.exitInitializationMode()
+        xdot_ref, y_ref = (np.array(v).ravel() for v in cl.f(x, r, c, cl.params.defaults))
+        der = m.getReal([vr[f"der({n})"] for n in CL_STATES.names])
+        np.testing.assert_allclose(der, xdot_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(m.getReal([vr[n] for n in cl.output_names]), y_ref,
+                                   rtol=1e-12, atol=1e-12)
+        jac = np.array(cl.jacobian()(x, r, c, cl.params.defaults))
+        unknown = [vr[f"der({n})"] for n in CL_STATES.names]
+        for j in (CL_STATES.index("u"), CL_STATES.index("z_E"), CL_STATES.index("xi_T")):
+            col = m.getDirectionalDerivative(unknown, [vr[CL_STATES.names[j]]], [1.0])
+            np.testing.assert_allclose(col, jac[:, j], rtol=1e-10, atol=1e-12)
+        # d(T_c)/d(h_c) from the FMU against CasADi's
+        jt = ca.Function("jt", [cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym],
+                         [ca.jacobian(cl.y_sym["T_c"], cl.r_sym)])
+        d = m.getDirectionalDerivative([vr["T_c"]], [vr["h_c"]], [1.0])
+        assert d[0] == pytest.approx(float(jt(x, r, c, cl.params.defaults)[0]), rel=1e-10)
+    finally:
+        m.terminate()
+        m.freeInstance()
+
+
+def test_fmu_state_serializes_and_restores(fmus, tmp_path):
+    m, vr = _model(fmus["plant"], tmp_path)
+    try:
+        m.setupExperiment(startTime=0.0)
+        m.enterInitializationMode()
+        m.exitInitializationMode()
+        m.enterContinuousTimeMode()
+        state = m.getFMUstate()
+        blob = m.serializeFMUstate(state)
+        x0 = np.zeros(len(ACTUATED_STATES))
+        m.getContinuousStates(x0.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x0.size)
+        moved = x0 + 1.0
+        m.setContinuousStates(moved.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x0.size)
+        restored = m.deSerializeFMUstate(blob)
+        m.setFMUstate(restored)
+        back = np.zeros_like(x0)
+        m.getContinuousStates(back.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x0.size)
+        np.testing.assert_array_equal(back, x0)
+        m.freeFMUstate(state)
+        m.freeFMUstate(restored)
+    finally:
+        m.terminate()
+        m.freeInstance()
+
+
+def _euler_run(m, nx, steps=50, dt=0.05):
+    x = np.zeros(nx)
+    dx = np.zeros(nx)
+    px = x.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    pdx = dx.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    m.setupExperiment(startTime=0.0)
+    m.enterInitializationMode()
+    m.exitInitializationMode()
+    m.newDiscreteStates()
+    m.enterContinuousTimeMode()
+    m.getContinuousStates(px, nx)
+    for k in range(steps):
+        m.setTime(k * dt)
+        m.getDerivatives(pdx, nx)
+        x += dt * dx
+        m.setContinuousStates(px, nx)
+        m.completedIntegratorStep()
+    return x.copy()
+
+
+def test_200_instantiate_reset_run_cycles_do_not_leak(fmus, tmp_path):
+    res = fmus["closed-loop"]
+    md = read_model_description(str(res.path))
+    folder = extract(str(res.path), unzipdir=tmp_path / "unzipped")
+    nx = len(CL_STATES)
+    cb = _CountingCallbacks()
+
+    def cycle():
+        m = FMU2Model(guid=md.guid, unzipDirectory=folder,
+                      modelIdentifier=md.modelExchange.modelIdentifier, instanceName="cycle")
+        m.instantiate(callbacks=cb.struct)
+        first = _euler_run(m, nx)
+        m.reset()
+        second = _euler_run(m, nx)
+        m.terminate()
+        m.freeInstance()
+        return first, second
+
+    reference = cycle()
+    np.testing.assert_array_equal(reference[0], reference[1])  # reset restores the start
+    for _ in range(20):  # warm-up: allocator pools, ctypes caches
+        cycle()
+    before = _rss_bytes()
+    for _ in range(200):
+        first, second = cycle()
+    after = _rss_bytes()
+    np.testing.assert_array_equal(first, reference[0])
+    np.testing.assert_array_equal(second, reference[0])
+    assert cb.total >= 2 * (1 + 20 + 200)  # the FMU used the callbacks (instance, name)
+    assert not cb.live  # every block the FMU allocated was freed
+    assert after - before < 4 * 2**20, f"resident memory grew by {(after - before) / 2**20:.1f} MiB"
+    assert not cb.messages
+
+
+def test_misuse_is_an_error_with_a_message(fmus, tmp_path):
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        m.setupExperiment(startTime=0.0)
+        m.enterInitializationMode()
+        m.exitInitializationMode()
+        with pytest.raises(FMICallException):
+            m.setReal([vr["zero_fuel_mass"]], [20000.0])  # fixed after initialization
+        assert any("zero_fuel_mass cannot be set" in s for s in cb.messages)
+        with pytest.raises(FMICallException):
+            m.setReal([vr["V"]], [100.0])  # an output
+    finally:
+        m.freeInstance()
+    assert not cb.live
+
+
+# -- command line and errors ------------------------------------------------------------------
+def test_cli_writes_default_file_and_json(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["fmu", "--what", "plant", "--json", "--speed", "100", "--altitude",
+                 "2000"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["file"] == "hera_plant.fmu" and (tmp_path / "hera_plant.fmu").is_file()
+    assert out["inputs"] == list(COMMANDS.names) and out["event_indicators"] == 0
+    assert out["states"] == list(ACTUATED_STATES.names)
+    assert out["start"] == {"speed_mps": 100.0, "altitude_m": 2000.0,
+                            "mass_kg": pytest.approx(26000.0)}
+    assert out["export_time_s"] > 0 and out["size_bytes"] > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hera_plant.fmu"]
+
+
+def test_missing_compiler_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    assert main(["fmu", "--out", "x.fmu"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "C compiler" in err and "not found" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_compiler_on_path_is_one_line(monkeypatch):
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(fmu.FmuError, match="no C compiler found"):
+        fmu.find_compiler()
+
+
+def test_failed_build_names_its_log(ac, tmp_path, monkeypatch, capsys):
+    fake = tmp_path / "badcc"
+    fake.write_text("#!/bin/sh\necho 'model.c:1:1: error: something broke' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("CC", str(fake))
+    assert main(["fmu", "--what", "plant", "--out", "out/p.fmu"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "building the FMU binary failed" in err
+    log = tmp_path / "out" / "p.build.log"
+    assert str(log) in err or "out/p.build.log" in err
+    assert "something broke" in log.read_text()
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["p.build.log"]
+
+
+def test_bad_out_name_is_a_usage_error(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["fmu", "--out", "model.zip"]) == 2
+    assert "expected a file name ending in .fmu" in capsys.readouterr().err
