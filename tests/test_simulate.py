@@ -190,3 +190,14 @@ def test_bad_scenarios_get_one_line_errors(tmp_path, text, match):
 def test_unknown_scenario_name_lists_the_shipped_ones():
     with pytest.raises(DataError, match="shipped: .*mission"):
         load_scenario("no-such-scenario")
+
+
+def test_an_integration_failure_stops_the_run_with_its_time(ac):
+    """CVODES refusing to go on (here: far too few steps allowed) ends the run with one line
+    naming the time span and the state; the results up to then are kept."""
+    s, c = simulator(ac, options={"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 3})
+    res = s.run(load_scenario("decoupling-altitude"), c)
+    assert res.error.startswith("integration failed between t = 0.0 s")
+    assert "h = 3000.0 m" in res.error and "V = 105.00 m/s" in res.error
+    assert "\n" not in res.error
+    assert len(res.t) == 1 and res.t[0] == 0.0  # the initial point is kept
