@@ -304,6 +304,7 @@ COMMANDS = {
                  _envelope_args, _envelope_run),
     "sim": ("closed-loop TECS simulation of a scenario", _sim_args, _sim_run),
     "fmu": __import__("hera_sym.fmu_cli", fromlist=["COMMAND"]).COMMAND,
+    "mc": __import__("hera_sym.mc_cli", fromlist=["COMMAND"]).COMMAND,
 }
 
 

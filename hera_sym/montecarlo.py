@@ -70,6 +70,10 @@ class CampaignError(HeraError):
     """The campaign cannot run (output folder, resume mismatch, workers lost)."""
 
 
+class WorkersLost(CampaignError):
+    """The local pool's workers kept dying; the finished runs are recorded."""
+
+
 # -- sampling ------------------------------------------------------------------------------
 def draw_sample(campaign, index):
     """The drawn variables of run ``index`` (a dict, SI with unit suffixes), from the
@@ -184,10 +188,15 @@ class Runner:
         except HeraError as err:
             rec["error"] = str(err)
         except Exception as err:  # noqa: BLE001 -- a run never stops the campaign
-            rec["error"] = f"{type(err).__name__}: {str(err).splitlines()[0][:200] if str(err) else ''}"
+            rec["error"] = f"{type(err).__name__}: {_first_line(err)}"
         rec["wall_time_s"] = time.perf_counter() - t_wall
         rec = json_safe(rec)
         return (rec, res) if keep_result else rec
+
+
+def _first_line(err, n=200):
+    text = str(err)
+    return text.splitlines()[0][:n] if text else ""
 
 
 def observe(res, sample, settings):
@@ -414,7 +423,7 @@ def _execute_pool(setup, samples, on_record, workers):
             _stop_pool(ex)
             restarts += 1
             if restarts > MAX_POOL_RESTARTS:
-                raise CampaignError(f"worker processes died {restarts} times; the finished runs "
+                raise WorkersLost(f"worker processes died {restarts} times; the finished runs "
                                     "are recorded, rerun with --resume")
         else:
             ex.shutdown(wait=True)
@@ -453,7 +462,7 @@ def _execute_dask(setup, samples, on_record, scheduler):
                             "sample": {k: v for k, v in s.items() if k != "index"},
                             "commands": {}, "observables": {},
                             "error": f"Dask task failed ({type(err).__name__}: "
-                                     f"{str(err).splitlines()[0][:160] if str(err) else ''})",
+                                     f"{_first_line(err)})",
                             "wall_time_s": 0.0})
                     on_record(rec)
         except BaseException:
@@ -711,7 +720,7 @@ def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, data
     stats = campaign_statistics(records, campaign)
     missing = campaign.runs - len(records)
     if missing:
-        raise CampaignError(f"{missing} runs have no record in {rec_path}; rerun with --resume")
+        raise WorkersLost(f"{missing} runs have no record in {rec_path}; rerun with --resume")
     stats["executed"] = len(pending)
     stats["executor"] = "dask" if scheduler else ("local" if (workers or default_workers()) > 1
                                                   else "in-process")
