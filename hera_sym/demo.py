@@ -77,8 +77,7 @@ def _mission(ac, env, out):
           f"{s['fuel_kerosene_kg']:.0f} kg kerosene + {s['fuel_h2_kg']:.1f} kg H2, "
           f"hybridization {s['hybridization_mean']:.3f} (thrust not saturated), min V/V_S "
           f"{s['min_speed_ratio_stall']:.2f}, SoECP {s['soecp_time_s']:.0f} s, PoECP "
-          f"{s['poecp_time_s']:.0f} s, {s['nonsmooth_ops']} non-smooth operations, "
-          f"simulated in {s['wall_time_s']:.2f} s")
+          f"{s['poecp_time_s']:.0f} s, {s['nonsmooth_ops']} non-smooth operations")
     if res.error:
         print(f"mission stopped early: {res.error}")
     path = out / "mission.csv"

@@ -10,12 +10,13 @@ the laws are (proportional terms on the measured rates, integral terms on the er
 K_EP = K_TP and K_EI = K_TI)::
 
     T_c     = W (xi_T - K_TP E_dot),           d xi_T / dt = -K_TI eps_E      (W = m g0)
-    theta_c = xi_L + K_TP L_dot_w,             d xi_L / dt = +K_TI eps_L_w
+    theta_c = xi_L + K_TP L_dot,               d xi_L / dt = +K_TI eps_L_w
 
 A positive altitude step (gamma_c > 0) makes eps_E < 0 (more thrust) and eps_L > 0 (nose up).
 
 Control authority allocation: the distribution law weighs speed against path,
-``L_dot_w = w Vdot/g0 - (2 - w) hdot/V`` (and likewise its error), with the speed weight
+``eps_L_w = w eps_(Vdot/g0) - (2 - w) eps_gamma`` in the integral term (the proportional term
+stays on the nominal L_dot, so a change of priority does not step theta_c), with the speed weight
 ``w = 1 + sigma_SoECP - sigma_PoECP``: 1 nominal (Eq. 19), 2 speed only (SoECP), 0 path only
 (PoECP). With sigma_sat the activation of the thrust-command saturation (high or low) and
 sigma_g that of gamma_c > E_dot / 2 with the measured E_dot (the paper's test, Sect. 4.3).
@@ -100,10 +101,11 @@ def tecs_core(c, cmd, meas, xi, thrust_limits):
     soecp = (sat_hi + sat_lo) * (1.0 - (1.0 - sigma_g) * (1.0 - sigma_p))
     poecp = (sat_hi + sat_lo) * (1.0 - sigma_g) * (1.0 - sigma_p)
     w = 1.0 + soecp - poecp
-    l_dot = w * acc - (2.0 - w) * gam  # Eq. 19, weighted
-    l_dot_c = w * acc_c - (2.0 - w) * gam_c
-    eps_l = l_dot - l_dot_c
-    th_raw = xi["xi_L"] + c["K_TP"] * l_dot  # Eq. 21, K_EP = K_TP
+    # Eq. 19; the allocation weighs the error the integrator sees, the proportional term stays
+    # on the nominal measured L_dot (weighting it too made theta_c jump by K_TP * dw * E_dot,
+    # 7 deg in a climb, whenever the thrust left its saturation)
+    eps_l = w * (acc - acc_c) - (2.0 - w) * (gam - gam_c)
+    th_raw = xi["xi_L"] + c["K_TP"] * (acc - gam)  # Eq. 21, K_EP = K_TP
     th_c = smooth_clip(th_raw, c["theta_c_min"], c["theta_c_max"], c["angle_width"])
     w_a = c["angle_width"]
     th_hi = step(th_raw - c["theta_c_max"] - AW_OFFSET * w_a, w_a)
