@@ -421,3 +421,11 @@ def test_bad_out_name_is_a_usage_error(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["fmu", "--out", "model.zip"]) == 2
     assert "expected a file name ending in .fmu" in capsys.readouterr().err
+
+
+def test_bad_flag_values_are_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["fmu", "--speed", "-3"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--speed expects a positive number" in err
