@@ -139,3 +139,15 @@ def test_installed_hera_sim_reads_the_packaged_scenarios(installed):
     assert abs(res["final_altitude_m"] - 3010.0) < 0.2
     assert (out / "timeseries.csv").is_file()
     assert list(work.iterdir()) == []
+
+
+def test_installed_hera_fmu_builds_from_the_wheel(installed):
+    """The FMU's C wrapper ships in the wheel; the export writes only the file it is given."""
+    _, env_dir, work, env = installed
+    out = work.parent / "plant.fmu"
+    _run([env_dir / "bin" / "hera", "fmu", "--what", "plant", "--out", out], cwd=work, env=env)
+    names = set(zipfile.ZipFile(out).namelist())
+    assert "modelDescription.xml" in names
+    assert any(n.startswith("binaries/linux64/") and n.endswith(".so") for n in names)
+    assert any(n.startswith("sources/") and n.endswith(".c") for n in names)
+    assert list(work.iterdir()) == []
