@@ -41,6 +41,7 @@ import hashlib
 import json
 import math
 import os
+import socket
 import threading
 import time
 from collections import deque
@@ -190,6 +191,7 @@ class Runner:
         except Exception as err:  # noqa: BLE001 -- a run never stops the campaign
             rec["error"] = f"{type(err).__name__}: {_first_line(err)}"
         rec["wall_time_s"] = time.perf_counter() - t_wall
+        rec["worker"] = f"{socket.gethostname()}:{os.getpid()}"
         rec = json_safe(rec)
         return (rec, res) if keep_result else rec
 
@@ -431,7 +433,7 @@ def _execute_pool(setup, samples, on_record, workers):
 
 def _execute_dask(setup, samples, on_record, scheduler):
     try:
-        from distributed import Client, wait
+        from distributed import Client, as_completed
     except ImportError:
         raise CampaignError("--scheduler needs Dask: pip install 'hera[mc]' (dask and "
                             "distributed)") from None
@@ -439,37 +441,41 @@ def _execute_dask(setup, samples, on_record, scheduler):
         client = Client(scheduler, timeout="20s", set_as_default=False)
     except (OSError, TimeoutError) as err:
         raise CampaignError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+    inflight = {}
     try:
         width = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
         token = hashlib.sha256(repr((setup, time.time_ns())).encode()).hexdigest()[:12]
         todo = deque(samples)
-        inflight = {}
+
+        def submit():
+            s = todo.popleft()
+            f = client.submit(run_one, setup, s, pure=False, key=f"hera-mc-{token}-{s['index']}")
+            inflight[f.key] = s
+            return f
+
+        queue = as_completed([submit() for _ in range(min(width, len(todo)))],
+                             loop=client.loop)
+        for f in queue:
+            s = inflight.pop(f.key)
+            try:
+                rec = f.result()
+            except Exception as err:  # noqa: BLE001 -- e.g. KilledWorker after its retries
+                rec = json_safe({
+                    "index": s["index"], "sample": {k: v for k, v in s.items() if k != "index"},
+                    "commands": {}, "observables": {}, "worker": None,
+                    "error": f"Dask task failed ({type(err).__name__}: {_first_line(err)})",
+                    "wall_time_s": 0.0})
+            on_record(rec)
+            f.release()
+            if todo:
+                queue.add(submit())
+    except BaseException:
         try:
-            while todo or inflight:
-                while todo and len(inflight) < width:
-                    s = todo.popleft()
-                    f = client.submit(run_one, setup, s, pure=False,
-                                      key=f"hera-mc-{token}-{s['index']}")
-                    inflight[f] = s
-                done = wait(list(inflight), return_when="FIRST_COMPLETED").done
-                for f in sorted(done, key=lambda f: inflight[f]["index"]):
-                    s = inflight.pop(f)
-                    try:
-                        rec = f.result()
-                    except Exception as err:  # noqa: BLE001 -- e.g. KilledWorker
-                        rec = json_safe({
-                            "index": s["index"],
-                            "sample": {k: v for k, v in s.items() if k != "index"},
-                            "commands": {}, "observables": {},
-                            "error": f"Dask task failed ({type(err).__name__}: "
-                                     f"{_first_line(err)})",
-                            "wall_time_s": 0.0})
-                    on_record(rec)
-        except BaseException:
             client.cancel(list(inflight))
-            raise
-    finally:
-        client.close()
+        finally:
+            client.close()
+        raise
+    client.close()
 
 
 # -- statistics ----------------------------------------------------------------------------

@@ -1,0 +1,397 @@
+"""Monte Carlo campaigns (hera_sym.campaign, hera_sym.montecarlo, hera mc).
+
+Small campaigns (short climbs between 1000 and 3000 m, 200 s plus 0.15 s per metre climbed)
+keep the file fast; the shipped 2900-run campaign is loaded and sampled, not run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hera_sym import montecarlo as mc
+from hera_sym.campaign import load_campaign, shipped_campaigns
+from hera_sym.cli import main
+from hera_sym.errors import DataError
+
+SMALL = """
+name = "small"
+runs = {runs}
+seed = {seed}
+duration_s = 200.0
+climb_duration_s_per_m = 0.15
+output_step_s = 1.0
+[sample.h_0_m]
+distribution = "uniform"
+low = 1000.0
+high = 3000.0
+[sample.h_final_m]
+distribution = "uniform"
+low = 1000.0
+high = 3000.0
+[sample.speed_ratio_final]
+distribution = "uniform"
+low = 1.0
+high = 1.2
+[sample.mass_kg]
+distribution = "uniform"
+low = 24000.0
+high = 27000.0
+[sample.hydrogen_share]
+distribution = "{h2_kind}"
+{h2}
+"""
+CLEAN_H2 = ("constant", "value = 0.1")
+# a hydrogen share of 0-1 % of the fuel: some tanks run dry within the run
+DRY_H2 = ("uniform", "low = 0.0\nhigh = 0.01")
+RUNS = 24
+VOLATILE = ("wall_time_s", "executed", "executor", "workers", "out", "files")
+
+
+def write_campaign(folder, runs=RUNS, seed=7, h2=CLEAN_H2, name="small.toml"):
+    path = Path(folder) / name
+    path.write_text(SMALL.format(runs=runs, seed=seed, h2_kind=h2[0], h2=h2[1]))
+    return path
+
+
+def stable(stats):
+    """The statistics without the fields that say how and when they were computed."""
+    return {k: v for k, v in stats.items() if k not in VOLATILE}
+
+
+def observables(records):
+    return [(r["index"], r["sample"], r["commands"], r["observables"], r["error"])
+            for r in records]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The small campaign run in this process (one worker): the result others must equal."""
+    folder = tmp_path_factory.mktemp("mc_ref")
+    path = write_campaign(folder)
+    res = mc.run_campaign(load_campaign(path), folder / "out", workers=1)
+    return path, res
+
+
+# -- campaign files --------------------------------------------------------------------------
+def test_shipped_campaign_is_the_papers():
+    assert "stall-protection" in shipped_campaigns()
+    c = load_campaign()
+    assert c.runs == 2900 and c.initial_speed_ratio == 1.3
+    assert c.sample["h_0_m"].bounds() == (0.0, 8000.0)
+    assert c.sample["h_final_m"].bounds()[1] == 8000.0
+    assert c.sample["speed_ratio_final"].bounds() == (1.0, 1.2)
+    assert c.climb_only
+    assert c.reference["speed_ratio_min"] == {"mean": 1.118, "std": 0.0549, "p1": 1.03,
+                                              "min": 1.01}
+    assert c.reference["speed_ratio_final"]["mean"] == 1.168
+    s = [mc.draw_sample(c, i) for i in range(400)]
+    h0 = np.array([x["h_0_m"] for x in s])
+    hf = np.array([x["h_final_m"] for x in s])
+    assert np.all(h0 <= hf) and h0.min() >= 0.0 and hf.max() <= 8000.0
+    r = np.array([x["speed_ratio_final"] for x in s])
+    assert r.min() >= 1.0 and r.max() <= 1.2
+    assert all(x["duration_s"] == c.run_duration(x["h_0_m"], x["h_final_m"]) for x in s)
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("runs = 24", "runs = 0"), ["runs", "outside"]),
+    (("runs = 24", "runs = 2.5"), ["runs", "integer"]),
+    (("duration_s = 200.0", "duration_s = 200.0\nbogus = 1"), ["unknown key 'bogus'"]),
+    (('distribution = "constant"', 'distribution = "gaussian"'),
+     ["[sample.hydrogen_share]", "distribution"]),
+    (("low = 24000.0\nhigh = 27000.0", "low = 27000.0\nhigh = 24000.0"),
+     ["[sample.mass_kg]", "above high"]),
+    (("[sample.mass_kg]", "[sample.weight_kg]"), ["unknown key 'weight_kg'"]),
+    (("low = 1.0\nhigh = 1.2", "low = 1.0\nhigh = 9.0"), ["[sample.speed_ratio_final] high"]),
+])
+def test_campaign_errors_name_the_file_and_key(tmp_path, edit, words):
+    path = write_campaign(tmp_path)
+    text = path.read_text()
+    assert edit[0] in text
+    path.write_text(text.replace(edit[0], edit[1], 1))
+    with pytest.raises(DataError) as err:
+        load_campaign(path)
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg
+    for w in words:
+        assert w in msg
+
+
+def test_campaign_outside_the_aircraft_is_refused(tmp_path):
+    path = write_campaign(tmp_path)
+    path.write_text(path.read_text().replace("high = 27000.0", "high = 29000.0"))
+    with pytest.raises(DataError, match=r"sample.mass_kg.*MTOM"):
+        mc.run_campaign(load_campaign(path), tmp_path / "out", workers=1)
+    path.write_text(path.read_text().replace("high = 29000.0", "high = 27000.0")
+                    .replace("low = 1000.0\nhigh = 3000.0\n[sample.speed",
+                             "low = 50.0\nhigh = 3000.0\n[sample.speed"))
+    with pytest.raises(DataError, match="min_altitude"):
+        mc.run_campaign(load_campaign(path), tmp_path / "out2", workers=1)
+
+
+# -- sampling and statistics -----------------------------------------------------------------
+def test_samples_depend_on_seed_and_index_only(tmp_path):
+    c = load_campaign(write_campaign(tmp_path))
+    forward = [mc.draw_sample(c, i) for i in range(30)]
+    backward = [mc.draw_sample(c, i) for i in reversed(range(30))][::-1]
+    assert forward == backward
+    assert mc.draw_sample(c.with_overrides(runs=5000), 17) == forward[17]
+    other = c.with_overrides(seed=8)
+    assert all(mc.draw_sample(other, i)["mass_kg"] != forward[i]["mass_kg"] for i in range(30))
+    assert len({s["mass_kg"] for s in forward}) == 30
+
+
+def test_describe_against_numpy():
+    x = np.random.default_rng(3).normal(1.15, 0.03, 997)
+    d = mc.describe(x)
+    assert d["mean"] == np.mean(x) and d["std"] == np.std(x, ddof=1)
+    assert d["p1"] == np.percentile(x, 1.0)
+    assert d["min"] == x.min() and d["max"] == x.max() and d["n"] == 997
+    assert math.isnan(mc.describe([])["mean"]) and mc.describe([])["n"] == 0
+
+
+def test_sample_size_reproduces_the_papers_2900():
+    # a pilot with the paper's standard deviation of (V/V_S)_min: 0.0549
+    rng = np.random.default_rng(0)
+    x = rng.normal(0.0, 1.0, 500)
+    x = 1.118 + 0.0549 * (x - x.mean()) / x.std(ddof=1)
+    n = mc.sample_size(x)
+    assert n["runs_for_mean"] == math.ceil((1.959963984540054 * 0.0549 / 0.002) ** 2) == 2895
+    assert n["runs_for_percentile"] == math.ceil(1.959963984540054 ** 2 * 0.0099 / 0.005 ** 2)
+    assert n["required_runs"] == 2895
+
+
+def test_running_statistics():
+    x = np.random.default_rng(1).uniform(1.0, 1.2, 300)
+    rs = mc.running_statistics(x)
+    assert np.allclose(rs["mean"], np.cumsum(x) / np.arange(1, 301), rtol=0, atol=1e-14)
+    assert np.isclose(rs["std"][-1], np.std(x, ddof=1), rtol=1e-12)
+    assert np.isclose(rs["std"][9], np.std(x[:10], ddof=1), rtol=1e-10)
+    assert rs["p1"][99] == np.percentile(x[:100], 1.0)
+    assert np.isclose(rs["half_width"][-1], 1.96 * np.std(x, ddof=1) / np.sqrt(300), rtol=1e-3)
+
+
+# -- runs ------------------------------------------------------------------------------------
+def test_reference_campaign_protection_keeps_every_run_above_stall(reference):
+    _, res = reference
+    s = res.statistics
+    assert s["runs"] == RUNS and s["failed"] == 0 and s["finished"] == RUNS
+    a = res.arrays()
+    assert np.all(a["speed_ratio_min"] > 1.0) and s["below_stall"] == 0
+    # commands down to 1.0 V_S: the protection holds the speed above them
+    cmd = np.array([r["sample"]["speed_ratio_final"] for r in res.records])
+    assert np.any(cmd < 1.05)
+    assert np.all(a["speed_ratio_final"] > 1.05)
+    assert np.all(a["altitude_ratio_max"] >= 0.999)
+    assert s["unsettled"] == 0 and np.all(np.isfinite(a["settling_time_s"]))
+    assert np.all(a["fuel_kg"] > 0.0)
+    # the statistics are those of the recorded observables
+    assert s["speed_ratio_min"] == mc.describe(a["speed_ratio_min"])
+    on_disk = json.loads((res.out / mc.STATISTICS_FILE).read_text())
+    assert on_disk["speed_ratio_final"]["mean"] == s["speed_ratio_final"]["mean"]
+    lines = (res.out / mc.RECORDS_FILE).read_text().splitlines()
+    assert len(lines) == RUNS and all(json.loads(line)["index"] in range(RUNS) for line in lines)
+    csv = (res.out / mc.TABLE_FILE).read_text().splitlines()
+    assert csv[0].startswith("index [-],h_0 [m],h_final [m]") and len(csv) == RUNS + 1
+
+
+def test_initial_ratio_and_final_command(reference):
+    _, res = reference
+    r = res.records[0]
+    assert math.isclose(r["commands"]["V_0_mps"], 1.3 * r["commands"]["V_S_0_mps"])
+    assert math.isclose(r["commands"]["V_final_mps"],
+                        r["sample"]["speed_ratio_final"] * r["commands"]["V_S_final_mps"])
+    # the table V_S the runs use agrees with the envelope calculator's NLP
+    from hera_sym.envelope import stall_speed
+    from hera_sym.plant import Aircraft
+
+    vs = stall_speed(Aircraft.load(), r["sample"]["h_0_m"], r["sample"]["mass_kg"]).speed
+    assert math.isclose(r["commands"]["V_S_0_mps"], vs, rel_tol=1e-3)
+
+
+def test_two_workers_equal_one(reference, tmp_path):
+    path, ref = reference
+    res = mc.run_campaign(load_campaign(path), tmp_path / "out", workers=2)
+    assert res.statistics["executor"] == "local"
+    assert len({r["worker"] for r in res.records}) >= 1
+    assert observables(res.records) == observables(ref.records)
+    assert stable(res.statistics) == stable(ref.statistics)
+
+
+def test_dask_local_cluster_equals_local(reference, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    path, ref = reference
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None,
+                                  worker_dashboard_address=None) as cluster:
+        res = mc.run_campaign(load_campaign(path), tmp_path / "out",
+                              scheduler=cluster.scheduler_address)
+    assert res.statistics["executor"] == "dask"
+    assert observables(res.records) == observables(ref.records)
+    assert stable(res.statistics) == stable(ref.statistics)
+
+
+def test_failed_runs_are_recorded_and_excluded(tmp_path):
+    path = write_campaign(tmp_path, runs=16, h2=DRY_H2)
+    res = mc.run_campaign(load_campaign(path), tmp_path / "out", workers=1)
+    s = res.statistics
+    assert s["runs"] == 16 and 0 < s["failed"] < 16
+    assert s["finished"] + s["failed"] == 16
+    assert s["speed_ratio_min"]["n"] == s["finished"]
+    reasons = [f["error"] for f in s["failures"]]
+    assert any("hydrogen tank ran dry" in e for e in reasons)
+    assert all("\n" not in e for e in reasons)
+    bad = {f["index"] for f in s["failures"]}
+    assert set(res.arrays()["index"]).isdisjoint(bad)
+    ok = [r for r in res.records if not r["error"]]
+    assert s["speed_ratio_min"] == mc.describe([r["observables"]["speed_ratio_min"] for r in ok])
+
+
+def test_resume_runs_only_the_missing_and_drops_a_cut_line(reference, tmp_path):
+    path, ref = reference
+    out = tmp_path / "out"
+    out.mkdir()
+    c = load_campaign(path)
+    # a campaign stopped after 10 runs, its last line cut by the kill
+    first = mc.run_campaign(c.with_overrides(runs=10), out, workers=1)
+    assert first.statistics["runs"] == 10
+    with (out / mc.RECORDS_FILE).open("a") as fh:
+        fh.write('{"index": 11, "sample": {"h_0_')
+    with pytest.raises(mc.CampaignError, match="--resume"):
+        mc.run_campaign(c, out, workers=1)
+    res = mc.run_campaign(c, out, workers=2, resume=True)
+    assert res.statistics["executed"] == RUNS - 10
+    assert observables(res.records) == observables(ref.records)
+    assert stable(res.statistics) == stable(ref.statistics)
+    # another definition cannot resume these records
+    with pytest.raises(mc.CampaignError, match="another campaign"):
+        mc.run_campaign(c.with_overrides(seed=99), out, workers=1, resume=True)
+
+
+def _hera(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "hera", "mc", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, **kw)
+
+
+def _wait_for_records(path, n, proc, timeout=120.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if path.is_file() and path.read_text().count("\n") >= n:
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"hera mc ended early: {proc.communicate()[1]}")
+        time.sleep(0.05)
+    pytest.fail("no records appeared")
+
+
+def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path):
+    path, ref = reference
+    out = tmp_path / "out"
+    proc = _hera(str(path), "--workers", "2", "--out", str(out), "--json")
+    _wait_for_records(out / mc.RECORDS_FILE, 4, proc)
+    os.killpg(proc.pid, signal.SIGKILL)  # the main process and its workers
+    proc.communicate()
+    kept = mc.read_records(out / mc.RECORDS_FILE)
+    assert 4 <= len(kept) < RUNS
+    res = mc.run_campaign(load_campaign(path), out, workers=1, resume=True)
+    assert res.statistics["executed"] == RUNS - len(kept)
+    assert observables(res.records) == observables(ref.records)
+    assert stable(res.statistics) == stable(ref.statistics)
+
+
+def test_ctrl_c_exits_130_and_keeps_the_records(reference, tmp_path):
+    path, ref = reference
+    out = tmp_path / "out"
+    proc = _hera(str(path), "--workers", "2", "--out", str(out))
+    _wait_for_records(out / mc.RECORDS_FILE, 3, proc)
+    os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "--resume" in err and "Traceback" not in err
+    res = mc.run_campaign(load_campaign(path), out, workers=2, resume=True)
+    assert stable(res.statistics) == stable(ref.statistics)
+
+
+def test_a_dying_worker_does_not_stop_the_campaign(reference, tmp_path):
+    path, ref = reference
+    out = tmp_path / "out"
+    killed = []
+
+    def killer():
+        rec = out / mc.RECORDS_FILE
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60 and not killed:
+            for r in mc.read_records(rec):
+                pid = int(r["worker"].rsplit(":", 1)[1])
+                if pid != os.getpid():
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                        killed.append(pid)
+                    except ProcessLookupError:
+                        continue
+                    break
+            time.sleep(0.02)
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    res = mc.run_campaign(load_campaign(path), out, workers=2)
+    th.join(5)
+    assert killed, "no worker was killed"
+    assert observables(res.records) == observables(ref.records)
+    assert stable(res.statistics) == stable(ref.statistics)
+
+
+# -- the command line ------------------------------------------------------------------------
+def test_cli_json_keys_and_errors(reference, tmp_path, capsys):
+    path, ref = reference
+    out = tmp_path / "out"
+    assert main(["mc", str(path), "--runs", "6", "--workers", "1", "--out", str(out),
+                 "--json", "--plot"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    for k in ("runs", "failed", "seed", "wall_time_s"):
+        assert k in got
+    assert got["runs"] == 6 and got["failed"] == 0 and got["seed"] == 7
+    for k in ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max"):
+        assert set(got[k]) >= {"mean", "std", "p1", "min", "max"}
+        assert got[k]["mean"] == mc.describe(
+            [r["observables"][k] for r in ref.records[:6]])["mean"]
+    for name in ("fig17_pdf.png", "fig18_running_mean.png", "fig19_histogram.png"):
+        assert (out / name).stat().st_size > 1000
+    # the same folder again without --resume: one line, exit 2
+    assert main(["mc", str(path), "--runs", "6", "--workers", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--resume" in err
+    # text output: Table 3 beside the paper's (shipped campaign, 2 runs)
+    assert main(["mc", "--runs", "2", "--workers", "1", "--out", str(tmp_path / "o2")]) == 0
+    text = capsys.readouterr().out
+    assert "(V/V_S)_min" in text and "paper Table 3" in text and "1.118" in text
+    assert main(["mc", "no-such-campaign", "--out", str(tmp_path / "o3")]) == 2
+    assert "shipped: stall-protection" in capsys.readouterr().err
+
+
+def test_figures_draw_the_data(reference):
+    from hera_sym import mc_plots
+
+    _, res = reference
+    a = res.arrays()
+    fig = mc_plots.running_mean_figure(a, res.statistics["reference"])
+    line = fig.axes[0].get_lines()[0]
+    assert np.isclose(line.get_ydata()[-1], np.mean(a["speed_ratio_min"]))
+    fig = mc_plots.histogram_figure(a)
+    meshes = [c for c in fig.axes[0].collections if hasattr(c, "get_array")]
+    total = sum(float(np.ma.sum(m.get_array())) for m in meshes)
+    assert np.isclose(total, 100.0)
+    fig = mc_plots.pdf_figure(a, {"speed_ratio_min": {"mean": 1.118}})
+    assert len(fig.axes[0].patches) == 80  # two histograms of 40 bins
