@@ -59,7 +59,7 @@ STATISTICS_FILE = "statistics.json"  # written whole at the end
 TABLE_FILE = "runs.csv"  # every run (sorted by index), written whole at the end
 OBSERVED = ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max")
 OTHER_OBSERVED = ("settling_time_s", "fuel_kg", "protection_time_s")
-MAX_POOL_RESTARTS = 3  # a local pool whose worker died is restarted this often
+MAX_POOL_RESTARTS = 3  # the local pool stops the campaign at its third dead worker
 IN_FLIGHT_PER_WORKER = 4  # tasks queued per worker (bounded, so an interrupt is prompt)
 MEAN_ERROR = 0.002  # sample size: absolute error of the mean of V/V_S (0.2 % of V_S) ...
 CONFIDENCE = 0.95  # ... at this confidence
@@ -424,7 +424,7 @@ def _execute_pool(setup, samples, on_record, workers):
         if broken:
             _stop_pool(ex)
             restarts += 1
-            if restarts > MAX_POOL_RESTARTS:
+            if restarts >= MAX_POOL_RESTARTS:
                 raise WorkersLost(f"worker processes died {restarts} times; the finished runs "
                                     "are recorded, rerun with --resume")
         else:
