@@ -305,6 +305,7 @@ COMMANDS = {
     "sim": ("closed-loop TECS simulation of a scenario", _sim_args, _sim_run),
     "fmu": __import__("hera_sym.fmu_cli", fromlist=["COMMAND"]).COMMAND,
     "mc": __import__("hera_sym.mc_cli", fromlist=["COMMAND"]).COMMAND,
+    "tune": __import__("hera_sym.tune_cli", fromlist=["COMMAND"]).COMMAND,
 }
 
 

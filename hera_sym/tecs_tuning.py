@@ -6,9 +6,9 @@ and their bounds. :class:`TuningProblem` prepares the trims and the bumpless sta
 builds the cost of :mod:`hera_sym.tuning_cost` (one CVODES integrator, reused for every phase
 of every scenario); :func:`tune` minimizes it with scipy's L-BFGS-B on the exact gradient (the
 integrator's adjoint or forward sensitivities), within the bounds, on parameters scaled to
-[0, 1] by their bounds. The result is a complete controller file
-(:func:`hera_sym.controller_params.write_controller`) that ``hera sim``, ``hera mc`` and
-``hera fmu`` read with ``--controller``.
+[0, 10] by their bounds (a first step of unit length moves a tenth of the range). The result
+is a complete controller file (:func:`hera_sym.controller_params.write_controller`) that
+``hera sim``, ``hera mc`` and ``hera fmu`` read with ``--controller``.
 
 Training-set file (keys carry their unit as a suffix; angles in degrees where the key says
 ``_deg``)::
@@ -83,6 +83,10 @@ COST_KEYS = {  # key -> (unit, lowest, highest)
     "throttle_rate_ref_per_s": ("1/s", 1e-4, 10.0),
 }
 MAX_DURATION_S = 3600.0
+# the optimizer's variables: each parameter scaled to [0, BOX] by its bounds, so L-BFGS-B's
+# first step (of unit length) moves a tenth of the range, not from corner to corner
+BOX = 10.0
+FAILURE_PENALTY = 10.0  # cost of a trial point that fails to simulate [x the starting cost]
 DEG = math.pi / 180.0
 
 
@@ -458,7 +462,7 @@ class TuningProblem:
         j, g = self._call(fn, theta)
         return float(j), np.array(g, float).ravel()
 
-    def fd_gradient(self, theta, rel_step=1e-4, central=True):
+    def fd_gradient(self, theta, rel_step=1e-3, central=True):
         """Finite-difference gradient: central (2n simulations) or forward (n + 1), with the
         step ``rel_step * max(|theta_i|, 1e-3)`` in each parameter's unit."""
         theta = np.asarray(theta, float)
@@ -560,7 +564,7 @@ class TuningResult:
 
 def tune(problem, max_iter=30, gradient="adjoint", tol=1e-6, progress=None):
     """Minimize the training cost of ``problem`` within its bounds (scipy L-BFGS-B on the
-    exact gradient; parameters scaled to [0, 1] by their bounds).
+    exact gradient; parameters scaled to [0, :data:`BOX`] by their bounds).
 
     Parameters
     ----------
@@ -578,38 +582,47 @@ def tune(problem, max_iter=30, gradient="adjoint", tol=1e-6, progress=None):
 
     t0 = time.perf_counter()
     lo, hi = problem.lower, problem.upper
-    span = hi - lo
-    calls = [0]
+    span = (hi - lo) / BOX  # theta = lo + span z, z in [0, BOX]
+    calls, failed = [0], []
+    before = problem.evaluate(problem.theta0)
+    penalty = FAILURE_PENALTY * max(abs(before.total), 1.0)
 
     def fun(z):
         calls[0] += 1
-        j, g = problem.gradient(lo + span * np.clip(z, 0.0, 1.0), gradient)
+        theta = lo + span * np.clip(z, 0.0, BOX)
+        try:
+            j, g = problem.gradient(theta, gradient)
+        except TuningError as err:  # a trial point the integrator cannot follow: back off
+            failed.append(str(err))
+            return penalty, np.zeros(z.size)
         return j, g * span
 
-    before = problem.evaluate(problem.theta0)
     history = [{"iteration": 0, "cost": before.total, "theta": problem.theta0.copy()}]
     if progress:
         progress(0, before.total, problem.theta0)
 
     def callback(intermediate_result):
-        theta = lo + span * np.clip(intermediate_result.x, 0.0, 1.0)
+        theta = lo + span * np.clip(intermediate_result.x, 0.0, BOX)
         history.append({"iteration": len(history), "cost": float(intermediate_result.fun),
                         "theta": theta})
         if progress:
             progress(len(history) - 1, float(intermediate_result.fun), theta)
 
     z0 = (problem.theta0 - lo) / span
-    sol = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * z0.size,
+    sol = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, BOX)] * z0.size,
                    callback=callback,
                    options={"maxiter": int(max_iter), "ftol": tol, "gtol": tol})
-    theta = lo + span * np.clip(sol.x, 0.0, 1.0)
+    theta = lo + span * np.clip(sol.x, 0.0, BOX)
     after = problem.evaluate(theta)
     if after.total > before.total:  # never hand back a worse controller
         theta, after = problem.theta0.copy(), before
+    status = str(sol.message)
+    if failed:
+        status += f" ({len(failed)} trial points failed to simulate and were rejected)"
     return TuningResult(
         training=problem.training.name, names=problem.names,
         units=tuple(CONTROLLER.unit(n) for n in problem.names), theta0=problem.theta0.copy(),
         theta=theta, lower=lo.copy(), upper=hi.copy(), before=before, after=after,
-        history=history, controller=problem.controller(theta), status=str(sol.message),
+        history=history, controller=problem.controller(theta), status=status,
         success=bool(sol.success), iterations=int(sol.nit), evaluations=calls[0],
         gradient_mode=gradient, wall_time_s=time.perf_counter() - t0)
