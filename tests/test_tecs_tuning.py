@@ -1,0 +1,189 @@
+"""hera tune: the training set's loader, the exact gradient against central finite
+differences, a tiny optimization within its bounds, and the controller file it writes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hera_sym.cli import main
+from hera_sym.controller_params import CONTROLLER, load_controller
+from hera_sym.errors import DataError
+from hera_sym.plant import Aircraft
+from hera_sym.tecs_tuning import (
+    TUNABLE,
+    TuningProblem,
+    load_training_set,
+    shipped_training_sets,
+    tune,
+)
+
+HEAD = """
+name = "tiny"
+tune = ["K_TP", "K_TI"]
+[bounds]
+K = { lower = 0.02, upper = 0.12, unit = "1/s" }
+K_TP = { lower = 0.8, upper = 1.6, unit = "-" }
+K_TI = { lower = 0.3, upper = 0.9, unit = "1/s" }
+V_min_offset = { lower = 0.0, upper = 4.0, unit = "-" }
+[weights]
+tracking = 1.0
+coupling = 1.0
+overshoot = 10.0
+stall = 1.0
+comfort = 1.0
+activity = 0.1
+[cost]
+altitude_tolerance_m = 1.0
+speed_tolerance_mps = 0.2
+stall_sharpness = 200.0
+stall_margin_target = {target}
+theta_min_deg = -5.0
+theta_max_deg = 15.0
+gamma_min_deg = -5.0
+gamma_max_deg = 12.0
+angle_tolerance_deg = 1.0
+elevator_rate_ref_deg_s = 2.0
+throttle_rate_ref_per_s = 0.05
+"""
+SPEED_STEP = """
+[[scenario]]
+name = "speed-step"
+[scenario.initial]
+altitude_m = 3000.0
+speed_mps = 105.0
+mass_kg = 26000.0
+[[scenario.phase]]
+duration_s = 40.0
+altitude_m = 3000.0
+speed_mps = 108.0
+"""
+NEAR_STALL = """
+[[scenario]]
+name = "near-stall"
+[scenario.initial]
+altitude_m = 1000.0
+speed_ratio_stall = 1.3
+mass_kg = 26500.0
+[[scenario.phase]]
+duration_s = 15.0
+altitude_m = 1010.0
+speed_ratio_stall = 1.3
+[[scenario.phase]]
+duration_s = 25.0
+altitude_m = 1010.0
+speed_ratio_stall = 1.0
+speed_scored = false
+"""
+
+
+@pytest.fixture(scope="module")
+def ac():
+    return Aircraft.load()
+
+
+def _write(tmp_path, body, target=1.08, name="train.toml"):
+    path = tmp_path / name
+    path.write_text(HEAD.replace("{target}", repr(target)) + body)
+    return path
+
+
+def test_shipped_training_set_loads():
+    assert "tecs-core" in shipped_training_sets()
+    ts = load_training_set()
+    assert set(ts.tune) == {"K", "K_TP", "K_TI"}
+    assert set(ts.bounds) == set(TUNABLE)
+    kinds = " ".join(sc.name for sc in ts.scenarios)
+    for word in ("speed", "climb", "stall-protection", "poecp", "near-stall"):
+        assert word in kinds
+    for sc in ts.scenarios:  # every phase has a fixed length: differentiable
+        assert sc.duration_s == pytest.approx(sum(p.duration_s for p in sc.phases))
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("[weights]\n", "[weights]\nbogus = 1.0\n"), ("[weights]", "bogus")),
+    (('K_TI = { lower = 0.3, upper = 0.9, unit = "1/s" }\n', ""), ("tune", "K_TI")),
+    (('unit = "1/s" }\nK_TP', 'unit = "1/min" }\nK_TP'), ("[bounds] K", "1/min")),
+    (("duration_s = 40.0", "duration_s = -4.0"), ("speed-step", "duration_s")),
+    (("speed_mps = 108.0", "speed_kts = 210.0"), ("speed-step", "speed_kts")),
+])
+def test_training_set_errors_name_file_and_key(tmp_path, edit, words):
+    path = _write(tmp_path, SPEED_STEP)
+    path.write_text(path.read_text().replace(*edit, 1))
+    with pytest.raises(DataError) as err:
+        load_training_set(path)
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg
+    for w in words:
+        assert w in msg
+
+
+def test_gradient_matches_central_differences(ac, tmp_path):
+    """Adjoint and forward sensitivities (through the bumpless start and both phases, with the
+    stall barrier active) agree with central differences to better than 1e-4 per parameter."""
+    ts = load_training_set(_write(tmp_path, NEAR_STALL, target=1.25))
+    names = ("K", "K_TP", "K_TI", "V_min_offset")
+    pb = TuningProblem(ac, ts, names, integrator_options={"abstol": 1e-12, "reltol": 1e-12})
+    ev = pb.evaluate(pb.theta0)
+    assert ev.terms["near-stall"]["stall"] > 1e-3  # the barrier contributes
+    j_adj, g_adj = pb.gradient(pb.theta0, "adjoint")
+    j_fwd, g_fwd = pb.gradient(pb.theta0, "forward")
+    fd = pb.fd_gradient(pb.theta0, rel_step=1e-3)
+    assert j_adj == pytest.approx(ev.total, rel=1e-12) and j_fwd == pytest.approx(ev.total,
+                                                                                   rel=1e-12)
+    for g in (g_adj, g_fwd):
+        rel = np.abs(g - fd) / np.abs(fd)
+        assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
+
+
+def test_tiny_tuning_lowers_cost_within_bounds_and_file_runs(ac, tmp_path, capsys,
+                                                             monkeypatch):
+    path = _write(tmp_path, SPEED_STEP)
+    out = tmp_path / "tuned.toml"
+    monkeypatch.chdir(tmp_path)
+    assert main(["tune", str(path), "--max-iter", "3", "--out", str(out), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["cost_after"] < rep["cost_before"]
+    assert [p["name"] for p in rep["parameters"]] == ["K_TP", "K_TI"]
+    for p in rep["parameters"]:
+        assert p["lower"] <= p["tuned"] <= p["upper"]
+    assert rep["scenarios"][0]["name"] == "speed-step"
+    assert rep["history"][0]["cost"] == pytest.approx(rep["cost_before"])
+    # the file holds every key and loads; the tuned values round-trip, the rest are defaults
+    c = load_controller(ac.dataset.path, out)
+    c0 = load_controller(ac.dataset.path)
+    for p in rep["parameters"]:
+        assert c[CONTROLLER.index(p["name"])] == pytest.approx(p["tuned"], rel=1e-12)
+    others = [i for i, n in enumerate(CONTROLLER.names) if n not in ("K_TP", "K_TI")]
+    np.testing.assert_allclose(c[others], c0[others], rtol=1e-15)
+    assert main(["sim", "decoupling-altitude", "--controller", str(out), "--out",
+                 str(tmp_path / "sim"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim["error"] is None and abs(sim["final_altitude_m"] - 3010.0) < 0.5
+
+
+def test_tune_rejects_unknown_parameter(tmp_path, capsys):
+    path = _write(tmp_path, SPEED_STEP)
+    assert main(["tune", str(path), "--params", "K,thrust_width", "--out",
+                 str(tmp_path / "x.toml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "thrust_width" in err
+    assert not (tmp_path / "x.toml").exists()
+
+
+def test_optimizer_stops_on_a_bound(ac, tmp_path):
+    """A speed step alone wants a faster commands generator (K about 0.036 1/s) than
+    K <= 0.032 allows: the result ends on the upper bound, never past it."""
+    path = _write(tmp_path, SPEED_STEP)
+    path.write_text(path.read_text().replace("lower = 0.02, upper = 0.12", "lower = 0.02, "
+                                             "upper = 0.032"))
+    ts = load_training_set(path)
+    c = load_controller(ac.dataset.path)
+    c[CONTROLLER.index("K")] = 0.025
+    pb = TuningProblem(ac, ts, ("K",), controller=c)
+    res = tune(pb, max_iter=5)
+    assert res.theta[0] == pytest.approx(0.032, abs=1e-12)
+    assert res.at_bounds() == ["K"]
+    assert res.after.total < res.before.total
