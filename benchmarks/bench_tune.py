@@ -1,0 +1,84 @@
+"""hera tune: one cost-and-gradient evaluation over the training set against finite
+differences measured in the same run, and the whole tuning run's wall time.
+
+Run with ``.venv/bin/python benchmarks/bench_tune.py`` or ``.venv/bin/python benchmarks/run.py
+tune``.
+
+What is timed
+-------------
+* the set-up: :class:`hera_sym.tecs_tuning.TuningProblem` for the shipped ``tecs-core``
+  training set (trims, bumpless starts, the phase integrator and the cost graph);
+* one cost evaluation (every scenario simulated once, the cost as quadratures);
+* one cost and exact gradient from the integrator's adjoint sensitivities and from its
+  forward sensitivities (n = 3 tuned parameters: K, K_TP, K_TI);
+* peers, the same cost by finite differences: forward (n + 1 simulations of the set) and
+  central (2n); the gradients are compared (relative error per parameter);
+* the whole tuning run (:func:`hera_sym.tecs_tuning.tune`, L-BFGS-B to convergence, at most
+  30 iterations), once: its wall time, iterations and evaluations.
+
+``HERA_BENCH_REPEAT`` (default 3) sets the repeats of each evaluation; ``HERA_BENCH_TUNE=0``
+skips the whole tuning run.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import median_time, report  # noqa: E402
+
+from hera_sym.plant import Aircraft  # noqa: E402
+from hera_sym.tecs_tuning import TuningProblem, load_training_set, tune  # noqa: E402
+
+
+def main():
+    repeat = int(os.environ.get("HERA_BENCH_REPEAT", "3"))
+    ac = Aircraft.load()
+    ts = load_training_set()
+    t0 = time.perf_counter()
+    pb = TuningProblem(ac, ts)
+    report("set-up (trims, starts, integrator, cost graph)", time.perf_counter() - t0, unit="s")
+    th = pb.theta0
+    n = th.size
+    sim_s = sum(sc.duration_s for sc in ts.scenarios)
+    print(f"training set '{ts.name}': {len(ts.scenarios)} scenarios, {sim_s:.0f} s simulated "
+          f"per cost, n = {n} parameters ({', '.join(pb.names)})", flush=True)
+    pb.gradient(th, "adjoint")  # the derivative integrators are built at the first call
+    pb.gradient(th, "forward")
+    t_cost = median_time(lambda: pb.value(th), repeat)
+    report("cost (one simulation of the set)", t_cost, unit="s")
+    t_adj = median_time(lambda: pb.gradient(th, "adjoint"), repeat)
+    t_fwd = median_time(lambda: pb.gradient(th, "forward"), repeat)
+    t_fd1 = median_time(lambda: pb.fd_gradient(th, central=False), repeat)
+    t_fd2 = median_time(lambda: pb.fd_gradient(th, central=True), repeat)
+    report("cost + gradient, adjoint sensitivities", t_adj, f"FD forward (n+1 = {n + 1})",
+           t_fd1, unit="s")
+    report("cost + gradient, adjoint sensitivities", t_adj, f"FD central (2n = {2 * n})",
+           t_fd2, unit="s")
+    report("cost + gradient, forward sensitivities", t_fwd, f"FD central (2n = {2 * n})",
+           t_fd2, unit="s")
+    _, g = pb.gradient(th, "adjoint")
+    _, gf = pb.gradient(th, "forward")
+    fd = pb.fd_gradient(th, central=True)
+    for name, a, b, c in zip(pb.names, g, gf, fd, strict=True):
+        print(f"  dJ/d{name:<6} adjoint {a: .6e}  forward {b: .6e}  central FD {c: .6e}  "
+              f"rel. diff {abs(a - c) / abs(c):.1e} (default tolerances 1e-8; the test "
+              "checks < 1e-4 at 1e-12)", flush=True)
+    if os.environ.get("HERA_BENCH_TUNE", "1") == "0":
+        return
+    res = tune(pb, max_iter=30)
+    print(f"whole tuning run: {res.wall_time_s:.1f} s, {res.iterations} iterations, "
+          f"{res.evaluations} cost+gradient evaluations ({res.status}); cost "
+          f"{res.before.total:.4f} -> {res.after.total:.4f}; "
+          + ", ".join(f"{k} {a:.4g} -> {b:.4g}" for k, a, b in
+                      zip(res.names, res.theta0, res.theta, strict=True)), flush=True)
+    per = res.wall_time_s / max(res.evaluations, 1)
+    print(f"  per evaluation {per:.2f} s; the same iterations with central FD gradients "
+          f"would take about {res.evaluations * t_fd2:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
