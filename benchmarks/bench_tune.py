@@ -12,7 +12,8 @@ What is timed
 * one cost and exact gradient from the integrator's adjoint sensitivities and from its
   forward sensitivities (n = 3 tuned parameters: K, K_TP, K_TI);
 * peers, the same cost by finite differences: forward (n + 1 simulations of the set) and
-  central (2n); the gradients are compared (relative error per parameter);
+  central (2n); the gradients are compared (relative error per parameter); then the same
+  with every tunable parameter (n = 10: the TECS core and the protection's shape);
 * the whole tuning run (:func:`hera_sym.tecs_tuning.tune`, L-BFGS-B to convergence, at most
   30 iterations), once: its wall time, iterations and evaluations.
 
@@ -31,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import median_time, report  # noqa: E402
 
 from hera_sym.plant import Aircraft  # noqa: E402
-from hera_sym.tecs_tuning import TuningProblem, load_training_set, tune  # noqa: E402
+from hera_sym.tecs_tuning import TUNABLE, TuningProblem, load_training_set, tune  # noqa: E402
 
 
 def main():
@@ -67,6 +68,17 @@ def main():
         print(f"  dJ/d{name:<6} adjoint {a: .6e}  forward {b: .6e}  central FD {c: .6e}  "
               f"rel. diff {abs(a - c) / abs(c):.1e} (default tolerances 1e-8; the test "
               "checks < 1e-4 at 1e-12)", flush=True)
+    # every tunable parameter (n = 10): the adjoint costs about the same, FD grows with n
+    pb10 = TuningProblem(ac, ts, TUNABLE)
+    th10 = pb10.theta0
+    pb10.gradient(th10, "adjoint")
+    t_adj10 = median_time(lambda: pb10.gradient(th10, "adjoint"), repeat)
+    t_fd10 = median_time(lambda: pb10.fd_gradient(th10, central=False), max(repeat - 1, 1))
+    report(f"n = {th10.size}: cost + gradient, adjoint", t_adj10,
+           f"FD forward (n+1 = {th10.size + 1})", t_fd10, unit="s")
+    report(f"n = {th10.size}: cost + gradient, adjoint", t_adj10,
+           f"FD central (2n = {2 * th10.size}, estimated)",
+           2 * th10.size / (th10.size + 1) * t_fd10, unit="s")
     if os.environ.get("HERA_BENCH_TUNE", "1") == "0":
         return
     res = tune(pb, max_iter=30)
