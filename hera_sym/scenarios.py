@@ -11,7 +11,10 @@ unit as a suffix (``_m``, ``_mps``, ``_kg``, ``_s``)::
     [initial]                         # level trim
     speed_mps = 82.0
     altitude_m = 1000.0
-    mass_kg = 26000.0                 # optional: the dataset's default mass
+    mass_kg = 26000.0                 # optional: the dataset's default mass, its fuel split
+                                      # in the dataset's default ratio; or instead
+    # kerosene_kg = 3000.0            # the fuel on board, mass = zero-fuel mass + fuel
+    # hydrogen_kg = 300.0
 
     [[phase]]
     altitude_m = 6000.0
@@ -72,6 +75,8 @@ class Scenario:
     altitude_m: float
     mass_kg: float | None
     phases: tuple = field(default_factory=tuple)
+    kerosene_kg: float | None = None
+    hydrogen_kg: float | None = None
 
 
 def _number(path, where, value, lo, hi, unit):
@@ -149,8 +154,12 @@ def load_scenario(name_or_path):
     _keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
                                    "initial", "phase"), ("duration_s", "initial", "phase"))
     ini = raw["initial"]
-    _keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg"),
-          ("speed_mps", "altitude_m"))
+    _keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
+                                   "hydrogen_kg"), ("speed_mps", "altitude_m"))
+    fuels = [k for k in ("kerosene_kg", "hydrogen_kg") if k in ini]
+    if fuels and ("mass_kg" in ini or len(fuels) != 2):
+        raise DataError(f"{path}: [initial]: give mass_kg, or kerosene_kg and hydrogen_kg "
+                        "(the mass is then the zero-fuel mass plus the fuel)")
     phases = raw["phase"]
     if not isinstance(phases, list) or not phases:
         raise DataError(f"{path}: expected at least one [[phase]] table")
@@ -165,6 +174,10 @@ def load_scenario(name_or_path):
                            "m"),
         mass_kg=(_number(path, "[initial] mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
                  if "mass_kg" in ini else None),
+        kerosene_kg=(_number(path, "[initial] kerosene_kg", ini["kerosene_kg"], 0.0, 1e5, "kg")
+                     if fuels else None),
+        hydrogen_kg=(_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0, 1e5, "kg")
+                     if fuels else None),
         phases=tuple(_phase(path, i, p) for i, p in enumerate(phases)))
 
 

@@ -206,9 +206,15 @@ class Simulator:
         p = cl.params.defaults if p is None else np.asarray(p, float)
         mass = scenario.mass_kg if scenario.mass_kg is not None else \
             cl.aircraft.default_mass()
+        fuels = None
+        if scenario.kerosene_kg is not None:
+            fuels = _fuel_load(cl.aircraft, scenario, p)
+            mass = float(PARAMS.unpack(p)["zero_fuel_mass"]) + sum(fuels.values())
         t_wall = time.perf_counter()
         if x0 is None:
             x0, _ = self.initial_state(scenario.speed_mps, scenario.altitude_m, mass, c, p)
+            if fuels is not None:  # the trim depends on the total mass only
+                x0 = CL_STATES.pack(fuels, base=x0)
         dt = scenario.output_step_s
         span = self.m * dt
         ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
@@ -429,6 +435,20 @@ def _compiled_closed_loop(cl, point, pp, span):
         warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used", stacklevel=3)
         return None
     return str(lib)
+
+
+def _fuel_load(ac, scenario, p):
+    """The scenario's explicit fuel load {m_ker, m_H2} [kg], checked against the tanks."""
+    from hera_sym.errors import DataError
+
+    cap = ac.const["mass"]
+    fuels = {"m_ker": scenario.kerosene_kg, "m_H2": scenario.hydrogen_kg}
+    for key, tank in (("m_ker", "kerosene_capacity"), ("m_H2", "hydrogen_capacity")):
+        if fuels[key] > cap[tank]:
+            name = "kerosene_kg" if key == "m_ker" else "hydrogen_kg"
+            raise DataError(f"{scenario.path or scenario.name}: [initial] {name}: "
+                            f"{fuels[key]:g} kg is more than the tank holds ({cap[tank]:g} kg)")
+    return fuels
 
 
 def simulator(ac, controller_file=None, envelope_folder=None, gains_folder=None,

@@ -201,3 +201,24 @@ def test_an_integration_failure_stops_the_run_with_its_time(ac):
     assert "h = 3000.0 m" in res.error and "V = 105.00 m/s" in res.error
     assert "\n" not in res.error
     assert len(res.t) == 1 and res.t[0] == 0.0  # the initial point is kept
+
+
+def test_initial_fuel_load_from_the_scenario(ac, sim, tmp_path):
+    """[initial] may give the fuel on board instead of the mass: the states carry it, the mass
+    is the zero-fuel mass plus the fuel, and more than a tank holds is refused."""
+    s, c = sim
+    path = tmp_path / "fuel.toml"
+    path.write_text("duration_s = 20\n[initial]\nspeed_mps = 105\naltitude_m = 3000\n"
+                    "kerosene_kg = 3000\nhydrogen_kg = 150\n[[phase]]\naltitude_m = 3000\n"
+                    "speed_mps = 105\n")
+    res = s.run(load_scenario(path), c)
+    assert not res.error
+    assert res.y["fuel_kerosene"][0] == 3000.0 and res.y["fuel_h2"][0] == 150.0
+    assert res.y["mass"][0] == pytest.approx(ac.zero_fuel_mass + 3150.0)
+    assert np.max(np.abs(res.y["h"] - 3000.0)) < 0.05  # still a trim: the split is free
+    path.write_text(path.read_text().replace("hydrogen_kg = 150", "hydrogen_kg = 5000"))
+    with pytest.raises(DataError, match="hydrogen_kg: 5000 kg is more than the tank holds"):
+        s.run(load_scenario(path), c)
+    path.write_text(path.read_text().replace("hydrogen_kg = 5000\n", ""))
+    with pytest.raises(DataError, match="give mass_kg, or kerosene_kg and hydrogen_kg"):
+        load_scenario(path)
