@@ -141,12 +141,18 @@ class Campaign:
     observe: dict = field(default_factory=dict)  # OBSERVE_DEFAULTS keys -> float
     reference: dict = field(default_factory=dict)  # observable -> {stat: float}, "source"
 
-    def with_overrides(self, runs=None, seed=None):
-        """A copy with another sample size and/or seed (``hera mc --runs/--seed``)."""
+    def with_overrides(self, runs=None, seed=None, controller=None):
+        """A copy with another sample size, seed and/or controller file (``hera mc --runs
+        --seed --controller``)."""
         from dataclasses import replace
 
+        if controller is not None:
+            controller = Path(controller).resolve()
+            if not controller.is_file():
+                raise DataError(f"--controller {controller}: file not found")
         return replace(self, runs=self.runs if runs is None else int(runs),
-                       seed=self.seed if seed is None else int(seed))
+                       seed=self.seed if seed is None else int(seed),
+                       controller=self.controller if controller is None else controller)
 
     def run_duration(self, h_0, h_final):
         """Simulated time of one run [s] for a step from ``h_0`` to ``h_final`` [m]."""

@@ -53,6 +53,9 @@ def mc_args(sp):
     ex.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="run on a Dask distributed cluster (needs the extra hera[mc]; the "
                          "workers need hera and the dataset at the same path)")
+    sp.add_argument("--controller", default=None, metavar="FILE",
+                    help="TOML file overriding controller parameters (e.g. from hera tune); "
+                         "replaces the campaign file's controller")
     sp.add_argument("--out", default=None, metavar="DIR",
                     help=f"output folder (default ./{MC_DIR}/<campaign>)")
     sp.add_argument("--resume", action="store_true",
@@ -93,7 +96,8 @@ def mc_run(args):
     from hera_sym.cli import UsageError, check_writable
     from hera_sym.montecarlo import RECORDS_FILE, WorkersLost, read_records, run_campaign
 
-    campaign = load_campaign(args.campaign).with_overrides(runs=args.runs, seed=args.seed)
+    campaign = load_campaign(args.campaign).with_overrides(runs=args.runs, seed=args.seed,
+                                                           controller=args.controller)
     out = Path(args.out) if args.out else Path(MC_DIR) / campaign.name
     check_writable(out, f"--out {out}")
     if args.scheduler is not None and "://" not in args.scheduler:

@@ -395,3 +395,22 @@ def test_figures_draw_the_data(reference):
     assert np.isclose(total, 100.0)
     fig = mc_plots.pdf_figure(a, {"speed_ratio_min": {"mean": 1.118}})
     assert len(fig.axes[0].patches) == 80  # two histograms of 40 bins
+
+
+def test_controller_flag_changes_the_runs_and_guards_resume(tmp_path, capsys):
+    """hera mc --controller (e.g. a hera tune result) flies other gains; a resume with a
+    different controller file than the recorded campaign is refused."""
+    from hera.cli import main
+
+    slow = tmp_path / "slow.toml"
+    slow.write_text('K = { value = 0.03, unit = "1/s" }\n')
+    base = ["mc", "--runs", "3", "--workers", "1", "--json", "--no-progress"]
+    assert main(base + ["--out", str(tmp_path / "a")]) == 0
+    a = json.loads(capsys.readouterr().out)
+    assert main(base + ["--out", str(tmp_path / "b"), "--controller", str(slow)]) == 0
+    b = json.loads(capsys.readouterr().out)
+    assert a["speed_ratio_min"]["mean"] != b["speed_ratio_min"]["mean"]
+    assert main(base + ["--out", str(tmp_path / "a"), "--resume", "--controller",
+                        str(slow)]) == 2
+    err = capsys.readouterr().err
+    assert "\n" not in err.strip()
