@@ -90,7 +90,7 @@ class SimulationResult:
         return {
             "scenario": self.scenario,
             "duration_s": float(t[-1] - t[0]),
-            "range_km": float((y_state(self, "x_E")[-1] - y_state(self, "x_E")[0]) / 1e3),
+            "range_km": float((self.state("x_E")[-1] - self.state("x_E")[0]) / 1e3),
             "fuel_kerosene_kg": float(y["fuel_kerosene"][0] - y["fuel_kerosene"][-1]),
             "fuel_h2_kg": float(y["fuel_h2"][0] - y["fuel_h2"][-1]),
             "hybridization_mean": phi,
@@ -126,11 +126,6 @@ class SimulationResult:
                            + [f"{self.setpoints[k, 0]:.6g}", f"{self.setpoints[k, 1]:.6g}",
                               str(int(self.phase[k]))])
         return path
-
-
-def y_state(res, name):
-    """A state's history from the result (the closed-loop state vector)."""
-    return res.state(name)
 
 
 class SimulationError(RuntimeError):
