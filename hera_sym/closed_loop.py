@@ -160,6 +160,9 @@ class ClosedLoop:
         x, r = CL_STATES.sym(), SETPOINTS.sym()
         c, p = CONTROLLER.sym(), PARAMS.sym()
         xdot, y = closed_loop_expressions(ac, self.envelope, self.gains, x, r, c, p)
+        # the thrust limits query the plant's tables, which record every query for the
+        # Aircraft's own range check (built once at load): drop this graph's records
+        ac.tables.reset_queries()
         self.output_names = tuple(y)
         names = ["x", "r", "c", "p"]
         self.x_sym, self.r_sym, self.c_sym, self.p_sym = x, r, c, p
