@@ -205,6 +205,7 @@ class ClosedLoop:
             self._init = ca.rootfinder("cl_init", "newton",
                                        {"x": xi, "p": par, "g": res},
                                        {"abstol": 1e-12, "max_iter": 30})
+            self.aircraft.tables.reset_queries()
         y0 = self.evaluate(CL_STATES.pack(ACTUATED_STATES.unpack(x_act),
                                           base=np.zeros(len(CL_STATES))), r, c, op.p)
         guess = INTEGRATORS.pack({
