@@ -24,7 +24,8 @@ Then, in order, every limit smooth (:mod:`hera_sym.smooth`):
 Every smooth limit is exact to rounding once its argument is some 37 widths inside it (the
 softplus of :mod:`hera_sym.smooth`); the limits are placed so that holding a trim is at least
 that far inside each (the descent limit keeps ``descent_rate_min`` at zero error for this
-reason), so an unchanged setpoint commands exactly nothing.
+reason), so an unchanged setpoint commands nothing but the tails of the protection's tanh
+sigmoids (Eq. 24-25 never vanish: sigma_Vmin is 0.0105 at V/V_min = 1.3).
 """
 
 from __future__ import annotations
