@@ -37,7 +37,7 @@ from hera_sym.trim import trim
 
 CHUNK_OUTPUTS = 400  # output points per integrator call
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
-JIT_VERSION = "1"  # bump when the generated library's layout changes
+JIT_VERSION = "2"  # bump when the generated library's layout changes
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
@@ -414,17 +414,31 @@ def _compiled_closed_loop(cl, point, pp, span):
                       jac.name_out())
     out = ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
                       point.name_in(), point.name_out())
-    gen = ca.CodeGenerator("hera_closed_loop.c", {"with_header": False})
-    for f in (dae, jac, out):
-        gen.add(f)
+    # two translation units compiled at once (the Jacobian is the larger half), then linked;
+    # each unit's helpers are static, the three entry points are the only exported symbols
+    units = {"hera_cl_jac.c": (jac,), "hera_cl_rest.c": (dae, out)}
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src = Path(tmp) / "hera_closed_loop.c"
-            src.write_text(gen.dump())
+            procs, objs = [], []
+            for name, funs in units.items():
+                gen = ca.CodeGenerator(name, {"with_header": False})
+                for f in funs:
+                    gen.add(f)
+                src = Path(tmp) / name
+                src.write_text(gen.dump())
+                obj = src.with_suffix(".o")
+                objs.append(str(obj))
+                procs.append(subprocess.Popen([cc, *JIT_FLAGS, "-fPIC", "-c", str(src), "-o",
+                                               str(obj)], stdout=subprocess.PIPE,
+                                              stderr=subprocess.STDOUT))
+            for proc in procs:
+                log = proc.communicate()[0]
+                if proc.returncode:
+                    raise subprocess.CalledProcessError(proc.returncode, proc.args, log)
             so = Path(tmp) / "lib.so"
-            subprocess.run([cc, *JIT_FLAGS, "-fPIC", "-shared", str(src), "-o", str(so), "-lm"],
-                           check=True, capture_output=True)
+            subprocess.run([cc, "-shared", *objs, "-o", str(so), "-lm"], check=True,
+                           capture_output=True)
             os.replace(so, lib)
     except (OSError, subprocess.CalledProcessError) as err:
         warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used", stacklevel=3)
