@@ -43,12 +43,12 @@ file and the key.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hera_sym.data import DEFAULT_DATASET
 from hera_sym.errors import DataError
+from hera_sym.toml_files import check_keys, check_number, read_toml, resolve, shipped
 
 CAMPAIGN_DIR = DEFAULT_DATASET.parent / "campaigns"  # tables/campaigns, shipped in the wheel
 DEFAULT_CAMPAIGN = "stall-protection"
@@ -173,30 +173,6 @@ class Campaign:
         }
 
 
-def _number(path, where, value, lo, hi, unit, integer=False):
-    if integer:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise DataError(f"{path}: {where}: {value!r} is not an integer")
-    elif isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not math.isfinite(value):
-        raise DataError(f"{path}: {where}: {value!r} is not a finite number [{unit}]")
-    if not lo <= value <= hi:
-        raise DataError(f"{path}: {where}: {value:g} {unit} is outside [{lo:g}, {hi:g}] {unit}")
-    return int(value) if integer else float(value)
-
-
-def _keys(path, where, table, allowed, required=()):
-    if not isinstance(table, dict):
-        raise DataError(f"{path}: {where}: expected a table")
-    for k in table:
-        if k not in allowed:
-            raise DataError(f"{path}: {where}: unknown key '{k}', expected one of "
-                            f"{', '.join(allowed)}")
-    for k in required:
-        if k not in table:
-            raise DataError(f"{path}: {where}: missing key '{k}'")
-
-
 def _distribution(path, name, raw):
     where = f"[sample.{name}]"
     unit, lo, hi = VARIABLES[name]
@@ -207,12 +183,12 @@ def _distribution(path, name, raw):
         raise DataError(f"{path}: {where} distribution: {kind!r}, expected one of "
                         f"{', '.join(DISTRIBUTIONS)}")
     req, opt = DISTRIBUTIONS[kind]
-    _keys(path, where, raw, ("distribution", *req, *opt), req)
+    check_keys(path, where, raw, ("distribution", *req, *opt), req)
     params = {}
     for k in (*req, *opt):
         if k in raw:
             span = (0.0, hi - lo) if k == "std" else (lo, hi)
-            params[k] = _number(path, f"{where} {k}", raw[k], *span, unit)
+            params[k] = check_number(path, f"{where} {k}", raw[k], *span, unit)
     if kind == "normal" and params["std"] <= 0.0:
         raise DataError(f"{path}: {where} std: expected a positive number [{unit}]")
     if "low" in params and "high" in params and not params["low"] <= params["high"]:
@@ -229,14 +205,14 @@ def _distribution(path, name, raw):
 
 
 def _reference(path, raw):
-    _keys(path, "[reference]", raw, ("source", "speed_ratio_min", "speed_ratio_final",
-                                     "altitude_ratio_max"))
+    check_keys(path, "[reference]", raw, ("source", "speed_ratio_min", "speed_ratio_final",
+               "altitude_ratio_max"))
     out = {"source": str(raw.get("source", ""))}
     for key, stats in raw.items():
         if key == "source":
             continue
-        _keys(path, f"[reference] {key}", stats, REFERENCE_STATS)
-        out[key] = {s: _number(path, f"[reference] {key}.{s}", v, 0.0, 100.0, "-")
+        check_keys(path, f"[reference] {key}", stats, REFERENCE_STATS)
+        out[key] = {s: check_number(path, f"[reference] {key}.{s}", v, 0.0, 100.0, "-")
                     for s, v in stats.items()}
     return out
 
@@ -245,28 +221,15 @@ def load_campaign(name_or_path=None):
     """A :class:`Campaign` from a shipped name (default ``stall-protection``) or a ``.toml``
     path. Raises :class:`~hera_sym.errors.DataError` (one line naming the file and the key)."""
     name_or_path = DEFAULT_CAMPAIGN if name_or_path is None else name_or_path
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        shipped = CAMPAIGN_DIR / f"{name_or_path}.toml"
-        if not shipped.is_file():
-            raise DataError(f"campaign '{name_or_path}': no such file or shipped campaign "
-                            f"(shipped: {', '.join(shipped_campaigns())})")
-        path = shipped
-    if not path.is_file():
-        raise DataError(f"{path}: campaign file not found")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not UTF-8 text, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise DataError(f"{path}: not valid TOML ({err})") from None
-    _keys(path, "top level", raw, TOP_KEYS, ("runs", "seed", "duration_s", "sample"))
+    path = resolve(name_or_path, CAMPAIGN_DIR, "campaign")
+    raw = read_toml(path, "campaign file")
+    check_keys(path, "top level", raw, TOP_KEYS, ("runs", "seed", "duration_s", "sample"))
     sample = raw["sample"]
-    _keys(path, "[sample]", sample, tuple(VARIABLES), tuple(VARIABLES))
+    check_keys(path, "[sample]", sample, tuple(VARIABLES), tuple(VARIABLES))
     dists = {k: _distribution(path, k, sample[k]) for k in VARIABLES}
     observe_raw = raw.get("observe", {})
-    _keys(path, "[observe]", observe_raw, tuple(OBSERVE_DEFAULTS))
-    observe = {k: _number(path, f"[observe] {k}", observe_raw.get(k, d), lo, hi, unit)
+    check_keys(path, "[observe]", observe_raw, tuple(OBSERVE_DEFAULTS))
+    observe = {k: check_number(path, f"[observe] {k}", observe_raw.get(k, d), lo, hi, unit)
                for k, (d, lo, hi, unit) in OBSERVE_DEFAULTS.items()}
     controller = raw.get("controller")
     if controller is not None:
@@ -285,23 +248,24 @@ def load_campaign(name_or_path=None):
         if lo0 > hif:
             raise DataError(f"{path}: climb_only: h_0_m is never below h_final_m (lowest h_0 "
                             f"{lo0:g} m, highest h_final {hif:g} m)")
-    dt = _number(path, "output_step_s", raw.get("output_step_s", 1.0), 0.01, 60.0, "s")
+    dt = check_number(path, "output_step_s", raw.get("output_step_s", 1.0), 0.01, 60.0, "s")
     return Campaign(
         name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
         path=path,
-        runs=_number(path, "runs", raw["runs"], 1, MAX_RUNS, "runs", integer=True),
-        seed=_number(path, "seed", raw["seed"], 0, 2**63 - 1, "", integer=True),
+        runs=check_number(path, "runs", raw["runs"], 1, MAX_RUNS, "runs", integer=True),
+        seed=check_number(path, "seed", raw["seed"], 0, 2**63 - 1, "", integer=True),
         controller=controller,
-        initial_speed_ratio=_number(path, "initial_speed_ratio",
-                                    raw.get("initial_speed_ratio", 1.3), 1.0, 3.0, "-"),
-        duration_s=_number(path, "duration_s", raw["duration_s"], 10 * dt, MAX_DURATION_S, "s"),
-        climb_duration_s_per_m=_number(path, "climb_duration_s_per_m",
-                                       raw.get("climb_duration_s_per_m", 0.0), 0.0, 10.0,
-                                       "s/m"),
+        initial_speed_ratio=check_number(path, "initial_speed_ratio",
+                                         raw.get("initial_speed_ratio", 1.3), 1.0, 3.0, "-"),
+        duration_s=check_number(path, "duration_s", raw["duration_s"], 10 * dt,
+                                MAX_DURATION_S, "s"),
+        climb_duration_s_per_m=check_number(path, "climb_duration_s_per_m",
+                                            raw.get("climb_duration_s_per_m", 0.0), 0.0, 10.0,
+                                            "s/m"),
         output_step_s=dt, climb_only=climb_only, sample=dists, observe=observe,
         reference=_reference(path, raw.get("reference", {})))
 
 
 def shipped_campaigns():
     """Names of the campaigns shipped with hera (sorted)."""
-    return sorted(p.stem for p in CAMPAIGN_DIR.glob("*.toml"))
+    return shipped(CAMPAIGN_DIR)

@@ -36,28 +36,27 @@ class Terminated(BaseException):
     """Raised in the main thread by SIGTERM, so a command stops like on Ctrl-C."""
 
 
-def _positive(name):
+def number_flag(name, positive=False):
+    """argparse type: a finite (with ``positive``, a positive) number; the one-line message
+    names the flag ``name``."""
     def conv(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} expects a number, got '{text}'") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} expects a positive number, got '{text}'")
+        if not math.isfinite(v) or (positive and v <= 0):
+            kind = "positive" if positive else "finite"
+            raise argparse.ArgumentTypeError(f"{name} expects a {kind} number, got '{text}'")
         return v
     return conv
+
+
+def _positive(name):
+    return number_flag(name, positive=True)
 
 
 def _number(name):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} expects a number, got '{text}'") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} expects a finite number, got '{text}'")
-        return v
-    return conv
+    return number_flag(name)
 
 
 def _add_common(sp):

@@ -15,13 +15,13 @@ never rebuilds anything.
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from hera_sym.errors import DataError
 from hera_sym.signals import NamedVector, Signal
+from hera_sym.toml_files import read_toml
 
 CONTROLLER_FILE = "controller.toml"
 DEG = math.pi / 180.0
@@ -85,14 +85,7 @@ _ANGLE_UNITS = {"rad": 1.0, "deg": DEG}
 
 def _read_file(path, required):
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: controller file not found")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not UTF-8 text, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise DataError(f"{path}: not valid TOML ({err})") from None
+    raw = read_toml(path, "controller file")
     values = {}
     for key, entry in raw.items():
         if key not in CONTROLLER:

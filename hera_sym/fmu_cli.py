@@ -8,8 +8,6 @@ imports this one while it builds its table).
 
 from __future__ import annotations
 
-import argparse
-import math
 from pathlib import Path
 
 # the same values as hera_sym.fmu (checked by tests/test_fmu.py), kept here for a light import
@@ -19,22 +17,16 @@ DEFAULT_SPEED, DEFAULT_ALTITUDE = 120.0, 3000.0
 HELP = "export the closed loop (or the plant) as an FMI 2.0 Model Exchange FMU"
 
 
-def _number(flag, positive=False):
-    """argparse type: a finite (positive) number, one-line message naming ``flag``."""
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} expects a number, got '{text}'") from None
-        if not math.isfinite(v) or (positive and v <= 0):
-            kind = "positive" if positive else "finite"
-            raise argparse.ArgumentTypeError(f"{flag} expects a {kind} number, got '{text}'")
-        return v
-    return conv
+def _number(flag):
+    from hera_sym.cli import number_flag  # at parser-building time: cli is imported by then
+
+    return number_flag(flag)
 
 
 def _positive(flag):
-    return _number(flag, positive=True)
+    from hera_sym.cli import number_flag
+
+    return number_flag(flag, positive=True)
 
 
 def fmu_args(sp):

@@ -33,12 +33,12 @@ value gets a one-line :class:`~hera_sym.errors.DataError` naming the file and th
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hera_sym.data import DEFAULT_DATASET
 from hera_sym.errors import DataError
+from hera_sym.toml_files import check_keys, check_number, read_toml, resolve, shipped
 
 SCENARIO_DIR = DEFAULT_DATASET.parent / "scenarios"  # tables/scenarios, shipped in the wheel
 MAX_DURATION_S = 6 * 3600.0
@@ -79,34 +79,14 @@ class Scenario:
     hydrogen_kg: float | None = None
 
 
-def _number(path, where, value, lo, hi, unit):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise DataError(f"{path}: {where}: {value!r} is not a finite number [{unit}]")
-    if not lo <= value <= hi:
-        raise DataError(f"{path}: {where}: {value:g} {unit} is outside [{lo:g}, {hi:g}] {unit}")
-    return float(value)
-
-
-def _keys(path, where, table, allowed, required=()):
-    if not isinstance(table, dict):
-        raise DataError(f"{path}: {where}: expected a table")
-    for k in table:
-        if k not in allowed:
-            raise DataError(f"{path}: {where}: unknown key '{k}', expected one of "
-                            f"{', '.join(allowed)}")
-    for k in required:
-        if k not in table:
-            raise DataError(f"{path}: {where}: missing key '{k}'")
-
-
 PHASE_KEYS = ("altitude_m", "speed_mps", "speed", "until", "duration_s",
               "altitude_tolerance_m", "speed_tolerance_mps", "hold_s")
 
 
 def _phase(path, i, raw):
     where = f"phase {i + 1}"
-    _keys(path, where, raw, PHASE_KEYS, ("altitude_m",))
-    alt = _number(path, f"{where} altitude_m", raw["altitude_m"], -500.0, 15000.0, "m")
+    check_keys(path, where, raw, PHASE_KEYS, ("altitude_m",))
+    alt = check_number(path, f"{where} altitude_m", raw["altitude_m"], -500.0, 15000.0, "m")
     if ("speed_mps" in raw) == ("speed" in raw):
         raise DataError(f"{path}: {where}: give either speed_mps or speed = \"V_y\"")
     if "speed" in raw:
@@ -115,47 +95,33 @@ def _phase(path, i, raw):
                             "use speed_mps)")
         speed = None
     else:
-        speed = _number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
+        speed = check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
     until = raw.get("until", "targets")
     if until not in ("targets", "time"):
         raise DataError(f"{path}: {where} until: {until!r}, expected \"targets\" or \"time\"")
     if until == "time" and "duration_s" not in raw:
         raise DataError(f"{path}: {where}: until = \"time\" needs duration_s")
-    dur = (_number(path, f"{where} duration_s", raw["duration_s"], 0.0, MAX_DURATION_S, "s")
+    dur = (check_number(path, f"{where} duration_s", raw["duration_s"], 0.0, MAX_DURATION_S, "s")
            if "duration_s" in raw else math.inf)
     return Phase(
         altitude_m=alt, speed_mps=speed, until=until, duration_s=dur,
-        altitude_tolerance_m=_number(path, f"{where} altitude_tolerance_m",
-                                     raw.get("altitude_tolerance_m", 10.0), 0.01, 1000.0, "m"),
-        speed_tolerance_mps=_number(path, f"{where} speed_tolerance_mps",
-                                    raw.get("speed_tolerance_mps", 1.0), 0.001, 50.0, "m/s"),
-        hold_s=_number(path, f"{where} hold_s", raw.get("hold_s", 0.0), 0.0, MAX_DURATION_S,
-                       "s"))
+        altitude_tolerance_m=check_number(path, f"{where} altitude_tolerance_m",
+                                          raw.get("altitude_tolerance_m", 10.0), 0.01, 1000.0, "m"),
+        speed_tolerance_mps=check_number(path, f"{where} speed_tolerance_mps",
+                                         raw.get("speed_tolerance_mps", 1.0), 0.001, 50.0, "m/s"),
+        hold_s=check_number(path, f"{where} hold_s", raw.get("hold_s", 0.0), 0.0, MAX_DURATION_S,
+                            "s"))
 
 
 def load_scenario(name_or_path):
     """A :class:`Scenario` from a shipped name (``mission``) or a ``.toml`` path."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        shipped = SCENARIO_DIR / f"{name_or_path}.toml"
-        if not shipped.is_file():
-            names = ", ".join(shipped_scenarios())
-            raise DataError(f"scenario '{name_or_path}': no such file or shipped scenario "
-                            f"(shipped: {names})")
-        path = shipped
-    if not path.is_file():
-        raise DataError(f"{path}: scenario file not found")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not UTF-8 text, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise DataError(f"{path}: not valid TOML ({err})") from None
-    _keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
-                                   "initial", "phase"), ("duration_s", "initial", "phase"))
+    path = resolve(name_or_path, SCENARIO_DIR, "scenario")
+    raw = read_toml(path, "scenario file")
+    check_keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
+               "initial", "phase"), ("duration_s", "initial", "phase"))
     ini = raw["initial"]
-    _keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
-                                   "hydrogen_kg"), ("speed_mps", "altitude_m"))
+    check_keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
+               "hydrogen_kg"), ("speed_mps", "altitude_m"))
     fuels = [k for k in ("kerosene_kg", "hydrogen_kg") if k in ini]
     if fuels and ("mass_kg" in ini or len(fuels) != 2):
         raise DataError(f"{path}: [initial]: give mass_kg, or kerosene_kg and hydrogen_kg "
@@ -163,24 +129,24 @@ def load_scenario(name_or_path):
     phases = raw["phase"]
     if not isinstance(phases, list) or not phases:
         raise DataError(f"{path}: expected at least one [[phase]] table")
-    dt = _number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
+    dt = check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
     return Scenario(
         name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
         path=path,
-        duration_s=_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
+        duration_s=check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
         output_step_s=dt,
-        speed_mps=_number(path, "[initial] speed_mps", ini["speed_mps"], 20.0, 300.0, "m/s"),
-        altitude_m=_number(path, "[initial] altitude_m", ini["altitude_m"], -500.0, 15000.0,
-                           "m"),
-        mass_kg=(_number(path, "[initial] mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
+        speed_mps=check_number(path, "[initial] speed_mps", ini["speed_mps"], 20.0, 300.0, "m/s"),
+        altitude_m=check_number(path, "[initial] altitude_m", ini["altitude_m"], -500.0, 15000.0,
+                                "m"),
+        mass_kg=(check_number(path, "[initial] mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
                  if "mass_kg" in ini else None),
-        kerosene_kg=(_number(path, "[initial] kerosene_kg", ini["kerosene_kg"], 0.0, 1e5, "kg")
+        kerosene_kg=(check_number(path, "[initial] kerosene_kg", ini["kerosene_kg"], 0.0, 1e5, "kg")
                      if fuels else None),
-        hydrogen_kg=(_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0, 1e5, "kg")
+        hydrogen_kg=(check_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0, 1e5, "kg")
                      if fuels else None),
         phases=tuple(_phase(path, i, p) for i, p in enumerate(phases)))
 
 
 def shipped_scenarios():
     """Names of the scenarios shipped with hera (sorted)."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return shipped(SCENARIO_DIR)

@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,6 +62,7 @@ import numpy as np
 from hera_sym.controller_params import CONTROLLER, write_controller
 from hera_sym.data import DEFAULT_DATASET
 from hera_sym.errors import DataError, HeraError
+from hera_sym.toml_files import check_keys, check_number, read_toml, resolve, shipped
 
 TRAINING_DIR = DEFAULT_DATASET.parent / "training"  # tables/training, shipped in the wheel
 DEFAULT_TRAINING = "tecs-core"
@@ -139,36 +139,16 @@ class TrainingSet:
     scenarios: tuple = field(default_factory=tuple)
 
 
-def _number(path, where, value, lo, hi, unit):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise DataError(f"{path}: {where}: {value!r} is not a finite number [{unit}]")
-    if not lo <= value <= hi:
-        raise DataError(f"{path}: {where}: {value:g} {unit} is outside [{lo:g}, {hi:g}] {unit}")
-    return float(value)
-
-
-def _table(path, where, table, allowed, required=()):
-    if not isinstance(table, dict):
-        raise DataError(f"{path}: {where}: expected a table")
-    for k in table:
-        if k not in allowed:
-            raise DataError(f"{path}: {where}: unknown key '{k}', expected one of "
-                            f"{', '.join(allowed)}")
-    for k in required:
-        if k not in table:
-            raise DataError(f"{path}: {where}: missing key '{k}'")
-
-
 def _weights(path, where, raw, required):
     from hera_sym.tuning_cost import TERMS
 
-    _table(path, where, raw, TERMS, TERMS if required else ())
-    return {k: _number(path, f"{where} {k}", v, 0.0, 1e6, "-") for k, v in raw.items()}
+    check_keys(path, where, raw, TERMS, TERMS if required else ())
+    return {k: check_number(path, f"{where} {k}", v, 0.0, 1e6, "-") for k, v in raw.items()}
 
 
 def _cost(path, where, raw, required):
-    _table(path, where, raw, tuple(COST_KEYS), tuple(COST_KEYS) if required else ())
-    return {k: _number(path, f"{where} {k}", v, *COST_KEYS[k][1:], COST_KEYS[k][0])
+    check_keys(path, where, raw, tuple(COST_KEYS), tuple(COST_KEYS) if required else ())
+    return {k: check_number(path, f"{where} {k}", v, *COST_KEYS[k][1:], COST_KEYS[k][0])
             for k, v in raw.items()}
 
 
@@ -176,8 +156,9 @@ def _speed(path, where, raw, altitude, mass, stall_speed):
     if ("speed_mps" in raw) == ("speed_ratio_stall" in raw):
         raise DataError(f"{path}: {where}: give either speed_mps or speed_ratio_stall")
     if "speed_mps" in raw:
-        return _number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
-    ratio = _number(path, f"{where} speed_ratio_stall", raw["speed_ratio_stall"], 0.5, 3.0, "-")
+        return check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
+    ratio = check_number(path, f"{where} speed_ratio_stall", raw["speed_ratio_stall"], 0.5,
+                         3.0, "-")
     return ratio * stall_speed(altitude, mass)
 
 
@@ -189,37 +170,24 @@ def load_training_set(name_or_path=None, stall_speed=None):
     :class:`~hera_sym.errors.DataError` with one line naming the file and the key.
     """
     name_or_path = DEFAULT_TRAINING if name_or_path is None else str(name_or_path)
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        shipped = TRAINING_DIR / f"{name_or_path}.toml"
-        if not shipped.is_file():
-            raise DataError(f"training set '{name_or_path}': no such file or shipped training "
-                            f"set (shipped: {', '.join(shipped_training_sets())})")
-        path = shipped
-    if not path.is_file():
-        raise DataError(f"{path}: training-set file not found")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not UTF-8 text, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise DataError(f"{path}: not valid TOML ({err})") from None
+    path = resolve(name_or_path, TRAINING_DIR, "training set")
+    raw = read_toml(path, "training-set file")
     if stall_speed is None:
         stall_speed = _bundled_stall_speed()
-    _table(path, "top level", raw, ("name", "description", "tune", "bounds", "weights", "cost",
-                                    "scenario"), ("tune", "bounds", "weights", "cost",
-                                                  "scenario"))
+    check_keys(path, "top level", raw, ("name", "description", "tune", "bounds", "weights", "cost",
+               "scenario"), ("tune", "bounds", "weights", "cost",
+               "scenario"))
     bounds = {}
-    _table(path, "[bounds]", raw["bounds"], TUNABLE)
+    check_keys(path, "[bounds]", raw["bounds"], TUNABLE)
     for key, entry in raw["bounds"].items():
         unit = CONTROLLER.unit(key)
-        _table(path, f"[bounds] {key}", entry, ("lower", "upper", "unit"),
-               ("lower", "upper", "unit"))
+        check_keys(path, f"[bounds] {key}", entry, ("lower", "upper", "unit"),
+                   ("lower", "upper", "unit"))
         if entry["unit"] != unit:
             raise DataError(f"{path}: [bounds] {key}: unit '{entry['unit']}', expected '{unit}'")
         sig = CONTROLLER.signals[CONTROLLER.index(key)]
-        lo = _number(path, f"[bounds] {key}.lower", entry["lower"], sig.lower, sig.upper, unit)
-        hi = _number(path, f"[bounds] {key}.upper", entry["upper"], sig.lower, sig.upper, unit)
+        lo = check_number(path, f"[bounds] {key}.lower", entry["lower"], sig.lower, sig.upper, unit)
+        hi = check_number(path, f"[bounds] {key}.upper", entry["upper"], sig.lower, sig.upper, unit)
         if not lo < hi:
             raise DataError(f"{path}: [bounds] {key}: lower {lo:g} is not below upper {hi:g}")
         bounds[key] = (lo, hi)
@@ -238,18 +206,18 @@ def load_training_set(name_or_path=None, stall_speed=None):
     scenarios, names = [], set()
     for i, s in enumerate(scen_raw):
         where = f"scenario {i + 1}"
-        _table(path, where, s, ("name", "description", "weight", "weights", "cost", "initial",
-                                "phase"), ("name", "initial", "phase"))
+        check_keys(path, where, s, ("name", "description", "weight", "weights", "cost", "initial",
+                   "phase"), ("name", "initial", "phase"))
         name = str(s["name"])
         if name in names:
             raise DataError(f"{path}: {where}: name '{name}' is used twice")
         names.add(name)
         where = f"scenario '{name}'"
         ini = s["initial"]
-        _table(path, f"{where} [initial]", ini, ("speed_mps", "speed_ratio_stall", "altitude_m",
-                                                  "mass_kg"), ("altitude_m", "mass_kg"))
-        h0 = _number(path, f"{where} altitude_m", ini["altitude_m"], -500.0, 15000.0, "m")
-        m0 = _number(path, f"{where} mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
+        check_keys(path, f"{where} [initial]", ini, ("speed_mps", "speed_ratio_stall", "altitude_m",
+                   "mass_kg"), ("altitude_m", "mass_kg"))
+        h0 = check_number(path, f"{where} altitude_m", ini["altitude_m"], -500.0, 15000.0, "m")
+        m0 = check_number(path, f"{where} mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
         v0 = _speed(path, f"{where} [initial]", ini, h0, m0, stall_speed)
         phases_raw = s["phase"]
         if not isinstance(phases_raw, list) or not phases_raw:
@@ -257,20 +225,20 @@ def load_training_set(name_or_path=None, stall_speed=None):
         phases = []
         for k, p in enumerate(phases_raw):
             pw = f"{where} phase {k + 1}"
-            _table(path, pw, p, ("duration_s", "altitude_m", "speed_mps", "speed_ratio_stall",
-                                 "speed_scored"), ("duration_s", "altitude_m"))
-            alt = _number(path, f"{pw} altitude_m", p["altitude_m"], -500.0, 15000.0, "m")
+            check_keys(path, pw, p, ("duration_s", "altitude_m", "speed_mps", "speed_ratio_stall",
+                       "speed_scored"), ("duration_s", "altitude_m"))
+            alt = check_number(path, f"{pw} altitude_m", p["altitude_m"], -500.0, 15000.0, "m")
             scored = p.get("speed_scored", True)
             if not isinstance(scored, bool):
                 raise DataError(f"{path}: {pw} speed_scored: {scored!r}, expected true or false")
             phases.append(TrainingPhase(
-                duration_s=_number(path, f"{pw} duration_s", p["duration_s"], 1.0,
-                                   MAX_DURATION_S, "s"),
+                duration_s=check_number(path, f"{pw} duration_s", p["duration_s"], 1.0,
+                                        MAX_DURATION_S, "s"),
                 altitude_m=alt, speed_mps=_speed(path, pw, p, alt, m0, stall_speed),
                 speed_scored=scored))
         scenarios.append(TrainingScenario(
             name=name, description=str(s.get("description", "")),
-            weight=_number(path, f"{where} weight", s.get("weight", 1.0), 0.0, 1e6, "-"),
+            weight=check_number(path, f"{where} weight", s.get("weight", 1.0), 0.0, 1e6, "-"),
             weights={**weights, **_weights(path, f"{where} weights", s.get("weights", {}),
                                            required=False)},
             cost={**cost, **_cost(path, f"{where} cost", s.get("cost", {}), required=False)},
@@ -283,7 +251,7 @@ def load_training_set(name_or_path=None, stall_speed=None):
 
 def shipped_training_sets():
     """Names of the training sets shipped with hera (sorted)."""
-    return sorted(p.stem for p in TRAINING_DIR.glob("*.toml"))
+    return shipped(TRAINING_DIR)
 
 
 def _bundled_stall_speed():

@@ -222,3 +222,34 @@ def test_initial_fuel_load_from_the_scenario(ac, sim, tmp_path):
     path.write_text(path.read_text().replace("hydrogen_kg = 5000\n", ""))
     with pytest.raises(DataError, match="give mass_kg, or kerosene_kg and hydrogen_kg"):
         load_scenario(path)
+
+
+def test_toml_readers_share_their_checks(tmp_path):
+    """One reader for every small TOML file: the same one-line errors for a missing file, a
+    bad byte, broken TOML, an unknown key and a number out of range."""
+    from hera_sym.toml_files import check_keys, check_number, read_toml, resolve
+
+    with pytest.raises(DataError, match="scenario file not found"):
+        read_toml(tmp_path / "nope.toml", "scenario file")
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"\xff\xfe")
+    with pytest.raises(DataError, match="not UTF-8"):
+        read_toml(bad, "x")
+    bad.write_text("a = [")
+    with pytest.raises(DataError, match="not valid TOML"):
+        read_toml(bad, "x")
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes("\ufeffa = 1\n".encode())
+    assert read_toml(bom, "x") == {"a": 1}
+    with pytest.raises(DataError, match="unknown key 'b'"):
+        check_keys(bom, "top", {"b": 1}, ("a",))
+    with pytest.raises(DataError, match="missing key 'a'"):
+        check_keys(bom, "top", {}, ("a",), ("a",))
+    with pytest.raises(DataError, match="2 m is outside"):
+        check_number(bom, "h", 2, 0.0, 1.0, "m")
+    with pytest.raises(DataError, match="not an integer"):
+        check_number(bom, "n", 1.5, 0, 3, "", integer=True)
+    assert resolve(bom, tmp_path, "x") == bom
+    assert resolve("bom", tmp_path, "thing") == tmp_path / "bom.toml"
+    with pytest.raises(DataError, match="thing 'zz': no such file or shipped thing"):
+        resolve("zz", tmp_path, "thing")
