@@ -180,6 +180,28 @@ class ClosedLoop:
 
         return load_controller(self.aircraft.dataset.path, user_file)
 
+    def start_rootfinder(self):
+        """Newton rootfinder of the bumpless start, built once: ``G(x0=xi_guess,
+        p=INIT_PARAMS) -> x = xi``, the four controller integrators that make T_c = T,
+        theta_c = theta and the inner-loop commands equal to the actuator positions at the
+        actuated state in ``p``. Differentiable in every parameter (implicit function theorem),
+        so the gradient of a simulated cost includes d x0 / d c (``hera_sym.tuning_cost``)."""
+        if self._init is None:
+            y, xs = self.y_sym, CL_STATES.unpack(self.x_sym)
+            res = ca.vertcat(y["T_c"] - y["thrust"], y["theta_c"] - y["theta"],
+                             y["delta_e_cmd"] - xs["delta_e"], y["delta_T_cmd"] - xs["delta_T"])
+            resid = ca.Function("bumpless_residual", [self.x_sym, self.r_sym, self.c_sym,
+                                                      self.p_sym], [res])
+            xi, par = INTEGRATORS.sym(), INIT_PARAMS.sym()
+            pv = INIT_PARAMS.unpack(par)
+            xa = ACTUATED_STATES.vertcat({n: pv[n] for n in ACTUATED_STATES.names})
+            g = resid(ca.vertcat(xa, xi), SETPOINTS.vertcat({n: pv[n] for n in SETPOINTS.names}),
+                      CONTROLLER.vertcat({n: pv[n] for n in CONTROLLER.names}),
+                      PARAMS.vertcat({n: pv[n] for n in PARAMS.names}))
+            self._init = ca.rootfinder("cl_init", "newton", {"x": xi, "p": par, "g": g},
+                                       {"abstol": 1e-12, "max_iter": 30})
+        return self._init
+
     def initial_state(self, op, c, r=None):
         """Closed-loop state at the trim ``op``, bumpless: actuators at the trim inputs and
         the four integrators solved so that every integrator and actuator rate vanishes and
@@ -189,23 +211,6 @@ class ClosedLoop:
         """
         r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed}) if r is None else r
         x_act = ACTUATED_STATES.pack({**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)})
-        if self._init is None:
-            xi = INTEGRATORS.sym()
-            xa = ACTUATED_STATES.sym()
-            xfull = ca.vertcat(xa, xi)
-            _, y = closed_loop_expressions(self.aircraft, self.envelope, self.gains, xfull,
-                                           self.r_sym, self.c_sym, self.p_sym)
-            res = ca.vertcat(y["T_c"] - y["thrust"], y["theta_c"] - y["theta"],
-                             y["delta_e_cmd"] - xa[ACTUATED_STATES.index("delta_e")],
-                             y["delta_T_cmd"] - xa[ACTUATED_STATES.index("delta_T")])
-            par = INIT_PARAMS.vertcat({**ACTUATED_STATES.unpack(xa),
-                                       **SETPOINTS.unpack(self.r_sym),
-                                       **CONTROLLER.unpack(self.c_sym),
-                                       **PARAMS.unpack(self.p_sym)})
-            self._init = ca.rootfinder("cl_init", "newton",
-                                       {"x": xi, "p": par, "g": res},
-                                       {"abstol": 1e-12, "max_iter": 30})
-            self.aircraft.tables.reset_queries()
         y0 = self.evaluate(CL_STATES.pack(ACTUATED_STATES.unpack(x_act),
                                           base=np.zeros(len(CL_STATES))), r, c, op.p)
         guess = INTEGRATORS.pack({
@@ -215,7 +220,7 @@ class ClosedLoop:
             "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
         par = INIT_PARAMS.pack({**ACTUATED_STATES.unpack(x_act), **SETPOINTS.unpack(r),
                                 **CONTROLLER.unpack(c), **PARAMS.unpack(op.p)})
-        sol = self._init(x0=guess, p=par)
+        sol = self.start_rootfinder()(x0=guess, p=par)
         return CL_STATES.pack({**ACTUATED_STATES.unpack(x_act),
                                **INTEGRATORS.unpack(np.array(sol["x"]).ravel())})
 

@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from hera_sym.actuated import ACTUATED_STATES
-from hera_sym.closed_loop import CL_STATES, INIT_PARAMS, INTEGRATORS, SETPOINTS
+from hera_sym.closed_loop import CL_STATES, INIT_PARAMS, SETPOINTS
 from hera_sym.controller_params import CONTROLLER
 from hera_sym.plant import PARAMS
 from hera_sym.signals import NamedVector, Signal
@@ -132,27 +132,6 @@ def phase_integrator(cl, options=None):
                          0.0, 1.0, opts)
 
 
-def bumpless_start(cl):
-    """Rootfinder of the controller integrators at a trim (as ``ClosedLoop.initial_state``):
-    ``G(x0=xi_guess, p=INIT_PARAMS) -> x = xi`` with T_c = T, theta_c = theta and the
-    inner-loop commands at the actuator positions. Differentiable in every parameter (implicit
-    function theorem), so d x0 / d c enters the gradient."""
-    y = cl.y_sym
-    xs = CL_STATES.unpack(cl.x_sym)
-    res = ca.vertcat(y["T_c"] - y["thrust"], y["theta_c"] - y["theta"],
-                     y["delta_e_cmd"] - xs["delta_e"], y["delta_T_cmd"] - xs["delta_T"])
-    resid = ca.Function("bumpless_residual", [cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym], [res])
-    xi = INTEGRATORS.sym()
-    par = INIT_PARAMS.sym()
-    pv = INIT_PARAMS.unpack(par)
-    xa = ACTUATED_STATES.vertcat({n: pv[n] for n in ACTUATED_STATES.names})
-    g = resid(ca.vertcat(xa, xi), SETPOINTS.vertcat({n: pv[n] for n in SETPOINTS.names}),
-              CONTROLLER.vertcat({n: pv[n] for n in CONTROLLER.names}),
-              PARAMS.vertcat({n: pv[n] for n in PARAMS.names}))
-    return ca.rootfinder("tuning_bumpless_start", "newton", {"x": xi, "p": par, "g": g},
-                         {"abstol": 1e-12, "max_iter": 30})
-
-
 def scenario_terms(q, duration, weights, stall_sharpness, stall_target):
     """The weighted cost terms of one scenario (MX or numbers).
 
@@ -203,7 +182,7 @@ class TrainingCost:
             if n not in CONTROLLER:
                 raise KeyError(n)
         self.integrator = phase_integrator(cl) if integrator is None else integrator
-        start = bumpless_start(cl)
+        start = cl.start_rootfinder()
         theta = ca.MX.sym("theta", len(self.names))
         cb = ca.MX.sym("c", len(CONTROLLER))
         cv = CONTROLLER.unpack(cb)
