@@ -48,7 +48,15 @@ from pathlib import Path
 
 from hera_sym.data import DEFAULT_DATASET
 from hera_sym.errors import DataError
-from hera_sym.toml_files import check_keys, check_number, read_toml, resolve, shipped
+from hera_sym.toml_files import (
+    check_keys,
+    check_number,
+    check_text,
+    data_name,
+    read_toml,
+    resolve,
+    shipped,
+)
 
 CAMPAIGN_DIR = DEFAULT_DATASET.parent / "campaigns"  # tables/campaigns, shipped in the wheel
 DEFAULT_CAMPAIGN = "stall-protection"
@@ -250,7 +258,8 @@ def load_campaign(name_or_path=None):
                             f"{lo0:g} m, highest h_final {hif:g} m)")
     dt = check_number(path, "output_step_s", raw.get("output_step_s", 1.0), 0.01, 60.0, "s")
     return Campaign(
-        name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
+        name=data_name(path, raw),
+        description=check_text(path, "description", raw.get("description", "")),
         path=path,
         runs=check_number(path, "runs", raw["runs"], 1, MAX_RUNS, "runs", integer=True),
         seed=check_number(path, "seed", raw["seed"], 0, 2**63 - 1, "", integer=True),

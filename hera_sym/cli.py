@@ -22,6 +22,13 @@ from pathlib import Path
 
 from hera_sym.data import json_safe
 from hera_sym.errors import HeraError
+from hera_sym.interrupts import (
+    Terminated,
+    casadi_interrupt_lines_dropped,
+    guard,
+    raise_terminated,
+)
+from hera_sym.outputs import MANIFEST, check_output_folder, staged_folder
 
 # largest --n-altitudes of hera envelope (the default 40 takes about 0.8 s, 1000 about 20 s)
 MAX_ENVELOPE_ALTITUDES = 1000
@@ -30,10 +37,6 @@ ENVELOPE_TABLES_DIR = "envelope_tables"  # --write-tables without DIR: under the
 
 class UsageError(HeraError):
     """A command-line flag has a bad value."""
-
-
-class Terminated(BaseException):
-    """Raised in the main thread by SIGTERM, so a command stops like on Ctrl-C."""
 
 
 def number_flag(name, positive=False):
@@ -229,8 +232,9 @@ def _sim_run(args):
     from hera_sym.scenarios import load_scenario
     from hera_sym.simulate import simulator
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario)  # its name is a plain file name (checked there)
     out_dir = Path(args.out) if args.out else Path(SIM_DIR) / scenario.name
+    check_output_folder(out_dir, "hera sim", f"--out {out_dir}")
     check_writable(out_dir.absolute().parent, f"--out {out_dir}")
     if args.controller is not None and not Path(args.controller).is_file():
         raise UsageError(f"--controller {args.controller}: file not found")
@@ -242,16 +246,15 @@ def _sim_run(args):
         lam = sim.cl.poles(res.x[0], res.setpoints[0], c)
         lam = lam[np.argsort(-lam.real)]
         out["poles"] = [{"real": float(z.real), "imag": float(z.imag)} for z in lam]
-    from hera_sym.outputs import staged_folder
-
-    with staged_folder(out_dir) as tmp:
+    with staged_folder(out_dir, "hera sim", f"--out {out_dir}") as tmp:
         res.write_csv(tmp / "timeseries.csv")
         (tmp / "summary.json").write_text(json.dumps(json_safe(out), indent=2) + "\n")
         if args.plot:
             from hera_sym.sim_plots import scenario_figures
 
             scenario_figures(ac, res, tmp)
-    out["files"] = sorted(str(out_dir / f.name) for f in out_dir.iterdir())
+    out["files"] = sorted(str(out_dir / f.name) for f in out_dir.iterdir()
+                          if f.name != MANIFEST)
     if res.error:
         if args.json:
             print(json.dumps(json_safe(out), indent=2, allow_nan=False, default=str))
@@ -330,10 +333,6 @@ def build_parser(commands=None):
     return ap
 
 
-def _terminate(signum, frame):
-    raise Terminated()
-
-
 def main(argv=None, commands=None):
     """Run one ``hera`` subcommand of ``commands`` (default :data:`COMMANDS`) with the
     arguments ``argv`` (default ``sys.argv[1:]``); returns the exit status (see the module
@@ -343,9 +342,11 @@ def main(argv=None, commands=None):
     args = ap.parse_args(argv)
     run = commands[args.command][2]
     in_main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _terminate) if in_main else None
+    old = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:
-        result = run(args)
+        # an interrupt that CasADi reported as a failure is still one, in one line
+        with casadi_interrupt_lines_dropped(), guard():
+            result = run(args)
     except Terminated:
         print(f"hera {args.command}: terminated", file=sys.stderr)
         return 143

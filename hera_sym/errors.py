@@ -28,3 +28,15 @@ class TrimError(HeraError):
         super().__init__(message)
         self.limit = limit
         self.excess = excess
+
+
+def casadi_reason(err, n=160):
+    """The informative line of a CasADi error (e.g. ``CVode returned "CV_TOO_MUCH_WORK"``):
+    its last non-empty line without the source-file prefix, at most ``n`` characters."""
+    lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+    if not lines:
+        return type(err).__name__
+    line = lines[-1]
+    if line.startswith(".../") and ": " in line:  # ".../cvodes_interface.cpp:403: CVode ..."
+        line = line.split(": ", 1)[1]
+    return line[:n]

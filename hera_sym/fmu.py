@@ -59,6 +59,7 @@ import casadi as ca
 import numpy as np
 
 from hera_sym.errors import HeraError
+from hera_sym.outputs import staged_file
 from hera_sym.signals import NamedVector, Signal
 
 FMI_VERSION = "2.0"
@@ -694,6 +695,8 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
     out = Path(default_out(what) if out is None else out)
     if out.suffix.lower() != ".fmu":
         raise FmuError(f"--out {out}: expected a file name ending in .fmu")
+    if out.is_dir():  # before the build, not after it
+        raise FmuError(f"--out {out}: is a folder, expected a file name ending in .fmu")
     plat, suffix = fmi_platform()
     compiler = find_compiler(cc)
     headers = fmi_headers_folder()
@@ -723,29 +726,16 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
                "-o", str(binary), "-lm"]
         _compile(cmd, log_path)
         t2 = time.perf_counter()
-        staged = Path(tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp",
-                                       dir=out.absolute().parent)[1])
-        try:
-            with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zf:
-                for path in sorted(p for p in tmp.rglob("*") if p.is_file()):
-                    zf.write(path, path.relative_to(tmp).as_posix())
-            os.chmod(staged, 0o666 & ~_umask())
-            os.replace(staged, out)
-        except BaseException:
-            staged.unlink(missing_ok=True)
-            raise
+        with staged_file(out) as staged, zipfile.ZipFile(staged, "w",
+                                                        zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(p for p in tmp.rglob("*") if p.is_file()):
+                zf.write(path, path.relative_to(tmp).as_posix())
     if log_path.exists():
         log_path.unlink()  # a log of an earlier failed build
     return ExportResult(path=out, model=model, guid=guid, variables=variables, platform=plat,
                         compiler=shlex.join(compiler), codegen_time_s=t1 - t0,
                         compile_time_s=t2 - t1, total_time_s=time.perf_counter() - t0,
                         size_bytes=out.stat().st_size)
-
-
-def _umask():
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 # -- replaying a hera run through the FMU -----------------------------------------------------

@@ -52,6 +52,8 @@ import numpy as np
 
 from hera_sym.data import json_safe
 from hera_sym.errors import DataError, HeraError
+from hera_sym.interrupts import raise_pending
+from hera_sym.outputs import write_text_whole
 
 RECORDS_FILE = "runs.jsonl"  # one JSON object per finished run, appended
 CAMPAIGN_FILE = "campaign.json"  # the campaign's definition and fingerprint
@@ -187,8 +189,10 @@ class Runner:
             else:
                 rec["observables"] = observe(res, sample, dict(setup.observe))
         except HeraError as err:
+            raise_pending()  # an interrupt that CasADi reported as a failure: no record
             rec["error"] = str(err)
         except Exception as err:  # noqa: BLE001 -- a run never stops the campaign
+            raise_pending()
             rec["error"] = f"{type(err).__name__}: {_first_line(err)}"
         rec["wall_time_s"] = time.perf_counter() - t_wall
         rec["worker"] = f"{socket.gethostname()}:{os.getpid()}"
@@ -701,7 +705,7 @@ def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, data
             "campaign_file": str(campaign.path) if campaign.path else None,
             "controller_file": str(campaign.controller) if campaign.controller else None,
             "dataset": str(ac.dataset.path)}
-    _write_whole(meta_path, json.dumps(json_safe(meta), indent=2) + "\n")
+    write_text_whole(meta_path, json.dumps(json_safe(meta), indent=2) + "\n")
     done = {r["index"] for r in existing}
     pending = [i for i in range(campaign.runs) if i not in done]
     setup = RunSetup(dataset=None if dataset is None else str(dataset),
@@ -733,8 +737,8 @@ def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, data
     stats["workers"] = None if scheduler else (workers or default_workers())
     stats["wall_time_s"] = time.perf_counter() - t0
     stats["out"] = str(out)
-    _write_whole(out / STATISTICS_FILE, json.dumps(json_safe(stats), indent=2) + "\n")
-    _write_whole(out / TABLE_FILE, records_csv(records))
+    write_text_whole(out / STATISTICS_FILE, json.dumps(json_safe(stats), indent=2) + "\n")
+    write_text_whole(out / TABLE_FILE, records_csv(records))
     stats["files"] = [str(out / n) for n in (RECORDS_FILE, CAMPAIGN_FILE, STATISTICS_FILE,
                                               TABLE_FILE)]
     return CampaignResult(stats, records, out)
@@ -775,12 +779,3 @@ def records_csv(records):
                 row.append("" if v is None else repr(v))
         lines.append(",".join(row))
     return "\n".join(lines) + "\n"
-
-
-def _write_whole(path, text):
-    """Write ``text`` to ``path`` through a temporary file and a rename (never half a file)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-    return path

@@ -14,6 +14,14 @@ leaves either the old set or the new one:
   every file is written in full first, then each is renamed into place (``os.replace``,
   atomic per file).
 
+A replaced folder is one of the command's own outputs, never a folder of the user's: every
+folder :func:`staged_folder` writes holds a manifest (:data:`MANIFEST`: which command wrote it
+and its files), and :func:`check_output_folder` -- called before any work is done, and again
+just before the swap -- refuses a folder that holds anything else (files the command did not
+write, another command's output), the current folder and the folders that hold it. Single
+files are written the same way by :func:`staged_file`. Nothing is published once an interrupt
+was received (:func:`hera_sym.interrupts.raise_pending`).
+
 Temporary folders left by a kill are named ``.<target>.<random>.tmp`` and can be deleted.
 """
 
@@ -21,6 +29,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import json
 import os
 import shutil
 import sys
@@ -28,6 +37,10 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from hera_sym.errors import HeraError
+from hera_sym.interrupts import raise_pending
+
+MANIFEST = ".hera-output.json"  # in every folder staged_folder writes: {"written_by", "files"}
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
 
@@ -93,8 +106,53 @@ def publish_folder(tmp, target):
     return target
 
 
+class OutputError(HeraError):
+    """An output folder or file cannot be written as asked (it holds what the command did not
+    write, it is the current folder, ...)."""
+
+
+def read_manifest(folder):
+    """``(written_by, files)`` of the manifest in ``folder``; ``(None, set())`` without one."""
+    try:
+        data = json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
+        return str(data["written_by"]), {str(n) for n in data["files"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None, set()
+
+
+def check_output_folder(target, owner, flag, new=()):
+    """Check that the command ``owner`` (e.g. ``"hera sim"``) may replace the folder
+    ``target`` whole; raises :class:`OutputError` naming ``flag`` when it may not.
+
+    It may when ``target`` does not exist, is empty, or holds only the files listed in the
+    manifest of an earlier output of ``owner`` (and the names in ``new``, the set about to be
+    published). It may not when ``target`` is a file, the current folder or a folder that
+    holds it, or holds anything else.
+    """
+    target = Path(target)
+    if target.exists() and not target.is_dir():
+        raise OutputError(f"{flag}: {target} is a file, expected a folder")
+    full, here = target.resolve(), Path.cwd().resolve()
+    if full == here or full in here.parents:
+        raise OutputError(f"{flag}: {target} is the current folder or holds it; {owner} "
+                          "replaces its output folder whole: name a new folder below it")
+    if not target.is_dir():
+        return
+    written_by, files = read_manifest(target)
+    entries = {p.name for p in target.iterdir()} - {MANIFEST}
+    if written_by is not None and written_by != owner and entries:
+        raise OutputError(f"{flag}: {target} holds the output of {written_by}, not of "
+                          f"{owner}; name another folder")
+    foreign = sorted(entries - files - set(new))
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3
+                                          else "")
+        raise OutputError(f"{flag}: {target} holds files that {owner} did not write ({shown}); "
+                          "name a new or empty folder")
+
+
 @contextmanager
-def staged_folder(target):
+def staged_folder(target, owner, flag=None):
     """Context manager: yield an empty temporary folder beside ``target``; when the block
     ends normally it replaces ``target`` whole, when it raises (or is interrupted) it is
     removed and ``target`` is untouched.
@@ -102,17 +160,64 @@ def staged_folder(target):
     Parameters
     ----------
     target : str or Path
-        The folder the set belongs in; its parent is created if needed.
+        The folder the set belongs in; its parent is created if needed. It must pass
+        :func:`check_output_folder` (call that before the work too, so none is lost).
+    owner : str
+        The command that writes the set (``"hera sim"``), recorded in the manifest.
+    flag : str, optional
+        How the user named the folder, for the messages (default ``target``).
     """
-    target = Path(target).absolute()
+    flag = flag or str(target)
+    target = Path(target).resolve()
+    check_output_folder(target, owner, flag)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temporary_folder(target.parent, target.name)
     try:
         yield tmp
+        names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
+        (tmp / MANIFEST).write_text(json.dumps({"written_by": owner, "files": names},
+                                               indent=1) + "\n", encoding="utf-8")
+        raise_pending()  # an interrupt swallowed on the way: publish nothing
+        try:
+            check_output_folder(target, owner, flag, new=names)  # changed meanwhile?
+        except OutputError as err:
+            kept = Path(tempfile.mkdtemp(prefix=f"{target.name}.new-", dir=target.parent))
+            os.rename(tmp, kept)  # onto the empty folder just made: the results are kept
+            raise OutputError(f"{err} (it changed during the run; the results are in "
+                              f"{kept})") from None
         publish_folder(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextmanager
+def staged_file(path):
+    """Context manager: yield a temporary path beside ``path`` to write one file into; when
+    the block ends normally it is renamed onto ``path`` (replaced whole, the umask's
+    permissions), when it raises (or is interrupted) it is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path} is a folder, expected a file name")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                               dir=path.absolute().parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        raise_pending()
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text_whole(path, text):
+    """Write ``text`` (UTF-8) to ``path`` whole or not at all (:func:`staged_file`)."""
+    with staged_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
 
 
 @contextmanager
@@ -125,6 +230,7 @@ def staged_files(folder):
     tmp = _temporary_folder(folder, "hera-output")
     try:
         yield tmp
+        raise_pending()
         for path in sorted(tmp.iterdir()):
             os.replace(path, folder / path.name)
     finally:

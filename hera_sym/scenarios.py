@@ -38,7 +38,15 @@ from pathlib import Path
 
 from hera_sym.data import DEFAULT_DATASET
 from hera_sym.errors import DataError
-from hera_sym.toml_files import check_keys, check_number, read_toml, resolve, shipped
+from hera_sym.toml_files import (
+    check_keys,
+    check_number,
+    check_text,
+    data_name,
+    read_toml,
+    resolve,
+    shipped,
+)
 
 SCENARIO_DIR = DEFAULT_DATASET.parent / "scenarios"  # tables/scenarios, shipped in the wheel
 MAX_DURATION_S = 6 * 3600.0
@@ -131,7 +139,8 @@ def load_scenario(name_or_path):
         raise DataError(f"{path}: expected at least one [[phase]] table")
     dt = check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
     return Scenario(
-        name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
+        name=data_name(path, raw),
+        description=check_text(path, "description", raw.get("description", "")),
         path=path,
         duration_s=check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
         output_step_s=dt,

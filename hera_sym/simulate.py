@@ -31,6 +31,8 @@ import numpy as np
 
 from hera_sym.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
 from hera_sym.controller_params import CONTROLLER
+from hera_sym.errors import casadi_reason
+from hera_sym.interrupts import guard, raise_pending
 from hera_sym.plant import PARAMS, STATES
 from hera_sym.signals import NamedVector, Signal
 from hera_sym.trim import trim
@@ -38,7 +40,9 @@ from hera_sym.trim import trim
 CHUNK_OUTPUTS = 400  # output points per integrator call
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
 JIT_VERSION = "2"  # bump when the generated library's layout changes
-DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000}
+# disable_internal_warnings: CVODES prints nothing; a failure is reported in one line
+DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
+                   "disable_internal_warnings": True}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
@@ -195,7 +199,12 @@ class Simulator:
     def run(self, scenario, c=None, p=None, x0=None, strict=False):
         """Simulate a :class:`hera_sym.scenarios.Scenario`; returns a
         :class:`SimulationResult` (``error`` set if the run stopped early, or a
-        :class:`SimulationError` with ``strict``)."""
+        :class:`SimulationError` with ``strict``). Ctrl-C or SIGTERM during the run raises
+        (:mod:`hera_sym.interrupts`), never a result."""
+        with guard():
+            return self._run(scenario, c, p, x0, strict)
+
+    def _run(self, scenario, c, p, x0, strict):
         cl = self.cl
         c = cl.controller_defaults() if c is None else np.asarray(c, float)
         p = cl.params.defaults if p is None else np.asarray(p, float)
@@ -229,9 +238,10 @@ class Simulator:
                     **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
                     "span": span}))
             except RuntimeError as err:
+                raise_pending()  # an interrupt inside CVODES comes back as an RHS failure
                 error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
                          f"(h = {self._h(x):.1f} m, V = {self._v(x):.2f} m/s): "
-                         f"{str(err).splitlines()[0][:160]}")
+                         f"{casadi_reason(err)}")
                 break
             tt = t + dt * np.arange(1, self.m + 1)
             y, q = self._eval_outputs(xf, r, c, p)

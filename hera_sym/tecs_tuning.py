@@ -61,8 +61,18 @@ import numpy as np
 
 from hera_sym.controller_params import CONTROLLER, write_controller
 from hera_sym.data import DEFAULT_DATASET
-from hera_sym.errors import DataError, HeraError
-from hera_sym.toml_files import check_keys, check_number, read_toml, resolve, shipped
+from hera_sym.errors import DataError, HeraError, casadi_reason
+from hera_sym.interrupts import raise_pending
+from hera_sym.toml_files import (
+    check_keys,
+    check_name,
+    check_number,
+    check_text,
+    data_name,
+    read_toml,
+    resolve,
+    shipped,
+)
 
 TRAINING_DIR = DEFAULT_DATASET.parent / "training"  # tables/training, shipped in the wheel
 DEFAULT_TRAINING = "tecs-core"
@@ -208,7 +218,7 @@ def load_training_set(name_or_path=None, stall_speed=None):
         where = f"scenario {i + 1}"
         check_keys(path, where, s, ("name", "description", "weight", "weights", "cost", "initial",
                    "phase"), ("name", "initial", "phase"))
-        name = str(s["name"])
+        name = check_name(path, f"{where}.name", s["name"])
         if name in names:
             raise DataError(f"{path}: {where}: name '{name}' is used twice")
         names.add(name)
@@ -243,8 +253,9 @@ def load_training_set(name_or_path=None, stall_speed=None):
                                            required=False)},
             cost={**cost, **_cost(path, f"{where} cost", s.get("cost", {}), required=False)},
             speed_mps=v0, altitude_m=h0, mass_kg=m0, phases=tuple(phases)))
-    return TrainingSet(name=str(raw.get("name", path.stem)),
-                       description=str(raw.get("description", "")), path=path,
+    return TrainingSet(name=data_name(path, raw),
+                       description=check_text(path, "description", raw.get("description", "")),
+                       path=path,
                        tune=tuple(tune), bounds=bounds, weights=weights, cost=cost,
                        scenarios=tuple(scenarios))
 
@@ -395,9 +406,10 @@ class TuningProblem:
         try:
             return fn(np.asarray(theta, float), self.c)
         except RuntimeError as err:
+            raise_pending()  # Ctrl-C or SIGTERM inside CVODES: an interrupt, not a failure
             pars = ", ".join(f"{n} = {v:.6g}" for n, v in zip(self.names, theta, strict=True))
             raise TuningError(f"the training simulation failed at {pars}: "
-                              f"{str(err).splitlines()[0][:160]}") from None
+                              f"{casadi_reason(err)}") from None
 
     def evaluate(self, theta):
         """:class:`Evaluation` of the cost at ``theta`` (one simulation of the set)."""

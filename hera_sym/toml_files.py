@@ -9,6 +9,7 @@ Every reader resolves a shipped name or a path (:func:`resolve`), reads the file
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -45,6 +46,34 @@ def read_toml(path, kind):
         raise DataError(f"{path}: not UTF-8 text, expected a TOML file") from None
     except tomllib.TOMLDecodeError as err:
         raise DataError(f"{path}: not valid TOML ({err})") from None
+
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+
+
+def check_name(path, where, value):
+    """``value`` as a name that can become a file or folder name (of at most 100 letters,
+    digits, ``.``, ``_``, ``-``, starting with a letter or digit: never empty, ``.``, ``..`` or
+    a path), refused otherwise."""
+    if not isinstance(value, str) or not _NAME.fullmatch(value):
+        raise DataError(f"{path}: {where}: {value!r} is not a plain name (1 to 100 letters, "
+                        "digits, '.', '_', '-', starting with a letter or digit)")
+    return value
+
+
+def data_name(path, raw):
+    """The ``name`` of a data file: its ``name`` key, or without one the file's stem, checked
+    by :func:`check_name` (it becomes a default output folder)."""
+    if "name" in raw:
+        return check_name(path, "name", raw["name"])
+    return check_name(path, "name (none given: the file name)", Path(path).stem)
+
+
+def check_text(path, where, value):
+    """``value`` as a string, refused otherwise (a list or table where text belongs)."""
+    if not isinstance(value, str):
+        raise DataError(f"{path}: {where}: {value!r} is not a string")
+    return value
 
 
 def check_number(path, where, value, lo, hi, unit, integer=False):

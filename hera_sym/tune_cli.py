@@ -8,8 +8,6 @@ builds its table).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 HELP = "tune the TECS core gains on a training set with the simulation's exact gradient"
@@ -41,27 +39,13 @@ def tune_args(sp):
                          "differences (2n more simulations of the training set)")
 
 
-def _write_whole(path, result):
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.absolute().parent, prefix=f".{path.name}.",
-                               suffix=".tmp")
-    os.close(fd)
-    try:
-        result.write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
-
-
 def tune_run(args):
     """Tune, write the controller file; a report (JSON object with ``--json``)."""
     import numpy as np
 
     from hera_sym.cli import UsageError, check_writable
     from hera_sym.closed_loop import closed_loop
+    from hera_sym.outputs import staged_file
     from hera_sym.plant import Aircraft
     from hera_sym.tecs_tuning import TuningProblem, load_training_set, tune
 
@@ -82,6 +66,8 @@ def tune_run(args):
     cl = closed_loop(ac)
     training = load_training_set(args.training,
                                  stall_speed=lambda h, m: float(cl.envelope.stall_speed(h, m)))
+    if training.path is not None and out.resolve() == Path(training.path).resolve():
+        raise UsageError(f"--out {out}: is the training set itself; name another file")
     problem = TuningProblem(ac, training, names, controller=cl.controller_defaults(
         args.controller))
     check = None
@@ -93,7 +79,8 @@ def tune_run(args):
                   "relative_error": float(e)} for n, a, b, e in zip(problem.names, g, fd, rel,
                                                                     strict=True)]
     res = tune(problem, max_iter=args.max_iter, gradient=args.gradient)
-    _write_whole(out, res)
+    with staged_file(out) as tmp:  # whole or not at all; nothing after an interrupt
+        res.write(tmp)
     s = res.summary()
     s["file"] = str(out)
     if check is not None:

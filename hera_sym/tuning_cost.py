@@ -125,7 +125,8 @@ def phase_integrator(cl, options=None):
     q = QUADRATURES.vertcat(cost_integrands(cl, w))
     nx = cl.x_sym.shape[0]
     both = ca.cse(span * ca.vertcat(cl.xdot_sym, q))
-    opts = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000, "quad_err_con": True}
+    opts = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000, "quad_err_con": True,
+            "disable_internal_warnings": True}  # a failure is reported in one line
     opts.update(options or {})
     return ca.integrator("tuning_phase", "cvodes",
                          {"x": cl.x_sym, "p": pp, "ode": both[:nx], "quad": both[nx:]},

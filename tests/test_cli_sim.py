@@ -23,7 +23,8 @@ def test_sim_json_keys_and_files(tmp_path, capsys):
     assert doc["duration_s"] == pytest.approx(120.0)
     assert abs(doc["final_altitude_m"] - 3010.0) < 0.2
     assert all(p["real"] < 0 for p in doc["poles"])
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [".hera-output.json", "summary.json",
+                                                    "timeseries.csv"]
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "t [s]" and "h [m]" in header and "T_c [N]" in header
     assert "theta_c [rad]" in header and "soecp [-]" in header

@@ -311,16 +311,33 @@ def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path):
     assert stable(res.statistics) == stable(ref.statistics)
 
 
-def test_ctrl_c_exits_130_and_keeps_the_records(reference, tmp_path):
+@pytest.mark.parametrize("workers,sig,code", [("2", signal.SIGINT, 130),
+                                              ("1", signal.SIGINT, 130),
+                                              ("1", signal.SIGTERM, 143)])
+def test_a_signal_exits_130_143_and_keeps_only_finished_records(reference, tmp_path, workers,
+                                                                 sig, code):
+    """Ctrl-C (to the whole group, as a terminal sends it) or SIGTERM while the campaign runs,
+    on the pool or in process (where the signal usually lands inside CVODES). The campaign
+    has 50 times the runs waited for, so it is still running when the signal comes: exit
+    130/143, no run recorded as failed, and the resume gives the uninterrupted statistics."""
     path, ref = reference
+    long_path = write_campaign(tmp_path, runs=50 * 3, name="long.toml")
     out = tmp_path / "out"
-    proc = _hera(str(path), "--workers", "2", "--out", str(out))
+    proc = _hera(str(long_path), "--workers", workers, "--out", str(out))
     _wait_for_records(out / mc.RECORDS_FILE, 3, proc)
-    os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole group
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.returncode == code, err
     assert "--resume" in err and "Traceback" not in err
-    res = mc.run_campaign(load_campaign(path), out, workers=2, resume=True)
+    kept = mc.read_records(out / mc.RECORDS_FILE)
+    assert 3 <= len(kept) < 150 and not [r for r in kept if r.get("error")]
+    assert len(err.strip().splitlines()) <= 2, err
+    # the same definition (name "small" in both files): the first RUNS runs are the reference
+    res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=2,
+                          resume=True)
     assert stable(res.statistics) == stable(ref.statistics)
 
 

@@ -25,6 +25,7 @@ from hera_sym.gain_schedule import (
     load_gain_tables,
     stale_reason,
 )
+from hera_sym.outputs import MANIFEST, OutputError
 from tuning import cli
 from tuning.export import JSBSIM_COLUMN, JSBSIM_ROW, read_jsbsim, write_all
 from tuning.schedule import check_between, designed_cell_centres, midpoints
@@ -86,7 +87,7 @@ def test_cli_json_summary(small):
     names = {f.rsplit("/", 1)[-1] for f in s["files"]}
     assert {f"{n}.csv" for n in GAIN_NAMES} | {"gains.mat", "gains_jsbsim.xml",
                                                 "records.json", "README.md"} == names
-    assert {p.name for p in out.iterdir()} == names  # the set and nothing else
+    assert {p.name for p in out.iterdir()} == names | {MANIFEST}  # the set and its manifest
 
 
 def test_outside_points_are_reported_not_crashed(small):
@@ -341,8 +342,13 @@ def test_write_replaces_the_folder_whole(small_run, tmp_path):
     shutil.copytree(out, target)
     (target / "K_thetaP.csv").write_text("left over from an older set\n")
     (target / "stray.txt").write_text("x")
-    write_all(result, target)
-    assert _bytes(target) == _bytes(out)  # the stray file went with the old set
+    before = _bytes(target)
+    with pytest.raises(OutputError, match="stray.txt"):  # not the command's: nothing deleted
+        write_all(result, target)
+    assert _bytes(target) == before
+    (target / "stray.txt").unlink()
+    write_all(result, target)  # its own older set: replaced whole
+    assert _bytes(target) == _bytes(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["gains"]  # no temporary folder
 
 
@@ -371,7 +377,7 @@ def test_default_out_is_under_the_current_folder(small_run, tmp_path, monkeypatc
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(tuning.grid, "design_grid", lambda *a, **k: small_run[3])
     s = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--json"]))
-    assert {p.name for p in (tmp_path / "gains").iterdir()} == {
+    assert {p.name for p in (tmp_path / "gains").iterdir()} - {MANIFEST} == {
         f.rsplit("/", 1)[-1] for f in s["files"]}
     assert _bytes(gains_folder()) == committed  # the bundled set is not touched
 

@@ -29,6 +29,7 @@ import sys
 from pathlib import Path
 
 from hera_sym.errors import HeraError
+from hera_sym.outputs import check_output_folder
 from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
 
 MIN_BREAKPOINTS = 4  # a cubic B-spline axis needs at least 4 breakpoints
@@ -115,7 +116,7 @@ def run(args):
     """Run ``hera gains``; returns the summary dict with ``--json``, else a short text."""
     from hera_sym.cli import check_writable
     from hera_sym.plant import Aircraft
-    from tuning.export import write_all
+    from tuning.export import OWNER, write_all
     from tuning.grid import design_grid
 
     speeds = parse_range(args.speeds, "--speeds", positive=True)
@@ -134,8 +135,7 @@ def run(args):
             raise GainsUsageError(f"--mass: {args.mass:g} kg is outside [{m0:g}, {mtom:g}] kg "
                                   "(zero-fuel mass to MTOM)")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise GainsUsageError(f"--out {out}: expected a folder, found a file")
+    check_output_folder(out, OWNER, f"--out {out}")  # a gain set of its own, or new
     # the set is written into a temporary folder beside --out: that parent must be writable
     check_writable(out.absolute().parent, f"--out {out}")  # before the design: no work lost
     if args.plots:

@@ -65,6 +65,8 @@ from hera_sym.gain_schedule import (
 )
 from hera_sym.outputs import staged_folder
 
+OWNER = "hera gains"  # the command that writes gain sets (the folders' manifest)
+
 RECORD_DIGITS = 8  # significant digits of the floats of records.json
 # keys of a GridResult summary and of a point's design that depend on the run, not the design
 RUN_KEYS = ("elapsed_s", "jobs", "files")
@@ -296,7 +298,7 @@ def write_all(result, folder):
         The files of the set, in ``folder``; also stored as ``result.files``.
     """
     folder = Path(folder)
-    with staged_folder(folder) as tmp:
+    with staged_folder(folder, OWNER) as tmp:
         for n in GAIN_NAMES:
             write_csv(tmp / GAIN_FILES[n], result.speeds_mps, result.altitudes_m, n,
                       result.gains[n])

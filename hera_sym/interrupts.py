@@ -1,0 +1,133 @@
+"""Interrupts that survive CasADi: Ctrl-C (SIGINT) and SIGTERM stay interrupts wherever they
+land.
+
+CasADi checks for signals while CVODES, IPOPT or a rootfinder runs; when one arrives it runs
+the Python handler, drops the exception the handler raised and reports a failure of the
+right-hand side instead (``CV_RHSFUNC_FAIL``, a ``RuntimeError``). Code that treats such a
+failure as an ordinary one (a failed run, a rejected trial point) would swallow the user's
+interrupt. So the handlers installed by :func:`guard` record the signal before they raise, and
+every place that turns a CasADi failure into a result calls :func:`raise_pending` first: an
+interrupt that CasADi swallowed is raised again as :class:`KeyboardInterrupt` (SIGINT) or
+:class:`Terminated` (SIGTERM), and nothing records the interrupted work as a result.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from contextlib import contextmanager
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_state = {"pending": None, "depth": 0}
+
+
+class Terminated(BaseException):
+    """SIGTERM raised as an exception, so that work stops as on Ctrl-C (exit status 143)."""
+
+
+def exception_for(signum):
+    """The exception that stands for the signal ``signum``."""
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def raise_terminated(signum, frame):
+    """A SIGTERM handler that raises :class:`Terminated` (the command line installs it)."""
+    raise Terminated()
+
+
+def pending():
+    """The signal number received inside the outermost :func:`guard` (None: none)."""
+    return _state["pending"]
+
+
+def raise_pending():
+    """Raise the interrupt received inside the open :func:`guard`, if any (call it wherever a
+    CasADi failure is about to become a result); outside a guard it does nothing."""
+    if _state["depth"] and _state["pending"] is not None:
+        raise exception_for(_state["pending"])
+
+
+def _recording(handler):
+    def record(signum, frame):
+        _state["pending"] = signum
+        handler(signum, frame)
+    record.hera_records = True
+    return record
+
+
+@contextmanager
+def guard():
+    """Context manager: while it is open, SIGINT and SIGTERM handlers that are Python
+    functions also record the signal (see the module docstring); on exit the handlers are
+    restored, and an interrupt recorded but not raised (swallowed on the way, or turned into
+    an error) is raised in its place.
+
+    Nested guards share the outermost one's record. Outside the main thread, or where a
+    signal is ignored or left to its default action, nothing is installed (the process
+    ignores the signal or dies of it: nothing is swallowed).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if _state["depth"] == 0:
+        _state["pending"] = None
+    _state["depth"] += 1
+    old = {}
+    try:
+        for s in _SIGNALS:
+            h = signal.getsignal(s)
+            if callable(h) and not getattr(h, "hera_records", False):
+                old[s] = h
+                signal.signal(s, _recording(h))
+        try:
+            yield
+        except Exception:
+            raise_pending()  # the failure was an interrupt on its way out
+            raise
+        raise_pending()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _state["depth"] -= 1
+
+
+class _WithoutCasadiInterruptLines:
+    """A text stream that forwards everything but the line CasADi prints when an interrupt
+    stops a right-hand side (``rhs failed: KeyboardInterrupt``): the command reports the
+    interrupt in its own one line."""
+
+    DROP = ("rhs failed: KeyboardInterrupt",)
+
+    def __init__(self, stream):
+        self._stream, self._line = stream, ""
+
+    def write(self, text):
+        self._line += text
+        while "\n" in self._line:
+            line, self._line = self._line.split("\n", 1)
+            if line.strip() not in self.DROP:
+                self._stream.write(line + "\n")
+        return len(text)
+
+    def flush(self):
+        if self._line and not any(d.startswith(self._line.strip()) for d in self.DROP):
+            self._stream.write(self._line)
+            self._line = ""
+        self._stream.flush()
+
+    def __getattr__(self, name):  # isatty, fileno, encoding, ...
+        return getattr(self._stream, name)
+
+
+@contextmanager
+def casadi_interrupt_lines_dropped():
+    """Context manager: ``sys.stderr`` without CasADi's own line about an interrupt (the
+    command line uses it; see :class:`_WithoutCasadiInterruptLines`)."""
+    old = sys.stderr
+    sys.stderr = _WithoutCasadiInterruptLines(old)
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        sys.stderr = old

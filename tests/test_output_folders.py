@@ -1,0 +1,183 @@
+"""Output folders: a command replaces only its own earlier output, never a user's folder, and a
+name from a data file never becomes a path outside the output root."""
+
+from __future__ import annotations
+
+import json
+import signal
+
+import pytest
+
+from hera_sym import interrupts
+from hera_sym.cli import main
+from hera_sym.errors import DataError
+from hera_sym.outputs import (
+    MANIFEST,
+    OutputError,
+    check_output_folder,
+    read_manifest,
+    staged_file,
+    staged_folder,
+)
+
+
+def _one_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_sim_into_the_current_folder_is_refused_and_deletes_nothing(tmp_path, monkeypatch,
+                                                                    capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "precious.txt").write_text("mine")
+    assert main(["sim", "decoupling-speed", "--out", "."]) == 2
+    assert "--out ." in _one_line(capsys)
+    assert (tmp_path / "precious.txt").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["precious.txt"]
+
+
+def test_sim_refuses_a_folder_with_files_it_did_not_write(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["sim", "decoupling-speed", "--out", str(out)]) == 2
+    line = _one_line(capsys)
+    assert f"--out {out}" in line and "notes.txt" in line
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_sim_replaces_its_own_output_whole(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sim", "decoupling-speed", "--out", str(out), "--plot", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)["files"]
+    assert any(f.endswith(".png") for f in first)
+    assert read_manifest(out) == ("hera sim", {p.name for p in out.iterdir()} - {MANIFEST})
+    assert main(["sim", "decoupling-speed", "--out", str(out), "--json"]) == 0
+    second = json.loads(capsys.readouterr().out)["files"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == \
+        sorted(f.rsplit("/", 1)[1] for f in second) == ["summary.json", "timeseries.csv"]
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary left beside it
+
+
+def test_one_command_does_not_replace_another_commands_output(tmp_path, capsys):
+    out = tmp_path / "gains"
+    out.mkdir()
+    (out / "K_thetaP.csv").write_text("x")
+    (out / MANIFEST).write_text(json.dumps({"written_by": "hera gains",
+                                            "files": ["K_thetaP.csv"]}))
+    assert main(["sim", "decoupling-speed", "--out", str(out)]) == 2
+    assert "hera gains" in _one_line(capsys)
+    assert (out / "K_thetaP.csv").read_text() == "x"
+
+
+@pytest.mark.parametrize("name", ["", ".", "..", "../victim", "/tmp/victim", "a/b", ".hidden",
+                                  "x" * 101])
+def test_a_scenario_name_never_becomes_a_path(tmp_path, monkeypatch, capsys, name):
+    from hera_sym.scenarios import load_scenario
+
+    monkeypatch.chdir(tmp_path)
+    text = (load_scenario("decoupling-speed").path.read_text()
+            .replace('name = "decoupling-speed"', f"name = {json.dumps(name)}"))
+    assert json.dumps(name) in text
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(DataError, match="name"):
+        load_scenario(path)
+    assert main(["sim", str(path)]) == 2
+    line = _one_line(capsys)
+    assert str(path) in line and "name" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+@pytest.mark.parametrize("kind", ["campaign", "training"])
+def test_campaign_and_training_names_are_plain_names(tmp_path, kind):
+    from hera_sym.campaign import load_campaign
+    from hera_sym.tecs_tuning import load_training_set
+
+    load, src = ((load_campaign, load_campaign("stall-protection").path) if kind == "campaign"
+                 else (load_training_set, load_training_set().path))
+    text = src.read_text()
+    head, rest = text.split("\nname = ", 1)
+    path = tmp_path / "f.toml"
+    path.write_text(head + '\nname = "../elsewhere"\n' + rest.split("\n", 1)[1])
+    with pytest.raises(DataError, match=r"name: '\.\./elsewhere' is not a plain name"):
+        load(path)
+
+
+def test_a_file_name_that_is_not_a_plain_name_needs_a_name_key(tmp_path):
+    from hera_sym.scenarios import load_scenario
+
+    path = tmp_path / "my scenario.toml"
+    path.write_text(load_scenario("decoupling-speed").path.read_text()
+                    .replace('name = "decoupling-speed"\n', ""))
+    with pytest.raises(DataError, match=r"name \(none given: the file name\)"):
+        load_scenario(path)
+
+
+def test_gains_refuses_a_foreign_folder_before_the_design(tmp_path, capsys):
+    from hera.cli import main as hera_main
+
+    out = tmp_path / "g"
+    out.mkdir()
+    (out / "thesis.tex").write_text("mine")
+    assert hera_main(["gains", "--out", str(out)]) == 2
+    assert "thesis.tex" in _one_line(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"]
+
+
+def test_the_committed_gain_set_is_an_output_of_hera_gains():
+    from hera_sym.data import DEFAULT_DATASET
+
+    folder = DEFAULT_DATASET / "gains"
+    written_by, files = read_manifest(folder)
+    assert written_by == "hera gains"
+    assert files == {p.name for p in folder.iterdir()} - {MANIFEST}
+    check_output_folder(folder, "hera gains", "--out")  # make tables may replace it
+
+
+def test_a_file_added_during_the_run_keeps_both(tmp_path):
+    target = tmp_path / "out"
+    target.mkdir()
+    with pytest.raises(OutputError, match="changed during the run"):
+        with staged_folder(target, "hera sim") as tmp:
+            (tmp / "result.csv").write_text("1")
+            (target / "added.txt").write_text("meanwhile")
+    assert sorted(p.name for p in target.iterdir()) == ["added.txt"]
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("out.new-")]
+    assert len(kept) == 1 and (kept[0] / "result.csv").read_text() == "1"
+
+
+def test_nothing_is_published_after_an_interrupt(tmp_path):
+    """A swallowed interrupt (recorded by the guard, its exception dropped on the way) stops
+    both writers before the rename."""
+    def swallowed():
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            pass
+
+    for make in (lambda: staged_folder(tmp_path / "d", "hera sim"),
+                 lambda: staged_file(tmp_path / "f.toml")):
+        with pytest.raises(KeyboardInterrupt), interrupts.guard(), make() as tmp:
+            swallowed()
+            target = tmp / "x" if tmp.is_dir() else tmp
+            target.write_text("half")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_tune_refuses_to_overwrite_its_training_set(tmp_path, capsys):
+    from hera_sym.tecs_tuning import load_training_set
+
+    path = tmp_path / "T.toml"
+    path.write_text(load_training_set().path.read_text())
+    before = path.read_text()
+    assert main(["tune", str(path), "--out", str(path)]) == 2
+    assert "training set" in _one_line(capsys)
+    assert path.read_text() == before
+
+
+def test_fmu_refuses_a_folder_before_the_build(tmp_path, capsys):
+    (tmp_path / "x.fmu").mkdir()
+    assert main(["fmu", "--out", str(tmp_path / "x.fmu")]) == 2
+    assert "is a folder" in _one_line(capsys)
