@@ -13,10 +13,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m hera_sym.demo --out out
+	$(BIN)/python -m hera_sym.cli.demo --out out
 
 test: $(STAMP)
-	$(BIN)/ruff check hera hera_sym tuning tests benchmarks tables
+	$(BIN)/ruff check hera_sym hera_gains tests benchmarks tables
 	$(BIN)/python tables/generate_uera.py --check
 	$(BIN)/python -m pytest -q
 
@@ -25,18 +25,18 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check hera hera_sym tuning tests benchmarks tables
+	$(BIN)/ruff check hera_sym hera_gains tests benchmarks tables
 
 # the committed data chain, in dependency order: dataset -> envelope tables -> gain tables.
 # No command writes into the repository unless told to: the folders are named here.
 tables: $(STAMP)
 	$(BIN)/python tables/generate_uera.py
-	$(BIN)/hera envelope --write-tables tables/uera
-	$(BIN)/hera gains --out tables/uera/gains
+	$(BIN)/hera-sym envelope --write-tables tables/uera
+	$(BIN)/hera-sym gains --out tables/uera/gains
 
 # a gain set and its plots to look at, outside the committed data
 gains: $(STAMP)
-	$(BIN)/hera gains --out out/gains --plots out/gains_plots
+	$(BIN)/hera-sym gains --out out/gains --plots out/gains_plots
 
 clean:
 	rm -rf out .pytest_cache

@@ -1,5 +1,5 @@
 """Envelope benchmarks: one envelope (40 altitudes), the envelope tables over (h, m), and the
-``hera envelope`` CLI wall time. Peer: the brute-force way, a scan of full-throttle and level
+``hera-sym envelope`` CLI wall time. Peer: the brute-force way, a scan of full-throttle and level
 trims over 200 speeds per altitude (what a hand-written loop does), at the same altitudes."""
 
 import subprocess
@@ -13,12 +13,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import median_time, report  # noqa: E402
 
 from hera_sym import Aircraft  # noqa: E402
-from hera_sym.envelope import envelope  # noqa: E402
-from hera_sym.envelope_tables import compute_envelope_tables  # noqa: E402
-from hera_sym.trim import trim_batch  # noqa: E402
+from hera_sym.analysis.envelope import envelope  # noqa: E402
+from hera_sym.analysis.envelope_tables import compute_envelope_tables  # noqa: E402
+from hera_sym.analysis.trim import trim_batch  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-HERA = Path(sys.executable).with_name("hera")
+HERA = Path(sys.executable).with_name("hera-sym")
 
 
 def scan_envelope(ac, mass, altitudes, n_speeds=200):
@@ -62,7 +62,7 @@ def main():
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import casadi"], check=True, capture_output=True)
         peer.append(time.perf_counter() - t0)
-    report("hera envelope --json (wall)", float(np.median(walls)), "python -c 'import casadi'",
+    report("hera-sym envelope --json (wall)", float(np.median(walls)), "python -c 'import casadi'",
            float(np.median(peer)), unit="s")
     print(f"  target < 8 s: {'PASS' if np.median(walls) < 8.0 else 'MISS'}")
 

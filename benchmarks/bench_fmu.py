@@ -1,5 +1,5 @@
-"""FMU export (``hera fmu``): export time, and the FMU's simulation speed in FMPy against
-``hera sim`` for the same scenario.
+"""FMU export (``hera-sym fmu``): export time, and the FMU's simulation speed in FMPy against
+``hera-sym sim`` for the same scenario.
 
 Each figure is a median over repeats next to a peer measured in the same run; ``ratio`` is
 peer time / hera time (above 1: hera's side is faster). Run with
@@ -7,14 +7,14 @@ peer time / hera time (above 1: hera's side is faster). Run with
 
 What is timed
 -------------
-* the export: :func:`hera_sym.fmu.export_fmu` of the closed loop and of the plant (model
+* the export: :func:`hera_sym.export.fmu.export_fmu` of the closed loop and of the plant (model
   functions, CasADi C code generation, model description, the system C compiler, the zip),
   with its code-generation and compile parts; peer: a warm rebuild of the closed loop and its
-  CVODES simulator (``ClosedLoop`` + ``Simulator``), what ``hera sim`` builds before it runs.
+  CVODES simulator (``ClosedLoop`` + ``Simulator``), what ``hera-sym sim`` builds before it runs.
 * each scenario (``decoupling-altitude``, ``climb-stall-protection``): ``Simulator.run``
   (initial trim, CVODES, outputs, checks) against FMPy's ``simulate_fmu`` with CVode on the
   closed-loop FMU (extracted once), started from hera's initial state with hera's setpoint
-  schedule as FMU inputs (``hera_sym.fmu.replay_inputs``), the same output interval and
+  schedule as FMU inputs (``hera_sym.export.fmu.replay_inputs``), the same output interval and
   ``relative_tolerance`` 1e-8; the largest altitude and speed differences are printed.
 * one right-hand side: ``fmi2SetContinuousStates`` + ``fmi2GetDerivatives`` through ctypes
   against a call of the CasADi function ``closed_loop.f`` from Python (both numeric, one state).
@@ -40,11 +40,11 @@ if str(HERE) not in sys.path:
 
 from timing import median_time, report  # noqa: E402
 
-from hera_sym import fmu  # noqa: E402
-from hera_sym.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
-from hera_sym.plant import Aircraft  # noqa: E402
-from hera_sym.scenarios import load_scenario  # noqa: E402
-from hera_sym.simulate import Simulator, simulator  # noqa: E402
+from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
+from hera_sym.export import fmu  # noqa: E402
+from hera_sym.model.plant import Aircraft  # noqa: E402
+from hera_sym.sim.scenarios import load_scenario  # noqa: E402
+from hera_sym.sim.simulator import Simulator, simulator  # noqa: E402
 
 REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
 EXPORT_REPEAT = 3
@@ -89,9 +89,9 @@ def _scenario_figures(ac, path, folder):
         out = run_fmu()
         dh = np.max(np.abs(np.interp(res.t, out["time"], out["h"]) - res.y["h"]))
         dv = np.max(np.abs(np.interp(res.t, out["time"], out["V"]) - res.y["V"]))
-        report(f"hera sim {name} ({res.t[-1]:.0f} s simulated)", t_hera,
+        report(f"hera-sym sim {name} ({res.t[-1]:.0f} s simulated)", t_hera,
                "FMPy CVode on the FMU", t_fmu)
-        print(f"    FMU vs hera sim: max |dh| {dh:.3g} m, max |dV| {dv:.3g} m/s "
+        print(f"    FMU vs hera-sym sim: max |dh| {dh:.3g} m, max |dV| {dv:.3g} m/s "
               f"(issue tolerances 1 m, 0.1 m/s)", flush=True)
     return unzipped
 

@@ -1,4 +1,4 @@
-"""Benchmark of ``hera gains``: time per grid point and for the default grid.
+"""Benchmark of ``hera-sym gains``: time per grid point and for the default grid.
 
 Figures (medians, each next to a peer measured in the same run):
 
@@ -31,19 +31,19 @@ def main():
     import control
     import numpy as np
 
-    from hera_sym.plant import Aircraft
-    from hera_sym.trim import trim
-    from tuning.cli import parse_range
-    from tuning.design import PitchProblem, design_point, verify
-    from tuning.grid import design_grid
-    from tuning.plants import point_plant
-    from tuning.point import design_record
-    from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
+    from hera_gains.cli import parse_range
+    from hera_gains.design import PitchProblem, design_point, verify
+    from hera_gains.grid import design_grid
+    from hera_gains.plants import point_plant
+    from hera_gains.point import design_record
+    from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
+    from hera_sym.analysis.trim import trim
+    from hera_sym.model.plant import Aircraft
 
     spec = DEFAULT_SPEC
     ac = Aircraft.load()
     mass = ac.default_mass()
-    from hera_sym.envelope import stall_speed
+    from hera_sym.analysis.envelope import stall_speed
 
     vs = {h: stall_speed(ac, h, mass).speed for _, h in POINTS}
     plants = [point_plant(ac, trim(ac, speed=v, altitude=h, mass=mass), spec) for v, h in POINTS]

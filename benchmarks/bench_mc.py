@@ -6,7 +6,8 @@ mc``.
 
 What is timed
 -------------
-* ``hera_sym.montecarlo.run_campaign`` of the first ``HERA_BENCH_MC_RUNS`` (default 200) runs
+* ``hera_sym.campaigns.montecarlo.run_campaign`` of the first ``HERA_BENCH_MC_RUNS`` (default 200)
+runs
   of the shipped ``stall-protection`` campaign into a fresh folder, complete: loading the
   aircraft, starting the workers (each builds or loads the compiled simulator once), every run
   (trim, integration, observables), the appended records, the statistics and the files.
@@ -34,8 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from timing import report, verdict  # noqa: E402
 
-from hera_sym import montecarlo as mc  # noqa: E402
-from hera_sym.campaign import load_campaign  # noqa: E402
+from hera_sym.campaigns import montecarlo as mc  # noqa: E402
+from hera_sym.campaigns.definition import load_campaign  # noqa: E402
 
 TARGET_FULL_S = 60.0
 

@@ -8,7 +8,8 @@ per simulated second. Run with ``.venv/bin/python benchmarks/bench_sim.py`` or
 What is timed
 -------------
 * ``Aircraft.load()`` on its own (excluded from the build figure).
-* the build: ``hera_sym.simulate.simulator(ac)`` the first time in the process (closed loop from
+* the build: ``hera_sym.sim.simulator.simulator(ac)`` the first time in the process (closed loop
+from
   the envelope and gain tables + the CVODES simulator), then the first ``mission`` run, which
   pays the integrator's lazy set-up (its Jacobian); a warm rebuild (``ClosedLoop`` +
   ``Simulator`` again, files in the OS cache) as a median.
@@ -55,10 +56,10 @@ if str(HERE) not in sys.path:
 
 from timing import median_time, report, verdict  # noqa: E402
 
-from hera_sym.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
-from hera_sym.plant import Aircraft  # noqa: E402
-from hera_sym.scenarios import load_scenario, shipped_scenarios  # noqa: E402
-from hera_sym.simulate import Simulator, simulator  # noqa: E402
+from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
+from hera_sym.model.plant import Aircraft  # noqa: E402
+from hera_sym.sim.scenarios import load_scenario, shipped_scenarios  # noqa: E402
+from hera_sym.sim.simulator import Simulator, simulator  # noqa: E402
 
 REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
 MISSION_TARGET_S = 0.1
@@ -223,7 +224,7 @@ def bench_build(ac):
     print("-- build (Aircraft.load excluded): a new closed loop + CVODES simulator", flush=True)
     import tempfile
 
-    from hera_sym import tables
+    from hera_sym.model import tables
 
     cached = "simulator" in str(list(ac._cache))
     t_build, (sim, c) = _timed_once(lambda: simulator(ac))

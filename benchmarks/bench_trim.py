@@ -35,13 +35,14 @@ if str(HERE) not in sys.path:
 
 from timing import median_time, report, verdict  # noqa: E402
 
-from hera_sym.plant import Aircraft  # noqa: E402
+from hera_sym.model.plant import Aircraft  # noqa: E402
 
-# ``hera_sym.trim`` and ``hera_sym.linearize`` are shadowed by functions of the same name in
+# ``hera_sym.analysis.trim`` and ``hera_sym.analysis.linearize`` are shadowed by functions of the
+# same name in
 # the package namespace, so fetch the modules explicitly.
-trim_mod = importlib.import_module("hera_sym.trim")
-eq = importlib.import_module("hera_sym.equilibrium")
-lin = importlib.import_module("hera_sym.linearize")
+trim_mod = importlib.import_module("hera_sym.analysis.trim")
+eq = importlib.import_module("hera_sym.analysis.equilibrium")
+lin = importlib.import_module("hera_sym.analysis.linearize")
 
 V0, H0 = 100.0, 3000.0
 N_BATCH = 100  # points of the batch trim + linearization figure
@@ -269,10 +270,10 @@ def _grid_breakdown(ac, v, h):
 
 # -- 5. CLI -----------------------------------------------------------------------------------
 def bench_cli():
-    print("-- CLI: hera trim --speed 100 --altitude 3000 --json (subprocess wall time)",
+    print("-- CLI: hera-sym trim --speed 100 --altitude 3000 --json (subprocess wall time)",
           flush=True)
-    exe = Path(sys.executable).parent / "hera"
-    hera = str(exe) if exe.exists() else shutil.which("hera")
+    exe = Path(sys.executable).parent / "hera-sym"
+    hera = str(exe) if exe.exists() else shutil.which("hera-sym")
     if hera is None:
         print("  hera console script not found; skipped", flush=True)
         return None
@@ -280,7 +281,7 @@ def bench_cli():
     floor = [sys.executable, "-c", "import casadi"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if out.returncode != 0:
-        print(f"  hera trim failed ({out.returncode}): {out.stderr.strip()}", flush=True)
+        print(f"  hera-sym trim failed ({out.returncode}): {out.stderr.strip()}", flush=True)
         return False
     json.loads(out.stdout)
 
@@ -292,7 +293,7 @@ def bench_cli():
 
     t_cli = median_time(run_cli, repeat=5)
     t_floor = median_time(run_floor, repeat=5)
-    report("hera trim --json, wall", t_cli, "python -c 'import casadi'", t_floor, unit="s")
+    report("hera-sym trim --json, wall", t_cli, "python -c 'import casadi'", t_floor, unit="s")
     return verdict("CLI wall time", t_cli, 2.0, unit="s")
 
 

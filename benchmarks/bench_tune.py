@@ -1,4 +1,4 @@
-"""hera tune: one cost-and-gradient evaluation over the training set against finite
+"""hera-sym tune: one cost-and-gradient evaluation over the training set against finite
 differences measured in the same run, and the whole tuning run's wall time.
 
 Run with ``.venv/bin/python benchmarks/bench_tune.py`` or ``.venv/bin/python benchmarks/run.py
@@ -6,7 +6,7 @@ tune``.
 
 What is timed
 -------------
-* the set-up: :class:`hera_sym.tecs_tuning.TuningProblem` for the shipped ``tecs-core``
+* the set-up: :class:`hera_sym.optimize.tecs_tuner.TuningProblem` for the shipped ``tecs-core``
   training set (trims, bumpless starts, the phase integrator and the cost graph);
 * one cost evaluation (every scenario simulated once, the cost as quadratures);
 * one cost and exact gradient from the integrator's adjoint sensitivities and from its
@@ -14,7 +14,7 @@ What is timed
 * peers, the same cost by finite differences: forward (n + 1 simulations of the set) and
   central (2n); the gradients are compared (relative error per parameter); then the same
   with every tunable parameter (n = 10: the TECS core and the protection's shape);
-* the whole tuning run (:func:`hera_sym.tecs_tuning.tune`, L-BFGS-B to convergence, at most
+* the whole tuning run (:func:`hera_sym.optimize.tecs_tuner.tune`, L-BFGS-B to convergence, at most
   30 iterations), once: its wall time, iterations and evaluations.
 
 ``HERA_BENCH_REPEAT`` (default 3) sets the repeats of each evaluation; ``HERA_BENCH_TUNE=0``
@@ -31,8 +31,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import median_time, report  # noqa: E402
 
-from hera_sym.plant import Aircraft  # noqa: E402
-from hera_sym.tecs_tuning import TUNABLE, TuningProblem, load_training_set, tune  # noqa: E402
+from hera_sym.model.plant import Aircraft  # noqa: E402
+from hera_sym.optimize.tecs_tuner import TUNABLE, TuningProblem, load_training_set, tune  # noqa: E402
 
 
 def main():

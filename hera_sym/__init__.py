@@ -3,20 +3,20 @@
 Quick start::
 
     from hera_sym import Aircraft
-    from hera_sym.linearize import linearize
-    from hera_sym.trim import trim
+    from hera_sym.analysis.linearize import linearize
+    from hera_sym.analysis.trim import trim
 
     ac = Aircraft.load()                      # bundled UERA dataset
     op = trim(ac, speed=100.0, altitude=3000.0, mass=26000.0)
     sys = linearize(ac, op)                   # control.StateSpace with named states
 
 The package namespace holds only names that do not shadow a submodule, so
-``import hera_sym.trim`` and ``import hera_sym.linearize`` always give the modules.
-"""
+``import hera_sym.analysis.trim`` and ``import hera_sym.analysis.linearize`` always give the
+modules. """
 
-from hera_sym.errors import DataError, HeraError, TrimError
-from hera_sym.plant import Aircraft
-from hera_sym.trim import OperatingPoint, trim_batch
+from hera_sym.analysis.trim import OperatingPoint, trim_batch
+from hera_sym.core.errors import DataError, HeraError, TrimError
+from hera_sym.model.plant import Aircraft
 
 __all__ = [
     "Aircraft",

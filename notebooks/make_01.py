@@ -45,8 +45,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hera_sym import Aircraft, TrimError, trim_batch
-from hera_sym.linearize import linearize, matrices, modes
-from hera_sym.trim import trim
+from hera_sym.analysis.linearize import linearize, matrices, modes
+from hera_sym.analysis.trim import trim
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 plt.rcParams.update({"figure.dpi": 90, "axes.grid": True, "grid.alpha": 0.3})
@@ -368,7 +368,7 @@ with altitude at a given true airspeed; its damping ratio is about 0.33–0.48 (
 altitude, and dropping near the stall where the lift slope collapses), with no stability
 augmentation. The phugoid period follows Lanchester's $\sqrt{2}\,\pi V/g$ closely (about 62 s at
 140 m/s) and its damping is light (a few per cent), as expected for a clean, efficient airframe;
-both modes are stable over the whole trimmed range. These linear models are what `tuning/`
+both modes are stable over the whole trimmed range. These linear models are what `hera_gains/`
 uses to design the scheduled inner-loop gains.
 """),
 ]

@@ -49,13 +49,13 @@ import numpy as np
 from IPython.display import display
 
 from hera_sym import Aircraft
-from hera_sym.atmosphere import density
-from hera_sym.envelope import (DESIGN_PARAMS, SERVICE_ROC, ceilings, envelope, max_speed,
+from hera_sym.model.atmosphere import density
+from hera_sym.analysis.envelope import (DESIGN_PARAMS, SERVICE_ROC, ceilings, envelope, max_speed,
                                solve_boundary, stall_speed)
-from hera_sym.envelope_schedule import (gamma_max, load_envelope_tables, protection_max_speed,
+from hera_sym.control.envelope_schedule import (gamma_max, load_envelope_tables, protection_max_speed,
                                         protection_min_speed)
-from hera_sym.plots import envelope_figure, roc_map
-from hera_sym.trim import trim_batch
+from hera_sym.plots.envelope import envelope_figure, roc_map
+from hera_sym.analysis.trim import trim_batch
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 N_ALT = 8 if SMALL else 40            # altitudes of the Fig. 16 envelope
@@ -396,7 +396,7 @@ argument, as done above.
 
 The envelope protection needs $V_{min}(h, m)$, $V_{max}(h, m)$, $V_y(h, m)$ and
 $\gamma_{max}(h, V, m)$ inside the closed loop, where an NLP solve is not an option. Each limit
-is tabulated alone (`hera envelope --write-tables DIR`) on a grid of 0–10 000 m and five masses
+is tabulated alone (`hera-sym envelope --write-tables DIR`) on a grid of 0–10 000 m and five masses
 from $m_0$ to MTOM: the 1-g stall speed $V_S$, the full-throttle minimum level speed, the
 thrust-limited maximum speed, $V_y$, and $\gamma_{max}$ over $V/V_S$. They are read back as
 B-spline interpolants (`load_envelope_tables`). The protection's $V_{min}$ is the smooth max of

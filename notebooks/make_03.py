@@ -4,7 +4,7 @@
 
 The notebook imports the installed ``hera_sym`` and ``tuning`` packages. With ``HERA_SMALL=1``
 in the environment (the tests) it designs a 4 x 4 grid in a few seconds; without it, the
-default 10 x 9 grid of ``hera gains`` (about half a minute on two cores).
+default 10 x 9 grid of ``hera-sym gains`` (about half a minute on two cores).
 """
 
 from pathlib import Path
@@ -54,13 +54,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import display
 
-from hera_sym.gain_schedule import GAIN_NAMES, load_gain_set
-from tuning.cli import parse_range
-from tuning.export import write_all
-from tuning.grid import design_grid
-from tuning.plots import corner_points, corner_steps_figure, margins_figure, surface_figure
-from tuning.schedule import check_between, designed_cell_centres
-from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
+from hera_sym.control.gain_schedule import GAIN_NAMES, load_gain_set
+from hera_gains.cli import parse_range
+from hera_gains.export import write_all
+from hera_gains.grid import design_grid
+from hera_gains.plots import corner_points, corner_steps_figure, margins_figure, surface_figure
+from hera_gains.schedule import check_between, designed_cell_centres
+from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 SPEEDS = parse_range("80:140:20" if SMALL else DEFAULT_SPEEDS, "--speeds")
@@ -81,11 +81,11 @@ print("robustness floor:", spec.floor, f"| loop delay {spec.loop_delay_s} s")
     ("md", r"""
 ## Design the grid
 
-`design_grid` is what `hera gains` runs: two worker processes, one record per point.
+`design_grid` is what `hera-sym gains` runs: two worker processes, one record per point.
 `write_all` writes the whole gain set (tables, records, `.mat`, JSBSim XML) into a folder
 beside the target and renames it into place. The set goes to a temporary folder here (the
 committed defaults in `tables/uera/gains/` are written by `make tables`, which runs
-`hera gains --out tables/uera/gains`). `hera_sym.gain_schedule` reads it back, as the
+`hera-sym gains --out tables/uera/gains`). `hera_sym.control.gain_schedule` reads it back, as the
 controller will.
 """),
     ("code", r"""
@@ -181,7 +181,7 @@ assert all(ok), [r for r in checks if not r["check"]["meets_floor"]]
     ("md", r"""
 ## Files
 
-`hera gains` writes the same files: one CSV table per gain in the dataset format
+`hera-sym gains` writes the same files: one CSV table per gain in the dataset format
 (`airspeed [m/s],altitude [m],K_thetaP [-]`), `records.json` with every point's trim, plant
 poles and zeros, gains, closed-loop poles, margins, step metrics and pass/fail, `gains.mat` for
 Simulink 2-D Lookup Table blocks (rows = airspeed breakpoints) and `gains_jsbsim.xml`, a JSBSim

@@ -3,7 +3,7 @@
     python notebooks/make_04.py
 
 The notebook imports the installed ``hera_sym`` package, simulates every shipped scenario
-(paper Sect. 4) and draws it in the paper's layouts with ``hera_sym.sim_plots``. With
+(paper Sect. 4) and draws it in the paper's layouts with ``hera_sym.plots.scenario``. With
 ``HERA_SMALL=1`` in the environment (the tests) the mission is cut after its first descent
 phase, the envelope is solved on fewer altitudes and the time histories are drawn at a lower
 resolution, so the notebook runs in well under a minute.
@@ -19,14 +19,14 @@ CELLS = [
     ("md", r"""
 # 04 — Closed-loop TECS simulations (paper Sect. 4, Figs. 6, 8–16)
 
-The TECS closed loop of `hera_sym.closed_loop` (commands generator with the envelope
+The TECS closed loop of `hera_sym.control.closed_loop` (commands generator with the envelope
 protection of Eq. 22–25, TECS core of Eq. 15–21 with the control authority allocation, the
 scheduled inner loops and the actuated 3-DoF plant) is one `casadi.Function`; the simulator
 integrates it with CVODES and is built once. Each shipped scenario (`tables/scenarios/*.toml`)
 is a sequence of altitude/airspeed setpoints started from a level trim.
 
 For each scenario of the paper this notebook runs the simulation, draws it in the paper's
-layout (`hera_sym.sim_plots`), states what the paper shows, and prints what we see — every
+layout (`hera_sym.plots.scenario`), states what the paper shows, and prints what we see — every
 number below is computed from the result in this run, not typed in. Units: SI; angles in
 degrees on the plots, thrust in kN, power in kW.
 
@@ -42,11 +42,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
 
-from hera_sym.envelope import envelope
-from hera_sym.plant import Aircraft
-from hera_sym.scenarios import load_scenario, shipped_scenarios
-from hera_sym.simulate import simulator
-from hera_sym import sim_plots as sp
+from hera_sym.analysis.envelope import envelope
+from hera_sym.model.plant import Aircraft
+from hera_sym.sim.scenarios import load_scenario, shipped_scenarios
+from hera_sym.plots import scenario as sp
+from hera_sym.sim.simulator import simulator
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 plt.rcParams["figure.dpi"] = 60 if SMALL else 90
@@ -308,7 +308,7 @@ say(f"**We see.** The fastest climb ends at {roc_res.y['V'][-1]:.1f} m/s at "
 ## Files
 
 `scenario_figures(ac, res, folder)` writes the figures suited to a scenario (the layouts
-above) as PNG and returns their paths; `hera sim SCENARIO --plot` uses it.
+above) as PNG and returns their paths; `hera-sym sim SCENARIO --plot` uses it.
 """),
     ("code", r"""
 import tempfile

@@ -26,7 +26,7 @@ mass), evaluated along the run at the current altitude and mass. Observed per ru
 $(V/V_S)_{min}$, $(V/V_S)_{final}$, $h_{max}/h_{final}$, the settling time, the fuel used and
 the time the protection was engaged ($\sigma_{V_{min}} > 0.5$).
 
-The campaign is the data file `tables/campaigns/stall-protection.toml`; `hera mc` runs the same
+The campaign is the data file `tables/campaigns/stall-protection.toml`; `hera-sym mc` runs the same
 thing from the command line. The sample of run $i$ depends on the seed and $i$ only, so the
 pilot campaign is the first runs of the full one and the campaign is extended, not restarted.
 
@@ -43,9 +43,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
 
-from hera_sym import mc_plots
-from hera_sym import montecarlo as mc
-from hera_sym.campaign import load_campaign
+from hera_sym.campaigns import montecarlo as mc
+from hera_sym.plots import campaign as mc_plots
+from hera_sym.campaigns.definition import load_campaign
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 plt.rcParams["figure.dpi"] = 60 if SMALL else 90
@@ -93,7 +93,7 @@ print(f"required by our pilot: {ss['required_runs']} runs; we run {N}")
 ## The campaign
 
 The records of the pilot are kept: `resume=True` runs only the missing indices
-(`hera mc --runs N --resume` does the same). Every finished run is one line of
+(`hera-sym mc --runs N --resume` does the same). Every finished run is one line of
 `runs.jsonl`, appended and flushed as it finishes.
 """),
     ("code", r"""

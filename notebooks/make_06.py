@@ -28,7 +28,7 @@ the cost is integrated as quadratures of the same CVODES integrator, and its gra
 from the integrator's adjoint (or forward) sensitivities, through the bumpless start at the
 trim and through every phase.
 
-The cost (`hera_sym.tuning_cost`, weights in `tables/training/tecs-core.toml`) sums, per
+The cost (`hera_sym.optimize.tecs_cost`, weights in `tables/training/tecs-core.toml`) sums, per
 scenario and averaged over time: the normalized tracking error of the stepped setpoints, the
 cross-coupling of the variable that should stay put (Sect. 4.1), the altitude overshoot, a
 barrier on a smooth minimum of V/V_S, the θ and γ comfort limits and the control activity.
@@ -50,14 +50,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
 
-from hera_sym.campaign import load_campaign
-from hera_sym.controller_params import CONTROLLER, load_controller
-from hera_sym.montecarlo import run_campaign
-from hera_sym.plant import Aircraft
-from hera_sym.scenarios import load_scenario
-from hera_sym.simulate import simulator
-from hera_sym.tecs_tuning import TuningProblem, load_training_set, tune
-from hera_sym.tuning_cost import TERMS
+from hera_sym.campaigns.definition import load_campaign
+from hera_sym.control.parameters import CONTROLLER, load_controller
+from hera_sym.campaigns.montecarlo import run_campaign
+from hera_sym.model.plant import Aircraft
+from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.simulator import simulator
+from hera_sym.optimize.tecs_tuner import TuningProblem, load_training_set, tune
+from hera_sym.optimize.tecs_cost import TERMS
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 plt.rcParams["figure.dpi"] = 60 if SMALL else 90
@@ -140,7 +140,7 @@ display(Markdown("\n".join(rows)))
 
 The decoupling steps of Sect. 4.1 (a +2 m/s speed step and a +10 m altitude step at 3000 m,
 105 m/s; the training set has its own steps elsewhere) and, at full size, the stall-protection
-climb of Sect. 4.2, simulated by `hera sim`'s simulator with the default and the tuned
+climb of Sect. 4.2, simulated by `hera-sym sim`'s simulator with the default and the tuned
 controller file.
 """),
     ("code", r"""

@@ -3,7 +3,7 @@
     python notebooks/make_07.py
 
 The notebook imports the installed ``hera_sym`` package, exports the closed loop as an FMI 2.0
-Model Exchange FMU (``hera fmu``), loads it in FMPy and runs it beside ``hera sim``. With
+Model Exchange FMU (``hera-sym fmu``), loads it in FMPy and runs it beside ``hera-sym sim``. With
 ``HERA_SMALL=1`` in the environment (the tests) it runs ``decoupling-altitude`` only (a few
 seconds, most of it the C compiler); otherwise ``climb-stall-protection`` as well.
 """
@@ -20,13 +20,13 @@ CELLS = [
 
 The paper writes every switch of its controller as a smooth function so that the flight
 mechanics and the flight control can be exported as Functional Mock-up Units for other
-platforms (Sect. 1, 4.2, 6). `hera fmu` exports the same `casadi.Function` that `hera sim`
+platforms (Sect. 1, 4.2, 6). `hera-sym fmu` exports the same `casadi.Function` that `hera-sym sim`
 integrates: CasADi generates its C code (tables, gains and envelope embedded), hera's FMI 2.0
 wrapper adds the entry points, the system C compiler builds the binary. The FMU has no event
 indicators, needs no Python and no files at run time; its inputs are the setpoints `h_c`,
 `V_c`, `track_vy`, the controller parameters are tunable parameters.
 
-From the shell: `hera fmu --out hera_closed_loop.fmu` (or `--what plant`). Here the same
+From the shell: `hera-sym fmu --out hera_closed_loop.fmu` (or `--what plant`). Here the same
 through the library, into a temporary folder. Set `HERA_SMALL=1` for one scenario only.
 """),
     ("code", r"""
@@ -40,10 +40,10 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from hera_sym.fmu import export_fmu, replay_inputs
-from hera_sym.plant import Aircraft
-from hera_sym.scenarios import load_scenario
-from hera_sym.simulate import simulator
+from hera_sym.export.fmu import export_fmu, replay_inputs
+from hera_sym.model.plant import Aircraft
+from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.simulator import simulator
 
 SMALL = os.environ.get("HERA_SMALL", "").strip() not in ("", "0")
 SCENARIOS = ["decoupling-altitude"] + ([] if SMALL else ["climb-stall-protection"])
@@ -62,9 +62,9 @@ print("inputs:", [v.name for v in md.modelVariables if v.causality == "input"])
 print("outputs:", [o.variable.name for o in md.outputs])
 """),
     ("md", r"""
-## The FMU beside `hera sim`
+## The FMU beside `hera-sym sim`
 
-`replay_inputs(res)` gives the initial state of a `hera sim` result (the bumpless start at the
+`replay_inputs(res)` gives the initial state of a `hera-sym sim` result (the bumpless start at the
 scenario's trim) as FMU start values and its setpoint schedule as FMU inputs (piecewise
 constant); FMPy integrates the FMU with CVode.
 """),
@@ -77,10 +77,10 @@ for name in SCENARIOS:
                        relative_tolerance=1e-8, output_interval=float(res.t[1] - res.t[0]),
                        start_values=start, input=inputs, output=["h", "V", "Phi", "theta"])
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
-    axes[0].plot(res.t, res.y["h"], lw=3, alpha=0.5, label="hera sim")
+    axes[0].plot(res.t, res.y["h"], lw=3, alpha=0.5, label="hera-sym sim")
     axes[0].plot(out["time"], out["h"], "k--", lw=1, label="FMU in FMPy")
     axes[0].set(xlabel="t [s]", ylabel="h [m]", title=name)
-    axes[1].plot(res.t, res.y["V"], lw=3, alpha=0.5, label="hera sim")
+    axes[1].plot(res.t, res.y["V"], lw=3, alpha=0.5, label="hera-sym sim")
     axes[1].plot(out["time"], out["V"], "k--", lw=1, label="FMU in FMPy")
     axes[1].set(xlabel="t [s]", ylabel="V [m/s]")
     dh = np.interp(res.t, out["time"], out["h"]) - res.y["h"]

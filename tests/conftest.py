@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hera_sym import Aircraft
-from hera_sym.trim import trim
+from hera_sym.analysis.trim import trim
 
 
 @pytest.fixture(scope="session")

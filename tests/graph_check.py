@@ -1,7 +1,8 @@
-"""The expression-graph walk of the tests lives in :mod:`hera_sym.graph` (``hera sim`` reports
+"""The expression-graph walk of the tests lives in :mod:`hera_sym.core.smoothness` (``hera-sym
+sim`` reports
 its count too); this module keeps the tests' import name."""
 
-from hera_sym.graph import (  # noqa: F401
+from hera_sym.core.smoothness import (  # noqa: F401
     NONSMOOTH_OP_NAMES,
     NONSMOOTH_OPS,
     call_count,

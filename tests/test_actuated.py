@@ -1,4 +1,4 @@
-"""hera_sym.actuated: the actuated plant, and the design plants tuning derives from it."""
+"""hera_sym.model.actuated: the actuated plant, and the design plants tuning derives from it."""
 
 import math
 from dataclasses import replace
@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 from graph_check import nonsmooth_operations
 
-from hera_sym.actuated import (
+from hera_gains.plants import point_plant
+from hera_gains.spec import DEFAULT_SPEC
+from hera_sym.analysis.linearize import LIN_OUTPUTS, matrices
+from hera_sym.analysis.trim import trim
+from hera_sym.model.actuated import (
     ACTUATED_STATES,
     COMMANDS,
     ActuatedPlant,
     actuated_plant,
     actuator_rates,
 )
-from hera_sym.linearize import LIN_OUTPUTS, matrices
-from hera_sym.plant import STATE_NAMES
-from hera_sym.trim import trim
-from tuning.plants import point_plant
-from tuning.spec import DEFAULT_SPEC
+from hera_sym.model.plant import STATE_NAMES
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +41,8 @@ def test_trim_is_an_equilibrium_of_the_actuated_plant(ac, plant, cruise_op):
     # the airframe part is the plant's own right-hand side at the actuator positions
     assert np.array_equal(xdot[:8], ref)
     # actuators at rest: the command clips are far from their limits here
-    assert abs(xdot[ACTUATED_STATES.index("delta_e")]) < 2e-4  # [rad/s]
-    assert abs(xdot[ACTUATED_STATES.index("delta_T")]) < 2e-5  # [1/s]
+    assert abs(ACTUATED_STATES.view(xdot).delta_e) < 2e-4  # [rad/s]
+    assert abs(ACTUATED_STATES.view(xdot).delta_T) < 2e-5  # [1/s]
 
 
 def test_lag_time_constants_from_the_jacobian(ac, plant, cruise_op):

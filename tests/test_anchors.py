@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from hera_sym.envelope import ceilings, max_speed, solve_boundary, stall_speed
-from hera_sym.trim import trim
+from hera_sym.analysis.envelope import ceilings, max_speed, solve_boundary, stall_speed
+from hera_sym.analysis.trim import trim
 
 MASS = 26000.0
 
@@ -139,7 +139,7 @@ def test_monte_carlo_box_and_ceilings(ac, m, vs, dt_vs, service, absolute):
 
 
 def test_readme_lists_the_trim_json_keys_and_the_demo_figures(ac):
-    """README claims: the `hera trim --json` key list and the cruise line of the demo."""
+    """README claims: the `hera-sym trim --json` key list and the cruise line of the demo."""
     import json
     import re
     import subprocess
@@ -149,7 +149,7 @@ def test_readme_lists_the_trim_json_keys_and_the_demo_figures(ac):
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     para = readme[readme.index("The JSON object holds"):readme.index("An infeasible request")]
     listed = set(re.findall(r"[a-z_0-9]+", para))
-    hera = Path(sys.executable).parent / "hera"  # the installed command
+    hera = Path(sys.executable).parent / "hera-sym"  # the installed command
     out = subprocess.run([str(hera), "trim", "--speed", "100", "--altitude", "3000", "--json"],
                          capture_output=True, text=True, check=True).stdout
     d = json.loads(out)

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hera_sym.atmosphere import (
+from hera_sym.model.atmosphere import (
     EARTH_RADIUS,
     cas_from_tas,
     density,

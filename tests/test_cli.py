@@ -1,4 +1,4 @@
-"""``hera trim``: JSON contract, error reporting and the installed console script."""
+"""``hera-sym trim``: JSON contract, error reporting and the installed console script."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from hera_sym.cli import main
-from hera_sym.trim import trim
+from hera_sym.analysis.trim import trim
+from hera_sym.cli.main import main
 
 TRIM_KEYS = {
     "speed_mps", "altitude_m", "mass_kg", "gamma_deg", "alpha_deg", "theta_deg",
@@ -128,10 +128,10 @@ def test_missing_speed_is_a_usage_error(capsys):
 
 
 def _console_script():
-    exe = Path(sys.executable).with_name("hera")
+    exe = Path(sys.executable).with_name("hera-sym")
     if exe.is_file():
         return str(exe)
-    found = shutil.which("hera")
+    found = shutil.which("hera-sym")
     if found is None:
         pytest.fail("console script 'hera' is not installed next to the interpreter")
     return found
@@ -164,16 +164,18 @@ def test_plot_suffix_checked_before_work(capsys):
     assert len(err) == 1 and "--plot" in err[0]
 
 
-# -- the hera console script: registry, limits, outputs, signals ---------------------------
-def test_hera_registers_gains_one_way(capsys):
-    """``hera`` (hera.cli) has the model's commands and tuning's; hera_sym.cli alone does not
-    know about gains (it never imports tuning)."""
-    from hera.cli import COMMANDS
-    from hera.cli import main as hera_main
-    from hera_sym.cli import COMMANDS as MODEL_COMMANDS
+# -- the hera-sym console script: registry, limits, outputs, signals ---------------------------
+def test_hera_sym_registers_gains_one_way(capsys):
+    """``hera-sym`` has the model's commands and hera_gains' ``gains``, found through the
+    entry point: hera_sym's own table does not name it (it never imports hera_gains)."""
+    import hera_gains.cli
+    from hera_sym.cli.main import COMMANDS, registered_commands
+    from hera_sym.cli.main import main as hera_main
 
-    assert {"trim", "envelope", "gains"} <= set(COMMANDS)
-    assert "gains" not in MODEL_COMMANDS
+    assert "gains" not in COMMANDS
+    found = registered_commands()
+    assert {"trim", "envelope", "sim", "fmu", "mc", "tune", "gains"} == set(found)
+    assert found["gains"] is hera_gains.cli.COMMAND
     with pytest.raises(SystemExit) as exc:
         hera_main(["--help"])
     assert exc.value.code == 0 and "gains" in capsys.readouterr().out
@@ -188,7 +190,7 @@ def test_hera_registers_gains_one_way(capsys):
     (["envelope", "--n-altitudes", "100000"], "--n-altitudes"),
 ])
 def test_sizes_past_the_limit_are_refused(capsys, argv, flag):
-    from hera.cli import main as hera_main
+    from hera_sym.cli.main import main as hera_main
 
     assert hera_main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -201,7 +203,7 @@ def test_writability_probe_is_unique(tmp_path):
     another's probe)."""
     import threading
 
-    from hera_sym.cli import check_writable
+    from hera_sym.cli.common import check_writable
 
     errors = []
 
@@ -248,13 +250,15 @@ def _children(pid):
                                            ("SIGTERM", 143, "terminated")])
 def test_gains_stops_on_a_signal_in_one_line(tmp_path, sig, code, word):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) or SIGTERM to the
-    parent while the workers run: one line on stderr, exit 130 / 143, no partial set."""
+    parent while the workers run: one line on stderr, exit 130 / 143, no partial set. The grid
+    (782 points, minutes of work) cannot be finished before the signal comes."""
     import os
     import signal
     import time
 
     out = tmp_path / "gains"
-    proc = subprocess.Popen([_console_script(), "gains", "--out", str(out), "--jobs", "2"],
+    proc = subprocess.Popen([_console_script(), "gains", "--out", str(out), "--jobs", "2",
+                             "--speeds", "70:160:2", "--altitudes", "0:8000:500"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=tmp_path, start_new_session=True)
     try:
@@ -274,5 +278,5 @@ def test_gains_stops_on_a_signal_in_one_line(tmp_path, sig, code, word):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == code, err
-    assert err.strip().splitlines() == [f"hera gains: {word}"], err
+    assert err.strip().splitlines() == [f"hera-sym gains: {word}"], err
     assert not out.exists() and list(tmp_path.iterdir()) == []

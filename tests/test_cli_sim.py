@@ -1,4 +1,4 @@
-"""``hera sim``: JSON keys, files, one-line errors, partial results on a failed run."""
+"""``hera-sym sim``: JSON keys, files, one-line errors, partial results on a failed run."""
 
 import json
 import subprocess
@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from hera.cli import main
+from hera_sym.cli.main import main
 
 SIM_KEYS = {"scenario", "duration_s", "range_km", "fuel_kerosene_kg", "fuel_h2_kg",
             "hybridization_mean", "min_speed_ratio_stall", "max_altitude_m", "min_altitude_m",
@@ -76,7 +76,7 @@ def test_failed_run_keeps_its_results_and_exits_nonzero(tmp_path):
                   'altitude_m = 3000.0\nmass_kg = 22005.0\n[[phase]]\naltitude_m = 3000.0\n'
                   'speed_mps = 105.0\n')
     out = tmp_path / "o"
-    proc = subprocess.run([sys.executable, "-m", "hera", "sim", str(sc), "--out", str(out),
+    proc = subprocess.run([sys.executable, "-m", "hera_sym", "sim", str(sc), "--out", str(out),
                            "--json"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
     err = proc.stderr.strip()

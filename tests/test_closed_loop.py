@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from graph_check import nonsmooth_operations
 
-from hera_sym.closed_loop import CL_STATES, SETPOINTS, closed_loop
-from hera_sym.controller_params import CONTROLLER, load_controller, write_controller
-from hera_sym.errors import DataError
-from hera_sym.gain_schedule import load_gain_set
-from hera_sym.scenarios import Phase, Scenario
-from hera_sym.simulate import simulator
-from hera_sym.trim import trim
+from hera_sym.analysis.trim import trim
+from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop
+from hera_sym.control.gain_schedule import load_gain_set
+from hera_sym.control.parameters import CONTROLLER, load_controller, write_controller
+from hera_sym.core.errors import DataError
+from hera_sym.sim.scenarios import Phase, Scenario
+from hera_sym.sim.simulator import simulator
 
 
 @pytest.fixture(scope="module")
@@ -85,13 +85,13 @@ def test_initial_state_zeroes_every_controller_and_actuator_rate(ac, cl):
     r = SETPOINTS.pack({"h_c": 3000.0, "V_c": 105.0})
     xdot = np.array(cl.f(x0, r, c, op.p)[0]).ravel()
     for name in ("u", "w", "q", "theta", "delta_e", "delta_T", "xi_e", "xi_dT"):
-        assert abs(xdot[CL_STATES.index(name)]) < 1e-9, name
+        assert abs(CL_STATES.view(xdot)[name]) < 1e-9, name
     # the TECS integrators see only the protection's tanh tail (Eq. 23-25), a steady
     # (Vdot/g)_c of 1e-5 here
     e = cl.evaluate(x0, r, c, op.p)
-    k_ti = c[CONTROLLER.index("K_TI")]
-    assert xdot[CL_STATES.index("xi_T")] == pytest.approx(k_ti * e["accel_c"], abs=1e-12)
-    assert xdot[CL_STATES.index("xi_L")] == pytest.approx(-k_ti * e["accel_c"], abs=1e-12)
+    k_ti = CONTROLLER.view(c).K_TI
+    assert CL_STATES.view(xdot).xi_T == pytest.approx(k_ti * e["accel_c"], abs=1e-12)
+    assert CL_STATES.view(xdot).xi_L == pytest.approx(-k_ti * e["accel_c"], abs=1e-12)
     assert abs(e["accel_c"]) < 2e-5
 
 
@@ -105,7 +105,7 @@ def test_positive_altitude_step_pitches_up_and_adds_thrust(ac, cl):
     after = cl.evaluate(x0, step, c, op.p)
     assert after["gamma_c"] > 0.0
     # the integrators move the commands: more thrust, nose up
-    assert xdot[CL_STATES.index("xi_T")] > 0.0 and xdot[CL_STATES.index("xi_L")] > 0.0
+    assert CL_STATES.view(xdot).xi_T > 0.0 and CL_STATES.view(xdot).xi_L > 0.0
     dt = 0.5
     x1 = x0 + dt * xdot
     later = cl.evaluate(x1, step, c, op.p)
@@ -138,7 +138,7 @@ def test_parameters_change_without_rebuilding(ac, sim):
                   speed_mps=105.0, altitude_m=3000.0, mass_kg=26000.0,
                   phases=(Phase(altitude_m=3010.0, speed_mps=105.0),))
     slow = c.copy()
-    slow[CONTROLLER.index("K")] = 0.02
+    CONTROLLER.view(slow).K = 0.02
     a, b = s.run(sc, c), s.run(sc, slow)
     assert s.integrator is integrator
     assert simulator(ac)[0] is s
@@ -152,9 +152,9 @@ def test_controller_file_overrides_and_validates(tmp_path, ac):
     user.write_text('K_TP = { value = 1.5, unit = "-" }\ntheta_c_max = { value = 12, unit = '
                     '"deg" }\n')
     got = load_controller(ac.dataset.path, user)
-    assert got[CONTROLLER.index("K_TP")] == 1.5
-    assert got[CONTROLLER.index("theta_c_max")] == pytest.approx(math.radians(12.0))
-    assert got[CONTROLLER.index("K")] == base[CONTROLLER.index("K")]
+    assert CONTROLLER.view(got).K_TP == 1.5
+    assert CONTROLLER.view(got).theta_c_max == pytest.approx(math.radians(12.0))
+    assert CONTROLLER.view(got).K == CONTROLLER.view(base).K
     # a written file reads back exactly
     out = write_controller(tmp_path / "all.toml", got)
     assert np.array_equal(load_controller(ac.dataset.path, out), got)

@@ -31,8 +31,8 @@ def test_plant_calls_only_bspline_tables(ac, name):
 
 
 def test_trim_residual_and_jacobians_are_smooth(ac):
-    from hera_sym import equilibrium as eq
-    from hera_sym.linearize import jacobian_function
+    from hera_sym.analysis import equilibrium as eq
+    from hera_sym.analysis.linearize import jacobian_function
 
     for fun in (eq.residual_function(ac, "speed"), jacobian_function(ac)):
         assert nonsmooth_operations(fun) == []
@@ -100,7 +100,7 @@ def test_helper_flags_linear_interpolant_and_accepts_bspline():
 
 
 def test_helper_accepts_smooth_replacements():
-    from hera_sym.smooth import ramp, smooth_abs, smooth_clip, smooth_max, smooth_min, step
+    from hera_sym.core.smooth import ramp, smooth_abs, smooth_clip, smooth_max, smooth_min, step
 
     fun = _sx(lambda x: ramp(x[0], 0.1) + smooth_max(x[0], x[1], 0.1)
               + smooth_min(x[0], x[1], 0.1) + smooth_clip(x[0], -1.0, 1.0, 0.1)

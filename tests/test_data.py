@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hera_sym import Aircraft, DataError
-from hera_sym.data import DEFAULT_DATASET, TABLE_SCHEMA, load_dataset
+from hera_sym.model.data import DEFAULT_DATASET, TABLE_SCHEMA, load_dataset
 
 
 # -- helpers -------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from hera_sym import Aircraft, DataError
-from hera_sym.data import (
+from hera_sym.model.data import (
     AIRCRAFT_SCHEMA,
     COLUMN_RANGES,
     DEFAULT_DATASET,

@@ -7,9 +7,7 @@ import numpy as np
 import pytest
 
 from hera_sym import Aircraft
-from hera_sym.atmosphere import G0, density
-from hera_sym.cli import main
-from hera_sym.envelope import (
+from hera_sym.analysis.envelope import (
     DESIGN_PARAMS,
     SERVICE_ROC,
     ceilings,
@@ -20,7 +18,9 @@ from hera_sym.envelope import (
     stall_speed,
     tas_from_cas,
 )
-from hera_sym.envelope_schedule import (
+from hera_sym.analysis.trim import trim, trim_batch
+from hera_sym.cli.main import main
+from hera_sym.control.envelope_schedule import (
     ENVELOPE_FILES,
     SPEED_WIDTH,
     best_climb_speed,
@@ -32,10 +32,10 @@ from hera_sym.envelope_schedule import (
     protection_max_speed,
     protection_min_speed,
 )
-from hera_sym.envelope_schedule import stall_speed as table_stall_speed
-from hera_sym.errors import DataError
-from hera_sym.plant import PARAMS
-from hera_sym.trim import trim, trim_batch
+from hera_sym.control.envelope_schedule import stall_speed as table_stall_speed
+from hera_sym.core.errors import DataError
+from hera_sym.model.atmosphere import G0, density
+from hera_sym.model.plant import PARAMS
 
 
 @pytest.fixture(scope="module")
@@ -146,8 +146,8 @@ def test_sensitivities_against_finite_differences(ac, kind, altitude):
     assert set(cases) == set(DESIGN_PARAMS) == set(b.sensitivities)
     base = ac.params.defaults
     for name, (param, step, per) in cases.items():
-        p_hi = ac.params.pack({param: base[PARAMS.index(param)] + step})
-        p_lo = ac.params.pack({param: base[PARAMS.index(param)] - step})
+        p_hi = ac.params.pack({param: PARAMS.view(base)[param] + step})
+        p_lo = ac.params.pack({param: PARAMS.view(base)[param] - step})
         # mass: the zero-fuel mass rises at fixed fuel, so the total mass rises with it
         dm = step if param == "zero_fuel_mass" else 0.0
         v_hi = solve_boundary(ac, kind, m + dm, altitude, p=p_hi, x0=b.w).value
@@ -160,7 +160,7 @@ def test_sensitivities_against_finite_differences(ac, kind, altitude):
 def test_envelope_nlp_vectors_are_named(ac):
     """The NLP's variables, parameters and constraints are the named vectors of equilibrium,
     and a boundary's fields are read from them by name."""
-    from hera_sym import equilibrium as eq
+    from hera_sym.analysis import equilibrium as eq
 
     nlp = eq.envelope_nlp(ac)
     assert nlp.size1_in("x0") == len(eq.ENV_VARS)
@@ -358,7 +358,7 @@ def test_envelope_refuses_mass_outside_limits(mass, word, capsys):
 
 
 def test_envelope_figure_draws_trajectories(ac, tmp_path):
-    from hera_sym.plots import envelope_figure
+    from hera_sym.plots.envelope import envelope_figure
 
     env = envelope(ac, 26000.0, n_altitudes=6)
     v = np.linspace(90.0, 110.0, 20)

@@ -1,8 +1,8 @@
-"""hera fmu: the FMI 2.0 Model Exchange FMUs, checked with FMPy.
+"""hera-sym fmu: the FMI 2.0 Model Exchange FMUs, checked with FMPy.
 
 The two FMUs are exported once per module (into a temporary folder). The closed-loop FMU is
 run with FMPy's CVode for two shipped scenarios, its setpoints given as FMU inputs, and
-compared with ``hera sim``; the plant FMU with fixed commands is compared with the actuated
+compared with ``hera-sym sim``; the plant FMU with fixed commands is compared with the actuated
 plant integrated natively (CasADi CVODES). Directional derivatives, FMU states, 200
 instantiate/reset/run cycles (allocations counted through the FMU's memory callbacks, and the
 resident memory before and after) and the one-line errors are checked too.
@@ -35,15 +35,16 @@ from fmpy.fmi2 import (  # noqa: E402
 )
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from hera_sym import fmu, fmu_cli  # noqa: E402
-from hera_sym.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
-from hera_sym.cli import main  # noqa: E402
-from hera_sym.closed_loop import CL_STATES, SETPOINTS, closed_loop  # noqa: E402
-from hera_sym.controller_params import CONTROLLER  # noqa: E402
-from hera_sym.plant import PARAMS  # noqa: E402
-from hera_sym.scenarios import load_scenario  # noqa: E402
-from hera_sym.simulate import simulator  # noqa: E402
-from hera_sym.trim import trim  # noqa: E402
+from hera_sym.analysis.trim import trim  # noqa: E402
+from hera_sym.cli import fmu as fmu_cli  # noqa: E402
+from hera_sym.cli.main import main  # noqa: E402
+from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop  # noqa: E402
+from hera_sym.control.parameters import CONTROLLER  # noqa: E402
+from hera_sym.export import fmu  # noqa: E402
+from hera_sym.model.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
+from hera_sym.model.plant import PARAMS  # noqa: E402
+from hera_sym.sim.scenarios import load_scenario  # noqa: E402
+from hera_sym.sim.simulator import simulator  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ("decoupling-altitude", "climb-stall-protection")
@@ -139,7 +140,7 @@ def test_controller_file_sets_the_tunable_start_values(ac, tmp_path):
     user = tmp_path / "ctl.toml"
     user.write_text('K = { value = 0.07, unit = "1/s" }\n')
     model = fmu.closed_loop_model(ac, controller_file=user)
-    assert model.tunable.defaults[CONTROLLER.index("K")] == 0.07
+    assert CONTROLLER.view(model.tunable.defaults).K == 0.07
 
 
 def test_cli_constants_match_the_library():
@@ -150,7 +151,7 @@ def test_cli_constants_match_the_library():
 
 def test_wrapper_is_package_data():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    assert "fmu_c/*.c" in cfg["tool"]["setuptools"]["package-data"]["hera_sym"]
+    assert "fmu_c/*.c" in cfg["tool"]["setuptools"]["package-data"]["hera_sym.export"]
     assert "fmi2Instantiate" in fmu.wrapper_source()
     extras = cfg["project"]["optional-dependencies"]
     assert any(d.startswith("fmpy") for d in extras["fmu"])
@@ -189,8 +190,8 @@ def test_plant_fmu_matches_the_native_plant(ac, fmus):
                                               "ode": ap.xdot_sym},
                           0.0, grid[1:], {"abstol": 1e-9, "reltol": 1e-10})
     xs = np.hstack([x0[:, None], np.array(integ(x0=x0, p=np.concatenate([u, op.p]))["xf"])])
-    h_ref = -xs[ACTUATED_STATES.index("z_E")]
-    v_ref = np.hypot(xs[ACTUATED_STATES.index("u")], xs[ACTUATED_STATES.index("w")])
+    h_ref = -ACTUATED_STATES.view(xs).z_E
+    v_ref = np.hypot(ACTUATED_STATES.view(xs).u, ACTUATED_STATES.view(xs).w)
     out = simulate_fmu(str(fmus["plant"].path), stop_time=60.0, relative_tolerance=1e-9,
                        output_interval=0.5, start_values=dict(zip(COMMANDS.names, u,
                                                                   strict=True)),
@@ -199,7 +200,7 @@ def test_plant_fmu_matches_the_native_plant(ac, fmus):
     np.testing.assert_allclose(out["time"], grid, atol=1e-9)
     assert np.max(np.abs(out["h"] - h_ref)) < 0.01
     assert np.max(np.abs(out["V"] - v_ref)) < 1e-3
-    assert np.max(np.abs(out["theta"] - xs[ACTUATED_STATES.index("theta")])) < 1e-5
+    assert np.max(np.abs(out["theta"] - ACTUATED_STATES.view(xs).theta)) < 1e-5
 
 
 class _CountingCallbacks:
@@ -243,13 +244,13 @@ def _model(res, tmp_path, callbacks=None):
 def test_derivatives_and_directional_derivatives_match_casadi(ac, fmus, tmp_path):
     cl = closed_loop(ac)
     c = cl.controller_defaults()
-    c[CONTROLLER.index("K")] *= 1.5  # a tunable parameter changed before initialization
+    CONTROLLER.view(c).K *= 1.5  # a tunable parameter changed before initialization
     op = trim(ac, speed=110.0, altitude=2500.0, mass=ac.default_mass())
     x = cl.initial_state(op, c) * (1.0 + 0.01 * np.sin(np.arange(len(CL_STATES))))
     r = SETPOINTS.pack({"h_c": 2600.0, "V_c": 115.0})
     m, vr = _model(fmus["closed-loop"], tmp_path)
     try:
-        m.setReal([vr["K"]], [c[CONTROLLER.index("K")]])
+        m.setReal([vr["K"]], [CONTROLLER.view(c).K])
         m.setReal([vr[n] for n in CL_STATES.names], list(x))
         m.setReal([vr[n] for n in SETPOINTS.names], list(r))
         m.setupExperiment(startTime=0.0)

@@ -15,9 +15,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hera_sym import interrupts
-from hera_sym.cli import main
-from hera_sym.interrupts import Terminated
+from hera_sym.cli.main import main
+from hera_sym.core import interrupts
+from hera_sym.core.interrupts import Terminated
 
 SIGNALS = [(signal.SIGINT, KeyboardInterrupt, 130, "interrupted"),
            (signal.SIGTERM, Terminated, 143, "terminated")]
@@ -93,7 +93,7 @@ def test_casadi_swallows_a_signal_and_the_guard_raises_it(sig, exc, code, word,
 
 
 def test_guard_turns_an_error_after_a_swallowed_interrupt_into_the_interrupt():
-    from hera_sym.errors import HeraError
+    from hera_sym.core.errors import HeraError
 
     F = signalling_integrator(signal.SIGINT, 1, 1, [1.0])
     with pytest.raises(KeyboardInterrupt), interrupts.guard():
@@ -107,7 +107,7 @@ def test_guard_turns_an_error_after_a_swallowed_interrupt_into_the_interrupt():
 
 
 def _patch_integrator(sim, sig):
-    from hera_sym.simulate import SIM_PARAMS, _Buffered
+    from hera_sym.sim.simulator import SIM_PARAMS, _Buffered
 
     nx = sim.cl.x_sym.shape[0]
     grid = np.linspace(0.0, 1.0, sim.m + 1)[1:]
@@ -118,7 +118,7 @@ def _patch_integrator(sim, sig):
 
 @pytest.fixture(scope="module")
 def built(ac):
-    from hera_sym.simulate import simulator
+    from hera_sym.sim.simulator import simulator
 
     return simulator(ac)
 
@@ -126,7 +126,7 @@ def built(ac):
 @pytest.mark.parametrize("sig,exc,code,word", SIGNALS)
 def test_simulator_raises_the_interrupt_instead_of_a_failed_result(built, sig, exc, code, word,
                                                                    sigterm_raises):
-    from hera_sym.scenarios import load_scenario
+    from hera_sym.sim.scenarios import load_scenario
 
     sim, c = built
     real = sim._integrate
@@ -142,7 +142,7 @@ def test_simulator_raises_the_interrupt_instead_of_a_failed_result(built, sig, e
 @pytest.mark.parametrize("sig,exc,code,word", SIGNALS)
 def test_hera_sim_interrupted_in_cvodes_exits_130_143_and_writes_nothing(
         ac, built, monkeypatch, tmp_path, capsys, sig, exc, code, word):
-    import hera_sym.simulate as simulate
+    import hera_sym.sim.simulator as simulate
 
     sim, c = built
     real = sim._integrate
@@ -153,16 +153,16 @@ def test_hera_sim_interrupted_in_cvodes_exits_130_143_and_writes_nothing(
     finally:
         sim._integrate = real
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == code and err == [f"hera sim: {word}"], err
+    assert rc == code and err == [f"hera-sym sim: {word}"], err
     assert list(tmp_path.iterdir()) == []  # no result folder, no temporary left
 
 
 def test_campaign_in_process_interrupted_in_cvodes_keeps_no_failed_record(tmp_path):
-    """``hera mc --workers 1``: the signal inside the third run's integration stops the
+    """``hera-sym mc --workers 1``: the signal inside the third run's integration stops the
     campaign; the two finished runs are recorded, the interrupted one is not recorded as a
     failure, and a resume finishes with no failure."""
-    import hera_sym.montecarlo as mc
-    from hera_sym.campaign import load_campaign
+    import hera_sym.campaigns.montecarlo as mc
+    from hera_sym.campaigns.definition import load_campaign
 
     camp = load_campaign("stall-protection").with_overrides(runs=5, seed=3)
     out = tmp_path / "out"
@@ -186,7 +186,7 @@ def test_campaign_in_process_interrupted_in_cvodes_keeps_no_failed_record(tmp_pa
 
 @pytest.mark.parametrize("sig,exc,code,word", SIGNALS[:1])
 def test_tuner_raises_the_interrupt_instead_of_rejecting_the_point(ac, sig, exc, code, word):
-    from hera_sym.tecs_tuning import TuningProblem
+    from hera_sym.optimize.tecs_tuner import TuningProblem
 
     F = signalling_integrator(sig, 1, 1, [1.0])
     pb = TuningProblem.__new__(TuningProblem)  # only _call is exercised
@@ -199,7 +199,7 @@ def test_tuner_raises_the_interrupt_instead_of_rejecting_the_point(ac, sig, exc,
 def test_hera_tune_interrupted_in_cvodes_writes_no_controller(monkeypatch, tmp_path, capsys):
     """The signal lands in the integrator of the second cost evaluation: exit 130, one line,
     no controller file (before, the untuned start was written and reported converged)."""
-    from hera_sym import tecs_tuning
+    from hera_sym.optimize import tecs_tuner as tecs_tuning
 
     real = tecs_tuning.TuningProblem._call
     calls = []
@@ -219,6 +219,6 @@ def test_hera_tune_interrupted_in_cvodes_writes_no_controller(monkeypatch, tmp_p
     out = tmp_path / "tuned.toml"
     rc = main(["tune", str(training), "--out", str(out), "--max-iter", "3"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 130 and err == ["hera tune: interrupted"], err
+    assert rc == 130 and err == ["hera-sym tune: interrupted"], err
     assert len(calls) == 2 and not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["train.toml"]

@@ -8,10 +8,10 @@ import control
 import numpy as np
 import pytest
 
-from hera_sym.linearize import LIN_OUTPUTS, linearize, matrices, modes
-from hera_sym.linearize import linearize as linearize_top
-from hera_sym.plant import INPUT_NAMES, STATE_NAMES
-from hera_sym.trim import trim
+from hera_sym.analysis.linearize import LIN_OUTPUTS, linearize, matrices, modes
+from hera_sym.analysis.linearize import linearize as linearize_top
+from hera_sym.analysis.trim import trim
+from hera_sym.model.plant import INPUT_NAMES, STATE_NAMES
 
 G = 9.80665
 # central-difference step per state [u, w, q, x_E, z_E, theta, m_ker, m_H2] and input

@@ -1,4 +1,5 @@
-"""Monte Carlo campaigns (hera_sym.campaign, hera_sym.montecarlo, hera mc).
+"""Monte Carlo campaigns (hera_sym.campaigns.definition, hera_sym.campaigns.montecarlo, hera-sym
+mc).
 
 Small campaigns (short climbs between 1000 and 3000 m, 200 s plus 0.15 s per metre climbed)
 keep the file fast; the shipped 2900-run campaign is loaded and sampled, not run.
@@ -19,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hera_sym import montecarlo as mc
-from hera_sym.campaign import load_campaign, shipped_campaigns
-from hera_sym.cli import main
-from hera_sym.errors import DataError
+from hera_sym.campaigns import montecarlo as mc
+from hera_sym.campaigns.definition import load_campaign, shipped_campaigns
+from hera_sym.cli.main import main
+from hera_sym.core.errors import DataError
 
 SMALL = """
 name = "small"
@@ -213,8 +214,8 @@ def test_initial_ratio_and_final_command(reference):
     assert math.isclose(r["commands"]["V_final_mps"],
                         r["sample"]["speed_ratio_final"] * r["commands"]["V_S_final_mps"])
     # the table V_S the runs use agrees with the envelope calculator's NLP
-    from hera_sym.envelope import stall_speed
-    from hera_sym.plant import Aircraft
+    from hera_sym.analysis.envelope import stall_speed
+    from hera_sym.model.plant import Aircraft
 
     vs = stall_speed(Aircraft.load(), r["sample"]["h_0_m"], r["sample"]["mass_kg"]).speed
     assert math.isclose(r["commands"]["V_S_0_mps"], vs, rel_tol=1e-3)
@@ -280,7 +281,7 @@ def test_resume_runs_only_the_missing_and_drops_a_cut_line(reference, tmp_path):
 
 
 def _hera(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "hera", "mc", *args],
+    return subprocess.Popen([sys.executable, "-m", "hera_sym", "mc", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, **kw)
 
@@ -291,22 +292,29 @@ def _wait_for_records(path, n, proc, timeout=120.0):
         if path.is_file() and path.read_text().count("\n") >= n:
             return
         if proc.poll() is not None:
-            pytest.fail(f"hera mc ended early: {proc.communicate()[1]}")
+            pytest.fail(f"hera-sym mc ended early: {proc.communicate()[1]}")
         time.sleep(0.05)
     pytest.fail("no records appeared")
 
 
+LONG_RUNS = 2000  # far more than the runs waited for: a campaign still running when signalled
+
+
 def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path):
+    """kill -9 of the whole group while the pool runs (the campaign is long enough that it is
+    still running), then a resume of the first RUNS runs equals the uninterrupted campaign."""
     path, ref = reference
+    long_path = write_campaign(tmp_path, runs=LONG_RUNS, name="long.toml")
     out = tmp_path / "out"
-    proc = _hera(str(path), "--workers", "2", "--out", str(out), "--json")
+    proc = _hera(str(long_path), "--workers", "2", "--out", str(out), "--json")
     _wait_for_records(out / mc.RECORDS_FILE, 4, proc)
     os.killpg(proc.pid, signal.SIGKILL)  # the main process and its workers
     proc.communicate()
     kept = mc.read_records(out / mc.RECORDS_FILE)
-    assert 4 <= len(kept) < RUNS
-    res = mc.run_campaign(load_campaign(path), out, workers=1, resume=True)
-    assert res.statistics["executed"] == RUNS - len(kept)
+    assert 4 <= len(kept) < LONG_RUNS
+    res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=1,
+                          resume=True)
+    assert res.statistics["executed"] == RUNS - len([r for r in kept if r["index"] < RUNS])
     assert observables(res.records) == observables(ref.records)
     assert stable(res.statistics) == stable(ref.statistics)
 
@@ -318,10 +326,11 @@ def test_a_signal_exits_130_143_and_keeps_only_finished_records(reference, tmp_p
                                                                  sig, code):
     """Ctrl-C (to the whole group, as a terminal sends it) or SIGTERM while the campaign runs,
     on the pool or in process (where the signal usually lands inside CVODES). The campaign
-    has 50 times the runs waited for, so it is still running when the signal comes: exit
-    130/143, no run recorded as failed, and the resume gives the uninterrupted statistics."""
+    is far longer than the runs waited for, so it is still running when the signal comes:
+    exit 130/143, no run recorded as failed, and the resume gives the uninterrupted
+    statistics."""
     path, ref = reference
-    long_path = write_campaign(tmp_path, runs=50 * 3, name="long.toml")
+    long_path = write_campaign(tmp_path, runs=LONG_RUNS, name="long.toml")
     out = tmp_path / "out"
     proc = _hera(str(long_path), "--workers", workers, "--out", str(out))
     _wait_for_records(out / mc.RECORDS_FILE, 3, proc)
@@ -333,7 +342,7 @@ def test_a_signal_exits_130_143_and_keeps_only_finished_records(reference, tmp_p
     assert proc.returncode == code, err
     assert "--resume" in err and "Traceback" not in err
     kept = mc.read_records(out / mc.RECORDS_FILE)
-    assert 3 <= len(kept) < 150 and not [r for r in kept if r.get("error")]
+    assert 3 <= len(kept) < LONG_RUNS and not [r for r in kept if r.get("error")]
     assert len(err.strip().splitlines()) <= 2, err
     # the same definition (name "small" in both files): the first RUNS runs are the reference
     res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=2,
@@ -399,7 +408,7 @@ def test_cli_json_keys_and_errors(reference, tmp_path, capsys):
 
 
 def test_figures_draw_the_data(reference):
-    from hera_sym import mc_plots
+    from hera_sym.plots import campaign as mc_plots
 
     _, res = reference
     a = res.arrays()
@@ -415,9 +424,9 @@ def test_figures_draw_the_data(reference):
 
 
 def test_controller_flag_changes_the_runs_and_guards_resume(tmp_path, capsys):
-    """hera mc --controller (e.g. a hera tune result) flies other gains; a resume with a
+    """hera-sym mc --controller (e.g. a hera-sym tune result) flies other gains; a resume with a
     different controller file than the recorded campaign is refused."""
-    from hera.cli import main
+    from hera_sym.cli.main import main
 
     slow = tmp_path / "slow.toml"
     slow.write_text('K = { value = 0.03, unit = "1/s" }\n')

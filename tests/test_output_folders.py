@@ -8,10 +8,10 @@ import signal
 
 import pytest
 
-from hera_sym import interrupts
-from hera_sym.cli import main
-from hera_sym.errors import DataError
-from hera_sym.outputs import (
+from hera_sym.cli.main import main
+from hera_sym.core import interrupts
+from hera_sym.core.errors import DataError
+from hera_sym.core.outputs import (
     MANIFEST,
     OutputError,
     check_output_folder,
@@ -52,7 +52,7 @@ def test_sim_replaces_its_own_output_whole(tmp_path, capsys):
     assert main(["sim", "decoupling-speed", "--out", str(out), "--plot", "--json"]) == 0
     first = json.loads(capsys.readouterr().out)["files"]
     assert any(f.endswith(".png") for f in first)
-    assert read_manifest(out) == ("hera sim", {p.name for p in out.iterdir()} - {MANIFEST})
+    assert read_manifest(out) == ("hera-sym sim", {p.name for p in out.iterdir()} - {MANIFEST})
     assert main(["sim", "decoupling-speed", "--out", str(out), "--json"]) == 0
     second = json.loads(capsys.readouterr().out)["files"]
     assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == \
@@ -64,17 +64,17 @@ def test_one_command_does_not_replace_another_commands_output(tmp_path, capsys):
     out = tmp_path / "gains"
     out.mkdir()
     (out / "K_thetaP.csv").write_text("x")
-    (out / MANIFEST).write_text(json.dumps({"written_by": "hera gains",
+    (out / MANIFEST).write_text(json.dumps({"written_by": "hera-sym gains",
                                             "files": ["K_thetaP.csv"]}))
     assert main(["sim", "decoupling-speed", "--out", str(out)]) == 2
-    assert "hera gains" in _one_line(capsys)
+    assert "hera-sym gains" in _one_line(capsys)
     assert (out / "K_thetaP.csv").read_text() == "x"
 
 
 @pytest.mark.parametrize("name", ["", ".", "..", "../victim", "/tmp/victim", "a/b", ".hidden",
                                   "x" * 101])
 def test_a_scenario_name_never_becomes_a_path(tmp_path, monkeypatch, capsys, name):
-    from hera_sym.scenarios import load_scenario
+    from hera_sym.sim.scenarios import load_scenario
 
     monkeypatch.chdir(tmp_path)
     text = (load_scenario("decoupling-speed").path.read_text()
@@ -92,8 +92,8 @@ def test_a_scenario_name_never_becomes_a_path(tmp_path, monkeypatch, capsys, nam
 
 @pytest.mark.parametrize("kind", ["campaign", "training"])
 def test_campaign_and_training_names_are_plain_names(tmp_path, kind):
-    from hera_sym.campaign import load_campaign
-    from hera_sym.tecs_tuning import load_training_set
+    from hera_sym.campaigns.definition import load_campaign
+    from hera_sym.optimize.tecs_tuner import load_training_set
 
     load, src = ((load_campaign, load_campaign("stall-protection").path) if kind == "campaign"
                  else (load_training_set, load_training_set().path))
@@ -106,7 +106,7 @@ def test_campaign_and_training_names_are_plain_names(tmp_path, kind):
 
 
 def test_a_file_name_that_is_not_a_plain_name_needs_a_name_key(tmp_path):
-    from hera_sym.scenarios import load_scenario
+    from hera_sym.sim.scenarios import load_scenario
 
     path = tmp_path / "my scenario.toml"
     path.write_text(load_scenario("decoupling-speed").path.read_text()
@@ -116,7 +116,7 @@ def test_a_file_name_that_is_not_a_plain_name_needs_a_name_key(tmp_path):
 
 
 def test_gains_refuses_a_foreign_folder_before_the_design(tmp_path, capsys):
-    from hera.cli import main as hera_main
+    from hera_sym.cli.main import main as hera_main
 
     out = tmp_path / "g"
     out.mkdir()
@@ -127,20 +127,20 @@ def test_gains_refuses_a_foreign_folder_before_the_design(tmp_path, capsys):
 
 
 def test_the_committed_gain_set_is_an_output_of_hera_gains():
-    from hera_sym.data import DEFAULT_DATASET
+    from hera_sym.model.data import DEFAULT_DATASET
 
     folder = DEFAULT_DATASET / "gains"
     written_by, files = read_manifest(folder)
-    assert written_by == "hera gains"
+    assert written_by == "hera-sym gains"
     assert files == {p.name for p in folder.iterdir()} - {MANIFEST}
-    check_output_folder(folder, "hera gains", "--out")  # make tables may replace it
+    check_output_folder(folder, "hera-sym gains", "--out")  # make tables may replace it
 
 
 def test_a_file_added_during_the_run_keeps_both(tmp_path):
     target = tmp_path / "out"
     target.mkdir()
     with pytest.raises(OutputError, match="changed during the run"):
-        with staged_folder(target, "hera sim") as tmp:
+        with staged_folder(target, "hera-sym sim") as tmp:
             (tmp / "result.csv").write_text("1")
             (target / "added.txt").write_text("meanwhile")
     assert sorted(p.name for p in target.iterdir()) == ["added.txt"]
@@ -157,7 +157,7 @@ def test_nothing_is_published_after_an_interrupt(tmp_path):
         except KeyboardInterrupt:
             pass
 
-    for make in (lambda: staged_folder(tmp_path / "d", "hera sim"),
+    for make in (lambda: staged_folder(tmp_path / "d", "hera-sym sim"),
                  lambda: staged_file(tmp_path / "f.toml")):
         with pytest.raises(KeyboardInterrupt), interrupts.guard(), make() as tmp:
             swallowed()
@@ -167,7 +167,7 @@ def test_nothing_is_published_after_an_interrupt(tmp_path):
 
 
 def test_tune_refuses_to_overwrite_its_training_set(tmp_path, capsys):
-    from hera_sym.tecs_tuning import load_training_set
+    from hera_sym.optimize.tecs_tuner import load_training_set
 
     path = tmp_path / "T.toml"
     path.write_text(load_training_set().path.read_text())

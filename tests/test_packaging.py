@@ -23,7 +23,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SOURCES = ["pyproject.toml", "README.md", "LICENSE", "hera", "hera_sym", "tuning", "tables"]
+SOURCES = ["pyproject.toml", "README.md", "LICENSE", "hera_sym", "hera_gains", "tables"]
+ARGO_HERA = "hera[cli]==7.1.0"  # PyPI's hera (Argo Workflows' SDK): distribution, package, command
 SKIP = shutil.ignore_patterns("__pycache__", "*.pyc", ".*", "*.egg-info", "build")
 
 
@@ -60,7 +61,7 @@ def installed(tmp_path_factory):
     if _can_build_offline():
         build.insert(5, "--no-build-isolation")
     _run(build, cwd=base)
-    (whl,) = dist.glob("hera-*.whl")
+    (whl,) = dist.glob("hera_sym-*.whl")
 
     env_dir = base / "env"
     _run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", "--without-pip",
@@ -87,13 +88,19 @@ def test_wheel_contains_the_bundled_dataset(installed):
                  "controller.toml"):
         assert data + name in names, name
     assert "hera_sym/bundled/scenarios/mission.toml" in names
-    assert "hera/cli.py" in names and "tuning/cli.py" in names
-    assert not any(n.startswith(("tests/", "notebooks/", "benchmarks/")) for n in names)
+    assert "hera_sym/cli/main.py" in names and "hera_gains/cli.py" in names
+    assert "hera_sym/export/fmu_c/fmi2_model_exchange.c" in names
+    top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert top == {"hera_sym", "hera_gains"}  # no other top-level name (no hera, no tables)
+    meta = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
+    points = zipfile.ZipFile(whl).read(meta).decode()
+    assert "hera-sym = hera_sym.cli.main:main" in points
+    assert "gains = hera_gains.cli:COMMAND" in points
 
 
-def test_installed_hera_trim_json(installed):
+def test_installed_hera_sym_trim_json(installed):
     _, env_dir, work, env = installed
-    proc = _run([env_dir / "bin" / "hera", "trim", "--speed", "100", "--altitude", "3000",
+    proc = _run([env_dir / "bin" / "hera-sym", "trim", "--speed", "100", "--altitude", "3000",
                  "--json"], cwd=work, env=env)
     res = json.loads(proc.stdout)
     assert res["speed_mps"] == 100.0 and res["altitude_m"] == 3000.0
@@ -107,14 +114,15 @@ def test_installed_import_reads_the_packaged_data(installed):
     _, env_dir, work, env = installed
     code = """
 import json
-import hera_sym, tuning, hera.cli
-from hera_sym.data import DEFAULT_DATASET
-from hera_sym.gain_schedule import load_gain_schedule
-from hera_sym.trim import trim
+import hera_sym, hera_gains, hera_sym.cli.main
+from hera_sym.model.data import DEFAULT_DATASET
+from hera_sym.control.gain_schedule import load_gain_schedule
+from hera_sym.analysis.trim import trim
 ac = hera_sym.Aircraft.load()
 op = trim(ac, speed=120.0, altitude=5000.0, mass=26000.0)
 ts = load_gain_schedule()
-print(json.dumps({"modules": [hera_sym.__file__, tuning.__file__, hera.cli.__file__],
+print(json.dumps({"modules": [hera_sym.__file__, hera_gains.__file__,
+                              hera_sym.cli.main.__file__],
                   "dataset": str(DEFAULT_DATASET), "throttle": op.throttle,
                   "K_thetaP": float(ts("K_thetaP", 120.0, 5000.0))}))
 """
@@ -132,7 +140,7 @@ def test_installed_hera_sim_reads_the_packaged_scenarios(installed):
     where the user says."""
     _, env_dir, work, env = installed
     out = work.parent / "sim_out"
-    proc = _run([env_dir / "bin" / "hera", "sim", "decoupling-altitude", "--json", "--out",
+    proc = _run([env_dir / "bin" / "hera-sym", "sim", "decoupling-altitude", "--json", "--out",
                  out], cwd=work, env=env)
     res = json.loads(proc.stdout)
     assert res["scenario"] == "decoupling-altitude" and res["nonsmooth_ops"] == 0
@@ -145,9 +153,44 @@ def test_installed_hera_fmu_builds_from_the_wheel(installed):
     """The FMU's C wrapper ships in the wheel; the export writes only the file it is given."""
     _, env_dir, work, env = installed
     out = work.parent / "plant.fmu"
-    _run([env_dir / "bin" / "hera", "fmu", "--what", "plant", "--out", out], cwd=work, env=env)
+    _run([env_dir / "bin" / "hera-sym", "fmu", "--what", "plant", "--out", out], cwd=work, env=env)
     names = set(zipfile.ZipFile(out).namelist())
     assert "modelDescription.xml" in names
     assert any(n.startswith("binaries/linux64/") and n.endswith(".so") for n in names)
     assert any(n.startswith("sources/") and n.endswith(".c") for n in names)
+    assert list(work.iterdir()) == []
+
+
+def test_argo_hera_and_hera_sym_install_side_by_side(installed, tmp_path):
+    """Argo Workflows' ``hera`` 7.1.0 from the package index, then hera-sym's wheel, into one
+    fresh environment: both import, both commands run, neither replaced a file of the other."""
+    whl, _, work, env = installed
+    env_dir = tmp_path / "both"
+    _run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", env_dir], cwd=tmp_path)
+    py = env_dir / "bin" / "python"
+    _run([py, "-m", "pip", "install", "-q", ARGO_HERA], cwd=tmp_path, env=env, timeout=600)
+    argo_files = {p.relative_to(env_dir) for p in (env_dir / "bin").iterdir()}
+    site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                     cwd=tmp_path).stdout.strip())
+    # hera-sym's dependencies from the test environment (after Argo's own, which pip installed)
+    (site / "zz_test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    _run([py, "-m", "pip", "install", "-q", "--no-deps", whl], cwd=tmp_path, env=env)
+    assert argo_files <= {p.relative_to(env_dir) for p in (env_dir / "bin").iterdir()}
+    code = """
+import json, importlib.metadata as md
+import hera, hera.workflows, hera_sym, hera_gains
+from hera.workflows import Steps, Workflow, script
+print(json.dumps({"hera": hera.__file__, "hera_sym": hera_sym.__file__,
+                  "versions": [md.version("hera"), md.version("hera-sym")],
+                  "workflow": Workflow(name="w").name}))
+"""
+    res = json.loads(_run([py, "-c", code], cwd=work, env=env).stdout)
+    assert res["versions"] == ["7.1.0", "0.1.0"] and res["workflow"] == "w"
+    assert Path(res["hera"]).parent.name == "hera" and Path(res["hera_sym"]).parent.name == \
+        "hera_sym"
+    argo = _run([env_dir / "bin" / "hera", "--help"], cwd=work, env=env)
+    assert "hera-sym" not in argo.stdout and "usage" in argo.stdout.lower()
+    ours = _run([env_dir / "bin" / "hera-sym", "trim", "--speed", "100", "--altitude", "3000",
+                 "--json"], cwd=work, env=env)
+    assert json.loads(ours.stdout)["residual_norm"] < 1e-9
     assert list(work.iterdir()) == []

@@ -9,9 +9,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hera_sym.plant import OUTPUT_UNITS, STATE_NAMES
-from hera_sym.propulsion import SPLIT_WIDTH
-from hera_sym.tables import CLIP_FRACTION  # documented width of the smooth range clip
+from hera_sym.model.plant import OUTPUT_UNITS, STATE_NAMES
+from hera_sym.model.propulsion import SPLIT_WIDTH
+from hera_sym.model.tables import CLIP_FRACTION  # documented width of the smooth range clip
 
 G = 9.80665
 R = 287.05287

@@ -1,4 +1,4 @@
-"""hera_sym.signals: named vectors packed to and from numpy, SX and MX."""
+"""hera_sym.core.signals: named vectors packed to and from numpy, SX and MX."""
 
 import math
 
@@ -6,8 +6,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hera_sym.plant import PARAMS, STATES
-from hera_sym.signals import NamedVector, Signal
+from hera_sym.core.signals import NamedVector, Signal
+from hera_sym.model.plant import PARAMS, STATES
 
 VEC = NamedVector("demo", [Signal("a", "m", 1.0), Signal("b", "rad", 2.0, lower=-1.0,
                                                              upper=3.0),
@@ -78,5 +78,31 @@ def test_plant_vectors_carry_the_dataset_defaults(ac):
 def test_fuel_remaining_outputs(ac, cruise_op):
     """What is left in each tank is an output (the simulation stops when one runs dry)."""
     out = ac.evaluate(cruise_op.x, cruise_op.u, cruise_op.p)
-    assert out["fuel_kerosene"] == cruise_op.x[STATES.index("m_ker")]
-    assert out["fuel_h2"] == cruise_op.x[STATES.index("m_H2")]
+    assert out["fuel_kerosene"] == STATES.view(cruise_op.x).m_ker
+    assert out["fuel_h2"] == STATES.view(cruise_op.x).m_H2
+
+
+def test_record_view_reads_and_writes_by_name():
+    x = VEC.pack({"a": 1.0, "b": 2.0, "c": 3.0})
+    r = VEC.view(x)
+    assert (r.a, r["b"], r.c) == (1.0, 2.0, 3.0) and list(r) == list(VEC.names)
+    r.b = 5.0
+    r["c"] *= 2.0
+    assert list(x) == [1.0, 5.0, 6.0]  # the record writes through to the array
+    batch = np.zeros((3, 4))
+    VEC.view(batch).a = np.arange(4.0)  # a 2-D array: one row per signal
+    assert list(batch[0]) == [0.0, 1.0, 2.0, 3.0] and not batch[1:].any()
+    with pytest.raises(AttributeError, match="no signal 'zz'"):
+        r.zz  # noqa: B018
+    with pytest.raises(ValueError, match="expected 3"):
+        VEC.view(np.zeros(2))
+
+
+@pytest.mark.parametrize("kind", [ca.SX, ca.MX])
+def test_record_view_of_casadi_is_read_only(kind):
+    s = VEC.sym(kind)
+    r = VEC.view(s)
+    f = ca.Function("f", [s], [r.b * 2 + r["c"]])
+    assert float(f([1.0, 2.0, 3.0])) == 7.0
+    with pytest.raises(TypeError, match="read-only"):
+        r.a = 1.0

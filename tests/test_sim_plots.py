@@ -1,4 +1,4 @@
-"""hera_sym.sim_plots: the figures draw the result's data, label every axis with its unit,
+"""hera_sym.plots.scenario: the figures draw the result's data, label every axis with its unit,
 keep activations in [0, 1], pick the layouts suited to a scenario and write the files."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hera_sym import sim_plots as sp
-from hera_sym.scenarios import load_scenario
-from hera_sym.simulate import simulator
+from hera_sym.plots import scenario as sp
+from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.simulator import simulator
 
 UNIT = re.compile(r"\[[^\]]+\]")
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -46,7 +46,7 @@ def vy_climb(sim):
 
 @pytest.fixture(scope="module")
 def env(ac, mission):
-    from hera_sym.envelope import envelope
+    from hera_sym.analysis.envelope import envelope
 
     return envelope(ac, float(mission.y["mass"][0]), n_altitudes=12)
 

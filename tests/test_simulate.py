@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from hera_sym.errors import DataError
-from hera_sym.scenarios import Phase, Scenario, load_scenario, shipped_scenarios
-from hera_sym.simulate import SimulationError, simulator
+from hera_sym.core.errors import DataError
+from hera_sym.sim.scenarios import Phase, Scenario, load_scenario, shipped_scenarios
+from hera_sym.sim.simulator import SimulationError, simulator
 
 RESULTS = {}
 
@@ -150,12 +150,12 @@ def test_a_table_left_stops_the_run(ac, sim):
     """A state outside the aircraft data (here 13.5 km, above the tables' 13 km) stops the
     run at once with the query named, instead of flying on the clipped tables."""
     s, c = sim
-    from hera_sym.closed_loop import CL_STATES
-    from hera_sym.trim import trim
+    from hera_sym.analysis.trim import trim
+    from hera_sym.control.closed_loop import CL_STATES
 
     op = trim(ac, speed=105.0, altitude=3000.0, mass=26000.0)
     x0 = s.cl.initial_state(op, c)
-    x0[CL_STATES.index("z_E")] = -13500.0
+    CL_STATES.view(x0).z_E = -13500.0
     sc = Scenario(name="high", description="", path=None, duration_s=100.0, output_step_s=0.5,
                   speed_mps=105.0, altitude_m=13500.0, mass_kg=26000.0,
                   phases=(Phase(altitude_m=13500.0, speed_mps=105.0),))
@@ -227,7 +227,7 @@ def test_initial_fuel_load_from_the_scenario(ac, sim, tmp_path):
 def test_toml_readers_share_their_checks(tmp_path):
     """One reader for every small TOML file: the same one-line errors for a missing file, a
     bad byte, broken TOML, an unknown key and a number out of range."""
-    from hera_sym.toml_files import check_keys, check_number, read_toml, resolve
+    from hera_sym.core.toml_files import check_keys, check_number, read_toml, resolve
 
     with pytest.raises(DataError, match="scenario file not found"):
         read_toml(tmp_path / "nope.toml", "scenario file")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from graph_check import nonsmooth_operations
 
-from hera_sym.smooth import ramp, smooth_abs, smooth_clip, smooth_max, smooth_min, step
+from hera_sym.core.smooth import ramp, smooth_abs, smooth_clip, smooth_max, smooth_min, step
 
 HUGE = (1e308, -1e308, 1.7e308, -1.7e308)
 

@@ -1,4 +1,4 @@
-"""hera tune: the training set's loader, the exact gradient against central finite
+"""hera-sym tune: the training set's loader, the exact gradient against central finite
 differences, a tiny optimization within its bounds, and the controller file it writes."""
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from hera_sym.cli import main
-from hera_sym.controller_params import CONTROLLER, load_controller
-from hera_sym.errors import DataError
-from hera_sym.plant import Aircraft
-from hera_sym.tecs_tuning import (
+from hera_sym.cli.main import main
+from hera_sym.control.parameters import CONTROLLER, load_controller
+from hera_sym.core.errors import DataError
+from hera_sym.model.plant import Aircraft
+from hera_sym.optimize.tecs_tuner import (
     TUNABLE,
     TuningProblem,
     load_training_set,
@@ -181,7 +181,7 @@ def test_optimizer_stops_on_a_bound(ac, tmp_path):
                                              "upper = 0.032"))
     ts = load_training_set(path)
     c = load_controller(ac.dataset.path)
-    c[CONTROLLER.index("K")] = 0.025
+    CONTROLLER.view(c).K = 0.025
     pb = TuningProblem(ac, ts, ("K",), controller=c)
     res = tune(pb, max_iter=5)
     assert res.theta[0] == pytest.approx(0.032, abs=1e-12)

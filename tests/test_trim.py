@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hera_sym import OperatingPoint, TrimError, trim_batch
-from hera_sym.envelope import stall_speed
-from hera_sym.trim import RESIDUAL_TOL, trim, trim_sensitivity
+from hera_sym.analysis.envelope import stall_speed
+from hera_sym.analysis.trim import RESIDUAL_TOL, trim, trim_sensitivity
 
 G = 9.80665
 
@@ -147,8 +147,8 @@ def test_trim_variants_round_trip(ac, speed, gamma_deg):
 def test_trim_parameter_vectors_are_packed_by_name(ac, cruise_op):
     """P and zfree of every variant are filled by name (equilibrium.pack_op / pack_free), for
     one point and for a batch, and trim_values reads the five trim variables back."""
-    from hera_sym import equilibrium as eq
-    from hera_sym.plant import PARAMS, STATES
+    from hera_sym.analysis import equilibrium as eq
+    from hera_sym.model.plant import PARAMS, STATES
 
     p = ac.params.pack({"wing_area": 70.0, "lift_scale": 1.1})
     vals = {"V": 120.0, "gamma": 0.01, "delta_T": 0.6, "altitude": 3000.0, "m_ker": 2000.0,
@@ -321,7 +321,7 @@ def test_stall_speed_anchors(ac):
 # -- review follow-ups: free-speed limits, throttle range, overspeed advisories ----------------
 def test_free_speed_below_minimum_power_names_thrust(ac):
     """A throttle too low to hold gamma at any speed names the least throttle that can."""
-    from hera_sym.envelope import solve_boundary
+    from hera_sym.analysis.envelope import solve_boundary
 
     least = solve_boundary(ac, "min_throttle", 26000.0, 3000.0, gamma=0.0)
     with pytest.raises(TrimError) as info:
@@ -352,7 +352,7 @@ def test_overspeed_is_an_advisory_not_an_error(ac):
 
 
 def test_above_the_ceiling_is_named(ac):
-    from hera_sym.envelope import ceilings
+    from hera_sym.analysis.envelope import ceilings
 
     top = ceilings(ac, 26000.0)[1].value
     with pytest.raises(TrimError) as info:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hera_sym import TrimError
-from hera_sym.trim import GAMMA_LIMIT, RESIDUAL_TOL, trim
+from hera_sym.analysis.trim import GAMMA_LIMIT, RESIDUAL_TOL, trim
 
 CLASSIFIED = {"thrust", "idle", "stall", "elevator", "data range", "mass"}
 

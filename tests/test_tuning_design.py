@@ -1,4 +1,4 @@
-"""tuning.design, tuning.plants, tuning.smoothing: known answers and cross-checks."""
+"""hera_gains.design, hera_gains.plants, hera_gains.smoothing: known answers and cross-checks."""
 
 import math
 from dataclasses import replace
@@ -7,9 +7,8 @@ import control
 import numpy as np
 import pytest
 
-from hera_sym.errors import HeraError
-from tuning.cli import GainsUsageError, parse_range
-from tuning.design import (
+from hera_gains.cli import GainsUsageError, parse_range
+from hera_gains.design import (
     PitchProblem,
     control_margins,
     design_point,
@@ -18,9 +17,10 @@ from tuning.design import (
     throttle_pi,
     verify,
 )
-from tuning.plants import Gains, PointPlant
-from tuning.smoothing import FillError, smooth_fill, smooth_fill_log
-from tuning.spec import DEFAULT_SPEC
+from hera_gains.plants import Gains, PointPlant
+from hera_gains.smoothing import FillError, smooth_fill, smooth_fill_log
+from hera_gains.spec import DEFAULT_SPEC
+from hera_sym.core.errors import HeraError
 
 
 def synthetic_plant(inertia_gain=4.0, thrust_gain=30000.0, delay=0.0):
@@ -106,9 +106,9 @@ def test_step_response_matches_python_control():
 
 @pytest.fixture(scope="module")
 def real_point():
-    from hera_sym.plant import Aircraft
-    from hera_sym.trim import trim
-    from tuning.plants import point_plant
+    from hera_gains.plants import point_plant
+    from hera_sym.analysis.trim import trim
+    from hera_sym.model.plant import Aircraft
 
     ac = Aircraft.load()
     op = trim(ac, speed=110.0, altitude=3000.0, mass=ac.default_mass())

@@ -1,5 +1,6 @@
-"""tuning.grid, tuning.export, tuning.schedule, tuning.cli on a small grid, the gain-set
-reader hera_sym.gain_schedule, and the committed default tables."""
+"""hera_gains.grid, hera_gains.export, hera_gains.schedule, hera_gains.cli on a small grid, the
+gain-set
+reader hera_sym.control.gain_schedule, and the committed default tables."""
 
 import argparse
 import json
@@ -11,9 +12,11 @@ import pytest
 from scipy.interpolate import RegularGridInterpolator
 from scipy.io import loadmat
 
-from hera_sym.data import load_table
-from hera_sym.errors import DataError, HeraError
-from hera_sym.gain_schedule import (
+from hera_gains import cli
+from hera_gains.export import JSBSIM_COLUMN, JSBSIM_ROW, read_jsbsim, write_all
+from hera_gains.schedule import check_between, designed_cell_centres, midpoints
+from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
+from hera_sym.control.gain_schedule import (
     GAIN_FILES,
     GAIN_NAMES,
     GAIN_UNITS,
@@ -25,11 +28,9 @@ from hera_sym.gain_schedule import (
     load_gain_tables,
     stale_reason,
 )
-from hera_sym.outputs import MANIFEST, OutputError
-from tuning import cli
-from tuning.export import JSBSIM_COLUMN, JSBSIM_ROW, read_jsbsim, write_all
-from tuning.schedule import check_between, designed_cell_centres, midpoints
-from tuning.spec import DEFAULT_ALTITUDES, DEFAULT_SPEC, DEFAULT_SPEEDS
+from hera_sym.core.errors import DataError, HeraError
+from hera_sym.core.outputs import MANIFEST, OutputError
+from hera_sym.model.data import load_table
 
 # 80 m/s is below 1.1 V_S from 3000 m up and cannot be trimmed at 6000 m: outside points
 SPEEDS = "80:140:20"
@@ -48,8 +49,8 @@ def make_args(argv):
 
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
-    """``hera gains`` on the small grid: (folder, JSON summary, GainSet, GridResult)."""
-    import tuning.grid
+    """``hera-sym gains`` on the small grid: (folder, JSON summary, GainSet, GridResult)."""
+    import hera_gains.grid
 
     out = tmp_path_factory.mktemp("gains") / "set"
     results = []
@@ -58,9 +59,9 @@ def small_run(tmp_path_factory):
         results.append(design_grid(*args, **kwargs))
         return results[-1]
 
-    design_grid = tuning.grid.design_grid
+    design_grid = hera_gains.grid.design_grid
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(tuning.grid, "design_grid", capture)
+        mp.setattr(cli, "design_grid", capture)
         summary = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--out",
                                      str(out), "--json"]))
     return out, summary, load_gain_set(out), results[0]
@@ -222,8 +223,8 @@ def test_records_json_is_complete(small):
 
 
 def test_design_record_outside_the_data_is_reported():
-    from hera_sym.plant import Aircraft
-    from tuning.point import design_record
+    from hera_gains.point import design_record
+    from hera_sym.model.plant import Aircraft
 
     ac = Aircraft.load()
     rec = design_record(ac, 120.0, 30000.0, ac.default_mass(), float("nan"), DEFAULT_SPEC)
@@ -231,7 +232,7 @@ def test_design_record_outside_the_data_is_reported():
 
 
 def test_grid_with_no_flyable_point_is_an_error():
-    from tuning.grid import GridError, design_grid
+    from hera_gains.grid import GridError, design_grid
 
     with pytest.raises(GridError) as err:
         design_grid([30.0, 35.0, 40.0, 45.0], [0.0, 1000.0, 2000.0, 3000.0], jobs=1)
@@ -286,7 +287,7 @@ def test_committed_gains_are_smooth():
 
 def test_committed_tables_belong_to_the_dataset():
     """Fails when the aircraft data changed after the gains were designed: regenerate the
-    defaults with 'hera gains' (python -m tuning.cli)."""
+    defaults with 'hera-sym gains' (python -m hera_gains.cli)."""
     assert stale_reason() == ""
 
 
@@ -294,7 +295,7 @@ def test_cli_module_is_light():
     import subprocess
     import sys
 
-    code = ("import sys, tuning.cli; print(any(m in sys.modules for m in "
+    code = ("import sys, hera_gains.cli; print(any(m in sys.modules for m in "
             "('control', 'matplotlib', 'scipy.optimize')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
@@ -302,7 +303,7 @@ def test_cli_module_is_light():
 
 
 def test_no_progress_bar_off_a_terminal():
-    from tuning.grid import _NoBar, _progress_bar
+    from hera_gains.grid import _NoBar, _progress_bar
 
     assert isinstance(_progress_bar(False, "x", 3), _NoBar)
 
@@ -329,7 +330,7 @@ def test_written_set_has_no_run_dependent_bytes(small_run, tmp_path):
     write_all(result, tmp_path / "again")
     assert _bytes(tmp_path / "again") == _bytes(out)
     mat = (out / "gains.mat").read_bytes()[:116]
-    assert mat.startswith(b"MATLAB 5.0 MAT-file, written by hera gains")
+    assert mat.startswith(b"MATLAB 5.0 MAT-file, written by hera-sym gains")
     assert b"Created on" not in mat
     text = (out / RECORDS_FILE).read_text()
     for key in ('"elapsed_s"', '"time_s"', '"jobs"'):
@@ -353,7 +354,7 @@ def test_write_replaces_the_folder_whole(small_run, tmp_path):
 
 
 def test_failed_write_leaves_the_old_set(small_run, tmp_path, monkeypatch):
-    import tuning.export
+    import hera_gains.export
 
     out, _, _, result = small_run
     target = tmp_path / "gains"
@@ -363,7 +364,7 @@ def test_failed_write_leaves_the_old_set(small_run, tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise KeyboardInterrupt  # as a Ctrl-C in the middle of the write
 
-    monkeypatch.setattr(tuning.export, "write_jsbsim", boom)
+    monkeypatch.setattr(hera_gains.export, "write_jsbsim", boom)
     with pytest.raises(KeyboardInterrupt):
         write_all(result, target)
     assert _bytes(target) == before
@@ -371,11 +372,10 @@ def test_failed_write_leaves_the_old_set(small_run, tmp_path, monkeypatch):
 
 
 def test_default_out_is_under_the_current_folder(small_run, tmp_path, monkeypatch):
-    import tuning.grid
 
     committed = _bytes(gains_folder())
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(tuning.grid, "design_grid", lambda *a, **k: small_run[3])
+    monkeypatch.setattr(cli, "design_grid", lambda *a, **k: small_run[3])
     s = cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--json"]))
     assert {p.name for p in (tmp_path / "gains").iterdir()} - {MANIFEST} == {
         f.rsplit("/", 1)[-1] for f in s["files"]}
@@ -385,7 +385,7 @@ def test_default_out_is_under_the_current_folder(small_run, tmp_path, monkeypatc
 def _reseal(folder):
     """Recompute the set id and hashes of records.json after an edit (to reach the value
     checks behind the set check)."""
-    from hera_sym.gain_schedule import file_sha256, gain_set_id
+    from hera_sym.control.gain_schedule import file_sha256, gain_set_id
 
     path = folder / RECORDS_FILE
     doc = json.loads(path.read_text())

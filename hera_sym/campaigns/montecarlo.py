@@ -1,0 +1,775 @@
+"""Monte Carlo campaigns of the closed loop (paper Sect. 5): sampling, execution, records,
+resume and statistics (numeric driver; the figures are in :mod:`hera_sym.plots.campaign`).
+
+One run
+    The sample of run ``i`` is drawn from numpy ``SeedSequence(seed, spawn_key=(i, k))``, one
+    stream per drawn variable ``k``: it depends on the seed and the run index only, never on
+    the order the runs are executed in, the number of workers or the executor.
+    The aircraft is trimmed level at V_0 = (V/V_S)_0 V_S(h_0, m_0) and commanded to
+    h_final and V_final = (V/V_S)_final V_S(h_final, m_0), m_0 the initial mass. V_S is the
+    closed loop's own stall-speed table (:func:`hera_sym.control.envelope_schedule.stall_speed`, the
+    envelope calculator's NLP solution tabulated over altitude and mass) -- the same function
+    that gives the closed loop's ``V_S`` output, so (V/V_S)_0 is exactly 1.3 in the ratio the
+    run observes. Along a run ``speed_ratio_stall`` = V / V_S(h(t), m(t)) (current altitude and
+    mass).
+
+Observed per run (:func:`observe`)
+    ``speed_ratio_min`` (min of V/V_S over the run), ``speed_ratio_final`` (at the end),
+    ``altitude_ratio_max`` (max h / h_final), ``settling_time_s`` (the earliest time after
+    which |h - h_final| <= max(f |h_final - h_0|, h_min) and |V - V_end| <= dV hold to the end,
+    V_end the speed at the end: the protection may hold the speed above a low command; NaN
+    when that time is less than ``settling_hold_s`` before the end), fuel used and the time
+    the protection was engaged (sigma_Vmin above the threshold), with the bands and the
+    threshold from the campaign's ``[observe]`` table.
+
+Execution
+    In process (one worker), a local process pool (default: one worker per core; each worker
+    builds or loads the compiled simulator once, at its start) or a Dask distributed cluster
+    (``scheduler="tcp://host:port"``; Dask is the optional extra ``hera-sym[mc]``; every worker
+    needs hera installed and the dataset at the same path). Each finished run is appended to
+    ``runs.jsonl`` in the output folder as one JSON line and flushed; a failed run (trim
+    infeasible, integrator error, non-finite state, a table left, a tank dry, any exception)
+    is recorded with its reason and never stops the campaign. ``resume=True`` runs only the
+    indices missing from the records (a line cut by a kill is dropped). Statistics are always
+    computed from the records read back from the file, sorted by run index, so they are the
+    same bit for bit however the runs were executed or interrupted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import multiprocessing as mp
+import os
+import signal
+import socket
+import threading
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hera_sym.control import envelope_schedule as es
+from hera_sym.control.closed_loop import CL_STATES
+from hera_sym.control.parameters import CONTROLLER, load_controller
+from hera_sym.core.errors import DataError, HeraError
+from hera_sym.core.interrupts import raise_pending
+from hera_sym.core.outputs import write_text_whole
+from hera_sym.model.data import json_safe
+from hera_sym.model.plant import Aircraft
+from hera_sym.sim.scenarios import Phase, Scenario
+from hera_sym.sim.simulator import simulator
+
+RECORDS_FILE = "runs.jsonl"  # one JSON object per finished run, appended
+CAMPAIGN_FILE = "campaign.json"  # the campaign's definition and fingerprint
+STATISTICS_FILE = "statistics.json"  # written whole at the end
+TABLE_FILE = "runs.csv"  # every run (sorted by index), written whole at the end
+OBSERVED = ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max")
+OTHER_OBSERVED = ("settling_time_s", "fuel_kg", "protection_time_s")
+MAX_POOL_RESTARTS = 3  # the local pool stops the campaign at its third dead worker
+IN_FLIGHT_PER_WORKER = 4  # tasks queued per worker (bounded, so an interrupt is prompt)
+MEAN_ERROR = 0.002  # sample size: absolute error of the mean of V/V_S (0.2 % of V_S) ...
+CONFIDENCE = 0.95  # ... at this confidence
+PERCENTILE = 1.0  # the low percentile of Table 3 [%]
+PERCENTILE_ERROR = 0.005  # ... estimated within +-0.5 % of probability
+
+
+class CampaignError(HeraError):
+    """The campaign cannot run (output folder, resume mismatch, workers lost)."""
+
+
+class WorkersLost(CampaignError):
+    """The local pool's workers kept dying; the finished runs are recorded."""
+
+
+# -- sampling ------------------------------------------------------------------------------
+def draw_sample(campaign, index):
+    """The drawn variables of run ``index`` (a dict, SI with unit suffixes), from the
+    campaign's seed and the index only.
+
+    With ``climb_only`` the pair (h_0, h_final) is drawn again until h_0 <= h_final (for two
+    uniform distributions on one interval: uniform over the triangle).
+    """
+    names = list(campaign.sample)
+
+    def rng(k):
+        return np.random.default_rng(np.random.SeedSequence(campaign.seed,
+                                                            spawn_key=(int(index), k)))
+
+    out = {}
+    for k, name in enumerate(names):
+        if name in ("h_0_m", "h_final_m"):
+            continue
+        out[name] = campaign.sample[name].draw(rng(k))
+    g = rng(len(names))  # one stream for the altitude pair (redrawn together)
+    for _ in range(100000):
+        h0 = campaign.sample["h_0_m"].draw(g)
+        hf = campaign.sample["h_final_m"].draw(g)
+        if not campaign.climb_only or h0 <= hf:
+            break
+    else:
+        raise DataError(f"{campaign.path}: climb_only: no h_0 <= h_final after 100000 draws")
+    sample = {"index": int(index), "h_0_m": h0, "h_final_m": hf, **out}
+    sample["duration_s"] = campaign.run_duration(h0, hf)
+    return sample
+
+
+# -- one run -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunSetup:
+    """What a worker needs besides the sample (small and picklable).
+
+    Attributes
+    ----------
+    dataset : dataset folder (None: the bundled one)
+    controller : controller parameters in ``CONTROLLER`` order (SI)
+    initial_speed_ratio : (V/V_S)_0 [-]
+    output_step_s : output grid [s]
+    observe : the campaign's ``[observe]`` table
+    """
+
+    dataset: str | None
+    controller: tuple
+    initial_speed_ratio: float
+    output_step_s: float
+    observe: tuple  # sorted (key, value) pairs
+
+
+class Runner:
+    """The simulator of one process and the runs it executes (built once per process)."""
+    def __init__(self, dataset=None):
+
+        self.ac = Aircraft.load(dataset)
+        self.sim, _ = simulator(self.ac)
+        self.tables = self.sim.cl.envelope.tables
+
+    def stall_speed(self, altitude, mass):
+        """V_S [m/s] of the closed loop's envelope table at altitude [m] and mass [kg]."""
+
+        return float(es.stall_speed(self.tables, altitude, mass))
+
+    def run(self, setup, sample, keep_result=False):
+        """Simulate one sample; returns its record (``error`` set when it failed)."""
+
+        t_wall = time.perf_counter()
+        c = np.asarray(setup.controller, float)
+        h0, hf, m = sample["h_0_m"], sample["h_final_m"], sample["mass_kg"]
+        rec = {"index": sample["index"], "sample": {k: v for k, v in sample.items()
+                                                    if k != "index"},
+               "commands": {}, "observables": {}, "error": None}
+        res = None
+        try:
+            vs0, vsf = self.stall_speed(h0, m), self.stall_speed(hf, m)
+            v0 = setup.initial_speed_ratio * vs0
+            vf = sample["speed_ratio_final"] * vsf
+            rec["commands"] = {"V_S_0_mps": vs0, "V_S_final_mps": vsf, "V_0_mps": v0,
+                               "V_final_mps": vf}
+            cap = self.ac.const["mass"]
+            fuel = m - self.ac.zero_fuel_mass
+            m_h2 = fuel * sample["hydrogen_share"]
+            m_ker = fuel - m_h2
+            for name, val, key in (("kerosene", m_ker, "kerosene_capacity"),
+                                   ("hydrogen", m_h2, "hydrogen_capacity")):
+                if val > cap[key] * (1 + 1e-12):
+                    raise HeraError(f"mass: {m:.1f} kg needs {val:.0f} kg of {name}, more "
+                                    f"than the tank capacity {cap[key]:g} kg")
+            scen = Scenario(name=f"mc-{sample['index']}", description="", path=None,
+                            duration_s=sample["duration_s"], output_step_s=setup.output_step_s,
+                            speed_mps=v0, altitude_m=h0, mass_kg=m,
+                            phases=(Phase(altitude_m=hf, speed_mps=vf),))
+            x0, _ = self.sim.initial_state(v0, h0, m, c)
+            x0 = np.array(x0, float)
+            # the trim depends on the total mass only; the split is the sample's
+            xv = CL_STATES.view(x0)
+            xv.m_ker, xv.m_H2 = m_ker, m_h2
+            res = self.sim.run(scen, c, x0=x0)
+            if res.error:
+                rec["error"] = res.error
+            else:
+                rec["observables"] = observe(res, sample, dict(setup.observe))
+        except HeraError as err:
+            raise_pending()  # an interrupt that CasADi reported as a failure: no record
+            rec["error"] = str(err)
+        except Exception as err:  # noqa: BLE001 -- a run never stops the campaign
+            raise_pending()
+            rec["error"] = f"{type(err).__name__}: {_first_line(err)}"
+        rec["wall_time_s"] = time.perf_counter() - t_wall
+        rec["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+        rec = json_safe(rec)
+        return (rec, res) if keep_result else rec
+
+
+def _first_line(err, n=200):
+    text = str(err)
+    return text.splitlines()[0][:n] if text else ""
+
+
+def observe(res, sample, settings):
+    """The observables of one finished run (see the module docstring).
+
+    Parameters
+    ----------
+    res : :class:`hera_sym.sim.simulator.SimulationResult`
+    sample : the run's sample (``h_0_m``, ``h_final_m`` [m])
+    settings : the campaign's ``[observe]`` values
+
+    Returns
+    -------
+    dict: ``speed_ratio_min`` [-], ``speed_ratio_min_time_s`` [s], ``speed_ratio_final``
+    [-], ``altitude_ratio_max`` [-], ``max_altitude_m``, ``final_altitude_m`` [m],
+    ``final_speed_mps`` [m/s], ``settling_time_s`` [s] (NaN: not settled), ``settled``,
+    ``fuel_kerosene_kg``, ``fuel_h2_kg``, ``fuel_kg`` [kg], ``protection_time_s`` [s],
+    ``sigma_vmin_max`` [-].
+    """
+    t, y = res.t, res.y
+    r, h, v = y["speed_ratio_stall"], y["h"], y["V"]
+    h0, hf = sample["h_0_m"], sample["h_final_m"]
+    i_min = int(np.argmin(r))
+    band_h = max(settings["settling_altitude_fraction"] * abs(hf - h0),
+                 settings["settling_altitude_min_m"])
+    inside = (np.abs(h - hf) <= band_h) & (np.abs(v - v[-1]) <= settings["settling_speed_mps"])
+    out = np.nonzero(~inside)[0]
+    if out.size == 0:
+        t_settle = float(t[0])
+    elif out[-1] + 1 < t.size:
+        t_settle = float(t[out[-1] + 1])
+    else:
+        t_settle = math.inf
+    settled = t_settle <= t[-1] - settings["settling_hold_s"] + 1e-9
+    dt = np.diff(t, prepend=t[0])
+    sigma = y["sigma_vmin"]
+    ker = float(y["fuel_kerosene"][0] - y["fuel_kerosene"][-1])
+    h2 = float(y["fuel_h2"][0] - y["fuel_h2"][-1])
+    return {
+        "speed_ratio_min": float(r[i_min]), "speed_ratio_min_time_s": float(t[i_min]),
+        "speed_ratio_final": float(r[-1]),
+        "altitude_ratio_max": float(np.max(h) / hf),
+        "max_altitude_m": float(np.max(h)), "final_altitude_m": float(h[-1]),
+        "final_speed_mps": float(v[-1]),
+        "settling_time_s": t_settle if settled else math.nan, "settled": bool(settled),
+        "fuel_kerosene_kg": ker, "fuel_h2_kg": h2, "fuel_kg": ker + h2,
+        "protection_time_s": float(np.sum(dt[sigma > settings["protection_threshold"]])),
+        "sigma_vmin_max": float(np.max(sigma)),
+    }
+
+
+_RUNNERS = {}  # dataset -> Runner, one per process
+_LOCK = threading.Lock()  # a Runner's buffers are not thread-safe (threaded Dask workers)
+
+
+def runner(dataset=None):
+    """This process's :class:`Runner` of ``dataset`` (built at the first call)."""
+    with _LOCK:
+        if dataset not in _RUNNERS:
+            _RUNNERS[dataset] = Runner(dataset)
+        return _RUNNERS[dataset]
+
+
+def run_one(setup, sample):
+    """Execute one sample in this process (the task every executor runs); returns its
+    record."""
+    r = runner(setup.dataset)
+    with _LOCK:
+        return r.run(setup, sample)
+
+
+def _init_worker(dataset):
+    """Process-pool initializer: Ctrl-C is the parent's business; build the simulator."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    runner(dataset)
+
+
+# -- records -------------------------------------------------------------------------------
+def read_records(path):
+    """The records of a ``runs.jsonl`` file (complete lines only; the first record of an index
+    wins). Returns a list sorted by run index; [] when the file does not exist."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    data = path.read_bytes()
+    seen = {}
+    for line in data.split(b"\n")[:-1]:  # the piece after the last newline is incomplete
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(rec, dict) and isinstance(rec.get("index"), int):
+            seen.setdefault(rec["index"], rec)
+    return [seen[i] for i in sorted(seen)]
+
+
+class RecordWriter:
+    """Append-only JSON-lines writer: one line per record, flushed at once. A line cut by a
+    kill is removed when the file is opened again."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if self.path.is_file():
+            data = self.path.read_bytes()
+            if data and not data.endswith(b"\n"):
+                os.truncate(self.path, data.rfind(b"\n") + 1)
+        self._fh = self.path.open("a", encoding="utf-8")
+
+    def append(self, record):
+        self._fh.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
+        self._fh.flush()
+
+    def close(self):
+        if not self._fh.closed:
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+            self._fh.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# -- executors -----------------------------------------------------------------------------
+def default_workers():
+    """Worker processes of the local pool: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def execute(setup, samples, on_record, workers=None, scheduler=None):
+    """Run ``samples`` and call ``on_record(record)`` as each finishes (in completion order).
+
+    ``scheduler`` (a Dask address) selects the Dask executor; otherwise ``workers`` processes
+    (default :func:`default_workers`; 1 runs in this process).
+    """
+    samples = list(samples)
+    if scheduler is not None:
+        return _execute_dask(setup, samples, on_record, scheduler)
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise CampaignError(f"workers: {workers}, expected at least 1")
+    if workers == 1 or len(samples) <= 1:
+        r = runner(setup.dataset)
+        for s in samples:
+            with _LOCK:
+                rec = r.run(setup, s)
+            on_record(rec)
+        return
+    _execute_pool(setup, samples, on_record, min(workers, len(samples)))
+
+
+def _context():
+
+    try:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["hera_sym.campaigns.montecarlo"])
+    except ValueError:
+        ctx = mp.get_context("spawn")
+    return ctx
+
+
+def _stop_pool(ex):
+    """Cancel what is queued and end the workers now (interrupt or error)."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())  # 3.11: no kill_workers
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+
+
+def _execute_pool(setup, samples, on_record, workers):
+
+    todo = deque(samples)
+    restarts = 0
+    ctx = _context()
+    while todo:
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(setup.dataset,))
+        inflight = {}
+        broken = False
+        try:
+            while todo or inflight:
+                while todo and len(inflight) < IN_FLIGHT_PER_WORKER * workers and not broken:
+                    s = todo.popleft()
+                    try:
+                        inflight[ex.submit(run_one, setup, s)] = s
+                    except BrokenProcessPool:
+                        todo.appendleft(s)
+                        broken = True
+                if not inflight:
+                    break
+                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=lambda f: inflight[f]["index"]):
+                    s = inflight.pop(f)
+                    try:
+                        rec = f.result()
+                    except BrokenProcessPool:
+                        todo.appendleft(s)
+                        broken = True
+                        continue
+                    on_record(rec)
+                if broken:
+                    for f, s in inflight.items():
+                        if f.done() and not f.cancelled() and f.exception() is None:
+                            on_record(f.result())
+                        else:
+                            todo.appendleft(s)
+                    inflight.clear()
+                    break
+        except BaseException:
+            _stop_pool(ex)
+            raise
+        if broken:
+            _stop_pool(ex)
+            restarts += 1
+            if restarts >= MAX_POOL_RESTARTS:
+                raise WorkersLost(f"worker processes died {restarts} times; the finished runs "
+                                    "are recorded, rerun with --resume")
+        else:
+            ex.shutdown(wait=True)
+
+
+def _execute_dask(setup, samples, on_record, scheduler):
+    try:
+        from distributed import Client, as_completed  # optional: the mc extra
+    except ImportError:
+        raise CampaignError("--scheduler needs Dask: pip install 'hera-sym[mc]' (dask and "
+                            "distributed)") from None
+    try:
+        client = Client(scheduler, timeout="20s", set_as_default=False)
+    except (OSError, TimeoutError) as err:
+        raise CampaignError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+    inflight = {}
+    try:
+        width = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
+        token = hashlib.sha256(repr((setup, time.time_ns())).encode()).hexdigest()[:12]
+        todo = deque(samples)
+
+        def submit():
+            s = todo.popleft()
+            f = client.submit(run_one, setup, s, pure=False, key=f"hera-mc-{token}-{s['index']}")
+            inflight[f.key] = s
+            return f
+
+        queue = as_completed([submit() for _ in range(min(width, len(todo)))],
+                             loop=client.loop)
+        for f in queue:
+            s = inflight.pop(f.key)
+            try:
+                rec = f.result()
+            except Exception as err:  # noqa: BLE001 -- e.g. KilledWorker after its retries
+                rec = json_safe({
+                    "index": s["index"], "sample": {k: v for k, v in s.items() if k != "index"},
+                    "commands": {}, "observables": {}, "worker": None,
+                    "error": f"Dask task failed ({type(err).__name__}: {_first_line(err)})",
+                    "wall_time_s": 0.0})
+            on_record(rec)
+            f.release()
+            if todo:
+                queue.add(submit())
+    except BaseException:
+        try:
+            client.cancel(list(inflight))
+        finally:
+            client.close()
+        raise
+    client.close()
+
+
+# -- statistics ----------------------------------------------------------------------------
+def describe(values, percentile=PERCENTILE):
+    """Mean, standard deviation (ddof = 1), the ``percentile``-th percentile (numpy's linear
+    interpolation), minimum and maximum of ``values``, and their count ``n``; NaN for an
+    empty sample (std: fewer than two values)."""
+    x = np.asarray(values, float)
+    n = int(x.size)
+    if n == 0:
+        return {"mean": math.nan, "std": math.nan, "p1": math.nan, "min": math.nan,
+                "max": math.nan, "n": 0}
+    return {"mean": float(np.mean(x)), "std": float(np.std(x, ddof=1)) if n > 1 else math.nan,
+            "p1": float(np.percentile(x, percentile)), "min": float(np.min(x)),
+            "max": float(np.max(x)), "n": n}
+
+
+def sample_size(values, mean_error=MEAN_ERROR, confidence=CONFIDENCE, percentile=PERCENTILE,
+                percentile_error=PERCENTILE_ERROR):
+    """The sample size of Sect. 5 from a pilot sample ``values``.
+
+    Mean: n = (z s / E)^2 with s the pilot's standard deviation, E = ``mean_error`` (absolute,
+    in the unit of the values: 0.002 is 0.2 % of V_S for V/V_S) and z the two-sided normal
+    quantile of ``confidence``. First percentile: n = z^2 p (1 - p) / E_p^2 with p =
+    ``percentile`` / 100 and E_p = ``percentile_error`` (the estimated percentile lies
+    between the p - E_p and p + E_p quantiles at that confidence; distribution-free).
+
+    Returns
+    -------
+    dict: ``pilot_runs``, ``std``, ``z``, ``runs_for_mean``, ``runs_for_percentile``,
+    ``required_runs`` (the larger).
+    """
+    from scipy.stats import norm  # heavy import: scipy
+
+    x = np.asarray(values, float)
+    z = float(norm.ppf(0.5 + confidence / 2.0))
+    s = float(np.std(x, ddof=1)) if x.size > 1 else math.nan
+    p = percentile / 100.0
+    n_mean = math.ceil((z * s / mean_error) ** 2) if math.isfinite(s) else None
+    n_pct = math.ceil(z * z * p * (1.0 - p) / percentile_error ** 2)
+    return {"pilot_runs": int(x.size), "std": s, "z": z, "mean_error": mean_error,
+            "percentile_error": percentile_error, "runs_for_mean": n_mean,
+            "runs_for_percentile": n_pct,
+            "required_runs": max(n_mean or 0, n_pct)}
+
+
+def running_statistics(values, percentile=PERCENTILE, confidence=CONFIDENCE):
+    """Progressive statistics of ``values`` in run order (Fig. 18).
+
+    Returns
+    -------
+    dict of arrays over n = 1..N: ``n``, ``mean``, ``std`` (ddof = 1; NaN at n = 1),
+    ``half_width`` (z std / sqrt(n), the half width of the confidence interval of the mean)
+    and ``p1`` (the running ``percentile``-th percentile).
+    """
+    from scipy.stats import norm  # heavy import: scipy
+
+    x = np.asarray(values, float)
+    n = np.arange(1, x.size + 1, dtype=float)
+    mean = np.cumsum(x) / n
+    ref = x.mean() if x.size else 0.0
+    d = x - ref
+    s1, s2 = np.cumsum(d), np.cumsum(d * d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = (s2 - s1 * s1 / n) / (n - 1.0)
+    std = np.sqrt(np.maximum(var, 0.0))
+    std[:1] = np.nan
+    z = float(norm.ppf(0.5 + confidence / 2.0))
+    p1 = np.array([np.percentile(x[:k], percentile) for k in range(1, x.size + 1)])
+    return {"n": n.astype(int), "mean": mean, "std": std, "half_width": z * std / np.sqrt(n),
+            "p1": p1}
+
+
+def observed_arrays(records):
+    """Arrays of the finished runs' observables, in run-index order: ``index`` and every
+    observable key of the records (NaN where missing)."""
+    ok = [r for r in sorted(records, key=lambda r: r["index"]) if not r.get("error")]
+    keys = list(ok[0]["observables"]) if ok else list(OBSERVED)
+    out = {"index": np.array([r["index"] for r in ok], int)}
+    for k in keys:
+        out[k] = np.array([np.nan if r["observables"].get(k) is None else
+                           float(r["observables"][k]) for r in ok], float)
+    return out
+
+
+def campaign_statistics(records, campaign):
+    """Table 3 and more from the records (finished runs only; failures counted and listed).
+
+    Returns
+    -------
+    dict with ``campaign``, ``runs`` (recorded), ``finished``, ``failed``, ``unsettled``,
+    ``below_stall`` (runs with (V/V_S)_min < 1), ``seed``, for each of
+    ``speed_ratio_min``, ``speed_ratio_final``, ``altitude_ratio_max``, ``settling_time_s``
+    (settled runs), ``fuel_kg`` and ``protection_time_s`` the object {mean, std, p1, min, max,
+    n}, ``reference`` (the campaign's published values), ``sample_size`` (this campaign as
+    the pilot, for each ratio and overall) and ``failures`` [{index, error}].
+    """
+    records = sorted(records, key=lambda r: r["index"])
+    arr = observed_arrays(records)
+    failures = [{"index": r["index"], "error": r["error"]} for r in records if r.get("error")]
+    out = {"campaign": campaign.name, "runs": len(records), "finished": int(arr["index"].size),
+           "failed": len(failures), "seed": campaign.seed}
+    settled = arr.get("settled", np.zeros(0))
+    out["unsettled"] = int(np.sum(settled == 0.0))
+    out["below_stall"] = int(np.sum(arr["speed_ratio_min"] < 1.0)) if arr["index"].size else 0
+    for k in OBSERVED:
+        out[k] = describe(arr[k]) if k in arr else describe([])
+    for k in OTHER_OBSERVED:
+        v = arr.get(k, np.zeros(0))
+        out[k] = describe(v[np.isfinite(v)])
+    sizes = {k: sample_size(arr[k]) for k in ("speed_ratio_min", "speed_ratio_final")
+             if k in arr}
+    out["sample_size"] = {
+        **sizes, "required_runs": max([s["required_runs"] for s in sizes.values()] or [0])}
+    out["reference"] = campaign.reference
+    out["failures"] = failures
+    return out
+
+
+# -- the campaign --------------------------------------------------------------------------
+@dataclass
+class CampaignResult:
+    """A finished campaign.
+
+    Attributes
+    ----------
+    statistics : dict (:func:`campaign_statistics` plus ``wall_time_s``, ``executed``,
+        ``workers``, ``executor``, ``out``, ``files``)
+    records : list of dict, sorted by run index
+    out : the output folder
+    """
+
+    statistics: dict
+    records: list
+    out: Path
+
+    def arrays(self):
+        """:func:`observed_arrays` of the records."""
+        return observed_arrays(self.records)
+
+
+def fingerprint(campaign, controller, dataset):
+    """Identity of a campaign's samples and observables (hex digest)."""
+    ident = {"campaign": campaign.definition(), "dataset": str(dataset),
+             "controller": {n: float(v) for n, v in zip(CONTROLLER.names, controller,
+                                                         strict=True)}}
+    return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
+
+
+def check_campaign(campaign, ac, controller):
+    """Refuse a campaign whose ranges leave the aircraft's or the controller's limits (one
+    line naming the campaign file and the key)."""
+
+    where = campaign.path or campaign.name
+    lo, hi = campaign.sample["mass_kg"].bounds()
+    if lo < ac.zero_fuel_mass or hi > ac.mtom:
+        raise DataError(f"{where}: [sample.mass_kg]: [{lo:g}, {hi:g}] kg leaves the aircraft's "
+                        f"[{ac.zero_fuel_mass:g}, {ac.mtom:g}] kg (zero-fuel mass to MTOM)")
+    floor = CONTROLLER.view(controller).min_altitude
+    lo_f = campaign.sample["h_final_m"].bounds()[0]
+    if lo_f < floor:
+        raise DataError(f"{where}: [sample.h_final_m]: low {lo_f:g} m is below the controller's "
+                        f"altitude floor min_altitude = {floor:g} m (never followed)")
+    alt_lo, alt_hi = ac.dataset.tables["thrust"].ranges[2]
+    for key in ("h_0_m", "h_final_m"):
+        a, b = campaign.sample[key].bounds()
+        if a < alt_lo or b > alt_hi:
+            raise DataError(f"{where}: [sample.{key}]: [{a:g}, {b:g}] m leaves the propulsion "
+                            f"data [{alt_lo:g}, {alt_hi:g}] m")
+
+
+def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, dataset=None,
+                 progress=None):
+    """Run (or resume) a campaign into the folder ``out``.
+
+    Parameters
+    ----------
+    campaign : :class:`hera_sym.campaigns.definition.Campaign`
+    out : output folder (created); holds ``runs.jsonl``, ``campaign.json``,
+        ``statistics.json``, ``runs.csv``
+    workers : local worker processes (default: the cores; 1: in this process)
+    scheduler : Dask scheduler address (``tcp://host:port``) instead of the local pool
+    resume : continue the records in ``out`` (same campaign definition, any ``runs``);
+        without it ``out`` must not hold records yet
+    dataset : dataset folder (default: the bundled one)
+    progress : optional callable ``progress(done, total)`` after each recorded run
+
+    Returns
+    -------
+    :class:`CampaignResult`
+    """
+
+    t0 = time.perf_counter()
+    ac = Aircraft.load(dataset)
+    controller = load_controller(ac.dataset.path, campaign.controller)
+    check_campaign(campaign, ac, controller)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rec_path, meta_path = out / RECORDS_FILE, out / CAMPAIGN_FILE
+    fp = fingerprint(campaign, controller, ac.dataset.path)
+    existing = read_records(rec_path)
+    if not resume and (existing or (rec_path.is_file() and rec_path.stat().st_size)):
+        raise CampaignError(f"{out} already holds the records of a campaign; pass --resume to "
+                            "continue it or choose another --out")
+    if resume and meta_path.is_file():
+        try:
+            old = json.loads(meta_path.read_text())
+        except ValueError:
+            old = {}
+        if old.get("fingerprint") != fp:
+            raise CampaignError(f"{meta_path}: the records were made by another campaign "
+                                "definition (seed, ranges, controller or dataset differ); "
+                                "choose another --out")
+    elif resume and existing:
+        raise CampaignError(f"{out}: records without {CAMPAIGN_FILE}; cannot check they belong "
+                            "to this campaign")
+    meta = {"fingerprint": fp, "runs": campaign.runs, "definition": campaign.definition(),
+            "campaign_file": str(campaign.path) if campaign.path else None,
+            "controller_file": str(campaign.controller) if campaign.controller else None,
+            "dataset": str(ac.dataset.path)}
+    write_text_whole(meta_path, json.dumps(json_safe(meta), indent=2) + "\n")
+    done = {r["index"] for r in existing}
+    pending = [i for i in range(campaign.runs) if i not in done]
+    setup = RunSetup(dataset=None if dataset is None else str(dataset),
+                     controller=tuple(float(v) for v in controller),
+                     initial_speed_ratio=campaign.initial_speed_ratio,
+                     output_step_s=campaign.output_step_s,
+                     observe=tuple(sorted(campaign.observe.items())))
+    count = [sum(1 for i in done if i < campaign.runs)]
+    if progress:
+        progress(count[0], campaign.runs)
+
+    with RecordWriter(rec_path) as writer:
+        def on_record(rec):
+            writer.append(rec)
+            count[0] += 1
+            if progress:
+                progress(count[0], campaign.runs)
+
+        execute(setup, (draw_sample(campaign, i) for i in pending), on_record,
+                workers=workers, scheduler=scheduler)
+    records = [r for r in read_records(rec_path) if r["index"] < campaign.runs]
+    stats = campaign_statistics(records, campaign)
+    missing = campaign.runs - len(records)
+    if missing:
+        raise WorkersLost(f"{missing} runs have no record in {rec_path}; rerun with --resume")
+    stats["executed"] = len(pending)
+    stats["executor"] = "dask" if scheduler else ("local" if (workers or default_workers()) > 1
+                                                  else "in-process")
+    stats["workers"] = None if scheduler else (workers or default_workers())
+    stats["wall_time_s"] = time.perf_counter() - t0
+    stats["out"] = str(out)
+    write_text_whole(out / STATISTICS_FILE, json.dumps(json_safe(stats), indent=2) + "\n")
+    write_text_whole(out / TABLE_FILE, records_csv(records))
+    stats["files"] = [str(out / n) for n in (RECORDS_FILE, CAMPAIGN_FILE, STATISTICS_FILE,
+                                              TABLE_FILE)]
+    return CampaignResult(stats, records, out)
+
+
+def records_csv(records):
+    """Every record as one CSV row (header ``name [unit]``), sorted by run index."""
+    cols = [("index", "-", None), ("h_0_m", "m", "sample"), ("h_final_m", "m", "sample"),
+            ("speed_ratio_final_cmd", "-", "sample"), ("mass_kg", "kg", "sample"),
+            ("hydrogen_share", "-", "sample"), ("duration_s", "s", "sample"),
+            ("V_0_mps", "m/s", "commands"), ("V_final_mps", "m/s", "commands"),
+            ("V_S_0_mps", "m/s", "commands"), ("V_S_final_mps", "m/s", "commands"),
+            ("speed_ratio_min", "-", "observables"),
+            ("speed_ratio_final", "-", "observables"),
+            ("altitude_ratio_max", "-", "observables"),
+            ("settling_time_s", "s", "observables"), ("fuel_kg", "kg", "observables"),
+            ("protection_time_s", "s", "observables"),
+            ("sigma_vmin_max", "-", "observables"), ("error", "-", None)]
+    names = {"speed_ratio_final_cmd": "speed_ratio_final"}
+    strip = {"m", "s", "kg", "mps"}
+
+    def head(n, u):
+        base = n
+        for suf in ("_mps", "_m", "_kg", "_s"):
+            if n.endswith(suf) and suf[1:] in strip:
+                base = n[: -len(suf)]
+                break
+        return f"{base} [{u}]"
+
+    lines = [",".join(head(n, u) for n, u, _ in cols)]
+    for r in sorted(records, key=lambda r: r["index"]):
+        row = []
+        for n, _, part in cols:
+            v = r.get(n) if part is None else (r.get(part) or {}).get(names.get(n, n))
+            if n == "error":
+                row.append('"' + str(v or "").replace('"', "'") + '"')
+            else:
+                row.append("" if v is None else repr(v))
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,64 @@
+"""What the subcommands share: the flag converters, the usage error, the writability probe
+and the flags every subcommand takes."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+from pathlib import Path
+
+from hera_sym.core.errors import HeraError
+
+
+class UsageError(HeraError):
+    """A command-line flag has a bad value."""
+
+
+def number_flag(name, positive=False):
+    """argparse type: a finite (with ``positive``, a positive) number; the one-line message
+    names the flag ``name``."""
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} expects a number, got '{text}'") from None
+        if not math.isfinite(v) or (positive and v <= 0):
+            kind = "positive" if positive else "finite"
+            raise argparse.ArgumentTypeError(f"{name} expects a {kind} number, got '{text}'")
+        return v
+    return conv
+
+
+def positive_flag(name):
+    """argparse type: a positive number (see :func:`number_flag`)."""
+    return number_flag(name, positive=True)
+
+
+def finite_flag(name):
+    """argparse type: a finite number (see :func:`number_flag`)."""
+    return number_flag(name)
+
+
+def add_common_flags(sp):
+    """``--dataset``, ``--json`` and ``--debug``, taken by every subcommand."""
+    sp.add_argument("--dataset", default=None,
+                    help="dataset folder (default: the bundled UERA dataset)")
+    sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    sp.add_argument("--debug", action="store_true", help="show tracebacks")
+
+
+def check_writable(folder, flag):
+    """Create ``folder`` and check it is writable before any work is done.
+
+    The probe file has a unique name (:func:`tempfile.mkstemp`), so concurrent runs writing
+    to the same folder do not remove each other's probe. Raises :class:`UsageError` naming
+    ``flag``.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".hera-write-test-"):
+            pass
+    except OSError as err:
+        raise UsageError(f"{flag}: cannot write to {folder} ({err.strerror or err})") from None

@@ -1,0 +1,112 @@
+"""``hera-sym tune``: gradient-based tuning of the TECS core through the simulation
+(:data:`COMMAND`, listed in :data:`hera_sym.cli.main.COMMANDS`); the work is
+:mod:`hera_sym.optimize.tecs_tuner`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hera_sym.cli.common import UsageError, check_writable
+from hera_sym.control.closed_loop import closed_loop
+from hera_sym.core.outputs import staged_file
+from hera_sym.model.plant import Aircraft
+from hera_sym.optimize.tecs_tuner import TuningProblem, load_training_set, tune
+
+HELP = "tune the TECS core gains on a training set with the simulation's exact gradient"
+DEFAULT_OUT = "tuned-controller.toml"  # under the current directory
+MAX_ITER = 30
+
+
+def tune_args(sp):
+    """Flags of ``hera-sym tune``."""
+    sp.add_argument("training", nargs="?", default=None,
+                    help="a shipped training set (default tecs-core) or a training-set .toml "
+                         "file (format in hera_sym/optimize/tecs_tuner.py)")
+    sp.add_argument("--params", default=None, metavar="NAMES",
+                    help="comma-separated parameters to tune (default: the training set's "
+                         "'tune' list, K,K_TP,K_TI); also k_V, V_min_offset, V_max_offset, "
+                         "dV_min, dV_max, stall_recovery, overspeed_recovery")
+    sp.add_argument("--controller", default=None, metavar="FILE",
+                    help="start from this controller file (overrides of the dataset's "
+                         "controller.toml); the parameters not tuned keep its values")
+    sp.add_argument("--out", default=None, metavar="FILE",
+                    help=f"the tuned controller file (default ./{DEFAULT_OUT}); every key, SI "
+                         "units; written whole or not at all")
+    sp.add_argument("--max-iter", type=int, default=MAX_ITER, dest="max_iter",
+                    help=f"largest number of L-BFGS-B iterations (default {MAX_ITER})")
+    sp.add_argument("--gradient", choices=("adjoint", "forward"), default="adjoint",
+                    help="the integrator's adjoint (default) or forward sensitivities")
+    sp.add_argument("--check-gradient", action="store_true", dest="check_gradient",
+                    help="also compare the gradient at the start with central finite "
+                         "differences (2n more simulations of the training set)")
+
+
+def tune_run(args):
+    """Tune, write the controller file; a report (JSON object with ``--json``)."""
+
+
+    out = Path(args.out) if args.out else Path(DEFAULT_OUT)
+    if out.is_dir():
+        raise UsageError(f"--out {out}: is a folder, expected a file name")
+    if args.controller is not None and not Path(args.controller).is_file():
+        raise UsageError(f"--controller {args.controller}: file not found")
+    if args.max_iter < 1:
+        raise UsageError(f"--max-iter {args.max_iter}: expected a positive integer")
+    names = None
+    if args.params is not None:
+        names = [n.strip() for n in args.params.split(",") if n.strip()]
+        if not names:
+            raise UsageError("--params: expected comma-separated parameter names")
+    check_writable(out.absolute().parent, f"--out {out}")
+    ac = Aircraft.load(args.dataset)
+    cl = closed_loop(ac)
+    training = load_training_set(args.training,
+                                 stall_speed=lambda h, m: float(cl.envelope.stall_speed(h, m)))
+    if training.path is not None and out.resolve() == Path(training.path).resolve():
+        raise UsageError(f"--out {out}: is the training set itself; name another file")
+    problem = TuningProblem(ac, training, names, controller=cl.controller_defaults(
+        args.controller))
+    check = None
+    if args.check_gradient:
+        _, g = problem.gradient(problem.theta0, args.gradient)
+        fd = problem.fd_gradient(problem.theta0)
+        rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
+        check = [{"name": n, "sensitivity": float(a), "central_difference": float(b),
+                  "relative_error": float(e)} for n, a, b, e in zip(problem.names, g, fd, rel,
+                                                                    strict=True)]
+    res = tune(problem, max_iter=args.max_iter, gradient=args.gradient)
+    with staged_file(out) as tmp:  # whole or not at all; nothing after an interrupt
+        res.write(tmp)
+    s = res.summary()
+    s["file"] = str(out)
+    if check is not None:
+        s["gradient_check"] = check
+    if args.json:
+        return s
+    lines = [f"hera-sym tune: training set '{training.name}' ({len(training.scenarios)} scenarios, "
+             f"{sum(sc.duration_s for sc in training.scenarios):.0f} s simulated per cost)",
+             f"  {res.status.lower()}: {res.iterations} iterations, {res.evaluations} cost and "
+             f"{res.gradient_mode} gradient evaluations, {res.wall_time_s:.1f} s",
+             f"  cost {res.before.total:.5g} -> {res.after.total:.5g}",
+             "  parameter            initial       tuned      bounds"]
+    for p in s["parameters"]:
+        lines.append(f"  {p['name']:<18} {p['initial']:9.4g}   {p['tuned']:9.4g}   "
+                     f"[{p['lower']:g}, {p['upper']:g}] {p['unit']}")
+    if s["at_bounds"]:
+        lines.append(f"  at a bound: {', '.join(s['at_bounds'])}")
+    lines.append("  scenario                      cost before   cost after   smooth min V/V_S")
+    for sc in s["scenarios"]:
+        lines.append(f"  {sc['name']:<28} {sc['cost_before']:11.4g}  {sc['cost_after']:11.4g}"
+                     f"   {sc['speed_ratio_smooth_min_before']:.3f} -> "
+                     f"{sc['speed_ratio_smooth_min_after']:.3f}")
+    if check is not None:
+        lines.append("  gradient check (central differences): " + ", ".join(
+            f"{c['name']} {c['relative_error']:.1e}" for c in check))
+    lines.append(f"  wrote {out} (hera-sym sim/mc/fmu --controller {out})")
+    return "\n".join(lines)
+
+
+COMMAND = (HELP, tune_args, tune_run)

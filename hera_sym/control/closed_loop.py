@@ -1,0 +1,255 @@
+"""The closed loop as one ``casadi.Function``: actuated plant + commands generator with the
+envelope protection + TECS core with CAA + scheduled inner loops (paper Figs. 3 and 5).
+
+Blocks, each a module::
+
+    setpoints (h_c, V_c) -> hera_sym.control.commands     -> gamma_c, (Vdot/g)_c
+                         -> hera_sym.control.tecs         -> T_c, theta_c
+                         -> hera_sym.control.inner_loops  -> delta_e_cmd, delta_T_cmd
+                         -> hera_sym.model.actuated     -> aircraft states
+
+``ClosedLoop.f(x, r, c, p) -> (xdot, y)``: state ``x`` (:data:`CL_STATES`: the actuated
+plant's ten states and four controller integrators), setpoints ``r`` (:data:`SETPOINTS`),
+controller parameters ``c`` (:data:`hera_sym.control.parameters.CONTROLLER`), plant design
+parameters ``p`` (``hera_sym.model.plant.PARAMS``); ``y`` the named outputs (:attr:`output_names`,
+units in :data:`OUTPUT_UNITS`). Everything in it is smooth: no switch, no comparison, no
+linear interpolant (``hera_sym.core.smoothness.nonsmooth_operations`` proves it). Build it once per
+aircraft (:func:`closed_loop`); the simulation, Monte Carlo, FMU export and tuning reuse it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hera_sym.control import envelope_schedule as es
+from hera_sym.control.commands import normalized_commands
+from hera_sym.control.gain_schedule import load_gain_schedule
+from hera_sym.control.inner_loops import inner_loops
+from hera_sym.control.parameters import CONTROLLER, load_controller
+from hera_sym.control.tecs import tecs_core
+from hera_sym.core.signals import NamedVector, Signal
+from hera_sym.model.actuated import (
+    ACTUATED_OUTPUT_UNITS,
+    ACTUATED_STATES,
+    ACTUATORS,
+    actuator_rates,
+    airframe_expressions,
+)
+from hera_sym.model.atmosphere import G0, sound_speed
+from hera_sym.model.plant import PARAMS, STATES
+from hera_sym.model.propulsion import powerplant
+
+INTEGRATORS = NamedVector("xi", [
+    Signal("xi_T", "-", description="TECS thrust integrator, thrust per weight"),
+    Signal("xi_L", "rad", description="TECS pitch integrator (energy distribution)"),
+    Signal("xi_e", "rad", description="pitch PID integrator (elevator)"),
+    Signal("xi_dT", "-", description="throttle PI integrator"),
+])
+CL_STATES = NamedVector("x", ACTUATED_STATES.signals + INTEGRATORS.signals)
+POLE_EXCLUDED = ("x_E", "m_ker", "m_H2")
+SETPOINTS = NamedVector("r", [
+    Signal("h_c", "m", description="altitude setpoint"),
+    Signal("V_c", "m/s", description="airspeed setpoint (true airspeed)"),
+    Signal("track_vy", "-", 0.0, "1: the speed setpoint follows V_y(h, m) (Sect. 4.3)",
+           lower=0.0, upper=1.0),
+])
+CONTROL_UNITS = {
+    "gamma_c": "rad", "accel_c": "-", "accel_c_raw": "-", "gamma_c_raw": "rad",
+    "sigma_vmin": "-", "sigma_vmax": "-", "h_c_eff": "m", "V_c_eff": "m/s", "V_min": "m/s",
+    "V_max": "m/s", "gamma_max": "rad", "gamma_lo": "rad", "hdot_c": "m/s", "hdot_lim": "m/s",
+    "T_c": "N", "T_c_raw": "N",
+    "T_idle": "N", "T_max": "N", "theta_c": "rad", "theta_c_raw": "rad", "E_dot": "-",
+    "L_dot": "-", "E_dot_c": "-", "L_dot_c": "-", "eps_E": "-", "eps_L": "-", "sat_hi": "-",
+    "sat_lo": "-", "soecp": "-", "poecp": "-", "speed_weight": "-", "delta_e_cmd": "rad",
+    "delta_T_cmd": "-", "K_thetaP": "-", "K_thetaI": "1/s", "K_thetaD": "s", "K_dTP": "1/N",
+    "K_dTI": "1/(N*s)", "V_S": "m/s", "speed_ratio_stall": "-", "V_y": "m/s",
+}
+OUTPUT_UNITS = {**ACTUATED_OUTPUT_UNITS, **CONTROL_UNITS}
+# parameters of the bumpless-start rootfinder: the actuated state and every closed-loop input
+INIT_PARAMS = ACTUATED_STATES + SETPOINTS + CONTROLLER + PARAMS
+
+
+class EnvelopeLimits:
+    """The envelope boundaries the protection reads (symbolic), from the envelope tables."""
+    def __init__(self, tables):
+        self.tables = tables
+
+    def min_speed(self, h, m):
+        """V_min of the protection [m/s]."""
+        return es.protection_min_speed(self.tables, h, m)
+
+    def max_speed(self, h, m):
+        """V_max of the protection [m/s]."""
+        return es.protection_max_speed(self.tables, h, m)
+
+    def stall_speed(self, h, m):
+        """1-g stall speed V_S [m/s]."""
+        return es.stall_speed(self.tables, h, m)
+
+    def best_climb_speed(self, h, m):
+        """Speed of the maximum rate of climb V_y [m/s]."""
+        return es.best_climb_speed(self.tables, h, m)
+
+    def gamma_max(self, h, v, m):
+        """Full-throttle steady flight-path angle [rad]."""
+        return es.gamma_max(self.tables, h, v, m)
+
+
+def thrust_limits(ac, speed, altitude, sound_speed, p):
+    """(T_idle, T_max) [N]: the plant's thrust at delta_T = 0 and 1 at (V, h)."""
+    pp = PARAMS.unpack(p)
+    prop = ac.const["propulsion"]
+    lims = []
+    for throttle in (0.0, 1.0):
+        lims.append(powerplant(ac.tables, prop, throttle, speed, altitude, sound_speed,
+                               pp["thermal_power_scale"], pp["electric_power_scale"])["thrust"])
+    return tuple(lims)
+
+
+def closed_loop_expressions(ac, envelope, gains, x, r, c, p):
+    """Symbolic closed-loop right-hand side and named outputs (dict)."""
+    xs, rs, cs = CL_STATES.unpack(x), SETPOINTS.unpack(r), CONTROLLER.unpack(c)
+    x_act = ACTUATED_STATES.vertcat({k: xs[k] for k in ACTUATED_STATES.names})
+    # the plant at the actuator positions (actuators are states: no algebraic loop)
+    xdot_plant, out = airframe_expressions(ac, x_act, p)
+    meas = {k: out[k] for k in ("V", "h", "mass", "h_dot", "V_dot", "theta", "q", "thrust")}
+    cmd = normalized_commands(cs, rs, meas, envelope)
+    limits = thrust_limits(ac, meas["V"], meas["h"], sound_speed(meas["h"]), p)
+    core_rates, core = tecs_core(cs, cmd, meas, xs, limits)
+    loop_rates, loop = inner_loops(cs, ac.const, gains, meas, core, xs)
+    act_rates, targets = actuator_rates(
+        ac.const, {k: out[k] for k in ACTUATORS.names},
+        {"delta_e_cmd": loop["delta_e_cmd"], "delta_T_cmd": loop["delta_T_cmd"]})
+    xdot = ca.vertcat(xdot_plant, ACTUATORS.vertcat(act_rates),
+                      INTEGRATORS.vertcat({**core_rates, **loop_rates}))
+    v_s = envelope.stall_speed(meas["h"], meas["mass"])
+    y = {**out, **targets, **cmd, **core, **loop,
+         "V_S": v_s, "speed_ratio_stall": meas["V"] / v_s,
+         "V_y": envelope.best_climb_speed(meas["h"], meas["mass"])}
+    return xdot, y
+
+
+class ClosedLoop:
+    """The closed loop of one aircraft with its envelope and gain tables, built once.
+
+    Attributes
+    ----------
+    states, setpoints, controller, params : NamedVector
+        :data:`CL_STATES`, :data:`SETPOINTS`, :data:`CONTROLLER` (no defaults: load them
+        with :meth:`controller_defaults`), the plant's design parameters with defaults.
+    f : casadi.Function
+        ``f(x, r, c, p) -> (xdot, y)``.
+    outputs : casadi.Function
+        ``outputs(x, r, c, p)`` with one named output per entry of :attr:`output_names`.
+    output_names : tuple of str
+    """
+
+    def __init__(self, ac, envelope_folder=None, gains_folder=None):
+        self.aircraft = ac
+        folder = Path(ac.dataset.path)
+        self.envelope_folder = Path(envelope_folder) if envelope_folder else folder
+        self.gains_folder = Path(gains_folder) if gains_folder else folder / "gains"
+        self.envelope = EnvelopeLimits(es.load_envelope_tables(self.envelope_folder))
+        self.gains = load_gain_schedule(self.gains_folder)
+        self.states, self.setpoints, self.controller = CL_STATES, SETPOINTS, CONTROLLER
+        self.params = ac.params
+        x, r = CL_STATES.sym(), SETPOINTS.sym()
+        c, p = CONTROLLER.sym(), PARAMS.sym()
+        xdot, y = closed_loop_expressions(ac, self.envelope, self.gains, x, r, c, p)
+        # the thrust limits query the plant's tables, which record every query for the
+        # Aircraft's own range check (built once at load): drop this graph's records
+        ac.tables.reset_queries()
+        self.output_names = tuple(y)
+        names = ["x", "r", "c", "p"]
+        self.x_sym, self.r_sym, self.c_sym, self.p_sym = x, r, c, p
+        self.xdot_sym, self.y_sym = xdot, y
+        self.f = ca.Function("closed_loop", [x, r, c, p],
+                             [xdot, ca.vertcat(*y.values())], names, ["xdot", "y"])
+        self.outputs = ca.Function("closed_loop_outputs", [x, r, c, p], list(y.values()),
+                                   names, list(y))
+        self._init = None
+
+    def controller_defaults(self, user_file=None):
+        """Controller parameters from the dataset's ``controller.toml`` and, optionally, a
+        user's file overriding some of them (array in :data:`CONTROLLER` order)."""
+
+        return load_controller(self.aircraft.dataset.path, user_file)
+
+    def start_rootfinder(self):
+        """Newton rootfinder of the bumpless start, built once: ``G(x0=xi_guess,
+        p=INIT_PARAMS) -> x = xi``, the four controller integrators that make T_c = T,
+        theta_c = theta and the inner-loop commands equal to the actuator positions at the
+        actuated state in ``p``. Differentiable in every parameter (implicit function theorem),
+        so the gradient of a simulated cost includes d x0 / d c
+        (``hera_sym.optimize.tecs_cost``)."""
+        if self._init is None:
+            y, xs = self.y_sym, CL_STATES.unpack(self.x_sym)
+            res = ca.vertcat(y["T_c"] - y["thrust"], y["theta_c"] - y["theta"],
+                             y["delta_e_cmd"] - xs["delta_e"], y["delta_T_cmd"] - xs["delta_T"])
+            resid = ca.Function("bumpless_residual", [self.x_sym, self.r_sym, self.c_sym,
+                                                      self.p_sym], [res])
+            xi, par = INTEGRATORS.sym(), INIT_PARAMS.sym()
+            pv = INIT_PARAMS.unpack(par)
+            xa = ACTUATED_STATES.vertcat({n: pv[n] for n in ACTUATED_STATES.names})
+            g = resid(ca.vertcat(xa, xi), SETPOINTS.vertcat({n: pv[n] for n in SETPOINTS.names}),
+                      CONTROLLER.vertcat({n: pv[n] for n in CONTROLLER.names}),
+                      PARAMS.vertcat({n: pv[n] for n in PARAMS.names}))
+            self._init = ca.rootfinder("cl_init", "newton", {"x": xi, "p": par, "g": g},
+                                       {"abstol": 1e-12, "max_iter": 30})
+        return self._init
+
+    def initial_state(self, op, c, r=None):
+        """Closed-loop state at the trim ``op``, bumpless: actuators at the trim inputs and
+        the four integrators solved so that every integrator and actuator rate vanishes and
+        the commands equal the trim values (T_c = T, theta_c = theta, delta_cmd = delta).
+
+        ``r`` defaults to holding the trim (h_c = h, V_c = V).
+        """
+        r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed}) if r is None else r
+        x_act = ACTUATED_STATES.pack({**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)})
+        y0 = self.evaluate(CL_STATES.pack(ACTUATED_STATES.unpack(x_act),
+                                          base=np.zeros(len(CL_STATES))), r, c, op.p)
+        guess = INTEGRATORS.pack({
+            "xi_T": y0["thrust"] / (y0["mass"] * G0) + CONTROLLER.view(c).K_TP
+            * y0["E_dot"],
+            "xi_L": y0["theta"] - CONTROLLER.view(c).K_TP * y0["L_dot"],
+            "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
+        par = INIT_PARAMS.pack({**ACTUATED_STATES.unpack(x_act), **SETPOINTS.unpack(r),
+                                **CONTROLLER.unpack(c), **PARAMS.unpack(op.p)})
+        sol = self.start_rootfinder()(x0=guess, p=par)
+        return CL_STATES.pack({**ACTUATED_STATES.unpack(x_act),
+                               **INTEGRATORS.unpack(np.array(sol["x"]).ravel())})
+
+    def jacobian(self):
+        """``J(x, r, c, p) -> dxdot/dx`` of the closed loop (exact, built once)."""
+        if "_jacobian_fn" not in self.__dict__:
+            self.__dict__["_jacobian_fn"] = ca.Function(
+                "closed_loop_jacobian", [self.x_sym, self.r_sym, self.c_sym, self.p_sym],
+                [ca.jacobian(self.xdot_sym, self.x_sym)], ["x", "r", "c", "p"], ["A"])
+        return self.__dict__["_jacobian_fn"]
+
+    def poles(self, x, r, c, p=None):
+        """Closed-loop eigenvalues [1/s] at the state ``x`` (e.g. :meth:`initial_state`),
+        from the exact Jacobian, without the states that integrate and feed nothing back
+        (x_E, and the fuel masses, whose slow depletion is a drift, not a mode)."""
+        p = self.params.defaults if p is None else p
+        a = np.array(self.jacobian()(x, r, c, p))
+        keep = [i for i, n in enumerate(CL_STATES.names) if n not in POLE_EXCLUDED]
+        return np.linalg.eigvals(a[np.ix_(keep, keep)])
+
+    def evaluate(self, x, r, c, p=None):
+        """Named outputs at one point as a dict of floats."""
+        p = self.params.defaults if p is None else p
+        vals = self.outputs(x, r, c, p)
+        return {k: float(v) for k, v in zip(self.output_names, vals, strict=True)}
+
+
+def closed_loop(ac, envelope_folder=None, gains_folder=None):
+    """The :class:`ClosedLoop` of ``ac`` (built once per folders and cached on ``ac``)."""
+    key = ("closed_loop", str(envelope_folder), str(gains_folder))
+    if key not in ac._cache:
+        ac._cache[key] = ClosedLoop(ac, envelope_folder, gains_folder)
+    return ac._cache[key]

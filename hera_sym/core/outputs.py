@@ -1,0 +1,237 @@
+"""Write a set of output files whole or not at all.
+
+A command that writes several files that belong together (the gain set of ``hera-sym gains``, the
+envelope tables of ``hera-sym envelope --write-tables``) writes them into a fresh temporary
+folder beside the target and publishes the finished set in one step, so a kill at any moment
+leaves either the old set or the new one:
+
+* :func:`staged_folder` replaces a whole folder. On Linux the two folders are swapped by one
+  ``renameat2(RENAME_EXCHANGE)`` call (atomic); elsewhere, or on a file system without it, the
+  old folder is first renamed aside (``.<name>.<random>.old``) and removed after the new one
+  is in place -- a kill between the two renames leaves the old set under that name and no
+  folder at the target, never a mix.
+* :func:`staged_files` adds files to a folder that holds other data too (the dataset folder):
+  every file is written in full first, then each is renamed into place (``os.replace``,
+  atomic per file).
+
+A replaced folder is one of the command's own outputs, never a folder of the user's: every
+folder :func:`staged_folder` writes holds a manifest (:data:`MANIFEST`: which command wrote it
+and its files), and :func:`check_output_folder` -- called before any work is done, and again
+just before the swap -- refuses a folder that holds anything else (files the command did not
+write, another command's output), the current folder and the folders that hold it. Single
+files are written the same way by :func:`staged_file`. Nothing is published once an interrupt
+was received (:func:`hera_sym.core.interrupts.raise_pending`).
+
+Temporary folders left by a kill are named ``.<target>.<random>.tmp`` and can be deleted.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import json
+import os
+import shutil
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from hera_sym.core.errors import HeraError
+from hera_sym.core.interrupts import raise_pending
+
+MANIFEST = ".hera-output.json"  # in every folder staged_folder writes: {"written_by", "files"}
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _temporary_folder(parent, name):
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=parent))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; the result is not
+    return tmp
+
+
+def exchange(a, b):
+    """Swap the paths ``a`` and ``b`` atomically (Linux ``renameat2`` with
+    ``RENAME_EXCHANGE``).
+
+    Returns
+    -------
+    bool
+        False when the platform, the C library or the file system does not support it
+        (nothing was changed then).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):  # glibc < 2.28, musl
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.EXDEV):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def publish_folder(tmp, target):
+    """Put the finished folder ``tmp`` in the place of ``target`` (see the module docstring);
+    ``tmp`` and ``target`` must be on the same file system (siblings)."""
+    tmp, target = Path(tmp), Path(target)
+    if target.exists() and not target.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "not a folder", str(target))
+    if not target.exists():
+        try:
+            os.rename(tmp, target)
+            return target
+        except OSError as err:  # created meanwhile by another run: swap with it below
+            if err.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+    if exchange(tmp, target):
+        shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old set
+        return target
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+    os.rename(target, old / "set")
+    os.rename(tmp, target)
+    shutil.rmtree(old, ignore_errors=True)
+    return target
+
+
+class OutputError(HeraError):
+    """An output folder or file cannot be written as asked (it holds what the command did not
+    write, it is the current folder, ...)."""
+
+
+def read_manifest(folder):
+    """``(written_by, files)`` of the manifest in ``folder``; ``(None, set())`` without one."""
+    try:
+        data = json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
+        return str(data["written_by"]), {str(n) for n in data["files"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None, set()
+
+
+def check_output_folder(target, owner, flag, new=()):
+    """Check that the command ``owner`` (e.g. ``"hera-sym sim"``) may replace the folder
+    ``target`` whole; raises :class:`OutputError` naming ``flag`` when it may not.
+
+    It may when ``target`` does not exist, is empty, or holds only the files listed in the
+    manifest of an earlier output of ``owner`` (and the names in ``new``, the set about to be
+    published). It may not when ``target`` is a file, the current folder or a folder that
+    holds it, or holds anything else.
+    """
+    target = Path(target)
+    if target.exists() and not target.is_dir():
+        raise OutputError(f"{flag}: {target} is a file, expected a folder")
+    full, here = target.resolve(), Path.cwd().resolve()
+    if full == here or full in here.parents:
+        raise OutputError(f"{flag}: {target} is the current folder or holds it; {owner} "
+                          "replaces its output folder whole: name a new folder below it")
+    if not target.is_dir():
+        return
+    written_by, files = read_manifest(target)
+    entries = {p.name for p in target.iterdir()} - {MANIFEST}
+    if written_by is not None and written_by != owner and entries:
+        raise OutputError(f"{flag}: {target} holds the output of {written_by}, not of "
+                          f"{owner}; name another folder")
+    foreign = sorted(entries - files - set(new))
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3
+                                          else "")
+        raise OutputError(f"{flag}: {target} holds files that {owner} did not write ({shown}); "
+                          "name a new or empty folder")
+
+
+@contextmanager
+def staged_folder(target, owner, flag=None):
+    """Context manager: yield an empty temporary folder beside ``target``; when the block
+    ends normally it replaces ``target`` whole, when it raises (or is interrupted) it is
+    removed and ``target`` is untouched.
+
+    Parameters
+    ----------
+    target : str or Path
+        The folder the set belongs in; its parent is created if needed. It must pass
+        :func:`check_output_folder` (call that before the work too, so none is lost).
+    owner : str
+        The command that writes the set (``"hera-sym sim"``), recorded in the manifest.
+    flag : str, optional
+        How the user named the folder, for the messages (default ``target``).
+    """
+    flag = flag or str(target)
+    target = Path(target).resolve()
+    check_output_folder(target, owner, flag)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temporary_folder(target.parent, target.name)
+    try:
+        yield tmp
+        names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
+        (tmp / MANIFEST).write_text(json.dumps({"written_by": owner, "files": names},
+                                               indent=1) + "\n", encoding="utf-8")
+        raise_pending()  # an interrupt swallowed on the way: publish nothing
+        try:
+            check_output_folder(target, owner, flag, new=names)  # changed meanwhile?
+        except OutputError as err:
+            kept = Path(tempfile.mkdtemp(prefix=f"{target.name}.new-", dir=target.parent))
+            os.rename(tmp, kept)  # onto the empty folder just made: the results are kept
+            raise OutputError(f"{err} (it changed during the run; the results are in "
+                              f"{kept})") from None
+        publish_folder(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextmanager
+def staged_file(path):
+    """Context manager: yield a temporary path beside ``path`` to write one file into; when
+    the block ends normally it is renamed onto ``path`` (replaced whole, the umask's
+    permissions), when it raises (or is interrupted) it is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path} is a folder, expected a file name")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                               dir=path.absolute().parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        raise_pending()
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text_whole(path, text):
+    """Write ``text`` (UTF-8) to ``path`` whole or not at all (:func:`staged_file`)."""
+    with staged_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
+
+
+@contextmanager
+def staged_files(folder):
+    """Context manager: yield a temporary folder inside ``folder``; when the block ends
+    normally every file written there is renamed into ``folder`` (each file replaced whole),
+    when it raises nothing in ``folder`` changes."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = _temporary_folder(folder, "hera-output")
+    try:
+        yield tmp
+        raise_pending()
+        for path in sorted(tmp.iterdir()):
+            os.replace(path, folder / path.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,84 @@
+"""Prove that a CasADi expression graph is smooth: no switching operation, no linear table.
+
+Used by the tests (the plant, the trim, the closed loop) and by ``hera-sym sim --json``, which
+reports the count of non-smooth operations of the closed loop it integrated::
+
+    from hera_sym.core.smoothness import nonsmooth_operations
+    assert nonsmooth_operations(fun) == []
+
+The walk covers the function itself and, recursively, every function it embeds
+(``Function.find_functions``). SX and MX functions are scanned instruction by instruction
+(``Function.instruction_id``); embedded interpolants must be B-splines
+(``BSplineInterpolant``), never ``linear`` ones.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+# Operations that are discontinuous or have a discontinuous first derivative.
+NONSMOOTH_OP_NAMES = (
+    "OP_IF_ELSE_ZERO", "OP_FMIN", "OP_FMAX", "OP_FABS", "OP_SIGN", "OP_FLOOR", "OP_CEIL",
+    "OP_LT", "OP_LE", "OP_EQ", "OP_NE", "OP_NOT", "OP_AND", "OP_OR", "OP_FMOD",
+    "OP_REMAINDER", "OP_COPYSIGN", "OP_LOW", "OP_FIND", "OP_MMIN", "OP_MMAX", "OP_NORM1",
+    "OP_NORMINF", "OP_BILIN",
+)
+NONSMOOTH_OPS = {getattr(ca, n): n for n in NONSMOOTH_OP_NAMES if hasattr(ca, n)}
+
+SCANNED_CLASSES = ("SXFunction", "MXFunction")
+SMOOTH_INTERPOLANTS = ("BSplineInterpolant",)
+# containers whose embedded function is itself returned by find_functions and scanned
+CONTAINER_CLASSES = ("Map", "ThreadMap", "OmpMap")
+
+
+def _scan_instructions(fun):
+    """Names of the non-smooth operations in one SX or MX function (no recursion)."""
+    found = []
+    for k in range(fun.n_instructions()):
+        op = fun.instruction_id(k)
+        if op in NONSMOOTH_OPS:
+            found.append(f"{fun.name()}: instruction {k} is {NONSMOOTH_OPS[op]}")
+    return found
+
+
+def nonsmooth_operations(fun):
+    """List of problems that make ``fun`` non-smooth; empty if the whole graph is smooth.
+
+    Parameters
+    ----------
+    fun : casadi.Function
+        An SX or MX function.
+
+    Returns
+    -------
+    list of str
+        One entry per offending instruction, per non-B-spline interpolant and per embedded
+        function of a kind that cannot be inspected.
+    """
+    problems = []
+    if fun.class_name() not in SCANNED_CLASSES:
+        return [f"{fun.name()}: cannot inspect a {fun.class_name()}"]
+    problems += _scan_instructions(fun)
+    for sub in fun.find_functions():
+        cls = sub.class_name()
+        if cls in SCANNED_CLASSES:
+            problems += _scan_instructions(sub)
+        elif cls in SMOOTH_INTERPOLANTS or cls in CONTAINER_CLASSES:
+            continue
+        elif "Interpolant" in cls:
+            problems.append(f"{sub.name()}: embedded {cls} (only B-spline interpolants are "
+                            "smooth)")
+        else:
+            problems.append(f"{sub.name()}: cannot inspect an embedded {cls}")
+    return problems
+
+
+def call_count(fun):
+    """Number of OP_CALL instructions of ``fun`` (embedded function calls)."""
+    return sum(fun.instruction_id(k) == ca.OP_CALL for k in range(fun.n_instructions()))
+
+
+def embedded_interpolants(fun):
+    """Class names of the interpolants embedded (at any depth) in ``fun``, by name."""
+    return {sub.name(): sub.class_name() for sub in fun.find_functions()
+            if "Interpolant" in sub.class_name()}

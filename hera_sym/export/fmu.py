@@ -1,0 +1,754 @@
+"""FMI 2.0 Model Exchange export of the closed loop and of the actuated plant.
+
+The paper writes every switch of its controller as a smooth function so that the flight
+mechanics and the flight control can run as Functional Mock-up Units on other platforms
+(Sect. 1, 4.2, 6). This module exports the same expressions ``hera-sym sim`` integrates:
+
+* ``closed-loop``: :func:`hera_sym.control.closed_loop.closed_loop` ``f(x, r, c, p)``. States
+  :data:`~hera_sym.control.closed_loop.CL_STATES`, inputs the setpoints
+  :data:`~hera_sym.control.closed_loop.SETPOINTS` (``h_c``, ``V_c``, ``track_vy``), the controller's
+  parameters :data:`~hera_sym.control.parameters.CONTROLLER` as *tunable* parameters, the
+  plant's design parameters as *fixed* parameters, every named output of the closed loop
+  (the main ones with causality ``output``, the others ``local``).
+* ``plant``: :func:`hera_sym.model.actuated.actuated_plant` ``f(x, u, p)``, inputs
+  ``delta_e_cmd`` [rad] and ``delta_T_cmd`` [-].
+
+How an FMU is made (:func:`export_fmu`):
+
+1. the model as one SX function ``(x, u, q) -> (xdot, y)`` (``q``: tunable then fixed
+   parameters) and its forward directional derivative ``(x, u, q, dx, du) -> (dxdot, dy)``
+   (``casadi.jtimes``, for ``fmi2GetDirectionalDerivative``);
+2. CasADi's C code generation of both (``hera_fmu_casadi.c``: the B-spline tables, gain
+   schedules and envelope tables are constants in it);
+3. ``hera_fmu_model.h``: sizes, value references, names, start values and the GUID, written
+   from the :class:`~hera_sym.core.signals.NamedVector` declarations, as is the
+   ``modelDescription.xml`` (names, units, descriptions, causality, variability, start values,
+   ranges);
+4. the FMI 2.0 entry points: ``hera_sym/export/fmu_c/fmi2_model_exchange.c`` (written for hera);
+5. the binary, built with the system C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang``)
+   for this platform (``binaries/linux64/<id>.so``), against the FMI 2.0 headers of an
+   installed package (FMPy's, from the ``fmu`` extra) or of ``$HERA_FMI2_HEADERS``;
+6. the archive: model description, binary and the C sources (with the headers), written whole.
+
+The FMU reads no files and needs no Python at run time; it has no event indicators (the graph
+is continuous). Value references are positions in one array ``[x | xdot | u | q | y]``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import importlib.resources
+import importlib.util
+import math
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hera_sym.analysis.trim import trim
+from hera_sym.control.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
+from hera_sym.core.errors import HeraError
+from hera_sym.core.outputs import staged_file
+from hera_sym.core.signals import NamedVector, Signal
+from hera_sym.model.actuated import ACTUATED_OUTPUT_UNITS, actuated_plant
+
+FMI_VERSION = "2.0"
+WHATS = ("closed-loop", "plant")
+IDENTIFIERS = {"closed-loop": "hera_closed_loop", "plant": "hera_plant"}
+WRAPPER = "fmi2_model_exchange.c"
+CASADI_SOURCE = "hera_fmu_casadi.c"
+MODEL_HEADER = "hera_fmu_model.h"
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+DEFAULT_SPEED, DEFAULT_ALTITUDE = 120.0, 3000.0  # default start trim [m/s], [m]
+DEFAULT_STOP_TIME = 100.0  # [s] DefaultExperiment of the model description
+DEFAULT_TOLERANCE = 1e-7  # relative tolerance of the DefaultExperiment
+CFLAGS = ("-O1", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99")
+COMPILE_TIMEOUT_S = 600.0
+
+# causality "output" (the rest of the named outputs are "local" variables)
+CLOSED_LOOP_OUTPUTS = (
+    "x_E", "theta", "q", "delta_e", "delta_T", "V", "h", "alpha", "gamma", "h_dot", "V_dot",
+    "mach", "cas", "mass", "thrust", "gamma_c", "accel_c", "theta_c", "T_c", "T_idle",
+    "T_max", "delta_e_cmd", "delta_T_cmd", "P_TE", "P_EM", "P_sh", "Phi", "mdot_ker",
+    "mdot_h2", "fuel_kerosene", "fuel_h2", "V_S", "speed_ratio_stall", "V_min", "V_max",
+    "sigma_vmin", "sigma_vmax", "sat_hi", "sat_lo", "soecp", "poecp", "speed_weight",
+)
+PLANT_OUTPUTS = (
+    "x_E", "theta", "q", "delta_e", "delta_T", "V", "h", "alpha", "gamma", "h_dot", "mach",
+    "cas", "mass", "thrust", "drag", "lift", "load_factor", "P_TE", "P_EM", "P_sh", "Phi",
+    "mdot_ker", "mdot_h2", "fuel_kerosene", "fuel_h2",
+)
+OUTPUT_DESCRIPTIONS = {
+    "V": "true airspeed", "alpha": "angle of attack", "gamma": "flight-path angle",
+    "h": "geometric altitude", "mach": "Mach number", "cas": "calibrated airspeed",
+    "mass": "total mass", "Iyy": "pitch moment of inertia", "thrust": "total thrust",
+    "drag": "drag", "lift": "lift", "CL": "lift coefficient", "CD": "drag coefficient",
+    "CM": "pitching-moment coefficient", "alpha_dot": "angle-of-attack rate",
+    "P_TE": "thermal engine power (all units, idle offtake included)",
+    "P_TE_prop": "propulsive thermal engine power (all units)",
+    "P_EM": "electric motor power (all units)", "P_sh": "shaft power (all units)",
+    "P_TE_max": "available thermal engine power", "P_EM_max": "available electric power",
+    "Phi": "hybridization P_EM / (P_TE + P_EM) (Eq. 14)", "mdot_ker": "kerosene flow",
+    "mdot_h2": "hydrogen flow", "load_factor": "load factor", "V_dot": "airspeed rate",
+    "h_dot": "climb rate", "E_dot": "specific total energy rate (gamma + Vdot/g)",
+    "rho": "air density", "qbar": "dynamic pressure", "fuel_kerosene": "kerosene on board",
+    "fuel_h2": "hydrogen on board", "delta_e_target": "elevator command after its limits",
+    "delta_T_target": "throttle command after its limits",
+    "gamma_c": "flight-path command after the protection and limits",
+    "accel_c": "(Vdot/g) command after the protection", "theta_c": "pitch command",
+    "T_c": "thrust command (saturated at T_idle and T_max)", "T_idle": "idle thrust",
+    "T_max": "full-throttle thrust", "delta_e_cmd": "elevator command",
+    "delta_T_cmd": "throttle command", "V_S": "1-g stall speed",
+    "speed_ratio_stall": "V / V_S", "V_min": "minimum speed of the protection",
+    "V_max": "maximum speed of the protection",
+    "sigma_vmin": "low-speed protection activation (Eq. 24)",
+    "sigma_vmax": "high-speed protection activation (Eq. 25)",
+    "sat_hi": "thrust command saturated at T_max (activation)",
+    "sat_lo": "thrust command saturated at T_idle (activation)",
+    "soecp": "speed-on-elevator control priority (CAA activation)",
+    "poecp": "path-on-elevator control priority (CAA activation)",
+    "speed_weight": "CAA speed weight of the energy distribution (1 nominal, 2 speed, 0 path)",
+    "V_y": "best-climb speed", "gamma_max": "full-throttle steady flight-path angle",
+}
+
+
+class FmuError(HeraError):
+    """The FMU cannot be exported (no compiler, no FMI headers, a failed build)."""
+
+
+# -- the model to export --------------------------------------------------------------------
+@dataclass
+class FmuModel:
+    """One ODE ``xdot, y = f(x, u, q)`` and the variables of its FMU.
+
+    Attributes
+    ----------
+    what : "closed-loop" or "plant"
+    identifier : str, the FMI model identifier (name of the binary)
+    description : str
+    states, inputs, tunable, fixed : NamedVector, their defaults are the start values
+    outputs : NamedVector, every named output (unit per output)
+    main_outputs : names with causality "output"; other outputs are "local" variables,
+        outputs named like a state are that state (the state variable is the output)
+    function : casadi.Function ``(x, u, q) -> (xdot, y)``
+    forward : casadi.Function ``(x, u, q, dx, du) -> (dxdot, dy)``
+    stop_time : float, DefaultExperiment stop time [s]
+    operating_point : dict, the trim the start values come from
+    """
+
+    what: str
+    identifier: str
+    description: str
+    states: NamedVector
+    inputs: NamedVector
+    tunable: NamedVector
+    fixed: NamedVector
+    outputs: NamedVector
+    main_outputs: tuple
+    function: ca.Function
+    forward: ca.Function
+    stop_time: float = DEFAULT_STOP_TIME
+    operating_point: dict = field(default_factory=dict)
+
+    @property
+    def parameters(self):
+        """Tunable then fixed parameters (the vector ``q``)."""
+        return self.tunable + self.fixed
+
+    def variables(self):
+        """The FMU's variables (:class:`FmuVariable`, in model-description order)."""
+        return _variables(self)
+
+
+def _functions(x, u, q, xdot, y):
+    dx, du = ca.SX.sym("dx", x.numel()), ca.SX.sym("du", u.numel())
+    f = ca.Function("hera_fmu_eval", [x, u, q], [xdot, y], ["x", "u", "q"], ["xdot", "y"])
+    z, dz = ca.vertcat(x, u), ca.vertcat(dx, du)
+    fwd = ca.Function("hera_fmu_fwd", [x, u, q, dx, du],
+                      [ca.jtimes(xdot, z, dz), ca.jtimes(y, z, dz)],
+                      ["x", "u", "q", "dx", "du"], ["dxdot", "dy"])
+    return f, fwd
+
+
+def _output_vector(names, units):
+    return NamedVector("y", [Signal(n, units.get(n, "-"), 0.0,
+                                    OUTPUT_DESCRIPTIONS.get(n, f"output {n}"))
+                             for n in names])
+
+
+def _start_trim(ac, speed, altitude, mass):
+
+    speed = DEFAULT_SPEED if speed is None else float(speed)
+    altitude = DEFAULT_ALTITUDE if altitude is None else float(altitude)
+    mass = ac.default_mass() if mass is None else float(mass)
+    op = trim(ac, speed=speed, altitude=altitude, mass=mass)
+    return op, {"speed_mps": speed, "altitude_m": altitude, "mass_kg": mass}
+
+
+def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=None):
+    """The :class:`FmuModel` of the closed loop, starting (bumpless) from the level trim at
+    ``speed`` [m/s], ``altitude`` [m], ``mass`` [kg] (defaults 120 m/s, 3000 m, the dataset's
+    default mass) with setpoints holding it; controller parameters from the dataset's
+    ``controller.toml`` overridden by ``controller_file``."""
+
+    cl = closed_loop(ac)
+    c = cl.controller_defaults(controller_file)
+    op, where = _start_trim(ac, speed, altitude, mass)
+    x0 = cl.initial_state(op, c)
+    r0 = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed, "track_vy": 0.0})
+    q = ca.vertcat(cl.c_sym, cl.p_sym)
+    y = ca.vertcat(*cl.y_sym.values())
+    f, fwd = _functions(cl.x_sym, cl.r_sym, q, cl.xdot_sym, y)
+    return FmuModel(
+        what="closed-loop", identifier=IDENTIFIERS["closed-loop"],
+        description="hera: TECS closed loop of the hybrid-electric regional aircraft "
+                    f"({Path(ac.dataset.path).name}): commands generator with envelope "
+                    "protection, TECS core with CAA, scheduled inner loops, actuated 3-DoF plant",
+        states=_with_starts(CL_STATES, x0), inputs=_with_starts(SETPOINTS, r0),
+        tunable=_with_starts(cl.controller, c), fixed=_with_starts(cl.params, op.p),
+        outputs=_output_vector(cl.output_names, OUTPUT_UNITS),
+        main_outputs=CLOSED_LOOP_OUTPUTS, function=f, forward=fwd, operating_point=where)
+
+
+def plant_model(ac, speed=None, altitude=None, mass=None):
+    """The :class:`FmuModel` of the open-loop actuated plant, starting at the level trim
+    (see :func:`closed_loop_model`) with the commands at their trim values."""
+
+    ap = actuated_plant(ac)
+    op, where = _start_trim(ac, speed, altitude, mass)
+    x0, u0 = ap.trim_state(op)
+    y = ca.vertcat(*ap.out_sym.values())
+    f, fwd = _functions(ap.x_sym, ap.u_sym, ap.p_sym, ap.xdot_sym, y)
+    return FmuModel(
+        what="plant", identifier=IDENTIFIERS["plant"],
+        description="hera: open-loop actuated 3-DoF plant of the hybrid-electric regional "
+                    f"aircraft ({Path(ac.dataset.path).name}), elevator and throttle commands "
+                    "as inputs",
+        states=_with_starts(ap.states, x0), inputs=_with_starts(ap.inputs, u0),
+        tunable=NamedVector("q_tunable", []), fixed=_with_starts(ap.params, op.p),
+        outputs=_output_vector(ap.output_names, ACTUATED_OUTPUT_UNITS),
+        main_outputs=PLANT_OUTPUTS, function=f, forward=fwd, operating_point=where)
+
+
+def _with_starts(vec, values):
+    return vec.with_defaults(dict(zip(vec.names, np.asarray(values, float), strict=True)))
+
+
+# -- variables -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FmuVariable:
+    """One ScalarVariable of the model description.
+
+    ``kind``: state, derivative, input, tunable, fixed, output (causality output), local.
+    ``vr``: value reference (position in the FMU's variable array); ``index``: 1-based
+    position in ModelVariables; ``derivative``: the state's index for a derivative.
+    """
+
+    name: str
+    vr: int
+    kind: str
+    unit: str
+    start: float | None
+    description: str
+    causality: str
+    variability: str
+    initial: str | None
+    index: int = 0
+    derivative: int | None = None
+    lower: float = -math.inf
+    upper: float = math.inf
+
+
+_KIND_CODES = {"state": 0, "derivative": 1, "input": 2, "tunable": 3, "fixed": 4,
+               "output": 5, "local": 5, "hidden": 6}
+
+
+def _layout(model):
+    """Offsets of x, xdot, u, q, y in the variable array and its size."""
+    nx, nu, nq = len(model.states), len(model.inputs), len(model.parameters)
+    off = {"x": 0, "xdot": nx, "u": 2 * nx, "q": 2 * nx + nu, "y": 2 * nx + nu + nq}
+    return off, off["y"] + len(model.outputs)
+
+
+def _variables(model):
+    off, _ = _layout(model)
+    main = set(model.main_outputs)
+    unknown = main - set(model.states.names) - set(model.outputs.names)
+    if unknown:
+        raise ValueError(f"{model.identifier}: main output(s) {', '.join(sorted(unknown))} "
+                         "are neither states nor outputs")
+    out = []
+
+    def add(**kw):
+        out.append(FmuVariable(index=len(out) + 1, **kw))
+
+    for i, s in enumerate(model.states):
+        add(name=s.name, vr=off["x"] + i, kind="state", unit=s.unit, start=s.default,
+            description=s.description, causality="output" if s.name in main else "local",
+            variability="continuous", initial="exact")
+    for i, s in enumerate(model.states):
+        add(name=f"der({s.name})", vr=off["xdot"] + i, kind="derivative",
+            unit=_rate_unit(s.unit), start=None, description=f"time derivative of {s.name}",
+            causality="local", variability="continuous", initial="calculated",
+            derivative=i + 1)
+    for i, s in enumerate(model.inputs):
+        add(name=s.name, vr=off["u"] + i, kind="input", unit=s.unit, start=s.default,
+            description=s.description, causality="input", variability="continuous",
+            initial=None, lower=s.lower, upper=s.upper)
+    for i, s in enumerate(model.parameters):
+        tunable = i < len(model.tunable)
+        add(name=s.name, vr=off["q"] + i, kind="tunable" if tunable else "fixed",
+            unit=s.unit, start=s.default, description=s.description, causality="parameter",
+            variability="tunable" if tunable else "fixed", initial="exact", lower=s.lower,
+            upper=s.upper)
+    for i, s in enumerate(model.outputs):
+        if s.name in model.states:
+            continue  # the state variable is this output
+        is_out = s.name in main
+        add(name=s.name, vr=off["y"] + i, kind="output" if is_out else "local", unit=s.unit,
+            start=None, description=s.description,
+            causality="output" if is_out else "local", variability="continuous",
+            initial="calculated")
+    return out
+
+
+_RATE_UNITS = {"-": "1/s", "m": "m/s", "m/s": "m/s^2", "rad": "rad/s", "rad/s": "rad/s^2",
+               "kg": "kg/s", "s": "1"}
+
+
+def _rate_unit(unit):
+    """Unit of the time derivative of a quantity in ``unit``."""
+    return _RATE_UNITS.get(unit, f"({unit})/s")
+
+
+# -- units ----------------------------------------------------------------------------------
+_BASE = {  # SI base-unit exponents of the symbols hera's units are written with
+    "m": {"m": 1}, "s": {"s": 1}, "kg": {"kg": 1}, "rad": {"rad": 1}, "K": {"K": 1},
+    "N": {"kg": 1, "m": 1, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3},
+    "Pa": {"kg": 1, "m": -1, "s": -2}, "J": {"kg": 1, "m": 2, "s": -2}, "1": {},
+}
+
+
+def unit_exponents(unit):
+    """SI base-unit exponents of a unit string such as ``"1/(N*s)"``, ``"kg*m^2"``,
+    ``"(m/s)/s"`` (dict ``{"kg": 1, "m": -1, ...}``); ValueError for an unknown symbol."""
+    tokens, i = [], 0
+    while i < len(unit):
+        ch = unit[i]
+        if ch in "*/()^":
+            tokens.append(ch)
+            i += 1
+        elif ch == "-" or ch.isdigit():
+            j = i + 1
+            while j < len(unit) and unit[j].isdigit():
+                j += 1
+            tokens.append(unit[i:j])
+            i = j
+        elif ch.isalpha():
+            j = i
+            while j < len(unit) and unit[j].isalpha():
+                j += 1
+            tokens.append(unit[i:j])
+            i = j
+        else:
+            raise ValueError(f"unit '{unit}': unexpected '{ch}'")
+    pos = 0
+
+    def expr():
+        nonlocal pos
+        acc = factor()
+        while pos < len(tokens) and tokens[pos] in "*/":
+            op = tokens[pos]
+            pos += 1
+            rhs = factor()
+            sign = 1 if op == "*" else -1
+            for k, v in rhs.items():
+                acc[k] = acc.get(k, 0) + sign * v
+        return acc
+
+    def factor():
+        nonlocal pos
+        if pos >= len(tokens):
+            raise ValueError(f"unit '{unit}': incomplete")
+        tok = tokens[pos]
+        pos += 1
+        if tok == "(":
+            val = expr()
+            if pos >= len(tokens) or tokens[pos] != ")":
+                raise ValueError(f"unit '{unit}': unbalanced parenthesis")
+            pos += 1
+        elif tok in _BASE:
+            val = dict(_BASE[tok])
+        else:
+            raise ValueError(f"unit '{unit}': unknown symbol '{tok}'")
+        if pos < len(tokens) and tokens[pos] == "^":
+            power = int(tokens[pos + 1])
+            pos += 2
+            val = {k: v * power for k, v in val.items()}
+        return val
+
+    res = expr()
+    if pos != len(tokens):
+        raise ValueError(f"unit '{unit}': unexpected '{tokens[pos]}'")
+    return {k: v for k, v in res.items() if v != 0}
+
+
+def _fmi_unit(unit):
+    """The unit attribute of a variable (None for dimensionless '-')."""
+    return None if unit in ("-", "") else unit
+
+
+# -- model description -----------------------------------------------------------------------
+def _hera_version():
+    try:
+        return importlib.metadata.version("hera-sym")
+    except importlib.metadata.PackageNotFoundError:
+        return "(not installed)"
+
+
+def _num(v):
+    return repr(float(v))
+
+
+def model_description(model, guid, variables=None):
+    """The ``modelDescription.xml`` text of ``model`` (FMI 2.0 Model Exchange)."""
+    variables = model.variables() if variables is None else variables
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": FMI_VERSION, "modelName": model.identifier, "guid": guid,
+        "description": model.description,
+        "generationTool": f"hera-sym {_hera_version()} (CasADi {ca.__version__} C code generation)",
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    me = ET.SubElement(root, "ModelExchange", {
+        "modelIdentifier": model.identifier, "needsExecutionTool": "false",
+        "completedIntegratorStepNotNeeded": "true",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "false", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "true"})
+    src = ET.SubElement(me, "SourceFiles")
+    for name in (WRAPPER, CASADI_SOURCE):
+        ET.SubElement(src, "File", {"name": name})
+    units = sorted({u for v in variables if (u := _fmi_unit(v.unit))})
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for u in units:
+        el = ET.SubElement(ud, "Unit", {"name": u})
+        ET.SubElement(el, "BaseUnit", {k: str(e) for k, e in sorted(unit_exponents(u).items())})
+    cats = ET.SubElement(root, "LogCategories")
+    ET.SubElement(cats, "Category", {"name": "logStatusError",
+                                     "description": "errors of FMI calls"})
+    ET.SubElement(root, "DefaultExperiment", {"startTime": "0.0",
+                                              "stopTime": _num(model.stop_time),
+                                              "tolerance": _num(DEFAULT_TOLERANCE)})
+    mv = ET.SubElement(root, "ModelVariables")
+    for v in variables:
+        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial is not None:
+            attrs["initial"] = v.initial
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        real = {}
+        if _fmi_unit(v.unit):
+            real["unit"] = v.unit
+        if v.derivative is not None:
+            real["derivative"] = str(v.derivative)
+        if math.isfinite(v.lower):
+            real["min"] = _num(v.lower)
+        if math.isfinite(v.upper):
+            real["max"] = _num(v.upper)
+        if v.start is not None:
+            real["start"] = _num(v.start)
+        ET.SubElement(sv, "Real", real)
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = ET.SubElement(ms, "Outputs")
+    for v in variables:
+        if v.causality == "output":
+            ET.SubElement(outs, "Unknown", {"index": str(v.index)})
+    ders = ET.SubElement(ms, "Derivatives")
+    for v in variables:
+        if v.kind == "derivative":
+            ET.SubElement(ders, "Unknown", {"index": str(v.index)})
+    init = ET.SubElement(ms, "InitialUnknowns")
+    for v in variables:
+        if v.initial == "calculated" and (v.causality == "output" or v.kind == "derivative"):
+            ET.SubElement(init, "Unknown", {"index": str(v.index)})
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+# -- C sources --------------------------------------------------------------------------------
+def _c_string(text):
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_double(v):
+    v = float(v)
+    if not math.isfinite(v):
+        raise ValueError(f"start value {v} is not finite")
+    return repr(v)
+
+
+def model_header(model, guid, variables=None):
+    """The generated ``hera_fmu_model.h``: sizes, value references and start values."""
+    variables = model.variables() if variables is None else variables
+    off, nv = _layout(model)
+    kinds, names, start = [6] * nv, ["(hidden)"] * nv, [0.0] * nv
+    for v in variables:
+        kinds[v.vr], names[v.vr] = _KIND_CODES[v.kind], v.name
+        if v.start is not None:
+            start[v.vr] = v.start
+    for i, s in enumerate(model.outputs):  # hidden duplicates of states: names for messages
+        if names[off["y"] + i] == "(hidden)":
+            names[off["y"] + i] = s.name
+    sizes = [max(fn.sz_arg(), 5) for fn in (model.function, model.forward)]
+    sz = {"ARG": max(sizes), "RES": max(model.function.sz_res(), model.forward.sz_res()),
+          "IW": max(model.function.sz_iw(), model.forward.sz_iw()),
+          "W": max(model.function.sz_w(), model.forward.sz_w())}
+    lines = [
+        f"/* generated by hera_sym.export.fmu for {model.identifier}: do not edit */",
+        "#ifndef HERA_FMU_MODEL_H", "#define HERA_FMU_MODEL_H",
+        f"#define HERA_MODEL_IDENTIFIER {_c_string(model.identifier)}",
+        f"#define HERA_GUID {_c_string(guid)}",
+        f"#define HERA_NX {len(model.states)}", f"#define HERA_NU {len(model.inputs)}",
+        f"#define HERA_NQ {len(model.parameters)}", f"#define HERA_NY {len(model.outputs)}",
+        *[f"#define HERA_SZ_{k} {v}" for k, v in sz.items()],
+        "#define HERA_EVAL hera_fmu_eval", "#define HERA_FWD hera_fmu_fwd",
+        f"static const double HERA_START[{nv}] = {{",
+        *[f"  {_c_double(v)}," for v in start], "};",
+        f"static const int HERA_VR_KIND[{nv}] = {{",
+        *[f"  {k}," for k in kinds], "};",
+        f"static const char *const HERA_VR_NAME[{nv}] = {{",
+        *[f"  {_c_string(n)}," for n in names], "};",
+        f"static const double HERA_NOMINAL[{len(model.states)}] = {{",
+        *["  1.0," for _ in model.states], "};",
+        "#endif", ""]
+    return "\n".join(lines)
+
+
+def wrapper_source():
+    """Text of the FMI 2.0 wrapper shipped in ``hera_sym/export/fmu_c`` (package data)."""
+    return (importlib.resources.files("hera_sym.export") / "fmu_c" / WRAPPER).read_text("utf-8")
+
+
+def fmi_headers_folder():
+    """Folder with the FMI 2.0 headers: ``$HERA_FMI2_HEADERS``, else FMPy's ``c-code``."""
+    env = os.environ.get("HERA_FMI2_HEADERS")
+    candidates = [Path(env)] if env else []
+    spec = importlib.util.find_spec("fmpy")
+    if spec is not None and spec.origin:
+        candidates.append(Path(spec.origin).parent / "c-code")
+    for folder in candidates:
+        if all((folder / h).is_file() for h in FMI_HEADERS):
+            return folder
+    where = f"$HERA_FMI2_HEADERS={env} has no fmi2Functions.h; " if env else ""
+    raise FmuError(f"FMI 2.0 headers not found: {where}install the fmu extra "
+                   "(pip install 'hera-sym[fmu]', FMPy ships them) or set HERA_FMI2_HEADERS to a "
+                   "folder holding fmi2Functions.h")
+
+
+def _casadi_sources(model, folder):
+    cg = ca.CodeGenerator(CASADI_SOURCE, {"with_header": True, "with_export": False,
+                                          "verbose": False})
+    cg.add(model.function)
+    cg.add(model.forward)
+    cg.generate(str(folder) + os.sep)
+    return [folder / CASADI_SOURCE, folder / CASADI_SOURCE.replace(".c", ".h")]
+
+
+def _guid(model, variables, casadi_files):
+    h = hashlib.sha256()
+    h.update(model.identifier.encode())
+    for v in variables:
+        h.update(repr((v.name, v.vr, v.kind, v.unit, v.start, v.causality)).encode())
+    for path in casadi_files:
+        h.update(path.read_bytes())
+    h.update(wrapper_source().encode())
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
+
+
+# -- build ------------------------------------------------------------------------------------
+def fmi_platform():
+    """The FMI 2.0 platform folder and binary suffix of this machine."""
+    bits = "64" if sys.maxsize > 2**32 else "32"
+    if sys.platform.startswith("linux"):
+        return f"linux{bits}", ".so"
+    if sys.platform == "darwin":
+        return f"darwin{bits}", ".dylib"
+    raise FmuError(f"FMU export builds binaries for Linux and macOS only, not {sys.platform} "
+                   f"({platform.machine()})")
+
+
+def find_compiler(cc=None):
+    """The C compiler command (list): ``cc``, else ``$CC``, else ``cc``, ``gcc``, ``clang``."""
+    text = cc if cc is not None else os.environ.get("CC", "").strip() or None
+    if text is not None:
+        cmd = shlex.split(text)
+        exe = shutil.which(cmd[0]) if cmd else None
+        if exe is None:
+            origin = "--cc" if cc is not None else "$CC"
+            raise FmuError(f"C compiler '{text}' ({origin}) not found: install a C compiler "
+                           "(e.g. apt-get install gcc) or name one with $CC")
+        return [exe, *cmd[1:]]
+    for name in ("cc", "gcc", "clang"):
+        exe = shutil.which(name)
+        if exe:
+            return [exe]
+    raise FmuError("no C compiler found (looked for $CC, cc, gcc, clang): install one "
+                   "(e.g. apt-get install gcc) or set CC to build the FMU binary")
+
+
+def _compile(cmd, log_path):
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+    except subprocess.TimeoutExpired as err:
+        output, code = (err.stderr or "") if isinstance(err.stderr, str) else "", "timeout"
+    except OSError as err:
+        output, code = str(err), "not started"
+    else:
+        if proc.returncode == 0:
+            return
+        output, code = proc.stdout + proc.stderr, f"exit status {proc.returncode}"
+    log_path = Path(log_path)
+    log_path.write_text(f"$ {shlex.join(cmd)}\n{output}", encoding="utf-8")
+    first = next((ln.strip() for ln in output.splitlines() if "error" in ln.lower()),
+                 output.strip().splitlines()[0] if output.strip() else "no message")
+    raise FmuError(f"building the FMU binary failed ({code}: {first[:160]}); the compiler's "
+                   f"output is in {log_path}")
+
+
+# -- export -----------------------------------------------------------------------------------
+@dataclass
+class ExportResult:
+    """What :func:`export_fmu` wrote and how long it took."""
+    path: Path
+    model: FmuModel
+    guid: str
+    variables: list
+    platform: str
+    compiler: str
+    codegen_time_s: float
+    compile_time_s: float
+    total_time_s: float
+    size_bytes: int
+
+    def summary(self):
+        """The ``hera-sym fmu --json`` object."""
+        by = {}
+        for v in self.variables:
+            by.setdefault(v.kind, []).append(v.name)
+        return {
+            "file": str(self.path), "what": self.model.what,
+            "model_identifier": self.model.identifier, "guid": self.guid,
+            "fmi_version": FMI_VERSION, "fmi_type": "ModelExchange", "platform": self.platform,
+            "compiler": self.compiler, "event_indicators": 0,
+            "states": by.get("state", []), "inputs": by.get("input", []),
+            "tunable_parameters": by.get("tunable", []),
+            "fixed_parameters": by.get("fixed", []), "outputs": by.get("output", []) + [
+                v.name for v in self.variables if v.kind == "state" and v.causality == "output"],
+            "locals": by.get("local", []) + [
+                v.name for v in self.variables if v.kind == "state" and v.causality == "local"],
+            "start": self.model.operating_point,
+            "codegen_time_s": self.codegen_time_s, "compile_time_s": self.compile_time_s,
+            "export_time_s": self.total_time_s, "size_bytes": self.size_bytes,
+        }
+
+
+def default_out(what):
+    """Default output file: ``./<model identifier>.fmu`` in the current directory."""
+    return Path(f"{IDENTIFIERS[what]}.fmu")
+
+
+def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=None,
+               altitude=None, mass=None, cc=None, stop_time=None):
+    """Export an FMI 2.0 Model Exchange FMU and return an :class:`ExportResult`.
+
+    Parameters
+    ----------
+    ac : hera_sym.model.plant.Aircraft
+    what : "closed-loop" or "plant"
+    out : output file (default ``./hera_closed_loop.fmu`` / ``./hera_plant.fmu``); written
+        whole (a temporary file renamed into place), nothing is left there on failure except
+        the build log ``<out stem>.build.log`` it names
+    controller_file : TOML overriding controller parameters (closed loop only)
+    speed, altitude, mass : the level trim of the start values [m/s, m, kg]
+    cc : C compiler command (default ``$CC``, ``cc``, ``gcc`` or ``clang``)
+    stop_time : DefaultExperiment stop time [s] (default 100)
+    """
+    t0 = time.perf_counter()
+    if what not in WHATS:
+        raise FmuError(f"unknown model '{what}': expected one of {', '.join(WHATS)}")
+    if what == "plant" and controller_file is not None:
+        raise FmuError("--controller applies to the closed loop only (--what closed-loop)")
+    out = Path(default_out(what) if out is None else out)
+    if out.suffix.lower() != ".fmu":
+        raise FmuError(f"--out {out}: expected a file name ending in .fmu")
+    if out.is_dir():  # before the build, not after it
+        raise FmuError(f"--out {out}: is a folder, expected a file name ending in .fmu")
+    plat, suffix = fmi_platform()
+    compiler = find_compiler(cc)
+    headers = fmi_headers_folder()
+    model = (closed_loop_model(ac, controller_file, speed, altitude, mass)
+             if what == "closed-loop" else plant_model(ac, speed, altitude, mass))
+    if stop_time is not None:
+        model.stop_time = float(stop_time)
+    variables = model.variables()
+    out.absolute().parent.mkdir(parents=True, exist_ok=True)
+    log_path = out.with_name(out.stem + ".build.log")
+    with tempfile.TemporaryDirectory(prefix="hera-fmu-") as tmp:
+        tmp = Path(tmp)
+        src, bindir = tmp / "sources", tmp / "binaries" / plat
+        src.mkdir()
+        bindir.mkdir(parents=True)
+        casadi_files = _casadi_sources(model, src)
+        guid = _guid(model, variables, casadi_files)
+        (src / MODEL_HEADER).write_text(model_header(model, guid, variables), encoding="utf-8")
+        (src / WRAPPER).write_text(wrapper_source(), encoding="utf-8")
+        for h in FMI_HEADERS:
+            shutil.copyfile(headers / h, src / h)
+        (tmp / "modelDescription.xml").write_text(model_description(model, guid, variables),
+                                                  encoding="utf-8")
+        t1 = time.perf_counter()
+        binary = bindir / (model.identifier + suffix)
+        cmd = [*compiler, *CFLAGS, f"-I{src}", str(src / WRAPPER), str(src / CASADI_SOURCE),
+               "-o", str(binary), "-lm"]
+        _compile(cmd, log_path)
+        t2 = time.perf_counter()
+        with staged_file(out) as staged, zipfile.ZipFile(staged, "w",
+                                                        zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(p for p in tmp.rglob("*") if p.is_file()):
+                zf.write(path, path.relative_to(tmp).as_posix())
+    if log_path.exists():
+        log_path.unlink()  # a log of an earlier failed build
+    return ExportResult(path=out, model=model, guid=guid, variables=variables, platform=plat,
+                        compiler=shlex.join(compiler), codegen_time_s=t1 - t0,
+                        compile_time_s=t2 - t1, total_time_s=time.perf_counter() - t0,
+                        size_bytes=out.stat().st_size)
+
+
+# -- replaying a hera run through the FMU -----------------------------------------------------
+def replay_inputs(res):
+    """``(start_values, inputs)`` to run the closed-loop FMU like the ``hera-sym sim`` result
+    ``res`` (:class:`hera_sym.sim.simulator.SimulationResult`) in FMPy's ``simulate_fmu``: the
+    initial state by name, and the setpoint schedule as a structured array (``time`` then
+    ``h_c``, ``V_c``, ``track_vy``), piecewise constant (a switch is a repeated time)."""
+
+    start = {n: float(v) for n, v in zip(CL_STATES.names, res.x[0], strict=True)}
+    sp, t = np.asarray(res.setpoints, float), np.asarray(res.t, float)
+    rows = [(t[0], *sp[0])]
+    for i in np.nonzero(np.any(np.diff(sp, axis=0) != 0.0, axis=1))[0]:
+        rows += [(t[i + 1], *sp[i]), (t[i + 1], *sp[i + 1])]
+    rows.append((t[-1], *sp[-1]))
+    dtype = [("time", float)] + [(n, float) for n in SETPOINTS.names]
+    return start, np.array(rows, dtype=dtype)

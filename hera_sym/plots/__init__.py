@@ -1,0 +1,1 @@
+"""hera_sym.plots: figures in the paper's layouts (matplotlib)."""

@@ -1,0 +1,1 @@
+"""hera_sym.sim: closed-loop simulation: scenarios, the simulator and its results."""

@@ -1,0 +1,161 @@
+"""Closed-loop scenarios as data files (``tables/scenarios/*.toml``), validated on load.
+
+A scenario is the initial trim, a sequence of setpoint phases and a duration. Keys carry their
+unit as a suffix (``_m``, ``_mps``, ``_kg``, ``_s``)::
+
+    name = "climb-stall-protection"
+    description = "Sect. 4.2, Fig. 8: climb 1000 m -> 6000 m at 82 m/s"
+    duration_s = 900.0
+    output_step_s = 0.5               # optional, default 0.5
+
+    [initial]                         # level trim
+    speed_mps = 82.0
+    altitude_m = 1000.0
+    mass_kg = 26000.0                 # optional: the dataset's default mass, its fuel split
+                                      # in the dataset's default ratio; or instead
+    # kerosene_kg = 3000.0            # the fuel on board, mass = zero-fuel mass + fuel
+    # hydrogen_kg = 300.0
+
+    [[phase]]
+    altitude_m = 6000.0
+    speed_mps = 82.0                  # or: speed = "V_y" (track the best-climb speed)
+    until = "targets"                 # "targets" (default) or "time"
+    duration_s = 300.0                # for until = "time": the phase length
+    altitude_tolerance_m = 10.0       # for "targets": |h - h_c| and |V - V_c| below these
+    speed_tolerance_mps = 1.0
+    hold_s = 0.0                      # ... for this long
+
+The last phase lasts until the scenario's ``duration_s``; a phase whose targets are not
+reached by then simply ends with the run (the result says so). A wrong key, type, unit or
+value gets a one-line :class:`~hera_sym.core.errors.DataError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hera_sym.core.errors import DataError
+from hera_sym.core.toml_files import (
+    check_keys,
+    check_number,
+    check_text,
+    data_name,
+    read_toml,
+    resolve,
+    shipped,
+)
+from hera_sym.model.data import DEFAULT_DATASET
+
+SCENARIO_DIR = DEFAULT_DATASET.parent / "scenarios"  # tables/scenarios, shipped in the wheel
+MAX_DURATION_S = 6 * 3600.0
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One setpoint phase. ``speed_mps`` is None when the speed tracks V_y."""
+
+    altitude_m: float
+    speed_mps: float | None
+    until: str = "targets"
+    duration_s: float = math.inf
+    altitude_tolerance_m: float = 10.0
+    speed_tolerance_mps: float = 1.0
+    hold_s: float = 0.0
+
+    @property
+    def track_vy(self):
+        """True when the speed setpoint follows V_y(h, m)."""
+        return self.speed_mps is None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A closed-loop scenario (see the module docstring)."""
+
+    name: str
+    description: str
+    path: Path
+    duration_s: float
+    output_step_s: float
+    speed_mps: float
+    altitude_m: float
+    mass_kg: float | None
+    phases: tuple = field(default_factory=tuple)
+    kerosene_kg: float | None = None
+    hydrogen_kg: float | None = None
+
+
+PHASE_KEYS = ("altitude_m", "speed_mps", "speed", "until", "duration_s",
+              "altitude_tolerance_m", "speed_tolerance_mps", "hold_s")
+
+
+def _phase(path, i, raw):
+    where = f"phase {i + 1}"
+    check_keys(path, where, raw, PHASE_KEYS, ("altitude_m",))
+    alt = check_number(path, f"{where} altitude_m", raw["altitude_m"], -500.0, 15000.0, "m")
+    if ("speed_mps" in raw) == ("speed" in raw):
+        raise DataError(f"{path}: {where}: give either speed_mps or speed = \"V_y\"")
+    if "speed" in raw:
+        if raw["speed"] != "V_y":
+            raise DataError(f"{path}: {where} speed: {raw['speed']!r}, expected \"V_y\" (or "
+                            "use speed_mps)")
+        speed = None
+    else:
+        speed = check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
+    until = raw.get("until", "targets")
+    if until not in ("targets", "time"):
+        raise DataError(f"{path}: {where} until: {until!r}, expected \"targets\" or \"time\"")
+    if until == "time" and "duration_s" not in raw:
+        raise DataError(f"{path}: {where}: until = \"time\" needs duration_s")
+    dur = (check_number(path, f"{where} duration_s", raw["duration_s"], 0.0, MAX_DURATION_S, "s")
+           if "duration_s" in raw else math.inf)
+    return Phase(
+        altitude_m=alt, speed_mps=speed, until=until, duration_s=dur,
+        altitude_tolerance_m=check_number(path, f"{where} altitude_tolerance_m",
+                                          raw.get("altitude_tolerance_m", 10.0), 0.01, 1000.0, "m"),
+        speed_tolerance_mps=check_number(path, f"{where} speed_tolerance_mps",
+                                         raw.get("speed_tolerance_mps", 1.0), 0.001, 50.0, "m/s"),
+        hold_s=check_number(path, f"{where} hold_s", raw.get("hold_s", 0.0), 0.0, MAX_DURATION_S,
+                            "s"))
+
+
+def load_scenario(name_or_path):
+    """A :class:`Scenario` from a shipped name (``mission``) or a ``.toml`` path."""
+    path = resolve(name_or_path, SCENARIO_DIR, "scenario")
+    raw = read_toml(path, "scenario file")
+    check_keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
+               "initial", "phase"), ("duration_s", "initial", "phase"))
+    ini = raw["initial"]
+    check_keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
+               "hydrogen_kg"), ("speed_mps", "altitude_m"))
+    fuels = [k for k in ("kerosene_kg", "hydrogen_kg") if k in ini]
+    if fuels and ("mass_kg" in ini or len(fuels) != 2):
+        raise DataError(f"{path}: [initial]: give mass_kg, or kerosene_kg and hydrogen_kg "
+                        "(the mass is then the zero-fuel mass plus the fuel)")
+    phases = raw["phase"]
+    if not isinstance(phases, list) or not phases:
+        raise DataError(f"{path}: expected at least one [[phase]] table")
+    dt = check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
+    return Scenario(
+        name=data_name(path, raw),
+        description=check_text(path, "description", raw.get("description", "")),
+        path=path,
+        duration_s=check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
+        output_step_s=dt,
+        speed_mps=check_number(path, "[initial] speed_mps", ini["speed_mps"], 20.0, 300.0, "m/s"),
+        altitude_m=check_number(path, "[initial] altitude_m", ini["altitude_m"], -500.0, 15000.0,
+                                "m"),
+        mass_kg=(check_number(path, "[initial] mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
+                 if "mass_kg" in ini else None),
+        kerosene_kg=(check_number(path, "[initial] kerosene_kg", ini["kerosene_kg"], 0.0, 1e5, "kg")
+                     if fuels else None),
+        hydrogen_kg=(check_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0, 1e5, "kg")
+                     if fuels else None),
+        phases=tuple(_phase(path, i, p) for i, p in enumerate(phases)))
+
+
+def shipped_scenarios():
+    """Names of the scenarios shipped with hera (sorted)."""
+    return shipped(SCENARIO_DIR)

@@ -1,0 +1,480 @@
+"""Closed-loop simulation: the closed loop integrated by CVODES (numeric driver).
+
+:class:`Simulator` builds one CasADi integrator per closed loop, on a normalized time grid
+(the chunk length is a parameter), and reuses it for every run and every phase: scenario,
+setpoints, controller parameters and the initial trim enter as parameters and initial state,
+nothing is rebuilt. A run integrates chunk by chunk; after each chunk it checks the phase's
+end condition, non-finite states, tables left and empty tanks. A failure stops the run with a
+one-line reason naming the time, the state and the cause, and keeps the results up to then.
+
+Outputs: :class:`SimulationResult` with the time histories of the states and of every named
+output of the closed loop (``hera_sym.control.closed_loop.OUTPUT_UNITS``), CSV with unit-bearing
+headers, and the summary of ``hera-sym sim --json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hera_sym.analysis.trim import trim
+from hera_sym.control.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
+from hera_sym.control.parameters import CONTROLLER
+from hera_sym.core.errors import DataError, casadi_reason
+from hera_sym.core.interrupts import guard, raise_pending
+from hera_sym.core.signals import NamedVector, Signal
+from hera_sym.core.smoothness import nonsmooth_operations
+from hera_sym.model.plant import PARAMS, STATES
+from hera_sym.model.tables import cache_dir
+
+CHUNK_OUTPUTS = 400  # output points per integrator call
+JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
+JIT_VERSION = "2"  # bump when the generated library's layout changes
+# disable_internal_warnings: CVODES prints nothing; a failure is reported in one line
+DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
+                   "disable_internal_warnings": True}
+SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
+_PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
+_ACT = CL_STATES.indices(("delta_e", "delta_T"))
+# the integrator's parameters: setpoints, controller, plant, and the chunk length
+SIM_PARAMS = SETPOINTS + CONTROLLER + PARAMS + NamedVector("span", [
+    Signal("span", "s", description="length of one integrator call (ODE on tau in [0, 1])")])
+
+
+@dataclass
+class SimulationResult:
+    """Time histories of one run.
+
+    Attributes
+    ----------
+    scenario : str
+    t : (N,) time [s]
+    x : (N, nx) closed-loop states (``hera_sym.control.closed_loop.CL_STATES``)
+    y : dict name -> (N,) outputs in the units of ``hera_sym.control.closed_loop.OUTPUT_UNITS``
+    setpoints : (N, 3) h_c [m], V_c [m/s], track_vy [-] in force at each time
+    phase : (N,) index of the phase in force
+    error : str, empty when the run finished
+    notes : list of str (e.g. a phase whose targets were not reached)
+    wall_time_s : float, integration and output evaluation
+    """
+
+    scenario: str
+    t: np.ndarray
+    x: np.ndarray
+    y: dict
+    setpoints: np.ndarray
+    phase: np.ndarray
+    error: str = ""
+    notes: list = field(default_factory=list)
+    wall_time_s: float = 0.0
+    nonsmooth_ops: int = 0
+
+    def state(self, name):
+        """Time history of one closed-loop state."""
+        return self.x[:, CL_STATES.index(name)]
+
+    def summary(self):
+        """The ``hera-sym sim --json`` object (SI; angles in degrees where the key says so)."""
+        y, t = self.y, self.t
+        sat = y["sat_hi"] + y["sat_lo"]
+        free = sat < 1.0 - SATURATED
+        dt = np.diff(t, prepend=t[0])
+        phi = float(np.sum(y["Phi"][free] * dt[free]) / np.sum(dt[free])) if np.any(
+            free[1:]) else float("nan")
+        return {
+            "scenario": self.scenario,
+            "duration_s": float(t[-1] - t[0]),
+            "range_km": float((self.state("x_E")[-1] - self.state("x_E")[0]) / 1e3),
+            "fuel_kerosene_kg": float(y["fuel_kerosene"][0] - y["fuel_kerosene"][-1]),
+            "fuel_h2_kg": float(y["fuel_h2"][0] - y["fuel_h2"][-1]),
+            "hybridization_mean": phi,
+            "min_speed_ratio_stall": float(np.min(y["speed_ratio_stall"])),
+            "max_altitude_m": float(np.max(y["h"])),
+            "min_altitude_m": float(np.min(y["h"])),
+            "final_altitude_m": float(y["h"][-1]),
+            "final_speed_mps": float(y["V"][-1]),
+            "max_theta_deg": math.degrees(float(np.max(y["theta"]))),
+            "min_theta_deg": math.degrees(float(np.min(y["theta"]))),
+            "soecp_time_s": float(np.sum(dt[y["soecp"] > SATURATED])),
+            "poecp_time_s": float(np.sum(dt[y["poecp"] > SATURATED])),
+            "nonsmooth_ops": int(self.nonsmooth_ops),
+            "error": self.error or None,
+            "notes": list(self.notes),
+            "wall_time_s": float(self.wall_time_s),
+        }
+
+    def write_csv(self, path):
+        """All outputs and states, one row per time, header ``name [unit]``."""
+        names = list(self.y)
+        header = ["t [s]"] + [f"{n} [{OUTPUT_UNITS.get(n, '-')}]" for n in names] + \
+            [f"{s.name} [{s.unit}]" for s in CL_STATES if s.name not in self.y] + \
+            ["h_c [m]", "V_c [m/s]", "phase [-]"]
+        extra = [i for i, s in enumerate(CL_STATES) if s.name not in self.y]
+        path = Path(path)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for k in range(len(self.t)):
+                w.writerow([f"{self.t[k]:.6g}"] + [f"{self.y[n][k]:.10g}" for n in names]
+                           + [f"{self.x[k, i]:.10g}" for i in extra]
+                           + [f"{self.setpoints[k, 0]:.6g}", f"{self.setpoints[k, 1]:.6g}",
+                              str(int(self.phase[k]))])
+        return path
+
+
+class SimulationError(RuntimeError):
+    """Raised by :meth:`Simulator.run` with ``strict=True``; carries the partial result."""
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+class Simulator:
+    """A closed-loop simulator built once per closed loop and reused for every run.
+
+    Parameters
+    ----------
+    cl : hera_sym.control.closed_loop.ClosedLoop
+    options : dict, CVODES options (default :data:`DEFAULT_OPTIONS`)
+    chunk_outputs : output points per integrator call
+    """
+
+    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS, jit=None):
+        self.cl = cl
+        self.options = dict(DEFAULT_OPTIONS if options is None else options)
+        self.m = int(chunk_outputs)
+        x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
+        span = ca.SX.sym("span")  # chunk length [s]: the ODE runs on tau in [0, 1]
+        grid = np.linspace(0.0, 1.0, self.m + 1)[1:]
+        pp = SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
+                                 **PARAMS.unpack(p), "span": span})
+        ac = cl.aircraft
+        xs = CL_STATES.unpack(x)
+        xp = STATES.vertcat({k: xs[k] for k in STATES.names})
+        q = ac.queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]), p)
+        # one function for every output and table query of a point: one call per chunk
+        point = ca.Function("sim_point", [x, r, c, p], [ca.vertcat(*cl.y_sym.values()), q],
+                            ["x", "r", "c", "p"], ["y", "q"])
+        jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
+        lib = _compiled_closed_loop(cl, point, pp, span) if jit else None
+        if lib is not None:  # ODE, its Jacobian and the outputs as compiled C
+            dae = ca.external("cl_dae", lib)
+            self.integrator = ca.integrator("closed_loop_sim", "cvodes", dae, 0.0, grid,
+                                            self.options)
+            point = ca.external("sim_point", lib)
+        else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
+            self.integrator = ca.integrator(
+                "closed_loop_sim", "cvodes",
+                {"x": x, "p": pp, "ode": ca.cse(span * cl.xdot_sym)},
+                0.0, grid, self.options)
+            point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
+                                ["x", "r", "c", "p"], ["y", "q"])
+        self.compiled = lib is not None
+        self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
+        # numpy in, numpy out (Function.buffer): no DM is built per call
+        self._integrate = _Buffered(self.integrator, ("x0", "p"), ("xf",))
+        self._outputs = _Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
+        self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
+
+        self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
+
+    def initial_state(self, speed, altitude, mass, c, p=None):
+        """Closed-loop state at the level trim (speed [m/s], altitude [m], mass [kg])."""
+        ac = self.cl.aircraft
+        op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
+        return self.cl.initial_state(op, c), op
+
+    def run(self, scenario, c=None, p=None, x0=None, strict=False):
+        """Simulate a :class:`hera_sym.sim.scenarios.Scenario`; returns a
+        :class:`SimulationResult` (``error`` set if the run stopped early, or a
+        :class:`SimulationError` with ``strict``). Ctrl-C or SIGTERM during the run raises
+        (:mod:`hera_sym.core.interrupts`), never a result."""
+        with guard():
+            return self._run(scenario, c, p, x0, strict)
+
+    def _run(self, scenario, c, p, x0, strict):
+        cl = self.cl
+        c = cl.controller_defaults() if c is None else np.asarray(c, float)
+        p = cl.params.defaults if p is None else np.asarray(p, float)
+        mass = scenario.mass_kg if scenario.mass_kg is not None else \
+            cl.aircraft.default_mass()
+        fuels = None
+        if scenario.kerosene_kg is not None:
+            fuels = _fuel_load(cl.aircraft, scenario, p)
+            mass = float(PARAMS.unpack(p)["zero_fuel_mass"]) + sum(fuels.values())
+        t_wall = time.perf_counter()
+        if x0 is None:
+            x0, _ = self.initial_state(scenario.speed_mps, scenario.altitude_m, mass, c, p)
+            if fuels is not None:  # the trim depends on the total mass only
+                x0 = CL_STATES.pack(fuels, base=x0)
+        dt = scenario.output_step_s
+        span = self.m * dt
+        ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
+        t, x, k = 0.0, np.asarray(x0, float), 0
+        phase_start, reached_at = 0.0, None
+        error, notes = "", []
+        r = self._setpoint(scenario.phases[0])
+        first, _ = self._point(x=x, r=r, c=c, p=p)
+        ys.append(first.T)
+        rs.append(r[None, :])
+        ph.append(np.array([0]))
+        while t < scenario.duration_s - 1e-9 and not error:
+            phase = scenario.phases[k]
+            r = self._setpoint(phase)
+            try:
+                (xf,) = self._integrate(x0=x, p=SIM_PARAMS.pack({
+                    **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
+                    "span": span}))
+            except RuntimeError as err:
+                raise_pending()  # an interrupt inside CVODES comes back as an RHS failure
+                error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
+                         f"(h = {self._h(x):.1f} m, V = {self._v(x):.2f} m/s): "
+                         f"{casadi_reason(err)}")
+                break
+            tt = t + dt * np.arange(1, self.m + 1)
+            y, q = self._eval_outputs(xf, r, c, p)
+            n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
+                                                         phase_start, reached_at)
+            reached_at = next_phase.get("reached_at", reached_at)
+            ts.append(tt[:n_keep])
+            xs.append(xf[:, :n_keep].T)
+            ys.append(y[:, :n_keep].T)
+            rs.append(np.repeat(r[None, :], n_keep, axis=0))
+            ph.append(np.full(n_keep, k))
+            if stop_reason:
+                error = stop_reason
+                break
+            t = float(tt[n_keep - 1])
+            x = xf[:, n_keep - 1]
+            if next_phase.get("advance"):
+                k += 1
+                phase_start, reached_at = t, None
+        if not error and k < len(scenario.phases) - 1:
+            notes.append(f"phase {k + 1} of {len(scenario.phases)} was in force at the end "
+                         f"({scenario.duration_s:g} s): later phases never started")
+        tcat = np.concatenate(ts)
+        keep = tcat <= scenario.duration_s + 1e-9
+        yarr = np.concatenate(ys)[keep]
+        res = SimulationResult(
+            scenario=scenario.name, t=tcat[keep], x=np.concatenate(xs)[keep],
+            y={n: yarr[:, i] for i, n in enumerate(cl.output_names)},
+            setpoints=np.concatenate(rs)[keep], phase=np.concatenate(ph)[keep], error=error,
+            notes=notes, wall_time_s=time.perf_counter() - t_wall,
+            nonsmooth_ops=self.nonsmooth_ops)
+        if error and strict:
+            raise SimulationError(error, res)
+        return res
+
+    # -- helpers ----------------------------------------------------------------------------
+    @staticmethod
+    def _setpoint(phase):
+        return SETPOINTS.pack({"h_c": phase.altitude_m,
+                               "V_c": phase.speed_mps if phase.speed_mps is not None else 0.0,
+                               "track_vy": 1.0 if phase.track_vy else 0.0})
+
+    def _eval_outputs(self, xf, r, c, p):
+        """Outputs [ny, n] and table queries [nq, n] at the columns of ``xf``."""
+        y, q = self._outputs(x=xf, r=r, c=c, p=p)
+        return y, q
+
+    @staticmethod
+    def _h(x):
+        return -CL_STATES.view(x).z_E
+
+    @staticmethod
+    def _v(x):
+        xs = CL_STATES.view(x)
+        return math.hypot(xs.u, xs.w)
+
+    def _scan(self, scenario, k, phase, tt, xf, y, q, p, phase_start, reached_at):
+        """How many outputs of the chunk to keep, a stop reason, and phase changes."""
+        names = self.cl.output_names
+        h, v = y[names.index("h")], y[names.index("V")]
+        # failures: non-finite state, empty tank, table left
+        bad = ~np.all(np.isfinite(xf), axis=0)
+        ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
+        dry = (ker < 0.0) | (h2 < 0.0)
+        out = (q < self.cl.aircraft.query_low[:, None]) | (q > self.cl.aircraft.query_high[:, None])
+        fail = bad | dry | np.any(out, axis=0)
+        n_fail = int(np.argmax(fail)) if np.any(fail) else None
+        # phase end
+        last = k == len(scenario.phases) - 1
+        n_end, info = None, {}
+        if not last:
+            if phase.until == "time":
+                hit = np.nonzero(tt >= phase_start + phase.duration_s - 1e-9)[0]
+                if hit.size:
+                    n_end = int(hit[0])
+            else:
+                v_c = y[names.index("V_c_eff")]
+                ok = (np.abs(h - phase.altitude_m) <= phase.altitude_tolerance_m) & \
+                    (np.abs(v - v_c) <= phase.speed_tolerance_mps)
+                if reached_at is None and np.any(ok):
+                    reached_at = float(tt[int(np.argmax(ok))])
+                    info["reached_at"] = reached_at
+                if reached_at is not None:
+                    hit = np.nonzero(tt >= reached_at + phase.hold_s - 1e-9)[0]
+                    if hit.size:
+                        n_end = int(hit[0])
+                if math.isfinite(phase.duration_s):
+                    hit = np.nonzero(tt >= phase_start + phase.duration_s - 1e-9)[0]
+                    if hit.size and (n_end is None or hit[0] < n_end):
+                        n_end = int(hit[0])
+        if n_fail is not None and (n_end is None or n_fail <= n_end):
+            j = n_fail
+            what = ("a state is not finite" if bad[j] else
+                    "the kerosene tank ran dry" if ker[j] < 0.0 else
+                    "the hydrogen tank ran dry" if h2[j] < 0.0 else
+                    "a table query left the data: " + "; ".join(
+                        self.cl.aircraft.data_violations(xf[_PLANT, j], xf[_ACT, j], p)[:2]))
+            reason = (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
+                      f"phase {k + 1}): {what}")
+            return max(j, 1), reason, info
+        if n_end is not None:
+            info["advance"] = True
+            return n_end + 1, "", info
+        return self.m, "", info
+
+
+class _Buffered:
+    """A casadi.Function evaluated into preallocated numpy arrays (``Function.buffer``).
+
+    Inputs are given by name as arrays of the input's shape, or as a column broadcast over
+    the input's columns; outputs come back as fresh arrays of the outputs' shapes.
+    """
+
+    def __init__(self, fun, inputs, outputs):
+        self.fun = fun
+        self._buf, self._eval = fun.buffer()
+        # casadi stores matrices column-major: hold each one transposed in C order
+        self._in = {n: np.zeros(fun.size_in(n)[::-1]) for n in inputs}
+        self._out = [np.zeros(fun.size_out(n)[::-1]) for n in outputs]
+        for n, a in self._in.items():
+            self._buf.set_arg(fun.index_in(n), memoryview(a))
+        for n, a in zip(outputs, self._out, strict=True):
+            self._buf.set_res(fun.index_out(n), memoryview(a))
+
+    def __call__(self, **args):
+        for n, v in args.items():
+            dst = self._in[n].T
+            v = np.asarray(v, float)
+            if v.size == dst.size:
+                dst[...] = v.reshape(dst.shape)
+            elif v.ndim == 2 and v.shape[0] == dst.shape[0]:  # fewer columns: repeat the last
+                dst[:, :v.shape[1]] = v
+                dst[:, v.shape[1]:] = v[:, -1:]
+            else:
+                dst[...] = v.reshape(-1, 1)
+        self._eval()
+        return tuple(a.T.copy() for a in self._out)
+
+
+def _c_compiler():
+    cc = os.environ.get("CC", "gcc")
+    return shutil.which(cc) or shutil.which("cc")
+
+
+def _compiled_closed_loop(cl, point, pp, span):
+    """Path of a shared library with the closed-loop ODE ``cl_dae`` (CVODES' dae signature,
+    in normalized time), its Jacobian ``jac_cl_dae`` (found by ``casadi.external``) and the
+    per-point outputs ``sim_point``, all with common subexpressions merged (``casadi.cse``),
+    compiled by the system C compiler (``$CC``, else gcc or cc). Cached under
+    ``hera_sym.model.tables.cache_dir()/jit`` by a hash of the C source of the ODE and the outputs,
+    so a rebuild only loads it. None (and a warning) when there is no compiler or it fails:
+    the caller falls back to CasADi's VM. ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``)
+    skips it."""
+
+    cc = _c_compiler()
+    if cc is None:
+        return None
+    x = cl.x_sym
+    t, empty = ca.SX.sym("t"), ca.SX(0, 1)
+    ode = span * cl.xdot_sym
+    names_in, names_out = ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"]
+    dae_plain = ca.Function("cl_dae", [t, x, empty, pp, empty], [ode, empty, empty, empty],
+                            names_in, names_out)
+    # the key: the C source of the ODE and the outputs as they are (fast to generate, and,
+    # unlike a serialized Function, independent of the derivatives casadi has cached)
+    key = ca.CodeGenerator("key.c", {"with_header": False})
+    key.add(dae_plain)
+    key.add(point)
+    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {cc}".encode())
+    h.update(key.dump().encode())
+    folder = cache_dir() / "jit"
+    lib = folder / f"hera_closed_loop-{h.hexdigest()[:20]}.so"
+    if lib.is_file():
+        return str(lib)
+    dae = ca.Function("cl_dae", [t, x, empty, pp, empty], [ca.cse(ode), empty, empty, empty],
+                      names_in, names_out)
+    jac = dae_plain.jacobian()  # casadi's Jacobian signature, then merged
+    jac_in = jac.sx_in()
+    jac = ca.Function("jac_cl_dae", jac_in, ca.cse(jac.call(jac_in)), jac.name_in(),
+                      jac.name_out())
+    out = ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
+                      point.name_in(), point.name_out())
+    # two translation units compiled at once (the Jacobian is the larger half), then linked;
+    # each unit's helpers are static, the three entry points are the only exported symbols
+    units = {"hera_cl_jac.c": (jac,), "hera_cl_rest.c": (dae, out)}
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            procs, objs = [], []
+            for name, funs in units.items():
+                gen = ca.CodeGenerator(name, {"with_header": False})
+                for f in funs:
+                    gen.add(f)
+                src = Path(tmp) / name
+                src.write_text(gen.dump())
+                obj = src.with_suffix(".o")
+                objs.append(str(obj))
+                procs.append(subprocess.Popen([cc, *JIT_FLAGS, "-fPIC", "-c", str(src), "-o",
+                                               str(obj)], stdout=subprocess.PIPE,
+                                              stderr=subprocess.STDOUT))
+            for proc in procs:
+                log = proc.communicate()[0]
+                if proc.returncode:
+                    raise subprocess.CalledProcessError(proc.returncode, proc.args, log)
+            so = Path(tmp) / "lib.so"
+            subprocess.run([cc, "-shared", *objs, "-o", str(so), "-lm"], check=True,
+                           capture_output=True)
+            os.replace(so, lib)
+    except (OSError, subprocess.CalledProcessError) as err:
+        warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used", stacklevel=3)
+        return None
+    return str(lib)
+
+
+def _fuel_load(ac, scenario, p):
+    """The scenario's explicit fuel load {m_ker, m_H2} [kg], checked against the tanks."""
+    cap = ac.const["mass"]
+    fuels = {"m_ker": scenario.kerosene_kg, "m_H2": scenario.hydrogen_kg}
+    for key, tank in (("m_ker", "kerosene_capacity"), ("m_H2", "hydrogen_capacity")):
+        if fuels[key] > cap[tank]:
+            name = "kerosene_kg" if key == "m_ker" else "hydrogen_kg"
+            raise DataError(f"{scenario.path or scenario.name}: [initial] {name}: "
+                            f"{fuels[key]:g} kg is more than the tank holds ({cap[tank]:g} kg)")
+    return fuels
+
+
+def simulator(ac, controller_file=None, envelope_folder=None, gains_folder=None,
+              options=None):
+    """The :class:`Simulator` of ``ac`` (cached per folders and options) and the controller
+    parameters (defaults, or overridden by ``controller_file``)."""
+    cl = closed_loop(ac, envelope_folder, gains_folder)
+    key = ("simulator", str(envelope_folder), str(gains_folder),
+           tuple(sorted((options or {}).items())))
+    if key not in ac._cache:
+        ac._cache[key] = Simulator(cl, options)
+    return ac._cache[key], cl.controller_defaults(controller_file)

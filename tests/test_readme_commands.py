@@ -1,0 +1,48 @@
+"""Every command line the README shows is one the command accepts: each ``hera-sym`` line of
+its shell blocks parses with the command's own parser (the flags exist, their values are
+valid), and the quick ones run and succeed."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from hera_sym.cli.main import build_parser, main
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def _shown_commands():
+    text = README.read_text(encoding="utf-8")
+    lines = []
+    for block in re.findall(r"```sh\n(.*?)```", text, flags=re.S):
+        for line in block.splitlines():
+            line = re.split(r"\s#", line, maxsplit=1)[0].strip()
+            if line.startswith("hera-sym ") and "[" not in line:  # not a synopsis
+                lines.append(line)
+    return lines
+
+
+COMMANDS = _shown_commands()
+
+
+def test_the_readme_shows_every_subcommand():
+    shown = {shlex.split(c)[1] for c in COMMANDS}
+    assert shown == {"trim", "envelope", "gains", "sim", "fmu", "mc", "tune"}
+
+
+@pytest.mark.parametrize("line", COMMANDS)
+def test_each_readme_command_parses(line):
+    args = build_parser().parse_args(shlex.split(line)[1:])  # SystemExit(2) on a bad flag
+    assert args.command == shlex.split(line)[1]
+
+
+@pytest.mark.parametrize("line", [c for c in COMMANDS if c.startswith("hera-sym trim")])
+def test_readme_trim_commands_run(line, capsys):
+    assert main(shlex.split(line)[1:] + ["--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["residual_norm"] < 1e-9 and 0.0 <= res["throttle"] <= 1.0
