@@ -72,7 +72,8 @@ def _scenario_figures(ac, path, folder):
     from fmpy import extract, simulate_fmu
 
     unzipped = extract(str(path), unzipdir=folder / "closed-loop")
-    sim, c = simulator(ac)
+    sim = simulator(ac)
+    c = sim.controller()
     for name in SCENARIOS:
         scenario = load_scenario(name)
         res = sim.run(scenario, c)

@@ -224,10 +224,10 @@ def bench_build(ac):
     print("-- build (Aircraft.load excluded): a new closed loop + CVODES simulator", flush=True)
     import tempfile
 
-    from hera_sym.model import tables
 
     cached = "simulator" in str(list(ac._cache))
-    t_build, (sim, c) = _timed_once(lambda: simulator(ac))
+    t_build, sim = _timed_once(lambda: simulator(ac))
+    c = sim.controller()
     if cached:  # another benchmark of this process built it: time a fresh one instead
         t_build, sim = _timed_once(lambda: Simulator(ClosedLoop(ac)))
     mission = load_scenario("mission")
@@ -238,13 +238,16 @@ def bench_build(ac):
 
     t_rebuild = median_time(rebuild, repeat=3)
     # the first build on a machine also compiles the closed loop (cached afterwards)
-    old = tables.cache_dir
+    old = os.environ.get("HERA_CACHE")
     with tempfile.TemporaryDirectory() as tmp:
-        tables.cache_dir = lambda: __import__("pathlib").Path(tmp)
+        os.environ["HERA_CACHE"] = tmp  # hera_sym.core.cbuild.cache_dir: tables and the C
         try:
             t_cold, _ = _timed_once(lambda: Simulator(ClosedLoop(ac)))
         finally:
-            tables.cache_dir = old
+            if old is None:
+                os.environ.pop("HERA_CACHE")
+            else:
+                os.environ["HERA_CACHE"] = old
     print(f"  build with the compiled closed loop cached: {t_build:.3f} s; first mission run "
           f"(pays the integrator's lazy set-up): {t_first:.3f} s; warm rebuild (median of 3): "
           f"{t_rebuild:.3f} s; first build on a machine (empty cache: controller-table fits and "

@@ -53,7 +53,8 @@ plt.rcParams["figure.dpi"] = 60 if SMALL else 90
 
 ac = Aircraft.load()
 t0 = time.perf_counter()
-sim, c = simulator(ac)  # built once, reused for every scenario
+sim = simulator(ac)
+c = sim.controller()  # built once, reused for every scenario
 print(f"simulator ready in {time.perf_counter() - t0:.1f} s; "
       f"shipped scenarios: {', '.join(shipped_scenarios())}")
 

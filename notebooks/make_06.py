@@ -144,7 +144,8 @@ climb of Sect. 4.2, simulated by `hera-sym sim`'s simulator with the default and
 controller file.
 """),
     ("code", r"""
-sim, c_default = simulator(ac)
+sim = simulator(ac)
+c_default = sim.controller()
 c_tuned = load_controller(ac.dataset.path, tuned_file)
 names = ["decoupling-speed", "decoupling-altitude"] + ([] if SMALL else ["climb-stall-protection"])
 runs = {n: {lab: sim.run(load_scenario(n), c) for lab, c in (("default", c_default),

@@ -69,7 +69,8 @@ scenario's trim) as FMU start values and its setpoint schedule as FMU inputs (pi
 constant); FMPy integrates the FMU with CVode.
 """),
     ("code", r"""
-sim, c = simulator(ac)
+sim = simulator(ac)
+c = sim.controller()
 for name in SCENARIOS:
     res = sim.run(load_scenario(name), c)
     start, inputs = replay_inputs(res)

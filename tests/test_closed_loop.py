@@ -23,7 +23,8 @@ def cl(ac):
 
 @pytest.fixture(scope="module")
 def sim(ac):
-    return simulator(ac)
+    s = simulator(ac)
+    return s, s.controller()  # (simulator, controller defaults)
 
 
 def test_closed_loop_graph_is_smooth(cl):
@@ -141,7 +142,7 @@ def test_parameters_change_without_rebuilding(ac, sim):
     CONTROLLER.view(slow).K = 0.02
     a, b = s.run(sc, c), s.run(sc, slow)
     assert s.integrator is integrator
-    assert simulator(ac)[0] is s
+    assert simulator(ac) is s
     # a lower commands gain climbs more slowly
     assert b.y["h"][-1] < a.y["h"][-1] - 1.0
 

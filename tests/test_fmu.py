@@ -40,6 +40,7 @@ from hera_sym.cli import fmu as fmu_cli  # noqa: E402
 from hera_sym.cli.main import main  # noqa: E402
 from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop  # noqa: E402
 from hera_sym.control.parameters import CONTROLLER  # noqa: E402
+from hera_sym.core.cbuild import CompilerNotFound, find_compiler  # noqa: E402
 from hera_sym.export import fmu  # noqa: E402
 from hera_sym.model.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
 from hera_sym.model.plant import PARAMS  # noqa: E402
@@ -62,7 +63,8 @@ def fmus(ac, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def hera_runs(ac):
-    sim, c = simulator(ac)
+    sim = simulator(ac)
+    c = sim.controller()
     return {name: sim.run(load_scenario(name), c) for name in SCENARIOS}
 
 
@@ -399,8 +401,8 @@ def test_missing_compiler_is_one_line(tmp_path, monkeypatch, capsys):
 def test_no_compiler_on_path_is_one_line(monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", "/nonexistent")
-    with pytest.raises(fmu.FmuError, match="no C compiler found"):
-        fmu.find_compiler()
+    with pytest.raises(CompilerNotFound, match="no C compiler found"):
+        find_compiler()
 
 
 def test_failed_build_names_its_log(ac, tmp_path, monkeypatch, capsys):

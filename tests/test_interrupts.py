@@ -120,7 +120,8 @@ def _patch_integrator(sim, sig):
 def built(ac):
     from hera_sym.sim.simulator import simulator
 
-    return simulator(ac)
+    s = simulator(ac)
+    return s, s.controller()  # (simulator, controller defaults)
 
 
 @pytest.mark.parametrize("sig,exc,code,word", SIGNALS)

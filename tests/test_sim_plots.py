@@ -21,7 +21,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def sim(ac):
-    return simulator(ac)
+    s = simulator(ac)
+    return s, s.controller()  # (simulator, controller defaults)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,8 @@ RESULTS = {}
 
 @pytest.fixture(scope="module")
 def sim(ac):
-    return simulator(ac)
+    s = simulator(ac)
+    return s, s.controller()  # (simulator, controller defaults)
 
 
 @pytest.fixture(scope="module")
@@ -120,8 +121,9 @@ def test_default_tolerances_match_a_tight_solve(ac, run):
     """Accuracy over the mission: altitude within 0.1 m, speed within 0.01 m/s of a solve
     with tolerances a thousand times tighter."""
     ref = run("mission")
-    tight, c = simulator(ac, options={"abstol": 1e-9, "reltol": 1e-10,
+    tight = simulator(ac, options={"abstol": 1e-9, "reltol": 1e-10,
                                       "max_num_steps": 1000000})
+    c = tight.controller()
     res = tight.run(load_scenario("mission"), c)
     n = min(len(res.t), len(ref.t))
     assert np.array_equal(res.phase[:n], ref.phase[:n])
@@ -195,7 +197,8 @@ def test_unknown_scenario_name_lists_the_shipped_ones():
 def test_an_integration_failure_stops_the_run_with_its_time(ac):
     """CVODES refusing to go on (here: far too few steps allowed) ends the run with one line
     naming the time span and the state; the results up to then are kept."""
-    s, c = simulator(ac, options={"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 3})
+    s = simulator(ac, options={"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 3})
+    c = s.controller()
     res = s.run(load_scenario("decoupling-altitude"), c)
     assert res.error.startswith("integration failed between t = 0.0 s")
     assert "h = 3000.0 m" in res.error and "V = 105.00 m/s" in res.error

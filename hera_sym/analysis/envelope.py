@@ -31,6 +31,7 @@ import numpy as np
 
 from hera_sym.analysis import equilibrium as eq
 from hera_sym.core.errors import HeraError
+from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.atmosphere import G0, density, isa, tas_from_cas
 from hera_sym.model.plant import PARAMS
 
@@ -266,7 +267,7 @@ class Envelope:
         }
         sens = {}
         for key, b in scal.items():
-            k = 180.0 / math.pi if key.endswith("_deg") else 1.0
+            k = DEG_PER_RAD if key.endswith("_deg") else 1.0
             sens[key] = {f"per_{n}": k * v for n, v in b.sensitivities.items()}
         return {
             "mass_kg": self.mass,

@@ -169,12 +169,11 @@ def _check_request(ac, altitude, mass, speed=None, p=None):
         raise TrimError(f"mass: {mass:g} kg is below the zero-fuel mass {m0:g} kg", "mass",
                         m0 - mass)
     m_ker, m_h2 = ac.fuel_split(mass, m0)
-    cap = ac.const["mass"]
-    for name, val, key in (("kerosene", m_ker, "kerosene_capacity"),
-                           ("hydrogen", m_h2, "hydrogen_capacity")):
-        if val > cap[key] * (1 + 1e-12):
-            raise TrimError(f"mass: {mass:g} kg needs {val:.0f} kg of {name}, more than the tank "
-                            f"capacity {cap[key]:g} kg", "mass", val - cap[key])
+    over = ac.over_capacity(m_ker, m_h2)
+    if over:
+        name, val, cap = over
+        raise TrimError(f"mass: {mass:g} kg needs {val:.0f} kg of {name}, more than the tank "
+                        f"capacity {cap:g} kg", "mass", val - cap)
     if speed is not None and not speed > 0:
         raise TrimError(f"speed: {speed:g} m/s must be positive", "speed", -speed)
 

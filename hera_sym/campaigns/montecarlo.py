@@ -145,7 +145,7 @@ class Runner:
     def __init__(self, dataset=None):
 
         self.ac = Aircraft.load(dataset)
-        self.sim, _ = simulator(self.ac)
+        self.sim = simulator(self.ac)
         self.tables = self.sim.cl.envelope.tables
 
     def stall_speed(self, altitude, mass):
@@ -169,15 +169,14 @@ class Runner:
             vf = sample["speed_ratio_final"] * vsf
             rec["commands"] = {"V_S_0_mps": vs0, "V_S_final_mps": vsf, "V_0_mps": v0,
                                "V_final_mps": vf}
-            cap = self.ac.const["mass"]
             fuel = m - self.ac.zero_fuel_mass
             m_h2 = fuel * sample["hydrogen_share"]
             m_ker = fuel - m_h2
-            for name, val, key in (("kerosene", m_ker, "kerosene_capacity"),
-                                   ("hydrogen", m_h2, "hydrogen_capacity")):
-                if val > cap[key] * (1 + 1e-12):
-                    raise HeraError(f"mass: {m:.1f} kg needs {val:.0f} kg of {name}, more "
-                                    f"than the tank capacity {cap[key]:g} kg")
+            over = self.ac.over_capacity(m_ker, m_h2)
+            if over:
+                name, val, cap = over
+                raise HeraError(f"mass: {m:.1f} kg needs {val:.0f} kg of {name}, more than the "
+                                f"tank capacity {cap:g} kg")
             scen = Scenario(name=f"mc-{sample['index']}", description="", path=None,
                             duration_s=sample["duration_s"], output_step_s=setup.output_step_s,
                             speed_mps=v0, altitude_m=h0, mass_kg=m,

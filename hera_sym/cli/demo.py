@@ -69,7 +69,8 @@ def main(argv=None):
 
 def _mission(ac, env, out):
     """Fly the reference mission, print its summary, write its figures (list of paths)."""
-    sim, c = simulator(ac)
+    sim = simulator(ac)
+    c = sim.controller()
     res = sim.run(load_scenario("mission"), c)
     s = res.summary()
     print(f"mission (Table 2): {s['duration_s']:.0f} s, {s['range_km']:.0f} km, "

@@ -45,7 +45,8 @@ def _sim_run(args):
     if args.controller is not None and not Path(args.controller).is_file():
         raise UsageError(f"--controller {args.controller}: file not found")
     ac = Aircraft.load(args.dataset)
-    sim, c = simulator(ac, controller_file=args.controller)
+    sim = simulator(ac)
+    c = sim.controller(args.controller)
     res = sim.run(scenario, c)
     out = res.summary()
     if args.poles:

@@ -22,9 +22,9 @@ import numpy as np
 from hera_sym.core.errors import DataError
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.toml_files import read_toml
+from hera_sym.core.units import DEG
 
 CONTROLLER_FILE = "controller.toml"
-DEG = math.pi / 180.0
 
 CONTROLLER = NamedVector("c", [
     # -- normalized commands generator (Eq. 22, Sect. 4.4) --------------------------------

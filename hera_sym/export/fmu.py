@@ -60,6 +60,7 @@ import numpy as np
 
 from hera_sym.analysis.trim import trim
 from hera_sym.control.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
+from hera_sym.core.cbuild import find_compiler
 from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import staged_file
 from hera_sym.core.signals import NamedVector, Signal
@@ -588,25 +589,6 @@ def fmi_platform():
         return f"darwin{bits}", ".dylib"
     raise FmuError(f"FMU export builds binaries for Linux and macOS only, not {sys.platform} "
                    f"({platform.machine()})")
-
-
-def find_compiler(cc=None):
-    """The C compiler command (list): ``cc``, else ``$CC``, else ``cc``, ``gcc``, ``clang``."""
-    text = cc if cc is not None else os.environ.get("CC", "").strip() or None
-    if text is not None:
-        cmd = shlex.split(text)
-        exe = shutil.which(cmd[0]) if cmd else None
-        if exe is None:
-            origin = "--cc" if cc is not None else "$CC"
-            raise FmuError(f"C compiler '{text}' ({origin}) not found: install a C compiler "
-                           "(e.g. apt-get install gcc) or name one with $CC")
-        return [exe, *cmd[1:]]
-    for name in ("cc", "gcc", "clang"):
-        exe = shutil.which(name)
-        if exe:
-            return [exe]
-    raise FmuError("no C compiler found (looked for $CC, cc, gcc, clang): install one "
-                   "(e.g. apt-get install gcc) or set CC to build the FMU binary")
 
 
 def _compile(cmd, log_path):

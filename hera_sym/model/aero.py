@@ -8,9 +8,7 @@ with alphadot_hat = alphadot c / (2V), q_hat = q c / (2V) [rad]. The tables take
 degrees (Appendix A); the derivatives are per radian of the non-dimensional rates.
 """
 
-import math
-
-DEG = 180.0 / math.pi
+from hera_sym.core.units import DEG_PER_RAD
 
 
 def static_coefficients(tables, alpha, delta_e, lift_scale=1.0):
@@ -18,8 +16,8 @@ def static_coefficients(tables, alpha, delta_e, lift_scale=1.0):
 
     ``lift_scale`` multiplies the lift table (a design parameter that scales C_L,max).
     """
-    a_deg = alpha * DEG
-    de_deg = delta_e * DEG
+    a_deg = alpha * DEG_PER_RAD
+    de_deg = delta_e * DEG_PER_RAD
     cl = lift_scale * tables("CL", a_deg, de_deg)
     cd = tables("CD", a_deg, de_deg)
     cm = tables("CM", a_deg, de_deg)

@@ -227,6 +227,16 @@ class Aircraft:
         fuel = mass - m0
         return fuel * (1.0 - self.hydrogen_share), fuel * self.hydrogen_share
 
+    def over_capacity(self, kerosene_kg, hydrogen_kg):
+        """The first fuel load above its tank (beyond round-off): ``(fuel, load_kg,
+        capacity_kg)`` with fuel ``"kerosene"`` or ``"hydrogen"``; None when both fit."""
+        m = self.const["mass"]
+        for fuel, load in (("kerosene", kerosene_kg), ("hydrogen", hydrogen_kg)):
+            cap = m[f"{fuel}_capacity"]
+            if load > cap * (1 + 1e-12):
+                return fuel, float(load), float(cap)
+        return None
+
     def default_mass(self):
         """Mass with the default fuel load [kg]."""
         m = self.const["mass"]

@@ -16,19 +16,14 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from hera_sym.core.cbuild import cache_dir
 from hera_sym.core.smooth import smooth_clip
 
 CLIP_FRACTION = 0.002  # clip width as a fraction of each axis range
-
-
-def cache_dir():
-    """Folder for fitted B-splines: ``$HERA_CACHE`` or ``~/.cache/hera``."""
-    return Path(os.environ.get("HERA_CACHE", Path.home() / ".cache" / "hera"))
 
 
 def bspline_interpolant(name, axes, values):

@@ -75,6 +75,7 @@ from hera_sym.core.toml_files import (
     resolve,
     shipped,
 )
+from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
 from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, TrainingCost, phase_integrator
@@ -102,7 +103,6 @@ MAX_DURATION_S = 3600.0
 # first step (of unit length) moves a tenth of the range, not from corner to corner
 BOX = 10.0
 FAILURE_PENALTY = 10.0  # cost of a trial point that fails to simulate [x the starting cost]
-DEG = math.pi / 180.0
 
 
 class TuningError(HeraError):

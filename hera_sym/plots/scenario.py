@@ -1,10 +1,10 @@
 """Figures of a closed-loop simulation in the layouts of the paper's Sect. 4 (Figs. 6, 8-16).
 
-Numeric drivers only: every function takes a :class:`hera_sym.sim.simulator.SimulationResult` (its
-``t`` [s], ``y`` outputs in the units of ``hera_sym.control.closed_loop.OUTPUT_UNITS``,
-``setpoints``
-and ``phase``) and returns a matplotlib ``Figure`` built without pyplot (no backend switch; a
-notebook displays the returned Figure), optionally written to ``path``.
+Numeric drivers only: every function takes a :class:`hera_sym.sim.simulator.SimulationResult`
+``res`` (its ``t`` [s], ``y`` outputs in the units of
+``hera_sym.control.closed_loop.OUTPUT_UNITS``, ``setpoints`` and ``phase``) and returns a
+matplotlib ``Figure`` built without pyplot (no backend switch; a notebook displays the
+returned Figure), written to ``path`` (str or Path) when one is given.
 
 =============================  ============================================================
 :func:`decoupling_figure`      Fig. 6: V, h with setpoints, delta_e, delta_T, E_dot, L_dot
@@ -44,6 +44,13 @@ DPI = 130
 
 
 # -- helpers -------------------------------------------------------------------------------
+def _panels(res, rows, height):
+    """``(y, t, fig, axs)``: the result's outputs and times, and a figure of ``rows`` panels
+    over one time axis, 8 in wide and ``height`` in tall."""
+    fig = new_figure(figsize=(8, height), layout="constrained")
+    return res.y, res.t, fig, fig.subplots(rows, 1, sharex=True)
+
+
 def _deg(a):
     return np.degrees(np.asarray(a, float))
 
@@ -160,19 +167,8 @@ def profile_figure(res, path=None):
     command theta_c [deg]; flight-path angle gamma with gamma_c and the limit gamma_max
     [deg]; thrust T with its command T_c and the power plant's T_max and T_idle at the
     current speed and altitude [kN].
-
-    Parameters
-    ----------
-    res : hera_sym.sim.simulator.SimulationResult
-    path : str or Path, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
-    y, t = res.y, res.t
-    fig = new_figure(figsize=(8, 11), layout="constrained")
-    axs = fig.subplots(5, 1, sharex=True)
+    y, t, fig, axs = _panels(res, 5, 11)
     a = axs[0]
     a.plot(t, y["h"], label="h")
     a.plot(t, altitude_command(res), "k--", lw=1, label="h_c")
@@ -212,19 +208,8 @@ def powerplant_figure(res, path=None):
     [kg]; consumed kerosene and hydrogen (Eq. 26) [kg]; shaft power of one thermal engine
     P_TE (including its idle power to on-board systems, so above zero at idle) and of one
     electric motor P_EM, with their maxima at the current flight condition [kW].
-
-    Parameters
-    ----------
-    res : hera_sym.sim.simulator.SimulationResult
-    path : str or Path, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
-    y, t = res.y, res.t
-    fig = new_figure(figsize=(8, 11), layout="constrained")
-    axs = fig.subplots(5, 1, sharex=True)
+    y, t, fig, axs = _panels(res, 5, 11)
     axs[0].plot(t, y["delta_T"], label="δ_T")
     axs[0].set_ylabel("throttle δ_T [-]")
     axs[0].set_ylim(-0.05, 1.05)
@@ -258,19 +243,8 @@ def caa_figure(res, path=None):
     command (Vdot/g)_c [-] (SoECP engages when gamma_c > (Vdot/g)_c, i.e. gamma_c > Ė_c/2,
     while the thrust saturates); the airspeed protection activations sigma_Vmin, sigma_Vmax
     (Eq. 24-25) [-]; the saturation and priority activations sat_hi, sat_lo, SoECP, PoECP [-].
-
-    Parameters
-    ----------
-    res : hera_sym.sim.simulator.SimulationResult
-    path : str or Path, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
-    y, t = res.y, res.t
-    fig = new_figure(figsize=(8, 9), layout="constrained")
-    axs = fig.subplots(4, 1, sharex=True)
+    y, t, fig, axs = _panels(res, 4, 9)
     a = axs[0]
     a.plot(t, y["T_c"] / 1e3, label="T_c")
     a.plot(t, y["T_c_raw"] / 1e3, color="0.5", lw=0.8, ls="--", label="T_c before saturation")

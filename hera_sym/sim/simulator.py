@@ -18,7 +18,7 @@ import csv
 import hashlib
 import math
 import os
-import shutil
+import shlex
 import subprocess
 import tempfile
 import time
@@ -32,12 +32,12 @@ import numpy as np
 from hera_sym.analysis.trim import trim
 from hera_sym.control.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
 from hera_sym.control.parameters import CONTROLLER
+from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 from hera_sym.core.errors import DataError, casadi_reason
 from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
-from hera_sym.model.tables import cache_dir
 
 CHUNK_OUTPUTS = 400  # output points per integrator call
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
@@ -189,6 +189,11 @@ class Simulator:
         self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
+
+    def controller(self, controller_file=None):
+        """The controller parameters (array in ``CONTROLLER`` order): the dataset's defaults,
+        or overridden by the keys of ``controller_file`` (TOML)."""
+        return self.cl.controller_defaults(controller_file)
 
     def initial_state(self, speed, altitude, mass, c, p=None):
         """Closed-loop state at the level trim (speed [m/s], altitude [m], mass [kg])."""
@@ -381,23 +386,19 @@ class _Buffered:
         return tuple(a.T.copy() for a in self._out)
 
 
-def _c_compiler():
-    cc = os.environ.get("CC", "gcc")
-    return shutil.which(cc) or shutil.which("cc")
-
-
 def _compiled_closed_loop(cl, point, pp, span):
     """Path of a shared library with the closed-loop ODE ``cl_dae`` (CVODES' dae signature,
     in normalized time), its Jacobian ``jac_cl_dae`` (found by ``casadi.external``) and the
     per-point outputs ``sim_point``, all with common subexpressions merged (``casadi.cse``),
-    compiled by the system C compiler (``$CC``, else gcc or cc). Cached under
-    ``hera_sym.model.tables.cache_dir()/jit`` by a hash of the C source of the ODE and the outputs,
+    compiled by the C compiler of :func:`hera_sym.core.cbuild.find_compiler`. Cached under
+    ``hera_sym.core.cbuild.cache_dir()/jit`` by a hash of the C source of the ODE and the outputs,
     so a rebuild only loads it. None (and a warning) when there is no compiler or it fails:
     the caller falls back to CasADi's VM. ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``)
     skips it."""
 
-    cc = _c_compiler()
-    if cc is None:
+    try:
+        cc = find_compiler()
+    except CompilerNotFound:
         return None
     x = cl.x_sym
     t, empty = ca.SX.sym("t"), ca.SX(0, 1)
@@ -410,7 +411,7 @@ def _compiled_closed_loop(cl, point, pp, span):
     key = ca.CodeGenerator("key.c", {"with_header": False})
     key.add(dae_plain)
     key.add(point)
-    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {cc}".encode())
+    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)}".encode())
     h.update(key.dump().encode())
     folder = cache_dir() / "jit"
     lib = folder / f"hera_closed_loop-{h.hexdigest()[:20]}.so"
@@ -439,7 +440,7 @@ def _compiled_closed_loop(cl, point, pp, span):
                 src.write_text(gen.dump())
                 obj = src.with_suffix(".o")
                 objs.append(str(obj))
-                procs.append(subprocess.Popen([cc, *JIT_FLAGS, "-fPIC", "-c", str(src), "-o",
+                procs.append(subprocess.Popen([*cc, *JIT_FLAGS, "-fPIC", "-c", str(src), "-o",
                                                str(obj)], stdout=subprocess.PIPE,
                                               stderr=subprocess.STDOUT))
             for proc in procs:
@@ -447,7 +448,7 @@ def _compiled_closed_loop(cl, point, pp, span):
                 if proc.returncode:
                     raise subprocess.CalledProcessError(proc.returncode, proc.args, log)
             so = Path(tmp) / "lib.so"
-            subprocess.run([cc, "-shared", *objs, "-o", str(so), "-lm"], check=True,
+            subprocess.run([*cc, "-shared", *objs, "-o", str(so), "-lm"], check=True,
                            capture_output=True)
             os.replace(so, lib)
     except (OSError, subprocess.CalledProcessError) as err:
@@ -458,23 +459,21 @@ def _compiled_closed_loop(cl, point, pp, span):
 
 def _fuel_load(ac, scenario, p):
     """The scenario's explicit fuel load {m_ker, m_H2} [kg], checked against the tanks."""
-    cap = ac.const["mass"]
     fuels = {"m_ker": scenario.kerosene_kg, "m_H2": scenario.hydrogen_kg}
-    for key, tank in (("m_ker", "kerosene_capacity"), ("m_H2", "hydrogen_capacity")):
-        if fuels[key] > cap[tank]:
-            name = "kerosene_kg" if key == "m_ker" else "hydrogen_kg"
-            raise DataError(f"{scenario.path or scenario.name}: [initial] {name}: "
-                            f"{fuels[key]:g} kg is more than the tank holds ({cap[tank]:g} kg)")
+    over = ac.over_capacity(scenario.kerosene_kg, scenario.hydrogen_kg)
+    if over:
+        fuel, load, cap = over
+        raise DataError(f"{scenario.path or scenario.name}: [initial] {fuel}_kg: {load:g} kg is "
+                        f"more than the tank holds ({cap:g} kg)")
     return fuels
 
 
-def simulator(ac, controller_file=None, envelope_folder=None, gains_folder=None,
-              options=None):
-    """The :class:`Simulator` of ``ac`` (cached per folders and options) and the controller
-    parameters (defaults, or overridden by ``controller_file``)."""
+def simulator(ac, envelope_folder=None, gains_folder=None, options=None):
+    """The :class:`Simulator` of ``ac`` (built once per folders and options, and cached);
+    its controller parameters are :meth:`Simulator.controller`."""
     cl = closed_loop(ac, envelope_folder, gains_folder)
     key = ("simulator", str(envelope_folder), str(gains_folder),
            tuple(sorted((options or {}).items())))
     if key not in ac._cache:
         ac._cache[key] = Simulator(cl, options)
-    return ac._cache[key], cl.controller_defaults(controller_file)
+    return ac._cache[key]
