@@ -225,7 +225,7 @@ def bench_build(ac):
     import tempfile
 
 
-    cached = "simulator" in str(list(ac._cache))
+    cached = simulator.cache_size() > 0
     t_build, sim = _timed_once(lambda: simulator(ac))
     c = sim.controller()
     if cached:  # another benchmark of this process built it: time a fresh one instead

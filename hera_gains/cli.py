@@ -148,7 +148,6 @@ def run(args):
                          progress=sys.stderr.isatty())
     files = write_all(result, out)
     if args.plots:
-
         result.files = files + write_plots(result, args.plots, dataset)
     summary = result.summary()
     if getattr(args, "json", False):

@@ -144,7 +144,6 @@ def _pool_map(fn, tasks, jobs, dataset, progress, label):
                 out[i] = r
                 bar.advance()
         else:
-
             # workers start with SIGINT and SIGTERM blocked and set their own handlers
             # before unblocking them; a signal meanwhile waits for the parent
             mask = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)

@@ -46,3 +46,23 @@ def test_readme_trim_commands_run(line, capsys):
     assert main(shlex.split(line)[1:] + ["--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["residual_norm"] < 1e-9 and 0.0 <= res["throttle"] <= 1.0
+
+
+def test_the_readme_python_examples_run(tmp_path, monkeypatch):
+    """The README's Python blocks, in order, in one namespace (the grid of the trim_batch line
+    given here), in a scratch folder (the FMU block writes its file where it runs); each
+    makes what it says it makes."""
+    import numpy as np
+
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+    assert len(blocks) == 3
+    monkeypatch.chdir(tmp_path)
+    ns = {"speeds": [100.0, 120.0], "altitudes": [1000.0, 3000.0]}
+    exec(compile(blocks[0] + blocks[1], str(README), "exec"), ns)  # noqa: S102 -- README code
+    assert ns["res"].error == "" and ns["res2"].error == ""
+    assert ns["res2"].setpoint("h_c").shape == ns["res2"].t.shape
+    assert all(p.real < 0 for p in ns["poles"])
+    exec(compile(blocks[2], str(README), "exec"), ns)  # noqa: S102 -- the FMU block
+    assert (tmp_path / "hera_closed_loop.fmu").is_file()
+    out, res = ns["out"], ns["res"]
+    assert abs(out["h"][-1] - np.interp(out["time"][-1], res.t, res.y["h"])) < 50.0

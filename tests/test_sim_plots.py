@@ -79,7 +79,7 @@ def test_decoupling_figure_draws_the_result(dec):
     assert_units(fig)
     np.testing.assert_array_equal(line(fig, "V").get_ydata(), dec.y["V"])
     np.testing.assert_array_equal(line(fig, "V").get_xdata(), dec.t)
-    np.testing.assert_array_equal(line(fig, "h_c").get_ydata(), dec.setpoints[:, 0])
+    np.testing.assert_array_equal(line(fig, "h_c").get_ydata(), dec.setpoint("h_c"))
     assert line(fig, "V_c").get_ydata()[-1] == pytest.approx(107.0)
     # elevator in degrees, throttle as is, the energy rates with their commands
     np.testing.assert_allclose(line(fig, "δ_e").get_ydata(), np.degrees(dec.y["delta_e"]))
@@ -183,9 +183,9 @@ def test_range_figure_against_range_in_km(mission):
 def fake(h_c, h0=500.0):
     """A result-like object with one sample per phase (for climb_and_cruise)."""
     n = len(h_c)
-    return SimpleNamespace(setpoints=np.column_stack([h_c, np.zeros(n), np.zeros(n)]),
-                           phase=np.arange(n), t=np.arange(n, dtype=float),
-                           y={"h": np.full(n, h0)})
+    sp_ = {"h_c": np.asarray(h_c, float), "V_c": np.zeros(n), "track_vy": np.zeros(n)}
+    return SimpleNamespace(setpoint=sp_.__getitem__, phase=np.arange(n),
+                           t=np.arange(n, dtype=float), y={"h": np.full(n, h0)})
 
 
 def test_climb_and_cruise_cuts_at_the_first_descent():

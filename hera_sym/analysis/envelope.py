@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hera_sym.analysis import equilibrium as eq
+from hera_sym.core.caching import built_once
 from hera_sym.core.errors import HeraError
 from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.atmosphere import G0, density, isa, tas_from_cas
@@ -183,12 +184,11 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
                     mass=float(mass), sensitivities=sens, w=w)
 
 
+@built_once
 def stall_alpha(ac):
     """Angle of attack at the 1-g stall [rad] (cached; independent of h and m)."""
-    if "stall_alpha" not in ac._cache:
-        b = solve_boundary(ac, "stall", ac.default_mass(), 0.0, alpha_max=math.inf)
-        ac._cache["stall_alpha"] = b.alpha
-    return ac._cache["stall_alpha"]
+    b = solve_boundary(ac, "stall", ac.default_mass(), 0.0, alpha_max=math.inf)
+    return b.alpha
 
 
 def _initial(ac, kind, mass, altitude, p):

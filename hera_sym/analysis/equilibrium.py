@@ -1,6 +1,6 @@
 """Symbolic equilibrium problems: trim residuals, rootfinders and the envelope NLP.
 
-Everything here builds CasADi objects once per aircraft (cached on ``Aircraft._cache``);
+Everything here builds CasADi objects once per aircraft (:func:`hera_sym.core.caching.built_once`);
 the numeric drivers live in :mod:`hera_sym.analysis.trim` and :mod:`hera_sym.analysis.envelope`.
 
 Trim variables are ``alpha [rad], delta_e [rad], delta_T [-], gamma [rad], V [m/s]``
@@ -21,6 +21,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from hera_sym.core.caching import built_once
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.model.plant import INPUTS, PARAMS, STATES
 
@@ -162,75 +163,61 @@ def _trim_point(variant, zf, pp):
     return z, ps["altitude"], ps["m_ker"], ps["m_H2"], p
 
 
+@built_once
 def residual_function(ac, variant):
     """``R(zfree[3], P) -> residual[3]`` with ``zfree`` the :func:`free_vector` and ``P`` the
     :func:`op_vector` of the variant."""
-    key = ("residual", variant)
-    if key not in ac._cache:
-        zf = free_vector(variant).sym()
-        pp = op_vector(variant).sym()
-        z, h, m_ker, m_h2, p = _trim_point(variant, zf, pp)
-        r = trim_residual(ac, z, h, m_ker, m_h2, p)
-        ac._cache[key] = ca.Function(f"trim_residual_{variant}", [zf, pp], [r],
-                                     ["zfree", "P"], ["r"])
-    return ac._cache[key]
+    zf = free_vector(variant).sym()
+    pp = op_vector(variant).sym()
+    z, h, m_ker, m_h2, p = _trim_point(variant, zf, pp)
+    r = trim_residual(ac, z, h, m_ker, m_h2, p)
+    return ca.Function(f"trim_residual_{variant}", [zf, pp], [r], ["zfree", "P"], ["r"])
 
 
+@built_once
 def post_function(ac, variant):
     """``post(zfree, P) -> (x, u, r, y, q)``: state, input, residual, every plant output (in
     ``ac.output_names`` order) and the raw table queries at a trim solution, in one call."""
-    key = ("post", variant)
-    if key not in ac._cache:
-        zf = free_vector(variant).sym()
-        pp = op_vector(variant).sym()
-        z, h, m_ker, m_h2, p = _trim_point(variant, zf, pp)
-        x, u = state_from_trim(z, h, m_ker, m_h2)
-        y = ca.vertcat(*ac.outputs(x, u, p))
-        ac._cache[key] = ca.Function(
-            f"trim_post_{variant}", [zf, pp],
-            [x, u, _residual(ac, x, u, p), y, ac.queries(x, u, p)],
-            ["zfree", "P"], ["x", "u", "r", "y", "q"])
-    return ac._cache[key]
+    zf = free_vector(variant).sym()
+    pp = op_vector(variant).sym()
+    z, h, m_ker, m_h2, p = _trim_point(variant, zf, pp)
+    x, u = state_from_trim(z, h, m_ker, m_h2)
+    y = ca.vertcat(*ac.outputs(x, u, p))
+    return ca.Function(
+        f"trim_post_{variant}", [zf, pp],
+        [x, u, _residual(ac, x, u, p), y, ac.queries(x, u, p)],
+        ["zfree", "P"], ["x", "u", "r", "y", "q"])
 
 
+@built_once
 def rootfinder(ac, variant):
     """Newton rootfinder ``G(zfree0, P) -> zfree`` for a trim variant (built once)."""
-    key = ("rootfinder", variant)
-    if key not in ac._cache:
-        ac._cache[key] = ca.rootfinder(f"trim_{variant}", "fast_newton",
-                                       residual_function(ac, variant), NEWTON_OPTS)
-    return ac._cache[key]
+    return ca.rootfinder(f"trim_{variant}", "fast_newton", residual_function(ac, variant),
+                         NEWTON_OPTS)
 
 
+@built_once
 def rootfinder_map(ac, variant, n):
     """The rootfinder mapped over ``n`` points (built once per size)."""
-    key = ("rootfinder_map", variant, n)
-    if key not in ac._cache:
-        ac._cache[key] = rootfinder(ac, variant).map(n, "thread", 2)
-    return ac._cache[key]
+    return rootfinder(ac, variant).map(n, "thread", 2)
 
 
+@built_once
 def residual_map(ac, variant, n):
     """The residual function mapped over ``n`` points (built once per size)."""
-    key = ("residual_map", variant, n)
-    if key not in ac._cache:
-        ac._cache[key] = residual_function(ac, variant).map(n)
-    return ac._cache[key]
+    return residual_function(ac, variant).map(n)
 
 
+@built_once
 def sensitivity_function(ac, variant):
     """``S(zfree0, P) -> (zfree, d zfree / d P)`` by the implicit function theorem (rows:
     :func:`free_vector`, columns: :func:`op_vector`)."""
-    key = ("sensitivity", variant)
-    if key not in ac._cache:
-        g = rootfinder(ac, variant)
-        z0 = free_vector(variant).sym(ca.MX, "z0")
-        pp = op_vector(variant).sym(ca.MX)
-        zs = g(z0, pp)
-        ac._cache[key] = ca.Function(f"trim_sens_{variant}", [z0, pp],
-                                     [zs, ca.jacobian(zs, pp)], ["zfree0", "P"],
-                                     ["zfree", "dzfree_dP"])
-    return ac._cache[key]
+    g = rootfinder(ac, variant)
+    z0 = free_vector(variant).sym(ca.MX, "z0")
+    pp = op_vector(variant).sym(ca.MX)
+    zs = g(z0, pp)
+    return ca.Function(f"trim_sens_{variant}", [z0, pp], [zs, ca.jacobian(zs, pp)],
+                       ["zfree0", "P"], ["zfree", "dzfree_dP"])
 
 
 # -- envelope NLP ------------------------------------------------------------------------
@@ -317,6 +304,7 @@ def env_params(m_ker, m_h2, p, weights):
     return out
 
 
+@built_once
 def envelope_nlp(ac):
     """``nlpsol`` for the envelope boundaries: variables :data:`ENV_VARS`, parameters
     :data:`ENV_PARAMS` (``m_ker, m_H2``, the design parameters, the weights
@@ -325,26 +313,24 @@ def envelope_nlp(ac):
     The design-parameter sensitivities of the optimal objective are the NLP's ``lam_p``
     (envelope theorem), so every boundary's gradient comes out of CasADi.
     """
-    if "envelope_nlp" not in ac._cache:
-        w = ENV_VARS.sym()
-        par = ENV_PARAMS.sym()
-        ws, ps = ENV_VARS.unpack(w), ENV_PARAMS.unpack(par)
-        v = ws["speed_scaled"] * ENV_SCALE_V
-        h = ws["altitude_scaled"] * ENV_SCALE_H
-        z = {"alpha": ws["alpha"], "delta_e": ws["delta_e"], "delta_T": ws["delta_T"],
-             "gamma": ws["gamma"], "V": v}
-        p = PARAMS.vertcat({k: ps[k] for k in PARAMS.names})
-        r = trim_residual(ac, z, h, ps["m_ker"], ps["m_H2"], p)
-        roc = v * ca.sin(ws["gamma"])
-        obj = (ps["weight_speed"] * ws["speed_scaled"] + ps["weight_gamma"] * ws["gamma"]
-               + ps["weight_roc"] * roc / ENV_SCALE_ROC
-               + ps["weight_altitude"] * ws["altitude_scaled"]
-               + ps["weight_throttle"] * ws["delta_T"])
-        g = ENV_CONSTRAINTS.vertcat(dict(zip(RESIDUAL.names, ca.vertsplit(r), strict=True),
-                                         roc=roc))
-        nlp = {"x": w, "p": par, "f": obj, "g": g}
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.tol": 1e-10, "ipopt.max_iter": 300, "show_eval_warnings": False,
-                "calc_lam_p": True}
-        ac._cache["envelope_nlp"] = ca.nlpsol("envelope", "ipopt", nlp, opts)
-    return ac._cache["envelope_nlp"]
+    w = ENV_VARS.sym()
+    par = ENV_PARAMS.sym()
+    ws, ps = ENV_VARS.unpack(w), ENV_PARAMS.unpack(par)
+    v = ws["speed_scaled"] * ENV_SCALE_V
+    h = ws["altitude_scaled"] * ENV_SCALE_H
+    z = {"alpha": ws["alpha"], "delta_e": ws["delta_e"], "delta_T": ws["delta_T"],
+         "gamma": ws["gamma"], "V": v}
+    p = PARAMS.vertcat({k: ps[k] for k in PARAMS.names})
+    r = trim_residual(ac, z, h, ps["m_ker"], ps["m_H2"], p)
+    roc = v * ca.sin(ws["gamma"])
+    obj = (ps["weight_speed"] * ws["speed_scaled"] + ps["weight_gamma"] * ws["gamma"]
+           + ps["weight_roc"] * roc / ENV_SCALE_ROC
+           + ps["weight_altitude"] * ws["altitude_scaled"]
+           + ps["weight_throttle"] * ws["delta_T"])
+    g = ENV_CONSTRAINTS.vertcat(dict(zip(RESIDUAL.names, ca.vertsplit(r), strict=True),
+                                     roc=roc))
+    nlp = {"x": w, "p": par, "f": obj, "g": g}
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.tol": 1e-10, "ipopt.max_iter": 300, "show_eval_warnings": False,
+            "calc_lam_p": True}
+    return ca.nlpsol("envelope", "ipopt", nlp, opts)

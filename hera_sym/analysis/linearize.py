@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from hera_sym.core.caching import built_once
 from hera_sym.model.plant import INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS
 
 LIN_OUTPUTS = ("V", "alpha", "gamma", "h", "theta", "q", "thrust", "E_dot")
@@ -24,17 +25,16 @@ MODE_STATES = ("u", "w", "q", "theta", "z_E")
 SHORT_PERIOD_MIN_WN = 0.5  # [rad/s] a lone oscillatory pair faster than this is the short period
 
 
+@built_once
 def jacobian_function(ac):
     """``J(x, u, p) -> (A, B, C, D)`` for ``LIN_OUTPUTS`` (built once)."""
-    if "jacobians" not in ac._cache:
-        x, u, p = ac.x_sym, ac.u_sym, ac.p_sym
-        y = ca.vertcat(*[ac.out_sym[k] for k in LIN_OUTPUTS])
-        f = ac.xdot_sym
-        ac._cache["jacobians"] = ca.Function(
-            "jacobians", [x, u, p],
-            [ca.jacobian(f, x), ca.jacobian(f, u), ca.jacobian(y, x), ca.jacobian(y, u)],
-            ["x", "u", "p"], ["A", "B", "C", "D"])
-    return ac._cache["jacobians"]
+    x, u, p = ac.x_sym, ac.u_sym, ac.p_sym
+    y = ca.vertcat(*[ac.out_sym[k] for k in LIN_OUTPUTS])
+    f = ac.xdot_sym
+    return ca.Function(
+        "jacobians", [x, u, p],
+        [ca.jacobian(f, x), ca.jacobian(f, u), ca.jacobian(y, x), ca.jacobian(y, u)],
+        ["x", "u", "p"], ["A", "B", "C", "D"])
 
 
 def matrices(ac, x, u, p=None):

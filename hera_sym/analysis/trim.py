@@ -328,7 +328,6 @@ def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
 
 
 def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
-
     z = eq.trim_values(variant, zf, pp)
     alpha, de, dt, gamma, v = (z[n] for n in ("alpha", "delta_e", "delta_T", "gamma", "V"))
     post = eq.post_function(ac, variant)(zf, pp)
@@ -383,7 +382,6 @@ def _raise_if_infeasible(ac, op):
     if not problems:
         return
     if op.variant != "free_speed" or not op.success:
-
         try:
             vs = stall_speed(ac, op.altitude, op.mass, p=op.p).speed
         except EnvelopeError:

@@ -143,7 +143,6 @@ class RunSetup:
 class Runner:
     """The simulator of one process and the runs it executes (built once per process)."""
     def __init__(self, dataset=None):
-
         self.ac = Aircraft.load(dataset)
         self.sim = simulator(self.ac)
         self.tables = self.sim.cl.envelope.tables
@@ -363,7 +362,6 @@ def execute(setup, samples, on_record, workers=None, scheduler=None):
 
 
 def _context():
-
     try:
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["hera_sym.campaigns.montecarlo"])
@@ -382,7 +380,6 @@ def _stop_pool(ex):
 
 
 def _execute_pool(setup, samples, on_record, workers):
-
     todo = deque(samples)
     restarts = 0
     ctx = _context()

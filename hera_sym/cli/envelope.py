@@ -32,7 +32,6 @@ def _envelope_args(sp):
 
 
 def _envelope_run(args):
-
     ac = Aircraft.load(args.dataset)
     if args.mass is None:
         args.mass = ac.default_mass()
@@ -55,13 +54,11 @@ def _envelope_run(args):
     out = env.summary()
     files = []
     if args.plot:
-
         envelope_figure(ac, env, args.plot)
         files.append(args.plot)
         if Path(args.plot).suffix.lower() == ".png":
             files.append(str(Path(args.plot).with_suffix(".svg")))
     if args.write_tables is not None:
-
         folder = Path(args.write_tables)
         with staged_files(folder) as tmp:  # every table computed and written, then renamed
             names = [p.name for p in write_envelope_tables(ac, tmp)]

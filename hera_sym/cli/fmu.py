@@ -19,12 +19,10 @@ HELP = "export the closed loop (or the plant) as an FMI 2.0 Model Exchange FMU"
 
 
 def _number(flag):
-
     return number_flag(flag)
 
 
 def _positive(flag):
-
     return number_flag(flag, positive=True)
 
 

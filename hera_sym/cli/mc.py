@@ -38,7 +38,6 @@ ROWS = (("speed_ratio_min", "(V/V_S)_min"), ("speed_ratio_final", "(V/V_S)_final
 
 
 def _count(name, lo):
-
     def conv(text):
         try:
             v = int(text)
@@ -121,7 +120,6 @@ def mc_run(args):
         stop()
     stats = res.statistics
     if args.plot:
-
         if stats["finished"]:
             stats["files"] += [str(p) for p in campaign_figures(res.arrays(), out,
                                                                 campaign.reference)]

@@ -57,7 +57,6 @@ def _sim_run(args):
         res.write_csv(tmp / "timeseries.csv")
         (tmp / "summary.json").write_text(json.dumps(json_safe(out), indent=2) + "\n")
         if args.plot:
-
             scenario_figures(ac, res, tmp)
     out["files"] = sorted(str(out_dir / f.name) for f in out_dir.iterdir()
                           if f.name != MANIFEST)

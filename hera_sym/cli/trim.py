@@ -25,7 +25,6 @@ def _trim_args(sp):
 
 
 def _trim_run(args):
-
     if args.speed is None and (args.gamma is None or args.throttle is None):
         raise UsageError("give --speed, or --gamma with --throttle for the free-speed trim")
     ac = Aircraft.load(args.dataset)

@@ -25,14 +25,15 @@ import casadi as ca
 import numpy as np
 
 from hera_sym.control import envelope_schedule as es
-from hera_sym.control.commands import normalized_commands
+from hera_sym.control.commands import COMMAND_OUTPUTS, normalized_commands
 from hera_sym.control.gain_schedule import load_gain_schedule
-from hera_sym.control.inner_loops import inner_loops
+from hera_sym.control.inner_loops import INNER_LOOP_OUTPUTS, inner_loops
 from hera_sym.control.parameters import CONTROLLER, load_controller
-from hera_sym.control.tecs import tecs_core
+from hera_sym.control.tecs import TECS_OUTPUTS, tecs_core
+from hera_sym.core.caching import built_once
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.model.actuated import (
-    ACTUATED_OUTPUT_UNITS,
+    ACTUATED_OUTPUTS,
     ACTUATED_STATES,
     ACTUATORS,
     actuator_rates,
@@ -56,20 +57,24 @@ SETPOINTS = NamedVector("r", [
     Signal("track_vy", "-", 0.0, "1: the speed setpoint follows V_y(h, m) (Sect. 4.3)",
            lower=0.0, upper=1.0),
 ])
-CONTROL_UNITS = {
-    "gamma_c": "rad", "accel_c": "-", "accel_c_raw": "-", "gamma_c_raw": "rad",
-    "sigma_vmin": "-", "sigma_vmax": "-", "h_c_eff": "m", "V_c_eff": "m/s", "V_min": "m/s",
-    "V_max": "m/s", "gamma_max": "rad", "gamma_lo": "rad", "hdot_c": "m/s", "hdot_lim": "m/s",
-    "T_c": "N", "T_c_raw": "N",
-    "T_idle": "N", "T_max": "N", "theta_c": "rad", "theta_c_raw": "rad", "E_dot": "-",
-    "L_dot": "-", "E_dot_c": "-", "L_dot_c": "-", "eps_E": "-", "eps_L": "-", "sat_hi": "-",
-    "sat_lo": "-", "soecp": "-", "poecp": "-", "speed_weight": "-", "delta_e_cmd": "rad",
-    "delta_T_cmd": "-", "K_thetaP": "-", "K_thetaI": "1/s", "K_thetaD": "s", "K_dTP": "1/N",
-    "K_dTI": "1/(N*s)", "V_S": "m/s", "speed_ratio_stall": "-", "V_y": "m/s",
-}
-OUTPUT_UNITS = {**ACTUATED_OUTPUT_UNITS, **CONTROL_UNITS}
+ENVELOPE_OUTPUTS = NamedVector("y_env", [  # the envelope values the closed loop reports
+    Signal("V_S", "m/s", description="1-g stall speed"),
+    Signal("speed_ratio_stall", "-", description="V / V_S"),
+    Signal("V_y", "m/s", description="best-climb speed"),
+])
+# the one table of the closed loop's outputs (name, unit, description): the CSV headers, the
+# FMU's variables and the docs are made from it; the TECS core's E_dot is the plant's
+CL_OUTPUTS = NamedVector("y", ACTUATED_OUTPUTS.signals + COMMAND_OUTPUTS.signals
+                         + tuple(s for s in TECS_OUTPUTS if s.name not in ACTUATED_OUTPUTS)
+                         + INNER_LOOP_OUTPUTS.signals + ENVELOPE_OUTPUTS.signals)
+OUTPUT_UNITS = dict(zip(CL_OUTPUTS.names, CL_OUTPUTS.units, strict=True))
 # parameters of the bumpless-start rootfinder: the actuated state and every closed-loop input
-INIT_PARAMS = ACTUATED_STATES + SETPOINTS + CONTROLLER + PARAMS
+# every input of the closed loop but its state, in the order every integrator of it takes
+# them (the simulator's, the tuner's), followed there by SPAN: both run on tau in [0, 1]
+CL_PARAMS = SETPOINTS + CONTROLLER + PARAMS
+SPAN = NamedVector("span", [Signal("span", "s", description="length of one integration on the "
+                                                           "normalized time tau in [0, 1]")])
+INIT_PARAMS = ACTUATED_STATES + CL_PARAMS
 
 
 class EnvelopeLimits:
@@ -163,6 +168,9 @@ class ClosedLoop:
         # Aircraft's own range check (built once at load): drop this graph's records
         ac.tables.reset_queries()
         self.output_names = tuple(y)
+        undeclared = [n for n in y if n not in CL_OUTPUTS]
+        if undeclared:  # every output has its unit and description in the one table
+            raise ValueError(f"closed-loop outputs not in CL_OUTPUTS: {', '.join(undeclared)}")
         names = ["x", "r", "c", "p"]
         self.x_sym, self.r_sym, self.c_sym, self.p_sym = x, r, c, p
         self.xdot_sym, self.y_sym = xdot, y
@@ -247,9 +255,8 @@ class ClosedLoop:
         return {k: float(v) for k, v in zip(self.output_names, vals, strict=True)}
 
 
+@built_once
 def closed_loop(ac, envelope_folder=None, gains_folder=None):
-    """The :class:`ClosedLoop` of ``ac`` (built once per folders and cached on ``ac``)."""
-    key = ("closed_loop", str(envelope_folder), str(gains_folder))
-    if key not in ac._cache:
-        ac._cache[key] = ClosedLoop(ac, envelope_folder, gains_folder)
-    return ac._cache[key]
+    """The :class:`ClosedLoop` of ``ac`` and the table folders (built once,
+    :func:`hera_sym.core.caching.built_once`)."""
+    return ClosedLoop(ac, envelope_folder, gains_folder)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp, smooth_clip, smooth_max, step
 from hera_sym.model.atmosphere import G0
 
@@ -39,6 +40,25 @@ ALTITUDE_WIDTH = 1.0  # [m] smoothing of the altitude floor and of max(eps_h, 0)
 ACCEL_WIDTH = 1e-3  # [-] smoothing of the (Vdot/g)_c limit
 RATE_WIDTH = 0.05  # [m/s] smoothing of the descent-rate limit
 
+COMMAND_OUTPUTS = NamedVector("y_cmd", [  # outputs of normalized_commands
+    Signal("gamma_c", "rad", description="flight-path command after the protection and limits"),
+    Signal("accel_c", "-", description="(Vdot/g) command after the protection"),
+    Signal("accel_c_raw", "-",
+           description="(Vdot/g) command of Eq. 22 before the protection and its limit"),
+    Signal("gamma_c_raw", "rad",
+           description="flight-path command of Eq. 22 before the descent limit and gamma limits"),
+    Signal("sigma_vmin", "-", description="low-speed protection activation (Eq. 24)"),
+    Signal("sigma_vmax", "-", description="high-speed protection activation (Eq. 25)"),
+    Signal("h_c_eff", "m", description="altitude setpoint in force (above the minimum altitude)"),
+    Signal("V_c_eff", "m/s",
+           description="airspeed setpoint in force (V_c, or V_y when tracking it)"),
+    Signal("V_min", "m/s", description="minimum speed of the protection"),
+    Signal("V_max", "m/s", description="maximum speed of the protection"),
+    Signal("gamma_max", "rad", description="full-throttle steady flight-path angle"),
+    Signal("gamma_lo", "rad", description="lower flight-path limit"),
+    Signal("hdot_c", "m/s", description="climb-rate command after the descent limit"),
+    Signal("hdot_lim", "m/s", description="dynamic descent-rate limit (Sect. 4.4)"),
+])
 
 def protection_sigmoids(c, speed, v_min, v_max):
     """sigma_Vmin and sigma_Vmax of Eq. 24-25 [-] at the speed V [m/s] and the protection

@@ -215,7 +215,6 @@ def load_gain_tables(folder=None):
 
 
 def _read_set(folder):
-
     folder = Path(folder) if folder is not None else gains_folder()
     doc = check_gain_set(folder)
     tabs = {}

@@ -21,11 +21,21 @@ from __future__ import annotations
 import math
 
 from hera_sym.control.tecs import windup_factor
+from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import step
 
 PITCH_ERROR_WIDTH = 1e-4  # [rad/s] anti-windup direction test on the pitch integrator rate
 THRUST_ERROR_WIDTH = 1e-5  # [1/s] anti-windup direction test on the throttle integrator rate
 
+INNER_LOOP_OUTPUTS = NamedVector("y_inner", [  # outputs of inner_loops
+    Signal("delta_e_cmd", "rad", description="elevator command"),
+    Signal("delta_T_cmd", "-", description="throttle command"),
+    Signal("K_thetaP", "-", description="scheduled pitch PID proportional gain"),
+    Signal("K_thetaI", "1/s", description="scheduled pitch PID integral gain"),
+    Signal("K_thetaD", "s", description="scheduled pitch PID derivative gain (on q)"),
+    Signal("K_dTP", "1/N", description="scheduled throttle PI proportional gain"),
+    Signal("K_dTI", "1/(N*s)", description="scheduled throttle PI integral gain"),
+])
 
 def inner_loops(c, const, gains, meas, commands, xi):
     """Elevator and throttle commands and the integrator rates.

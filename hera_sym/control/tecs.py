@@ -45,6 +45,7 @@ the fastest climb).
 
 from __future__ import annotations
 
+from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp, smooth_clip, step
 from hera_sym.model.atmosphere import G0
 
@@ -53,6 +54,27 @@ AW_TIME = 2.0  # [s] back-calculation time constant beyond the margins below
 AW_THRUST_MARGIN = 0.15  # [-] of the thrust range (T_max - T_idle) past a thrust limit
 AW_ANGLE_MARGIN = 0.035  # [rad] (2 deg) past a pitch-command limit
 
+TECS_OUTPUTS = NamedVector("y_tecs", [  # outputs of tecs_core
+    Signal("T_c", "N", description="thrust command (saturated at T_idle and T_max)"),
+    Signal("T_c_raw", "N", description="thrust command before its saturation"),
+    Signal("T_idle", "N", description="idle thrust"),
+    Signal("T_max", "N", description="full-throttle thrust"),
+    Signal("theta_c", "rad", description="pitch command"),
+    Signal("theta_c_raw", "rad", description="pitch command before its limits"),
+    Signal("E_dot", "-", description="specific total energy rate (gamma + Vdot/g)"),
+    Signal("L_dot", "-", description="specific energy-distribution rate (Vdot/g - gamma)"),
+    Signal("E_dot_c", "-", description="commanded specific total energy rate"),
+    Signal("L_dot_c", "-", description="commanded energy-distribution rate"),
+    Signal("eps_E", "-", description="total energy rate error (actual - commanded)"),
+    Signal("eps_L", "-",
+           description="energy-distribution rate error, weighted by the CAA (actual - commanded)"),
+    Signal("sat_hi", "-", description="thrust command saturated at T_max (activation)"),
+    Signal("sat_lo", "-", description="thrust command saturated at T_idle (activation)"),
+    Signal("soecp", "-", description="speed-on-elevator control priority (CAA activation)"),
+    Signal("poecp", "-", description="path-on-elevator control priority (CAA activation)"),
+    Signal("speed_weight", "-",
+           description="CAA speed weight of the energy distribution (1 nominal, 2 speed, 0 path)"),
+])
 
 def windup_factor(sat_hi, sat_lo, rate, width):
     """Smooth anti-windup factor in [0, 1] for an integrator whose positive ``rate`` raises

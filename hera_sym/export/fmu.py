@@ -52,19 +52,19 @@ import time
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from hera_sym.analysis.trim import trim
-from hera_sym.control.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
+from hera_sym.control.closed_loop import CL_OUTPUTS, CL_STATES, SETPOINTS, closed_loop
 from hera_sym.core.cbuild import find_compiler
 from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import staged_file
-from hera_sym.core.signals import NamedVector, Signal
-from hera_sym.model.actuated import ACTUATED_OUTPUT_UNITS, actuated_plant
+from hera_sym.core.signals import NamedVector
+from hera_sym.model.actuated import ACTUATED_OUTPUTS, actuated_plant
 
 FMI_VERSION = "2.0"
 WHATS = ("closed-loop", "plant")
@@ -92,38 +92,6 @@ PLANT_OUTPUTS = (
     "cas", "mass", "thrust", "drag", "lift", "load_factor", "P_TE", "P_EM", "P_sh", "Phi",
     "mdot_ker", "mdot_h2", "fuel_kerosene", "fuel_h2",
 )
-OUTPUT_DESCRIPTIONS = {
-    "V": "true airspeed", "alpha": "angle of attack", "gamma": "flight-path angle",
-    "h": "geometric altitude", "mach": "Mach number", "cas": "calibrated airspeed",
-    "mass": "total mass", "Iyy": "pitch moment of inertia", "thrust": "total thrust",
-    "drag": "drag", "lift": "lift", "CL": "lift coefficient", "CD": "drag coefficient",
-    "CM": "pitching-moment coefficient", "alpha_dot": "angle-of-attack rate",
-    "P_TE": "thermal engine power (all units, idle offtake included)",
-    "P_TE_prop": "propulsive thermal engine power (all units)",
-    "P_EM": "electric motor power (all units)", "P_sh": "shaft power (all units)",
-    "P_TE_max": "available thermal engine power", "P_EM_max": "available electric power",
-    "Phi": "hybridization P_EM / (P_TE + P_EM) (Eq. 14)", "mdot_ker": "kerosene flow",
-    "mdot_h2": "hydrogen flow", "load_factor": "load factor", "V_dot": "airspeed rate",
-    "h_dot": "climb rate", "E_dot": "specific total energy rate (gamma + Vdot/g)",
-    "rho": "air density", "qbar": "dynamic pressure", "fuel_kerosene": "kerosene on board",
-    "fuel_h2": "hydrogen on board", "delta_e_target": "elevator command after its limits",
-    "delta_T_target": "throttle command after its limits",
-    "gamma_c": "flight-path command after the protection and limits",
-    "accel_c": "(Vdot/g) command after the protection", "theta_c": "pitch command",
-    "T_c": "thrust command (saturated at T_idle and T_max)", "T_idle": "idle thrust",
-    "T_max": "full-throttle thrust", "delta_e_cmd": "elevator command",
-    "delta_T_cmd": "throttle command", "V_S": "1-g stall speed",
-    "speed_ratio_stall": "V / V_S", "V_min": "minimum speed of the protection",
-    "V_max": "maximum speed of the protection",
-    "sigma_vmin": "low-speed protection activation (Eq. 24)",
-    "sigma_vmax": "high-speed protection activation (Eq. 25)",
-    "sat_hi": "thrust command saturated at T_max (activation)",
-    "sat_lo": "thrust command saturated at T_idle (activation)",
-    "soecp": "speed-on-elevator control priority (CAA activation)",
-    "poecp": "path-on-elevator control priority (CAA activation)",
-    "speed_weight": "CAA speed weight of the energy distribution (1 nominal, 2 speed, 0 path)",
-    "V_y": "best-climb speed", "gamma_max": "full-throttle steady flight-path angle",
-}
 
 
 class FmuError(HeraError):
@@ -184,14 +152,12 @@ def _functions(x, u, q, xdot, y):
     return f, fwd
 
 
-def _output_vector(names, units):
-    return NamedVector("y", [Signal(n, units.get(n, "-"), 0.0,
-                                    OUTPUT_DESCRIPTIONS.get(n, f"output {n}"))
-                             for n in names])
+def _output_vector(names, table):
+    """The FMU's outputs: the signals ``names`` of ``table`` (units, descriptions), start 0."""
+    return NamedVector("y", [replace(table.signal(n), default=0.0) for n in names])
 
 
 def _start_trim(ac, speed, altitude, mass):
-
     speed = DEFAULT_SPEED if speed is None else float(speed)
     altitude = DEFAULT_ALTITUDE if altitude is None else float(altitude)
     mass = ac.default_mass() if mass is None else float(mass)
@@ -215,12 +181,12 @@ def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=
     f, fwd = _functions(cl.x_sym, cl.r_sym, q, cl.xdot_sym, y)
     return FmuModel(
         what="closed-loop", identifier=IDENTIFIERS["closed-loop"],
-        description="hera: TECS closed loop of the hybrid-electric regional aircraft "
+        description="hera-sym: TECS closed loop of the hybrid-electric regional aircraft "
                     f"({Path(ac.dataset.path).name}): commands generator with envelope "
                     "protection, TECS core with CAA, scheduled inner loops, actuated 3-DoF plant",
         states=_with_starts(CL_STATES, x0), inputs=_with_starts(SETPOINTS, r0),
         tunable=_with_starts(cl.controller, c), fixed=_with_starts(cl.params, op.p),
-        outputs=_output_vector(cl.output_names, OUTPUT_UNITS),
+        outputs=_output_vector(cl.output_names, CL_OUTPUTS),
         main_outputs=CLOSED_LOOP_OUTPUTS, function=f, forward=fwd, operating_point=where)
 
 
@@ -235,12 +201,12 @@ def plant_model(ac, speed=None, altitude=None, mass=None):
     f, fwd = _functions(ap.x_sym, ap.u_sym, ap.p_sym, ap.xdot_sym, y)
     return FmuModel(
         what="plant", identifier=IDENTIFIERS["plant"],
-        description="hera: open-loop actuated 3-DoF plant of the hybrid-electric regional "
+        description="hera-sym: open-loop actuated 3-DoF plant of the hybrid-electric regional "
                     f"aircraft ({Path(ac.dataset.path).name}), elevator and throttle commands "
                     "as inputs",
         states=_with_starts(ap.states, x0), inputs=_with_starts(ap.inputs, u0),
         tunable=NamedVector("q_tunable", []), fixed=_with_starts(ap.params, op.p),
-        outputs=_output_vector(ap.output_names, ACTUATED_OUTPUT_UNITS),
+        outputs=_output_vector(ap.output_names, ACTUATED_OUTPUTS),
         main_outputs=PLANT_OUTPUTS, function=f, forward=fwd, operating_point=where)
 
 

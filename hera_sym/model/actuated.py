@@ -27,9 +27,10 @@ import math
 import casadi as ca
 import numpy as np
 
+from hera_sym.core.caching import built_once
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import smooth_clip
-from hera_sym.model.plant import INPUTS, OUTPUT_UNITS, STATES
+from hera_sym.model.plant import INPUTS, OUTPUTS, STATES
 
 ACTUATORS = NamedVector("x_act", [
     Signal("delta_e", "rad", description="elevator position (actuator state)"),
@@ -42,8 +43,14 @@ COMMANDS = NamedVector("u_cmd", [
 ACTUATED_STATES = NamedVector("x", STATES.signals + ACTUATORS.signals)
 ELEVATOR_CLIP_WIDTH = math.radians(0.5)  # [rad] smoothing width of the elevator limits
 THROTTLE_CLIP_WIDTH = 0.005  # [-] smoothing width of the throttle limits
-ACTUATED_OUTPUT_UNITS = {**OUTPUT_UNITS, "delta_e": "rad", "delta_T": "-",
-                         "delta_e_target": "rad", "delta_T_target": "-"}
+ACTUATOR_OUTPUTS = NamedVector("y_act", [  # the actuators' named outputs
+    Signal("delta_e", "rad", description="elevator position"),
+    Signal("delta_T", "-", description="throttle position"),
+    Signal("delta_e_target", "rad", description="elevator command after its limits"),
+    Signal("delta_T_target", "-", description="throttle command after its limits"),
+])
+ACTUATED_OUTPUTS = NamedVector("y", OUTPUTS.signals + ACTUATOR_OUTPUTS.signals)
+ACTUATED_OUTPUT_UNITS = dict(zip(ACTUATED_OUTPUTS.names, ACTUATED_OUTPUTS.units, strict=True))
 
 
 def actuator_rates(const, positions, commands):
@@ -119,7 +126,7 @@ class ActuatedPlant:
     f : casadi.Function
         ``f(x[10], u[2], p[5]) -> xdot[10]``.
     outputs : casadi.Function
-        Named outputs (units in :data:`ACTUATED_OUTPUT_UNITS`).
+        Named outputs (units and descriptions in :data:`ACTUATED_OUTPUTS`).
     jacobians : casadi.Function
         ``(x, u, p) -> (A, B)`` exact Jacobians of ``f``.
     """
@@ -167,8 +174,8 @@ class ActuatedPlant:
         return a, b, c, d
 
 
+@built_once
 def actuated_plant(ac):
-    """The :class:`ActuatedPlant` of aircraft ``ac`` (built once and cached on ``ac``)."""
-    if "actuated" not in ac._cache:
-        ac._cache["actuated"] = ActuatedPlant(ac)
-    return ac._cache["actuated"]
+    """The :class:`ActuatedPlant` of aircraft ``ac`` (built once,
+    :func:`hera_sym.core.caching.built_once`)."""
+    return ActuatedPlant(ac)

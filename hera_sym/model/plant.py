@@ -63,15 +63,43 @@ PARAMS = NamedVector("p", [
 STATE_NAMES, STATE_UNITS = STATES.names, STATES.units
 INPUT_NAMES, INPUT_UNITS = INPUTS.names, INPUTS.units
 PARAM_NAMES, PARAM_UNITS = PARAMS.names, PARAMS.units
-OUTPUT_UNITS = {
-    "V": "m/s", "alpha": "rad", "gamma": "rad", "h": "m", "theta": "rad", "q": "rad/s",
-    "mach": "-", "cas": "m/s", "mass": "kg", "Iyy": "kg*m^2", "thrust": "N", "drag": "N",
-    "lift": "N", "CL": "-", "CD": "-", "CM": "-", "alpha_dot": "rad/s", "P_TE": "W",
-    "P_TE_prop": "W", "P_EM": "W", "P_sh": "W", "P_TE_max": "W", "P_EM_max": "W", "Phi": "-",
-    "mdot_ker": "kg/s", "mdot_h2": "kg/s", "load_factor": "-", "V_dot": "m/s^2",
-    "h_dot": "m/s", "E_dot": "-", "rho": "kg/m^3", "qbar": "Pa",
-    "fuel_kerosene": "kg", "fuel_h2": "kg",
-}
+OUTPUTS = NamedVector("y", [  # the plant's named outputs
+    Signal("V", "m/s", description="true airspeed"),
+    Signal("alpha", "rad", description="angle of attack"),
+    Signal("gamma", "rad", description="flight-path angle"),
+    Signal("h", "m", description="geometric altitude"),
+    Signal("theta", "rad", description="pitch attitude"),
+    Signal("q", "rad/s", description="pitch rate"),
+    Signal("mach", "-", description="Mach number"),
+    Signal("cas", "m/s", description="calibrated airspeed"),
+    Signal("mass", "kg", description="total mass"),
+    Signal("Iyy", "kg*m^2", description="pitch moment of inertia"),
+    Signal("thrust", "N", description="total thrust"),
+    Signal("drag", "N", description="drag"),
+    Signal("lift", "N", description="lift"),
+    Signal("CL", "-", description="lift coefficient"),
+    Signal("CD", "-", description="drag coefficient"),
+    Signal("CM", "-", description="pitching-moment coefficient"),
+    Signal("alpha_dot", "rad/s", description="angle-of-attack rate"),
+    Signal("P_TE", "W", description="thermal engine power (all units, idle offtake included)"),
+    Signal("P_TE_prop", "W", description="propulsive thermal engine power (all units)"),
+    Signal("P_EM", "W", description="electric motor power (all units)"),
+    Signal("P_sh", "W", description="shaft power (all units)"),
+    Signal("P_TE_max", "W", description="available thermal engine power"),
+    Signal("P_EM_max", "W", description="available electric power"),
+    Signal("Phi", "-", description="hybridization P_EM / (P_TE + P_EM) (Eq. 14)"),
+    Signal("mdot_ker", "kg/s", description="kerosene flow"),
+    Signal("mdot_h2", "kg/s", description="hydrogen flow"),
+    Signal("load_factor", "-", description="load factor"),
+    Signal("V_dot", "m/s^2", description="airspeed rate"),
+    Signal("h_dot", "m/s", description="climb rate"),
+    Signal("E_dot", "-", description="specific total energy rate (gamma + Vdot/g)"),
+    Signal("rho", "kg/m^3", description="air density"),
+    Signal("qbar", "Pa", description="dynamic pressure"),
+    Signal("fuel_kerosene", "kg", description="kerosene on board"),
+    Signal("fuel_h2", "kg", description="hydrogen on board"),
+])
+OUTPUT_UNITS = dict(zip(OUTPUTS.names, OUTPUTS.units, strict=True))
 
 
 def _forces_and_rates(const, tables, x, u, p):
@@ -153,7 +181,7 @@ class Aircraft:
     f : casadi.Function
         ``f(x[8], u[2], p[5]) -> xdot[8]``, units as in the module docstring.
     outputs : casadi.Function
-        ``outputs(x, u, p)`` with one named output per key of ``OUTPUT_UNITS``.
+        ``outputs(x, u, p)`` with one named output per signal of :data:`OUTPUTS`.
     queries : casadi.Function
         ``queries(x, u, p) -> raw table query values``; see :meth:`data_violations`.
     params : NamedVector
@@ -196,7 +224,6 @@ class Aircraft:
             "zero_fuel_mass": self.const["mass"]["zero_fuel_mass"],
             "wing_area": self.const["geometry"]["wing_area"]})
         self.p_default = self.params.defaults
-        self._cache = {}
 
     @classmethod
     def load(cls, path=None):

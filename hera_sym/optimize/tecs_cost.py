@@ -33,7 +33,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from hera_sym.control.closed_loop import CL_STATES, INIT_PARAMS, SETPOINTS
+from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETPOINTS, SPAN
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
@@ -66,9 +66,8 @@ COST_SETTINGS = NamedVector("w", [
 TERMS = ("tracking", "coupling", "overshoot", "stall", "comfort", "activity")
 QUADRATURES = NamedVector("q", [Signal(n, "s", description=f"time integral of the {n} "
                                        "integrand") for n in TERMS])
-SPAN = NamedVector("span", [Signal("span", "s", description="phase length (ODE on [0, 1])")])
-# the phase integrator's parameters
-PHASE_PARAMS = SETPOINTS + CONTROLLER + PARAMS + COST_SETTINGS + SPAN
+# the phase integrator's parameters: the closed loop's inputs, the cost settings, the length
+PHASE_PARAMS = CL_PARAMS + COST_SETTINGS + SPAN
 STALL_MARGIN_UNIT = 0.01  # [-] a shortfall of this much below the target margin costs w_stall
 COMFORT_WIDTH = 0.1  # [angle_tolerance] softplus width of the comfort-limit excess
 OVERSHOOT_WIDTH = 0.01  # [-] softplus width of the normalized overshoot

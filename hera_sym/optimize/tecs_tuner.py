@@ -79,6 +79,7 @@ from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
 from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, TrainingCost, phase_integrator
+from hera_sym.sim.scenarios import Phase
 
 TRAINING_DIR = DEFAULT_DATASET.parent / "training"  # tables/training, shipped in the wheel
 DEFAULT_TRAINING = "tecs-core"
@@ -111,17 +112,9 @@ class TuningError(HeraError):
 
 # -- the training set ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class TrainingPhase:
-    """One fixed-time phase: setpoints [m, m/s] held for ``duration_s`` [s]."""
-    duration_s: float
-    altitude_m: float
-    speed_mps: float
-    speed_scored: bool = True
-
-
-@dataclass(frozen=True)
 class TrainingScenario:
-    """A training scenario: a level trim (speed [m/s], altitude [m], mass [kg]) and phases."""
+    """A training scenario: a level trim (speed [m/s], altitude [m], mass [kg]) and fixed-time
+    phases (:class:`hera_sym.sim.scenarios.Phase`, ``until="time"``)."""
     name: str
     description: str
     weight: float
@@ -152,7 +145,6 @@ class TrainingSet:
 
 
 def _weights(path, where, raw, required):
-
     check_keys(path, where, raw, TERMS, TERMS if required else ())
     return {k: check_number(path, f"{where} {k}", v, 0.0, 1e6, "-") for k, v in raw.items()}
 
@@ -242,7 +234,8 @@ def load_training_set(name_or_path=None, stall_speed=None):
             scored = p.get("speed_scored", True)
             if not isinstance(scored, bool):
                 raise DataError(f"{path}: {pw} speed_scored: {scored!r}, expected true or false")
-            phases.append(TrainingPhase(
+            phases.append(Phase(
+                until="time",
                 duration_s=check_number(path, f"{pw} duration_s", p["duration_s"], 1.0,
                                         MAX_DURATION_S, "s"),
                 altitude_m=alt, speed_mps=_speed(path, pw, p, alt, m0, stall_speed),
@@ -267,7 +260,6 @@ def shipped_training_sets():
 
 
 def _bundled_stall_speed():
-
     tables = es.load_envelope_tables(DEFAULT_DATASET)
     return lambda h, m: float(es.stall_speed(tables, h, m))
 
@@ -342,7 +334,6 @@ class TuningProblem:
     """
 
     def __init__(self, ac, training, names=None, controller=None, integrator_options=None):
-
         self.ac, self.training = ac, training
         self.names = tuple(training.tune if names is None else names)
         if not self.names:

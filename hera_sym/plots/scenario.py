@@ -94,7 +94,7 @@ def speed_command(res):
 
 def altitude_command(res):
     """The altitude setpoint in force [m] (the scenario's h_c)."""
-    return np.asarray(res.setpoints[:, 0], float)
+    return np.asarray(res.setpoint("h_c"), float)
 
 
 def consumed_fuel(res):
@@ -175,7 +175,7 @@ def profile_figure(res, path=None):
     a.set_ylabel("altitude h [m]")
     a = axs[1]
     a.plot(t, y["V"], label="V")
-    vy = bool(np.any(res.setpoints[:, 2] > 0.5))
+    vy = bool(np.any(res.setpoint("track_vy") > 0.5))
     a.plot(t, speed_command(res), "k--", lw=1, label="V_c = V_y(h, m)" if vy else "V_c")
     a.plot(t, y["V_S"], "r-", lw=1, label="V_S (stall, 1 g)")
     a.plot(t, y["V_min"], "r:", lw=1.2, label="V_min (protection)")
@@ -372,7 +372,6 @@ def envelope_trajectories(ac, results, env=None, path=None, mass=None, roc=None)
     """
     trajs = [trajectory(r) if hasattr(r, "y") else r for r in results]
     if env is None:
-
         if mass is None:
             first = next((r for r in results if hasattr(r, "y")), None)
             mass = float(first.y["mass"][0]) if first is not None else ac.default_mass()

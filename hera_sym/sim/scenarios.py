@@ -54,7 +54,11 @@ MAX_DURATION_S = 6 * 3600.0
 
 @dataclass(frozen=True)
 class Phase:
-    """One setpoint phase. ``speed_mps`` is None when the speed tracks V_y."""
+    """One setpoint phase, of a simulated scenario and of a training scenario alike.
+    ``speed_mps`` is None when the speed tracks V_y; ``until`` is ``"targets"`` (reached and
+    held ``hold_s``, at most ``duration_s``) or ``"time"`` (``duration_s``). ``speed_scored``
+    is read by the tuner's cost only (False: the protection sets the speed, its error is not
+    scored)."""
 
     altitude_m: float
     speed_mps: float | None
@@ -63,6 +67,7 @@ class Phase:
     altitude_tolerance_m: float = 10.0
     speed_tolerance_mps: float = 1.0
     hold_s: float = 0.0
+    speed_scored: bool = True
 
     @property
     def track_vy(self):

@@ -8,7 +8,7 @@ end condition, non-finite states, tables left and empty tanks. A failure stops t
 one-line reason naming the time, the state and the cause, and keeps the results up to then.
 
 Outputs: :class:`SimulationResult` with the time histories of the states and of every named
-output of the closed loop (``hera_sym.control.closed_loop.OUTPUT_UNITS``), CSV with unit-bearing
+output of the closed loop (``hera_sym.control.closed_loop.CL_OUTPUTS``), CSV with unit-bearing
 headers, and the summary of ``hera-sym sim --json``.
 """
 
@@ -30,12 +30,19 @@ import casadi as ca
 import numpy as np
 
 from hera_sym.analysis.trim import trim
-from hera_sym.control.closed_loop import CL_STATES, OUTPUT_UNITS, SETPOINTS, closed_loop
+from hera_sym.control.closed_loop import (
+    CL_OUTPUTS,
+    CL_PARAMS,
+    CL_STATES,
+    SETPOINTS,
+    SPAN,
+    closed_loop,
+)
 from hera_sym.control.parameters import CONTROLLER
+from hera_sym.core.caching import built_once
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 from hera_sym.core.errors import DataError, casadi_reason
 from hera_sym.core.interrupts import guard, raise_pending
-from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
 
@@ -48,9 +55,8 @@ DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
-# the integrator's parameters: setpoints, controller, plant, and the chunk length
-SIM_PARAMS = SETPOINTS + CONTROLLER + PARAMS + NamedVector("span", [
-    Signal("span", "s", description="length of one integrator call (ODE on tau in [0, 1])")])
+# the integrator's parameters: the closed loop's inputs and the chunk length
+SIM_PARAMS = CL_PARAMS + SPAN
 
 
 @dataclass
@@ -62,7 +68,7 @@ class SimulationResult:
     scenario : str
     t : (N,) time [s]
     x : (N, nx) closed-loop states (``hera_sym.control.closed_loop.CL_STATES``)
-    y : dict name -> (N,) outputs in the units of ``hera_sym.control.closed_loop.OUTPUT_UNITS``
+    y : dict name -> (N,) outputs in the units of ``hera_sym.control.closed_loop.CL_OUTPUTS``
     setpoints : (N, 3) h_c [m], V_c [m/s], track_vy [-] in force at each time
     phase : (N,) index of the phase in force
     error : str, empty when the run finished
@@ -82,8 +88,13 @@ class SimulationResult:
     nonsmooth_ops: int = 0
 
     def state(self, name):
-        """Time history of one closed-loop state."""
-        return self.x[:, CL_STATES.index(name)]
+        """Time history of one closed-loop state (by name, ``CL_STATES``)."""
+        return CL_STATES.view(self.x.T)[name]
+
+    def setpoint(self, name):
+        """Time history of one setpoint in force (by name: ``h_c`` [m], ``V_c`` [m/s],
+        ``track_vy`` [-]); ``setpoints`` holds them as columns in ``SETPOINTS`` order."""
+        return SETPOINTS.view(self.setpoints.T)[name]
 
     def summary(self):
         """The ``hera-sym sim --json`` object (SI; angles in degrees where the key says so)."""
@@ -118,19 +129,19 @@ class SimulationResult:
     def write_csv(self, path):
         """All outputs and states, one row per time, header ``name [unit]``."""
         names = list(self.y)
-        header = ["t [s]"] + [f"{n} [{OUTPUT_UNITS.get(n, '-')}]" for n in names] + \
+        header = ["t [s]"] + [f"{n} [{CL_OUTPUTS.unit(n)}]" for n in names] + \
             [f"{s.name} [{s.unit}]" for s in CL_STATES if s.name not in self.y] + \
             ["h_c [m]", "V_c [m/s]", "phase [-]"]
         extra = [i for i, s in enumerate(CL_STATES) if s.name not in self.y]
         path = Path(path)
+        h_c, v_c = self.setpoint("h_c"), self.setpoint("V_c")
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(header)
             for k in range(len(self.t)):
                 w.writerow([f"{self.t[k]:.6g}"] + [f"{self.y[n][k]:.10g}" for n in names]
                            + [f"{self.x[k, i]:.10g}" for i in extra]
-                           + [f"{self.setpoints[k, 0]:.6g}", f"{self.setpoints[k, 1]:.6g}",
-                              str(int(self.phase[k]))])
+                           + [f"{h_c[k]:.6g}", f"{v_c[k]:.6g}", str(int(self.phase[k]))])
         return path
 
 
@@ -468,12 +479,8 @@ def _fuel_load(ac, scenario, p):
     return fuels
 
 
+@built_once
 def simulator(ac, envelope_folder=None, gains_folder=None, options=None):
     """The :class:`Simulator` of ``ac`` (built once per folders and options, and cached);
     its controller parameters are :meth:`Simulator.controller`."""
-    cl = closed_loop(ac, envelope_folder, gains_folder)
-    key = ("simulator", str(envelope_folder), str(gains_folder),
-           tuple(sorted((options or {}).items())))
-    if key not in ac._cache:
-        ac._cache[key] = Simulator(cl, options)
-    return ac._cache[key]
+    return Simulator(closed_loop(ac, envelope_folder, gains_folder), options)

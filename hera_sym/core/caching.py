@@ -1,0 +1,55 @@
+"""Expensive CasADi objects built once: a cache owned by the function that builds them.
+
+:func:`built_once` keeps, for each builder, the objects it made from its arguments (an
+aircraft, a variant, folders, options), however the arguments are passed, in a bounded
+least-recently-used store of its own. The objects a builder makes live in its module, not in
+the object they were built from: an ``Aircraft`` carries no closed loop, simulator or
+solver of the layers above it.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import threading
+from collections import OrderedDict
+
+MAXSIZE = 32  # objects kept per builder (least recently used ones are dropped first)
+
+
+def _frozen(value):
+    if isinstance(value, dict):
+        return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+def built_once(fn=None, *, maxsize=MAXSIZE):
+    """Decorator: ``fn(*args)`` is built once per distinct arguments (defaults applied, dicts
+    and lists compared by value, other objects by identity or their own hash) and the
+    result reused; ``fn.cache_clear()`` forgets them."""
+    if fn is None:
+        return functools.partial(built_once, maxsize=maxsize)
+    sig = inspect.signature(fn)
+    store, lock = OrderedDict(), threading.RLock()
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        bound = sig.bind(*args, **kwargs)
+        bound.apply_defaults()
+        key = tuple(_frozen(v) for v in bound.arguments.values())
+        with lock:
+            if key in store:
+                store.move_to_end(key)
+                return store[key]
+        value = fn(*args, **kwargs)
+        with lock:
+            store[key] = value
+            while len(store) > maxsize:
+                store.popitem(last=False)
+        return value
+
+    wrapper.cache_clear = store.clear
+    wrapper.cache_size = lambda: len(store)
+    return wrapper
