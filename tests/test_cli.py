@@ -169,13 +169,13 @@ def test_hera_sym_registers_gains_one_way(capsys):
     """``hera-sym`` has the model's commands and hera_gains' ``gains``, found through the
     entry point: hera_sym's own table does not name it (it never imports hera_gains)."""
     import hera_gains.cli
-    from hera_sym.cli.main import COMMANDS, registered_commands
+    from hera_sym.cli.main import COMMANDS, load_command, registered_commands
     from hera_sym.cli.main import main as hera_main
 
     assert "gains" not in COMMANDS
     found = registered_commands()
     assert {"trim", "envelope", "sim", "fmu", "mc", "tune", "gains"} == set(found)
-    assert found["gains"] is hera_gains.cli.COMMAND
+    assert load_command(found["gains"]) is hera_gains.cli.COMMAND
     with pytest.raises(SystemExit) as exc:
         hera_main(["--help"])
     assert exc.value.code == 0 and "gains" in capsys.readouterr().out

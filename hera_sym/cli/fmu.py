@@ -1,5 +1,5 @@
 """``hera-sym fmu``: export the closed loop (or the actuated plant) as an FMI 2.0 Model Exchange
-FMU (:data:`COMMAND`, listed in :data:`hera_sym.cli.main.COMMANDS`); the work is
+FMU (:data:`COMMAND`, registered in :data:`hera_sym.cli.main.COMMANDS`); the work is
 :func:`hera_sym.export.fmu.export_fmu`.
 """
 

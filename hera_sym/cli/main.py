@@ -12,13 +12,13 @@ when interrupted (Ctrl-C, SIGINT), 143 when terminated (SIGTERM).
 from __future__ import annotations
 
 import argparse
+import importlib
 import importlib.metadata
 import json
 import signal
 import sys
 import threading
 
-from hera_sym.cli import envelope, fmu, mc, sim, trim, tune
 from hera_sym.cli.common import add_common_flags
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import (
@@ -29,18 +29,33 @@ from hera_sym.core.interrupts import (
 )
 from hera_sym.model.data import json_safe
 
-COMMANDS = {"trim": trim.COMMAND, "envelope": envelope.COMMAND, "sim": sim.COMMAND,
-            "fmu": fmu.COMMAND, "mc": mc.COMMAND, "tune": tune.COMMAND}
+# the subcommands: name -> module holding COMMAND = (help, add_arguments, run). A command
+# line loads only the module of the subcommand it names (the others import the simulator,
+# the Monte Carlo runner, the FMU builder, ...: startup time, not work).
+COMMANDS = {"trim": "hera_sym.cli.trim", "envelope": "hera_sym.cli.envelope",
+            "sim": "hera_sym.cli.sim", "fmu": "hera_sym.cli.fmu", "mc": "hera_sym.cli.mc",
+            "tune": "hera_sym.cli.tune"}
 ENTRY_POINTS = "hera_sym.commands"  # the group other packages register subcommands in
 
 
 def registered_commands():
     """:data:`COMMANDS` plus the subcommands registered by installed packages in the
-    entry-point group :data:`ENTRY_POINTS` (name -> (help, add_arguments, run))."""
+    entry-point group :data:`ENTRY_POINTS`: name -> a module path or an entry point, each
+    loaded by :func:`load_command` only when needed."""
     found = dict(COMMANDS)
     for ep in sorted(importlib.metadata.entry_points(group=ENTRY_POINTS), key=lambda e: e.name):
-        found.setdefault(ep.name, ep.load())
+        found.setdefault(ep.name, ep)
     return found
+
+
+def load_command(spec):
+    """``(help, add_arguments, run)`` of a registry entry: a module path (its ``COMMAND``), an
+    entry point, or the tuple itself."""
+    if isinstance(spec, str):
+        return importlib.import_module(spec).COMMAND
+    if isinstance(spec, importlib.metadata.EntryPoint):
+        return spec.load()
+    return spec
 
 
 class _Parser(argparse.ArgumentParser):
@@ -51,15 +66,20 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser(commands=None):
+def build_parser(commands=None, only=None):
     """The ``hera-sym`` argument parser with the subcommands of ``commands`` (default
-    :data:`COMMANDS`): ``{name: (help, add_arguments(subparser), run(args))}``."""
+    :func:`registered_commands`; values as :func:`load_command` takes them). With ``only``,
+    only that subcommand is loaded and gets its flags (the others are named, not loaded)."""
     commands = registered_commands() if commands is None else commands
     ap = _Parser(prog="hera-sym", description="Hybrid-electric regional aircraft toolchain: "
                  + ", ".join(commands) + ".")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
                             parser_class=_Parser)
-    for name, (help_text, add_args, _run) in commands.items():
+    for name, spec in commands.items():
+        if only is not None and name != only:
+            sub.add_parser(name)
+            continue
+        help_text, add_args, _run = load_command(spec)
         sp = sub.add_parser(name, help=help_text, description=help_text)
         add_common_flags(sp)
         add_args(sp)
@@ -71,9 +91,10 @@ def main(argv=None, commands=None):
     arguments ``argv`` (default ``sys.argv[1:]``); returns the exit status (see the module
     docstring)."""
     commands = registered_commands() if commands is None else commands
-    ap = build_parser(commands)
-    args = ap.parse_args(argv)
-    run = commands[args.command][2]
+    argv = sys.argv[1:] if argv is None else list(argv)
+    named = argv[0] if argv and argv[0] in commands else None  # load that subcommand only
+    args = build_parser(commands, only=named).parse_args(argv)
+    run = load_command(commands[args.command])[2]
     in_main = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:

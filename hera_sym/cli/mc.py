@@ -1,6 +1,6 @@
 """``hera-sym mc``: run a Monte Carlo campaign of the closed loop (paper Sect. 5).
 
-:data:`COMMAND` is listed in :data:`hera_sym.cli.main.COMMANDS`; the work is
+:data:`COMMAND` is registered in :data:`hera_sym.cli.main.COMMANDS`; the work is
 :func:`hera_sym.campaigns.montecarlo.run_campaign`.
 
 Output folder (``--out``, default ``./hera_mc/<campaign>``): ``runs.jsonl`` (one record per

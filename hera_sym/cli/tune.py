@@ -1,5 +1,5 @@
 """``hera-sym tune``: gradient-based tuning of the TECS core through the simulation
-(:data:`COMMAND`, listed in :data:`hera_sym.cli.main.COMMANDS`); the work is
+(:data:`COMMAND`, registered in :data:`hera_sym.cli.main.COMMANDS`); the work is
 :mod:`hera_sym.optimize.tecs_tuner`.
 """
 
