@@ -114,7 +114,8 @@ def _guess(ac, speed, altitude, mass, gamma, p):
         *(np.atleast_1d(np.asarray(a, float)) for a in (speed, altitude, mass, gamma)))
     j0 = int(np.argmin(np.abs(de)))
     rho = np.asarray(density(altitude), float).reshape(altitude.shape)
-    cl_needed = mass * G0 * np.cos(gamma) / (0.5 * rho * speed**2 * p[_P_S])
+    with np.errstate(divide="ignore", over="ignore"):  # a tiny speed: C_L needed is huge
+        cl_needed = mass * G0 * np.cos(gamma) / (0.5 * rho * speed**2 * p[_P_S])
     cl_curve = p[_P_CL] * tab_cl.values[:, j0]
     i_max = int(np.argmax(cl_curve))
     i_min = int(np.argmin(cl_curve[: i_max + 1]))
@@ -388,7 +389,7 @@ def _raise_if_infeasible(ac, op):
             vs = float("nan")
         speed = op.speed if op.variant != "free_speed" else float("nan")
         if math.isfinite(vs) and speed < vs:
-            raise TrimError(f"stall: {speed:.1f} m/s is below the stall speed {vs:.1f} m/s "
+            raise TrimError(f"stall: {speed:.3g} m/s is below the stall speed {vs:.1f} m/s "
                             f"{where} (by {vs - speed:.1f} m/s){_ceiling_note(ac, op)}", "stall",
                             vs - speed)
     if op.variant == "speed" and not op.success:

@@ -46,16 +46,8 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError
-from hera_sym.core.toml_files import (
-    check_keys,
-    check_number,
-    check_text,
-    data_name,
-    read_toml,
-    resolve,
-    shipped,
-)
 from hera_sym.model.data import DEFAULT_DATASET
 
 CAMPAIGN_DIR = DEFAULT_DATASET.parent / "campaigns"  # tables/campaigns, shipped in the wheel
@@ -189,12 +181,12 @@ def _distribution(path, name, raw):
         raise DataError(f"{path}: {where} distribution: {kind!r}, expected one of "
                         f"{', '.join(DISTRIBUTIONS)}")
     req, opt = DISTRIBUTIONS[kind]
-    check_keys(path, where, raw, ("distribution", *req, *opt), req)
+    tf.check_keys(path, where, raw, ("distribution", *req, *opt), req)
     params = {}
     for k in (*req, *opt):
         if k in raw:
             span = (0.0, hi - lo) if k == "std" else (lo, hi)
-            params[k] = check_number(path, f"{where} {k}", raw[k], *span, unit)
+            params[k] = tf.check_number(path, f"{where} {k}", raw[k], *span, unit)
     if kind == "normal" and params["std"] <= 0.0:
         raise DataError(f"{path}: {where} std: expected a positive number [{unit}]")
     if "low" in params and "high" in params and not params["low"] <= params["high"]:
@@ -211,14 +203,14 @@ def _distribution(path, name, raw):
 
 
 def _reference(path, raw):
-    check_keys(path, "[reference]", raw, ("source", "speed_ratio_min", "speed_ratio_final",
+    tf.check_keys(path, "[reference]", raw, ("source", "speed_ratio_min", "speed_ratio_final",
                "altitude_ratio_max"))
     out = {"source": str(raw.get("source", ""))}
     for key, stats in raw.items():
         if key == "source":
             continue
-        check_keys(path, f"[reference] {key}", stats, REFERENCE_STATS)
-        out[key] = {s: check_number(path, f"[reference] {key}.{s}", v, 0.0, 100.0, "-")
+        tf.check_keys(path, f"[reference] {key}", stats, REFERENCE_STATS)
+        out[key] = {s: tf.check_number(path, f"[reference] {key}.{s}", v, 0.0, 100.0, "-")
                     for s, v in stats.items()}
     return out
 
@@ -227,15 +219,15 @@ def load_campaign(name_or_path=None):
     """A :class:`Campaign` from a shipped name (default ``stall-protection``) or a ``.toml``
     path. Raises :class:`~hera_sym.core.errors.DataError` (one line naming the file and the key)."""
     name_or_path = DEFAULT_CAMPAIGN if name_or_path is None else name_or_path
-    path = resolve(name_or_path, CAMPAIGN_DIR, "campaign")
-    raw = read_toml(path, "campaign file")
-    check_keys(path, "top level", raw, TOP_KEYS, ("runs", "seed", "duration_s", "sample"))
+    path = tf.resolve(name_or_path, CAMPAIGN_DIR, "campaign")
+    raw = tf.read_toml(path, "campaign file")
+    tf.check_keys(path, "top level", raw, TOP_KEYS, ("runs", "seed", "duration_s", "sample"))
     sample = raw["sample"]
-    check_keys(path, "[sample]", sample, tuple(VARIABLES), tuple(VARIABLES))
+    tf.check_keys(path, "[sample]", sample, tuple(VARIABLES), tuple(VARIABLES))
     dists = {k: _distribution(path, k, sample[k]) for k in VARIABLES}
     observe_raw = raw.get("observe", {})
-    check_keys(path, "[observe]", observe_raw, tuple(OBSERVE_DEFAULTS))
-    observe = {k: check_number(path, f"[observe] {k}", observe_raw.get(k, d), lo, hi, unit)
+    tf.check_keys(path, "[observe]", observe_raw, tuple(OBSERVE_DEFAULTS))
+    observe = {k: tf.check_number(path, f"[observe] {k}", observe_raw.get(k, d), lo, hi, unit)
                for k, (d, lo, hi, unit) in OBSERVE_DEFAULTS.items()}
     controller = raw.get("controller")
     if controller is not None:
@@ -254,19 +246,19 @@ def load_campaign(name_or_path=None):
         if lo0 > hif:
             raise DataError(f"{path}: climb_only: h_0_m is never below h_final_m (lowest h_0 "
                             f"{lo0:g} m, highest h_final {hif:g} m)")
-    dt = check_number(path, "output_step_s", raw.get("output_step_s", 1.0), 0.01, 60.0, "s")
+    dt = tf.check_number(path, "output_step_s", raw.get("output_step_s", 1.0), 0.01, 60.0, "s")
     return Campaign(
-        name=data_name(path, raw),
-        description=check_text(path, "description", raw.get("description", "")),
+        name=tf.data_name(path, raw),
+        description=tf.check_text(path, "description", raw.get("description", "")),
         path=path,
-        runs=check_number(path, "runs", raw["runs"], 1, MAX_RUNS, "runs", integer=True),
-        seed=check_number(path, "seed", raw["seed"], 0, 2**63 - 1, "", integer=True),
+        runs=tf.check_number(path, "runs", raw["runs"], 1, MAX_RUNS, "runs", integer=True),
+        seed=tf.check_number(path, "seed", raw["seed"], 0, 2**63 - 1, "", integer=True),
         controller=controller,
-        initial_speed_ratio=check_number(path, "initial_speed_ratio",
+        initial_speed_ratio=tf.check_number(path, "initial_speed_ratio",
                                          raw.get("initial_speed_ratio", 1.3), 1.0, 3.0, "-"),
-        duration_s=check_number(path, "duration_s", raw["duration_s"], 10 * dt,
+        duration_s=tf.check_number(path, "duration_s", raw["duration_s"], 10 * dt,
                                 MAX_DURATION_S, "s"),
-        climb_duration_s_per_m=check_number(path, "climb_duration_s_per_m",
+        climb_duration_s_per_m=tf.check_number(path, "climb_duration_s_per_m",
                                             raw.get("climb_duration_s_per_m", 0.0), 0.0, 10.0,
                                             "s/m"),
         output_step_s=dt, climb_only=climb_only, sample=dists, observe=observe,
@@ -275,4 +267,4 @@ def load_campaign(name_or_path=None):
 
 def shipped_campaigns():
     """Names of the campaigns shipped with hera (sorted)."""
-    return shipped(CAMPAIGN_DIR)
+    return tf.shipped(CAMPAIGN_DIR)

@@ -26,7 +26,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from hera_sym.campaigns.definition import load_campaign
+from hera_sym.campaigns.definition import MAX_RUNS, load_campaign
 from hera_sym.campaigns.montecarlo import RECORDS_FILE, WorkersLost, read_records, run_campaign
 from hera_sym.cli.common import UsageError, check_writable
 from hera_sym.plots.campaign import campaign_figures
@@ -37,14 +37,15 @@ ROWS = (("speed_ratio_min", "(V/V_S)_min"), ("speed_ratio_final", "(V/V_S)_final
         ("altitude_ratio_max", "h_max/h_final"))
 
 
-def _count(name, lo):
+def _count(name, lo, hi=None):
     def conv(text):
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} expects an integer, got '{text}'") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"{name} expects an integer >= {lo}, got '{text}'")
+        if v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" if hi is None else f"from {lo} to {hi}"
+            raise argparse.ArgumentTypeError(f"{name} expects an integer {rng}, got '{text}'")
         return v
     return conv
 
@@ -54,7 +55,7 @@ def mc_args(sp):
     sp.add_argument("campaign", nargs="?", default=None,
                     help="a shipped campaign name (default stall-protection, the paper's "
                          "2900 runs) or a campaign .toml file")
-    sp.add_argument("--runs", type=_count("--runs", 1), default=None, metavar="N",
+    sp.add_argument("--runs", type=_count("--runs", 1, MAX_RUNS), default=None, metavar="N",
                     help="sample size (default: the campaign file's)")
     sp.add_argument("--seed", type=_count("--seed", 0), default=None, metavar="S",
                     help="random seed (default: the campaign file's)")

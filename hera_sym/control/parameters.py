@@ -131,9 +131,28 @@ def load_controller(dataset_path, user_file=None):
     user_file : optional TOML file with any subset of the keys, overriding the defaults
     """
     values = _read_file(default_controller_file(dataset_path), required=True)
+    where = default_controller_file(dataset_path)
     if user_file is not None:
         values.update(_read_file(user_file, required=False))
+        where = f"{user_file} (over {where})"
+    _check_pairs(where, values)
     return CONTROLLER.pack(values)
+
+
+# limits that must stay apart: (lower, upper, the smoothing width both are blended over)
+LIMIT_PAIRS = (("theta_c_min", "theta_c_max", "angle_width"),
+               ("descent_rate_min", "descent_rate_max", None))
+
+
+def _check_pairs(where, values):
+    """Refuse a lower limit that is not below its upper one (a pitch window narrower than
+    four smoothing widths leaves the smooth clip without a linear part: NaN or no command)."""
+    for lo, hi, width in LIMIT_PAIRS:
+        gap = 4.0 * values[width] if width else 0.0
+        if not values[hi] - values[lo] >= gap:
+            need = f" by at least 4 {width} = {gap:g} {CONTROLLER.unit(lo)}" if width else ""
+            raise DataError(f"{where}: {lo} = {values[lo]:g} and {hi} = {values[hi]:g} "
+                            f"{CONTROLLER.unit(lo)}: {hi} must exceed {lo}{need}")
 
 
 def write_controller(path, values, header=""):

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.core.errors import DataError
+from hera_sym.core.toml_files import check_keys
 from hera_sym.model.atmosphere import density
 
 
@@ -365,12 +366,7 @@ def load_aircraft_toml(path):
         got = raw.get(section)
         if got is None:
             raise DataError(f"{path}: missing section [{section}]")
-        if not isinstance(got, dict):
-            raise DataError(f"{path}: [{section}] must be a table of keys")
-        for key in got:
-            if key not in keys:
-                raise DataError(f"{path}: [{section}] unknown key '{key}', expected one of "
-                                f"{', '.join(keys)}")
+        check_keys(path, f"[{section}]", got, tuple(keys))
         out[section] = {}
         for key, rng in keys.items():
             unit = rng.unit

@@ -63,18 +63,9 @@ from hera_sym.analysis.trim import trim
 from hera_sym.control import envelope_schedule as es
 from hera_sym.control.closed_loop import CL_STATES, INTEGRATORS, SETPOINTS, closed_loop
 from hera_sym.control.parameters import CONTROLLER, write_controller
+from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError, HeraError, casadi_reason
 from hera_sym.core.interrupts import raise_pending
-from hera_sym.core.toml_files import (
-    check_keys,
-    check_name,
-    check_number,
-    check_text,
-    data_name,
-    read_toml,
-    resolve,
-    shipped,
-)
 from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
@@ -145,13 +136,13 @@ class TrainingSet:
 
 
 def _weights(path, where, raw, required):
-    check_keys(path, where, raw, TERMS, TERMS if required else ())
-    return {k: check_number(path, f"{where} {k}", v, 0.0, 1e6, "-") for k, v in raw.items()}
+    tf.check_keys(path, where, raw, TERMS, TERMS if required else ())
+    return {k: tf.check_number(path, f"{where} {k}", v, 0.0, 1e6, "-") for k, v in raw.items()}
 
 
 def _cost(path, where, raw, required):
-    check_keys(path, where, raw, tuple(COST_KEYS), tuple(COST_KEYS) if required else ())
-    return {k: check_number(path, f"{where} {k}", v, *COST_KEYS[k][1:], COST_KEYS[k][0])
+    tf.check_keys(path, where, raw, tuple(COST_KEYS), tuple(COST_KEYS) if required else ())
+    return {k: tf.check_number(path, f"{where} {k}", v, *COST_KEYS[k][1:], COST_KEYS[k][0])
             for k, v in raw.items()}
 
 
@@ -159,8 +150,8 @@ def _speed(path, where, raw, altitude, mass, stall_speed):
     if ("speed_mps" in raw) == ("speed_ratio_stall" in raw):
         raise DataError(f"{path}: {where}: give either speed_mps or speed_ratio_stall")
     if "speed_mps" in raw:
-        return check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
-    ratio = check_number(path, f"{where} speed_ratio_stall", raw["speed_ratio_stall"], 0.5,
+        return tf.check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
+    ratio = tf.check_number(path, f"{where} speed_ratio_stall", raw["speed_ratio_stall"], 0.5,
                          3.0, "-")
     return ratio * stall_speed(altitude, mass)
 
@@ -173,24 +164,24 @@ def load_training_set(name_or_path=None, stall_speed=None):
     :class:`~hera_sym.core.errors.DataError` with one line naming the file and the key.
     """
     name_or_path = DEFAULT_TRAINING if name_or_path is None else str(name_or_path)
-    path = resolve(name_or_path, TRAINING_DIR, "training set")
-    raw = read_toml(path, "training-set file")
+    path = tf.resolve(name_or_path, TRAINING_DIR, "training set")
+    raw = tf.read_toml(path, "training-set file")
     if stall_speed is None:
         stall_speed = _bundled_stall_speed()
-    check_keys(path, "top level", raw, ("name", "description", "tune", "bounds", "weights", "cost",
-               "scenario"), ("tune", "bounds", "weights", "cost",
-               "scenario"))
+    tf.check_keys(path, "top level", raw,
+                  ("name", "description", "tune", "bounds", "weights", "cost", "scenario"),
+                  ("tune", "bounds", "weights", "cost", "scenario"))
     bounds = {}
-    check_keys(path, "[bounds]", raw["bounds"], TUNABLE)
+    tf.check_keys(path, "[bounds]", raw["bounds"], TUNABLE)
     for key, entry in raw["bounds"].items():
         unit = CONTROLLER.unit(key)
-        check_keys(path, f"[bounds] {key}", entry, ("lower", "upper", "unit"),
+        tf.check_keys(path, f"[bounds] {key}", entry, ("lower", "upper", "unit"),
                    ("lower", "upper", "unit"))
         if entry["unit"] != unit:
             raise DataError(f"{path}: [bounds] {key}: unit '{entry['unit']}', expected '{unit}'")
         sig = CONTROLLER.signal(key)
-        lo = check_number(path, f"[bounds] {key}.lower", entry["lower"], sig.lower, sig.upper, unit)
-        hi = check_number(path, f"[bounds] {key}.upper", entry["upper"], sig.lower, sig.upper, unit)
+        lo, hi = (tf.check_number(path, f"[bounds] {key}.{end}", entry[end], sig.lower,
+                                  sig.upper, unit) for end in ("lower", "upper"))
         if not lo < hi:
             raise DataError(f"{path}: [bounds] {key}: lower {lo:g} is not below upper {hi:g}")
         bounds[key] = (lo, hi)
@@ -209,18 +200,19 @@ def load_training_set(name_or_path=None, stall_speed=None):
     scenarios, names = [], set()
     for i, s in enumerate(scen_raw):
         where = f"scenario {i + 1}"
-        check_keys(path, where, s, ("name", "description", "weight", "weights", "cost", "initial",
-                   "phase"), ("name", "initial", "phase"))
-        name = check_name(path, f"{where}.name", s["name"])
+        tf.check_keys(path, where, s, ("name", "description", "weight", "weights", "cost",
+                                       "initial", "phase"), ("name", "initial", "phase"))
+        name = tf.check_name(path, f"{where}.name", s["name"])
         if name in names:
             raise DataError(f"{path}: {where}: name '{name}' is used twice")
         names.add(name)
         where = f"scenario '{name}'"
         ini = s["initial"]
-        check_keys(path, f"{where} [initial]", ini, ("speed_mps", "speed_ratio_stall", "altitude_m",
-                   "mass_kg"), ("altitude_m", "mass_kg"))
-        h0 = check_number(path, f"{where} altitude_m", ini["altitude_m"], -500.0, 15000.0, "m")
-        m0 = check_number(path, f"{where} mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
+        tf.check_keys(path, f"{where} [initial]", ini,
+                      ("speed_mps", "speed_ratio_stall", "altitude_m", "mass_kg"),
+                      ("altitude_m", "mass_kg"))
+        h0 = tf.check_number(path, f"{where} altitude_m", ini["altitude_m"], -500.0, 15000.0, "m")
+        m0 = tf.check_number(path, f"{where} mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
         v0 = _speed(path, f"{where} [initial]", ini, h0, m0, stall_speed)
         phases_raw = s["phase"]
         if not isinstance(phases_raw, list) or not phases_raw:
@@ -228,27 +220,28 @@ def load_training_set(name_or_path=None, stall_speed=None):
         phases = []
         for k, p in enumerate(phases_raw):
             pw = f"{where} phase {k + 1}"
-            check_keys(path, pw, p, ("duration_s", "altitude_m", "speed_mps", "speed_ratio_stall",
-                       "speed_scored"), ("duration_s", "altitude_m"))
-            alt = check_number(path, f"{pw} altitude_m", p["altitude_m"], -500.0, 15000.0, "m")
+            tf.check_keys(path, pw, p, ("duration_s", "altitude_m", "speed_mps",
+                                        "speed_ratio_stall", "speed_scored"),
+                          ("duration_s", "altitude_m"))
+            alt = tf.check_number(path, f"{pw} altitude_m", p["altitude_m"], -500.0, 15000.0, "m")
             scored = p.get("speed_scored", True)
             if not isinstance(scored, bool):
                 raise DataError(f"{path}: {pw} speed_scored: {scored!r}, expected true or false")
             phases.append(Phase(
                 until="time",
-                duration_s=check_number(path, f"{pw} duration_s", p["duration_s"], 1.0,
+                duration_s=tf.check_number(path, f"{pw} duration_s", p["duration_s"], 1.0,
                                         MAX_DURATION_S, "s"),
                 altitude_m=alt, speed_mps=_speed(path, pw, p, alt, m0, stall_speed),
                 speed_scored=scored))
         scenarios.append(TrainingScenario(
             name=name, description=str(s.get("description", "")),
-            weight=check_number(path, f"{where} weight", s.get("weight", 1.0), 0.0, 1e6, "-"),
+            weight=tf.check_number(path, f"{where} weight", s.get("weight", 1.0), 0.0, 1e6, "-"),
             weights={**weights, **_weights(path, f"{where} weights", s.get("weights", {}),
                                            required=False)},
             cost={**cost, **_cost(path, f"{where} cost", s.get("cost", {}), required=False)},
             speed_mps=v0, altitude_m=h0, mass_kg=m0, phases=tuple(phases)))
-    return TrainingSet(name=data_name(path, raw),
-                       description=check_text(path, "description", raw.get("description", "")),
+    return TrainingSet(name=tf.data_name(path, raw),
+                       description=tf.check_text(path, "description", raw.get("description", "")),
                        path=path,
                        tune=tuple(tune), bounds=bounds, weights=weights, cost=cost,
                        scenarios=tuple(scenarios))
@@ -256,7 +249,7 @@ def load_training_set(name_or_path=None, stall_speed=None):
 
 def shipped_training_sets():
     """Names of the training sets shipped with hera (sorted)."""
-    return shipped(TRAINING_DIR)
+    return tf.shipped(TRAINING_DIR)
 
 
 def _bundled_stall_speed():

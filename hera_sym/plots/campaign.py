@@ -90,23 +90,23 @@ def running_mean_figure(arrays, reference=None, path=None, key="speed_ratio_min"
     ax.plot(n, rs["mean"], "C0", lw=1.5, label=f"progressive mean $\\mu$ (final {mu:.4f})")
     ax.axhspan(mu - band, mu + band, color="C2", alpha=0.15,
                label=f"$\\pm${band:g} band around the final mean")
-    m = _ref(reference, key, "mean")
-    if m is not None:
-        ax.axhline(m, color="k", ls="--", lw=1, label=f"paper mean {m:.3f}")
-    ax.set_ylabel("mean of $(V/V_S)_{min}$ [-]")
     ax.set_title("Stochastic convergence of $(V/V_S)_{min}$ (cf. paper Fig. 18)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _with_reference(ax, _ref(reference, key, "mean"), "paper mean {:.3f}",
+                    "mean of $(V/V_S)_{min}$ [-]")
     ax2.plot(n, rs["p1"], "C3", lw=1.3, label=f"progressive P{PERCENTILE:g} "
              f"(final {rs['p1'][-1]:.4f})")
-    p1 = _ref(reference, key, "p1")
-    if p1 is not None:
-        ax2.axhline(p1, color="k", ls="--", lw=1, label=f"paper P1 {p1:.2f}")
     ax2.set_xlabel("number of runs [-]")
-    ax2.set_ylabel("P1 [-]")
-    ax2.grid(alpha=0.3)
-    ax2.legend(fontsize=7)
+    _with_reference(ax2, _ref(reference, key, "p1"), "paper P1 {:.2f}", "P1 [-]")
     return _save(fig, path)
+
+
+def _with_reference(ax, value, label, ylabel):
+    """The paper's value as a dashed line (when known), the y label, a grid, the legend."""
+    if value is not None:
+        ax.axhline(value, color="k", ls="--", lw=1, label=label.format(value))
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
 
 
 def histogram_figure(arrays, path=None, bins=(24, 24)):

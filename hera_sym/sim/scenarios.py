@@ -36,16 +36,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError
-from hera_sym.core.toml_files import (
-    check_keys,
-    check_number,
-    check_text,
-    data_name,
-    read_toml,
-    resolve,
-    shipped,
-)
 from hera_sym.model.data import DEFAULT_DATASET
 
 SCENARIO_DIR = DEFAULT_DATASET.parent / "scenarios"  # tables/scenarios, shipped in the wheel
@@ -98,8 +90,8 @@ PHASE_KEYS = ("altitude_m", "speed_mps", "speed", "until", "duration_s",
 
 def _phase(path, i, raw):
     where = f"phase {i + 1}"
-    check_keys(path, where, raw, PHASE_KEYS, ("altitude_m",))
-    alt = check_number(path, f"{where} altitude_m", raw["altitude_m"], -500.0, 15000.0, "m")
+    tf.check_keys(path, where, raw, PHASE_KEYS, ("altitude_m",))
+    alt = tf.check_number(path, f"{where} altitude_m", raw["altitude_m"], -500.0, 15000.0, "m")
     if ("speed_mps" in raw) == ("speed" in raw):
         raise DataError(f"{path}: {where}: give either speed_mps or speed = \"V_y\"")
     if "speed" in raw:
@@ -108,32 +100,32 @@ def _phase(path, i, raw):
                             "use speed_mps)")
         speed = None
     else:
-        speed = check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
+        speed = tf.check_number(path, f"{where} speed_mps", raw["speed_mps"], 20.0, 300.0, "m/s")
     until = raw.get("until", "targets")
     if until not in ("targets", "time"):
         raise DataError(f"{path}: {where} until: {until!r}, expected \"targets\" or \"time\"")
     if until == "time" and "duration_s" not in raw:
         raise DataError(f"{path}: {where}: until = \"time\" needs duration_s")
-    dur = (check_number(path, f"{where} duration_s", raw["duration_s"], 0.0, MAX_DURATION_S, "s")
+    dur = (tf.check_number(path, f"{where} duration_s", raw["duration_s"], 0.0, MAX_DURATION_S, "s")
            if "duration_s" in raw else math.inf)
     return Phase(
         altitude_m=alt, speed_mps=speed, until=until, duration_s=dur,
-        altitude_tolerance_m=check_number(path, f"{where} altitude_tolerance_m",
+        altitude_tolerance_m=tf.check_number(path, f"{where} altitude_tolerance_m",
                                           raw.get("altitude_tolerance_m", 10.0), 0.01, 1000.0, "m"),
-        speed_tolerance_mps=check_number(path, f"{where} speed_tolerance_mps",
+        speed_tolerance_mps=tf.check_number(path, f"{where} speed_tolerance_mps",
                                          raw.get("speed_tolerance_mps", 1.0), 0.001, 50.0, "m/s"),
-        hold_s=check_number(path, f"{where} hold_s", raw.get("hold_s", 0.0), 0.0, MAX_DURATION_S,
+        hold_s=tf.check_number(path, f"{where} hold_s", raw.get("hold_s", 0.0), 0.0, MAX_DURATION_S,
                             "s"))
 
 
 def load_scenario(name_or_path):
     """A :class:`Scenario` from a shipped name (``mission``) or a ``.toml`` path."""
-    path = resolve(name_or_path, SCENARIO_DIR, "scenario")
-    raw = read_toml(path, "scenario file")
-    check_keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
+    path = tf.resolve(name_or_path, SCENARIO_DIR, "scenario")
+    raw = tf.read_toml(path, "scenario file")
+    tf.check_keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
                "initial", "phase"), ("duration_s", "initial", "phase"))
     ini = raw["initial"]
-    check_keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
+    tf.check_keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
                "hydrogen_kg"), ("speed_mps", "altitude_m"))
     fuels = [k for k in ("kerosene_kg", "hydrogen_kg") if k in ini]
     if fuels and ("mass_kg" in ini or len(fuels) != 2):
@@ -142,25 +134,26 @@ def load_scenario(name_or_path):
     phases = raw["phase"]
     if not isinstance(phases, list) or not phases:
         raise DataError(f"{path}: expected at least one [[phase]] table")
-    dt = check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
+    dt = tf.check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
     return Scenario(
-        name=data_name(path, raw),
-        description=check_text(path, "description", raw.get("description", "")),
+        name=tf.data_name(path, raw),
+        description=tf.check_text(path, "description", raw.get("description", "")),
         path=path,
-        duration_s=check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
+        duration_s=tf.check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
         output_step_s=dt,
-        speed_mps=check_number(path, "[initial] speed_mps", ini["speed_mps"], 20.0, 300.0, "m/s"),
-        altitude_m=check_number(path, "[initial] altitude_m", ini["altitude_m"], -500.0, 15000.0,
+        speed_mps=tf.check_number(path, "[initial] speed_mps", ini["speed_mps"], 20.0, 300.0,
+                                  "m/s"),
+        altitude_m=tf.check_number(path, "[initial] altitude_m", ini["altitude_m"], -500.0, 15000.0,
                                 "m"),
-        mass_kg=(check_number(path, "[initial] mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
+        mass_kg=(tf.check_number(path, "[initial] mass_kg", ini["mass_kg"], 100.0, 1e6, "kg")
                  if "mass_kg" in ini else None),
-        kerosene_kg=(check_number(path, "[initial] kerosene_kg", ini["kerosene_kg"], 0.0, 1e5, "kg")
-                     if fuels else None),
-        hydrogen_kg=(check_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0, 1e5, "kg")
-                     if fuels else None),
+        kerosene_kg=(tf.check_number(path, "[initial] kerosene_kg", ini["kerosene_kg"], 0.0,
+                                     1e5, "kg") if fuels else None),
+        hydrogen_kg=(tf.check_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0,
+                                     1e5, "kg") if fuels else None),
         phases=tuple(_phase(path, i, p) for i, p in enumerate(phases)))
 
 
 def shipped_scenarios():
     """Names of the scenarios shipped with hera (sorted)."""
-    return shipped(SCENARIO_DIR)
+    return tf.shipped(SCENARIO_DIR)
