@@ -47,3 +47,17 @@ def test_a_speed_that_underflows_is_one_line_and_no_warning(capsys):
         assert main(["trim", "--speed", "1e-300", "--altitude", "3000"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "stall: 1e-300 m/s" in err[0]
+
+
+def test_a_reader_that_leaves_early_gets_no_traceback():
+    """``hera-sym trim --json | head -0``: the pipe is closed before the command prints (it
+    has to import and trim first); exit 141, nothing on stderr."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "hera_sym", "trim", "--speed", "100",
+                             "--altitude", "3000", "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before anything was written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and "Traceback" not in err and err == ""

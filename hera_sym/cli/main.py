@@ -15,6 +15,7 @@ import argparse
 import importlib
 import importlib.metadata
 import json
+import os
 import signal
 import sys
 import threading
@@ -122,10 +123,15 @@ def main(argv=None, commands=None):
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
-    if isinstance(result, dict):
-        print(json.dumps(json_safe(result), indent=2, allow_nan=False, default=str))
-    elif result:
-        print(result)
+    try:
+        if isinstance(result, dict):
+            print(json.dumps(json_safe(result), indent=2, allow_nan=False, default=str))
+        elif result:
+            print(result)
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader left (``| head``): stop quietly, as the shell tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return 0
 
 
