@@ -143,12 +143,12 @@ def test_simulator_raises_the_interrupt_instead_of_a_failed_result(built, sig, e
 @pytest.mark.parametrize("sig,exc,code,word", SIGNALS)
 def test_hera_sim_interrupted_in_cvodes_exits_130_143_and_writes_nothing(
         ac, built, monkeypatch, tmp_path, capsys, sig, exc, code, word):
-    import hera_sym.sim.simulator as simulate
+    import hera_sym.cli.sim as cli_sim
 
     sim, c = built
     real = sim._integrate
     _patch_integrator(sim, sig)
-    monkeypatch.setattr(simulate, "simulator", lambda *a, **k: (sim, c))
+    monkeypatch.setattr(cli_sim, "simulator", lambda *a, **k: sim)
     try:
         rc = main(["sim", "mission", "--out", str(tmp_path / "out")])
     finally:
@@ -223,3 +223,18 @@ def test_hera_tune_interrupted_in_cvodes_writes_no_controller(monkeypatch, tmp_p
     assert rc == 130 and err == ["hera-sym tune: interrupted"], err
     assert len(calls) == 2 and not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["train.toml"]
+
+
+def test_casadi_interrupt_lines_are_dropped_and_the_rest_kept():
+    import io
+
+    from hera_sym.core.interrupts import _WithoutCasadiInterruptLines
+
+    sink = io.StringIO()
+    f = _WithoutCasadiInterruptLines(sink)
+    for piece in ("rhs fail", "ed: KeyboardInterrupt\n", "psetup failed: KeyboardInterrupt\n",
+                  "hera-sym sim: interrupted\n", "integration failed: CV_TOO_MUCH_WORK"):
+        f.write(piece)
+        f.flush()
+    f.drain()
+    assert sink.getvalue() == "hera-sym sim: interrupted\nintegration failed: CV_TOO_MUCH_WORK"

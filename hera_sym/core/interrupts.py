@@ -13,6 +13,7 @@ interrupt that CasADi swallowed is raised again as :class:`KeyboardInterrupt` (S
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import threading
@@ -93,11 +94,12 @@ def guard():
 
 
 class _WithoutCasadiInterruptLines:
-    """A text stream that forwards everything but the line CasADi prints when an interrupt
-    stops a right-hand side (``rhs failed: KeyboardInterrupt``): the command reports the
-    interrupt in its own one line."""
+    """A text stream that forwards everything but the lines CasADi prints when an interrupt
+    stops one of CVODES' callbacks (``rhs failed: KeyboardInterrupt``, ``psetup failed:
+    KeyboardInterrupt`` for the Jacobian set-up, ...): the command reports the interrupt in
+    its own one line."""
 
-    DROP = ("rhs failed: KeyboardInterrupt",)
+    DROP = re.compile(r"\w+ failed: KeyboardInterrupt")
 
     def __init__(self, stream):
         self._stream, self._line = stream, ""
@@ -106,14 +108,27 @@ class _WithoutCasadiInterruptLines:
         self._line += text
         while "\n" in self._line:
             line, self._line = self._line.split("\n", 1)
-            if line.strip() not in self.DROP:
+            if not self.DROP.fullmatch(line.strip()):
                 self._stream.write(line + "\n")
         return len(text)
 
     def flush(self):
-        if self._line and not any(d.startswith(self._line.strip()) for d in self.DROP):
+        if self._line and not self._may_be_dropped(self._line):  # a piece of one waits
             self._stream.write(self._line)
             self._line = ""
+        self._stream.flush()
+
+    @staticmethod
+    def _may_be_dropped(piece):
+        """True when the unfinished line ``piece`` could still become a line to drop."""
+        m = re.fullmatch(r"(\w+)(.*)", piece.strip(), flags=re.S)
+        return bool(m) and " failed: KeyboardInterrupt".startswith(m.group(2))
+
+    def drain(self):
+        """Forward what is left of an unfinished line (unless it is one to drop)."""
+        if self._line and not self.DROP.fullmatch(self._line.strip()):
+            self._stream.write(self._line)
+        self._line = ""
         self._stream.flush()
 
     def __getattr__(self, name):  # isatty, fileno, encoding, ...
@@ -125,9 +140,9 @@ def casadi_interrupt_lines_dropped():
     """Context manager: ``sys.stderr`` without CasADi's own line about an interrupt (the
     command line uses it; see :class:`_WithoutCasadiInterruptLines`)."""
     old = sys.stderr
-    sys.stderr = _WithoutCasadiInterruptLines(old)
+    sys.stderr = filtered = _WithoutCasadiInterruptLines(old)
     try:
         yield
     finally:
-        sys.stderr.flush()
+        filtered.drain()
         sys.stderr = old
