@@ -54,7 +54,7 @@ def load_command(spec):
     entry point, or the tuple itself."""
     if isinstance(spec, str):
         return importlib.import_module(spec).COMMAND
-    if isinstance(spec, importlib.metadata.EntryPoint):
+    if callable(getattr(spec, "load", None)):  # an entry point (of whichever metadata module)
         return spec.load()
     return spec
 
