@@ -389,7 +389,8 @@ def _raise_if_infeasible(ac, op):
             vs = float("nan")
         speed = op.speed if op.variant != "free_speed" else float("nan")
         if math.isfinite(vs) and speed < vs:
-            raise TrimError(f"stall: {speed:.3g} m/s is below the stall speed {vs:.1f} m/s "
+            shown = f"{speed:.1f}" if speed >= 0.05 else f"{speed:.3g}"  # 1e-300 stays itself
+            raise TrimError(f"stall: {shown} m/s is below the stall speed {vs:.1f} m/s "
                             f"{where} (by {vs - speed:.1f} m/s){_ceiling_note(ac, op)}", "stall",
                             vs - speed)
     if op.variant == "speed" and not op.success:
