@@ -238,3 +238,30 @@ def test_casadi_interrupt_lines_are_dropped_and_the_rest_kept():
         f.flush()
     f.drain()
     assert sink.getvalue() == "hera-sym sim: interrupted\nintegration failed: CV_TOO_MUCH_WORK"
+
+
+def test_tune_from_python_is_interruptible_in_cvodes(ac, monkeypatch, tmp_path):
+    """Called from Python (no command line around it), tune() guards itself: the signal in
+    the integrator of the second cost evaluation stops it instead of being taken for a
+    failed trial point (which L-BFGS-B would step around)."""
+    from test_tecs_tuning import HEAD, SPEED_STEP
+
+    from hera_sym.optimize import tecs_tuner
+
+    real = tecs_tuner.TuningProblem._call
+    calls = []
+    F = signalling_integrator(signal.SIGINT, 1, 1, [1.0])
+
+    def patched(self, fn, theta):
+        calls.append(1)
+        if len(calls) == 2:
+            return real(self, lambda th, c: F(x0=1.0, p=0.0), theta)
+        return real(self, fn, theta)
+
+    monkeypatch.setattr(tecs_tuner.TuningProblem, "_call", patched)
+    path = tmp_path / "train.toml"
+    path.write_text(HEAD.replace("{target}", "1.08") + SPEED_STEP)
+    problem = tecs_tuner.TuningProblem(ac, tecs_tuner.load_training_set(path))
+    with pytest.raises(KeyboardInterrupt):
+        tecs_tuner.tune(problem, max_iter=3)
+    assert len(calls) == 2

@@ -106,3 +106,15 @@ def test_record_view_of_casadi_is_read_only(kind):
     assert float(f([1.0, 2.0, 3.0])) == 7.0
     with pytest.raises(TypeError, match="read-only"):
         r.a = 1.0
+
+
+def test_record_of_a_list_is_read_only_and_a_record_copies():
+    import copy
+    import pickle
+
+    r = VEC.view([1.0, 2.0, 3.0])
+    assert r.b == 2.0
+    with pytest.raises(TypeError, match="read-only"):
+        r.b = 5.0  # a list is copied by numpy: a write would be lost
+    x = VEC.pack({"a": 1.0, "b": 2.0, "c": 3.0})
+    assert copy.copy(VEC.view(x)).c == 3.0 and pickle.loads(pickle.dumps(VEC.view(x))).a == 1.0

@@ -32,6 +32,7 @@ import numpy as np
 from hera_sym.analysis import equilibrium as eq
 from hera_sym.core.caching import built_once
 from hera_sym.core.errors import HeraError
+from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.atmosphere import G0, density, isa, tas_from_cas
 from hera_sym.model.plant import PARAMS
@@ -167,6 +168,7 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     w = np.array(sol["x"]).ravel()
     where = f"{mass:g} kg" + (f" and {altitude:g} m" if altitude is not None else "")
     if not st.get("success", False):
+        raise_pending()  # Ctrl-C inside IPOPT: an interrupt, not a missing boundary
         raise EnvelopeError(f"envelope: {kind} boundary not found at {where} "
                             f"({st.get('return_status')})")
     scale = _VALUE[kind]

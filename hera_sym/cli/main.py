@@ -94,8 +94,12 @@ def main(argv=None, commands=None):
     commands = registered_commands() if commands is None else commands
     argv = sys.argv[1:] if argv is None else list(argv)
     named = argv[0] if argv and argv[0] in commands else None  # load that subcommand only
-    args = build_parser(commands, only=named).parse_args(argv)
-    run = load_command(commands[args.command])[2]
+    try:
+        args = build_parser(commands, only=named).parse_args(argv)
+        run = load_command(commands[args.command])[2]
+    except KeyboardInterrupt:  # while the subcommand's modules load
+        print(f"hera-sym{' ' + named if named else ''}: interrupted", file=sys.stderr)
+        return 130
     in_main = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, raise_terminated) if in_main else None
     try:

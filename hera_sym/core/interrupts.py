@@ -44,8 +44,10 @@ def pending():
 
 def raise_pending():
     """Raise the interrupt received inside the open :func:`guard`, if any (call it wherever a
-    CasADi failure is about to become a result); outside a guard it does nothing."""
-    if _state["depth"] and _state["pending"] is not None:
+    CasADi failure is about to become a result); outside a guard, and outside the main thread
+    (signals are handled there), it does nothing."""
+    if _state["depth"] and _state["pending"] is not None and \
+            threading.current_thread() is threading.main_thread():
         raise exception_for(_state["pending"])
 
 

@@ -214,15 +214,17 @@ class Record:
     """The entries of one vector by name: ``r.name`` or ``r["name"]`` (see
     :meth:`NamedVector.view`).
 
-    For a numpy array the record is a view: reading gives the entry (a float of a 1-D array,
-    a row of a 2-D one), assigning writes into the array. For a CasADi SX/MX/DM column (or
-    matrix) reading gives the row expression; a CasADi record is read-only.
+    For a numpy float array the record is a view: reading gives the entry (a float of a 1-D
+    array, a row of a 2-D one), assigning writes into the array. For a CasADi SX/MX/DM column
+    (or matrix) reading gives the row expression; that record, and one of a list or an
+    integer array, is read-only.
     """
 
-    __slots__ = ("_vector", "_data")
+    __slots__ = ("_vector", "_data", "_writable")
 
     def __init__(self, vector, data):
         casadi = isinstance(data, (ca.SX, ca.MX, ca.DM))
+        writable = isinstance(data, np.ndarray) and data.dtype.kind == "f"
         if not casadi:
             data = np.asarray(data)
         rows = data.shape[0] if casadi or data.ndim else 0
@@ -230,6 +232,7 @@ class Record:
             raise ValueError(f"{vector.name}: got {rows} rows, expected {len(vector)}")
         object.__setattr__(self, "_vector", vector)
         object.__setattr__(self, "_data", data)
+        object.__setattr__(self, "_writable", writable)
 
     @property
     def vector(self):
@@ -249,12 +252,13 @@ class Record:
         return float(d[i]) if d.ndim == 1 else d[i]
 
     def __setitem__(self, name, value):
-        if isinstance(self._data, (ca.SX, ca.MX, ca.DM)):
-            raise TypeError(f"{self._vector.name}: a CasADi record is read-only")
+        if not self._writable:
+            raise TypeError(f"{self._vector.name}: a record of a CasADi expression or of a "
+                            "list is read-only (view a numpy float array to write)")
         self._data[self._vector.index(name)] = value
 
     def __getattr__(self, name):
-        if name.startswith("__"):
+        if name.startswith("_"):  # the slots themselves (empty during copy and unpickling)
             raise AttributeError(name)
         try:
             return self[name]
@@ -262,6 +266,9 @@ class Record:
             raise AttributeError(str(err)) from None
 
     def __setattr__(self, name, value):
+        if name in Record.__slots__:  # copy and unpickling restore the slots this way
+            object.__setattr__(self, name, value)
+            return
         try:
             self[name] = value
         except KeyError as err:

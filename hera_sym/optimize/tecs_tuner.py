@@ -65,7 +65,7 @@ from hera_sym.control.closed_loop import CL_STATES, INTEGRATORS, SETPOINTS, clos
 from hera_sym.control.parameters import CONTROLLER, write_controller
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError, HeraError, casadi_reason
-from hera_sym.core.interrupts import raise_pending
+from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
@@ -534,7 +534,15 @@ def tune(problem, max_iter=30, gradient="adjoint", tol=1e-6, progress=None):
     Returns
     -------
     :class:`TuningResult`
+
+    Ctrl-C or SIGTERM stops the tuning (also when it lands inside CVODES, where it would
+    look like a failed trial point): :mod:`hera_sym.core.interrupts`.
     """
+    with guard():
+        return _tune(problem, max_iter, gradient, tol, progress)
+
+
+def _tune(problem, max_iter, gradient, tol, progress):
     from scipy.optimize import minimize  # heavy import: scipy
 
     t0 = time.perf_counter()
