@@ -200,23 +200,7 @@ def test_tuner_raises_the_interrupt_instead_of_rejecting_the_point(ac, sig, exc,
 def test_hera_tune_interrupted_in_cvodes_writes_no_controller(monkeypatch, tmp_path, capsys):
     """The signal lands in the integrator of the second cost evaluation: exit 130, one line,
     no controller file (before, the untuned start was written and reported converged)."""
-    from hera_sym.optimize import tecs_tuner as tecs_tuning
-
-    real = tecs_tuning.TuningProblem._call
-    calls = []
-    F = signalling_integrator(signal.SIGINT, 1, 1, [1.0])
-
-    def patched(self, fn, theta):
-        calls.append(1)
-        if len(calls) == 2:
-            return real(self, lambda th, c: F(x0=1.0, p=0.0), theta)
-        return real(self, fn, theta)
-
-    monkeypatch.setattr(tecs_tuning.TuningProblem, "_call", patched)
-    training = tmp_path / "train.toml"
-    from test_tecs_tuning import HEAD, SPEED_STEP  # the tuner tests' tiny training set
-
-    training.write_text(HEAD.replace("{target}", "1.08") + SPEED_STEP)
+    calls, training = _second_cost_evaluation_signals(monkeypatch, tmp_path)
     out = tmp_path / "tuned.toml"
     rc = main(["tune", str(training), "--out", str(out), "--max-iter", "3"])
     err = capsys.readouterr().err.strip().splitlines()
@@ -240,11 +224,10 @@ def test_casadi_interrupt_lines_are_dropped_and_the_rest_kept():
     assert sink.getvalue() == "hera-sym sim: interrupted\nintegration failed: CV_TOO_MUCH_WORK"
 
 
-def test_tune_from_python_is_interruptible_in_cvodes(ac, monkeypatch, tmp_path):
-    """Called from Python (no command line around it), tune() guards itself: the signal in
-    the integrator of the second cost evaluation stops it instead of being taken for a
-    failed trial point (which L-BFGS-B would step around)."""
-    from test_tecs_tuning import HEAD, SPEED_STEP
+def _second_cost_evaluation_signals(monkeypatch, folder):
+    """Make the tuner's second cost evaluation run an integrator that sends SIGINT from its
+    right-hand side; returns (the list of evaluations made, a tiny training-set file)."""
+    from test_tecs_tuning import HEAD, SPEED_STEP  # the tuner tests' tiny training set
 
     from hera_sym.optimize import tecs_tuner
 
@@ -259,8 +242,18 @@ def test_tune_from_python_is_interruptible_in_cvodes(ac, monkeypatch, tmp_path):
         return real(self, fn, theta)
 
     monkeypatch.setattr(tecs_tuner.TuningProblem, "_call", patched)
-    path = tmp_path / "train.toml"
+    path = folder / "train.toml"
     path.write_text(HEAD.replace("{target}", "1.08") + SPEED_STEP)
+    return calls, path
+
+
+def test_tune_from_python_is_interruptible_in_cvodes(ac, monkeypatch, tmp_path):
+    """Called from Python (no command line around it), tune() guards itself: the signal in
+    the integrator of the second cost evaluation stops it instead of being taken for a
+    failed trial point (which L-BFGS-B would step around)."""
+    from hera_sym.optimize import tecs_tuner
+
+    calls, path = _second_cost_evaluation_signals(monkeypatch, tmp_path)
     problem = tecs_tuner.TuningProblem(ac, tecs_tuner.load_training_set(path))
     with pytest.raises(KeyboardInterrupt):
         tecs_tuner.tune(problem, max_iter=3)
