@@ -170,8 +170,6 @@ class _NoBar:
 
 class _RichBar:
     def __init__(self, label, total):
-
-
         self.p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                           TimeElapsedColumn(), console=Console(file=sys.stderr),
                           transient=True)

@@ -2,7 +2,7 @@
 
     python notebooks/make_03.py
 
-The notebook imports the installed ``hera_sym`` and ``tuning`` packages. With ``HERA_SMALL=1``
+The notebook imports the installed ``hera_sym`` and ``hera_gains`` packages. With ``HERA_SMALL=1``
 in the environment (the tests) it designs a 4 x 4 grid in a few seconds; without it, the
 default 10 x 9 grid of ``hera-sym gains`` (about half a minute on two cores).
 """
@@ -28,7 +28,7 @@ $$\delta_T = K_{\delta TP}\,(T_c - T) + K_{\delta TI}\int (T_c - T)\,dt, \qquad
 the derivative acts on the measured pitch rate $q$, not on the error). The paper tunes them in
 MATLAB "by first linearizing the open-loop plant about each trim point, then defining the
 transfer function of each linearized plant, and finally setting the desired response for a
-step command". `tuning` does the same with CasADi and python-control:
+step command". `hera_gains` does the same with CasADi and python-control:
 
 1. **trim and linearize** at every $(V, h)$ grid point inside the envelope (level trim exists,
    $V \ge 1.1\,V_S$, $\delta_T \le 1$);

@@ -372,7 +372,6 @@ def test_failed_write_leaves_the_old_set(small_run, tmp_path, monkeypatch):
 
 
 def test_default_out_is_under_the_current_folder(small_run, tmp_path, monkeypatch):
-
     committed = _bytes(gains_folder())
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(cli, "design_grid", lambda *a, **k: small_run[3])

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hera_sym.cli.common import UsageError, check_writable, number_flag
+from hera_sym.cli.common import UsageError, check_writable, finite_flag, positive_flag
 from hera_sym.export.fmu import default_out, export_fmu
 from hera_sym.model.plant import Aircraft
 
@@ -16,14 +16,6 @@ WHATS = ("closed-loop", "plant")
 IDENTIFIERS = {"closed-loop": "hera_closed_loop", "plant": "hera_plant"}
 DEFAULT_SPEED, DEFAULT_ALTITUDE = 120.0, 3000.0
 HELP = "export the closed loop (or the plant) as an FMI 2.0 Model Exchange FMU"
-
-
-def _number(flag):
-    return number_flag(flag)
-
-
-def _positive(flag):
-    return number_flag(flag, positive=True)
 
 
 def fmu_args(sp):
@@ -38,13 +30,13 @@ def fmu_args(sp):
     sp.add_argument("--out", default=None, metavar="FILE.fmu",
                     help="the FMU file (default ./" + IDENTIFIERS["closed-loop"] + ".fmu or ./"
                          + IDENTIFIERS["plant"] + ".fmu); written whole or not at all")
-    sp.add_argument("--speed", type=_positive("--speed"), default=None,
+    sp.add_argument("--speed", type=positive_flag("--speed"), default=None,
                     help=f"true airspeed of the start trim [m/s] (default {DEFAULT_SPEED:g})")
-    sp.add_argument("--altitude", type=_number("--altitude"), default=None,
+    sp.add_argument("--altitude", type=finite_flag("--altitude"), default=None,
                     help=f"altitude of the start trim [m] (default {DEFAULT_ALTITUDE:g})")
-    sp.add_argument("--mass", type=_positive("--mass"), default=None,
+    sp.add_argument("--mass", type=positive_flag("--mass"), default=None,
                     help="mass of the start trim [kg] (default: the dataset's default mass)")
-    sp.add_argument("--stop-time", type=_positive("--stop-time"), default=None,
+    sp.add_argument("--stop-time", type=positive_flag("--stop-time"), default=None,
                     dest="stop_time", help="stop time of the default experiment [s] (default 100)")
 
 

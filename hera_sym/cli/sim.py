@@ -17,6 +17,7 @@ from hera_sym.sim.scenarios import load_scenario
 from hera_sym.sim.simulator import simulator
 
 SIM_DIR = "hera_sim"  # default output folder under the current directory: ./hera_sim/<name>
+OWNER = "hera-sym sim"  # the command its output folders name in their manifest
 
 
 def _sim_args(sp):
@@ -36,11 +37,9 @@ def _sim_args(sp):
 
 
 def _sim_run(args):
-
-
     scenario = load_scenario(args.scenario)  # its name is a plain file name (checked there)
     out_dir = Path(args.out) if args.out else Path(SIM_DIR) / scenario.name
-    check_output_folder(out_dir, "hera-sym sim", f"--out {out_dir}")
+    check_output_folder(out_dir, OWNER, f"--out {out_dir}")
     check_writable(out_dir.absolute().parent, f"--out {out_dir}")
     if args.controller is not None and not Path(args.controller).is_file():
         raise UsageError(f"--controller {args.controller}: file not found")
@@ -53,7 +52,7 @@ def _sim_run(args):
         lam = sim.cl.poles(res.x[0], res.setpoints[0], c)
         lam = lam[np.argsort(-lam.real)]
         out["poles"] = [{"real": float(z.real), "imag": float(z.imag)} for z in lam]
-    with staged_folder(out_dir, "hera-sym sim", f"--out {out_dir}") as tmp:
+    with staged_folder(out_dir, OWNER, f"--out {out_dir}") as tmp:
         res.write_csv(tmp / "timeseries.csv")
         (tmp / "summary.json").write_text(json.dumps(json_safe(out), indent=2) + "\n")
         if args.plot:

@@ -11,10 +11,11 @@ Blocks, each a module::
 ``ClosedLoop.f(x, r, c, p) -> (xdot, y)``: state ``x`` (:data:`CL_STATES`: the actuated
 plant's ten states and four controller integrators), setpoints ``r`` (:data:`SETPOINTS`),
 controller parameters ``c`` (:data:`hera_sym.control.parameters.CONTROLLER`), plant design
-parameters ``p`` (``hera_sym.model.plant.PARAMS``); ``y`` the named outputs (:attr:`output_names`,
-units in :data:`OUTPUT_UNITS`). Everything in it is smooth: no switch, no comparison, no
-linear interpolant (``hera_sym.core.smoothness.nonsmooth_operations`` proves it). Build it once per
-aircraft (:func:`closed_loop`); the simulation, Monte Carlo, FMU export and tuning reuse it.
+parameters ``p`` (``hera_sym.model.plant.PARAMS``); ``y`` the named outputs
+(:attr:`output_names`, units and descriptions in :data:`CL_OUTPUTS`). Everything in it is
+smooth: no switch, no comparison, no linear interpolant
+(``hera_sym.core.smoothness.nonsmooth_operations`` proves it). Build it once per aircraft
+(:func:`closed_loop`); the simulation, Monte Carlo, FMU export and tuning reuse it.
 """
 
 from __future__ import annotations
@@ -67,7 +68,6 @@ ENVELOPE_OUTPUTS = NamedVector("y_env", [  # the envelope values the closed loop
 CL_OUTPUTS = NamedVector("y", ACTUATED_OUTPUTS.signals + COMMAND_OUTPUTS.signals
                          + tuple(s for s in TECS_OUTPUTS if s.name not in ACTUATED_OUTPUTS)
                          + INNER_LOOP_OUTPUTS.signals + ENVELOPE_OUTPUTS.signals)
-OUTPUT_UNITS = dict(zip(CL_OUTPUTS.names, CL_OUTPUTS.units, strict=True))
 # parameters of the bumpless-start rootfinder: the actuated state and every closed-loop input
 # every input of the closed loop but its state, in the order every integrator of it takes
 # them (the simulator's, the tuner's), followed there by SPAN: both run on tau in [0, 1]

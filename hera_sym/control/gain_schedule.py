@@ -1,7 +1,7 @@
 """The scheduled inner-loop gains: the schema of a gain set and its validated reader.
 
-``tuning`` designs the gains and writes a *gain set* (``hera-sym gains``); this module defines
-what a set is and reads it, so the controller needs nothing from ``tuning``. Symbolic side
+``hera_gains`` designs the gains and writes a *gain set* (``hera-sym gains``); this module defines
+what a set is and reads it, so the controller needs nothing from ``hera_gains``. Symbolic side
 only: nothing here designs or solves anything.
 
 A gain set is one folder, written whole by ``hera-sym gains`` (see :mod:`hera_sym.core.outputs`):

@@ -1,5 +1,5 @@
 """Scheduled inner loops (paper Fig. 3, Eq. 20-21): pitch PID and throttle PI with gains
-from the B-spline gain tables over (V, h) that ``tuning`` writes
+from the B-spline gain tables over (V, h) that ``hera_gains`` writes
 (:func:`hera_sym.control.gain_schedule.load_gain_schedule`).
 
 Laws (errors actual minus commanded, delta_e > 0 trailing edge down, so every gain is

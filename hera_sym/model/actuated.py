@@ -50,7 +50,6 @@ ACTUATOR_OUTPUTS = NamedVector("y_act", [  # the actuators' named outputs
     Signal("delta_T_target", "-", description="throttle command after its limits"),
 ])
 ACTUATED_OUTPUTS = NamedVector("y", OUTPUTS.signals + ACTUATOR_OUTPUTS.signals)
-ACTUATED_OUTPUT_UNITS = dict(zip(ACTUATED_OUTPUTS.names, ACTUATED_OUTPUTS.units, strict=True))
 
 
 def actuator_rates(const, positions, commands):

@@ -14,13 +14,12 @@ trim and simulation can report when they leave the data.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 
 import casadi as ca
 import numpy as np
 
 from hera_sym.core.cbuild import cache_dir
+from hera_sym.core.outputs import write_text_whole
 from hera_sym.core.smooth import smooth_clip
 
 CLIP_FRACTION = 0.002  # clip width as a fraction of each axis range
@@ -48,9 +47,7 @@ def bspline_interpolant(name, axes, values):
     fun = ca.interpolant(name, "bspline", axes, flat)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False) as tmp:
-            tmp.write(fun.serialize())
-        os.replace(tmp.name, path)
+        write_text_whole(path, fun.serialize())  # whole or absent, also when killed
     except OSError:
         pass  # a read-only home only costs the refit next time
     return fun

@@ -2,7 +2,7 @@
 
 Numeric drivers only: every function takes a :class:`hera_sym.sim.simulator.SimulationResult`
 ``res`` (its ``t`` [s], ``y`` outputs in the units of
-``hera_sym.control.closed_loop.OUTPUT_UNITS``, ``setpoints`` and ``phase``) and returns a
+``hera_sym.control.closed_loop.CL_OUTPUTS``, ``setpoints`` and ``phase``) and returns a
 matplotlib ``Figure`` built without pyplot (no backend switch; a notebook displays the
 returned Figure), written to ``path`` (str or Path) when one is given.
 
