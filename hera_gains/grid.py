@@ -17,15 +17,16 @@ For each point of the full grid at one mass:
 
 Points are processed by a ``multiprocessing.Pool`` (two workers by default); every worker
 loads the aircraft once (``Aircraft.load`` is cached, in memory and on disk). The per-point
-work is :mod:`hera_gains.point`. Workers ignore Ctrl-C and die quietly on SIGTERM: the parent
-alone handles an interrupt, stops the pool and reports it in one line (``hera-sym gains`` exits
-130 or 143).
+work is :mod:`hera_gains.point`. Workers ignore Ctrl-C, die quietly on SIGTERM and end with
+the command, however it ends (:mod:`hera_sym.core.workers`): the parent alone handles an
+interrupt, stops the pool and reports it in one line (``hera-sym gains`` exits 130 or 143).
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import os
 import signal
 import sys
 import time
@@ -43,6 +44,7 @@ from hera_gains.spec import DEFAULT_SPEC
 from hera_sym.analysis.envelope import EnvelopeError, stall_speed
 from hera_sym.control.gain_schedule import GAIN_NAMES, dataset_fingerprint
 from hera_sym.core.errors import HeraError
+from hera_sym.core.workers import start_worker
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import Aircraft
 
@@ -59,16 +61,17 @@ class GridError(HeraError):
 _BLAS_LIMIT = None
 
 
-def _init_worker(dataset, single_thread_blas=False, worker=False):
+def _init_worker(dataset, single_thread_blas=False, parent=None):
     """Load the aircraft in a worker; with several workers, one BLAS thread each (two
     processes each running a two-thread BLAS on two cores oversubscribe them: measured
-    24 s instead of 17 s for the default grid). A pool worker (``worker``) ignores SIGINT
-    and takes the default action on SIGTERM, then unblocks both (the parent blocked them
-    around the fork, so no signal reaches a worker before this)."""
+    24 s instead of 17 s for the default grid). A pool worker (``parent``: the command's
+    process id) ignores SIGINT, takes the default action on SIGTERM and ends with its parent
+    (:func:`hera_sym.core.workers.start_worker`), then unblocks both signals (the parent
+    blocked them around the fork, so no signal reaches a worker before this)."""
     global _AC, _BLAS_LIMIT
 
-    if worker:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        start_worker(parent)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _INTERRUPTS)
     if single_thread_blas:
@@ -148,7 +151,8 @@ def _pool_map(fn, tasks, jobs, dataset, progress, label):
             # before unblocking them; a signal meanwhile waits for the parent
             mask = signal.pthread_sigmask(signal.SIG_BLOCK, _INTERRUPTS)
             try:
-                pool = mp.Pool(jobs, initializer=_init_worker, initargs=(dataset, True, True))
+                pool = mp.Pool(jobs, initializer=_init_worker,
+                               initargs=(dataset, True, os.getpid()))
             finally:
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             with pool:  # leaving it (also by an exception) terminates the workers

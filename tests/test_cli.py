@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from processes import HAS_PROC, wait_for_children
 
 from hera_sym.analysis.trim import trim
 from hera_sym.cli.main import main
@@ -233,19 +234,7 @@ def test_envelope_tables_written_whole_to_the_named_folder(capsys, tmp_path, mon
     assert len(res["files"]) >= 4
 
 
-def _children(pid):
-    kids = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            kids.append(int(stat.parent.name))
-    return kids
-
-
-@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.skipif(not HAS_PROC, reason="needs /proc")
 @pytest.mark.parametrize("sig,code,word", [("SIGINT", 130, "interrupted"),
                                            ("SIGTERM", 143, "terminated")])
 def test_gains_stops_on_a_signal_in_one_line(tmp_path, sig, code, word):
@@ -262,11 +251,7 @@ def test_gains_stops_on_a_signal_in_one_line(tmp_path, sig, code, word):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=tmp_path, start_new_session=True)
     try:
-        deadline = time.monotonic() + 120
-        while len(_children(proc.pid)) < 2 and proc.poll() is None:
-            assert time.monotonic() < deadline, "the worker pool never started"
-            time.sleep(0.1)
-        assert proc.poll() is None
+        wait_for_children(proc.pid, 2, proc)
         time.sleep(0.5)  # the workers are designing points now
         if sig == "SIGINT":
             os.killpg(proc.pid, signal.SIGINT)

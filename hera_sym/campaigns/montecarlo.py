@@ -42,7 +42,6 @@ import json
 import math
 import multiprocessing as mp
 import os
-import signal
 import socket
 import threading
 import time
@@ -60,6 +59,7 @@ from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.outputs import write_text_whole
+from hera_sym.core.workers import start_worker
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import Aircraft
 from hera_sym.sim.scenarios import Phase, Scenario
@@ -276,9 +276,11 @@ def run_one(setup, sample):
         return r.run(setup, sample)
 
 
-def _init_worker(dataset):
-    """Process-pool initializer: Ctrl-C is the parent's business; build the simulator."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _init_worker(dataset, parent):
+    """Process-pool initializer: Ctrl-C is the parent's business, the worker ends with the
+    command's process ``parent`` (:func:`hera_sym.core.workers.start_worker`); build the
+    simulator."""
+    start_worker(parent)
     runner(dataset)
 
 
@@ -385,7 +387,7 @@ def _execute_pool(setup, samples, on_record, workers):
     ctx = _context()
     while todo:
         ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(setup.dataset,))
+                                 initargs=(setup.dataset, os.getpid()))
         inflight = {}
         broken = False
         try:
