@@ -24,6 +24,7 @@ from hera_sym.campaigns import montecarlo as mc
 from hera_sym.campaigns.definition import load_campaign, shipped_campaigns
 from hera_sym.cli.main import main
 from hera_sym.core.errors import DataError
+from hera_sym.core.outputs import OutputError
 
 SMALL = """
 name = "small"
@@ -346,6 +347,35 @@ def test_a_signal_exits_130_143_and_keeps_only_finished_records(reference, tmp_p
     assert len(err.strip().splitlines()) <= 2, err
     # the same definition (name "small" in both files): the first RUNS runs are the reference
     res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=2,
+                          resume=True)
+    assert stable(res.statistics) == stable(ref.statistics)
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_a_second_campaign_on_a_folder_in_use_is_refused(reference, tmp_path, capsys, seed):
+    """While one campaign runs into --out, a second one there (another seed, or the same
+    campaign) is refused at once and changes nothing; once the first is killed the folder is
+    free again and resumes to the uninterrupted statistics."""
+    path, ref = reference
+    long_path = write_campaign(tmp_path, runs=LONG_RUNS, name="long.toml")
+    out = tmp_path / "out"
+    proc = _hera(str(long_path), "--workers", "1", "--out", str(out))
+    try:
+        _wait_for_records(out / mc.RECORDS_FILE, 2, proc)
+        other = write_campaign(tmp_path, runs=RUNS, seed=seed, name="other.toml")
+        before = (out / mc.CAMPAIGN_FILE).read_bytes()
+        assert main(["mc", str(other), "--workers", "1", "--out", str(out),
+                     "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "in use by another campaign" in err, err
+        with pytest.raises(OutputError):
+            mc.run_campaign(load_campaign(other), out, workers=1)
+        assert (out / mc.CAMPAIGN_FILE).read_bytes() == before
+        assert proc.poll() is None  # the first campaign runs on
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+    res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=1,
                           resume=True)
     assert stable(res.statistics) == stable(ref.statistics)
 

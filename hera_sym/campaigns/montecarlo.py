@@ -58,7 +58,7 @@ from hera_sym.control.closed_loop import CL_STATES
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.core.interrupts import raise_pending
-from hera_sym.core.outputs import write_text_whole
+from hera_sym.core.outputs import folder_lock, write_text_whole
 from hera_sym.core.workers import start_worker
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import Aircraft
@@ -675,6 +675,16 @@ def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, data
     check_campaign(campaign, ac, controller)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, "campaign", "--out"):  # two campaigns never mix their records
+        stats, records = _run_locked(campaign, out, ac, controller, workers, scheduler,
+                                     resume, dataset, progress, t0)
+    return CampaignResult(stats, records, out)
+
+
+def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, dataset,
+                progress, t0):
+    """The body of :func:`run_campaign`, with ``out`` locked; returns (statistics,
+    records)."""
     rec_path, meta_path = out / RECORDS_FILE, out / CAMPAIGN_FILE
     fp = fingerprint(campaign, controller, ac.dataset.path)
     existing = read_records(rec_path)
@@ -733,7 +743,7 @@ def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, data
     write_text_whole(out / TABLE_FILE, records_csv(records))
     stats["files"] = [str(out / n) for n in (RECORDS_FILE, CAMPAIGN_FILE, STATISTICS_FILE,
                                               TABLE_FILE)]
-    return CampaignResult(stats, records, out)
+    return stats, records
 
 
 def records_csv(records):

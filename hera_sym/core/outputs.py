@@ -23,12 +23,17 @@ files are written the same way by :func:`staged_file`. Nothing is published once
 was received (:func:`hera_sym.core.interrupts.raise_pending`).
 
 Temporary folders left by a kill are named ``.<target>.<random>.tmp`` and can be deleted.
+
+A folder that a command fills over a long time (a campaign's records) is held with
+:func:`folder_lock` for the command's lifetime: a second command on the same folder is refused
+at once instead of mixing its records in.
 """
 
 from __future__ import annotations
 
 import ctypes
 import errno
+import fcntl
 import json
 import os
 import shutil
@@ -235,3 +240,22 @@ def staged_files(folder):
             os.replace(path, folder / path.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def folder_lock(folder, owner, flag=None):
+    """Context manager: hold an exclusive lock on ``folder`` (an existing folder) while the
+    block runs; raises :class:`OutputError` naming ``flag`` at once when another process holds
+    it. The lock is the folder's own (``flock`` on its descriptor; no lock file is left): the
+    system releases it when the holder ends, however it ends."""
+    flag = flag or str(folder)
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(f"{flag}: {folder} is in use by another {owner} running now; "
+                              "wait for it to end or choose another folder") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
