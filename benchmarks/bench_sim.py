@@ -261,37 +261,38 @@ def bench_build(ac):
 
 def _breakdown(sim, scenario, c):
     """Where one run's time goes: integrator calls, the output-and-query map, the rest (trim
-    and Python), by wrapping the simulator's two numpy-buffered calls."""
-    acc = {"_integrate": 0.0, "_outputs": 0.0}
+    and Python), by wrapping the simulator's numpy-buffered calls (the integrators it takes
+    from ``_integrator(n)`` and the ``_outputs`` map)."""
+    acc = {"integrate": 0.0, "outputs": 0.0}
     calls = {"n": 0}
-    orig = {k: getattr(sim, k, None) for k in acc}
-    if any(fn is None for fn in orig.values()):
-        print("  breakdown skipped: the simulator has no _integrate/_outputs calls", flush=True)
+    if not (hasattr(sim, "_integrator") and hasattr(sim, "_outputs")):
+        print("  breakdown skipped: the simulator has no _integrator/_outputs calls",
+              flush=True)
         return
 
-    def wrap(name, fn):
+    def timed(name, fn):
         def call(*args, **kwargs):
             t0 = time.perf_counter()
             out = fn(*args, **kwargs)
             acc[name] += time.perf_counter() - t0
-            calls["n"] += name == "_integrate"
+            calls["n"] += name == "integrate"
             return out
         return call
 
+    integrator, outputs = sim._integrator, sim._outputs
     try:
-        for k, fn in orig.items():
-            setattr(sim, k, wrap(k, fn))
+        sim._integrator = lambda n: timed("integrate", integrator(n))
+        sim._outputs = timed("outputs", outputs)
         t0 = time.perf_counter()
         sim.run(scenario, c)
         total = time.perf_counter() - t0
     finally:
-        for k in orig:
-            delattr(sim, k)  # back to the instance attributes set in __init__
-            setattr(sim, k, orig[k])
+        del sim._integrator  # back to the method
+        sim._outputs = outputs
     rest = total - sum(acc.values())
     print(f"  breakdown of one {scenario.name} run ({total * 1e3:.0f} ms): CVODES "
-          f"{acc['_integrate'] * 1e3:.0f} ms in {calls['n']} calls, outputs and table queries "
-          f"{acc['_outputs'] * 1e3:.0f} ms, trim + Python {rest * 1e3:.0f} ms "
+          f"{acc['integrate'] * 1e3:.0f} ms in {calls['n']} calls, outputs and table queries "
+          f"{acc['outputs'] * 1e3:.0f} ms, trim + Python {rest * 1e3:.0f} ms "
           f"(compiled: {sim.compiled})", flush=True)
 
 

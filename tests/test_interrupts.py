@@ -107,13 +107,22 @@ def test_guard_turns_an_error_after_a_swallowed_interrupt_into_the_interrupt():
 
 
 def _patch_integrator(sim, sig):
+    """Make every integrator of ``sim`` signal on its third right-hand side; undo it with
+    :func:`_unpatch_integrator`."""
     from hera_sym.sim.simulator import SIM_PARAMS, _Buffered
 
     nx = sim.cl.x_sym.shape[0]
-    grid = np.linspace(0.0, 1.0, sim.m + 1)[1:]
-    F = signalling_integrator(sig, nx, len(SIM_PARAMS.names), grid)
-    sim._integrate = _Buffered(F, ("x0", "p"), ("xf",))
-    sim._keep = F
+
+    def integrator(n):
+        F = signalling_integrator(sig, nx, len(SIM_PARAMS.names),
+                                  np.linspace(0.0, 1.0, n + 1)[1:])
+        sim._keep = F
+        return _Buffered(F, ("x0", "p"), ("xf",))
+    sim._integrator = integrator  # shadows the method
+
+
+def _unpatch_integrator(sim):
+    del sim._integrator
 
 
 @pytest.fixture(scope="module")
@@ -130,13 +139,12 @@ def test_simulator_raises_the_interrupt_instead_of_a_failed_result(built, sig, e
     from hera_sym.sim.scenarios import load_scenario
 
     sim, c = built
-    real = sim._integrate
     _patch_integrator(sim, sig)
     try:
         with pytest.raises(exc):
             sim.run(load_scenario("mission"), c)
     finally:
-        sim._integrate = real
+        _unpatch_integrator(sim)
     assert sim.run(load_scenario("decoupling-speed"), c).error == ""  # and it runs on after
 
 
@@ -146,13 +154,12 @@ def test_hera_sim_interrupted_in_cvodes_exits_130_143_and_writes_nothing(
     import hera_sym.cli.sim as cli_sim
 
     sim, c = built
-    real = sim._integrate
     _patch_integrator(sim, sig)
     monkeypatch.setattr(cli_sim, "simulator", lambda *a, **k: sim)
     try:
         rc = main(["sim", "mission", "--out", str(tmp_path / "out")])
     finally:
-        sim._integrate = real
+        _unpatch_integrator(sim)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == code and err == [f"hera-sym sim: {word}"], err
     assert list(tmp_path.iterdir()) == []  # no result folder, no temporary left
@@ -168,7 +175,6 @@ def test_campaign_in_process_interrupted_in_cvodes_keeps_no_failed_record(tmp_pa
     camp = load_campaign("stall-protection").with_overrides(runs=5, seed=3)
     out = tmp_path / "out"
     runner = mc.runner(None)  # the bundled dataset, as run_campaign uses it
-    real = runner.sim._integrate
 
     def progress(done, total):
         if done == 2:
@@ -178,7 +184,7 @@ def test_campaign_in_process_interrupted_in_cvodes_keeps_no_failed_record(tmp_pa
         with pytest.raises(KeyboardInterrupt), interrupts.guard():
             mc.run_campaign(camp, out, workers=1, progress=progress)
     finally:
-        runner.sim._integrate = real
+        _unpatch_integrator(runner.sim)
     recs = mc.read_records(out / mc.RECORDS_FILE)
     assert len(recs) == 2 and all(not r.get("error") for r in recs)
     res = mc.run_campaign(camp, out, workers=1, resume=True)

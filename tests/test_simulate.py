@@ -148,6 +148,24 @@ def test_a_tank_run_dry_stops_the_run_with_its_time(ac, sim):
     assert err.value.result.t[-1] == res.t[-1]
 
 
+@pytest.mark.parametrize("duration,times", [(60.0, [0.0, 60.0]),
+                                            (130.0, [0.0, 60.0, 120.0])])
+def test_nothing_past_the_end_is_integrated_or_scanned(ac, sim, duration, times):
+    """A short run on a coarse output grid: the integrator stops at the run's last output
+    point. (It integrated whole 400-point chunks: a 60 s run on a 60 s grid went on to
+    t = 24000 s and reported the run stopped by a tank run dry long after its end.) The
+    20 kg of hydrogen on board here last about 20 minutes: a scan past the end fails."""
+    s, c = sim
+    sc = Scenario(name="coarse", description="", path=None, duration_s=duration,
+                  output_step_s=60.0, speed_mps=105.0, altitude_m=3000.0, mass_kg=None,
+                  kerosene_kg=2000.0, hydrogen_kg=20.0,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=105.0),))
+    res = s.run(sc, c)
+    assert res.error == ""
+    assert res.t.tolist() == times
+    assert 0.0 < res.y["fuel_h2"][-1] < 20.0
+
+
 def test_a_table_left_stops_the_run(ac, sim):
     """A state outside the aircraft data (here 13.5 km, above the tables' 13 km) stops the
     run at once with the query named, instead of flying on the clipped tables."""

@@ -168,7 +168,6 @@ class Simulator:
         self.m = int(chunk_outputs)
         x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
         span = ca.SX.sym("span")  # chunk length [s]: the ODE runs on tau in [0, 1]
-        grid = np.linspace(0.0, 1.0, self.m + 1)[1:]
         pp = SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
                                  **PARAMS.unpack(p), "span": span})
         ac = cl.aircraft
@@ -181,25 +180,32 @@ class Simulator:
         jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
         lib = _compiled_closed_loop(cl, point, pp, span) if jit else None
         if lib is not None:  # ODE, its Jacobian and the outputs as compiled C
-            dae = ca.external("cl_dae", lib)
-            self.integrator = ca.integrator("closed_loop_sim", "cvodes", dae, 0.0, grid,
-                                            self.options)
+            self._dae = ca.external("cl_dae", lib)
             point = ca.external("sim_point", lib)
         else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
-            self.integrator = ca.integrator(
-                "closed_loop_sim", "cvodes",
-                {"x": x, "p": pp, "ode": ca.cse(span * cl.xdot_sym)},
-                0.0, grid, self.options)
+            self._dae = {"x": x, "p": pp, "ode": ca.cse(span * cl.xdot_sym)}
             point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
                                 ["x", "r", "c", "p"], ["y", "q"])
         self.compiled = lib is not None
+        self._integrators = {}  # output points per call -> integrator (see _integrator)
+        self.integrator = self._integrator(self.m).fun
         self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
         # numpy in, numpy out (Function.buffer): no DM is built per call
-        self._integrate = _Buffered(self.integrator, ("x0", "p"), ("xf",))
         self._outputs = _Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
         self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
+
+    def _integrator(self, n):
+        """The integrator of a call of ``n`` output points (n <= m; built once per n): the
+        full chunk has :attr:`m`, the last chunk of a run only as many as are left, so that
+        nothing past the run's end is integrated or scanned."""
+        if n not in self._integrators:
+            grid = np.linspace(0.0, 1.0, n + 1)[1:]
+            f = ca.integrator(f"closed_loop_sim_{n}" if n != self.m else "closed_loop_sim",
+                              "cvodes", self._dae, 0.0, grid, self.options)
+            self._integrators[n] = _Buffered(f, ("x0", "p"), ("xf",))
+        return self._integrators[n]
 
     def controller(self, controller_file=None):
         """The controller parameters (array in ``CONTROLLER`` order): the dataset's defaults,
@@ -236,7 +242,8 @@ class Simulator:
             if fuels is not None:  # the trim depends on the total mass only
                 x0 = CL_STATES.pack(fuels, base=x0)
         dt = scenario.output_step_s
-        span = self.m * dt
+        # output points after t = 0: the multiples of the step up to the run's end
+        n_total = int(math.floor(scenario.duration_s / dt + 1e-9))
         ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
         t, x, k = 0.0, np.asarray(x0, float), 0
         phase_start, reached_at = 0.0, None
@@ -246,11 +253,14 @@ class Simulator:
         ys.append(first.T)
         rs.append(r[None, :])
         ph.append(np.array([0]))
-        while t < scenario.duration_s - 1e-9 and not error:
+        done = 0  # output points after t = 0 so far
+        while done < n_total and not error:
             phase = scenario.phases[k]
             r = self._setpoint(phase)
+            n = min(self.m, n_total - done)  # the last chunk ends at the run's end
+            span = n * dt
             try:
-                (xf,) = self._integrate(x0=x, p=SIM_PARAMS.pack({
+                (xf,) = self._integrator(n)(x0=x, p=SIM_PARAMS.pack({
                     **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
                     "span": span}))
             except RuntimeError as err:
@@ -259,7 +269,7 @@ class Simulator:
                          f"(h = {self._h(x):.1f} m, V = {self._v(x):.2f} m/s): "
                          f"{casadi_reason(err)}")
                 break
-            tt = t + dt * np.arange(1, self.m + 1)
+            tt = dt * np.arange(done + 1, done + n + 1)
             y, q = self._eval_outputs(xf, r, c, p)
             n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
                                                          phase_start, reached_at)
@@ -272,6 +282,7 @@ class Simulator:
             if stop_reason:
                 error = stop_reason
                 break
+            done += n_keep
             t = float(tt[n_keep - 1])
             x = xf[:, n_keep - 1]
             if next_phase.get("advance"):
@@ -301,9 +312,13 @@ class Simulator:
                                "track_vy": 1.0 if phase.track_vy else 0.0})
 
     def _eval_outputs(self, xf, r, c, p):
-        """Outputs [ny, n] and table queries [nq, n] at the columns of ``xf``."""
+        """Outputs [ny, n] and table queries [nq, n] at the n <= m columns of ``xf`` (a short
+        chunk is padded with its last column for the m-point function)."""
+        n = xf.shape[1]
+        if n < self.m:
+            xf = np.concatenate([xf, np.repeat(xf[:, -1:], self.m - n, axis=1)], axis=1)
         y, q = self._outputs(x=xf, r=r, c=c, p=p)
-        return y, q
+        return y[:, :n], q[:, :n]
 
     @staticmethod
     def _h(x):
@@ -361,7 +376,7 @@ class Simulator:
         if n_end is not None:
             info["advance"] = True
             return n_end + 1, "", info
-        return self.m, "", info
+        return len(tt), "", info
 
 
 class _Buffered:
