@@ -163,7 +163,7 @@ def test_controller_file_overrides_and_validates(tmp_path, ac):
 
 @pytest.mark.parametrize("text, match", [
     ('K_XX = { value = 1.0, unit = "-" }', "unknown key 'K_XX'"),
-    ('K_TP = { value = 1.0, unit = "1/s" }', "unit '1/s', expected '-'"),
+    ('K_TP = { value = 1.0, unit = "1/s" }', "K_TP unit: '1/s', expected one of '-'"),
     ('theta_c_max = { value = 15.0, unit = "rad" }', "outside the plausible range"),
     ('K = { value = nan, unit = "1/s" }', "not a finite number"),
     ('K = 0.1', "expected { value"),

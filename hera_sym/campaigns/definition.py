@@ -176,10 +176,8 @@ def _distribution(path, name, raw):
     unit, lo, hi = VARIABLES[name]
     if not isinstance(raw, dict):
         raise DataError(f"{path}: {where}: expected a table")
-    kind = raw.get("distribution")
-    if kind not in DISTRIBUTIONS:
-        raise DataError(f"{path}: {where} distribution: {kind!r}, expected one of "
-                        f"{', '.join(DISTRIBUTIONS)}")
+    kind = tf.check_choice(path, f"{where} distribution", raw.get("distribution"),
+                           tuple(DISTRIBUTIONS))
     req, opt = DISTRIBUTIONS[kind]
     tf.check_keys(path, where, raw, ("distribution", *req, *opt), req)
     params = {}

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.toml_files import read_toml
@@ -97,13 +98,9 @@ def _read_file(path, required):
         val, got = entry["value"], entry["unit"]
         if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
             raise DataError(f"{path}: {key}: value {val!r} is not a finite number")
-        if got == unit:
-            scale = 1.0
-        elif unit == "rad" and got in _ANGLE_UNITS:
-            scale = _ANGLE_UNITS[got]
-        else:
-            raise DataError(f"{path}: {key}: unit '{got}', expected '{unit}'"
-                            + (" or 'deg'" if unit == "rad" else ""))
+        units = (unit, *(u for u in _ANGLE_UNITS if u != unit)) if unit == "rad" else (unit,)
+        got = tf.check_choice(path, f"{key} unit", got, units)
+        scale = _ANGLE_UNITS[got] if unit == "rad" else 1.0
         v = float(val) * scale
         sig = CONTROLLER.signal(key)
         if not sig.lower <= v <= sig.upper:

@@ -76,6 +76,15 @@ def check_text(path, where, value):
     return value
 
 
+def check_choice(path, where, value, choices):
+    """``value`` as one of the strings ``choices``, refused otherwise (also a value of another
+    kind: a list or table where a unit or a distribution name belongs)."""
+    if not isinstance(value, str) or value not in choices:
+        raise DataError(f"{path}: {where}: {value!r}, expected one of "
+                        f"{', '.join(repr(c) for c in choices)}")
+    return value
+
+
 def check_number(path, where, value, lo, hi, unit, integer=False):
     """``value`` as a float (an int with ``integer``), refused unless it is a finite number in
     [lo, hi] ``unit``."""
