@@ -1,5 +1,6 @@
 """Bad values caught where they enter, in one line naming the flag, file or key (issue 15):
-limits that must stay apart, a sample size past the campaign cap, a speed that underflows."""
+limits that must stay apart, a sample size past the campaign cap, a speed that underflows, a
+start just above the stall speed that no bumpless start can hold."""
 
 from __future__ import annotations
 
@@ -61,3 +62,82 @@ def test_a_reader_that_leaves_early_gets_no_traceback():
     proc.stdout.close()  # the reader is gone before anything was written
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141 and "Traceback" not in err and err == ""
+
+
+# -- a start just above the stall speed: the bumpless start has no solution ----------------
+def test_fmu_start_above_the_pitch_limit_is_one_line(capsys, tmp_path):
+    """73.22 m/s at 3000 m is 0.01 % above V_S: the trim needs 15.04 deg of pitch, beyond
+    theta_c_max = 15 deg, so no integrator state makes the commands equal the trim."""
+    assert main(["fmu", "--speed", "73.22", "--altitude", "3000",
+                 "--out", str(tmp_path / "x.fmu")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no bumpless start at V = 73.22 m/s" in err[0], err
+    assert "theta_c_max = 15.00 deg" in err[0] and "15.04 deg" in err[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulator_start_above_the_pitch_limit_is_a_named_error(ac):
+    from hera_sym.control.closed_loop import StartError
+    from hera_sym.sim.scenarios import Phase, Scenario
+    from hera_sym.sim.simulator import simulator
+
+    sim = simulator(ac)
+    sc = Scenario(name="edge", description="", path=None, duration_s=10.0, output_step_s=1.0,
+                  speed_mps=73.22, altitude_m=3000.0, mass_kg=None,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=80.0),))
+    with pytest.raises(StartError, match="pitch-command limit theta_c_max"):
+        sim.run(sc)
+    sc = Scenario(**{**sc.__dict__, "speed_mps": 73.3})  # 0.12 % above: 14.78 deg, it starts
+    assert sim.run(sc).error == ""
+
+
+@pytest.mark.parametrize("ratio", ["1.0", "1.0001"])
+def test_training_phase_at_the_stall_speed_is_a_named_error(tmp_path, ratio):
+    from hera_sym.core.errors import HeraError
+    from hera_sym.model.plant import Aircraft
+    from hera_sym.optimize.tecs_tuner import TuningProblem, load_training_set
+
+    path = tmp_path / "t.toml"
+    path.write_text(TRAINING.replace("{ratio}", ratio))
+    ts = load_training_set(path)
+    with pytest.raises(HeraError) as err:
+        TuningProblem(Aircraft.load(), ts, ("K",))
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg and "'edge'" in msg, msg
+
+
+TRAINING = """
+name = "edge"
+tune = ["K"]
+[bounds]
+K = { lower = 0.02, upper = 0.12, unit = "1/s" }
+[weights]
+tracking = 1.0
+coupling = 1.0
+overshoot = 10.0
+stall = 1.0
+comfort = 1.0
+activity = 0.1
+[cost]
+altitude_tolerance_m = 1.0
+speed_tolerance_mps = 0.2
+stall_sharpness = 200.0
+stall_margin_target = 1.08
+theta_min_deg = -5.0
+theta_max_deg = 15.0
+gamma_min_deg = -5.0
+gamma_max_deg = 12.0
+angle_tolerance_deg = 1.0
+elevator_rate_ref_deg_s = 2.0
+throttle_rate_ref_per_s = 0.05
+[[scenario]]
+name = "edge"
+[scenario.initial]
+altitude_m = 3000.0
+speed_ratio_stall = {ratio}
+mass_kg = 26000.0
+[[scenario.phase]]
+duration_s = 10.0
+altitude_m = 3000.0
+speed_ratio_stall = 1.3
+"""

@@ -32,7 +32,10 @@ from hera_sym.control.inner_loops import INNER_LOOP_OUTPUTS, inner_loops
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.control.tecs import TECS_OUTPUTS, tecs_core
 from hera_sym.core.caching import built_once
+from hera_sym.core.errors import HeraError
+from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.signals import NamedVector, Signal
+from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.actuated import (
     ACTUATED_OUTPUTS,
     ACTUATED_STATES,
@@ -75,6 +78,11 @@ CL_PARAMS = SETPOINTS + CONTROLLER + PARAMS
 SPAN = NamedVector("span", [Signal("span", "s", description="length of one integration on the "
                                                            "normalized time tau in [0, 1]")])
 INIT_PARAMS = ACTUATED_STATES + CL_PARAMS
+
+
+class StartError(HeraError):
+    """No bumpless start exists at a trim: the controller cannot command what the trim
+    needs (e.g. a pitch attitude beyond theta_c_max just above the stall speed)."""
 
 
 class EnvelopeLimits:
@@ -227,9 +235,31 @@ class ClosedLoop:
             "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
         par = INIT_PARAMS.pack({**ACTUATED_STATES.unpack(x_act), **SETPOINTS.unpack(r),
                                 **CONTROLLER.unpack(c), **PARAMS.unpack(op.p)})
-        sol = self.start_rootfinder()(x0=guess, p=par)
+        try:
+            sol = self.start_rootfinder()(x0=guess, p=par)
+        except RuntimeError:
+            raise_pending()  # an interrupt inside the rootfinder comes back as a failure
+            raise StartError(self._no_start_reason(op, y0, c)) from None
         return CL_STATES.pack({**ACTUATED_STATES.unpack(x_act),
                                **INTEGRATORS.unpack(np.array(sol["x"]).ravel())})
+
+    @staticmethod
+    def _no_start_reason(op, y0, c):
+        """Why the bumpless start at ``op`` has no solution (the commands saturate smoothly:
+        a trim value at or beyond a command limit cannot be commanded)."""
+        cv = CONTROLLER.view(c)
+        where = f"no bumpless start at V = {op.speed:.2f} m/s, h = {op.altitude:.0f} m"
+        theta = y0["theta"]
+        for name, limit, beyond in (("theta_c_max", cv.theta_c_max, theta >= cv.theta_c_max),
+                                    ("theta_c_min", cv.theta_c_min, theta <= cv.theta_c_min)):
+            near = abs(theta - limit) < 0.01 * abs(cv.theta_c_max - cv.theta_c_min)
+            if beyond or near:
+                return (f"{where}: the trim's pitch attitude {theta * DEG_PER_RAD:.2f} deg is "
+                        f"{'beyond' if beyond else 'at'} the controller's pitch-command limit "
+                        f"{name} = {limit * DEG_PER_RAD:.2f} deg (start farther from the "
+                        "stall speed, or change the limit in the controller file)")
+        return (f"{where}: the controller cannot command this trim (the integrators that "
+                "make every command equal the trim have no solution)")
 
     def jacobian(self):
         """``J(x, r, c, p) -> dxdot/dx`` of the closed loop (exact, built once)."""

@@ -355,9 +355,10 @@ class TuningProblem:
         for sc in training.scenarios:
             try:
                 op = trim(ac, speed=sc.speed_mps, altitude=sc.altitude_m, mass=sc.mass_kg)
+                x0 = CL_STATES.unpack(cl.initial_state(op, self.c))
             except HeraError as err:
-                raise TuningError(f"training scenario '{sc.name}': {err}") from None
-            x0 = CL_STATES.unpack(cl.initial_state(op, self.c))
+                where = f"{training.path}: " if training.path else ""
+                raise TuningError(f"{where}training scenario '{sc.name}': {err}") from None
             phases = [(SETPOINTS.pack({"h_c": ph.altitude_m, "V_c": ph.speed_mps}), w,
                        ph.duration_s) for ph, w in zip(sc.phases, phase_settings(training, sc),
                                                        strict=True)]
