@@ -57,7 +57,8 @@ CLEAN_H2 = ("constant", "value = 0.1")
 # a hydrogen share of 0-1 % of the fuel: some tanks run dry within the run
 DRY_H2 = ("uniform", "low = 0.0\nhigh = 0.01")
 RUNS = 24
-VOLATILE = ("wall_time_s", "executed", "executor", "workers", "out", "files")
+VOLATILE = ("wall_time_s", "executed", "executor", "workers", "out", "files",
+            "dropped_records")
 
 
 def write_campaign(folder, runs=RUNS, seed=7, h2=CLEAN_H2, name="small.toml"):
@@ -299,6 +300,58 @@ def _wait_for_records(path, n, proc, timeout=120.0):
 
 
 LONG_RUNS = 2000  # far more than the runs waited for: a campaign still running when signalled
+
+
+@pytest.mark.parametrize("text", ["[]", "null", '"x"', "{}", '{"fingerprint": 3}', "{"])
+def test_resume_with_a_corrupt_campaign_file_is_refused_by_name(reference, tmp_path, text):
+    path, _ = reference
+    c = load_campaign(path)
+    out = tmp_path / "out"
+    mc.run_campaign(c.with_overrides(runs=2), out, workers=1)
+    (out / mc.CAMPAIGN_FILE).write_text(text)
+    with pytest.raises(mc.CampaignError) as err:
+        mc.run_campaign(c, out, workers=1, resume=True)
+    assert str(out / mc.CAMPAIGN_FILE) in str(err.value) and "\n" not in str(err.value)
+
+
+def _corrupt_record(rec, how):
+    """``rec`` (run 1's record) made malformed in one of several ways."""
+    if how == "index only":
+        return {"index": rec["index"]}
+    if how in ("observables null", "observables text"):
+        return {**rec, "observables": None if how.endswith("null") else "x"}
+    if how == "observable text":
+        return {**rec, "observables": {**rec["observables"], "speed_ratio_min": "x"}}
+    if how == "negative index":
+        return {**rec, "index": -1}
+    if how == "float index":
+        return {**rec, "index": float(rec["index"])}
+    if how == "sample null":
+        return {**rec, "sample": None}
+    if how == "error not text":
+        return {**rec, "error": ["x"]}
+    return [1, 2]  # "not an object"
+
+
+@pytest.mark.parametrize("how", ["index only", "observables null", "observables text",
+                                 "observable text", "negative index", "float index",
+                                 "sample null", "error not text", "not an object"])
+def test_resume_drops_a_malformed_record_and_runs_it_again(reference, tmp_path, how):
+    """A complete line that is not a well-formed record is ignored like a cut one: its run
+    is run again and the statistics are those of the uninterrupted campaign (before: a
+    KeyError, AttributeError or ValueError, or a warning repeated for ever)."""
+    path, ref = reference
+    c = load_campaign(path)
+    out = tmp_path / "out"
+    mc.run_campaign(c.with_overrides(runs=3), out, workers=1)
+    lines = (out / mc.RECORDS_FILE).read_text().splitlines()
+    lines[1] = json.dumps(_corrupt_record(json.loads(lines[1]), how))
+    (out / mc.RECORDS_FILE).write_text("\n".join(lines) + "\n")
+    res = mc.run_campaign(c, out, workers=1, resume=True)
+    assert res.statistics["dropped_records"] == 1
+    assert res.statistics["executed"] == RUNS - 2
+    assert observables(res.records) == observables(ref.records)
+    assert stable(res.statistics) == stable(ref.statistics)
 
 
 def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path):

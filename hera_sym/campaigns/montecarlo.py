@@ -53,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hera_sym.campaigns.definition import MAX_RUNS
 from hera_sym.control import envelope_schedule as es
 from hera_sym.control.closed_loop import CL_STATES
 from hera_sym.control.parameters import CONTROLLER, load_controller
@@ -286,21 +287,61 @@ def _init_worker(dataset, parent):
 
 # -- records -------------------------------------------------------------------------------
 def read_records(path):
-    """The records of a ``runs.jsonl`` file (complete lines only; the first record of an index
-    wins). Returns a list sorted by run index; [] when the file does not exist."""
+    """The records of a ``runs.jsonl`` file (complete, well-formed lines only: see
+    :func:`scan_records`; the first record of an index wins). Returns a list sorted by run
+    index; [] when the file does not exist."""
+    return scan_records(path)[0]
+
+
+def scan_records(path):
+    """``(records, dropped)``: the well-formed records of a ``runs.jsonl`` file, sorted by run
+    index (the first of an index wins), and how many complete lines were not a well-formed
+    record (:func:`record_problem`). The piece after the last newline, a line cut by a kill,
+    is neither. A dropped record's run has no record: a resume runs it again."""
     path = Path(path)
     if not path.is_file():
-        return []
+        return [], 0
     data = path.read_bytes()
-    seen = {}
+    seen, dropped = {}, 0
     for line in data.split(b"\n")[:-1]:  # the piece after the last newline is incomplete
         try:
             rec = json.loads(line)
         except ValueError:
-            continue
-        if isinstance(rec, dict) and isinstance(rec.get("index"), int):
+            rec = None
+        if record_problem(rec) is None:
             seen.setdefault(rec["index"], rec)
-    return [seen[i] for i in sorted(seen)]
+        elif line.strip():
+            dropped += 1
+    return [seen[i] for i in sorted(seen)], dropped
+
+
+def record_problem(rec):
+    """Why ``rec`` (a decoded ``runs.jsonl`` line) is not a well-formed run record, or None:
+    an object with an ``index`` in [0, MAX_RUNS), a ``sample`` object of numbers, and either
+    an ``error`` text or ``observables``, an object of numbers, booleans and nulls holding at
+    least the Table 3 observables as numbers."""
+    if not isinstance(rec, dict):
+        return "not a JSON object"
+    i = rec.get("index")
+    if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < MAX_RUNS:
+        return f"index {i!r} is not a run index"
+    sample = rec.get("sample")
+    if not isinstance(sample, dict) or not all(_is_number(v) for v in sample.values()):
+        return "sample is not an object of numbers"
+    err = rec.get("error")
+    if err:
+        return None if isinstance(err, str) else "error is not text"
+    obs = rec.get("observables")
+    if not isinstance(obs, dict) or not all(v is None or isinstance(v, bool) or _is_number(v)
+                                            for v in obs.values()):
+        return "observables is not an object of numbers"
+    if not all(_is_number(obs.get(k)) for k in OBSERVED):
+        return f"observables lack one of {', '.join(OBSERVED)}"
+    return None
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 class RecordWriter:
@@ -687,15 +728,19 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     records)."""
     rec_path, meta_path = out / RECORDS_FILE, out / CAMPAIGN_FILE
     fp = fingerprint(campaign, controller, ac.dataset.path)
-    existing = read_records(rec_path)
+    existing, dropped = scan_records(rec_path)
     if not resume and (existing or (rec_path.is_file() and rec_path.stat().st_size)):
         raise CampaignError(f"{out} already holds the records of a campaign; pass --resume to "
                             "continue it or choose another --out")
     if resume and meta_path.is_file():
         try:
             old = json.loads(meta_path.read_text())
-        except ValueError:
-            old = {}
+        except (ValueError, UnicodeDecodeError):
+            old = None
+        if not isinstance(old, dict) or not isinstance(old.get("fingerprint"), str):
+            raise CampaignError(f"{meta_path}: not a campaign file (a JSON object with the "
+                                "campaign's fingerprint): cannot check that the records "
+                                "belong to this campaign; choose another --out")
         if old.get("fingerprint") != fp:
             raise CampaignError(f"{meta_path}: the records were made by another campaign "
                                 "definition (seed, ranges, controller or dataset differ); "
@@ -734,6 +779,7 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     if missing:
         raise WorkersLost(f"{missing} runs have no record in {rec_path}; rerun with --resume")
     stats["executed"] = len(pending)
+    stats["dropped_records"] = dropped  # malformed lines of runs.jsonl; their runs ran again
     stats["executor"] = "dask" if scheduler else ("local" if (workers or default_workers()) > 1
                                                   else "in-process")
     stats["workers"] = None if scheduler else (workers or default_workers())

@@ -159,6 +159,9 @@ def table3_text(stats):
     lines.append(f"runs below V_S: {stats['below_stall']}")
     for f in stats["failures"][:5]:
         lines.append(f"failed run {f['index']}: {f['error']}")
+    if stats.get("dropped_records"):
+        lines.append(f"ignored {stats['dropped_records']} malformed line(s) of "
+                     f"{RECORDS_FILE} (a run without a well-formed record is run again)")
     lines += [f"wrote {f}" for f in stats["files"]]
     return "\n".join(lines)
 
