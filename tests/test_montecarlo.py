@@ -23,8 +23,10 @@ import pytest
 from hera_sym.campaigns import montecarlo as mc
 from hera_sym.campaigns.definition import load_campaign, shipped_campaigns
 from hera_sym.cli.main import main
+from hera_sym.control.parameters import load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.core.outputs import OutputError
+from hera_sym.model.data import DEFAULT_DATASET
 
 SMALL = """
 name = "small"
@@ -431,6 +433,31 @@ def test_a_second_campaign_on_a_folder_in_use_is_refused(reference, tmp_path, ca
     res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=1,
                           resume=True)
     assert stable(res.statistics) == stable(ref.statistics)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_samples_are_drawn_as_the_runs_need_them(reference, workers):
+    """A million-run campaign starts its first run at once: the executor draws a sample only
+    when a worker is about to need one (before: every sample was drawn first, 170 s for
+    10^6 runs), and the records are those of the listed samples."""
+    path, ref = reference
+    c = load_campaign(path)
+    setup = mc.run_setup(c, load_controller(DEFAULT_DATASET, c.controller))
+    drawn, at_first = [], []
+
+    def samples():
+        for i in range(10**6):
+            drawn.append(i)
+            yield mc.draw_sample(c, i)
+
+    def on_record(rec):
+        at_first.append(len(drawn))
+        raise StopIteration  # enough: leave the executor at its first record
+
+    with pytest.raises(StopIteration):
+        mc.execute(setup, samples(), on_record, workers=workers, count=10**6)
+    in_flight = 1 if workers == 1 else mc.IN_FLIGHT_PER_WORKER * workers
+    assert at_first[0] <= in_flight + 1  # and one drawn to see whether any is left
 
 
 def test_a_dying_worker_does_not_stop_the_campaign(reference, tmp_path):

@@ -285,6 +285,16 @@ def _init_worker(dataset, parent):
     runner(dataset)
 
 
+def run_setup(campaign, controller, dataset=None):
+    """The :class:`RunSetup` of ``campaign`` flown with ``controller`` (array in
+    ``CONTROLLER`` order) on ``dataset`` (None: the bundled one)."""
+    return RunSetup(dataset=None if dataset is None else str(dataset),
+                    controller=tuple(float(v) for v in controller),
+                    initial_speed_ratio=campaign.initial_speed_ratio,
+                    output_step_s=campaign.output_step_s,
+                    observe=tuple(sorted(campaign.observe.items())))
+
+
 # -- records -------------------------------------------------------------------------------
 def read_records(path):
     """The records of a ``runs.jsonl`` file (complete, well-formed lines only: see
@@ -382,26 +392,56 @@ def default_workers():
         return max(1, os.cpu_count() or 1)
 
 
-def execute(setup, samples, on_record, workers=None, scheduler=None):
+def execute(setup, samples, on_record, workers=None, scheduler=None, count=None):
     """Run ``samples`` and call ``on_record(record)`` as each finishes (in completion order).
 
-    ``scheduler`` (a Dask address) selects the Dask executor; otherwise ``workers`` processes
-    (default :func:`default_workers`; 1 runs in this process).
+    ``samples`` may be a generator: a sample is drawn only when a worker is about to need it,
+    so the first runs start at once however large the campaign (``count``: how many there
+    are, when ``samples`` has no length). ``scheduler`` (a Dask address) selects the Dask
+    executor; otherwise ``workers`` processes (default :func:`default_workers`; 1 runs in
+    this process).
     """
-    samples = list(samples)
+    count = len(samples) if count is None else int(count)
+    todo = _Queue(samples)
     if scheduler is not None:
-        return _execute_dask(setup, samples, on_record, scheduler)
+        return _execute_dask(setup, todo, on_record, scheduler)
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise CampaignError(f"workers: {workers}, expected at least 1")
-    if workers == 1 or len(samples) <= 1:
+    if workers == 1 or count <= 1:
         r = runner(setup.dataset)
-        for s in samples:
+        while todo:
+            s = todo.popleft()
             with _LOCK:
                 rec = r.run(setup, s)
             on_record(rec)
         return
-    _execute_pool(setup, samples, on_record, min(workers, len(samples)))
+    _execute_pool(setup, todo, on_record, min(workers, count))
+
+
+class _Queue:
+    """The samples still to run: those put back (a lost pool's runs) first, then the rest of
+    the iterator, drawn one at a time."""
+
+    def __init__(self, samples):
+        self._back, self._it, self._next = deque(), iter(samples), None
+
+    def __bool__(self):
+        if self._back or self._next is not None:
+            return True
+        self._next = next(self._it, None)
+        return self._next is not None
+
+    def popleft(self):
+        if self._back:
+            return self._back.popleft()
+        if not self:
+            raise IndexError("no sample left")
+        s, self._next = self._next, None
+        return s
+
+    def appendleft(self, s):
+        self._back.appendleft(s)
 
 
 def _context():
@@ -422,8 +462,7 @@ def _stop_pool(ex):
             p.kill()
 
 
-def _execute_pool(setup, samples, on_record, workers):
-    todo = deque(samples)
+def _execute_pool(setup, todo, on_record, workers):
     restarts = 0
     ctx = _context()
     while todo:
@@ -473,7 +512,7 @@ def _execute_pool(setup, samples, on_record, workers):
             ex.shutdown(wait=True)
 
 
-def _execute_dask(setup, samples, on_record, scheduler):
+def _execute_dask(setup, todo, on_record, scheduler):
     try:
         from distributed import Client, as_completed  # optional: the mc extra
     except ImportError:
@@ -487,7 +526,6 @@ def _execute_dask(setup, samples, on_record, scheduler):
     try:
         width = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
         token = hashlib.sha256(repr((setup, time.time_ns())).encode()).hexdigest()[:12]
-        todo = deque(samples)
 
         def submit():
             s = todo.popleft()
@@ -495,8 +533,10 @@ def _execute_dask(setup, samples, on_record, scheduler):
             inflight[f.key] = s
             return f
 
-        queue = as_completed([submit() for _ in range(min(width, len(todo)))],
-                             loop=client.loop)
+        first = []
+        while todo and len(first) < width:
+            first.append(submit())
+        queue = as_completed(first, loop=client.loop)
         for f in queue:
             s = inflight.pop(f.key)
             try:
@@ -755,11 +795,7 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     write_text_whole(meta_path, json.dumps(json_safe(meta), indent=2) + "\n")
     done = {r["index"] for r in existing}
     pending = [i for i in range(campaign.runs) if i not in done]
-    setup = RunSetup(dataset=None if dataset is None else str(dataset),
-                     controller=tuple(float(v) for v in controller),
-                     initial_speed_ratio=campaign.initial_speed_ratio,
-                     output_step_s=campaign.output_step_s,
-                     observe=tuple(sorted(campaign.observe.items())))
+    setup = run_setup(campaign, controller, dataset)
     count = [sum(1 for i in done if i < campaign.runs)]
     if progress:
         progress(count[0], campaign.runs)
@@ -772,7 +808,7 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
                 progress(count[0], campaign.runs)
 
         execute(setup, (draw_sample(campaign, i) for i in pending), on_record,
-                workers=workers, scheduler=scheduler)
+                workers=workers, scheduler=scheduler, count=len(pending))
     records = [r for r in read_records(rec_path) if r["index"] < campaign.runs]
     stats = campaign_statistics(records, campaign)
     missing = campaign.runs - len(records)
