@@ -141,3 +141,38 @@ duration_s = 10.0
 altitude_m = 3000.0
 speed_ratio_stall = 1.3
 """
+
+
+# -- bounded resources ----------------------------------------------------------------------
+def test_a_scenario_asking_for_too_many_output_points_is_refused(tmp_path, ac):
+    """6 h at 0.01 s (2.16 million points; before: 3.4 GB of memory and 1.3 GB of CSV after
+    240 s) is refused when loaded, by file and key, with the bound; the same scenario built
+    in code is refused by the simulator before any work."""
+    from hera_sym.sim.scenarios import MAX_OUTPUT_POINTS, Scenario, load_scenario
+    from hera_sym.sim.simulator import simulator
+
+    path = tmp_path / "long.toml"
+    path.write_text("duration_s = 21600\noutput_step_s = 0.01\n[initial]\nspeed_mps = 105\n"
+                    "altitude_m = 3000\n[[phase]]\naltitude_m = 3000\nspeed_mps = 105\n")
+    with pytest.raises(DataError) as err:
+        load_scenario(path)
+    msg = str(err.value)
+    assert str(path) in msg and "duration_s" in msg and "2160000 output points" in msg
+    assert f"at most {MAX_OUTPUT_POINTS}" in msg and "\n" not in msg
+    path.write_text(path.read_text().replace("output_step_s = 0.01", "output_step_s = 0.25"))
+    sc = load_scenario(path)  # 86400 points: allowed
+    with pytest.raises(DataError, match="scenario long: .* output points, at most"):
+        simulator(ac).run(Scenario(**{**sc.__dict__, "output_step_s": 0.1}))
+
+
+def test_a_campaign_whose_longest_run_is_too_long_is_refused(tmp_path):
+    from hera_sym.campaigns.definition import load_campaign
+
+    text = (DEFAULT_DATASET.parent / "campaigns" / "stall-protection.toml").read_text()
+    path = tmp_path / "c.toml"
+    path.write_text(text.replace("climb_duration_s_per_m = 0.15", "climb_duration_s_per_m = 5"))
+    with pytest.raises(DataError, match="largest climb .* at most 21600 s"):
+        load_campaign(path)
+    path.write_text(text.replace("output_step_s = 2.0 ", "output_step_s = 0.01"))
+    with pytest.raises(DataError, match=r"the longest run .* 165000 output points"):
+        load_campaign(path)

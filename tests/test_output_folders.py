@@ -181,3 +181,40 @@ def test_fmu_refuses_a_folder_before_the_build(tmp_path, capsys):
     (tmp_path / "x.fmu").mkdir()
     assert main(["fmu", "--out", str(tmp_path / "x.fmu")]) == 2
     assert "is a folder" in _one_line(capsys)
+
+
+# -- temporaries of a killed run -----------------------------------------------------------
+def _dead_pid():
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_a_killed_run_leaves_no_temporary_after_the_next_run(tmp_path):
+    """A temporary folder or file of a process that ended without cleaning up (kill -9) is
+    removed by the next command writing the same target on this host; one of a live process
+    (here this one, and pid 1) and one of another name stay."""
+    import os
+    import socket
+
+    host = socket.gethostname()
+    dead = _dead_pid()
+    stale_dir = tmp_path / f".out.{host}-{dead}.abc123.tmp"
+    stale_dir.mkdir()
+    (stale_dir / "big.csv").write_text("x" * 1000)
+    stale_file = tmp_path / f".summary.json.{host}-{dead}.def456.tmp"
+    stale_file.write_text("{")
+    live = [tmp_path / f".out.{host}-{os.getpid()}.aaa.tmp", tmp_path / f".out.{host}-1.bbb.tmp",
+            tmp_path / f".other.{host}-{dead}.ccc.tmp"]
+    for p in live:
+        p.mkdir()
+    with staged_folder(tmp_path / "out", "hera-sym test") as tmp:
+        (tmp / "a.txt").write_text("a")
+    with staged_file(tmp_path / "summary.json") as tmp:
+        tmp.write_text("{}")
+    assert not stale_dir.exists() and not stale_file.exists()
+    assert all(p.is_dir() for p in live)
+    assert (tmp_path / "out" / "a.txt").read_text() == "a"

@@ -49,11 +49,11 @@ from pathlib import Path
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError
 from hera_sym.model.data import DEFAULT_DATASET
+from hera_sym.sim.scenarios import MAX_DURATION_S, check_output_points
 
 CAMPAIGN_DIR = DEFAULT_DATASET.parent / "campaigns"  # tables/campaigns, shipped in the wheel
 DEFAULT_CAMPAIGN = "stall-protection"
 MAX_RUNS = 1_000_000
-MAX_DURATION_S = 6 * 3600.0
 # drawn variable -> (unit, lowest, highest admissible value)
 VARIABLES = {
     "h_0_m": ("m", -500.0, 15000.0),
@@ -245,6 +245,19 @@ def load_campaign(name_or_path=None):
             raise DataError(f"{path}: climb_only: h_0_m is never below h_final_m (lowest h_0 "
                             f"{lo0:g} m, highest h_final {hif:g} m)")
     dt = tf.check_number(path, "output_step_s", raw.get("output_step_s", 1.0), 0.01, 60.0, "s")
+    duration = tf.check_number(path, "duration_s", raw["duration_s"], 10 * dt, MAX_DURATION_S,
+                               "s")
+    per_m = tf.check_number(path, "climb_duration_s_per_m",
+                            raw.get("climb_duration_s_per_m", 0.0), 0.0, 10.0, "s/m")
+    # the largest climb the sample can draw (an unbounded normal: the variables' ranges)
+    climb = max(min(dists["h_final_m"].bounds()[1], VARIABLES["h_final_m"][2])
+                - max(dists["h_0_m"].bounds()[0], VARIABLES["h_0_m"][1]), 0.0)
+    longest = duration + per_m * climb  # the longest run the sample can draw
+    if longest > MAX_DURATION_S:
+        raise DataError(f"{path}: duration_s + climb_duration_s_per_m x the largest climb "
+                        f"({climb:g} m) = {longest:g} s, at most {MAX_DURATION_S:g} s")
+    check_output_points(f"{path}: the longest run (duration_s + climb_duration_s_per_m x "
+                        f"{climb:g} m)", longest, dt)
     return Campaign(
         name=tf.data_name(path, raw),
         description=tf.check_text(path, "description", raw.get("description", "")),
@@ -254,11 +267,7 @@ def load_campaign(name_or_path=None):
         controller=controller,
         initial_speed_ratio=tf.check_number(path, "initial_speed_ratio",
                                          raw.get("initial_speed_ratio", 1.3), 1.0, 3.0, "-"),
-        duration_s=tf.check_number(path, "duration_s", raw["duration_s"], 10 * dt,
-                                MAX_DURATION_S, "s"),
-        climb_duration_s_per_m=tf.check_number(path, "climb_duration_s_per_m",
-                                            raw.get("climb_duration_s_per_m", 0.0), 0.0, 10.0,
-                                            "s/m"),
+        duration_s=duration, climb_duration_s_per_m=per_m,
         output_step_s=dt, climb_only=climb_only, sample=dists, observe=observe,
         reference=_reference(path, raw.get("reference", {})))
 

@@ -22,7 +22,9 @@ write, another command's output), the current folder and the folders that hold i
 files are written the same way by :func:`staged_file`. Nothing is published once an interrupt
 was received (:func:`hera_sym.core.interrupts.raise_pending`).
 
-Temporary folders left by a kill are named ``.<target>.<random>.tmp`` and can be deleted.
+Temporaries are named ``.<target>.<host>-<pid>.<random>.tmp``; one left by a process that was
+killed (``kill -9``) is removed by the next command that writes the same target on that host
+(:func:`remove_stale_temporaries`), and any can be deleted by hand.
 
 A folder that a command fills over a long time (a campaign's records) is held with
 :func:`folder_lock` for the command's lifetime: a second command on the same folder is refused
@@ -34,9 +36,11 @@ from __future__ import annotations
 import ctypes
 import errno
 import fcntl
+import glob
 import json
 import os
 import shutil
+import socket
 import sys
 import tempfile
 from contextlib import contextmanager
@@ -56,8 +60,50 @@ def _umask():
     return mask
 
 
+def _owner_tag():
+    """This process's part of a temporary's name: host and process id."""
+    return f"{socket.gethostname()}-{os.getpid()}"
+
+
+def _temporary_prefix(name):
+    return f".{name}.{_owner_tag()}."
+
+
+def remove_stale_temporaries(parent, name):
+    """Remove the temporaries of ``name`` in ``parent`` (``.<name>.<host>-<pid>.*.tmp``)
+    left by a process of this host that has ended (killed with ``kill -9``, or a lost
+    power): a later run cleans up what a killed one could not. Returns the paths removed."""
+    host, removed = socket.gethostname(), []
+    try:
+        entries = list(Path(parent).glob(f".{glob.escape(name)}.{glob.escape(host)}-*.tmp"))
+    except OSError:
+        return removed
+    for path in entries:
+        rest = path.name[len(f".{name}.{host}-"):]
+        pid = rest.split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _process_alive(int(pid)):
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+        removed.append(path)
+    return removed
+
+
+def _process_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 def _temporary_folder(parent, name):
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=parent))
+    remove_stale_temporaries(parent, name)
+    tmp = Path(tempfile.mkdtemp(prefix=_temporary_prefix(name), suffix=".tmp", dir=parent))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; the result is not
     return tmp
 
@@ -205,7 +251,8 @@ def staged_file(path):
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{path} is a folder, expected a file name")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+    remove_stale_temporaries(path.absolute().parent, path.name)
+    fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
                                dir=path.absolute().parent)
     os.close(fd)
     tmp = Path(tmp)

@@ -42,6 +42,25 @@ from hera_sym.model.data import DEFAULT_DATASET
 
 SCENARIO_DIR = DEFAULT_DATASET.parent / "scenarios"  # tables/scenarios, shipped in the wheel
 MAX_DURATION_S = 6 * 3600.0
+# output points of one run (after t = 0): a run keeps every point in memory (about 0.8 kB
+# each) and its CSV takes about 1.2 kB a row, so a run is bounded at about 80 MB and 120 MB
+MAX_OUTPUT_POINTS = 100_000
+
+
+def output_points(duration_s, output_step_s):
+    """Output points of a run after t = 0: the multiples of the step up to its end."""
+    return int(math.floor(duration_s / output_step_s + 1e-9))
+
+
+def check_output_points(where, duration_s, output_step_s):
+    """Refuse a run of more than :data:`MAX_OUTPUT_POINTS` output points; ``where`` names the
+    file (and key) in the message."""
+    n = output_points(duration_s, output_step_s)
+    if n > MAX_OUTPUT_POINTS:
+        raise DataError(f"{where}: {duration_s:g} s at output_step_s = {output_step_s:g} s is "
+                        f"{n} output points, at most {MAX_OUTPUT_POINTS} (about 80 MB in "
+                        "memory and 120 MB of CSV): raise output_step_s or shorten the run")
+    return n
 
 
 @dataclass(frozen=True)
@@ -135,11 +154,13 @@ def load_scenario(name_or_path):
     if not isinstance(phases, list) or not phases:
         raise DataError(f"{path}: expected at least one [[phase]] table")
     dt = tf.check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
+    duration = tf.check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s")
+    check_output_points(f"{path}: duration_s", duration, dt)
     return Scenario(
         name=tf.data_name(path, raw),
         description=tf.check_text(path, "description", raw.get("description", "")),
         path=path,
-        duration_s=tf.check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s"),
+        duration_s=duration,
         output_step_s=dt,
         speed_mps=tf.check_number(path, "[initial] speed_mps", ini["speed_mps"], 20.0, 300.0,
                                   "m/s"),

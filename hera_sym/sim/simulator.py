@@ -45,6 +45,7 @@ from hera_sym.core.errors import DataError, casadi_reason
 from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
+from hera_sym.sim.scenarios import check_output_points
 
 CHUNK_OUTPUTS = 400  # output points per integrator call
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
@@ -228,6 +229,8 @@ class Simulator:
 
     def _run(self, scenario, c, p, x0, strict):
         cl = self.cl
+        n_total = check_output_points(f"scenario {scenario.name}", scenario.duration_s,
+                                      scenario.output_step_s)
         c = cl.controller_defaults() if c is None else np.asarray(c, float)
         p = cl.params.defaults if p is None else np.asarray(p, float)
         mass = scenario.mass_kg if scenario.mass_kg is not None else \
@@ -242,8 +245,6 @@ class Simulator:
             if fuels is not None:  # the trim depends on the total mass only
                 x0 = CL_STATES.pack(fuels, base=x0)
         dt = scenario.output_step_s
-        # output points after t = 0: the multiples of the step up to the run's end
-        n_total = int(math.floor(scenario.duration_s / dt + 1e-9))
         ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
         t, x, k = 0.0, np.asarray(x0, float), 0
         phase_start, reached_at = 0.0, None
