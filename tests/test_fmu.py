@@ -289,7 +289,7 @@ def test_fmu_state_serializes_and_restores(fmus, tmp_path):
         blob = m.serializeFMUstate(state)
         x0 = np.zeros(len(ACTUATED_STATES))
         m.getContinuousStates(x0.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x0.size)
-        moved = x0 + 1.0
+        moved = x0 * 1.001 + 1e-3  # a nearby state (inside every table)
         m.setContinuousStates(moved.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x0.size)
         restored = m.deSerializeFMUstate(blob)
         m.setFMUstate(restored)
@@ -372,6 +372,139 @@ def test_misuse_is_an_error_with_a_message(fmus, tmp_path):
     finally:
         m.freeInstance()
     assert not cb.live
+
+
+# -- what the FMU is given is checked as hera-sym sim checks it ------------------------------
+def _running(m):
+    m.setupExperiment(startTime=0.0)
+    m.enterInitializationMode()
+    m.exitInitializationMode()
+    m.enterContinuousTimeMode()
+
+
+def _states(m, n):
+    x = np.zeros(n)
+    m.getContinuousStates(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), n)
+    return x
+
+
+def _set_states(m, x):
+    x = np.ascontiguousarray(x, float)
+    m.setContinuousStates(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x.size)
+
+
+@pytest.mark.parametrize("name,value,words", [
+    ("K", -1.0, "K = -1 is outside its range"),
+    ("wing_area", 0.0, "wing_area = 0 is outside its range"),
+    ("zero_fuel_mass", -1.0, "zero_fuel_mass = -1 is outside its range"),
+    ("lift_scale", 10.0, "lift_scale = 10 is outside its range"),
+    ("track_vy", 2.0, "track_vy = 2 is outside its range"),
+])
+def test_a_parameter_or_input_outside_its_declared_range_is_refused(fmus, tmp_path, name,
+                                                                      value, words):
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        before = m.getReal([vr[name]])
+        with pytest.raises(FMICallException):
+            m.setReal([vr[name]], [value])
+        assert any(words in s for s in cb.messages), cb.messages
+        assert m.getReal([vr[name]]) == before
+    finally:
+        m.freeInstance()
+
+
+@pytest.mark.parametrize("name,value,words", [
+    ("z_E", 5000.0, "altitude"),       # h = -5000 m, below the tables
+    ("z_E", -20000.0, "altitude"),     # h = 20 000 m, above them
+    ("m_ker", -5.0, "kerosene on board"),
+    ("m_H2", -1.0, "hydrogen on board"),
+])
+def test_a_state_outside_the_data_is_refused_and_changes_nothing(fmus, tmp_path, name, value,
+                                                                 words):
+    """In continuous-time mode fmi2SetContinuousStates is refused whole (the states and the
+    derivatives stay those before); a start value set one at a time during initialization
+    is refused on leaving it, and the mode stays initialization."""
+    nx = len(CL_STATES)
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        _running(m)
+        x0 = _states(m, nx)
+        der0 = m.getReal([vr[f"der({n})"] for n in CL_STATES.names])
+        bad = x0.copy()
+        bad[CL_STATES.index(name)] = value
+        with pytest.raises(FMICallException):
+            _set_states(m, bad)
+        assert any(words in s and "outside" in s for s in cb.messages), cb.messages
+        np.testing.assert_array_equal(_states(m, nx), x0)
+        assert m.getReal([vr[f"der({n})"] for n in CL_STATES.names]) == der0
+        m.reset()
+        m.setupExperiment(startTime=0.0)
+        m.enterInitializationMode()
+        m.setReal([vr[name]], [value])  # the start values may pass through anything
+        cb.messages.clear()
+        with pytest.raises(FMICallException):
+            m.exitInitializationMode()
+        assert any(words in s for s in cb.messages), cb.messages
+        m.setReal([vr[name]], [x0[CL_STATES.index(name)]])  # still in initialization: fix it
+        m.exitInitializationMode()
+    finally:
+        m.freeInstance()
+
+
+def test_a_refused_set_of_two_values_sets_neither(fmus, tmp_path):
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        _running(m)
+        m.enterEventMode()
+        der = [vr[f"der({n})"] for n in CL_STATES.names]
+        k, der0 = m.getReal([vr["K"]])[0], m.getReal(der)
+        with pytest.raises(FMICallException):
+            m.setReal([vr["K"], vr["K_TP"]], [1.2 * k, -1.0])  # the second is refused
+        assert m.getReal([vr["K"]])[0] == k and m.getReal(der) == der0
+        m.setReal([vr["K"], vr["h_c"]], [1.2 * k, 3100.0])  # both valid: both taken, fresh
+        assert m.getReal([vr["K"]])[0] == 1.2 * k and m.getReal(der) != der0
+    finally:
+        m.freeInstance()
+
+
+@pytest.mark.parametrize("field", ["mode", "time", "state"])
+def test_an_altered_serialized_state_is_refused_and_the_host_survives(fmus, tmp_path, field):
+    """A serialized state whose mode field indexes no mode (before: a refused call after
+    restoring it read past a table and crashed the importing process), whose time is not
+    finite or whose state leaves the data is refused; the instance runs on unchanged."""
+    import struct
+
+    nx = len(CL_STATES)
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        _running(m)
+        x0 = _states(m, nx)
+        blob = bytearray(m.serializeFMUstate(m.getFMUstate()))
+        nv = len(blob) - len(fmu.SERIAL_MAGIC) - 1 - len(fmus["closed-loop"].guid) - 1 - 16
+        nv //= 8  # the snapshot: time, the nv variables, the mode (padded to 8 bytes)
+        start = len(blob) - (8 + 8 * nv + 8)
+        assert struct.unpack("d", blob[start:start + 8])[0] == 0.0  # the time
+        assert struct.unpack("i", blob[len(blob) - 8:len(blob) - 4])[0] == 3  # continuous
+        i = start + 8 + 8 * CL_STATES.index("z_E")
+        assert struct.unpack("d", blob[i:i + 8])[0] == x0[CL_STATES.index("z_E")]
+        if field == "mode":
+            blob[len(blob) - 8:len(blob) - 4] = struct.pack("i", 99)
+        elif field == "time":
+            blob[start:start + 8] = struct.pack("d", math.nan)
+        else:  # z_E, the altitude's state: 20 km
+            blob[i:i + 8] = struct.pack("d", -20000.0)
+        with pytest.raises(FMICallException):
+            m.deSerializeFMUstate(bytes(blob))
+        assert cb.messages and "fmi2DeSerializeFMUstate" in cb.messages[-1]
+        with pytest.raises(FMICallException):  # a refused call afterwards: logged, no crash
+            m.setReal([vr["V"]], [1.0])
+        np.testing.assert_array_equal(_states(m, nx), x0)
+    finally:
+        m.freeInstance()
 
 
 # -- command line and errors ------------------------------------------------------------------

@@ -128,6 +128,14 @@ class NamedVector:
         return NamedVector(self.name, [replace(s, default=float(values[s.name]))
                                        if s.name in values else s for s in self.signals])
 
+    def with_ranges(self, ranges):
+        """A copy whose admissible ranges are replaced by ``ranges`` ({name: (lower,
+        upper)})."""
+        self._check_keys(ranges)
+        return NamedVector(self.name, [replace(s, lower=float(ranges[s.name][0]),
+                                               upper=float(ranges[s.name][1]))
+                                       if s.name in ranges else s for s in self.signals])
+
     def subset(self, names, name=None):
         """The vector of the signals ``names``, in that order."""
         return NamedVector(name or self.name, [self.signals[self.index(n)] for n in names])

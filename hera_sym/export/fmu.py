@@ -65,11 +65,13 @@ from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import staged_file
 from hera_sym.core.signals import NamedVector
 from hera_sym.model.actuated import ACTUATED_OUTPUTS, actuated_plant
+from hera_sym.model.plant import STATES
 
 FMI_VERSION = "2.0"
 WHATS = ("closed-loop", "plant")
 IDENTIFIERS = {"closed-loop": "hera_closed_loop", "plant": "hera_plant"}
 WRAPPER = "fmi2_model_exchange.c"
+SERIAL_MAGIC = "hera-fmu-state-1"  # the wrapper's serialized states start with it (and a NUL)
 CASADI_SOURCE = "hera_fmu_casadi.c"
 MODEL_HEADER = "hera_fmu_model.h"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -114,6 +116,10 @@ class FmuModel:
         outputs named like a state are that state (the state variable is the output)
     function : casadi.Function ``(x, u, q) -> (xdot, y)``
     forward : casadi.Function ``(x, u, q, dx, du) -> (dxdot, dy)``
+    checks : casadi.Function ``(x, u, q) -> c``: what ``hera-sym sim`` checks along a run
+        (every table query, the fuel on board), refused outside [check_low, check_high]
+    check_labels : tuple of str, one per check (for the messages)
+    check_low, check_high : arrays of the checks' admissible ranges
     stop_time : float, DefaultExperiment stop time [s]
     operating_point : dict, the trim the start values come from
     """
@@ -129,6 +135,10 @@ class FmuModel:
     main_outputs: tuple
     function: ca.Function
     forward: ca.Function
+    checks: ca.Function
+    check_labels: tuple
+    check_low: np.ndarray
+    check_high: np.ndarray
     stop_time: float = DEFAULT_STOP_TIME
     operating_point: dict = field(default_factory=dict)
 
@@ -150,6 +160,20 @@ def _functions(x, u, q, xdot, y):
                       [ca.jtimes(xdot, z, dz), ca.jtimes(y, z, dz)],
                       ["x", "u", "q", "dx", "du"], ["dxdot", "dy"])
     return f, fwd
+
+
+def _checks(ac, x, u, q, states, p):
+    """``(function, labels, low, high)`` of the checks of an FMU (see :class:`FmuModel`): the
+    aircraft's table queries at the plant state and actuator positions in ``states`` (a dict
+    of symbols) and the plant parameters ``p``, and the fuel masses (a tank run dry)."""
+    xp = STATES.vertcat({k: states[k] for k in STATES.names})
+    queries = ac.queries(xp, ca.vertcat(states["delta_e"], states["delta_T"]), p)
+    c = ca.vertcat(queries, states["m_ker"], states["m_H2"])
+    labels = (*ac.query_labels, "kerosene on board m_ker [kg]", "hydrogen on board m_H2 [kg]")
+    low = np.concatenate([ac.query_low, [0.0, 0.0]])
+    high = np.concatenate([ac.query_high, [math.inf, math.inf]])
+    return (ca.Function("hera_fmu_check", [x, u, q], [c], ["x", "u", "q"], ["c"]), labels,
+            low, high)
 
 
 def _output_vector(names, table):
@@ -179,6 +203,7 @@ def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=
     q = ca.vertcat(cl.c_sym, cl.p_sym)
     y = ca.vertcat(*cl.y_sym.values())
     f, fwd = _functions(cl.x_sym, cl.r_sym, q, cl.xdot_sym, y)
+    checks = _checks(ac, cl.x_sym, cl.r_sym, q, CL_STATES.unpack(cl.x_sym), cl.p_sym)
     return FmuModel(
         what="closed-loop", identifier=IDENTIFIERS["closed-loop"],
         description="hera-sym: TECS closed loop of the hybrid-electric regional aircraft "
@@ -187,7 +212,9 @@ def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=
         states=_with_starts(CL_STATES, x0), inputs=_with_starts(SETPOINTS, r0),
         tunable=_with_starts(cl.controller, c), fixed=_with_starts(cl.params, op.p),
         outputs=_output_vector(cl.output_names, CL_OUTPUTS),
-        main_outputs=CLOSED_LOOP_OUTPUTS, function=f, forward=fwd, operating_point=where)
+        main_outputs=CLOSED_LOOP_OUTPUTS, function=f, forward=fwd, checks=checks[0],
+        check_labels=checks[1], check_low=checks[2], check_high=checks[3],
+        operating_point=where)
 
 
 def plant_model(ac, speed=None, altitude=None, mass=None):
@@ -199,6 +226,7 @@ def plant_model(ac, speed=None, altitude=None, mass=None):
     x0, u0 = ap.trim_state(op)
     y = ca.vertcat(*ap.out_sym.values())
     f, fwd = _functions(ap.x_sym, ap.u_sym, ap.p_sym, ap.xdot_sym, y)
+    checks = _checks(ac, ap.x_sym, ap.u_sym, ap.p_sym, ap.states.unpack(ap.x_sym), ap.p_sym)
     return FmuModel(
         what="plant", identifier=IDENTIFIERS["plant"],
         description="hera-sym: open-loop actuated 3-DoF plant of the hybrid-electric regional "
@@ -207,7 +235,9 @@ def plant_model(ac, speed=None, altitude=None, mass=None):
         states=_with_starts(ap.states, x0), inputs=_with_starts(ap.inputs, u0),
         tunable=NamedVector("q_tunable", []), fixed=_with_starts(ap.params, op.p),
         outputs=_output_vector(ap.output_names, ACTUATED_OUTPUTS),
-        main_outputs=PLANT_OUTPUTS, function=f, forward=fwd, operating_point=where)
+        main_outputs=PLANT_OUTPUTS, function=f, forward=fwd, checks=checks[0],
+        check_labels=checks[1], check_low=checks[2], check_high=checks[3],
+        operating_point=where)
 
 
 def _with_starts(vec, values):
@@ -467,6 +497,13 @@ def _c_double(v):
     return repr(v)
 
 
+def _c_bound(v):
+    v = float(v)
+    if math.isnan(v):
+        raise ValueError("a bound is NaN")
+    return repr(v) if math.isfinite(v) else ("HUGE_VAL" if v > 0 else "-HUGE_VAL")
+
+
 def model_header(model, guid, variables=None):
     """The generated ``hera_fmu_model.h``: sizes, value references and start values."""
     variables = model.variables() if variables is None else variables
@@ -476,13 +513,16 @@ def model_header(model, guid, variables=None):
         kinds[v.vr], names[v.vr] = _KIND_CODES[v.kind], v.name
         if v.start is not None:
             start[v.vr] = v.start
+    lower, upper = [-math.inf] * nv, [math.inf] * nv
+    for v in variables:
+        lower[v.vr], upper[v.vr] = v.lower, v.upper
     for i, s in enumerate(model.outputs):  # hidden duplicates of states: names for messages
         if names[off["y"] + i] == "(hidden)":
             names[off["y"] + i] = s.name
-    sizes = [max(fn.sz_arg(), 5) for fn in (model.function, model.forward)]
-    sz = {"ARG": max(sizes), "RES": max(model.function.sz_res(), model.forward.sz_res()),
-          "IW": max(model.function.sz_iw(), model.forward.sz_iw()),
-          "W": max(model.function.sz_w(), model.forward.sz_w())}
+    fns = (model.function, model.forward, model.checks)
+    sz = {"ARG": max(max(fn.sz_arg() for fn in fns), 5), "RES": max(fn.sz_res() for fn in fns),
+          "IW": max(fn.sz_iw() for fn in fns), "W": max(fn.sz_w() for fn in fns)}
+    nc = len(model.check_labels)
     lines = [
         f"/* generated by hera_sym.export.fmu for {model.identifier}: do not edit */",
         "#ifndef HERA_FMU_MODEL_H", "#define HERA_FMU_MODEL_H",
@@ -492,6 +532,8 @@ def model_header(model, guid, variables=None):
         f"#define HERA_NQ {len(model.parameters)}", f"#define HERA_NY {len(model.outputs)}",
         *[f"#define HERA_SZ_{k} {v}" for k, v in sz.items()],
         "#define HERA_EVAL hera_fmu_eval", "#define HERA_FWD hera_fmu_fwd",
+        "#define HERA_CHECK hera_fmu_check", f"#define HERA_NC {nc}",
+        f"#define HERA_SERIAL_MAGIC {_c_string(SERIAL_MAGIC)}",
         f"static const double HERA_START[{nv}] = {{",
         *[f"  {_c_double(v)}," for v in start], "};",
         f"static const int HERA_VR_KIND[{nv}] = {{",
@@ -500,6 +542,16 @@ def model_header(model, guid, variables=None):
         *[f"  {_c_string(n)}," for n in names], "};",
         f"static const double HERA_NOMINAL[{len(model.states)}] = {{",
         *["  1.0," for _ in model.states], "};",
+        "/* admissible range of every variable (declared min/max; +-HUGE_VAL: none) */",
+        f"static const double HERA_VR_MIN[{nv}] = {{", *[f"  {_c_bound(v)}," for v in lower], "};",
+        f"static const double HERA_VR_MAX[{nv}] = {{", *[f"  {_c_bound(v)}," for v in upper], "};",
+        "/* the checks along a run: table queries and fuel, refused outside [low, high] */",
+        f"static const double HERA_CHECK_LOW[{nc}] = {{",
+        *[f"  {_c_bound(v)}," for v in model.check_low], "};",
+        f"static const double HERA_CHECK_HIGH[{nc}] = {{",
+        *[f"  {_c_bound(v)}," for v in model.check_high], "};",
+        f"static const char *const HERA_CHECK_NAME[{nc}] = {{",
+        *[f"  {_c_string(n)}," for n in model.check_labels], "};",
         "#endif", ""]
     return "\n".join(lines)
 
@@ -530,6 +582,7 @@ def _casadi_sources(model, folder):
                                           "verbose": False})
     cg.add(model.function)
     cg.add(model.forward)
+    cg.add(model.checks)
     cg.generate(str(folder) + os.sep)
     return [folder / CASADI_SOURCE, folder / CASADI_SOURCE.replace(".c", ".h")]
 

@@ -53,13 +53,17 @@ INPUTS = NamedVector("u", [
     Signal("delta_T", "-", description="throttle, Eq. 13"),
 ])
 # defaults of the first two come from the dataset (Aircraft.params)
+# design parameters; the admissible ranges of the two scales are fixed here, those of the
+# mass and the area are the aircraft's own (ZERO_FUEL_RANGE, AREA_RANGE: see Aircraft.params)
 PARAMS = NamedVector("p", [
     Signal("zero_fuel_mass", "kg", description="zero-fuel mass m_0 (payload included)"),
     Signal("wing_area", "m^2", description="wing reference area S"),
-    Signal("lift_scale", "-", 1.0, "multiplier of the lift table (scales C_L,max)"),
-    Signal("thermal_power_scale", "-", 1.0, "multiplier of P_TE,max"),
-    Signal("electric_power_scale", "-", 1.0, "multiplier of P_EM,max"),
+    Signal("lift_scale", "-", 1.0, "multiplier of the lift table (scales C_L,max)", 0.5, 2.0),
+    Signal("thermal_power_scale", "-", 1.0, "multiplier of P_TE,max", 0.1, 4.0),
+    Signal("electric_power_scale", "-", 1.0, "multiplier of P_EM,max", 0.1, 4.0),
 ])
+ZERO_FUEL_RANGE = (0.4, 1.0)  # zero_fuel_mass as a fraction of the MTOM (the dataset's range)
+AREA_RANGE = (0.5, 2.0)  # wing_area as a multiple of the dataset's
 STATE_NAMES, STATE_UNITS = STATES.names, STATES.units
 INPUT_NAMES, INPUT_UNITS = INPUTS.names, INPUTS.units
 PARAM_NAMES, PARAM_UNITS = PARAMS.names, PARAMS.units
@@ -220,9 +224,12 @@ class Aircraft:
         self.query_low = np.array(lows)
         self.query_high = np.array(highs)
         self.queries = ca.Function("queries", [x, u, p], [ca.vertcat(*exprs)], names_in, ["q"])
+        mtom, area = self.const["mass"]["mtom"], self.const["geometry"]["wing_area"]
         self.params = PARAMS.with_defaults({
             "zero_fuel_mass": self.const["mass"]["zero_fuel_mass"],
-            "wing_area": self.const["geometry"]["wing_area"]})
+            "wing_area": area}).with_ranges({
+                "zero_fuel_mass": tuple(f * mtom for f in ZERO_FUEL_RANGE),
+                "wing_area": tuple(f * area for f in AREA_RANGE)})
         self.p_default = self.params.defaults
 
     @classmethod

@@ -12,6 +12,17 @@
  * Every Real variable lives in one array v[] of the instance; its value reference is its
  * position there:  [x | xdot | u | q | y].  Derivatives and outputs are computed on demand
  * (a dirty flag is set by every change of time, states, inputs or parameters).
+ *
+ * What the FMU is given is checked as hera-sym sim checks it, and a refused call changes
+ * nothing (fmi2Error with the reason logged):
+ *   - every value is finite and inside the variable's declared min/max (HERA_VR_MIN/MAX);
+ *   - the checks along a run (HERA_CHECK: every table query of the aircraft data, the fuel on
+ *     board) hold, at every change of the states or inputs once initialization is over, and
+ *     on leaving initialization mode (the start values may be set one at a time before);
+ *   - a set of values is checked whole before any of it is taken (fmi2SetReal of several
+ *     values, fmi2SetContinuousStates), on a copy of the variables;
+ *   - a state handed back (fmi2SetFMUstate, fmi2DeSerializeFMUstate) has a known mode and
+ *     passes the same checks.
  */
 #include <math.h>
 #include <stdio.h>
@@ -64,6 +75,8 @@ typedef struct {
     casadi_real w[ATLEAST1(HERA_SZ_W)];
     double seed_x[HERA_NX], seed_u[ATLEAST1(HERA_NU)];
     double sens_xdot[HERA_NX], sens_y[ATLEAST1(HERA_NY)];
+    double candidate[NV]; /* the variables a call would leave, checked before they are taken */
+    double checks[ATLEAST1(HERA_NC)];
 } Instance;
 
 static const char *MODE_NAMES[] = {"instantiated", "initialization", "event", "continuous-time",
@@ -132,6 +145,75 @@ static fmi2Status evaluate(Instance *c, const char *function) {
     }
     c->dirty = 0;
     return fmi2OK;
+}
+
+/* -- checks of what the FMU is given ------------------------------------------------------- */
+static int given(int kind) {
+    return kind == K_STATE || kind == K_INPUT || kind == K_TUNABLE || kind == K_FIXED;
+}
+
+/* every given value of v[] finite and inside its declared range */
+static fmi2Status check_ranges(Instance *c, const double *v, const char *function) {
+    int i;
+    for (i = 0; i < NV; i++) {
+        char text[300];
+        if (!given(HERA_VR_KIND[i])) continue;
+        if (!isfinite(v[i])) {
+            snprintf(text, sizeof(text), "%s: the value is not finite", HERA_VR_NAME[i]);
+            return fail(c, function, text);
+        }
+        if (v[i] < HERA_VR_MIN[i] || v[i] > HERA_VR_MAX[i]) {
+            snprintf(text, sizeof(text), "%s = %g is outside its range [%g, %g]",
+                     HERA_VR_NAME[i], v[i], HERA_VR_MIN[i], HERA_VR_MAX[i]);
+            return fail(c, function, text);
+        }
+    }
+    return fmi2OK;
+}
+
+/* the checks along a run (table queries, fuel) at the variables v[] */
+static fmi2Status check_run(Instance *c, const double *v, const char *function) {
+    int i;
+    c->arg[0] = v + OFF_X;
+    c->arg[1] = v + OFF_U;
+    c->arg[2] = v + OFF_Q;
+    c->res[0] = c->checks;
+    if (HERA_CHECK(c->arg, c->res, c->iw, c->w, 0) != 0)
+        return fail(c, function, "the check function failed");
+    for (i = 0; i < HERA_NC; i++) {
+        if (!(c->checks[i] >= HERA_CHECK_LOW[i] && c->checks[i] <= HERA_CHECK_HIGH[i])) {
+            char text[300];
+            snprintf(text, sizeof(text), "%s = %.4g is outside [%g, %g] (hera-sym sim stops a "
+                     "run there)", HERA_CHECK_NAME[i], c->checks[i], HERA_CHECK_LOW[i],
+                     HERA_CHECK_HIGH[i]);
+            return fail(c, function, text);
+        }
+    }
+    return fmi2OK;
+}
+
+/* the run checks apply once initialization is over */
+static int running(int mode) { return mode == MODE_EVENT || mode == MODE_CONTINUOUS; }
+
+/* check the candidate variables and take them (nothing changes when they are refused) */
+static fmi2Status take_candidate(Instance *c, const char *function) {
+    fmi2Status st = check_ranges(c, c->candidate, function);
+    if (st == fmi2OK && running(c->s.mode)) st = check_run(c, c->candidate, function);
+    if (st != fmi2OK) return st;
+    memcpy(c->s.v, c->candidate, sizeof(c->s.v));
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+/* a state handed back by the importer: a known mode, finite time, and the same checks */
+static fmi2Status check_snapshot(Instance *c, const Snapshot *s, const char *function) {
+    fmi2Status st;
+    if (s->mode < MODE_INSTANTIATED || s->mode > MODE_ERROR)
+        return fail(c, function, "the state's mode is not one of this FMU's");
+    if (!isfinite(s->time)) return fail(c, function, "the state's time is not finite");
+    st = check_ranges(c, s->v, function);
+    if (st == fmi2OK && running(s->mode)) st = check_run(c, s->v, function);
+    return st;
 }
 
 static void set_start_values(Instance *c) {
@@ -225,6 +307,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     fmi2Status st;
     ALLOWED("fmi2ExitInitializationMode", IN_MODE(MODE_INITIALIZATION));
+    st = check_run(c, c->s.v, "fmi2ExitInitializationMode"); /* stays in initialization */
+    if (st != fmi2OK) return st;
     st = evaluate(c, "fmi2ExitInitializationMode");
     if (st != fmi2OK) {
         c->s.mode = MODE_ERROR;
@@ -286,7 +370,9 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     Instance *c = (Instance *)comp;
     size_t i;
     ALLOWED("fmi2SetReal", !IN_MODE(MODE_ERROR) && !IN_MODE(MODE_TERMINATED));
-    if (nvr > 0 && (vr == NULL || value == NULL)) return fail(c, "fmi2SetReal", "NULL argument");
+    if (nvr == 0) return fmi2OK;
+    if (vr == NULL || value == NULL) return fail(c, "fmi2SetReal", "NULL argument");
+    memcpy(c->candidate, c->s.v, sizeof(c->candidate));
     for (i = 0; i < nvr; i++) {
         char text[300];
         if (vr[i] >= NV || HERA_VR_KIND[vr[i]] == K_HIDDEN)
@@ -300,10 +386,9 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
             snprintf(text, sizeof(text), "%s: the value is not finite", HERA_VR_NAME[vr[i]]);
             return fail(c, "fmi2SetReal", text);
         }
-        c->s.v[vr[i]] = value[i];
+        c->candidate[vr[i]] = value[i];
     }
-    if (nvr > 0) c->dirty = 1;
-    return fmi2OK;
+    return take_candidate(c, "fmi2SetReal");
 }
 
 /* the model has no Integer, Boolean or String variables */
@@ -362,7 +447,7 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 }
 
 /* -- FMU state: a copy of time, mode and every variable -------------------------------------- */
-#define SERIAL_MAGIC "hera-fmu-state-1"
+#define SERIAL_MAGIC HERA_SERIAL_MAGIC /* generated: hera_sym.export.fmu.SERIAL_MAGIC */
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     Instance *c = (Instance *)comp;
@@ -382,6 +467,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     Instance *c = (Instance *)comp;
     if (c == NULL) return fmi2Error;
     if (state == NULL) return fail(c, "fmi2SetFMUstate", "NULL state");
+    if (check_snapshot(c, (const Snapshot *)state, "fmi2SetFMUstate") != fmi2OK)
+        return fmi2Error;
     c->s = *(const Snapshot *)state;
     c->dirty = 1;
     return fmi2OK;
@@ -425,6 +512,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte bytes[], s
     if (bytes == NULL || size != need || memcmp(bytes, SERIAL_MAGIC, sizeof(SERIAL_MAGIC)) != 0
         || memcmp(bytes + sizeof(SERIAL_MAGIC), HERA_GUID, sizeof(HERA_GUID)) != 0)
         return fail(c, "fmi2DeSerializeFMUstate", "the bytes are not a state of this FMU");
+    {
+        Snapshot probe; /* checked before anything is allocated or written */
+        memcpy(&probe, bytes + sizeof(SERIAL_MAGIC) + sizeof(HERA_GUID), sizeof(Snapshot));
+        if (check_snapshot(c, &probe, "fmi2DeSerializeFMUstate") != fmi2OK) return fmi2Error;
+    }
     s = (Snapshot *)*state;
     if (s == NULL) {
         s = (Snapshot *)alloc_zero(&c->cb, 1, sizeof(Snapshot));
@@ -526,9 +618,9 @@ fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_
     ALLOWED("fmi2SetContinuousStates", IN_MODE(MODE_CONTINUOUS));
     if (nx != HERA_NX || x == NULL)
         return fail(c, "fmi2SetContinuousStates", "wrong number of states");
-    memcpy(c->s.v + OFF_X, x, HERA_NX * sizeof(double));
-    c->dirty = 1;
-    return fmi2OK;
+    memcpy(c->candidate, c->s.v, sizeof(c->candidate));
+    memcpy(c->candidate + OFF_X, x, HERA_NX * sizeof(double));
+    return take_candidate(c, "fmi2SetContinuousStates");
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
