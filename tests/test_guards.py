@@ -176,3 +176,17 @@ def test_a_campaign_whose_longest_run_is_too_long_is_refused(tmp_path):
     path.write_text(text.replace("output_step_s = 2.0 ", "output_step_s = 0.01"))
     with pytest.raises(DataError, match=r"the longest run .* 165000 output points"):
         load_campaign(path)
+
+
+@pytest.mark.parametrize("initial,words", [
+    ("speed_mps = 105\naltitude_m = 3000\nmass_kg = 30000",
+     "[initial]: mass: 30000 kg is above the maximum take-off mass"),
+    ("speed_mps = 60\naltitude_m = 3000\nmass_kg = 26000", "[initial]: stall: 60.0 m/s"),
+])
+def test_a_start_refused_by_the_trim_names_the_scenario_file(tmp_path, capsys, initial, words):
+    path = tmp_path / "s.toml"
+    path.write_text(f"duration_s = 20\n[initial]\n{initial}\n[[phase]]\naltitude_m = 3000\n"
+                    "speed_mps = 105\n")
+    assert main(["sim", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{path}: {words}" in err[0], err

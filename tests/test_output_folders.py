@@ -218,3 +218,23 @@ def test_a_killed_run_leaves_no_temporary_after_the_next_run(tmp_path):
     assert not stale_dir.exists() and not stale_file.exists()
     assert all(p.is_dir() for p in live)
     assert (tmp_path / "out" / "a.txt").read_text() == "a"
+
+
+def test_a_write_error_names_the_users_path_not_the_temporary(tmp_path):
+    """Disk full (ENOSPC) while the set is written: the error names the file the user asked
+    for, never the hidden temporary it was being written to; nothing is left behind."""
+    import errno
+
+    with pytest.raises(OutputError) as err:
+        with staged_file(tmp_path / "a.csv") as tmp:
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp))
+    assert str(err.value) == f"{tmp_path / 'a.csv'}: cannot be written (No space left on device)"
+    with pytest.raises(OutputError) as err:
+        with staged_folder(tmp_path / "out", "hera-sym test") as tmp:
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp / "timeseries.csv"))
+    assert str(err.value).startswith(f"{tmp_path / 'out' / 'timeseries.csv'}: cannot be written")
+    assert ".tmp" not in str(err.value)
+    with pytest.raises(FileNotFoundError):  # an error about another file is left alone
+        with staged_file(tmp_path / "b.csv"):
+            open(tmp_path / "missing-input.csv").close()
+    assert list(tmp_path.iterdir()) == []

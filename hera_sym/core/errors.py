@@ -1,5 +1,7 @@
 """Exceptions raised by hera: each carries a one-line message meant for the user."""
 
+import copy
+
 
 class HeraError(Exception):
     """Base class; the CLI prints ``str(err)`` on one line and exits non-zero."""
@@ -28,6 +30,14 @@ class TrimError(HeraError):
         super().__init__(message)
         self.limit = limit
         self.excess = excess
+
+
+def in_context(err, where):
+    """``err`` (a :class:`HeraError`) with ``where`` (the file and key the refused value came
+    from) before its message; same class and attributes."""
+    out = copy.copy(err)
+    out.args = (f"{where}: {err}",)
+    return out
 
 
 def casadi_reason(err, n=160):

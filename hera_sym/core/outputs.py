@@ -222,9 +222,14 @@ def staged_folder(target, owner, flag=None):
     target = Path(target).resolve()
     check_output_folder(target, owner, flag)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_folder(target.parent, target.name)
     try:
-        yield tmp
+        tmp = _temporary_folder(target.parent, target.name)
+    except OSError as err:
+        raise OutputError(f"{flag}: {target} cannot be written ({err.strerror or err})") \
+            from None
+    try:
+        with _errors_named(tmp, target):
+            yield tmp
         names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
         (tmp / MANIFEST).write_text(json.dumps({"written_by": owner, "files": names},
                                                indent=1) + "\n", encoding="utf-8")
@@ -252,17 +257,36 @@ def staged_file(path):
     if path.is_dir():
         raise OutputError(f"{path} is a folder, expected a file name")
     remove_stale_temporaries(path.absolute().parent, path.name)
-    fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
-                               dir=path.absolute().parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
+                                   dir=path.absolute().parent)
+    except OSError as err:
+        raise OutputError(f"{path}: cannot be written ({err.strerror or err})") from None
     os.close(fd)
     tmp = Path(tmp)
     try:
-        yield tmp
-        raise_pending()
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        with _errors_named(tmp, path):
+            yield tmp
+            raise_pending()
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def _errors_named(tmp, target):
+    """An OSError about the temporary ``tmp`` (or a file in it) becomes an
+    :class:`OutputError` naming ``target``, the path the user asked for."""
+    try:
+        yield
+    except OSError as err:
+        names = [str(n) for n in (err.filename, err.filename2) if n is not None]
+        if not any(n.startswith(str(tmp)) for n in names):
+            raise
+        inner = Path(names[0]).relative_to(tmp) if names[0] != str(tmp) else None
+        shown = target / inner if inner is not None and str(inner) != "." else target
+        raise OutputError(f"{shown}: cannot be written ({err.strerror or err})") from None
 
 
 def write_text_whole(path, text):

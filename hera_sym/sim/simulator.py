@@ -41,7 +41,7 @@ from hera_sym.control.closed_loop import (
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.caching import built_once
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
-from hera_sym.core.errors import DataError, casadi_reason
+from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
 from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
@@ -241,7 +241,12 @@ class Simulator:
             mass = float(PARAMS.unpack(p)["zero_fuel_mass"]) + sum(fuels.values())
         t_wall = time.perf_counter()
         if x0 is None:
-            x0, _ = self.initial_state(scenario.speed_mps, scenario.altitude_m, mass, c, p)
+            try:
+                x0, _ = self.initial_state(scenario.speed_mps, scenario.altitude_m, mass, c, p)
+            except HeraError as err:  # the start comes from the scenario: name it
+                where = scenario.path if scenario.path is not None else \
+                    f"scenario {scenario.name}"
+                raise in_context(err, f"{where}: [initial]") from None
             if fuels is not None:  # the trim depends on the total mass only
                 x0 = CL_STATES.pack(fuels, base=x0)
         dt = scenario.output_step_s
