@@ -399,7 +399,7 @@ def test_a_signal_exits_130_143_and_keeps_only_finished_records(reference, tmp_p
     assert "--resume" in err and "Traceback" not in err
     kept = mc.read_records(out / mc.RECORDS_FILE)
     assert 3 <= len(kept) < LONG_RUNS and not [r for r in kept if r.get("error")]
-    assert len(err.strip().splitlines()) <= 2, err
+    assert len(err.strip().splitlines()) == 1, err  # the interrupt, and where the records are
     # the same definition (name "small" in both files): the first RUNS runs are the reference
     res = mc.run_campaign(load_campaign(long_path).with_overrides(runs=RUNS), out, workers=2,
                           resume=True)

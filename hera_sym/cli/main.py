@@ -106,8 +106,8 @@ def main(argv=None, commands=None):
         # an interrupt that CasADi reported as a failure is still one, in one line
         with casadi_interrupt_lines_dropped(), guard():
             result = run(args)
-    except Terminated:
-        print(f"hera-sym {args.command}: terminated", file=sys.stderr)
+    except Terminated as err:
+        print(f"hera-sym {args.command}: terminated{_notes(err)}", file=sys.stderr)
         return 143
     except HeraError as err:
         if args.debug:
@@ -121,8 +121,8 @@ def main(argv=None, commands=None):
         print(f"hera-sym {args.command}: cannot access{where}: {err.strerror or err}",
               file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"hera-sym {args.command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        print(f"hera-sym {args.command}: interrupted{_notes(err)}", file=sys.stderr)
         return 130
     finally:
         if in_main:
@@ -137,6 +137,12 @@ def main(argv=None, commands=None):
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     return 0
+
+
+def _notes(err):
+    """What a command added to an interrupt (``add_note``: e.g. where the finished work is),
+    for the interrupt's one line."""
+    return "".join(f"; {n}" for n in getattr(err, "__notes__", ()))
 
 
 if __name__ == "__main__":

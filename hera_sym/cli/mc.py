@@ -27,7 +27,7 @@ from rich.progress import (
 )
 
 from hera_sym.campaigns.definition import MAX_RUNS, load_campaign
-from hera_sym.campaigns.montecarlo import RECORDS_FILE, WorkersLost, read_records, run_campaign
+from hera_sym.campaigns.montecarlo import RECORDS_FILE, read_records, run_campaign
 from hera_sym.cli.common import UsageError, check_writable
 from hera_sym.plots.campaign import campaign_figures
 
@@ -111,11 +111,11 @@ def mc_run(args):
     except BaseException as err:  # Ctrl-C, SIGTERM, a lost pool: say what is kept
         if stop:
             stop()
-        if not isinstance(err, Exception) or isinstance(err, WorkersLost):
+        if not isinstance(err, Exception):  # said on the interrupt's own line
             n = len(read_records(out / RECORDS_FILE))
             if n:
-                print(f"hera-sym mc: {n} runs are recorded in {out / RECORDS_FILE}; continue with "
-                      "--resume", file=sys.stderr)
+                err.add_note(f"{n} runs are recorded in {out / RECORDS_FILE}; continue with "
+                             "--resume")
         raise
     if stop:
         stop()
