@@ -174,7 +174,7 @@ def test_a_campaign_whose_longest_run_is_too_long_is_refused(tmp_path):
     with pytest.raises(DataError, match="largest climb .* at most 21600 s"):
         load_campaign(path)
     path.write_text(text.replace("output_step_s = 2.0 ", "output_step_s = 0.01"))
-    with pytest.raises(DataError, match=r"the longest run .* 165000 output points"):
+    with pytest.raises(DataError, match=r"the longest run .* 345000 output points"):
         load_campaign(path)
 
 

@@ -460,6 +460,73 @@ def test_samples_are_drawn_as_the_runs_need_them(reference, workers):
     assert at_first[0] <= in_flight + 1  # and one drawn to see whether any is left
 
 
+HEAVY = """
+name = "heavy"
+runs = 10
+seed = 3
+duration_s = 450.0
+climb_duration_s_per_m = 0.15
+output_step_s = 2.0
+climb_only = true
+[observe]
+settling_extension_s = {extension}
+[sample.h_0_m]
+distribution = "uniform"
+low = 0.0
+high = 1000.0
+[sample.h_final_m]
+distribution = "uniform"
+low = 8500.0
+high = 9000.0
+[sample.speed_ratio_final]
+distribution = "uniform"
+low = 1.0
+high = 1.2
+[sample.mass_kg]
+distribution = "uniform"
+low = 27000.0
+high = 27600.0
+[sample.hydrogen_share]
+distribution = "constant"
+value = 0.1
+"""
+
+
+def test_runs_not_settled_at_their_end_are_continued_or_reported(tmp_path, capsys):
+    """Heavy climbs to 8500-9000 m outlast the run length tuned on the shipped campaign:
+    without an extension most end still climbing and are reported one by one as not
+    settled; with the default extension each goes on until it settles (the same commands,
+    from its last state) and the statistics count them as continued."""
+    short = tmp_path / "short.toml"
+    short.write_text(HEAVY.format(extension=0.0))
+    res0 = mc.run_campaign(load_campaign(short), tmp_path / "o0", workers=1)
+    st0 = res0.statistics
+    assert st0["unsettled"] > 0 and len(st0["unsettled_runs"]) == st0["unsettled"]
+    assert st0["extended"] == 0
+    for u in st0["unsettled_runs"]:
+        assert u["final_altitude_m"] < u["h_final_m"] - 2.0  # still climbing
+    assert main(["mc", str(short), "--workers", "1", "--out", str(tmp_path / "o0"),
+                 "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("not settled run ") == min(5, st0["unsettled"])
+    full = tmp_path / "full.toml"
+    full.write_text(HEAVY.format(extension=1800.0))
+    res = mc.run_campaign(load_campaign(full), tmp_path / "o1", workers=1)
+    st = res.statistics
+    assert st["unsettled"] == 0 and st["unsettled_runs"] == []
+    assert st["extended"] >= st0["unsettled"]
+    by_index = {r["index"]: r for r in res.records}
+    for u in st0["unsettled_runs"]:
+        obs = by_index[u["index"]]["observables"]
+        assert obs["settled"] and 0.0 < obs["extended_s"] <= 1800.0
+        assert abs(obs["final_altitude_m"] - u["h_final_m"]) <= 0.01 * u["h_final_m"]
+    for r0 in res0.records:  # a run that settled in time is the same run
+        if r0["observables"]["settled"]:
+            assert by_index[r0["index"]]["observables"]["extended_s"] == 0.0
+            assert by_index[r0["index"]]["observables"]["speed_ratio_min"] == \
+                r0["observables"]["speed_ratio_min"]
+
+
 def test_a_dying_worker_does_not_stop_the_campaign(reference, tmp_path):
     path, ref = reference
     out = tmp_path / "out"

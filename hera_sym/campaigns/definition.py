@@ -21,6 +21,7 @@ as a suffix (``_m``, ``_mps``, ``_kg``, ``_s``); ratios and shares are dimension
     settling_altitude_min_m = 2.0     # ... but at least this
     settling_speed_mps = 1.0          # speed band around the speed at the end of the run
     settling_hold_s = 60.0            # bands entered later than this before the end: unsettled
+    settling_extension_s = 1800.0     # a run not settled at its end goes on, up to this longer
     protection_threshold = 0.5        # sigma_Vmin above this counts as protection engaged
 
     [sample.h_0_m]                    # one table per drawn variable (all five required)
@@ -73,6 +74,9 @@ OBSERVE_DEFAULTS = {
     "settling_altitude_min_m": (2.0, 0.0, 1000.0, "m"),
     "settling_speed_mps": (1.0, 0.01, 50.0, "m/s"),
     "settling_hold_s": (60.0, 0.0, MAX_DURATION_S, "s"),
+    # a run not settled at its planned end is continued (steps of EXTENSION_STEP_S) until it
+    # settles or has run this much longer; one still unsettled then is reported as such
+    "settling_extension_s": (1800.0, 0.0, MAX_DURATION_S, "s"),
     "protection_threshold": (0.5, 0.01, 0.99, "-"),
 }
 REFERENCE_STATS = ("mean", "std", "p1", "min", "max")
@@ -252,12 +256,14 @@ def load_campaign(name_or_path=None):
     # the largest climb the sample can draw (an unbounded normal: the variables' ranges)
     climb = max(min(dists["h_final_m"].bounds()[1], VARIABLES["h_final_m"][2])
                 - max(dists["h_0_m"].bounds()[0], VARIABLES["h_0_m"][1]), 0.0)
-    longest = duration + per_m * climb  # the longest run the sample can draw
+    # the longest run the sample can draw, with its extension to settle
+    longest = duration + per_m * climb + observe["settling_extension_s"]
     if longest > MAX_DURATION_S:
         raise DataError(f"{path}: duration_s + climb_duration_s_per_m x the largest climb "
-                        f"({climb:g} m) = {longest:g} s, at most {MAX_DURATION_S:g} s")
+                        f"({climb:g} m) + [observe] settling_extension_s = {longest:g} s, at "
+                        f"most {MAX_DURATION_S:g} s")
     check_output_points(f"{path}: the longest run (duration_s + climb_duration_s_per_m x "
-                        f"{climb:g} m)", longest, dt)
+                        f"{climb:g} m + settling_extension_s)", longest, dt)
     return Campaign(
         name=tf.data_name(path, raw),
         description=tf.check_text(path, "description", raw.get("description", "")),

@@ -48,7 +48,7 @@ import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +73,7 @@ TABLE_FILE = "runs.csv"  # every run (sorted by index), written whole at the end
 OBSERVED = ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max")
 OTHER_OBSERVED = ("settling_time_s", "fuel_kg", "protection_time_s")
 MAX_POOL_RESTARTS = 3  # the local pool stops the campaign at its third dead worker
+EXTENSION_STEP_S = 300.0  # a run not settled at its end is continued this much at a time [s]
 IN_FLIGHT_PER_WORKER = 4  # tasks queued per worker (bounded, so an interrupt is prompt)
 MEAN_ERROR = 0.002  # sample size: absolute error of the mean of V/V_S (0.2 % of V_S) ...
 CONFIDENCE = 0.95  # ... at this confidence
@@ -187,10 +188,19 @@ class Runner:
             xv = CL_STATES.view(x0)
             xv.m_ker, xv.m_H2 = m_ker, m_h2
             res = self.sim.run(scen, c, x0=x0)
+            settings = dict(setup.observe)
+            extended = 0.0  # a run not settled at its end goes on (the same commands)
+            while not res.error and extended < settings["settling_extension_s"] - 1e-9 and \
+                    not observe(res, sample, settings)["settled"]:
+                step = min(EXTENSION_STEP_S, settings["settling_extension_s"] - extended)
+                more = replace(scen, name=f"{scen.name}-continued", duration_s=step)
+                res = res.continued(self.sim.run(more, c, x0=res.x[-1]))
+                extended += step
             if res.error:
                 rec["error"] = res.error
             else:
-                rec["observables"] = observe(res, sample, dict(setup.observe))
+                rec["observables"] = {**observe(res, sample, settings),
+                                      "extended_s": extended}
         except HeraError as err:
             raise_pending()  # an interrupt that CasADi reported as a failure: no record
             rec["error"] = str(err)
@@ -653,7 +663,10 @@ def campaign_statistics(records, campaign):
     ``speed_ratio_min``, ``speed_ratio_final``, ``altitude_ratio_max``, ``settling_time_s``
     (settled runs), ``fuel_kg`` and ``protection_time_s`` the object {mean, std, p1, min, max,
     n}, ``reference`` (the campaign's published values), ``sample_size`` (this campaign as
-    the pilot, for each ratio and overall) and ``failures`` [{index, error}].
+    the pilot, for each ratio and overall), ``failures`` [{index, error}], ``extended`` (runs
+    continued past their planned end to settle) and ``unsettled_runs`` [{index, h_final_m,
+    final_altitude_m, duration_s}] (still not settled when the extension ran out: their final
+    ratios are where they stopped, not where they would settle).
     """
     records = sorted(records, key=lambda r: r["index"])
     arr = observed_arrays(records)
@@ -674,6 +687,12 @@ def campaign_statistics(records, campaign):
         **sizes, "required_runs": max([s["required_runs"] for s in sizes.values()] or [0])}
     out["reference"] = campaign.reference
     out["failures"] = failures
+    out["extended"] = int(np.sum(arr.get("extended_s", np.zeros(0)) > 0.0))
+    out["unsettled_runs"] = [
+        {"index": r["index"], "h_final_m": r["sample"]["h_final_m"],
+         "final_altitude_m": r["observables"].get("final_altitude_m"),
+         "duration_s": r["sample"]["duration_s"] + r["observables"].get("extended_s", 0.0)}
+        for r in records if not r.get("error") and r["observables"].get("settled") is False]
     return out
 
 

@@ -159,6 +159,14 @@ def table3_text(stats):
     lines.append(f"runs below V_S: {stats['below_stall']}")
     for f in stats["failures"][:5]:
         lines.append(f"failed run {f['index']}: {f['error']}")
+    if stats.get("extended"):
+        lines.append(f"runs continued past their planned end to settle: {stats['extended']}")
+    for u in stats.get("unsettled_runs", [])[:5]:
+        short = u["h_final_m"] - u["final_altitude_m"]
+        lines.append(f"not settled run {u['index']}: h = {u['final_altitude_m']:.0f} m after "
+                     f"{u['duration_s']:.0f} s, {abs(short):.0f} m "
+                     f"{'below' if short > 0 else 'above'} h_final {u['h_final_m']:.0f} m (its "
+                     "final ratios are where it stopped)")
     if stats.get("dropped_records"):
         lines.append(f"ignored {stats['dropped_records']} malformed line(s) of "
                      f"{RECORDS_FILE} (a run without a well-formed record is run again)")

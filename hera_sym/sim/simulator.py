@@ -23,7 +23,7 @@ import subprocess
 import tempfile
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import casadi as ca
@@ -87,6 +87,18 @@ class SimulationResult:
     notes: list = field(default_factory=list)
     wall_time_s: float = 0.0
     nonsmooth_ops: int = 0
+
+    def continued(self, more):
+        """This run followed by ``more``, a run started from this one's last state (its time
+        counted from this one's end; its first point, this one's last, is not repeated)."""
+        t0 = self.t[-1]
+        return replace(
+            self, t=np.concatenate([self.t, t0 + more.t[1:]]),
+            x=np.concatenate([self.x, more.x[1:]]),
+            y={n: np.concatenate([v, more.y[n][1:]]) for n, v in self.y.items()},
+            setpoints=np.concatenate([self.setpoints, more.setpoints[1:]]),
+            phase=np.concatenate([self.phase, more.phase[1:]]), error=more.error,
+            notes=self.notes + more.notes, wall_time_s=self.wall_time_s + more.wall_time_s)
 
     def state(self, name):
         """Time history of one closed-loop state (by name, ``CL_STATES``)."""
