@@ -501,7 +501,8 @@ def test_runs_not_settled_at_their_end_are_continued_or_reported(tmp_path, capsy
     short.write_text(HEAVY.format(extension=0.0))
     res0 = mc.run_campaign(load_campaign(short), tmp_path / "o0", workers=1)
     st0 = res0.statistics
-    assert st0["unsettled"] > 0 and len(st0["unsettled_runs"]) == st0["unsettled"]
+    assert st0["unsettled"] > st0["runs"] / 2  # most (the README says so)
+    assert len(st0["unsettled_runs"]) == st0["unsettled"]
     assert st0["extended"] == 0
     for u in st0["unsettled_runs"]:
         assert u["final_altitude_m"] < u["h_final_m"] - 2.0  # still climbing
