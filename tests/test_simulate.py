@@ -274,3 +274,17 @@ def test_toml_readers_share_their_checks(tmp_path):
     assert resolve("bom", tmp_path, "thing") == tmp_path / "bom.toml"
     with pytest.raises(DataError, match="thing 'zz': no such file or shipped thing"):
         resolve("zz", tmp_path, "thing")
+
+
+def test_a_start_where_the_protection_is_active_is_noted(run):
+    """The descent starts at V/V_min = 1.161 (sigma_Vmin = 0.49): the protection commands
+    +0.049 g from t = 0, and the run says so; a start in the quiet middle of the envelope
+    has no such note."""
+    notes = [n for n in run("descent").notes if "not quiet" in n]
+    assert len(notes) == 1
+    assert "sigma_vmin = 0.49 at V/V_min = 1.161" in notes[0] and "+0.049" in notes[0]
+    climb = [n for n in run("climb-stall-protection").notes if "not quiet" in n]
+    assert len(climb) == 1 and "sigma_vmin = 0.08 at V/V_min = 1.235" in climb[0]
+    assert "+0.008" in climb[0]
+    assert not [n for n in run("decoupling-speed").notes if "not quiet" in n]
+    assert not [n for n in run("mission").notes if "not quiet" in n]

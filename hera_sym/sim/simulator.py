@@ -54,6 +54,7 @@ JIT_VERSION = "2"  # bump when the generated library's layout changes
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
                    "disable_internal_warnings": True}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
+START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes its start
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
 # the integrator's parameters: the closed loop's inputs and the chunk length
@@ -268,6 +269,7 @@ class Simulator:
         error, notes = "", []
         r = self._setpoint(scenario.phases[0])
         first, _ = self._point(x=x, r=r, c=c, p=p)
+        notes += self._start_notes(dict(zip(cl.output_names, np.ravel(first), strict=True)))
         ys.append(first.T)
         rs.append(r[None, :])
         ph.append(np.array([0]))
@@ -323,6 +325,21 @@ class Simulator:
         return res
 
     # -- helpers ----------------------------------------------------------------------------
+    @staticmethod
+    def _start_notes(y0):
+        """A note when the envelope protection is already active at t = 0 (activation at
+        least :data:`START_ACTIVE`): the start is bumpless for the loops, not quiet for the
+        protection, which commands an acceleration of its own from the first instant."""
+        out = []
+        for key, what, limit in (("sigma_vmin", "low-speed", "V_min"),
+                                 ("sigma_vmax", "high-speed", "V_max")):
+            if y0[key] >= START_ACTIVE:
+                out.append(f"the start is not quiet: at t = 0 the {what} protection is active "
+                           f"({key} = {y0[key]:.2f} at V/{limit} = {y0['V'] / y0[limit]:.3f}) "
+                           f"and commands (Vdot/g) {y0['accel_c'] - y0['accel_c_raw']:+.3f} "
+                           "beyond the setpoint's")
+        return out
+
     @staticmethod
     def _setpoint(phase):
         return SETPOINTS.pack({"h_c": phase.altitude_m,
