@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint tables gains clean
+.PHONY: demo test bench lint tables gains readme clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -26,6 +26,10 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check hera_sym hera_gains tests benchmarks tables
+
+# the README's behaviour table from the shipped scenarios (a test fails when it is stale)
+readme: $(STAMP)
+	$(BIN)/python -m hera_sym.sim.behaviour --write README.md
 
 # the committed data chain, in dependency order: dataset -> envelope tables -> gain tables.
 # No command writes into the repository unless told to: the folders are named here.

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from readme import assert_quoted
 
 from hera_sym.core.errors import DataError
 from hera_sym.sim.scenarios import Phase, Scenario, load_scenario, shipped_scenarios
@@ -127,8 +128,10 @@ def test_default_tolerances_match_a_tight_solve(ac, run):
     res = tight.run(load_scenario("mission"), c)
     n = min(len(res.t), len(ref.t))
     assert np.array_equal(res.phase[:n], ref.phase[:n])
-    assert np.max(np.abs(res.y["h"][:n] - ref.y["h"][:n])) < 0.1
-    assert np.max(np.abs(res.y["V"][:n] - ref.y["V"][:n])) < 0.01
+    dh = np.max(np.abs(res.y["h"][:n] - ref.y["h"][:n]))
+    dv = np.max(np.abs(res.y["V"][:n] - ref.y["V"][:n]))
+    assert dh < 0.1 and dv < 0.01
+    assert_quoted(f"stay within {dh:.3f} m of altitude and {dv:.4f} m/s of speed")
 
 
 def test_a_tank_run_dry_stops_the_run_with_its_time(ac, sim):
