@@ -13,7 +13,7 @@ import argparse
 
 import numpy as np
 
-from hera_sym.core.outputs import write_text_whole
+from hera_sym.core.blocks import rewrite_block
 from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.plant import Aircraft
 from hera_sym.sim.scenarios import load_scenario
@@ -112,12 +112,6 @@ def behaviour_table(sim, c=None):
     return "\n".join(lines)
 
 
-def replace_block(text, table):
-    """``text`` (the README) with its behaviour table replaced by ``table``."""
-    start, end = text.index(MARKERS[0]), text.index(MARKERS[1]) + len(MARKERS[1])
-    return text[:start] + table + text[end:]
-
-
 def main(argv=None):
     """Print the table, or with ``--write README`` rewrite the README's block."""
     ap = argparse.ArgumentParser(prog="python -m hera_sym.sim.behaviour")
@@ -125,9 +119,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     table = behaviour_table(simulator(Aircraft.load()))
     if args.write:
-        with open(args.write, encoding="utf-8") as fh:
-            text = fh.read()
-        write_text_whole(args.write, replace_block(text, table))
+        rewrite_block(args.write, table, MARKERS)
     else:
         print(table)
     return 0
