@@ -191,6 +191,7 @@ class Simulator:
         # one function for every output and table query of a point: one call per chunk
         point = ca.Function("sim_point", [x, r, c, p], [ca.vertcat(*cl.y_sym.values()), q],
                             ["x", "r", "c", "p"], ["y", "q"])
+        self._sources = (point, pp, span)  # what the compiled library is generated from
         jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
         lib = _compiled_closed_loop(cl, point, pp, span) if jit else None
         if lib is not None:  # ODE, its Jacobian and the outputs as compiled C
@@ -209,6 +210,11 @@ class Simulator:
         self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
+
+    def generated_functions(self):
+        """The CasADi functions the compiled library holds (:func:`compiled_functions`:
+        ODE, Jacobian, outputs), built again for inspection (the smoothness proof)."""
+        return compiled_functions(self.cl, *self._sources)
 
     def _integrator(self, n):
         """The integrator of a call of ``n`` output points (n <= m; built once per n): the
@@ -447,6 +453,32 @@ class _Buffered:
         return tuple(a.T.copy() for a in self._out)
 
 
+def _dae_plain(cl, pp, span):
+    """The closed-loop ODE in CVODES' dae signature, in normalized time (``span`` the chunk
+    length [s], a parameter)."""
+    t, empty = ca.SX.sym("t"), ca.SX(0, 1)
+    return ca.Function("cl_dae", [t, cl.x_sym, empty, pp, empty],
+                       [span * cl.xdot_sym, empty, empty, empty],
+                       ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+
+
+def compiled_functions(cl, point, pp, span):
+    """The three functions the compiled closed loop is generated from, common subexpressions
+    merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae`` and the outputs ``sim_point``
+    (what the smoothness proof walks for the compiled library)."""
+    plain = _dae_plain(cl, pp, span)
+    ins = plain.sx_in()
+    dae = ca.Function("cl_dae", ins, ca.cse(plain.call(ins)), plain.name_in(),
+                      plain.name_out())
+    jac = plain.jacobian()  # casadi's Jacobian signature, then merged
+    jac_in = jac.sx_in()
+    jac = ca.Function("jac_cl_dae", jac_in, ca.cse(jac.call(jac_in)), jac.name_in(),
+                      jac.name_out())
+    out = ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
+                      point.name_in(), point.name_out())
+    return dae, jac, out
+
+
 def _compiled_closed_loop(cl, point, pp, span):
     """Path of a shared library with the closed-loop ODE ``cl_dae`` (CVODES' dae signature,
     in normalized time), its Jacobian ``jac_cl_dae`` (found by ``casadi.external``) and the
@@ -461,12 +493,7 @@ def _compiled_closed_loop(cl, point, pp, span):
         cc = find_compiler()
     except CompilerNotFound:
         return None
-    x = cl.x_sym
-    t, empty = ca.SX.sym("t"), ca.SX(0, 1)
-    ode = span * cl.xdot_sym
-    names_in, names_out = ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"]
-    dae_plain = ca.Function("cl_dae", [t, x, empty, pp, empty], [ode, empty, empty, empty],
-                            names_in, names_out)
+    dae_plain = _dae_plain(cl, pp, span)
     # the key: the C source of the ODE and the outputs as they are (fast to generate, and,
     # unlike a serialized Function, independent of the derivatives casadi has cached)
     key = ca.CodeGenerator("key.c", {"with_header": False})
@@ -478,14 +505,7 @@ def _compiled_closed_loop(cl, point, pp, span):
     lib = folder / f"hera_closed_loop-{h.hexdigest()[:20]}.so"
     if lib.is_file():
         return str(lib)
-    dae = ca.Function("cl_dae", [t, x, empty, pp, empty], [ca.cse(ode), empty, empty, empty],
-                      names_in, names_out)
-    jac = dae_plain.jacobian()  # casadi's Jacobian signature, then merged
-    jac_in = jac.sx_in()
-    jac = ca.Function("jac_cl_dae", jac_in, ca.cse(jac.call(jac_in)), jac.name_in(),
-                      jac.name_out())
-    out = ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
-                      point.name_in(), point.name_out())
+    dae, jac, out = compiled_functions(cl, point, pp, span)
     # two translation units compiled at once (the Jacobian is the larger half), then linked;
     # each unit's helpers are static, the three entry points are the only exported symbols
     units = {"hera_cl_jac.c": (jac,), "hera_cl_rest.c": (dae, out)}
