@@ -96,6 +96,12 @@ def test_descent_at_idle_with_path_priority(run):
     # the thermal engine keeps its idle power, the motor is off (Sect. 4.4)
     idle = descending & (res.y["delta_T"] < 0.01)
     assert np.all(res.y["P_TE"][idle] > 0.9 * 1.2e5) and np.all(res.y["P_EM"][idle] < 2e3)
+    # the protection's tails leak into the allocation (the README's decisions list)
+    part = descending & (res.y["delta_T"] < 0.02)
+    y = {k: res.y[k][part] for k in ("sigma_vmax", "soecp", "poecp")}
+    assert_quoted(f"σ_Vmax reaches {np.max(y['sigma_vmax']):.2f} and SoECP follows it (up to "
+                  f"{np.max(y['soecp']):.2f}, median {np.median(y['soecp']):.2f}) while PoECP "
+                  f"stays above {np.floor(100 * np.min(y['poecp'])) / 100:.2f}")
 
 
 def test_mission_profile(run):
