@@ -187,3 +187,30 @@ def test_optimizer_stops_on_a_bound(ac, tmp_path):
     assert res.theta[0] == pytest.approx(0.032, abs=1e-12)
     assert res.at_bounds() == ["K"]
     assert res.after.total < res.before.total
+
+
+def test_max_iter_0_evaluates_the_start_and_writes_nothing(ac, tmp_path, capsys,
+                                                           monkeypatch):
+    """``--max-iter 0``: the cost and its exact gradient at the start, checked against
+    central differences with ``--check-gradient``; no controller file (and ``--out`` with it
+    is refused, one line)."""
+    path = _write(tmp_path, SPEED_STEP)
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["tune", str(path), "--max-iter", "0", "--check-gradient", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+    assert rep["cost"] > 0.0 and [p["name"] for p in rep["parameters"]] == ["K_TP", "K_TI"]
+    assert rep["scenarios"][0]["cost"] == pytest.approx(rep["cost"], rel=1e-12)
+    for p, c in zip(rep["parameters"], rep["gradient_check"], strict=True):
+        assert p["gradient"] == pytest.approx(c["central_difference"], rel=1e-4, abs=1e-9)
+        assert c["relative_error"] < 1e-4
+    assert any(abs(p["gradient"]) > 1e-6 for p in rep["parameters"])  # not a flat start
+    assert main(["tune", str(path), "--max-iter", "0"]) == 0
+    text = capsys.readouterr().out
+    assert "no file written" in text and "dJ/dparameter" in text
+    assert main(["tune", str(path), "--max-iter", "0", "--out", "x.toml"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--max-iter 0" in err[0]
+    assert main(["tune", str(path), "--max-iter", "-1"]) == 2
+    assert "--max-iter -1" in capsys.readouterr().err

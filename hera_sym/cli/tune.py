@@ -7,13 +7,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from hera_sym.cli.common import UsageError, check_writable
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.core.outputs import staged_file
 from hera_sym.model.plant import Aircraft
-from hera_sym.optimize.tecs_tuner import TuningProblem, load_training_set, tune
+from hera_sym.optimize.tecs_tuner import (
+    TuningProblem,
+    evaluate_start,
+    gradient_check,
+    load_training_set,
+    tune,
+)
 
 HELP = "tune the TECS core gains on a training set with the simulation's exact gradient"
 DEFAULT_OUT = "tuned-controller.toml"  # under the current directory
@@ -36,7 +40,9 @@ def tune_args(sp):
                     help=f"the tuned controller file (default ./{DEFAULT_OUT}); every key, SI "
                          "units; written whole or not at all")
     sp.add_argument("--max-iter", type=int, default=MAX_ITER, dest="max_iter",
-                    help=f"largest number of L-BFGS-B iterations (default {MAX_ITER})")
+                    help=f"largest number of L-BFGS-B iterations (default {MAX_ITER}); 0 "
+                         "evaluates the cost and its gradient at the start and writes no "
+                         "file")
     sp.add_argument("--gradient", choices=("adjoint", "forward"), default="adjoint",
                     help="the integrator's adjoint (default) or forward sensitivities")
     sp.add_argument("--check-gradient", action="store_true", dest="check_gradient",
@@ -53,8 +59,11 @@ def tune_run(args):
         raise UsageError(f"--out {out}: is a folder, expected a file name")
     if args.controller is not None and not Path(args.controller).is_file():
         raise UsageError(f"--controller {args.controller}: file not found")
-    if args.max_iter < 1:
-        raise UsageError(f"--max-iter {args.max_iter}: expected a positive integer")
+    if args.max_iter < 0:
+        raise UsageError(f"--max-iter {args.max_iter}: expected 0 (evaluate the start) or a "
+                         "positive integer")
+    if args.max_iter == 0 and args.out is not None:
+        raise UsageError("--out: --max-iter 0 evaluates the start and writes no file")
     names = None
     if args.params is not None:
         names = [n.strip() for n in args.params.split(",") if n.strip()]
@@ -69,14 +78,10 @@ def tune_run(args):
         raise UsageError(f"--out {out}: is the training set itself; name another file")
     problem = TuningProblem(ac, training, names, controller=cl.controller_defaults(
         args.controller))
-    check = None
-    if args.check_gradient:
-        _, g = problem.gradient(problem.theta0, args.gradient)
-        fd = problem.fd_gradient(problem.theta0)
-        rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
-        check = [{"name": n, "sensitivity": float(a), "central_difference": float(b),
-                  "relative_error": float(e)} for n, a, b, e in zip(problem.names, g, fd, rel,
-                                                                    strict=True)]
+    check = gradient_check(problem, problem.theta0, args.gradient) \
+        if args.check_gradient else None
+    if args.max_iter == 0:
+        return _start_report(evaluate_start(problem, args.gradient), check, training, args)
     res = tune(problem, max_iter=args.max_iter, gradient=args.gradient)
     with staged_file(out) as tmp:  # whole or not at all; nothing after an interrupt
         res.write(tmp)
@@ -106,6 +111,30 @@ def tune_run(args):
         lines.append("  gradient check (central differences): " + ", ".join(
             f"{c['name']} {c['relative_error']:.1e}" for c in check))
     lines.append(f"  wrote {out} (hera-sym sim/mc/fmu --controller {out})")
+    return "\n".join(lines)
+
+
+def _start_report(ev, check, training, args):
+    """The report of ``--max-iter 0``: the cost and its gradient at the start."""
+    if check is not None:
+        ev["gradient_check"] = check
+    if args.json:
+        return ev
+    lines = [f"hera-sym tune: training set '{training.name}', the start evaluated (no tuning, "
+             "no file written)",
+             f"  cost {ev['cost']:.6g} ({ev['gradient_mode']} gradient, "
+             f"{ev['wall_time_s']:.1f} s)",
+             "  parameter            value       dJ/dparameter   bounds"]
+    for p in ev["parameters"]:
+        lines.append(f"  {p['name']:<18} {p['value']:9.4g}   {p['gradient']:13.5g}   "
+                     f"[{p['lower']:g}, {p['upper']:g}] {p['unit']}")
+    lines.append("  scenario                      cost         smooth min V/V_S")
+    for sc in ev["scenarios"]:
+        lines.append(f"  {sc['name']:<28} {sc['cost']:11.4g}   "
+                     f"{sc['speed_ratio_smooth_min']:.3f}")
+    if check is not None:
+        lines.append("  gradient check (central differences): " + ", ".join(
+            f"{c['name']} {c['relative_error']:.1e}" for c in check))
     return "\n".join(lines)
 
 

@@ -520,6 +520,40 @@ class TuningResult:
         return write_controller(path, self.controller, "\n".join(lines))
 
 
+def gradient_check(problem, theta, mode="adjoint"):
+    """The sensitivity gradient at ``theta`` beside central finite differences (2n more
+    simulations): a list of {name, sensitivity, central_difference, relative_error}."""
+    with guard():
+        _, g = problem.gradient(theta, mode)
+        fd = problem.fd_gradient(theta)
+    rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
+    return [{"name": n, "sensitivity": float(a), "central_difference": float(b),
+             "relative_error": float(e)} for n, a, b, e in zip(problem.names, g, fd, rel,
+                                                               strict=True)]
+
+
+def evaluate_start(problem, gradient="adjoint"):
+    """The cost and its gradient at the problem's start, without tuning (``hera-sym tune
+    --max-iter 0``): a dict with ``training``, ``cost``, ``gradient_mode``, ``parameters``
+    [{name, unit, value, lower, upper, gradient}], ``scenarios`` [{name, cost, terms,
+    speed_ratio_smooth_min}] and ``wall_time_s``."""
+    t0 = time.perf_counter()
+    with guard():
+        ev = problem.evaluate(problem.theta0)
+        _, g = problem.gradient(problem.theta0, gradient)
+    return {
+        "training": problem.training.name, "cost": ev.total, "gradient_mode": gradient,
+        "parameters": [{"name": n, "unit": CONTROLLER.unit(n), "value": float(v),
+                        "lower": float(lo), "upper": float(hi), "gradient": float(d)}
+                       for n, v, lo, hi, d in zip(problem.names, problem.theta0,
+                                                  problem.lower, problem.upper, g,
+                                                  strict=True)],
+        "scenarios": [{"name": n, "cost": ev.per_scenario[n], "terms": ev.terms[n],
+                       "speed_ratio_smooth_min": ev.speed_ratio_smooth_min[n]}
+                      for n in problem.scenario_names],
+        "wall_time_s": time.perf_counter() - t0}
+
+
 def tune(problem, max_iter=30, gradient="adjoint", tol=1e-6, progress=None):
     """Minimize the training cost of ``problem`` within its bounds (scipy L-BFGS-B on the
     exact gradient; parameters scaled to [0, :data:`BOX`] by their bounds).
