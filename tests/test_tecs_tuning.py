@@ -214,3 +214,26 @@ def test_max_iter_0_evaluates_the_start_and_writes_nothing(ac, tmp_path, capsys,
     assert len(err) == 1 and "--max-iter 0" in err[0]
     assert main(["tune", str(path), "--max-iter", "-1"]) == 2
     assert "--max-iter -1" in capsys.readouterr().err
+
+
+LONG_NEAR_STALL = NEAR_STALL.replace("duration_s = 15.0", "duration_s = 40.0").replace(
+    "duration_s = 25.0", "duration_s = 60.0")
+
+
+def test_a_tight_tolerance_gradient_check_on_a_100_s_near_stall_scenario(ac, tmp_path):
+    """At the tightest tolerance offered (1e-12) the adjoint gradient of a 100 s scenario
+    that ends commanded at V_S agrees with central differences; a tighter one is refused
+    with its reason instead of failing in CVodeB's step limit."""
+    from hera_sym.optimize.tecs_tuner import MIN_RELTOL, TuningError
+
+    ts = load_training_set(_write(tmp_path, LONG_NEAR_STALL, target=1.25))
+    assert ts.scenarios[0].duration_s == 100.0
+    names = ("K", "K_TP", "K_TI", "V_min_offset")
+    pb = TuningProblem(ac, ts, names, integrator_options={"abstol": MIN_RELTOL,
+                                                          "reltol": MIN_RELTOL})
+    _, g = pb.gradient(pb.theta0, "adjoint")
+    fd = pb.fd_gradient(pb.theta0, rel_step=1e-3)
+    rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
+    assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
+    with pytest.raises(TuningError, match="reltol 1e-13: below 1e-12 the adjoint solve"):
+        TuningProblem(ac, ts, names, integrator_options={"abstol": 1e-12, "reltol": 1e-13})

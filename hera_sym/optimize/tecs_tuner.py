@@ -313,6 +313,24 @@ class Evaluation:
                 "speed_ratio_smooth_min": self.speed_ratio_smooth_min}
 
 
+# the tightest CVODES tolerances the exact gradient is offered at: below them the backward
+# (adjoint) solve cannot meet the tolerance in double precision -- the states reach 4e3 (fuel
+# in kg, x_E in m), so a relative 1e-13 asks for 4e-10 absolute on quantities whose
+# right-hand side is itself rounded at about 1e-12 relative, and CVodeB gives up with
+# CV_TOO_MUCH_WORK (measured: 1e-12 works on a 100 s near-stall scenario, 1e-13 fails)
+MIN_RELTOL = 1e-12
+MIN_ABSTOL = 1e-12
+
+
+def _check_tolerances(options):
+    for key, least in (("reltol", MIN_RELTOL), ("abstol", MIN_ABSTOL)):
+        v = (options or {}).get(key)
+        if v is not None and not v >= least:
+            raise TuningError(f"integrator {key} {v:g}: below {least:g} the adjoint solve "
+                              "cannot meet the tolerance in double precision (CVodeB's step "
+                              f"limit); use {least:g} or looser")
+
+
 class TuningProblem:
     """The training set's cost as a function of the tuned parameters, with exact gradients.
 
@@ -328,6 +346,7 @@ class TuningProblem:
 
     def __init__(self, ac, training, names=None, controller=None, integrator_options=None):
         self.ac, self.training = ac, training
+        _check_tolerances(integrator_options)
         self.names = tuple(training.tune if names is None else names)
         if not self.names:
             raise TuningError("no parameter to tune")
