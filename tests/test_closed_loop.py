@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from graph_check import nonsmooth_operations
+from readme import assert_quoted
 
 from hera_sym.analysis.trim import trim
 from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop
@@ -113,23 +114,32 @@ def test_positive_altitude_step_pitches_up_and_adds_thrust(ac, cl):
     assert later["T_c"] > hold["T_c"] and later["theta_c"] > hold["theta_c"]
 
 
-def test_scheduled_closed_loop_is_stable_at_every_designed_point(ac, cl):
-    """Exact closed-loop Jacobian at a trim at each designed point of the gain grid: every
-    eigenvalue in the left half plane (x_E and the fuel masses excluded)."""
-    gs = load_gain_set()
-    c = cl.controller_defaults()
-    worst, count = -np.inf, 0
-    for i, v in enumerate(gs.speeds_mps):
-        for j, h in enumerate(gs.altitudes_m):
-            if gs.status[i, j] != "designed":
-                continue
-            op = trim(ac, speed=float(v), altitude=float(h), mass=gs.mass_kg)
-            x0 = cl.initial_state(op, c)
-            lam = cl.poles(x0, SETPOINTS.pack({"h_c": float(h), "V_c": float(v)}), c, op.p)
-            worst = max(worst, float(np.max(lam.real)))
-            count += 1
-    assert count > 30
-    assert worst < -1e-3
+def test_scheduled_closed_loop_is_stable_where_it_starts_and_where_it_rests(ac, sim):
+    """Exact closed-loop Jacobian at each designed point of the gain grid, at the trim start
+    and at the loop's own equilibrium with the setpoints held (a long hold, then Newton):
+    every eigenvalue in the left half plane (x_E and the fuel masses excluded) at both. Most
+    starts are not equilibria (a protection tail, the 100 m altitude floor): the README
+    quotes the largest real parts, the count and where the equilibrium moves most."""
+    from hera_sym.sim.equilibria import MOVED_SPEED_MPS, grid_poles
+
+    s, c = sim
+    pts = grid_poles(s, load_gain_set(), c)
+    start = max(float(np.max(p.start_poles.real)) for p in pts)
+    rest = max(float(np.max(p.rest_poles.real)) for p in pts)
+    assert len(pts) > 30 and start < -1e-3 and rest < -1e-3
+    for p in pts:  # a rest state is an equilibrium: every rate but the drifting ones is 0
+        assert np.all(np.isfinite(p.rest_poles))
+    moved = [p for p in pts if p.moved]
+    far = max(pts, key=lambda p: abs(p.rest_speed_mps - p.speed_mps))
+    def minus(v):  # the README's minus sign
+        return f"{v:.3f}".replace("-", "\u2212")
+
+    assert_quoted(f"largest real part {minus(start)} 1/s at the trim starts and "
+                  f"{minus(rest)} 1/s at the loop's own equilibria; {len(moved)} of the "
+                  f"{len(pts)} starts are not "
+                  f"equilibria (the loop moves more than {MOVED_SPEED_MPS:g} m/s or")
+    assert_quoted(f"{far.speed_mps:.0f} m/s at {far.altitude_m:.0f} m rests at "
+                  f"{far.rest_speed_mps:.1f} m/s and {far.rest_altitude_m:.0f} m")
 
 
 def test_parameters_change_without_rebuilding(ac, sim):

@@ -269,6 +269,48 @@ class ClosedLoop:
                 [ca.jacobian(self.xdot_sym, self.x_sym)], ["x", "r", "c", "p"], ["A"])
         return self.__dict__["_jacobian_fn"]
 
+    def equilibrium_rootfinder(self):
+        """Newton rootfinder of the closed loop's own equilibrium, built once:
+        ``G(x0=guess, p=[x_E, m_ker, m_H2, r, c, p]) -> x`` the states but the drifting ones
+        (:data:`POLE_EXCLUDED`: x_E grows, the fuel burns) at which every other state's rate
+        vanishes with the setpoints ``r`` held."""
+        if "_equilibrium" not in self.__dict__:
+            free = [i for i, n in enumerate(CL_STATES.names) if n not in POLE_EXCLUDED]
+            fixed = [i for i, n in enumerate(CL_STATES.names) if n in POLE_EXCLUDED]
+            xf, xd = ca.SX.sym("x_free", len(free)), ca.SX.sym("x_drift", len(fixed))
+            parts = [None] * len(CL_STATES)
+            for k, i in enumerate(free):
+                parts[i] = xf[k]
+            for k, i in enumerate(fixed):
+                parts[i] = xd[k]
+            x = ca.vertcat(*parts)
+            f = ca.Function("xdot", [self.x_sym, self.r_sym, self.c_sym, self.p_sym],
+                            [self.xdot_sym])
+            par = ca.vertcat(xd, self.r_sym, self.c_sym, self.p_sym)
+            g = f(x, self.r_sym, self.c_sym, self.p_sym)[free]
+            self.__dict__["_equilibrium"] = (ca.rootfinder(
+                "cl_equilibrium", "newton", {"x": xf, "p": par, "g": g},
+                {"abstol": 1e-10, "max_iter": 50}), free, fixed)
+        return self.__dict__["_equilibrium"]
+
+    def equilibrium(self, guess, r, c, p=None):
+        """The closed loop's equilibrium with the setpoints ``r`` held, Newton from the state
+        ``guess`` (its drifting states kept); raises :class:`StartError` when Newton finds
+        none from there. A state from which the loop has settled (a long run holding ``r``)
+        is a good guess."""
+        p = self.params.defaults if p is None else p
+        rf, free, fixed = self.equilibrium_rootfinder()
+        guess = np.asarray(guess, float)
+        par = np.concatenate([guess[fixed], np.ravel(r), np.ravel(c), np.ravel(p)])
+        try:
+            sol = np.array(rf(guess[free], par)).ravel()
+        except RuntimeError:
+            raise_pending()
+            raise StartError("no closed-loop equilibrium found from the given state") from None
+        x = guess.copy()
+        x[free] = sol
+        return x
+
     def poles(self, x, r, c, p=None):
         """Closed-loop eigenvalues [1/s] at the state ``x`` (e.g. :meth:`initial_state`),
         from the exact Jacobian, without the states that integrate and feed nothing back
