@@ -27,11 +27,12 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check hera_sym hera_gains tests benchmarks tables
 
-# the README's measured blocks: the behaviour table from the shipped scenarios and Table 3
-# from the shipped campaign (a test fails when one is stale)
+# the README's measured blocks: the behaviour table (shipped scenarios), Table 3 (shipped
+# campaign) and the shipped tuning with its validation (a test fails when one is stale)
 readme: $(STAMP)
 	$(BIN)/python -m hera_sym.sim.behaviour --write README.md
 	$(BIN)/python -m hera_sym.campaigns.report --write README.md
+	$(BIN)/python -m hera_sym.optimize.report --write README.md
 
 # the committed data chain, in dependency order: dataset -> envelope tables -> gain tables.
 # No command writes into the repository unless told to: the folders are named here.

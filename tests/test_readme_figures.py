@@ -1,6 +1,8 @@
 """The README's measured blocks are the measured ones, digit for digit: the behaviour table
-(:mod:`hera_sym.sim.behaviour`) and Table 3 of the shipped 2900-run campaign
-(:mod:`hera_sym.campaigns.report`); ``make readme`` rewrites both."""
+(:mod:`hera_sym.sim.behaviour`), Table 3 of the shipped 2900-run campaign
+(:mod:`hera_sym.campaigns.report`) and the shipped tuning with its validation on that
+campaign and its decoupling figures (:mod:`hera_sym.optimize.report`: a whole ``hera-sym
+tune`` and two campaigns, about 80 s); ``make readme`` rewrites them."""
 
 from __future__ import annotations
 
@@ -32,3 +34,16 @@ def test_table_3_in_the_readme_is_the_shipped_campaigns():
     block = report.shipped_table3(workers=2)  # the records are the same on any executor
     assert replace_block(text, block, report.MARKERS) == text, \
         "Table 3 moved: run make readme"
+
+
+def test_the_tuning_blocks_in_the_readme_are_the_shipped_tunings():
+    from readme import assert_quoted
+
+    from hera_sym.optimize import report
+
+    text = README.read_text(encoding="utf-8")
+    result, validation, sentence = report.shipped_report(workers=2)
+    moved = replace_block(replace_block(text, result, report.RESULT), validation,
+                          report.VALIDATION)
+    assert moved == text, "the tuning or its validation moved: run make readme"
+    assert_quoted(sentence)
