@@ -190,3 +190,24 @@ def test_a_start_refused_by_the_trim_names_the_scenario_file(tmp_path, capsys, i
     assert main(["sim", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{path}: {words}" in err[0], err
+
+
+def test_a_failed_run_whose_reader_left_still_says_why(tmp_path):
+    """``hera-sym sim dry.toml --json | head -0``: the run fails (a tank runs dry) and the
+    reader is gone before the JSON is printed: the failure line still reaches stderr, exit 2,
+    no 'Broken pipe'."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "dry.toml"
+    path.write_text("duration_s = 600\n[initial]\nspeed_mps = 105\naltitude_m = 3000\n"
+                    "kerosene_kg = 1\nhydrogen_kg = 1\n[[phase]]\naltitude_m = 3000\n"
+                    "speed_mps = 105\n")
+    proc = subprocess.Popen([sys.executable, "-m", "hera_sym", "sim", str(path), "--json",
+                             "--out", str(tmp_path / "out")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before anything was written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "tank ran dry" in lines[0] and "Broken pipe" not in err

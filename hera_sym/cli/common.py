@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -62,3 +64,10 @@ def check_writable(folder, flag):
             pass
     except OSError as err:
         raise UsageError(f"{flag}: cannot write to {folder} ({err.strerror or err})") from None
+
+
+def reader_gone():
+    """The reader of stdout left (``| head``): nothing more goes there (the interpreter's
+    last flush included); returns 141, the exit status the shell tools give then."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141

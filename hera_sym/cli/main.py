@@ -15,12 +15,11 @@ import argparse
 import importlib
 import importlib.metadata
 import json
-import os
 import signal
 import sys
 import threading
 
-from hera_sym.cli.common import add_common_flags
+from hera_sym.cli.common import add_common_flags, reader_gone
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import (
     Terminated,
@@ -114,6 +113,8 @@ def main(argv=None, commands=None):
             raise
         print(f"hera-sym {args.command}: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader left while the command printed (a failed run's JSON)
+        return reader_gone()
     except OSError as err:  # unwritable output folder, missing file, full disk, ...
         if args.debug:
             raise
@@ -134,9 +135,9 @@ def main(argv=None, commands=None):
             print(result)
         sys.stdout.flush()
     except BrokenPipeError:  # the reader left (``| head``): stop quietly, as the shell tools do
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
+        return reader_gone()
     return 0
+
 
 
 def _notes(err):

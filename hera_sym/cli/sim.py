@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_sym.cli.common import UsageError, check_writable
+from hera_sym.cli.common import UsageError, check_writable, reader_gone
 from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import MANIFEST, check_output_folder, staged_folder
 from hera_sym.model.data import json_safe
@@ -61,7 +61,11 @@ def _sim_run(args):
                           if f.name != MANIFEST)
     if res.error:
         if args.json:
-            print(json.dumps(json_safe(out), indent=2, allow_nan=False, default=str))
+            try:
+                print(json.dumps(json_safe(out), indent=2, allow_nan=False, default=str),
+                      flush=True)
+            except BrokenPipeError:  # the reader left: the failure is still said, exit 2
+                reader_gone()
         raise SimulationFailed(f"{res.error} (results up to then in {out_dir})")
     if args.json:
         return out
