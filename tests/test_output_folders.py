@@ -238,3 +238,18 @@ def test_a_write_error_names_the_users_path_not_the_temporary(tmp_path):
         with staged_file(tmp_path / "b.csv"):
             open(tmp_path / "missing-input.csv").close()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_file_browsers_litter_does_not_make_an_output_folder_foreign(tmp_path):
+    """macOS Finder leaves .DS_Store in every folder it shows: an earlier output holding one
+    is still the command's own (the litter goes with the old set); a user's file is not."""
+    target = tmp_path / "out"
+    with staged_folder(target, "hera-sym test") as tmp:
+        (tmp / "a.txt").write_text("1")
+    (target / ".DS_Store").write_bytes(b"\0\0\0\1Bud1")
+    with staged_folder(target, "hera-sym test") as tmp:
+        (tmp / "a.txt").write_text("2")
+    assert (target / "a.txt").read_text() == "2"
+    (target / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="notes.txt"):
+        check_output_folder(target, "hera-sym test", "--out")

@@ -50,6 +50,8 @@ from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
 
 MANIFEST = ".hera-output.json"  # in every folder staged_folder writes: {"written_by", "files"}
+# files a file browser leaves in any folder it shows: not the user's data, replaced with the set
+OS_LITTER = frozenset({".DS_Store", "Thumbs.db", "desktop.ini"})
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
 
@@ -190,7 +192,7 @@ def check_output_folder(target, owner, flag, new=()):
     if not target.is_dir():
         return
     written_by, files = read_manifest(target)
-    entries = {p.name for p in target.iterdir()} - {MANIFEST}
+    entries = {p.name for p in target.iterdir()} - {MANIFEST} - OS_LITTER
     if written_by is not None and written_by != owner and entries:
         raise OutputError(f"{flag}: {target} holds the output of {written_by}, not of "
                           f"{owner}; name another folder")
