@@ -253,3 +253,32 @@ def test_a_file_browsers_litter_does_not_make_an_output_folder_foreign(tmp_path)
     (target / "notes.txt").write_text("mine")
     with pytest.raises(OutputError, match="notes.txt"):
         check_output_folder(target, "hera-sym test", "--out")
+
+
+def test_an_interrupt_between_the_two_renames_of_the_fallback_waits(tmp_path, monkeypatch):
+    """Where the system cannot swap two folders, publishing is two renames (the old set
+    aside, the new one in place): a Ctrl-C between them waits until both are done, so the
+    new set is published and the interrupt then raised (before: the new set was deleted
+    with the temporary and the target was gone)."""
+    import os
+
+    import hera_sym.core.outputs as outputs
+
+    target = tmp_path / "out"
+    with staged_folder(target, "hera-sym test") as tmp:
+        (tmp / "a.txt").write_text("old")
+    monkeypatch.setattr(outputs, "exchange", lambda a, b: False)  # no renameat2 here
+    real = os.rename
+    calls = []
+
+    def rename(a, b):
+        real(a, b)
+        calls.append(b)
+        if len(calls) == 1 and str(b).endswith("set"):  # the old set is aside: Ctrl-C now
+            os.kill(os.getpid(), signal.SIGINT)
+    monkeypatch.setattr(outputs.os, "rename", rename)
+    with pytest.raises(KeyboardInterrupt):
+        with staged_folder(target, "hera-sym test") as tmp:
+            (tmp / "a.txt").write_text("new")
+    assert (target / "a.txt").read_text() == "new"
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith((".tmp", ".old"))]

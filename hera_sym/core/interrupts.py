@@ -95,6 +95,31 @@ def guard():
         _state["depth"] -= 1
 
 
+@contextmanager
+def deferred():
+    """Context manager: Ctrl-C and SIGTERM that arrive while the block runs wait until it
+    has ended, then take their usual course (a step that must not be cut in two, e.g. the
+    two renames that publish an output folder where the system cannot swap folders).
+    Outside the main thread, or where a signal is ignored or left to its default action,
+    nothing is changed."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    arrived, old = [], {}
+    for s in _SIGNALS:
+        h = signal.getsignal(s)
+        if callable(h):
+            old[s] = h
+            signal.signal(s, lambda signum, frame: arrived.append((signum, frame)))
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        for signum, frame in arrived[:1]:  # the first one, as if it had come now
+            old[signum](signum, frame)
+
+
 class _WithoutCasadiInterruptLines:
     """A text stream that forwards everything but the lines CasADi prints when an interrupt
     stops one of CVODES' callbacks (``rhs failed: KeyboardInterrupt``, ``psetup failed:

@@ -47,7 +47,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from hera_sym.core.errors import HeraError
-from hera_sym.core.interrupts import raise_pending
+from hera_sym.core.interrupts import deferred, raise_pending
 
 MANIFEST = ".hera-output.json"  # in every folder staged_folder writes: {"written_by", "files"}
 # files a file browser leaves in any folder it shows: not the user's data, replaced with the set
@@ -153,9 +153,19 @@ def publish_folder(tmp, target):
         shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old set
         return target
     old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-    os.rename(target, old / "set")
-    os.rename(tmp, target)
-    shutil.rmtree(old, ignore_errors=True)
+    with deferred():  # an interrupt between the two renames waits: never neither set
+        try:
+            os.rename(target, old / "set")
+        except OSError:
+            old.rmdir()
+            raise
+        try:
+            os.rename(tmp, target)
+        except OSError:
+            os.rename(old / "set", target)  # the old set back in place
+            old.rmdir()
+            raise
+        shutil.rmtree(old, ignore_errors=True)
     return target
 
 
