@@ -80,6 +80,22 @@ def test_start_from_a_trim_is_bumpless(ac, sim, speed, altitude, mass):
     assert burnt > 1.0  # kg: the mass really changes while it holds
 
 
+def test_the_bumpless_figures_the_readme_quotes(ac, sim):
+    """The largest altitude and speed excursions over the five hold points, at the digits
+    the README quotes."""
+    s, c = sim
+    dh = dv = 0.0
+    for speed, altitude, mass in HOLD_POINTS:
+        sc = Scenario(name="hold", description="", path=None, duration_s=60.0,
+                      output_step_s=0.5, speed_mps=speed, altitude_m=altitude, mass_kg=mass,
+                      phases=(Phase(altitude_m=altitude, speed_mps=speed),))
+        res = s.run(sc, c)
+        dh = max(dh, float(np.max(np.abs(res.y["h"] - altitude))))
+        dv = max(dv, float(np.max(np.abs(res.y["V"] - speed))))
+    assert_quoted(f"the aircraft holds altitude within {dh:.2g} m and speed within {dv:.2g} m/s "
+                  "for 60 s while it burns fuel")
+
+
 def test_initial_state_zeroes_every_controller_and_actuator_rate(ac, cl):
     c = cl.controller_defaults()
     op = trim(ac, speed=105.0, altitude=3000.0, mass=26000.0)
