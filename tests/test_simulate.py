@@ -297,3 +297,22 @@ def test_a_start_where_the_protection_is_active_is_noted(run):
     assert "+0.008" in climb[0]
     assert not [n for n in run("decoupling-speed").notes if "not quiet" in n]
     assert not [n for n in run("mission").notes if "not quiet" in n]
+
+
+def test_a_simulator_of_a_few_outputs_gives_the_same_runs(ac, run):
+    """A campaign's simulator evaluates only what its observables read (and what the run's
+    own checks read): the states and those outputs are bit-identical to the full simulator's,
+    the other outputs are not computed; an unknown name is refused."""
+    from hera_sym.campaigns.montecarlo import OBSERVED_OUTPUTS
+    from hera_sym.sim.simulator import SCAN_OUTPUTS
+
+    few = simulator(ac, outputs=OBSERVED_OUTPUTS)
+    assert few.compiled and set(few.output_names) == set(OBSERVED_OUTPUTS) | set(SCAN_OUTPUTS)
+    full = run("climb-stall-protection")
+    res = few.run(load_scenario("climb-stall-protection"))
+    assert np.array_equal(res.x, full.x) and np.array_equal(res.t, full.t)
+    for n in OBSERVED_OUTPUTS:
+        assert np.array_equal(res.y[n], full.y[n]), n
+    assert "T_c" not in res.y and "T_c" in full.y
+    with pytest.raises(ValueError, match="bogus are not closed-loop outputs"):
+        simulator(ac, outputs=("h", "bogus"))

@@ -71,6 +71,8 @@ CAMPAIGN_FILE = "campaign.json"  # the campaign's definition and fingerprint
 STATISTICS_FILE = "statistics.json"  # written whole at the end
 TABLE_FILE = "runs.csv"  # every run (sorted by index), written whole at the end
 OBSERVED = ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max")
+# the closed-loop outputs observe() reads: a run evaluates only these (and the scan's own)
+OBSERVED_OUTPUTS = ("speed_ratio_stall", "h", "V", "sigma_vmin", "fuel_kerosene", "fuel_h2")
 OTHER_OBSERVED = ("settling_time_s", "fuel_kg", "protection_time_s")
 MAX_POOL_RESTARTS = 3  # the local pool stops the campaign at its third dead worker
 EXTENSION_STEP_S = 300.0  # a run not settled at its end is continued this much at a time [s]
@@ -146,7 +148,7 @@ class Runner:
     """The simulator of one process and the runs it executes (built once per process)."""
     def __init__(self, dataset=None):
         self.ac = Aircraft.load(dataset)
-        self.sim = simulator(self.ac)
+        self.sim = simulator(self.ac, outputs=OBSERVED_OUTPUTS)  # what observe() reads
         self.tables = self.sim.cl.envelope.tables
 
     def stall_speed(self, altitude, mass):

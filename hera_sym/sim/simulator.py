@@ -49,12 +49,15 @@ from hera_sym.sim.scenarios import check_output_points
 
 CHUNK_OUTPUTS = 400  # output points per integrator call
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
-JIT_VERSION = "2"  # bump when the generated library's layout changes
+JIT_VERSION = "3"  # bump when the generated libraries' layout changes
 # disable_internal_warnings: CVODES prints nothing; a failure is reported in one line
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
                    "disable_internal_warnings": True}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes its start
+# the outputs a run's own checks read (the failure scan, phase ends, the start note)
+SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff", "sigma_vmin", "sigma_vmax",
+                "V_min", "V_max", "accel_c", "accel_c_raw")
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
 # the integrator's parameters: the closed loop's inputs and the chunk length
@@ -174,10 +177,20 @@ class Simulator:
     cl : hera_sym.control.closed_loop.ClosedLoop
     options : dict, CVODES options (default :data:`DEFAULT_OPTIONS`)
     chunk_outputs : output points per integrator call
+    outputs : names of the closed loop's outputs the results hold (default: every one); the
+        run's own checks need :data:`SCAN_OUTPUTS`, which are always added. A caller that
+        reads a few (a campaign's observables) spares the evaluation of the rest.
     """
 
-    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS, jit=None):
+    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS, jit=None, outputs=None):
         self.cl = cl
+        if outputs is None:
+            self.output_names = tuple(cl.output_names)
+        else:
+            unknown = sorted(set(outputs) - set(cl.output_names))
+            if unknown:
+                raise ValueError(f"outputs: {', '.join(unknown)} are not closed-loop outputs")
+            self.output_names = tuple(dict.fromkeys((*outputs, *SCAN_OUTPUTS)))
         self.options = dict(DEFAULT_OPTIONS if options is None else options)
         self.m = int(chunk_outputs)
         x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
@@ -189,19 +202,20 @@ class Simulator:
         xp = STATES.vertcat({k: xs[k] for k in STATES.names})
         q = ac.queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]), p)
         # one function for every output and table query of a point: one call per chunk
-        point = ca.Function("sim_point", [x, r, c, p], [ca.vertcat(*cl.y_sym.values()), q],
+        point = ca.Function("sim_point", [x, r, c, p],
+                            [ca.vertcat(*(cl.y_sym[n] for n in self.output_names)), q],
                             ["x", "r", "c", "p"], ["y", "q"])
         self._sources = (point, pp, span)  # what the compiled library is generated from
         jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
-        lib = _compiled_closed_loop(cl, point, pp, span) if jit else None
-        if lib is not None:  # ODE, its Jacobian and the outputs as compiled C
-            self._dae = ca.external("cl_dae", lib)
-            point = ca.external("sim_point", lib)
+        libs = _compiled_closed_loop(cl, point, pp, span) if jit else None
+        if libs is not None:  # ODE, its Jacobian and the outputs as compiled C
+            self._dae = ca.external("cl_dae", libs[0])
+            point = ca.external("sim_point", libs[1])
         else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
             self._dae = {"x": x, "p": pp, "ode": ca.cse(span * cl.xdot_sym)}
             point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
                                 ["x", "r", "c", "p"], ["y", "q"])
-        self.compiled = lib is not None
+        self.compiled = libs is not None
         self._integrators = {}  # output points per call -> integrator (see _integrator)
         self.integrator = self._integrator(self.m).fun
         self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
@@ -275,7 +289,7 @@ class Simulator:
         error, notes = "", []
         r = self._setpoint(scenario.phases[0])
         first, _ = self._point(x=x, r=r, c=c, p=p)
-        notes += self._start_notes(dict(zip(cl.output_names, np.ravel(first), strict=True)))
+        notes += self._start_notes(dict(zip(self.output_names, np.ravel(first), strict=True)))
         ys.append(first.T)
         rs.append(r[None, :])
         ph.append(np.array([0]))
@@ -322,7 +336,7 @@ class Simulator:
         yarr = np.concatenate(ys)[keep]
         res = SimulationResult(
             scenario=scenario.name, t=tcat[keep], x=np.concatenate(xs)[keep],
-            y={n: yarr[:, i] for i, n in enumerate(cl.output_names)},
+            y={n: yarr[:, i] for i, n in enumerate(self.output_names)},
             setpoints=np.concatenate(rs)[keep], phase=np.concatenate(ph)[keep], error=error,
             notes=notes, wall_time_s=time.perf_counter() - t_wall,
             nonsmooth_ops=self.nonsmooth_ops)
@@ -372,7 +386,7 @@ class Simulator:
 
     def _scan(self, scenario, k, phase, tt, xf, y, q, p, phase_start, reached_at):
         """How many outputs of the chunk to keep, a stop reason, and phase changes."""
-        names = self.cl.output_names
+        names = self.output_names
         h, v = y[names.index("h")], y[names.index("V")]
         # failures: non-finite state, empty tank, table left
         bad = ~np.all(np.isfinite(xf), axis=0)
@@ -465,7 +479,11 @@ def _dae_plain(cl, pp, span):
 def compiled_functions(cl, point, pp, span):
     """The three functions the compiled closed loop is generated from, common subexpressions
     merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae`` and the outputs ``sim_point``
-    (what the smoothness proof walks for the compiled library)."""
+    (what the smoothness proof walks for the compiled libraries)."""
+    return (*_ode_functions(cl, pp, span), _point_function(point))
+
+
+def _ode_functions(cl, pp, span):
     plain = _dae_plain(cl, pp, span)
     ins = plain.sx_in()
     dae = ca.Function("cl_dae", ins, ca.cse(plain.call(ins)), plain.name_in(),
@@ -474,45 +492,72 @@ def compiled_functions(cl, point, pp, span):
     jac_in = jac.sx_in()
     jac = ca.Function("jac_cl_dae", jac_in, ca.cse(jac.call(jac_in)), jac.name_in(),
                       jac.name_out())
-    out = ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
-                      point.name_in(), point.name_out())
-    return dae, jac, out
+    return dae, jac
+
+
+def _point_function(point):
+    return ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
+                       point.name_in(), point.name_out())
 
 
 def _compiled_closed_loop(cl, point, pp, span):
-    """Path of a shared library with the closed-loop ODE ``cl_dae`` (CVODES' dae signature,
-    in normalized time), its Jacobian ``jac_cl_dae`` (found by ``casadi.external``) and the
-    per-point outputs ``sim_point``, all with common subexpressions merged (``casadi.cse``),
-    compiled by the C compiler of :func:`hera_sym.core.cbuild.find_compiler`. Cached under
-    ``hera_sym.core.cbuild.cache_dir()/jit`` by a hash of the C source of the ODE and the outputs,
-    so a rebuild only loads it. None (and a warning) when there is no compiler or it fails:
-    the caller falls back to CasADi's VM. ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``)
-    skips it."""
+    """Paths ``(ode_lib, point_lib)`` of two shared libraries: the closed-loop ODE ``cl_dae``
+    (CVODES' dae signature, in normalized time) with its Jacobian ``jac_cl_dae`` (found by
+    ``casadi.external``), and the per-point outputs ``sim_point``; every function with common
+    subexpressions merged (``casadi.cse``), compiled by the C compiler of
+    :func:`hera_sym.core.cbuild.find_compiler`. Each is cached under
+    ``hera_sym.core.cbuild.cache_dir()/jit`` by a hash of its own C source, so a rebuild only
+    loads it and a simulator with other outputs (a campaign's) compiles only its small outputs
+    library. None (and a warning) when there is no compiler or it fails: the caller falls back
+    to CasADi's VM. ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``) skips it."""
 
     try:
         cc = find_compiler()
     except CompilerNotFound:
         return None
-    dae_plain = _dae_plain(cl, pp, span)
-    # the key: the C source of the ODE and the outputs as they are (fast to generate, and,
-    # unlike a serialized Function, independent of the derivatives casadi has cached)
+    folder = cache_dir() / "jit"
+    plain = _dae_plain(cl, pp, span)
+    libs = {"ode": _library_path(folder, "hera_cl_ode", (plain,), cc),
+            "point": _library_path(folder, "hera_cl_point", (point,), cc)}
+    missing = [k for k, lib in libs.items() if not lib.is_file()]
+    if missing:
+        # translation units compiled at once (the Jacobian is the larger part), then linked;
+        # each unit's helpers are static, the entry points are the only exported symbols
+        units = {}
+        if "ode" in missing:
+            dae, jac = _ode_functions(cl, pp, span)
+            units[libs["ode"]] = {"hera_cl_jac.c": (jac,), "hera_cl_dae.c": (dae,)}
+        if "point" in missing:
+            units[libs["point"]] = {"hera_cl_point.c": (_point_function(point),)}
+        try:
+            _build_libraries(units, folder, cc)
+        except (OSError, subprocess.CalledProcessError) as err:
+            warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used",
+                          stacklevel=3)
+            return None
+    return str(libs["ode"]), str(libs["point"])
+
+
+def _library_path(folder, stem, functions, cc):
+    """The cache path of a library of ``functions``: keyed by their C source as they are
+    (fast to generate and, unlike a serialized Function, independent of the derivatives
+    casadi has cached), the layout version, CasADi's version, the flags and the compiler."""
     key = ca.CodeGenerator("key.c", {"with_header": False})
-    key.add(dae_plain)
-    key.add(point)
+    for f in functions:
+        key.add(f)
     h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)}".encode())
     h.update(key.dump().encode())
-    folder = cache_dir() / "jit"
-    lib = folder / f"hera_closed_loop-{h.hexdigest()[:20]}.so"
-    if lib.is_file():
-        return str(lib)
-    dae, jac, out = compiled_functions(cl, point, pp, span)
-    # two translation units compiled at once (the Jacobian is the larger half), then linked;
-    # each unit's helpers are static, the three entry points are the only exported symbols
-    units = {"hera_cl_jac.c": (jac,), "hera_cl_rest.c": (dae, out)}
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            procs, objs = [], []
+    return folder / f"{stem}-{h.hexdigest()[:20]}.so"
+
+
+def _build_libraries(libraries, folder, cc):
+    """Compile ``{library path: {unit file name: functions}}`` in two lanes (the machine's two
+    cores): the largest unit (the Jacobian) in the background, the others one after another
+    meanwhile; then each library is linked and renamed into place (whole or not at all)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        jobs, objs = [], {}
+        for lib, units in libraries.items():
             for name, funs in units.items():
                 gen = ca.CodeGenerator(name, {"with_header": False})
                 for f in funs:
@@ -520,22 +565,23 @@ def _compiled_closed_loop(cl, point, pp, span):
                 src = Path(tmp) / name
                 src.write_text(gen.dump())
                 obj = src.with_suffix(".o")
-                objs.append(str(obj))
-                procs.append(subprocess.Popen([*cc, *JIT_FLAGS, "-fPIC", "-c", str(src), "-o",
-                                               str(obj)], stdout=subprocess.PIPE,
-                                              stderr=subprocess.STDOUT))
-            for proc in procs:
-                log = proc.communicate()[0]
-                if proc.returncode:
-                    raise subprocess.CalledProcessError(proc.returncode, proc.args, log)
-            so = Path(tmp) / "lib.so"
-            subprocess.run([*cc, "-shared", *objs, "-o", str(so), "-lm"], check=True,
+                objs.setdefault(lib, []).append(str(obj))
+                jobs.append((src.stat().st_size, [*cc, *JIT_FLAGS, "-fPIC", "-c", str(src),
+                                                  "-o", str(obj)]))
+        jobs.sort(key=lambda j: -j[0])
+        big = subprocess.Popen(jobs[0][1], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        try:
+            for _, cmd in jobs[1:]:
+                subprocess.run(cmd, check=True, capture_output=True)
+        finally:
+            log = big.communicate()[0]
+        if big.returncode:
+            raise subprocess.CalledProcessError(big.returncode, big.args, log)
+        for lib, lib_objs in objs.items():
+            so = Path(tmp) / lib.name
+            subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm"], check=True,
                            capture_output=True)
             os.replace(so, lib)
-    except (OSError, subprocess.CalledProcessError) as err:
-        warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used", stacklevel=3)
-        return None
-    return str(lib)
 
 
 def _fuel_load(ac, scenario, p):
@@ -550,7 +596,9 @@ def _fuel_load(ac, scenario, p):
 
 
 @built_once
-def simulator(ac, envelope_folder=None, gains_folder=None, options=None):
-    """The :class:`Simulator` of ``ac`` (built once per folders and options, and cached);
-    its controller parameters are :meth:`Simulator.controller`."""
-    return Simulator(closed_loop(ac, envelope_folder, gains_folder), options)
+def simulator(ac, envelope_folder=None, gains_folder=None, options=None, outputs=None):
+    """The :class:`Simulator` of ``ac`` (built once per folders, options and output names,
+    and cached); its controller parameters are :meth:`Simulator.controller`. ``outputs``
+    (a tuple of names, default every output): see :class:`Simulator`."""
+    return Simulator(closed_loop(ac, envelope_folder, gains_folder), options,
+                     outputs=None if outputs is None else tuple(outputs))
