@@ -296,7 +296,7 @@ def _breakdown(sim, scenario, c):
           f"(compiled: {sim.compiled})", flush=True)
 
 
-def bench_runs(sim, c, jsb):
+def bench_runs(sim, c, jsb, traj):
     names = ["mission"] + [n for n in shipped_scenarios() if n != "mission"]
     print(f"-- runs after the build: hera median of {REPEAT}; scipy replay (LSODA, BDF, exact "
           f"Jacobian); JSBSim DHC6 at its default rate", flush=True)
@@ -306,10 +306,16 @@ def bench_runs(sim, c, jsb):
         sc = load_scenario(name)
         res = sim.run(sc, c)
         t_sim = float(res.t[-1] - res.t[0])
-        t_hera = median_time(lambda sc=sc: sim.run(sc, c), repeat=REPEAT)
+        t_full = median_time(lambda sc=sc: sim.run(sc, c), repeat=REPEAT)
+        traj.run(sc, c)
+        # the peers' figure: the trajectory (scipy's replay computes no outputs either)
+        t_hera = median_time(lambda sc=sc: traj.run(sc, c), repeat=REPEAT)
         label = f"{name} ({t_sim:.0f} s simulated)"
-        report(f"hera {label}", t_hera)
-        print(f"    {t_hera / t_sim * 1e6:.1f} us per simulated second; {res.t.size} outputs"
+        report(f"hera {label}, every output", t_full)
+        report(f"hera {label}, the trajectory", t_hera)
+        print(f"    {t_hera / t_sim * 1e6:.1f} us per simulated second; {res.t.size} points, "
+              f"{len(sim.output_names)} outputs each in the full run, "
+              f"{len(traj.output_names)} (the run's own checks) in the trajectory"
               f"{'; ERROR ' + res.error if res.error else ''}", flush=True)
         peers = {}
         reps = 3 if name == "mission" else 1
@@ -338,11 +344,12 @@ def bench_runs(sim, c, jsb):
                   f"{st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
                   f"{st['phi']:.1f} deg", flush=True)
         if name == "mission":
-            ok["mission"] = verdict("mission after the build", t_hera, MISSION_TARGET_S,
-                                    unit="s")
+            ok["mission"] = verdict("mission after the build, every output", t_full,
+                                    MISSION_TARGET_S, unit="s")
             _breakdown(sim, sc, c)
         rows.append((name, t_sim, t_hera, peers))
-    print("-- per simulated second [us/s] and ratio (peer / hera); target ratio >= "
+    print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
+          "ratio >= "
           f"{RATIO_TARGET:g}", flush=True)
     peer_names = sorted({k for _, _, _, pr in rows for k in pr})
     print(f"  {'scenario':<24}{'hera':>9}" + "".join(f"{k:>24}" for k in peer_names),
@@ -381,7 +388,8 @@ def main():
     except ImportError:
         print("JSBSim peer skipped: `pip install jsbsim` (the bench extra)", flush=True)
     try:
-        results = {"build": ok_build, **bench_runs(sim, c, jsb)}
+        traj = simulator(ac, outputs=())  # the trajectory and the run's own checks only
+        results = {"build": ok_build, **bench_runs(sim, c, jsb, traj)}
     finally:
         if jsb is not None:
             jsb.close()
