@@ -382,6 +382,15 @@ def _running(m):
     m.enterContinuousTimeMode()
 
 
+def _running_closed_loop(fmus, tmp_path):
+    """``(model, value references, callbacks, states)``: a closed-loop instance in
+    continuous-time mode with its start states."""
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    _running(m)
+    return m, vr, cb, _states(m, len(CL_STATES))
+
+
 def _states(m, n):
     x = np.zeros(n)
     m.getContinuousStates(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), n)
@@ -426,11 +435,8 @@ def test_a_state_outside_the_data_is_refused_and_changes_nothing(fmus, tmp_path,
     derivatives stay those before); a start value set one at a time during initialization
     is refused on leaving it, and the mode stays initialization."""
     nx = len(CL_STATES)
-    cb = _CountingCallbacks()
-    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    m, vr, cb, x0 = _running_closed_loop(fmus, tmp_path)
     try:
-        _running(m)
-        x0 = _states(m, nx)
         der0 = m.getReal([vr[f"der({n})"] for n in CL_STATES.names])
         bad = x0.copy()
         bad[CL_STATES.index(name)] = value
@@ -478,11 +484,8 @@ def test_an_altered_serialized_state_is_refused_and_the_host_survives(fmus, tmp_
     import struct
 
     nx = len(CL_STATES)
-    cb = _CountingCallbacks()
-    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    m, vr, cb, x0 = _running_closed_loop(fmus, tmp_path)
     try:
-        _running(m)
-        x0 = _states(m, nx)
         blob = bytearray(m.serializeFMUstate(m.getFMUstate()))
         nv = len(blob) - len(fmu.SERIAL_MAGIC) - 1 - len(fmus["closed-loop"].guid) - 1 - 16
         nv //= 8  # the snapshot: time, the nv variables, the mode (padded to 8 bytes)

@@ -5,6 +5,7 @@ start just above the stall speed that no bumpless start can hold."""
 from __future__ import annotations
 
 import pytest
+from test_tecs_tuning import HEAD
 
 from hera_sym.cli.main import main
 from hera_sym.control.parameters import load_controller
@@ -106,30 +107,7 @@ def test_training_phase_at_the_stall_speed_is_a_named_error(tmp_path, ratio):
     assert "\n" not in msg and str(path) in msg and "'edge'" in msg, msg
 
 
-TRAINING = """
-name = "edge"
-tune = ["K"]
-[bounds]
-K = { lower = 0.02, upper = 0.12, unit = "1/s" }
-[weights]
-tracking = 1.0
-coupling = 1.0
-overshoot = 10.0
-stall = 1.0
-comfort = 1.0
-activity = 0.1
-[cost]
-altitude_tolerance_m = 1.0
-speed_tolerance_mps = 0.2
-stall_sharpness = 200.0
-stall_margin_target = 1.08
-theta_min_deg = -5.0
-theta_max_deg = 15.0
-gamma_min_deg = -5.0
-gamma_max_deg = 12.0
-angle_tolerance_deg = 1.0
-elevator_rate_ref_deg_s = 2.0
-throttle_rate_ref_per_s = 0.05
+TRAINING = HEAD.replace("{target}", "1.08") + """
 [[scenario]]
 name = "edge"
 [scenario.initial]

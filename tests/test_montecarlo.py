@@ -460,36 +460,17 @@ def test_samples_are_drawn_as_the_runs_need_them(reference, workers):
     assert at_first[0] <= in_flight + 1  # and one drawn to see whether any is left
 
 
-HEAVY = """
-name = "heavy"
-runs = 10
-seed = 3
-duration_s = 450.0
-climb_duration_s_per_m = 0.15
-output_step_s = 2.0
-climb_only = true
-[observe]
-settling_extension_s = {extension}
-[sample.h_0_m]
-distribution = "uniform"
-low = 0.0
-high = 1000.0
-[sample.h_final_m]
-distribution = "uniform"
-low = 8500.0
-high = 9000.0
-[sample.speed_ratio_final]
-distribution = "uniform"
-low = 1.0
-high = 1.2
-[sample.mass_kg]
-distribution = "uniform"
-low = 27000.0
-high = 27600.0
-[sample.hydrogen_share]
-distribution = "constant"
-value = 0.1
-"""
+# heavy climbs to 8500-9000 m: the shipped run length (450 s + 0.15 s/m) is too short for most
+HEAVY = (SMALL.format(runs=10, seed=3, h2_kind=CLEAN_H2[0], h2=CLEAN_H2[1])
+         .replace('name = "small"', 'name = "heavy"')
+         .replace("duration_s = 200.0", "duration_s = 450.0")
+         .replace("output_step_s = 1.0", "output_step_s = 2.0\nclimb_only = true\n[observe]\n"
+                  "settling_extension_s = {extension}")
+         .replace("low = 1000.0\nhigh = 3000.0\n[sample.h_final_m]",
+                  "low = 0.0\nhigh = 1000.0\n[sample.h_final_m]")
+         .replace("[sample.h_final_m]\ndistribution = \"uniform\"\nlow = 1000.0\nhigh = 3000.0",
+                  "[sample.h_final_m]\ndistribution = \"uniform\"\nlow = 8500.0\nhigh = 9000.0")
+         .replace("low = 24000.0\nhigh = 27000.0", "low = 27000.0\nhigh = 27600.0"))
 
 
 def test_runs_not_settled_at_their_end_are_continued_or_reported(tmp_path, capsys):

@@ -5,6 +5,8 @@ figures and ``make readme`` can rewrite them."""
 
 from __future__ import annotations
 
+import argparse
+
 from hera_sym.core.outputs import write_text_whole
 
 
@@ -32,3 +34,20 @@ def rewrite_block(path, block, markers):
     with open(path, encoding="utf-8") as fh:
         text = fh.read()
     write_text_whole(path, replace_block(text, block, markers))
+
+
+def blocks_main(prog, make, argv=None):
+    """The command line of a block generator (``python -m <prog>``): ``make()`` returns
+    ``[(block, markers), ...]``; prints the blocks, or with ``--write FILE`` rewrites them in
+    FILE. Returns the exit status."""
+    ap = argparse.ArgumentParser(prog=f"python -m {prog}")
+    ap.add_argument("--write", metavar="README", help="rewrite the blocks in this file")
+    args = ap.parse_args(argv)
+    blocks = make()
+    for block, markers in blocks:
+        if args.write:
+            if markers is not None:
+                rewrite_block(args.write, block, markers)
+        else:
+            print(block, end="\n\n")
+    return 0

@@ -5,7 +5,6 @@ truth; a test tunes, flies and compares, ``make readme`` rewrites the blocks). R
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from pathlib import Path
 
@@ -15,7 +14,7 @@ from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.montecarlo import observed_arrays, run_campaign
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.blocks import rewrite_block
+from hera_sym.core.blocks import blocks_main
 from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize.tecs_tuner import TuningProblem, load_training_set, tune
@@ -144,18 +143,15 @@ def shipped_report(workers=None):
             decoupling_sentence(sim, c0, np.asarray(res.controller, float)))
 
 
-def main(argv=None):
-    """Print the blocks, or with ``--write README`` rewrite the README's."""
-    ap = argparse.ArgumentParser(prog="python -m hera_sym.optimize.report")
-    ap.add_argument("--write", metavar="README", help="rewrite the blocks in this file")
-    args = ap.parse_args(argv)
+def _blocks():
     result, validation, sentence = shipped_report()
-    if args.write:
-        rewrite_block(args.write, result, RESULT)
-        rewrite_block(args.write, validation, VALIDATION)
-    else:
-        print(result, validation, sentence, sep="\n\n")
-    return 0
+    return [(result, RESULT), (validation, VALIDATION), (sentence, None)]
+
+
+def main(argv=None):
+    """Print the blocks, or with ``--write README`` rewrite the README's (the decoupling
+    sentence is checked by a test, not rewritten)."""
+    return blocks_main("hera_sym.optimize.report", _blocks, argv)
 
 
 if __name__ == "__main__":

@@ -9,11 +9,9 @@ table).
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
-from hera_sym.core.blocks import rewrite_block
+from hera_sym.core.blocks import blocks_main
 from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.plant import Aircraft
 from hera_sym.sim.scenarios import load_scenario
@@ -114,15 +112,8 @@ def behaviour_table(sim, c=None):
 
 def main(argv=None):
     """Print the table, or with ``--write README`` rewrite the README's block."""
-    ap = argparse.ArgumentParser(prog="python -m hera_sym.sim.behaviour")
-    ap.add_argument("--write", metavar="README", help="rewrite the table in this file")
-    args = ap.parse_args(argv)
-    table = behaviour_table(simulator(Aircraft.load()))
-    if args.write:
-        rewrite_block(args.write, table, MARKERS)
-    else:
-        print(table)
-    return 0
+    return blocks_main("hera_sym.sim.behaviour", lambda: [
+        (behaviour_table(simulator(Aircraft.load())), MARKERS)], argv)
 
 
 if __name__ == "__main__":
