@@ -35,3 +35,18 @@ def test_the_aircraft_carries_no_higher_layer(ac):
     assert simulator(ac) is sim and sim.cl is closed_loop(ac) is closed_loop(ac, None, None)
     assert actuated_plant(ac) is actuated_plant(ac)
     assert not hasattr(ac, "_cache")
+
+
+def test_a_path_is_its_string_and_an_array_is_not_cached(tmp_path):
+    import numpy as np
+
+    calls = []
+
+    @built_once
+    def build(folder=None, values=None):
+        calls.append(folder)
+        return object()
+
+    assert build(str(tmp_path)) is build(tmp_path) and len(calls) == 1
+    a = build(values=np.arange(3))  # unhashable: built each time, never an error
+    assert build(values=np.arange(3)) is not a and len(calls) == 3

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import os
 import threading
 from collections import OrderedDict
 
@@ -18,6 +19,8 @@ MAXSIZE = 32  # objects kept per builder (least recently used ones are dropped f
 
 
 def _frozen(value):
+    if isinstance(value, os.PathLike):  # a folder given as Path or as str is the same folder
+        return os.fspath(value)
     if isinstance(value, dict):
         return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
     if isinstance(value, (list, tuple)):
@@ -27,8 +30,10 @@ def _frozen(value):
 
 def built_once(fn=None, *, maxsize=MAXSIZE):
     """Decorator: ``fn(*args)`` is built once per distinct arguments (defaults applied, dicts
-    and lists compared by value, other objects by identity or their own hash) and the
-    result reused; ``fn.cache_clear()`` forgets them."""
+    and lists compared by value, a path as the same string, other objects by identity or
+    their own hash) and the result reused; arguments that cannot be hashed (an array) are
+    built each time, uncached. Two threads asking for the same new object at once may both
+    build it (the first one stored wins). ``fn.cache_clear()`` forgets them."""
     if fn is None:
         return functools.partial(built_once, maxsize=maxsize)
     sig = inspect.signature(fn)
@@ -39,12 +44,18 @@ def built_once(fn=None, *, maxsize=MAXSIZE):
         bound = sig.bind(*args, **kwargs)
         bound.apply_defaults()
         key = tuple(_frozen(v) for v in bound.arguments.values())
+        try:
+            hash(key)
+        except TypeError:  # an argument without a value identity (an array): not cached
+            return fn(*args, **kwargs)
         with lock:
             if key in store:
                 store.move_to_end(key)
                 return store[key]
         value = fn(*args, **kwargs)
         with lock:
+            if key in store:  # another thread built it meanwhile: one object for everyone
+                return store[key]
             store[key] = value
             while len(store) > maxsize:
                 store.popitem(last=False)
