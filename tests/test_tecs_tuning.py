@@ -237,3 +237,17 @@ def test_a_tight_tolerance_gradient_check_on_a_100_s_near_stall_scenario(ac, tmp
     assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
     with pytest.raises(TuningError, match="reltol 1e-13: below 1e-12 the adjoint solve"):
         TuningProblem(ac, ts, names, integrator_options={"abstol": 1e-12, "reltol": 1e-13})
+
+
+def test_a_training_scenario_is_a_scenario_the_simulator_flies(ac, tmp_path):
+    """One scenario model for simulation and training: a training scenario is a Scenario
+    (fixed-time phases), and the simulator flies it as it flies any other."""
+    from hera_sym.sim.scenarios import Scenario
+    from hera_sym.sim.simulator import simulator
+
+    ts = load_training_set(_write(tmp_path, SPEED_STEP))
+    sc = ts.scenarios[0]
+    assert isinstance(sc, Scenario) and sc.duration_s == 40.0
+    res = simulator(ac).run(sc)
+    assert res.error == "" and res.t[-1] == pytest.approx(40.0)
+    assert abs(res.y["V"][-1] - 108.0) < 1.0  # the phase's speed step is flown

@@ -70,7 +70,7 @@ from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
 from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, TrainingCost, phase_integrator
-from hera_sym.sim.scenarios import Phase
+from hera_sym.sim.scenarios import Phase, Scenario
 
 TRAINING_DIR = DEFAULT_DATASET.parent / "training"  # tables/training, shipped in the wheel
 DEFAULT_TRAINING = "tecs-core"
@@ -95,6 +95,7 @@ MAX_DURATION_S = 3600.0
 # first step (of unit length) moves a tenth of the range, not from corner to corner
 BOX = 10.0
 FAILURE_PENALTY = 10.0  # cost of a trial point that fails to simulate [x the starting cost]
+TRAINING_OUTPUT_STEP_S = 0.5  # output grid when a training scenario is flown by the simulator
 
 
 class TuningError(HeraError):
@@ -103,23 +104,14 @@ class TuningError(HeraError):
 
 # -- the training set ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class TrainingScenario:
-    """A training scenario: a level trim (speed [m/s], altitude [m], mass [kg]) and fixed-time
-    phases (:class:`hera_sym.sim.scenarios.Phase`, ``until="time"``)."""
-    name: str
-    description: str
-    weight: float
-    weights: dict
-    cost: dict
-    speed_mps: float
-    altitude_m: float
-    mass_kg: float
-    phases: tuple
-
-    @property
-    def duration_s(self):
-        """Length of the scenario [s]."""
-        return float(sum(p.duration_s for p in self.phases))
+class TrainingScenario(Scenario):
+    """A training scenario: a :class:`hera_sym.sim.scenarios.Scenario` (the one scenario
+    model: a level trim at speed [m/s], altitude [m] and mass [kg], then phases, here all
+    fixed-time, ``until="time"``, so the cost is differentiable) with its weight in the set
+    and its cost weights and shape; ``hera-sym sim``'s simulator flies it as it is."""
+    weight: float = 1.0
+    weights: dict = field(default_factory=dict)
+    cost: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -234,7 +226,10 @@ def load_training_set(name_or_path=None, stall_speed=None):
                 altitude_m=alt, speed_mps=_speed(path, pw, p, alt, m0, stall_speed),
                 speed_scored=scored))
         scenarios.append(TrainingScenario(
-            name=name, description=str(s.get("description", "")),
+            name=name, description=tf.check_text(path, f"{where} description",
+                                                 s.get("description", "")),
+            path=path, duration_s=float(sum(ph.duration_s for ph in phases)),
+            output_step_s=TRAINING_OUTPUT_STEP_S,
             weight=tf.check_number(path, f"{where} weight", s.get("weight", 1.0), 0.0, 1e6, "-"),
             weights={**weights, **_weights(path, f"{where} weights", s.get("weights", {}),
                                            required=False)},
