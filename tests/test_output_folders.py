@@ -16,6 +16,7 @@ from hera_sym.core.outputs import (
     OutputError,
     check_output_folder,
     read_manifest,
+    remove_stale_temporaries,
     staged_file,
     staged_folder,
 )
@@ -282,3 +283,29 @@ def test_an_interrupt_between_the_two_renames_of_the_fallback_waits(tmp_path, mo
             (tmp / "a.txt").write_text("new")
     assert (target / "a.txt").read_text() == "new"
     assert not [p for p in tmp_path.iterdir() if p.name.endswith((".tmp", ".old"))]
+
+
+def test_a_publish_killed_between_its_renames_gives_the_old_set_back(tmp_path):
+    """kill -9 between the two renames of the fallback publish leaves the old set in a
+    tagged ``.old`` folder and no target: the next command writing there puts it back (and
+    then replaces it as usual) instead of deleting it with the leftovers."""
+    import socket
+
+    target = tmp_path / "out"
+    with staged_folder(target, "hera-sym test") as tmp:
+        (tmp / "a.txt").write_text("old")
+    old = tmp_path / f".out.{socket.gethostname()}-{_dead_pid()}.abc.old"
+    old.mkdir()
+    target.rename(old / "set")
+    assert remove_stale_temporaries(tmp_path, "out") == [old]
+    assert (target / "a.txt").read_text() == "old" and not old.exists()
+
+
+def test_a_write_error_about_a_file_moved_into_the_temporary_names_the_users_path(tmp_path):
+    import errno
+
+    with pytest.raises(OutputError) as err:
+        with staged_folder(tmp_path / "out", "hera-sym test") as tmp:
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "src.csv"),
+                          None, str(tmp / "a.csv"))
+    assert str(err.value).startswith(f"{tmp_path / 'out' / 'a.csv'}: cannot be written")

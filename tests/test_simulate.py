@@ -1,6 +1,7 @@
 """Closed-loop behaviour of the shipped scenarios (paper Sect. 4.1-4.5), accuracy, failures."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -316,3 +317,17 @@ def test_a_simulator_of_a_few_outputs_gives_the_same_runs(ac, run):
     assert "T_c" not in res.y and "T_c" in full.y
     with pytest.raises(ValueError, match="bogus are not closed-loop outputs"):
         simulator(ac, outputs=("h", "bogus"))
+
+
+def test_a_continued_run_counts_time_from_the_start_and_notes_its_start_once(ac, sim):
+    s, c = sim
+    sc = load_scenario("descent")
+    short = Scenario(**{**sc.__dict__, "duration_s": 100.0})
+    first = s.run(short, c)
+    more = s.run(Scenario(**{**short.__dict__, "duration_s": 50.0}), c, x0=first.x[-1])
+    both = first.continued(more)
+    assert both.t[-1] == pytest.approx(150.0) and both.t.size == first.t.size + more.t.size - 1
+    assert [n for n in both.notes if n.startswith("the start is not quiet")] == \
+        [n for n in first.notes if n.startswith("the start is not quiet")]
+    failed = replace(more, error="stopped at t = 12.0 s (h = 1 m, V = 1 m/s, phase 1): x")
+    assert "continuation at t = 100.0 s" in first.continued(failed).error

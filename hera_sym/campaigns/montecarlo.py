@@ -191,18 +191,25 @@ class Runner:
             xv.m_ker, xv.m_H2 = m_ker, m_h2
             res = self.sim.run(scen, c, x0=x0)
             settings = dict(setup.observe)
-            extended = 0.0  # a run not settled at its end goes on (the same commands)
-            while not res.error and extended < settings["settling_extension_s"] - 1e-9 and \
+            planned_end = float(res.t[-1])
+            budget = settings["settling_extension_s"]  # a run not settled at its end goes on
+            while not res.error and res.t[-1] - planned_end < budget - 1e-9 and \
                     not observe(res, sample, settings)["settled"]:
-                step = min(EXTENSION_STEP_S, settings["settling_extension_s"] - extended)
-                more = replace(scen, name=f"{scen.name}-continued", duration_s=step)
-                res = res.continued(self.sim.run(more, c, x0=res.x[-1]))
-                extended += step
+                step = min(EXTENSION_STEP_S, budget - (res.t[-1] - planned_end))
+                more = self.sim.run(replace(scen, name=f"{scen.name}-continued",
+                                            duration_s=step), c, x0=res.x[-1])
+                if more.error:  # the run as it was, unsettled: its extension could not go on
+                    rec["extension_stopped"] = f"{more.error} (continuing from t = " \
+                                               f"{res.t[-1]:.1f} s)"
+                    break
+                if more.t.size < 2:  # a step shorter than the output grid: nothing to add
+                    break
+                res = res.continued(more)
             if res.error:
                 rec["error"] = res.error
             else:
                 rec["observables"] = {**observe(res, sample, settings),
-                                      "extended_s": extended}
+                                      "extended_s": float(res.t[-1] - planned_end)}
         except HeraError as err:
             raise_pending()  # an interrupt that CasADi reported as a failure: no record
             rec["error"] = str(err)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import select
 import sys
 import tempfile
 from pathlib import Path
@@ -71,3 +72,13 @@ def reader_gone():
     last flush included); returns 141, the exit status the shell tools give then."""
     os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 141
+
+
+def stdout_broken():
+    """True when stdout is a pipe whose reader has left (its write end reports an error)."""
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no real descriptor (a test's capture)
+        return False

@@ -19,7 +19,7 @@ import signal
 import sys
 import threading
 
-from hera_sym.cli.common import add_common_flags, reader_gone
+from hera_sym.cli.common import add_common_flags, reader_gone, stdout_broken
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import (
     Terminated,
@@ -113,9 +113,9 @@ def main(argv=None, commands=None):
             raise
         print(f"hera-sym {args.command}: {err}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # the reader left while the command printed (a failed run's JSON)
-        return reader_gone()
     except OSError as err:  # unwritable output folder, missing file, full disk, ...
+        if isinstance(err, BrokenPipeError) and stdout_broken():
+            return reader_gone()  # the reader left while the command printed
         if args.debug:
             raise
         where = f" {err.filename}" if getattr(err, "filename", None) else ""

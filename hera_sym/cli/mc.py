@@ -108,7 +108,7 @@ def mc_run(args):
     try:
         res = run_campaign(campaign, out, workers=args.workers, scheduler=args.scheduler,
                            resume=args.resume, dataset=args.dataset, progress=progress)
-    except BaseException as err:  # Ctrl-C, SIGTERM, a lost pool: say what is kept
+    except BaseException as err:  # Ctrl-C, SIGTERM: say what is kept (a lost pool says it)
         if stop:
             stop()
         if not isinstance(err, Exception):  # said on the interrupt's own line

@@ -55,7 +55,7 @@ def tune_run(args):
 
 
     out = Path(args.out) if args.out else Path(DEFAULT_OUT)
-    if out.is_dir():
+    if out.is_dir() and args.max_iter != 0:
         raise UsageError(f"--out {out}: is a folder, expected a file name")
     if args.controller is not None and not Path(args.controller).is_file():
         raise UsageError(f"--controller {args.controller}: file not found")
@@ -69,7 +69,8 @@ def tune_run(args):
         names = [n.strip() for n in args.params.split(",") if n.strip()]
         if not names:
             raise UsageError("--params: expected comma-separated parameter names")
-    check_writable(out.absolute().parent, f"--out {out}")
+    if args.max_iter > 0:  # --max-iter 0 writes nothing
+        check_writable(out.absolute().parent, f"--out {out}")
     ac = Aircraft.load(args.dataset)
     cl = closed_loop(ac)
     training = load_training_set(args.training,

@@ -72,12 +72,14 @@ def _temporary_prefix(name):
 
 
 def remove_stale_temporaries(parent, name):
-    """Remove the temporaries of ``name`` in ``parent`` (``.<name>.<host>-<pid>.*.tmp``)
+    """Remove the temporaries of ``name`` in ``parent`` (``.<name>.<host>-<pid>.*.tmp``, and
+    the ``.old`` folder of a publish cut short)
     left by a process of this host that has ended (killed with ``kill -9``, or a lost
     power): a later run cleans up what a killed one could not. Returns the paths removed."""
     host, removed = socket.gethostname(), []
     try:
-        entries = list(Path(parent).glob(f".{glob.escape(name)}.{glob.escape(host)}-*.tmp"))
+        pattern = f".{glob.escape(name)}.{glob.escape(host)}-*"
+        entries = [p for p in Path(parent).glob(pattern) if p.suffix in (".tmp", ".old")]
     except OSError:
         return removed
     for path in entries:
@@ -85,6 +87,9 @@ def remove_stale_temporaries(parent, name):
         pid = rest.split(".", 1)[0]
         if not pid.isdigit() or int(pid) == os.getpid() or _process_alive(int(pid)):
             continue
+        target = Path(parent) / name
+        if path.suffix == ".old" and (path / "set").is_dir() and not target.exists():
+            os.rename(path / "set", target)  # killed between the two renames: the old set back
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path, ignore_errors=True)
         else:
@@ -152,20 +157,23 @@ def publish_folder(tmp, target):
     if exchange(tmp, target):
         shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old set
         return target
-    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-    with deferred():  # an interrupt between the two renames waits: never neither set
-        try:
-            os.rename(target, old / "set")
-        except OSError:
-            old.rmdir()
-            raise
-        try:
-            os.rename(tmp, target)
-        except OSError:
-            os.rename(old / "set", target)  # the old set back in place
-            old.rmdir()
-            raise
-        shutil.rmtree(old, ignore_errors=True)
+    old = Path(tempfile.mkdtemp(prefix=_temporary_prefix(target.name), suffix=".old",
+                                dir=target.parent))  # tagged: a kill's leftover is cleaned up
+    try:
+        with deferred():  # an interrupt between the two renames waits: never neither set
+            try:
+                os.rename(target, old / "set")
+            except OSError:
+                old.rmdir()
+                raise
+            try:
+                os.rename(tmp, target)
+            except OSError:
+                os.rename(old / "set", target)  # the old set back in place
+                old.rmdir()
+                raise
+    finally:
+        shutil.rmtree(old, ignore_errors=True)  # after: Ctrl-C need not wait for a delete
     return target
 
 
@@ -242,9 +250,9 @@ def staged_folder(target, owner, flag=None):
     try:
         with _errors_named(tmp, target):
             yield tmp
-        names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
-        (tmp / MANIFEST).write_text(json.dumps({"written_by": owner, "files": names},
-                                               indent=1) + "\n", encoding="utf-8")
+            names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
+            (tmp / MANIFEST).write_text(json.dumps({"written_by": owner, "files": names},
+                                                   indent=1) + "\n", encoding="utf-8")
         raise_pending()  # an interrupt swallowed on the way: publish nothing
         try:
             check_output_folder(target, owner, flag, new=names)  # changed meanwhile?
@@ -253,7 +261,8 @@ def staged_folder(target, owner, flag=None):
             os.rename(tmp, kept)  # onto the empty folder just made: the results are kept
             raise OutputError(f"{err} (it changed during the run; the results are in "
                               f"{kept})") from None
-        publish_folder(tmp, target)
+        with _errors_named(tmp, target):
+            publish_folder(tmp, target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -294,10 +303,11 @@ def _errors_named(tmp, target):
         yield
     except OSError as err:
         names = [str(n) for n in (err.filename, err.filename2) if n is not None]
-        if not any(n.startswith(str(tmp)) for n in names):
+        inside = [n for n in names if n == str(tmp) or n.startswith(str(tmp) + os.sep)]
+        if not inside:
             raise
-        inner = Path(names[0]).relative_to(tmp) if names[0] != str(tmp) else None
-        shown = target / inner if inner is not None and str(inner) != "." else target
+        inner = Path(inside[0]).relative_to(tmp)
+        shown = target / inner if str(inner) != "." else target
         raise OutputError(f"{shown}: cannot be written ({err.strerror or err})") from None
 
 

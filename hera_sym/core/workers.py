@@ -48,8 +48,10 @@ def exit_with(pid):
             os._exit(EXIT_PARENT_GONE)
 
     def watch():
-        if fd is not None:
-            while not select.select([fd], [], [])[0]:
+        if fd is not None:  # poll, not select: a descriptor may be numbered above 1023
+            poller = select.poll()
+            poller.register(fd, select.POLLIN)
+            while not poller.poll():
                 pass
         else:
             while _alive(pid):

@@ -1,15 +1,18 @@
 """Closed-loop simulation: the closed loop integrated by CVODES (numeric driver).
 
-:class:`Simulator` builds one CasADi integrator per closed loop, on a normalized time grid
-(the chunk length is a parameter), and reuses it for every run and every phase: scenario,
-setpoints, controller parameters and the initial trim enter as parameters and initial state,
-nothing is rebuilt. A run integrates chunk by chunk; after each chunk it checks the phase's
-end condition, non-finite states, tables left and empty tanks. A failure stops the run with a
-one-line reason naming the time, the state and the cause, and keeps the results up to then.
+:class:`Simulator` builds its CasADi integrators once per closed loop, on a normalized time
+grid (the chunk length is a parameter): one for a full chunk and, built once each, one per
+point count of a run's last, shorter chunk (nothing past a run's end is integrated); every run
+and phase reuses them: scenario, setpoints, controller parameters and the initial trim enter as
+parameters and initial state. A run integrates chunk by chunk; after each chunk it checks the
+phase's end condition, non-finite states, tables left and empty tanks. A failure stops the run
+with a one-line reason naming the time, the state and the cause, and keeps the results up to
+then.
 
-Outputs: :class:`SimulationResult` with the time histories of the states and of every named
-output of the closed loop (``hera_sym.control.closed_loop.CL_OUTPUTS``), CSV with unit-bearing
-headers, and the summary of ``hera-sym sim --json``.
+Outputs: :class:`SimulationResult` with the time histories of the states and of the named
+outputs of the closed loop (``hera_sym.control.closed_loop.CL_OUTPUTS``; every one by default,
+a subset with ``Simulator(outputs=...)``), CSV with unit-bearing headers, and the summary of
+``hera-sym sim --json`` (of a simulator with every output).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
                    "disable_internal_warnings": True}
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes its start
+START_NOTE = "the start is not quiet"  # how that note begins
 # the outputs a run's own checks read (the failure scan, phase ends, the start note)
 SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff", "sigma_vmin", "sigma_vmax",
                 "V_min", "V_max", "accel_c", "accel_c_raw")
@@ -96,13 +100,16 @@ class SimulationResult:
         """This run followed by ``more``, a run started from this one's last state (its time
         counted from this one's end; its first point, this one's last, is not repeated)."""
         t0 = self.t[-1]
+        error = more.error and f"{more.error} (the time counted from the continuation at " \
+            f"t = {t0:.1f} s)"
         return replace(
             self, t=np.concatenate([self.t, t0 + more.t[1:]]),
             x=np.concatenate([self.x, more.x[1:]]),
             y={n: np.concatenate([v, more.y[n][1:]]) for n, v in self.y.items()},
             setpoints=np.concatenate([self.setpoints, more.setpoints[1:]]),
-            phase=np.concatenate([self.phase, more.phase[1:]]), error=more.error,
-            notes=self.notes + more.notes, wall_time_s=self.wall_time_s + more.wall_time_s)
+            phase=np.concatenate([self.phase, more.phase[1:]]), error=error,
+            notes=self.notes + [n for n in more.notes if not n.startswith(START_NOTE)],
+            wall_time_s=self.wall_time_s + more.wall_time_s)
 
     def state(self, name):
         """Time history of one closed-loop state (by name, ``CL_STATES``)."""
@@ -354,7 +361,7 @@ class Simulator:
         for key, what, limit in (("sigma_vmin", "low-speed", "V_min"),
                                  ("sigma_vmax", "high-speed", "V_max")):
             if y0[key] >= START_ACTIVE:
-                out.append(f"the start is not quiet: at t = 0 the {what} protection is active "
+                out.append(f"{START_NOTE}: at t = 0 the {what} protection is active "
                            f"({key} = {y0[key]:.2f} at V/{limit} = {y0['V'] / y0[limit]:.3f}) "
                            f"and commands (Vdot/g) {y0['accel_c'] - y0['accel_c_raw']:+.3f} "
                            "beyond the setpoint's")
