@@ -599,3 +599,29 @@ def test_controller_flag_changes_the_runs_and_guards_resume(tmp_path, capsys):
                         str(slow)]) == 2
     err = capsys.readouterr().err
     assert "\n" not in err.strip()
+
+
+def test_a_run_whose_extension_fails_is_kept_unsettled_not_failed(tmp_path, monkeypatch):
+    """The settling extension of a run that ended unsettled cannot go on (here: every
+    continuation is made to fail): the record keeps the run as it was, unsettled, with the
+    reason, and is not a failed run."""
+    path = tmp_path / "heavy.toml"
+    path.write_text(HEAVY.format(extension=1800.0))
+    camp = load_campaign(path)
+    r = mc.runner(None)
+    setup = mc.run_setup(camp, load_controller(DEFAULT_DATASET, camp.controller))
+    real = r.sim.run
+
+    def failing_continuation(scenario, *a, **k):
+        res = real(scenario, *a, **k)
+        if scenario.name.endswith("-continued"):
+            res.error = "stopped at t = 12.0 s (h = 1 m, V = 1 m/s, phase 1): made to fail"
+        return res
+    monkeypatch.setattr(r.sim, "run", failing_continuation)
+    recs = [r.run(setup, mc.draw_sample(camp, i)) for i in range(4)]
+    stopped = [x for x in recs if x.get("extension_stopped")]
+    assert stopped, "no run needed an extension"
+    for x in stopped:
+        assert not x.get("error") and x["observables"]["settled"] is False
+        assert x["observables"]["extended_s"] == 0.0 and "made to fail" in x["extension_stopped"]
+        assert mc.record_problem(x) is None
