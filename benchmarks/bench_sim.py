@@ -56,15 +56,17 @@ if str(HERE) not in sys.path:
 
 from timing import median_time, report, verdict  # noqa: E402
 
-from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
-from hera_sym.model.plant import Aircraft  # noqa: E402
+from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, ClosedLoop  # noqa: E402
+from hera_sym.control.parameters import CONTROLLER  # noqa: E402
+from hera_sym.model.plant import PARAMS, Aircraft  # noqa: E402
 from hera_sym.sim.scenarios import load_scenario, shipped_scenarios  # noqa: E402
-from hera_sym.sim.simulator import Simulator, simulator  # noqa: E402
+from hera_sym.sim.simulator import SIM_PARAMS, Simulator, _Buffered, simulator  # noqa: E402
 
 REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
 MISSION_TARGET_S = 0.1
 BUILD_TARGET_S = 3.0
 RATIO_TARGET = 20.0
+FLOOR_TARGET = 1.5  # a run within this factor of its evaluation counts x their unit costs
 JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
 
 
@@ -262,11 +264,11 @@ def bench_build(ac):
 def _breakdown(sim, scenario, c):
     """Where one run's time goes: integrator calls, the output-and-query map, the rest (trim
     and Python), by wrapping the simulator's numpy-buffered calls (the integrators it takes
-    from ``_integrator(n)`` and the ``_outputs`` map)."""
+    from ``_integrator(n)`` and the output maps of ``_output_map(n)``)."""
     acc = {"integrate": 0.0, "outputs": 0.0}
     calls = {"n": 0}
-    if not (hasattr(sim, "_integrator") and hasattr(sim, "_outputs")):
-        print("  breakdown skipped: the simulator has no _integrator/_outputs calls",
+    if not (hasattr(sim, "_integrator") and hasattr(sim, "_output_map")):
+        print("  breakdown skipped: the simulator has no _integrator/_output_map calls",
               flush=True)
         return
 
@@ -279,16 +281,15 @@ def _breakdown(sim, scenario, c):
             return out
         return call
 
-    integrator, outputs = sim._integrator, sim._outputs
+    integrator, output_map = sim._integrator, sim._output_map
     try:
         sim._integrator = lambda n: timed("integrate", integrator(n))
-        sim._outputs = timed("outputs", outputs)
+        sim._output_map = lambda n: timed("outputs", output_map(n))
         t0 = time.perf_counter()
         sim.run(scenario, c)
         total = time.perf_counter() - t0
     finally:
-        del sim._integrator  # back to the method
-        sim._outputs = outputs
+        del sim._integrator, sim._output_map  # back to the methods
     rest = total - sum(acc.values())
     print(f"  breakdown of one {scenario.name} run ({total * 1e3:.0f} ms): CVODES "
           f"{acc['integrate'] * 1e3:.0f} ms in {calls['n']} calls, outputs and table queries "
@@ -296,11 +297,84 @@ def _breakdown(sim, scenario, c):
           f"(compiled: {sim.compiled})", flush=True)
 
 
+def _per_call(fn, inputs, repeat=2000):
+    """Median wall time [s] of one call of the casadi Function ``fn`` on ``inputs`` (numpy,
+    by name), through its numpy buffer as the simulator calls it."""
+    buf = _Buffered(fn, tuple(inputs), tuple(fn.name_out()))
+    for _ in range(20):
+        buf(**inputs)
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(repeat // 5):
+            buf(**inputs)
+        times.append((time.perf_counter() - t0) / (repeat // 5))
+    return statistics.median(times)
+
+
+def unit_costs(sim, sc, c):
+    """Cost [s] of one right-hand side, one Jacobian and one output point of the compiled
+    closed loop, at the scenario's start (None where the simulator is not compiled)."""
+    if not sim.compiled:
+        return None
+    x0, op = sim.initial_state(sc.speed_mps, sc.altitude_m, sim.cl.aircraft.default_mass()
+                               if sc.mass_kg is None else sc.mass_kg, c)
+    r = sim._setpoint(sc.phases[0])
+    pp = SIM_PARAMS.pack({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
+                          **PARAMS.unpack(op.p), "span": 1.0})
+    dae = ca.external("cl_dae", sim.libraries[0])
+    jac = ca.external("jac_cl_dae", sim.libraries[0])
+    args = {"t": np.zeros(1), "x": x0, "z": np.zeros(0), "p": pp, "u": np.zeros(0)}
+    jargs = {**args, **{n: np.zeros(jac.size_in(n)[::-1]) for n in jac.name_in()
+                        if n not in args}}
+    point = {"x": x0, "r": r, "c": c, "p": op.p}
+    return {"rhs": _per_call(dae, args), "jac": _per_call(jac, jargs, repeat=500),
+            "output": _per_call(sim.outputs, {k: np.repeat(np.reshape(v, (-1, 1)), sim.m,
+                                                           axis=1) for k, v in point.items()},
+                                repeat=40) / sim.m}
+
+
+def floor_analysis(sim, sc, c, t_run, costs):
+    """Counts of one run (right-hand sides, Jacobians, output points, from CVODES' own
+    statistics) times the unit costs against the run's measured time ``t_run`` [s]."""
+    counts = {"rhs": 0, "jac": 0, "output": 0, "steps": 0}
+    integrator, output_map = sim._integrator, sim._output_map
+
+    def counted(n):
+        f = integrator(n).fun
+
+        def call(x0, p):
+            xf = np.array(f(x0=x0, p=p)["xf"])
+            st = f.stats()
+            counts["rhs"] += st["n_call_daeF"]
+            counts["jac"] += st["n_call_jacF"]
+            counts["steps"] += st["nsteps"]
+            return (xf,)
+        return call
+
+    def counted_outputs(n):
+        counts["output"] += n
+        return output_map(n)
+
+    try:
+        sim._integrator, sim._output_map = counted, counted_outputs
+        sim.run(sc, c)
+    finally:
+        del sim._integrator, sim._output_map  # back to the methods
+    floor = sum(counts[k] * costs[k] for k in ("rhs", "jac", "output"))
+    print(f"  floor of one {sc.name} run: {counts['steps']} steps, {counts['rhs']} right-hand "
+          f"sides x {costs['rhs'] * 1e6:.1f} us + {counts['jac']} Jacobians x "
+          f"{costs['jac'] * 1e6:.1f} us + {counts['output']} output points x "
+          f"{costs['output'] * 1e6:.2f} us = {floor * 1e3:.1f} ms; the run took "
+          f"{t_run * 1e3:.1f} ms ({t_run / floor:.2f}x the floor; target <= 1.5x)", flush=True)
+    return t_run / floor
+
+
 def bench_runs(sim, c, jsb, traj):
     names = ["mission"] + [n for n in shipped_scenarios() if n != "mission"]
     print(f"-- runs after the build: hera median of {REPEAT}; scipy replay (LSODA, BDF, exact "
           f"Jacobian); JSBSim DHC6 at its default rate", flush=True)
-    rows, ok = [], {}
+    rows, ok, over = [], {}, {}
     p = sim.cl.params.defaults
     for name in names:
         sc = load_scenario(name)
@@ -347,6 +421,9 @@ def bench_runs(sim, c, jsb, traj):
             ok["mission"] = verdict("mission after the build, every output", t_full,
                                     MISSION_TARGET_S, unit="s")
             _breakdown(sim, sc, c)
+        costs = unit_costs(sim, sc, c)
+        if costs is not None:
+            over[name] = floor_analysis(sim, sc, c, t_full, costs)
         rows.append((name, t_sim, t_hera, peers))
     print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
           "ratio >= "
@@ -367,6 +444,11 @@ def bench_runs(sim, c, jsb, traj):
               f"{worst:.1f}x, mission {rows[0][3].get(k, float('nan')) / rows[0][2]:.1f}x   "
               f"{'PASS' if good else 'FAIL'}", flush=True)
         ok[k] = good
+    if over:
+        worst = max(over, key=over.get)
+        ok["floor"] = over[worst] <= FLOOR_TARGET
+        print(f"  target run time <= {FLOOR_TARGET:g}x counts x costs: worst {over[worst]:.2f}x "
+              f"({worst})   {'PASS' if ok['floor'] else 'FAIL'}", flush=True)
     return ok
 
 

@@ -223,8 +223,10 @@ class Simulator:
             point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
                                 ["x", "r", "c", "p"], ["y", "q"])
         self.compiled = libs is not None
+        self.libraries = libs  # (ODE + Jacobian library, outputs library) paths, or None
         self._integrators = {}  # output points per call -> integrator (see _integrator)
         self.integrator = self._integrator(self.m).fun
+        self._point_fn, self._short_outputs = point, {}
         self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
         # numpy in, numpy out (Function.buffer): no DM is built per call
         self._outputs = _Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
@@ -305,6 +307,9 @@ class Simulator:
             phase = scenario.phases[k]
             r = self._setpoint(phase)
             n = min(self.m, n_total - done)  # the last chunk ends at the run's end
+            if phase.until == "time" and k < len(scenario.phases) - 1:  # ... a phase at its end
+                left = math.ceil((phase_start + phase.duration_s - t) / dt - 1e-9)
+                n = min(n, max(left, 1))
             span = n * dt
             try:
                 (xf,) = self._integrator(n)(x0=x, p=SIM_PARAMS.pack({
@@ -374,13 +379,17 @@ class Simulator:
                                "track_vy": 1.0 if phase.track_vy else 0.0})
 
     def _eval_outputs(self, xf, r, c, p):
-        """Outputs [ny, n] and table queries [nq, n] at the n <= m columns of ``xf`` (a short
-        chunk is padded with its last column for the m-point function)."""
-        n = xf.shape[1]
-        if n < self.m:
-            xf = np.concatenate([xf, np.repeat(xf[:, -1:], self.m - n, axis=1)], axis=1)
-        y, q = self._outputs(x=xf, r=r, c=c, p=p)
-        return y[:, :n], q[:, :n]
+        """Outputs [ny, n] and table queries [nq, n] at the n <= m columns of ``xf``."""
+        return self._output_map(xf.shape[1])(x=xf, r=r, c=c, p=p)
+
+    def _output_map(self, n):
+        """The outputs mapped over ``n`` points (built once per n, as the integrators)."""
+        if n == self.m:
+            return self._outputs
+        if n not in self._short_outputs:
+            self._short_outputs[n] = _Buffered(self._point_fn.map(n), ("x", "r", "c", "p"),
+                                               ("y", "q"))
+        return self._short_outputs[n]
 
     @staticmethod
     def _h(x):
