@@ -26,11 +26,21 @@ import casadi as ca
 import numpy as np
 
 from hera_sym.control import envelope_schedule as es
-from hera_sym.control.commands import COMMAND_OUTPUTS, normalized_commands
+from hera_sym.control.commands import (
+    COMMAND_MEASUREMENTS,
+    COMMAND_OUTPUTS,
+    COMMAND_PARAMETERS,
+    normalized_commands,
+)
 from hera_sym.control.gain_schedule import load_gain_schedule
-from hera_sym.control.inner_loops import INNER_LOOP_OUTPUTS, inner_loops
+from hera_sym.control.inner_loops import (
+    INNER_LOOP_MEASUREMENTS,
+    INNER_LOOP_OUTPUTS,
+    INNER_LOOP_PARAMETERS,
+    inner_loops,
+)
 from hera_sym.control.parameters import CONTROLLER, load_controller
-from hera_sym.control.tecs import TECS_OUTPUTS, tecs_core
+from hera_sym.control.tecs import TECS_MEASUREMENTS, TECS_OUTPUTS, TECS_PARAMETERS, tecs_core
 from hera_sym.core.caching import built_once
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
@@ -128,20 +138,27 @@ def closed_loop_expressions(ac, envelope, gains, x, r, c, p):
     x_act = ACTUATED_STATES.vertcat({k: xs[k] for k in ACTUATED_STATES.names})
     # the plant at the actuator positions (actuators are states: no algebraic loop)
     xdot_plant, out = airframe_expressions(ac, x_act, p)
-    meas = {k: out[k] for k in ("V", "h", "mass", "h_dot", "V_dot", "theta", "q", "thrust")}
-    cmd = normalized_commands(cs, rs, meas, envelope)
-    limits = thrust_limits(ac, meas["V"], meas["h"], sound_speed(meas["h"]), p)
-    core_rates, core = tecs_core(cs, cmd, meas, xs, limits)
-    loop_rates, loop = inner_loops(cs, ac.const, gains, meas, core, xs)
+
+    def reads(measurements, parameters):  # a block's declared inputs, by name
+        return ({n: out[n] for n in measurements.names},
+                {n: cs[n] for n in parameters.names})
+
+    m_cmd, c_cmd = reads(COMMAND_MEASUREMENTS, COMMAND_PARAMETERS)
+    cmd = normalized_commands(c_cmd, rs, m_cmd, envelope)
+    limits = thrust_limits(ac, out["V"], out["h"], sound_speed(out["h"]), p)
+    m_tecs, c_tecs = reads(TECS_MEASUREMENTS, TECS_PARAMETERS)
+    core_rates, core = tecs_core(c_tecs, cmd, m_tecs, xs, limits)
+    m_loop, c_loop = reads(INNER_LOOP_MEASUREMENTS, INNER_LOOP_PARAMETERS)
+    loop_rates, loop = inner_loops(c_loop, ac.const, gains, m_loop, core, xs)
     act_rates, targets = actuator_rates(
         ac.const, {k: out[k] for k in ACTUATORS.names},
         {"delta_e_cmd": loop["delta_e_cmd"], "delta_T_cmd": loop["delta_T_cmd"]})
     xdot = ca.vertcat(xdot_plant, ACTUATORS.vertcat(act_rates),
                       INTEGRATORS.vertcat({**core_rates, **loop_rates}))
-    v_s = envelope.stall_speed(meas["h"], meas["mass"])
+    v_s = envelope.stall_speed(out["h"], out["mass"])
     y = {**out, **targets, **cmd, **core, **loop,
-         "V_S": v_s, "speed_ratio_stall": meas["V"] / v_s,
-         "V_y": envelope.best_climb_speed(meas["h"], meas["mass"])}
+         "V_S": v_s, "speed_ratio_stall": out["V"] / v_s,
+         "V_y": envelope.best_climb_speed(out["h"], out["mass"])}
     return xdot, y
 
 

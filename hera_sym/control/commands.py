@@ -32,14 +32,23 @@ from __future__ import annotations
 
 import casadi as ca
 
+from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp, smooth_clip, smooth_max, step
 from hera_sym.model.atmosphere import G0
+from hera_sym.model.plant import OUTPUTS
 
 ALTITUDE_WIDTH = 1.0  # [m] smoothing of the altitude floor and of max(eps_h, 0)
 ACCEL_WIDTH = 1e-3  # [-] smoothing of the (Vdot/g)_c limit
 RATE_WIDTH = 0.05  # [m/s] smoothing of the descent-rate limit
 
+# what the commands generator reads: the plant's measurements and the controller parameters, by name
+COMMAND_MEASUREMENTS = OUTPUTS.subset(("V", "h", "mass"), "meas_commands")
+COMMAND_PARAMETERS = CONTROLLER.subset(
+    ("K", "V_max_offset", "V_min_offset", "accel_command_limit", "angle_width", "dV_max",
+     "dV_min", "descent_limit_altitude", "descent_rate_max", "descent_rate_min",
+     "gamma_c_min", "k_V", "min_altitude", "overspeed_recovery", "stall_recovery"),
+    "c_commands")
 COMMAND_OUTPUTS = NamedVector("y_cmd", [  # outputs of normalized_commands
     Signal("gamma_c", "rad", description="flight-path command after the protection and limits"),
     Signal("accel_c", "-", description="(Vdot/g) command after the protection"),

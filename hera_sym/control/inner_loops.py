@@ -20,13 +20,20 @@ from __future__ import annotations
 
 import math
 
+from hera_sym.control.parameters import CONTROLLER
 from hera_sym.control.tecs import windup_factor
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import step
+from hera_sym.model.plant import OUTPUTS
 
 PITCH_ERROR_WIDTH = 1e-4  # [rad/s] anti-windup direction test on the pitch integrator rate
 THRUST_ERROR_WIDTH = 1e-5  # [1/s] anti-windup direction test on the throttle integrator rate
 
+# what the inner loops reads: the plant's measurements and the controller parameters, by name
+INNER_LOOP_MEASUREMENTS = OUTPUTS.subset(("V", "h", "q", "theta", "thrust"), "meas_inner_loops")
+INNER_LOOP_PARAMETERS = CONTROLLER.subset(
+    ("elevator_width", "throttle_width"),
+    "c_inner_loops")
 INNER_LOOP_OUTPUTS = NamedVector("y_inner", [  # outputs of inner_loops
     Signal("delta_e_cmd", "rad", description="elevator command"),
     Signal("delta_T_cmd", "-", description="throttle command"),

@@ -45,15 +45,23 @@ the fastest climb).
 
 from __future__ import annotations
 
+from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp, smooth_clip, step
 from hera_sym.model.atmosphere import G0
+from hera_sym.model.plant import OUTPUTS
 
 AW_OFFSET = 3.0  # [widths] where past a limit an integrator stops winding up
 AW_TIME = 2.0  # [s] back-calculation time constant beyond the margins below
 AW_THRUST_MARGIN = 0.15  # [-] of the thrust range (T_max - T_idle) past a thrust limit
 AW_ANGLE_MARGIN = 0.035  # [rad] (2 deg) past a pitch-command limit
 
+# what the TECS core reads: the plant's measurements and the controller parameters, by name
+TECS_MEASUREMENTS = OUTPUTS.subset(("V", "V_dot", "h_dot", "mass"), "meas_tecs")
+TECS_PARAMETERS = CONTROLLER.subset(
+    ("K_TI", "K_TP", "angle_width", "caa_width", "energy_rate_width", "theta_c_max",
+     "theta_c_min", "thrust_width"),
+    "c_tecs")
 TECS_OUTPUTS = NamedVector("y_tecs", [  # outputs of tecs_core
     Signal("T_c", "N", description="thrust command (saturated at T_idle and T_max)"),
     Signal("T_c_raw", "N", description="thrust command before its saturation"),
