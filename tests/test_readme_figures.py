@@ -47,3 +47,18 @@ def test_the_tuning_blocks_in_the_readme_are_the_shipped_tunings():
                           report.VALIDATION)
     assert moved == text, "the tuning or its validation moved: run make readme"
     assert_quoted(sentence)
+
+
+def test_the_demo_lines_the_readme_shows_are_the_measured_ones(ac):
+    """The README's excerpt of ``make demo``: trim rows, the envelope line, the mission line."""
+    from readme import assert_quoted
+
+    from hera_sym.analysis.envelope import envelope
+    from hera_sym.cli.demo import envelope_line, mission_line, trim_row
+    from hera_sym.sim.scenarios import load_scenario
+
+    mass = ac.default_mass()
+    for v, h in ((80.0, 0.0), (140.0, 6000.0), (120.0, 8000.0)):
+        assert_quoted(trim_row(ac, v, h, mass))
+    assert_quoted(envelope_line(envelope(ac, mass)))
+    assert_quoted(mission_line(simulator(ac).run(load_scenario("mission")).summary()))

@@ -43,17 +43,9 @@ def main(argv=None):
           f"{'[kN]':>7} {'[kg/h]':>6} {'[kg/h]':>5} {'[r/s]':>6} {'[-]':>7} {'[s]':>6} "
           f"{'[-]':>7}")
     for v, h in POINTS:
-        op = trim(ac, speed=v, altitude=h, mass=args.mass)
-        sp, ph = modes(matrices(ac, op.x, op.u, op.p)[0])
-        o = op.outputs
-        print(f"{v:6.0f} {h:6.0f} {math.degrees(op.alpha):6.2f} {math.degrees(op.elevator):6.2f} "
-              f"{op.throttle:5.3f} {o['Phi']:5.3f} {o['thrust'] / 1e3:7.2f} "
-              f"{o['mdot_ker'] * 3600:6.1f} {o['mdot_h2'] * 3600:5.1f} {sp.wn_radps:6.3f} "
-              f"{sp.zeta:7.3f} {ph.period_s:6.1f} {ph.zeta:7.3f}")
+        print(trim_row(ac, v, h, args.mass))
     env = envelope(ac, args.mass)
-    print(f"stall speed at sea level {env.stall_speed[0]:.1f} m/s, best climb speed "
-          f"{env.best_climb_speed[0]:.1f} m/s ({env.max_roc[0]:.1f} m/s), service ceiling "
-          f"{env.service_ceiling.value:.0f} m, absolute ceiling {env.absolute_ceiling.value:.0f} m")
+    print(envelope_line(env))
     args.out.mkdir(parents=True, exist_ok=True)
     f1 = args.out / "trim_curves.png"
     trim_curves_figure(ac, np.arange(60.0, 180.0, 2.0), [0.0, 3000.0, 6000.0, 8000.0],
@@ -67,17 +59,40 @@ def main(argv=None):
     return 0
 
 
+def trim_row(ac, v, h, mass):
+    """The demo's trim-table row at speed ``v`` [m/s], altitude ``h`` [m], ``mass`` [kg]."""
+    op = trim(ac, speed=v, altitude=h, mass=mass)
+    sp, ph = modes(matrices(ac, op.x, op.u, op.p)[0])
+    o = op.outputs
+    return (f"{v:6.0f} {h:6.0f} {math.degrees(op.alpha):6.2f} {math.degrees(op.elevator):6.2f} "
+            f"{op.throttle:5.3f} {o['Phi']:5.3f} {o['thrust'] / 1e3:7.2f} "
+            f"{o['mdot_ker'] * 3600:6.1f} {o['mdot_h2'] * 3600:5.1f} {sp.wn_radps:6.3f} "
+            f"{sp.zeta:7.3f} {ph.period_s:6.1f} {ph.zeta:7.3f}")
+
+
+def envelope_line(env):
+    """The demo's envelope line (:func:`hera_sym.analysis.envelope.envelope` result)."""
+    return (f"stall speed at sea level {env.stall_speed[0]:.1f} m/s, best climb speed "
+            f"{env.best_climb_speed[0]:.1f} m/s ({env.max_roc[0]:.1f} m/s), service ceiling "
+            f"{env.service_ceiling.value:.0f} m, absolute ceiling "
+            f"{env.absolute_ceiling.value:.0f} m")
+
+
+def mission_line(s):
+    """The demo's mission line from a run's summary (:meth:`SimulationResult.summary`)."""
+    return (f"mission (Table 2): {s['duration_s']:.0f} s, {s['range_km']:.0f} km, "
+            f"{s['fuel_kerosene_kg']:.0f} kg kerosene + {s['fuel_h2_kg']:.1f} kg H2, "
+            f"hybridization {s['hybridization_mean']:.3f} (thrust not saturated), min V/V_S "
+            f"{s['min_speed_ratio_stall']:.2f}, SoECP {s['soecp_time_s']:.0f} s, PoECP "
+            f"{s['poecp_time_s']:.0f} s, {s['nonsmooth_ops']} non-smooth operations")
+
+
 def _mission(ac, env, out):
     """Fly the reference mission, print its summary, write its figures (list of paths)."""
     sim = simulator(ac)
     c = sim.controller()
     res = sim.run(load_scenario("mission"), c)
-    s = res.summary()
-    print(f"mission (Table 2): {s['duration_s']:.0f} s, {s['range_km']:.0f} km, "
-          f"{s['fuel_kerosene_kg']:.0f} kg kerosene + {s['fuel_h2_kg']:.1f} kg H2, "
-          f"hybridization {s['hybridization_mean']:.3f} (thrust not saturated), min V/V_S "
-          f"{s['min_speed_ratio_stall']:.2f}, SoECP {s['soecp_time_s']:.0f} s, PoECP "
-          f"{s['poecp_time_s']:.0f} s, {s['nonsmooth_ops']} non-smooth operations")
+    print(mission_line(res.summary()))
     if res.error:
         print(f"mission stopped early: {res.error}")
     path = out / "mission.csv"
