@@ -48,6 +48,7 @@ from pathlib import Path
 
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import deferred, raise_pending
+from hera_sym.core.workers import process_exists
 
 MANIFEST = ".hera-output.json"  # in every folder staged_folder writes: {"written_by", "files"}
 # files a file browser leaves in any folder it shows: not the user's data, replaced with the set
@@ -85,7 +86,7 @@ def remove_stale_temporaries(parent, name):
     for path in entries:
         rest = path.name[len(f".{name}.{host}-"):]
         pid = rest.split(".", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid() or _process_alive(int(pid)):
+        if not pid.isdigit() or int(pid) == os.getpid() or process_exists(int(pid)):
             continue
         target = Path(parent) / name
         if path.suffix == ".old" and (path / "set").is_dir() and not target.exists():
@@ -96,16 +97,6 @@ def remove_stale_temporaries(parent, name):
             path.unlink(missing_ok=True)
         removed.append(path)
     return removed
-
-
-def _process_alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        return True
-    return True
 
 
 def _temporary_folder(parent, name):

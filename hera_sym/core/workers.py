@@ -25,13 +25,15 @@ EXIT_PARENT_GONE = 75  # a worker's exit status when its parent died (EX_TEMPFAI
 POLL_S = 0.25  # the poll interval where the system has no process descriptors [s]
 
 
-def _alive(pid):
+def process_exists(pid):
+    """True while a process ``pid`` exists (also one of another user: the id may have been
+    taken again, so a caller that must not act on a live process treats it as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except PermissionError:  # exists, owned by another user (the id was reused)
-        return False
+    except PermissionError:
+        return True
     return True
 
 
@@ -44,7 +46,7 @@ def exit_with(pid):
     except ProcessLookupError:
         os._exit(EXIT_PARENT_GONE)
     except (AttributeError, OSError):  # no pidfd on this system: poll
-        if not _alive(pid):
+        if not process_exists(pid):
             os._exit(EXIT_PARENT_GONE)
 
     def watch():
@@ -54,7 +56,7 @@ def exit_with(pid):
             while not poller.poll():
                 pass
         else:
-            while _alive(pid):
+            while process_exists(pid):
                 time.sleep(POLL_S)
         os._exit(EXIT_PARENT_GONE)
 
