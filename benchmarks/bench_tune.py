@@ -8,14 +8,18 @@ What is timed
 -------------
 * the set-up: :class:`hera_sym.optimize.tecs_tuner.TuningProblem` for the shipped ``tecs-core``
   training set (trims, bumpless starts, the phase integrator and the cost graph);
-* one cost evaluation (every scenario simulated once, the cost as quadratures);
-* one cost and exact gradient from the integrator's adjoint sensitivities and from its
-  forward sensitivities (n = 3 tuned parameters: K, K_TP, K_TI);
+* one cost evaluation (every scenario simulated once, the cost as quadratures) and one cost
+  and exact gradient from the integrator's adjoint sensitivities, as ``hera-sym tune`` runs
+  them (the phase compiled, the scenarios on the machine's cores), against the same on
+  CasADi's virtual machine on one thread (how they ran before, measured in the same run);
+  the forward sensitivities (n = 3 tuned parameters: K, K_TP, K_TI; on the VM);
 * peers, the same cost by finite differences: forward (n + 1 simulations of the set) and
   central (2n); the gradients are compared (relative error per parameter); then the same
   with every tunable parameter (n = 10: the TECS core and the protection's shape);
 * the whole tuning run (:func:`hera_sym.optimize.tecs_tuner.tune`, L-BFGS-B to convergence, at most
   30 iterations), once: its wall time, iterations and evaluations.
+
+Targets: cost and adjoint gradient within 3x one cost; the whole tuning run within 15 s.
 
 ``HERA_BENCH_REPEAT`` (default 3) sets the repeats of each evaluation; ``HERA_BENCH_TUNE=0``
 skips the whole tuning run.
@@ -29,9 +33,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from timing import median_time, report  # noqa: E402
+from timing import median_time, report, verdict  # noqa: E402
 
 from hera_sym.model.plant import Aircraft  # noqa: E402
+from hera_sym.optimize.tecs_cost import TrainingCost  # noqa: E402
 from hera_sym.optimize.tecs_tuner import TUNABLE, TuningProblem, load_training_set, tune  # noqa: E402
 
 
@@ -49,9 +54,22 @@ def main():
           f"per cost, n = {n} parameters ({', '.join(pb.names)})", flush=True)
     pb.gradient(th, "adjoint")  # the derivative integrators are built at the first call
     pb.gradient(th, "forward")
+    vm = TrainingCost(pb.cl, pb.cost_data, pb.names, compiled=False, threads=1)
+    vm.adjoint(th, pb.c)
     t_cost = median_time(lambda: pb.value(th), repeat)
-    report("cost (one simulation of the set)", t_cost, unit="s")
+    t_cost_vm = median_time(lambda: vm.evaluate(th, pb.c), repeat)
+    threads = len(pb.cost.groups)
+    report(f"cost (one simulation of the set), {threads} threads", t_cost,
+           "VM, one thread", t_cost_vm, unit="s")
     t_adj = median_time(lambda: pb.gradient(th, "adjoint"), repeat)
+    t_adj_vm = median_time(lambda: vm.adjoint(th, pb.c), repeat)
+    report(f"cost + adjoint gradient, {threads} threads", t_adj, "VM, one thread", t_adj_vm,
+           unit="s")
+    print(f"  cost + adjoint gradient / cost: VM, one thread {t_adj_vm / t_cost_vm:.1f}x",
+          flush=True)
+    ratio_ok = t_adj / t_cost <= 3.0
+    print(f"  target cost + adjoint gradient <= 3x one cost: {t_adj / t_cost:.1f}x   "
+          f"{'PASS' if ratio_ok else 'FAIL'}", flush=True)
     t_fwd = median_time(lambda: pb.gradient(th, "forward"), repeat)
     t_fd1 = median_time(lambda: pb.fd_gradient(th, central=False), repeat)
     t_fd2 = median_time(lambda: pb.fd_gradient(th, central=True), repeat)
@@ -82,6 +100,7 @@ def main():
     if os.environ.get("HERA_BENCH_TUNE", "1") == "0":
         return
     res = tune(pb, max_iter=30)
+    tune_ok = verdict("whole tuning run", res.wall_time_s, 15.0, unit="s")
     print(f"whole tuning run: {res.wall_time_s:.1f} s, {res.iterations} iterations, "
           f"{res.evaluations} cost+gradient evaluations ({res.status}); cost "
           f"{res.before.total:.4f} -> {res.after.total:.4f}; "
@@ -90,6 +109,8 @@ def main():
     per = res.wall_time_s / max(res.evaluations, 1)
     print(f"  per evaluation {per:.2f} s; the same iterations with central FD gradients "
           f"would take about {res.evaluations * t_fd2:.0f} s", flush=True)
+    print(f"targets: {int(ratio_ok) + int(tune_ok)} pass, {2 - int(ratio_ok) - int(tune_ok)} "
+          "fail", flush=True)
 
 
 if __name__ == "__main__":

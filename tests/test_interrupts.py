@@ -264,3 +264,27 @@ def test_tune_from_python_is_interruptible_in_cvodes(ac, monkeypatch, tmp_path):
     with pytest.raises(KeyboardInterrupt):
         tecs_tuner.tune(problem, max_iter=3)
     assert len(calls) == 2
+
+
+def test_a_signal_while_the_tuner_computes_on_threads_stops_it(ac):
+    """Ctrl-C while the scenarios run on two threads (sent from inside one scenario's
+    evaluation, on a worker thread, so it always lands mid-work): the main thread raises the
+    interrupt, and no worker thread is left behind."""
+    import threading
+
+    from hera_sym.optimize.tecs_tuner import TuningProblem, load_training_set
+
+    pb = TuningProblem(ac, load_training_set())
+    assert len(pb.cost.groups) == 2
+    busy = pb.cost.scenarios[pb.cost.groups[1][0]]
+    real = busy.adjoint
+
+    def signalling(theta, c):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(theta, c)
+
+    busy.adjoint = signalling
+    before = threading.active_count()
+    with pytest.raises(KeyboardInterrupt), interrupts.guard():
+        pb.gradient(pb.theta0)
+    assert threading.active_count() == before

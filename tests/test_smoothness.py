@@ -11,7 +11,7 @@ import pytest
 from graph_check import nonsmooth_operations
 
 from hera_sym.control.closed_loop import closed_loop
-from hera_sym.optimize.tecs_cost import COST_SETTINGS, cost_integrands
+from hera_sym.optimize.tecs_cost import COST_SETTINGS, compiled_phase_functions, cost_integrands
 from hera_sym.sim.simulator import simulator
 
 
@@ -34,6 +34,15 @@ def test_the_compiled_closed_loop_is_generated_from_smooth_functions(ac):
     sim = simulator(ac)
     funs = sim.generated_functions()
     assert [f.name() for f in funs] == ["cl_dae", "jac_cl_dae", "sim_point"]
+    for f in funs:
+        assert nonsmooth_operations(f) == [], f.name()
+
+
+def test_the_compiled_tuning_phase_is_generated_from_smooth_functions(ac):
+    """The tuner's library: the phase's dae with the cost integrands, its Jacobian (d/dx) and
+    its reverse derivative (the adjoint's right-hand side)."""
+    funs = compiled_phase_functions(closed_loop(ac))
+    assert [f.name() for f in funs] == ["tuning_dae", "jac_tuning_dae", "adj1_tuning_dae"]
     for f in funs:
         assert nonsmooth_operations(f) == [], f.name()
 

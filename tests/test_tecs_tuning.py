@@ -12,6 +12,7 @@ from hera_sym.cli.main import main
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.model.plant import Aircraft
+from hera_sym.optimize.tecs_cost import TrainingCost, balanced
 from hera_sym.optimize.tecs_tuner import (
     TUNABLE,
     TuningProblem,
@@ -131,11 +132,58 @@ def test_gradient_matches_central_differences(ac, tmp_path):
     j_adj, g_adj = pb.gradient(pb.theta0, "adjoint")
     j_fwd, g_fwd = pb.gradient(pb.theta0, "forward")
     fd = pb.fd_gradient(pb.theta0, rel_step=1e-3)
+    # the cost and the adjoint run compiled, the forward sensitivities on CasADi's VM: the same
+    # arithmetic to rounding, in another order
     assert j_adj == pytest.approx(ev.total, rel=1e-12) and j_fwd == pytest.approx(ev.total,
-                                                                                   rel=1e-12)
+                                                                                   rel=1e-9)
     for g in (g_adj, g_fwd):
         rel = np.abs(g - fd) / np.abs(fd)
         assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
+
+
+def test_the_compiled_phase_gives_the_vms_cost_and_gradient(ac, tmp_path, monkeypatch):
+    """The compiled phase library (its Jacobian holds d/dx only, its reverse derivative every
+    parameter) gives the cost and the adjoint gradient of CasADi's VM, and the scenarios
+    mapped over two threads give those of one thread."""
+    ts = load_training_set(_write(tmp_path, NEAR_STALL, target=1.25))
+    names = ("K", "K_TP", "K_TI", "V_min_offset")
+    tight = {"abstol": 1e-11, "reltol": 1e-11}
+    compiled = TuningProblem(ac, ts, names, integrator_options=tight)
+    monkeypatch.setenv("HERA_JIT", "0")
+    vm = TuningProblem(ac, ts, names, integrator_options=tight)
+    assert compiled.cost.scenarios[0].integrator.oracle().class_name() == "External"
+    assert vm.cost.scenarios[0].integrator.oracle().class_name() == "SXFunction"
+    j_c, g_c = compiled.gradient(compiled.theta0)
+    j_v, g_v = vm.gradient(vm.theta0)
+    assert j_c == pytest.approx(j_v, rel=1e-8)  # the tolerance, amplified by the stall barrier
+    np.testing.assert_allclose(g_c, g_v, rtol=1e-6)
+
+
+def test_the_scenarios_run_on_threads_with_one_threads_results(ac):
+    """The shipped set on two threads (two groups of about equal simulated time; each
+    scenario with its own integrator) gives bit for bit the cost, the terms and the adjoint
+    gradient of one thread, call after call."""
+    pb = TuningProblem(ac, load_training_set())
+    threaded = TrainingCost(pb.cl, pb.cost_data, pb.names, threads=2)
+    serial = TrainingCost(pb.cl, pb.cost_data, pb.names, threads=1)
+    assert len(threaded.groups) == 2 and len(serial.groups) == 1
+    integrators = {id(s.integrator) for s in threaded.scenarios}
+    assert len(integrators) == len(threaded.scenarios)
+    reference = [serial.evaluate(pb.theta0, pb.c), serial.adjoint(pb.theta0, pb.c)]
+    for _ in range(2):
+        got = [threaded.evaluate(pb.theta0, pb.c), threaded.adjoint(pb.theta0, pb.c)]
+        for a, b in zip(got, reference, strict=True):
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_balanced_groups_share_the_load():
+    loads = [90, 90, 90, 90, 90, 90, 450, 250, 400, 500, 200, 200]
+    groups = balanced(loads, 2)
+    assert sorted(i for g in groups for i in g) == list(range(12))
+    totals = [sum(loads[i] for i in g) for g in groups]
+    assert abs(totals[0] - totals[1]) <= max(loads[i] for i in range(12) if loads[i] < 200)
+    assert balanced([5.0], 4) == [[0]]  # no empty group
 
 
 def test_tiny_tuning_lowers_cost_within_bounds_and_file_runs(ac, tmp_path, capsys,

@@ -30,11 +30,22 @@ minimum by at most ln(T/t_dwell)/k). The weights are data (the training-set file
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import casadi as ca
 import numpy as np
 
-from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETPOINTS, SPAN
+from hera_sym.control.closed_loop import (
+    CL_PARAMS,
+    CL_STATES,
+    INIT_PARAMS,
+    INTEGRATORS,
+    SETPOINTS,
+    SPAN,
+)
 from hera_sym.control.parameters import CONTROLLER
+from hera_sym.core.jit import compiled_libraries, merged, without_parameter_derivatives
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
 from hera_sym.model.actuated import ACTUATED_STATES
@@ -108,28 +119,58 @@ def cost_integrands(cl, w):
     }
 
 
-def phase_integrator(cl, options=None):
-    """CVODES integrator of one fixed-time phase with the cost as quadratures.
-
-    ``F(x0, p) -> (xf, qf)`` on the normalized time tau in [0, 1] (the phase length is the
-    parameter ``span`` [s]); ``p`` is :data:`PHASE_PARAMS` (setpoints, every controller
-    parameter, the plant's parameters, the cost settings, the length), ``qf`` the integrals
-    of :data:`QUADRATURES` [s]. Built on CasADi's virtual machine with common subexpressions
-    merged; its forward and adjoint derivatives are CVODES sensitivities.
-    """
+def phase_dae(cl):
+    """The phase's ODE and cost integrands in CVODES' dae signature (``tuning_dae``): on the
+    normalized time tau in [0, 1], ``p`` :data:`PHASE_PARAMS`, ``quad`` the integrands of
+    :data:`QUADRATURES`."""
     w, span = COST_SETTINGS.sym(), SPAN.sym()
     r, c, p = cl.r_sym, cl.c_sym, cl.p_sym
     pp = PHASE_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
                                **PARAMS.unpack(p), **COST_SETTINGS.unpack(w), "span": span})
     q = QUADRATURES.vertcat(cost_integrands(cl, w))
-    nx = cl.x_sym.shape[0]
-    both = ca.cse(span * ca.vertcat(cl.xdot_sym, q))
+    t, empty = ca.SX.sym("t"), ca.SX(0, 1)
+    return ca.Function("tuning_dae", [t, cl.x_sym, empty, pp, empty],
+                       [span * cl.xdot_sym, empty, span * q, empty],
+                       ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+
+
+def compiled_phase_functions(cl):
+    """What the compiled phase library holds, common subexpressions merged: the dae
+    ``tuning_dae``, its Jacobian ``jac_tuning_dae`` (d/dx only: the parameters' block is
+    structurally zero; CVODES' Newton iterations, forward and backward, use d/dx) and its
+    reverse derivative ``adj1_tuning_dae`` (the adjoint's right-hand side and the parameter
+    sensitivities; every parameter differentiated)."""
+    plain = phase_dae(cl)
+    jac = without_parameter_derivatives(plain, ("p",)).jacobian()
+    return merged(plain), merged(jac, "jac_tuning_dae"), merged(plain.reverse(1))
+
+
+def phase_integrator(cl, options=None, compiled=None):
+    """CVODES integrator of one fixed-time phase with the cost as quadratures.
+
+    ``F(x0, p) -> (xf, qf)`` on the normalized time tau in [0, 1] (the phase length is the
+    parameter ``span`` [s]); ``p`` is :data:`PHASE_PARAMS` (setpoints, every controller
+    parameter, the plant's parameters, the cost settings, the length), ``qf`` the integrals
+    of :data:`QUADRATURES` [s]. Compiled (:func:`compiled_phase_functions`, cached by
+    :mod:`hera_sym.core.jit`; its adjoint derivatives are CVODES backward solves) unless
+    ``compiled`` is False or ``HERA_JIT=0`` or there is no compiler; else on CasADi's virtual
+    machine with common subexpressions merged (forward and adjoint derivatives).
+    """
     opts = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000, "quad_err_con": True,
             "disable_internal_warnings": True}  # a failure is reported in one line
     opts.update(options or {})
-    return ca.integrator("tuning_phase", "cvodes",
-                         {"x": cl.x_sym, "p": pp, "ode": both[:nx], "quad": both[nx:]},
-                         0.0, 1.0, opts)
+    if compiled is None:
+        compiled = os.environ.get("HERA_JIT", "1") != "0"
+    plain = phase_dae(cl)
+    libs = None
+    if compiled:
+        def units():
+            dae, jac, adj = compiled_phase_functions(cl)
+            return {"hera_tune_adj.c": (adj,), "hera_tune_jac.c": (jac,),
+                    "hera_tune_dae.c": (dae,)}
+        libs = compiled_libraries({"phase": ("hera_tune_phase", plain, units)})
+    dae = merged(plain) if libs is None else ca.external("tuning_dae", libs["phase"])
+    return ca.integrator("tuning_phase", "cvodes", dae, 0.0, 1.0, opts)
 
 
 def scenario_terms(q, duration, weights, stall_sharpness, stall_target):
@@ -154,8 +195,29 @@ def scenario_terms(q, duration, weights, stall_sharpness, stall_target):
     return {n: terms[n] for n in TERMS}, r_min
 
 
+def balanced(loads, bins):
+    """Indices of ``loads`` in ``bins`` groups of about equal total load: the largest first,
+    each to the group with the least load so far (the longest-processing-time rule). Groups
+    are in order, each sorted; an empty group is dropped."""
+    groups, totals = [[] for _ in range(bins)], [0.0] * bins
+    for i in sorted(range(len(loads)), key=lambda i: (-loads[i], i)):
+        b = min(range(bins), key=lambda b: totals[b])
+        groups[b].append(i)
+        totals[b] += loads[i]
+    return [sorted(g) for g in groups if g]
+
+
 class TrainingCost:
-    """The training set's cost as one MX ``casadi.Function`` and its exact gradients.
+    """The training set's cost and its exact gradients, the scenarios on parallel threads.
+
+    Each scenario is one MX ``casadi.Function`` (the bumpless start, its phases, its
+    weighted terms) with an integrator of its own; the scenarios are split into ``threads``
+    groups of about equal simulated time (:func:`balanced`), evaluated on Python threads
+    (CasADi releases the interpreter while it computes), each group's scenarios one after
+    another. A scenario's numbers depend on nothing but its own calls (CVODES' adjoint memory
+    is not quite history-free: a CasADi thread map over one shared integrator gave gradients
+    that moved at 1e-6 from call to call), and the sums run in the scenarios' order, so the
+    results are the same bits on any number of threads.
 
     Parameters
     ----------
@@ -166,69 +228,151 @@ class TrainingCost:
         ``weights`` (dict of the :data:`TERMS`), ``stall_sharpness``, ``stall_target`` [-],
         ``phases``: list of (r, w, span) (setpoints, cost settings, length [s])
     names : tuned controller parameters (in this order in ``theta``)
-    integrator : optional prebuilt :func:`phase_integrator` (reused across training sets)
+    options : CVODES options of the phase integrators (tolerances)
+    compiled : compile the phase (default: unless ``HERA_JIT=0``); the forward-sensitivity
+        gradient always runs on CasADi's VM (it needs forward derivatives of the dae)
+    threads : parallel groups (default: the cores this process may use, at most the
+        scenarios)
 
-    Attributes
-    ----------
-    f : casadi.Function ``(theta, c) -> (J, J_s, terms, r_min)``: the total cost, the
-        weighted cost per scenario, the weighted terms (scenarios x :data:`TERMS`) and the
-        smooth minimum of V/V_S per scenario; ``c`` holds every controller parameter (the
-        tuned ones are replaced by ``theta``)
+    Methods return numbers: :meth:`evaluate` ``(J, J_s, terms, r_min)``, :meth:`adjoint` and
+    :meth:`forward` ``(J, grad)``; ``c`` holds every controller parameter (the tuned ones are
+    replaced by ``theta``).
     """
 
-    def __init__(self, cl, scenarios, names, integrator=None):
+    def __init__(self, cl, scenarios, names, options=None, compiled=None, threads=None):
         self.names = tuple(names)
         for n in self.names:
             if n not in CONTROLLER:
                 raise KeyError(n)
-        self.integrator = phase_integrator(cl) if integrator is None else integrator
-        start = cl.start_rootfinder()
+        self.scenarios = [_Scenario(cl, sc, self.names, options, compiled)
+                          for sc in scenarios]
+        threads = threads or len(os.sched_getaffinity(0))
+        self.groups = balanced([sc["duration"] for sc in scenarios], threads)
+
+    def _run(self, method, theta, c):
+        """``method`` of every scenario, in the scenarios' order."""
+        def group(indices):
+            return [getattr(self.scenarios[i], method)(theta, c) for i in indices]
+
+        if len(self.groups) == 1:
+            parts = [group(self.groups[0])]
+        else:
+            with ThreadPoolExecutor(len(self.groups)) as pool:
+                parts = [f.result() for f in [pool.submit(group, g) for g in self.groups]]
+        out = [None] * len(self.scenarios)
+        for indices, results in zip(self.groups, parts, strict=True):
+            for i, r in zip(indices, results, strict=True):
+                out[i] = r
+        return out
+
+    def evaluate(self, theta, c):
+        """``(J, J_s, terms, r_min)``: the total cost [-], the weighted cost per scenario,
+        the weighted terms (scenarios x :data:`TERMS`) and the smooth minimum of V/V_S per
+        scenario, in the scenarios' order."""
+        rows, r_min = zip(*self._run("evaluate", theta, c), strict=True)
+        terms = np.array(rows)
+        j_s = terms.sum(axis=1)
+        return float(sum(j_s)), j_s, terms, np.array(r_min)
+
+    def adjoint(self, theta, c):
+        """``(J, dJ/dtheta)`` by one reverse sweep per scenario (CVODES backward solves)."""
+        return self._gradient("adjoint", theta, c)
+
+    def forward(self, theta, c):
+        """``(J, dJ/dtheta)`` by forward sensitivities (n directions through every integrator
+        call), on CasADi's VM."""
+        return self._gradient("forward", theta, c)
+
+    def _gradient(self, method, theta, c):
+        rows, grads = zip(*self._run(method, theta, c), strict=True)
+        grad = np.zeros(len(self.names))
+        for g in grads:
+            grad = grad + g
+        return float(sum(np.array(rows).sum(axis=1))), grad
+
+
+class _Scenario:
+    """One scenario's functions and its own integrators."""
+
+    def __init__(self, cl, sc, names, options, compiled):
+        self.cl, self.data, self.names, self.options = cl, _scenario_data(sc), names, options
+        self.k = len(sc["phases"])
+        self.integrator = phase_integrator(cl, options, compiled)
+        theta, cb = ca.MX.sym("theta", len(names)), ca.MX.sym("c", len(CONTROLLER))
+        row, r_min = self._function(self.integrator)(theta, cb, *self.data)
+        self._f = ca.Function("training_scenario", [theta, cb], [row, r_min])
+        total = ca.sum1(row)
+        self._adjoint = ca.Function("training_scenario_grad_adj", [theta, cb],
+                                    [row, ca.jtimes(total, theta, ca.MX.ones(1, 1), True)])
+        self._forward = None
+
+    def evaluate(self, theta, c):
+        row, r_min = self._f(theta, c)
+        return np.array(row, float).ravel(), float(r_min)
+
+    def adjoint(self, theta, c):
+        row, g = self._adjoint(theta, c)
+        return np.array(row, float).ravel(), np.array(g, float).ravel()
+
+    def forward(self, theta, c):
+        if self._forward is None:  # built at first use, on the VM
+            theta_s, cb = ca.MX.sym("theta", len(self.names)), ca.MX.sym("c", len(CONTROLLER))
+            fun = self._function(phase_integrator(self.cl, self.options, False))
+            row, _ = fun(theta_s, cb, *self.data)
+            self._forward = ca.Function(
+                "training_scenario_grad_fwd", [theta_s, cb],
+                [row, ca.jtimes(ca.sum1(row), theta_s, ca.MX.eye(len(self.names)), False).T])
+        row, g = self._forward(theta, c)
+        return np.array(row, float).ravel(), np.array(g, float).ravel()
+
+    def _function(self, integrator):
+        """The scenario of ``k`` phases: ``(theta, c, x_act, xi_guess, p, R, W, S, settings,
+        weights) -> (weighted terms [6], r_min)``; ``R``, ``W``, ``S`` the phases' setpoints,
+        cost settings and lengths [s] as columns, ``settings`` (duration [s], weight,
+        stall_sharpness, stall_target)."""
+        k = self.k
+        start = self.cl.start_rootfinder()
         theta = ca.MX.sym("theta", len(self.names))
         cb = ca.MX.sym("c", len(CONTROLLER))
+        xa = ca.MX.sym("x_act", len(ACTUATED_STATES))
+        xi_guess = ca.MX.sym("xi", len(INTEGRATORS))
+        p = ca.MX.sym("p", len(PARAMS))
+        rr, ww = ca.MX.sym("R", len(SETPOINTS), k), ca.MX.sym("W", len(COST_SETTINGS), k)
+        spans, settings = ca.MX.sym("S", 1, k), ca.MX.sym("settings", 4)
+        weights = ca.MX.sym("weights", len(TERMS))
         cv = CONTROLLER.unpack(cb)
         cv.update({n: theta[i] for i, n in enumerate(self.names)})
         c = CONTROLLER.vertcat(cv)
-        js, rows, rmins = [], [], []
-        for sc in scenarios:
-            xa = np.asarray(sc["x_act"], float)
-            xs = ACTUATED_STATES.unpack(xa)
-            h0, v0 = -float(xs["z_E"]), float(np.hypot(xs["u"], xs["w"]))
-            par0 = INIT_PARAMS.vertcat({**xs,
-                                        **SETPOINTS.unpack(SETPOINTS.pack(
-                                            {"h_c": h0, "V_c": v0})),
-                                        **CONTROLLER.unpack(c),
-                                        **PARAMS.unpack(np.asarray(sc["p"], float))})
-            xi0 = start(x0=np.asarray(sc["xi_guess"], float), p=par0)["x"]
-            x = ca.vertcat(xa, xi0)
-            q = 0
-            for r, w, span in sc["phases"]:
-                pp = PHASE_PARAMS.vertcat({**SETPOINTS.unpack(np.asarray(r, float)),
-                                           **CONTROLLER.unpack(c),
-                                           **PARAMS.unpack(np.asarray(sc["p"], float)),
-                                           **COST_SETTINGS.unpack(np.asarray(w, float)),
-                                           "span": float(span)})
-                sol = self.integrator(x0=x, p=pp)
-                x, q = sol["xf"], q + sol["qf"]
-            terms, r_min = scenario_terms(QUADRATURES.unpack(q), sc["duration"],
-                                          sc["weights"], sc["stall_sharpness"],
-                                          sc["stall_target"])
-            row = ca.vertcat(*[terms[n] for n in TERMS])
-            rows.append(sc["weight"] * row)
-            js.append(sc["weight"] * ca.sum1(row))
-            rmins.append(r_min)
-        j_s = ca.vertcat(*js)
-        total = ca.sum1(j_s)
-        self.f = ca.Function("training_cost", [theta, cb],
-                             [total, j_s, ca.horzcat(*rows).T, ca.vertcat(*rmins)],
-                             ["theta", "c"], ["J", "J_s", "terms", "r_min"])
-        n = len(self.names)
-        # forward: n sensitivity directions through every integrator call (jtimes, forward);
-        # adjoint: one reverse sweep (jtimes, transposed) -- CVODES backward solves
-        self.gradient_forward = ca.Function(
-            "training_cost_grad_fwd", [theta, cb],
-            [total, ca.jtimes(total, theta, ca.MX.eye(n), False).T], ["theta", "c"],
-            ["J", "grad"])
-        self.gradient_adjoint = ca.Function(
-            "training_cost_grad_adj", [theta, cb],
-            [total, ca.jtimes(total, theta, ca.MX.ones(1, 1), True)], ["theta", "c"],
-            ["J", "grad"])
+        xs = ACTUATED_STATES.unpack(xa)
+        hold = {**SETPOINTS.unpack(SETPOINTS.pack({"h_c": 0.0, "V_c": 0.0})),
+                "h_c": -xs["z_E"], "V_c": ca.hypot(xs["u"], xs["w"])}
+        par0 = INIT_PARAMS.vertcat({**xs, **hold, **CONTROLLER.unpack(c),
+                                    **PARAMS.unpack(p)})
+        x = ca.vertcat(xa, start(x0=xi_guess, p=par0)["x"])
+        q = 0
+        for j in range(k):
+            pp = PHASE_PARAMS.vertcat({**SETPOINTS.unpack(rr[:, j]), **CONTROLLER.unpack(c),
+                                       **PARAMS.unpack(p), **COST_SETTINGS.unpack(ww[:, j]),
+                                       "span": spans[0, j]})
+            sol = integrator(x0=x, p=pp)
+            x, q = sol["xf"], q + sol["qf"]
+        duration, weight, sharpness, target = (settings[i] for i in range(4))
+        terms, r_min = scenario_terms(QUADRATURES.unpack(q), duration,
+                                      dict(zip(TERMS, ca.vertsplit(weights), strict=True)),
+                                      sharpness, target)
+        row = weight * ca.vertcat(*[terms[n] for n in TERMS])
+        return ca.Function(f"training_scenario_{k}", [theta, cb, xa, xi_guess, p, rr, ww,
+                                                      spans, settings, weights],
+                           [row, r_min])
+
+
+def _scenario_data(sc):
+    """The numeric inputs of a scenario function for one scenario (numbers of
+    :class:`TrainingCost`'s ``scenarios``)."""
+    r, w, span = (np.column_stack([np.asarray(ph[i], float) for ph in sc["phases"]])
+                  for i in range(3))
+    return (np.asarray(sc["x_act"], float), np.asarray(sc["xi_guess"], float),
+            np.asarray(sc["p"], float), r, w, span,
+            np.array([sc["duration"], sc["weight"], sc["stall_sharpness"],
+                      sc["stall_target"]], float),
+            np.array([sc["weights"][n] for n in TERMS], float))

@@ -69,7 +69,7 @@ from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
-from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, TrainingCost, phase_integrator
+from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, TrainingCost
 from hera_sym.sim.scenarios import Phase, Scenario
 
 TRAINING_DIR = DEFAULT_DATASET.parent / "training"  # tables/training, shipped in the wheel
@@ -383,8 +383,8 @@ class TuningProblem:
                 "weights": sc.weights, "stall_sharpness": sc.cost["stall_sharpness"],
                 "stall_target": sc.cost["stall_margin_target"], "phases": phases})
         self.scenario_names = tuple(sc.name for sc in training.scenarios)
-        self.integrator = phase_integrator(cl, integrator_options)
-        self.cost = TrainingCost(cl, data, self.names, self.integrator)
+        self.cost_data = data  # the numbers of every scenario (TrainingCost's input)
+        self.cost = TrainingCost(cl, data, self.names, integrator_options)
         self.evaluations = 0
         self.gradient_evaluations = 0
 
@@ -408,8 +408,7 @@ class TuningProblem:
         """:class:`Evaluation` of the cost at ``theta`` (one simulation of the set)."""
 
         self.evaluations += 1
-        total, j_s, terms, r_min = self._call(self.cost.f, theta)
-        j_s, terms, r_min = (np.array(a, float) for a in (j_s, terms, r_min))
+        total, j_s, terms, r_min = self._call(self.cost.evaluate, theta)
         return Evaluation(
             theta=np.asarray(theta, float).copy(), total=float(total),
             per_scenario={n: float(v) for n, v in zip(self.scenario_names, j_s.ravel(),
@@ -422,17 +421,16 @@ class TuningProblem:
     def value(self, theta):
         """J(theta) [-] alone."""
         self.evaluations += 1
-        return float(self._call(self.cost.f, theta)[0])
+        return self._call(self.cost.evaluate, theta)[0]
 
     def gradient(self, theta, mode="adjoint"):
         """(J, dJ/dtheta) from the integrator's sensitivities: ``mode`` ``adjoint`` (one
         backward solve per phase) or ``forward`` (one sensitivity system per parameter)."""
         if mode not in ("adjoint", "forward"):
             raise ValueError(f"mode {mode!r}: expected 'adjoint' or 'forward'")
-        fn = self.cost.gradient_adjoint if mode == "adjoint" else self.cost.gradient_forward
+        fn = self.cost.adjoint if mode == "adjoint" else self.cost.forward
         self.gradient_evaluations += 1
-        j, g = self._call(fn, theta)
-        return float(j), np.array(g, float).ravel()
+        return self._call(fn, theta)
 
     def fd_gradient(self, theta, rel_step=1e-3, central=True):
         """Finite-difference gradient: central (2n simulations) or forward (n + 1), with the

@@ -18,14 +18,9 @@ a subset with ``Simulator(outputs=...)``), CSV with unit-bearing headers, and th
 from __future__ import annotations
 
 import csv
-import hashlib
 import math
 import os
-import shlex
-import subprocess
-import tempfile
 import time
-import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -43,16 +38,14 @@ from hera_sym.control.closed_loop import (
 )
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.caching import built_once
-from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
 from hera_sym.core.interrupts import guard, raise_pending
+from hera_sym.core.jit import compiled_libraries, merged, without_parameter_derivatives
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
 from hera_sym.sim.scenarios import check_output_points
 
 CHUNK_OUTPUTS = 400  # output points per integrator call
-JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled closed loop (-O2/-O3: no faster here)
-JIT_VERSION = "3"  # bump when the generated libraries' layout changes
 # disable_internal_warnings: CVODES prints nothing; a failure is reported in one line
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
                    "disable_internal_warnings": True}
@@ -496,108 +489,34 @@ def compiled_functions(cl, point, pp, span):
     """The three functions the compiled closed loop is generated from, common subexpressions
     merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae`` and the outputs ``sim_point``
     (what the smoothness proof walks for the compiled libraries)."""
-    return (*_ode_functions(cl, pp, span), _point_function(point))
+    return (*_ode_functions(cl, pp, span), merged(point))
 
 
 def _ode_functions(cl, pp, span):
     plain = _dae_plain(cl, pp, span)
-    ins = plain.sx_in()
-    dae = ca.Function("cl_dae", ins, ca.cse(plain.call(ins)), plain.name_in(),
-                      plain.name_out())
-    jac = plain.jacobian()  # casadi's Jacobian signature, then merged
-    jac_in = jac.sx_in()
-    jac = ca.Function("jac_cl_dae", jac_in, ca.cse(jac.call(jac_in)), jac.name_in(),
-                      jac.name_out())
-    return dae, jac
-
-
-def _point_function(point):
-    return ca.Function("sim_point", point.sx_in(), ca.cse(point.call(point.sx_in())),
-                       point.name_in(), point.name_out())
+    # casadi's Jacobian signature; the parameters are not differentiated (their block is
+    # structurally zero): CVODES' Newton iteration needs d(ode)/dx only, and nothing
+    # differentiates the simulator's integrator with respect to its parameters
+    jac = without_parameter_derivatives(plain, ("p",)).jacobian()
+    return merged(plain), merged(jac, "jac_cl_dae")
 
 
 def _compiled_closed_loop(cl, point, pp, span):
-    """Paths ``(ode_lib, point_lib)`` of two shared libraries: the closed-loop ODE ``cl_dae``
-    (CVODES' dae signature, in normalized time) with its Jacobian ``jac_cl_dae`` (found by
-    ``casadi.external``), and the per-point outputs ``sim_point``; every function with common
-    subexpressions merged (``casadi.cse``), compiled by the C compiler of
-    :func:`hera_sym.core.cbuild.find_compiler`. Each is cached under
-    ``hera_sym.core.cbuild.cache_dir()/jit`` by a hash of its own C source, so a rebuild only
-    loads it and a simulator with other outputs (a campaign's) compiles only its small outputs
-    library. None (and a warning) when there is no compiler or it fails: the caller falls back
-    to CasADi's VM. ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``) skips it."""
+    """Paths ``(ode_lib, point_lib)`` of two shared libraries (:mod:`hera_sym.core.jit`): the
+    closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its Jacobian
+    ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_point``;
+    each keyed by its own C source, so that a simulator with other outputs (a campaign's)
+    compiles only its small outputs library. None when they cannot be compiled (the caller
+    falls back to CasADi's VM); ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``) skips it."""
 
-    try:
-        cc = find_compiler()
-    except CompilerNotFound:
-        return None
-    folder = cache_dir() / "jit"
-    plain = _dae_plain(cl, pp, span)
-    libs = {"ode": _library_path(folder, "hera_cl_ode", (plain,), cc),
-            "point": _library_path(folder, "hera_cl_point", (point,), cc)}
-    missing = [k for k, lib in libs.items() if not lib.is_file()]
-    if missing:
-        # translation units compiled at once (the Jacobian is the larger part), then linked;
-        # each unit's helpers are static, the entry points are the only exported symbols
-        units = {}
-        if "ode" in missing:
-            dae, jac = _ode_functions(cl, pp, span)
-            units[libs["ode"]] = {"hera_cl_jac.c": (jac,), "hera_cl_dae.c": (dae,)}
-        if "point" in missing:
-            units[libs["point"]] = {"hera_cl_point.c": (_point_function(point),)}
-        try:
-            _build_libraries(units, folder, cc)
-        except (OSError, subprocess.CalledProcessError) as err:
-            warnings.warn(f"closed loop not compiled ({err}); CasADi's VM is used",
-                          stacklevel=3)
-            return None
-    return str(libs["ode"]), str(libs["point"])
+    def ode_units():
+        dae, jac = _ode_functions(cl, pp, span)  # the Jacobian is the larger unit
+        return {"hera_cl_jac.c": (jac,), "hera_cl_dae.c": (dae,)}
 
-
-def _library_path(folder, stem, functions, cc):
-    """The cache path of a library of ``functions``: keyed by their C source as they are
-    (fast to generate and, unlike a serialized Function, independent of the derivatives
-    casadi has cached), the layout version, CasADi's version, the flags and the compiler."""
-    key = ca.CodeGenerator("key.c", {"with_header": False})
-    for f in functions:
-        key.add(f)
-    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)}".encode())
-    h.update(key.dump().encode())
-    return folder / f"{stem}-{h.hexdigest()[:20]}.so"
-
-
-def _build_libraries(libraries, folder, cc):
-    """Compile ``{library path: {unit file name: functions}}`` in two lanes (the machine's two
-    cores): the largest unit (the Jacobian) in the background, the others one after another
-    meanwhile; then each library is linked and renamed into place (whole or not at all)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        jobs, objs = [], {}
-        for lib, units in libraries.items():
-            for name, funs in units.items():
-                gen = ca.CodeGenerator(name, {"with_header": False})
-                for f in funs:
-                    gen.add(f)
-                src = Path(tmp) / name
-                src.write_text(gen.dump())
-                obj = src.with_suffix(".o")
-                objs.setdefault(lib, []).append(str(obj))
-                jobs.append((src.stat().st_size, [*cc, *JIT_FLAGS, "-fPIC", "-c", str(src),
-                                                  "-o", str(obj)]))
-        jobs.sort(key=lambda j: -j[0])
-        big = subprocess.Popen(jobs[0][1], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        try:
-            for _, cmd in jobs[1:]:
-                subprocess.run(cmd, check=True, capture_output=True)
-        finally:
-            log = big.communicate()[0]
-        if big.returncode:
-            raise subprocess.CalledProcessError(big.returncode, big.args, log)
-        for lib, lib_objs in objs.items():
-            so = Path(tmp) / lib.name
-            subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm"], check=True,
-                           capture_output=True)
-            os.replace(so, lib)
+    libs = compiled_libraries({
+        "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units),
+        "point": ("hera_cl_point", point, lambda: {"hera_cl_point.c": (merged(point),)})})
+    return None if libs is None else (libs["ode"], libs["point"])
 
 
 def _fuel_load(ac, scenario, p):

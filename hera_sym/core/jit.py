@@ -1,0 +1,112 @@
+"""CasADi functions compiled to C shared libraries, cached by their own C source.
+
+One builder for every compiled library (the simulator's closed loop, the tuner's phase):
+:func:`compiled_libraries` returns the paths of libraries under ``cache_dir()/jit``, keyed by
+a hash of the C source of a small *key* function (fast to generate: the function before its
+derivatives), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler; a library
+missing from the cache is generated (its derivative functions only then), compiled in two
+lanes and renamed into place, whole or not at all. ``casadi.external`` finds a function's
+derivatives in the same library by CasADi's names (``jac_f``, ``adj1_f``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
+
+JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2/-O3: no faster here)
+JIT_VERSION = "5"  # bump when what a library holds changes but its key function does not
+
+
+def merged(f, name=None):
+    """``f`` (an SX function) rebuilt with its common subexpressions merged (``casadi.cse``),
+    under ``name`` (default its own)."""
+    ins = f.sx_in()
+    return ca.Function(name or f.name(), ins, ca.cse(f.call(ins)), f.name_in(), f.name_out())
+
+
+def without_parameter_derivatives(f, inputs):
+    """``f`` declaring its ``inputs`` (names) non-differentiable (``is_diff_in``): its
+    Jacobian holds structurally zero blocks for them. For the Jacobian CVODES' Newton
+    iteration uses (d/dx only); never for a function whose parameter derivatives count."""
+    diff = [n not in inputs for n in f.name_in()]
+    ins = f.sx_in()
+    return ca.Function(f.name(), ins, f.call(ins), f.name_in(), f.name_out(),
+                       {"is_diff_in": diff})
+
+
+def compiled_libraries(specs):
+    """Paths ``{key: str}`` of the compiled libraries of ``specs``, or None (and a warning)
+    when there is no C compiler or it fails: the caller falls back to CasADi's VM.
+
+    ``specs`` maps a key to ``(stem, key_function, units)``: the library's file stem, the
+    function whose C source keys the cache, and a callable returning ``{unit file name:
+    functions}`` (called only when the library is not cached yet)."""
+    try:
+        cc = find_compiler()
+    except CompilerNotFound:
+        return None
+    folder = cache_dir() / "jit"
+    paths = {k: _library_path(folder, stem, key_fn, cc) for k, (stem, key_fn, _) in
+             specs.items()}
+    missing = {paths[k]: units() for k, (_, _, units) in specs.items()
+               if not paths[k].is_file()}
+    if missing:
+        try:
+            _build_libraries(missing, folder, cc)
+        except (OSError, subprocess.CalledProcessError) as err:
+            warnings.warn(f"{', '.join(p.name for p in missing)} not compiled ({err}); "
+                          "CasADi's VM is used", stacklevel=4)
+            return None
+    return {k: str(p) for k, p in paths.items()}
+
+
+def _library_path(folder, stem, key_function, cc):
+    key = ca.CodeGenerator("key.c", {"with_header": False})
+    key.add(key_function)
+    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)}".encode())
+    h.update(key.dump().encode())
+    return folder / f"{stem}-{h.hexdigest()[:20]}.so"
+
+
+def _build_libraries(libraries, folder, cc):
+    """Compile ``{library path: {unit file name: functions}}`` in two lanes (the machine's two
+    cores): the largest unit in the background, the others one after another meanwhile; then
+    each library is linked and renamed into place (whole or not at all)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        jobs, objs = [], {}
+        for lib, units in libraries.items():
+            for name, funs in units.items():
+                gen = ca.CodeGenerator(name, {"with_header": False})
+                for f in funs:
+                    gen.add(f)
+                src = Path(tmp) / name
+                src.write_text(gen.dump())
+                obj = src.with_suffix(".o")
+                objs.setdefault(lib, []).append(str(obj))
+                jobs.append((src.stat().st_size, [*cc, *JIT_FLAGS, "-fPIC", "-c", str(src),
+                                                  "-o", str(obj)]))
+        jobs.sort(key=lambda j: -j[0])
+        big = subprocess.Popen(jobs[0][1], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        try:
+            for _, cmd in jobs[1:]:
+                subprocess.run(cmd, check=True, capture_output=True)
+        finally:
+            log = big.communicate()[0]
+        if big.returncode:
+            raise subprocess.CalledProcessError(big.returncode, big.args, log)
+        for lib, lib_objs in objs.items():
+            so = Path(tmp) / lib.name
+            subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm"], check=True,
+                           capture_output=True)
+            os.replace(so, lib)
