@@ -24,7 +24,7 @@ import casadi as ca
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2/-O3: no faster here)
-JIT_VERSION = "5"  # bump when what a library holds changes but its key function does not
+JIT_VERSION = "6"  # bump when what a library holds changes but its key function does not
 
 
 def merged(f, name=None):
@@ -32,16 +32,6 @@ def merged(f, name=None):
     under ``name`` (default its own)."""
     ins = f.sx_in()
     return ca.Function(name or f.name(), ins, ca.cse(f.call(ins)), f.name_in(), f.name_out())
-
-
-def without_parameter_derivatives(f, inputs):
-    """``f`` declaring its ``inputs`` (names) non-differentiable (``is_diff_in``): its
-    Jacobian holds structurally zero blocks for them. For the Jacobian CVODES' Newton
-    iteration uses (d/dx only); never for a function whose parameter derivatives count."""
-    diff = [n not in inputs for n in f.name_in()]
-    ins = f.sx_in()
-    return ca.Function(f.name(), ins, f.call(ins), f.name_in(), f.name_out(),
-                       {"is_diff_in": diff})
 
 
 def compiled_libraries(specs):

@@ -31,6 +31,7 @@ minimum by at most ln(T/t_dwell)/k). The weights are data (the training-set file
 from __future__ import annotations
 
 import os
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
@@ -45,7 +46,8 @@ from hera_sym.control.closed_loop import (
     SPAN,
 )
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.jit import compiled_libraries, merged, without_parameter_derivatives
+from hera_sym.core.call_jacobian import jacobian_function
+from hera_sym.core.jit import compiled_libraries, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
 from hera_sym.model.actuated import ACTUATED_STATES
@@ -136,12 +138,13 @@ def phase_dae(cl):
 
 def compiled_phase_functions(cl):
     """What the compiled phase library holds, common subexpressions merged: the dae
-    ``tuning_dae``, its Jacobian ``jac_tuning_dae`` (d/dx only: the parameters' block is
-    structurally zero; CVODES' Newton iterations, forward and backward, use d/dx) and its
+    ``tuning_dae``, its Jacobian ``jac_tuning_dae`` (d/dx only, through
+    :mod:`hera_sym.core.call_jacobian`: the parameters' block is structurally zero; CVODES'
+    Newton iterations, forward and backward, use d/dx) and its
     reverse derivative ``adj1_tuning_dae`` (the adjoint's right-hand side and the parameter
     sensitivities; every parameter differentiated)."""
     plain = phase_dae(cl)
-    jac = without_parameter_derivatives(plain, ("p",)).jacobian()
+    jac = jacobian_function(plain, "x")
     return merged(plain), merged(jac, "jac_tuning_dae"), merged(plain.reverse(1))
 
 
@@ -212,7 +215,8 @@ class TrainingCost:
 
     Each scenario is one MX ``casadi.Function`` (the bumpless start, its phases, its
     weighted terms) with an integrator of its own; the scenarios are split into ``threads``
-    groups of about equal simulated time (:func:`balanced`), evaluated on Python threads
+    groups of about equal work (:func:`balanced`: by their simulated time at first, then by
+    their measured times in the previous call), evaluated on Python threads
     (CasADi releases the interpreter while it computes), each group's scenarios one after
     another. A scenario's numbers depend on nothing but its own calls (CVODES' adjoint memory
     is not quite history-free: a CasADi thread map over one shared integrator gave gradients
@@ -246,19 +250,31 @@ class TrainingCost:
                 raise KeyError(n)
         self.scenarios = [_Scenario(cl, sc, self.names, options, compiled)
                           for sc in scenarios]
-        threads = threads or len(os.sched_getaffinity(0))
-        self.groups = balanced([sc["duration"] for sc in scenarios], threads)
+        self.threads = threads or len(os.sched_getaffinity(0))
+        self.groups = balanced([sc["duration"] for sc in scenarios], self.threads)
+        self._seconds = {}  # method -> wall time [s] of each scenario in its last call
 
     def _run(self, method, theta, c):
-        """``method`` of every scenario, in the scenarios' order."""
+        """``method`` of every scenario, in the scenarios' order; the groups are balanced by
+        the scenarios' times in the last call of ``method`` (by their durations before)."""
+        if method in self._seconds:
+            self.groups = balanced(self._seconds[method], self.threads)
+        seconds = [0.0] * len(self.scenarios)
+
         def group(indices):
-            return [getattr(self.scenarios[i], method)(theta, c) for i in indices]
+            results = []
+            for i in indices:
+                t0 = time.perf_counter()
+                results.append(getattr(self.scenarios[i], method)(theta, c))
+                seconds[i] = time.perf_counter() - t0
+            return results
 
         if len(self.groups) == 1:
             parts = [group(self.groups[0])]
         else:
             with ThreadPoolExecutor(len(self.groups)) as pool:
                 parts = [f.result() for f in [pool.submit(group, g) for g in self.groups]]
+        self._seconds[method] = seconds
         out = [None] * len(self.scenarios)
         for indices, results in zip(self.groups, parts, strict=True):
             for i, r in zip(indices, results, strict=True):

@@ -38,9 +38,10 @@ from hera_sym.control.closed_loop import (
 )
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.caching import built_once
+from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
 from hera_sym.core.interrupts import guard, raise_pending
-from hera_sym.core.jit import compiled_libraries, merged, without_parameter_derivatives
+from hera_sym.core.jit import compiled_libraries, merged
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
 from hera_sym.sim.scenarios import check_output_points
@@ -494,11 +495,10 @@ def compiled_functions(cl, point, pp, span):
 
 def _ode_functions(cl, pp, span):
     plain = _dae_plain(cl, pp, span)
-    # casadi's Jacobian signature; the parameters are not differentiated (their block is
-    # structurally zero): CVODES' Newton iteration needs d(ode)/dx only, and nothing
-    # differentiates the simulator's integrator with respect to its parameters
-    jac = without_parameter_derivatives(plain, ("p",)).jacobian()
-    return merged(plain), merged(jac, "jac_cl_dae")
+    # casadi's Jacobian signature, d/dx only (CVODES' Newton iteration needs d(ode)/dx, and
+    # nothing differentiates the simulator's integrator with respect to its parameters),
+    # each table's gradient from one call (hera_sym.core.call_jacobian)
+    return merged(plain), merged(jacobian_function(plain, "x"), "jac_cl_dae")
 
 
 def _compiled_closed_loop(cl, point, pp, span):

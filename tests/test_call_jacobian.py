@@ -1,0 +1,67 @@
+"""Jacobians through the tables' calls (hera_sym.core.call_jacobian): the same numbers as
+CasADi's own Jacobian, from one call of each table's Jacobian instead of one per direction."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hera_sym.control.closed_loop import SETPOINTS
+from hera_sym.control.parameters import CONTROLLER
+from hera_sym.core.call_jacobian import call_jacobians, jacobian_function
+from hera_sym.model.plant import PARAMS
+from hera_sym.sim.simulator import SIM_PARAMS, _dae_plain, simulator
+
+
+def _calls(f):
+    """Names of the functions an SX function calls, with repeats."""
+    nodes = f.instructions_sx()
+    return [nodes[k].which_function().name() for k in range(f.n_instructions())
+            if f.instruction_id(k) == ca.OP_CALL]
+
+
+@pytest.fixture(scope="module")
+def plain(ac):
+    sim = simulator(ac)
+    _, pp, span = sim._sources
+    return sim, _dae_plain(sim.cl, pp, span)
+
+
+def test_a_table_of_a_table_is_differentiated_through_both():
+    table = ca.interpolant("T", "bspline", [np.linspace(0, 1, 6), np.linspace(-1, 1, 5)],
+                           np.sin(np.arange(30.0)))
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    y = table(ca.vertcat(x[0] ** 2, ca.tanh(x[1]))) * x[0]
+    z = table(ca.vertcat(0.5 + 0.1 * y, x[1] / 3)) * p  # its argument holds the first call
+    f = ca.Function("f", [x, p], [ca.vertcat(y, z)], ["x", "p"], ["o"])
+    mine = ca.Function("mine", [x, p], [call_jacobians(f, ["o"], "x")["o"]])
+    ref = ca.Function("ref", [x, p], [ca.jacobian(f(x, p), x)])
+    for point in ([0.3, 0.4], [0.8, -0.7], [0.1, 0.9]):
+        np.testing.assert_allclose(np.array(mine(point, 2.0)), np.array(ref(point, 2.0)),
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_the_closed_loops_jacobian_equals_casadis_with_fewer_calls(plain):
+    sim, f = plain
+    jac = jacobian_function(f, "x")
+    assert jac.name() == "jac_cl_dae" and jac.name_out() == f.jacobian().name_out()
+    assert jac.nnz_out("jac_ode_p") == 0  # the parameters are not differentiated
+    ref = f.jacobian()
+    c = sim.controller()
+    for speed, altitude, mass, h_c, v_c in ((100.0, 3000.0, 24000.0, 3100.0, 105.0),
+                                            (80.0, 500.0, 27000.0, 2000.0, 90.0),
+                                            (150.0, 7000.0, 23000.0, 6800.0, 140.0)):
+        x0, op = sim.initial_state(speed, altitude, mass, c)
+        x0 = x0 * (1.0 + 0.01 * np.sin(np.arange(x0.size)))  # off the trim: every term acts
+        pp = SIM_PARAMS.pack({**SETPOINTS.unpack(SETPOINTS.pack({"h_c": h_c, "V_c": v_c})),
+                              **CONTROLLER.unpack(c), **PARAMS.unpack(op.p), "span": 7.0})
+        args = [0.0, x0, [], pp, [], 0, [], [], []]
+        a = np.array(jac(*args)[jac.index_out("jac_ode_x")])
+        b = np.array(ref(*args)[ref.index_out("jac_ode_x")])
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
+    values = [n for n in _calls(f)]
+    derivatives = [n for n in _calls(jac) if n.startswith("jac_")]
+    assert sorted(derivatives) == sorted(f"jac_{n}" for n in values)  # one per value call
+    casadis = [n for n in _calls(ref) if not n.startswith("jac_") and n not in values]
+    assert len(casadis) > len(derivatives)  # CasADi's: one call per direction and sweep
