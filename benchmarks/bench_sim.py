@@ -63,9 +63,11 @@ from hera_sym.sim.scenarios import load_scenario, shipped_scenarios  # noqa: E40
 from hera_sym.sim.simulator import SIM_PARAMS, Simulator, _Buffered, simulator  # noqa: E402
 
 REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
-MISSION_TARGET_S = 0.1
-BUILD_TARGET_S = 3.0
-RATIO_TARGET = 20.0
+MISSION_TARGET_S = 0.040  # the mission's trajectory after the build
+BUILD_TARGET_S = 3.0  # the first build on a machine (empty cache)
+WARM_BUILD_TARGET_S = 0.2  # a build with the compiled closed loop cached
+RATIO_TARGET = 20.0  # scipy BDF and LSODA on the same right-hand side, every scenario
+JSBSIM_TARGET = 100.0  # JSBSim DHC6 on the mission
 FLOOR_TARGET = 1.5  # a run within this factor of its evaluation counts x their unit costs
 JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
 
@@ -255,10 +257,10 @@ def bench_build(ac):
           f"{t_rebuild:.3f} s; first build on a machine (empty cache: controller-table fits and "
           f"the C compiler): "
           f"{t_cold:.3f} s", flush=True)
-    ok = verdict("build (compiled closed loop cached)", t_build, BUILD_TARGET_S, unit="s")
-    ok_first = verdict("build + first mission run", t_build + t_first, BUILD_TARGET_S, unit="s")
-    verdict("first build on a machine (compiles)", t_cold, BUILD_TARGET_S, unit="s")
-    return sim, c, ok and ok_first, res
+    ok = verdict("build (compiled closed loop cached)", t_build, WARM_BUILD_TARGET_S,
+                 unit="s")
+    ok_cold = verdict("first build on a machine (compiles)", t_cold, BUILD_TARGET_S, unit="s")
+    return sim, c, ok and ok_cold, res
 
 
 def _breakdown(sim, scenario, c):
@@ -418,8 +420,13 @@ def bench_runs(sim, c, jsb, traj):
                   f"{st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
                   f"{st['phi']:.1f} deg", flush=True)
         if name == "mission":
-            ok["mission"] = verdict("mission after the build, every output", t_full,
+            ok["mission"] = verdict("mission after the build (the trajectory)", t_hera,
                                     MISSION_TARGET_S, unit="s")
+            if "JSBSim DHC6" in peers:
+                ratio = peers["JSBSim DHC6"] / t_hera
+                ok["JSBSim DHC6"] = ratio >= JSBSIM_TARGET
+                print(f"  target >= {JSBSIM_TARGET:g}x JSBSim DHC6 on the mission: {ratio:.1f}x"
+                      f"   {'PASS' if ok['JSBSim DHC6'] else 'FAIL'}", flush=True)
             _breakdown(sim, sc, c)
         costs = unit_costs(sim, sc, c)
         if costs is not None:
@@ -437,6 +444,8 @@ def bench_runs(sim, c, jsb, traj):
             else f"{'-':>24}" for k in peer_names)
         print(f"  {name:<24}{t_hera / t_sim * 1e6:>9.1f}" + cells, flush=True)
     for k in peer_names:
+        if k == "JSBSim DHC6":  # its target is the mission's (above)
+            continue
         ratios = [pr[k] / th for _, _, th, pr in rows if k in pr]
         worst = min(ratios)
         good = worst >= RATIO_TARGET

@@ -205,10 +205,12 @@ def test_bad_controller_files_get_one_line_errors(tmp_path, ac, text, match):
 
 def test_each_block_reads_exactly_the_inputs_it_declares(ac, monkeypatch):
     """The commands generator, the TECS core and the inner loops each declare, in their own
-    module, the plant measurements and the controller parameters they read; the closed loop
-    hands each block exactly those (by name), and each block reads every one of them."""
+    module, the plant measurements and the controller parameters they read (the actuators:
+    their positions and the commands); the closed loop hands each block exactly those (by
+    name), and each block reads every one of them."""
     import hera_sym.control.closed_loop as cl_mod
     from hera_sym.control import commands, inner_loops, tecs
+    from hera_sym.model import actuated
 
     class Recording(dict):
         def __init__(self, d):
@@ -223,20 +225,24 @@ def test_each_block_reads_exactly_the_inputs_it_declares(ac, monkeypatch):
                                       commands.COMMAND_PARAMETERS),
               "tecs_core": (2, tecs.TECS_MEASUREMENTS, tecs.TECS_PARAMETERS),
               "inner_loops": (3, inner_loops.INNER_LOOP_MEASUREMENTS,
-                              inner_loops.INNER_LOOP_PARAMETERS)}
+                              inner_loops.INNER_LOOP_PARAMETERS),
+              # (const, positions, commands): the positions at 1, the commands at 2
+              "actuator_rates": (1, actuated.ACTUATOR_MEASUREMENTS, None)}
     seen = {}
     for name, (i_meas, _, _) in blocks.items():
         real = getattr(cl_mod, name)
 
         def wrapped(*args, _real=real, _name=name, _i=i_meas):
             args = list(args)
-            args[0], args[_i] = Recording(args[0]), Recording(args[_i])
+            j = 2 if _name == "actuator_rates" else 0  # the commands, or the parameters
+            args[j], args[_i] = Recording(args[j]), Recording(args[_i])
             out = _real(*args)
-            seen[_name] = (set(args[_i]), args[_i].read, set(args[0]), args[0].read)
+            seen[_name] = (set(args[_i]), args[_i].read, set(args[j]), args[j].read)
             return out
         monkeypatch.setattr(cl_mod, name, wrapped)
     cl_mod.ClosedLoop(ac)
     for name, (_, meas, params) in blocks.items():
         given_m, read_m, given_c, read_c = seen[name]
         assert given_m == read_m == set(meas.names), name
-        assert given_c == read_c == set(params.names), name
+        second = actuated.COMMANDS if params is None else params
+        assert given_c == read_c == set(second.names), name

@@ -49,7 +49,9 @@ from hera_sym.core.units import DEG_PER_RAD
 from hera_sym.model.actuated import (
     ACTUATED_OUTPUTS,
     ACTUATED_STATES,
+    ACTUATOR_MEASUREMENTS,
     ACTUATORS,
+    COMMANDS,
     actuator_rates,
     airframe_expressions,
 )
@@ -151,8 +153,8 @@ def closed_loop_expressions(ac, envelope, gains, x, r, c, p):
     m_loop, c_loop = reads(INNER_LOOP_MEASUREMENTS, INNER_LOOP_PARAMETERS)
     loop_rates, loop = inner_loops(c_loop, ac.const, gains, m_loop, core, xs)
     act_rates, targets = actuator_rates(
-        ac.const, {k: out[k] for k in ACTUATORS.names},
-        {"delta_e_cmd": loop["delta_e_cmd"], "delta_T_cmd": loop["delta_T_cmd"]})
+        ac.const, {k: out[k] for k in ACTUATOR_MEASUREMENTS.names},
+        {k: loop[k] for k in COMMANDS.names})
     xdot = ca.vertcat(xdot_plant, ACTUATORS.vertcat(act_rates),
                       INTEGRATORS.vertcat({**core_rates, **loop_rates}))
     v_s = envelope.stall_speed(out["h"], out["mass"])

@@ -41,6 +41,9 @@ COMMANDS = NamedVector("u_cmd", [
     Signal("delta_T_cmd", "-", description="throttle command"),
 ])
 ACTUATED_STATES = NamedVector("x", STATES.signals + ACTUATORS.signals)
+# what the actuators read, by name: their positions (the ACTUATORS states, as the airframe
+# reports them) and the COMMANDS (in the closed loop, outputs of the inner loops)
+ACTUATOR_MEASUREMENTS = ACTUATORS
 ELEVATOR_CLIP_WIDTH = math.radians(0.5)  # [rad] smoothing width of the elevator limits
 THROTTLE_CLIP_WIDTH = 0.005  # [-] smoothing width of the throttle limits
 ACTUATOR_OUTPUTS = NamedVector("y_act", [  # the actuators' named outputs
