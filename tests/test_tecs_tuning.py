@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from readme import assert_quoted
 
 from hera_sym.cli.main import main
 from hera_sym.control.parameters import CONTROLLER, load_controller
@@ -136,9 +137,14 @@ def test_gradient_matches_central_differences(ac, tmp_path):
     # arithmetic to rounding, in another order
     assert j_adj == pytest.approx(ev.total, rel=1e-12) and j_fwd == pytest.approx(ev.total,
                                                                                    rel=1e-9)
+    worst = np.zeros(len(names))
     for g in (g_adj, g_fwd):
         rel = np.abs(g - fd) / np.abs(fd)
         assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
+        worst = np.maximum(worst, rel)
+    assert_quoted("adjoint and forward sensitivities agree with the differences to "
+                  + ", ".join(f"{e:.1e} ({n})".replace("e-0", "e-") for e, n in
+                            zip(worst, names, strict=True)))
 
 
 def test_the_compiled_phase_gives_the_vms_cost_and_gradient(ac, tmp_path, monkeypatch):

@@ -1,11 +1,12 @@
-"""Symbolic cost of the TECS tuning problem and its exact gradient (expressions only).
+"""The cost of the TECS tuning problem and its exact gradient, as CasADi functions.
 
 The cost of one training scenario is integrated *with* the closed loop: its integrands are
 quadratures of the same CVODES integrator that integrates ``hera_sym.control.closed_loop``'s
 right-hand side, so the gradient with respect to the controller parameters comes from the
 integrator's own sensitivities (forward: one sensitivity system per tuned parameter;
 adjoint: one backward solve), through the bumpless start (a rootfinder, differentiated by
-the implicit function theorem) and through every phase. Nothing here is numeric: the
+the implicit function theorem) and through every phase. The phase runs compiled
+(:func:`phase_integrator`) and the scenarios on parallel threads (:class:`TrainingCost`); the
 drivers (training set, optimizer, files) are in :mod:`hera_sym.optimize.tecs_tuner`.
 
 Integrands (per unit time; ``e_h = (h - h_c)/h_scale``, ``e_V = (V - V_c)/V_scale``)::
@@ -37,14 +38,7 @@ from concurrent.futures import ThreadPoolExecutor
 import casadi as ca
 import numpy as np
 
-from hera_sym.control.closed_loop import (
-    CL_PARAMS,
-    CL_STATES,
-    INIT_PARAMS,
-    INTEGRATORS,
-    SETPOINTS,
-    SPAN,
-)
+from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETPOINTS, SPAN
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.jit import compiled_libraries, merged
@@ -351,7 +345,7 @@ class _Scenario:
         theta = ca.MX.sym("theta", len(self.names))
         cb = ca.MX.sym("c", len(CONTROLLER))
         xa = ca.MX.sym("x_act", len(ACTUATED_STATES))
-        xi_guess = ca.MX.sym("xi", len(INTEGRATORS))
+        xi_guess = ca.MX.sym("xi", len(CL_STATES) - len(ACTUATED_STATES))  # the integrators
         p = ca.MX.sym("p", len(PARAMS))
         rr, ww = ca.MX.sym("R", len(SETPOINTS), k), ca.MX.sym("W", len(COST_SETTINGS), k)
         spans, settings = ca.MX.sym("S", 1, k), ca.MX.sym("settings", 4)
