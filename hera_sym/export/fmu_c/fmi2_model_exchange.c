@@ -391,60 +391,24 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     return take_candidate(c, "fmi2SetReal");
 }
 
-/* the model has no Integer, Boolean or String variables */
-fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-    Instance *c = (Instance *)comp;
-    (void)vr;
-    (void)value;
-    if (c == NULL) return fmi2Error;
-    return nvr == 0 ? fmi2OK : fail(c, "fmi2GetInteger", "the model has no Integer variables");
-}
+/* the model has no Integer, Boolean or String variables: a getter or setter of those takes
+   no value reference (an empty call is fine) */
+#define NO_VARIABLES(name, value_type, kind)                                                \
+    fmi2Status name(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,          \
+                    value_type value[]) {                                                   \
+        Instance *c = (Instance *)comp;                                                     \
+        (void)vr;                                                                           \
+        (void)value;                                                                        \
+        if (c == NULL) return fmi2Error;                                                    \
+        return nvr == 0 ? fmi2OK : fail(c, #name, "the model has no " kind " variables");   \
+    }
 
-fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
-    Instance *c = (Instance *)comp;
-    (void)vr;
-    (void)value;
-    if (c == NULL) return fmi2Error;
-    return nvr == 0 ? fmi2OK : fail(c, "fmi2GetBoolean", "the model has no Boolean variables");
-}
-
-fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[]) {
-    Instance *c = (Instance *)comp;
-    (void)vr;
-    (void)value;
-    if (c == NULL) return fmi2Error;
-    return nvr == 0 ? fmi2OK : fail(c, "fmi2GetString", "the model has no String variables");
-}
-
-fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-    Instance *c = (Instance *)comp;
-    (void)vr;
-    (void)value;
-    if (c == NULL) return fmi2Error;
-    return nvr == 0 ? fmi2OK : fail(c, "fmi2SetInteger", "the model has no Integer variables");
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
-    Instance *c = (Instance *)comp;
-    (void)vr;
-    (void)value;
-    if (c == NULL) return fmi2Error;
-    return nvr == 0 ? fmi2OK : fail(c, "fmi2SetBoolean", "the model has no Boolean variables");
-}
-
-fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
-    Instance *c = (Instance *)comp;
-    (void)vr;
-    (void)value;
-    if (c == NULL) return fmi2Error;
-    return nvr == 0 ? fmi2OK : fail(c, "fmi2SetString", "the model has no String variables");
-}
+NO_VARIABLES(fmi2GetInteger, fmi2Integer, "Integer")
+NO_VARIABLES(fmi2GetBoolean, fmi2Boolean, "Boolean")
+NO_VARIABLES(fmi2GetString, fmi2String, "String")
+NO_VARIABLES(fmi2SetInteger, const fmi2Integer, "Integer")
+NO_VARIABLES(fmi2SetBoolean, const fmi2Boolean, "Boolean")
+NO_VARIABLES(fmi2SetString, const fmi2String, "String")
 
 /* -- FMU state: a copy of time, mode and every variable -------------------------------------- */
 #define SERIAL_MAGIC HERA_SERIAL_MAGIC /* generated: hera_sym.export.fmu.SERIAL_MAGIC */
