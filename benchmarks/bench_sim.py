@@ -68,6 +68,7 @@ BUILD_TARGET_S = 3.0  # the first build on a machine (empty cache)
 WARM_BUILD_TARGET_S = 0.2  # a build with the compiled closed loop cached
 RATIO_TARGET = 20.0  # scipy BDF and LSODA on the same right-hand side, every scenario
 JSBSIM_TARGET = 100.0  # JSBSim DHC6 on the mission
+UNIT_BATCH = 100  # evaluations per timed call of a unit cost
 FLOOR_TARGET = 1.5  # a run within this factor of its evaluation counts x their unit costs
 JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
 
@@ -330,7 +331,10 @@ def unit_costs(sim, sc, c):
     jargs = {**args, **{n: np.zeros(jac.size_in(n)[::-1]) for n in jac.name_in()
                         if n not in args}}
     point = {"x": x0, "r": r, "c": c, "p": op.p}
-    return {"rhs": _per_call(dae, args), "jac": _per_call(jac, jargs, repeat=500),
+    # each timed over a map of UNIT_BATCH evaluations in one call (as CVODES calls them: from
+    # C, without the Python call around each), per evaluation
+    return {"rhs": _per_call(dae.map(UNIT_BATCH), args, repeat=200) / UNIT_BATCH,
+            "jac": _per_call(jac.map(UNIT_BATCH), jargs, repeat=50) / UNIT_BATCH,
             "output": _per_call(sim.outputs, {k: np.repeat(np.reshape(v, (-1, 1)), sim.m,
                                                            axis=1) for k, v in point.items()},
                                 repeat=40) / sim.m}

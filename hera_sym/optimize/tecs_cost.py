@@ -341,6 +341,8 @@ class _Scenario:
         cost settings and lengths [s] as columns, ``settings`` (duration [s], weight,
         stall_sharpness, stall_target)."""
         k = self.k
+        # the bumpless start's rootfinder is shared: a Newton solve from the given guess has
+        # no memory between calls, and each concurrent call checks out a memory of its own
         start = self.cl.start_rootfinder()
         theta = ca.MX.sym("theta", len(self.names))
         cb = ca.MX.sym("c", len(CONTROLLER))
