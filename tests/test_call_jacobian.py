@@ -9,7 +9,7 @@ import pytest
 
 from hera_sym.control.closed_loop import SETPOINTS
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.call_jacobian import call_jacobians, jacobian_function
+from hera_sym.core.call_jacobian import NotSeparable, call_jacobians, jacobian_function
 from hera_sym.model.plant import PARAMS
 from hera_sym.sim.simulator import SIM_PARAMS, _dae_plain, simulator
 
@@ -65,3 +65,16 @@ def test_the_closed_loops_jacobian_equals_casadis_with_fewer_calls(plain):
     assert sorted(derivatives) == sorted(f"jac_{n}" for n in values)  # one per value call
     casadis = [n for n in _calls(ref) if not n.startswith("jac_") and n not in values]
     assert len(casadis) > len(derivatives)  # CasADi's: one call per direction and sweep
+
+
+def test_a_call_of_several_inputs_falls_back_to_casadis_jacobian():
+    x = ca.SX.sym("x", 2)
+    a, b = ca.MX.sym("a"), ca.MX.sym("b")
+    two = ca.Function("two", [a, b], [a * ca.sin(b)], {"never_inline": True})
+    f = ca.Function("f", [x], [two(x[0], x[1]) * x[0]], ["x"], ["o"])
+    with pytest.raises(NotSeparable):
+        call_jacobians(f, ["o"], "x")
+    jac = jacobian_function(f, "x")
+    ref = ca.Function("ref", [x], [ca.jacobian(f(x), x)])
+    np.testing.assert_allclose(np.array(jac([0.3, 0.4], 0)), np.array(ref([0.3, 0.4])),
+                               rtol=1e-14)

@@ -120,7 +120,8 @@ def jacobian_function(f, wrt, name=None):
     outputs, then every block ``jac_<out>_<in>``), with every input but ``wrt`` declared
     non-differentiable (their blocks structurally zero) and the blocks of ``wrt`` from
     :func:`call_jacobians`. ``casadi.external`` takes it for ``f``'s Jacobian when it is
-    named ``jac_<f's name>`` in the same library."""
+    named ``jac_<f's name>`` in the same library. A graph with a call of several inputs or
+    outputs gets CasADi's own Jacobian (the same numbers, more calls)."""
     diff = [n == wrt for n in f.name_in()]
     ins = f.sx_in()
     frozen = ca.Function(f.name(), ins, f.call(ins), f.name_in(), f.name_out(),
@@ -129,7 +130,10 @@ def jacobian_function(f, wrt, name=None):
     ref_in = ref.sx_in()
     outs = ref.call(ref_in)
     blocks = {f"jac_{o}_{wrt}": o for o in f.name_out() if f.nnz_out(o)}
-    mine = call_jacobians(f, list(blocks.values()), wrt)
+    try:
+        mine = call_jacobians(f, list(blocks.values()), wrt)
+    except NotSeparable:  # a call this module cannot take apart: CasADi's own Jacobian
+        return ca.Function(name or ref.name(), ref_in, outs, ref.name_in(), ref.name_out())
     at = ca.Function("jacobians", ins, [mine[o] for o in blocks.values()])
     values = at.call(ref_in[:f.n_in()])
     for (block, _), value in zip(blocks.items(), values, strict=True):
