@@ -142,20 +142,13 @@ def compiled_phase_functions(cl):
     return merged(plain), merged(jac, "jac_tuning_dae"), merged(plain.reverse(1))
 
 
-def phase_integrator(cl, options=None, compiled=None):
-    """CVODES integrator of one fixed-time phase with the cost as quadratures.
-
-    ``F(x0, p) -> (xf, qf)`` on the normalized time tau in [0, 1] (the phase length is the
-    parameter ``span`` [s]); ``p`` is :data:`PHASE_PARAMS` (setpoints, every controller
-    parameter, the plant's parameters, the cost settings, the length), ``qf`` the integrals
-    of :data:`QUADRATURES` [s]. Compiled (:func:`compiled_phase_functions`, cached by
-    :mod:`hera_sym.core.jit`; its adjoint derivatives are CVODES backward solves) unless
-    ``compiled`` is False or ``HERA_JIT=0`` or there is no compiler; else on CasADi's virtual
-    machine with common subexpressions merged (forward and adjoint derivatives).
-    """
-    opts = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000, "quad_err_con": True,
-            "disable_internal_warnings": True}  # a failure is reported in one line
-    opts.update(options or {})
+def phase_dae_function(cl, compiled=None):
+    """The phase's dae as a function for CVODES (built once, shared by every integrator of a
+    training set): the compiled library's ``tuning_dae`` (:func:`compiled_phase_functions`,
+    cached by :mod:`hera_sym.core.jit`; its adjoint derivatives are CVODES backward solves)
+    unless ``compiled`` is False or ``HERA_JIT=0`` or there is no compiler; else
+    :func:`phase_dae` on CasADi's virtual machine with common subexpressions merged (forward
+    and adjoint derivatives)."""
     if compiled is None:
         compiled = os.environ.get("HERA_JIT", "1") != "0"
     plain = phase_dae(cl)
@@ -166,7 +159,22 @@ def phase_integrator(cl, options=None, compiled=None):
             return {"hera_tune_adj.c": (adj,), "hera_tune_jac.c": (jac,),
                     "hera_tune_dae.c": (dae,)}
         libs = compiled_libraries({"phase": ("hera_tune_phase", plain, units)})
-    dae = merged(plain) if libs is None else ca.external("tuning_dae", libs["phase"])
+    return merged(plain) if libs is None else ca.external("tuning_dae", libs["phase"])
+
+
+def phase_integrator(cl, options=None, compiled=None, dae=None):
+    """CVODES integrator of one fixed-time phase with the cost as quadratures.
+
+    ``F(x0, p) -> (xf, qf)`` on the normalized time tau in [0, 1] (the phase length is the
+    parameter ``span`` [s]); ``p`` is :data:`PHASE_PARAMS` (setpoints, every controller
+    parameter, the plant's parameters, the cost settings, the length), ``qf`` the integrals
+    of :data:`QUADRATURES` [s]. ``dae``: a prebuilt :func:`phase_dae_function` (else built
+    here, ``compiled`` as there).
+    """
+    opts = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000, "quad_err_con": True,
+            "disable_internal_warnings": True}  # a failure is reported in one line
+    opts.update(options or {})
+    dae = phase_dae_function(cl, compiled) if dae is None else dae
     return ca.integrator("tuning_phase", "cvodes", dae, 0.0, 1.0, opts)
 
 
@@ -242,11 +250,21 @@ class TrainingCost:
         for n in self.names:
             if n not in CONTROLLER:
                 raise KeyError(n)
-        self.scenarios = [_Scenario(cl, sc, self.names, options, compiled)
+        # one dae for every integrator; each scenario integrates with an integrator (its
+        # CVODES memory) of its own, the forward sensitivities with one on the VM dae
+        self.cl, self._vm_dae = cl, None
+        dae = phase_dae_function(cl, compiled)
+        self.scenarios = [_Scenario(cl, sc, self.names, options, dae, self._vm)
                           for sc in scenarios]
         self.threads = threads or len(os.sched_getaffinity(0))
         self.groups = balanced([sc["duration"] for sc in scenarios], self.threads)
         self._seconds = {}  # method -> wall time [s] of each scenario in its last call
+
+    def _vm(self):
+        """The phase's dae on CasADi's VM, built at first use (forward sensitivities)."""
+        if self._vm_dae is None:
+            self._vm_dae = phase_dae_function(self.cl, compiled=False)
+        return self._vm_dae
 
     def _run(self, method, theta, c):
         """``method`` of every scenario, in the scenarios' order; the groups are balanced by
@@ -304,10 +322,10 @@ class TrainingCost:
 class _Scenario:
     """One scenario's functions and its own integrators."""
 
-    def __init__(self, cl, sc, names, options, compiled):
+    def __init__(self, cl, sc, names, options, dae, vm_dae):
         self.cl, self.data, self.names, self.options = cl, _scenario_data(sc), names, options
-        self.k = len(sc["phases"])
-        self.integrator = phase_integrator(cl, options, compiled)
+        self.k, self._vm_dae = len(sc["phases"]), vm_dae
+        self.integrator = phase_integrator(cl, options, dae=dae)
         theta, cb = ca.MX.sym("theta", len(names)), ca.MX.sym("c", len(CONTROLLER))
         row, r_min = self._function(self.integrator)(theta, cb, *self.data)
         self._f = ca.Function("training_scenario", [theta, cb], [row, r_min])
@@ -327,7 +345,8 @@ class _Scenario:
     def forward(self, theta, c):
         if self._forward is None:  # built at first use, on the VM
             theta_s, cb = ca.MX.sym("theta", len(self.names)), ca.MX.sym("c", len(CONTROLLER))
-            fun = self._function(phase_integrator(self.cl, self.options, False))
+            fun = self._function(phase_integrator(self.cl, self.options,
+                                                  dae=self._vm_dae()))
             row, _ = fun(theta_s, cb, *self.data)
             self._forward = ca.Function(
                 "training_scenario_grad_fwd", [theta_s, cb],
