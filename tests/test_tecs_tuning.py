@@ -4,6 +4,7 @@ differences, a tiny optimization within its bounds, and the controller file it w
 from __future__ import annotations
 
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from hera_sym.cli.main import main
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.model.plant import Aircraft
+from hera_sym.optimize import tecs_cost
 from hera_sym.optimize.tecs_cost import TrainingCost, balanced
 from hera_sym.optimize.tecs_tuner import (
     TUNABLE,
@@ -181,6 +183,40 @@ def test_the_scenarios_run_on_threads_with_one_threads_results(ac):
         for a, b in zip(got, reference, strict=True):
             for x, y in zip(a, b, strict=True):
                 np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_forward_functions_are_built_before_the_threads_start(ac, tmp_path, monkeypatch):
+    """CasADi's symbolic construction is not thread-safe (two threads building forward
+    functions on the one shared dae crashed a kernel): every scenario's forward-sensitivity
+    function is built on the calling thread before any group computes, and only once; the
+    threaded forward gradient equals the serial one."""
+    ts = load_training_set(_write(tmp_path, SPEED_STEP + NEAR_STALL, target=1.25))
+    pb = TuningProblem(ac, ts, ("K_TP", "K_TI"))
+    cost = TrainingCost(pb.cl, pb.cost_data, pb.names, threads=2)
+    assert len(cost.groups) == 2
+    built, computed = [], []
+    build, run = tecs_cost._Scenario.build_forward, tecs_cost._Scenario.forward
+
+    def recording_build(self):
+        built.append((threading.current_thread() is threading.main_thread(),
+                      self._forward is None))
+        build(self)
+
+    def recording_run(self, theta, c):
+        computed.append(all(s._forward is not None for s in cost.scenarios))
+        return run(self, theta, c)
+
+    monkeypatch.setattr(tecs_cost._Scenario, "build_forward", recording_build)
+    monkeypatch.setattr(tecs_cost._Scenario, "forward", recording_run)
+    first = cost.forward(pb.theta0, pb.c)
+    second = cost.forward(pb.theta0, pb.c)
+    assert all(main for main, _ in built) and len(built) == 4
+    assert [fresh for _, fresh in built] == [True, True, False, False]
+    assert computed == [True] * 4
+    serial = TrainingCost(pb.cl, pb.cost_data, pb.names, threads=1).forward(pb.theta0, pb.c)
+    for got in (first, second):
+        assert got[0] == serial[0]
+        np.testing.assert_array_equal(got[1], serial[1])
 
 
 def test_balanced_groups_share_the_load():

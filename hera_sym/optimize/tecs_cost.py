@@ -309,6 +309,11 @@ class TrainingCost:
     def forward(self, theta, c):
         """``(J, dJ/dtheta)`` by forward sensitivities (n directions through every integrator
         call), on CasADi's VM."""
+        # built here, on this thread, before any thread computes: CasADi's symbolic
+        # construction (reference counts, a function's cache of its derivatives) is not
+        # thread-safe, and two threads building on the one shared dae crashed the process
+        for s in self.scenarios:
+            s.build_forward()
         return self._gradient("forward", theta, c)
 
     def _gradient(self, method, theta, c):
@@ -343,7 +348,14 @@ class _Scenario:
         return np.array(row, float).ravel(), np.array(g, float).ravel()
 
     def forward(self, theta, c):
-        if self._forward is None:  # built at first use, on the VM
+        """``(row, grad)`` by forward sensitivities; :meth:`build_forward` first."""
+        row, g = self._forward(theta, c)
+        return np.array(row, float).ravel(), np.array(g, float).ravel()
+
+    def build_forward(self):
+        """The forward-sensitivity function, built at first use, on the VM (call it from
+        one thread)."""
+        if self._forward is None:
             theta_s, cb = ca.MX.sym("theta", len(self.names)), ca.MX.sym("c", len(CONTROLLER))
             fun = self._function(phase_integrator(self.cl, self.options,
                                                   dae=self._vm_dae()))
@@ -351,8 +363,6 @@ class _Scenario:
             self._forward = ca.Function(
                 "training_scenario_grad_fwd", [theta_s, cb],
                 [row, ca.jtimes(ca.sum1(row), theta_s, ca.MX.eye(len(self.names)), False).T])
-        row, g = self._forward(theta, c)
-        return np.array(row, float).ravel(), np.array(g, float).ravel()
 
     def _function(self, integrator):
         """The scenario of ``k`` phases: ``(theta, c, x_act, xi_guess, p, R, W, S, settings,
