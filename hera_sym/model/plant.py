@@ -85,15 +85,15 @@ OUTPUTS = NamedVector("y", [  # the plant's named outputs
     Signal("CD", "-", description="drag coefficient"),
     Signal("CM", "-", description="pitching-moment coefficient"),
     Signal("alpha_dot", "rad/s", description="angle-of-attack rate"),
-    Signal("P_TE", "W", description="thermal engine power (all units, idle offtake included)"),
-    Signal("P_TE_prop", "W", description="propulsive thermal engine power (all units)"),
-    Signal("P_EM", "W", description="electric motor power (all units)"),
-    Signal("P_sh", "W", description="shaft power (all units)"),
-    Signal("P_TE_max", "W", description="available thermal engine power"),
-    Signal("P_EM_max", "W", description="available electric power"),
+    Signal("P_TE", "W", description="thermal engine power per unit (idle offtake included)"),
+    Signal("P_TE_prop", "W", description="propulsive thermal engine power per unit"),
+    Signal("P_EM", "W", description="electric motor power per unit"),
+    Signal("P_sh", "W", description="shaft power per unit"),
+    Signal("P_TE_max", "W", description="available thermal engine power per unit"),
+    Signal("P_EM_max", "W", description="available electric power per unit"),
     Signal("Phi", "-", description="hybridization P_EM / (P_TE + P_EM) (Eq. 14)"),
-    Signal("mdot_ker", "kg/s", description="kerosene flow"),
-    Signal("mdot_h2", "kg/s", description="hydrogen flow"),
+    Signal("mdot_ker", "kg/s", description="kerosene flow (all engines)"),
+    Signal("mdot_h2", "kg/s", description="hydrogen flow (all fuel cells)"),
     Signal("load_factor", "-", description="load factor"),
     Signal("V_dot", "m/s^2", description="airspeed rate"),
     Signal("h_dot", "m/s", description="climb rate"),
@@ -106,8 +106,10 @@ OUTPUTS = NamedVector("y", [  # the plant's named outputs
 OUTPUT_UNITS = dict(zip(OUTPUTS.names, OUTPUTS.units, strict=True))
 
 
-def _forces_and_rates(const, tables, x, u, p):
-    """Symbolic right-hand side and named outputs (dict)."""
+def forces_and_rates(const, tables, x, u, p, split=None):
+    """Symbolic right-hand side and named outputs (dict) of the plant at (x, u, p);
+    ``split``: a commanded power split Phi [-] in place of the deck's table (see
+    :func:`hera_sym.model.propulsion.powerplant`)."""
     geo, mass_c, aero_c, prop_c = (const["geometry"], const["mass"], const["aero"],
                                    const["propulsion"])
     xs, us, ps = STATES.unpack(x), INPUTS.unpack(u), PARAMS.unpack(p)
@@ -130,7 +132,7 @@ def _forces_and_rates(const, tables, x, u, p):
 
     cl0, cd, cm0 = aero.static_coefficients(tables, alpha, de, lift_scale)
     dcl_q, dcm_q, cl_ad, cm_ad = aero.rate_terms(aero_c, q, speed, chord)
-    pp = propulsion.powerplant(tables, prop_c, dt, speed, h, a_snd, k_te, k_em)
+    pp = propulsion.powerplant(tables, prop_c, dt, speed, h, a_snd, k_te, k_em, split)
     thrust = pp["thrust"]
 
     lift0 = qbar * area * (cl0 + dcl_q)
@@ -200,7 +202,7 @@ class Aircraft:
         self.const = dataset.const
         self.tables = TableSet(dataset)
         x, u, p = STATES.sym(), INPUTS.sym(), PARAMS.sym()
-        xdot, out = _forces_and_rates(self.const, self.tables, x, u, p)
+        xdot, out = forces_and_rates(self.const, self.tables, x, u, p)
         self.x_sym, self.u_sym, self.p_sym = x, u, p
         self.xdot_sym, self.out_sym = xdot, out
         names_in = ["x", "u", "p"]

@@ -30,9 +30,29 @@ def _split_correction(p_em_table, p_total, p_te_max, p_em_max):
     return smooth_clip(p_em_table, p_total - p_te_max, p_em_max, SPLIT_WIDTH) - p_em_table
 
 
+def _deck_split(tables, throttle, altitude, mach, p_total, p_te_nom, p_em_nom, p_te_max,
+                p_em_max):
+    """P_EM [W] of the deck's Phi table within the scaled ratings (module docstring)."""
+    phi_table = tables("Phi", throttle, altitude, mach)
+    p_em_table = phi_table * p_total
+    # limits at the scaled ratings, minus their deviation at the nominal ones (module doc)
+    p_total_nom = throttle * (p_te_nom + p_em_nom)
+    return (p_em_table + _split_correction(p_em_table, p_total, p_te_max, p_em_max)
+            - _split_correction(phi_table * p_total_nom, p_total_nom, p_te_nom, p_em_nom)
+            # the same difference at idle (a rounding-level residue for scaled ratings), so
+            # that the motor is exactly off at delta_T = 0 for any ratings
+            - _split_correction(0.0, 0.0, p_te_max, p_em_max)
+            + _split_correction(0.0, 0.0, p_te_nom, p_em_nom))
+
+
 def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
-               thermal_scale=1.0, electric_scale=1.0):
+               thermal_scale=1.0, electric_scale=1.0, split=None):
     """Power plant outputs for all units.
+
+    ``split``: a commanded Phi [-] in place of the deck's table (an energy-management
+    control: P_EM = Phi (P_TE,prop + P_EM), no limits applied; whoever commands it keeps
+    P_EM within [0, P_EM,max] and P_TE,prop within [0, P_TE,max]); None: the deck's
+    Phi(delta_T, h, M) within the scaled ratings (module docstring).
 
     Parameters
     ----------
@@ -61,16 +81,11 @@ def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
     p_te_max = thermal_scale * p_te_nom
     p_em_max = electric_scale * p_em_nom
     p_total = throttle * (p_te_max + p_em_max)
-    phi_table = tables("Phi", throttle, altitude, mach)
-    p_em_table = phi_table * p_total
-    # limits at the scaled ratings, minus their deviation at the nominal ones (module doc)
-    p_total_nom = throttle * (p_te_nom + p_em_nom)
-    p_em = (p_em_table + _split_correction(p_em_table, p_total, p_te_max, p_em_max)
-            - _split_correction(phi_table * p_total_nom, p_total_nom, p_te_nom, p_em_nom)
-            # the same difference at idle (a rounding-level residue for scaled ratings), so
-            # that the motor is exactly off at delta_T = 0 for any ratings
-            - _split_correction(0.0, 0.0, p_te_max, p_em_max)
-            + _split_correction(0.0, 0.0, p_te_nom, p_em_nom))
+    if split is None:
+        p_em = _deck_split(tables, throttle, altitude, mach, p_total, p_te_nom, p_em_nom,
+                           p_te_max, p_em_max)
+    else:
+        p_em = split * p_total
     p_te_prop = p_total - p_em
     p_te = p_te_prop + prop_const["thermal_idle_power"]
     phi = p_em / smooth_max(p_total, 1.0, 1.0)  # Eq. 14, 0 at idle

@@ -1,0 +1,271 @@
+"""Optimal missions (numeric driver of :mod:`hera_sym.optimize.mission_ocp`): the bounds of a
+mission, the warm start from the TECS-flown profile, the IPOPT solve, the figures of the
+optimum and their sensitivities to the design.
+
+The baseline is the mission's TECS-flown scenario (the shipped ``mission``, Table 2) with the
+deck's power split: its trajectory warm-starts both solves (deck split, then free split from
+the deck split's optimum) and its fuel is the comparison the report makes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hera_sym.control.closed_loop import closed_loop
+from hera_sym.core.errors import HeraError
+from hera_sym.core.units import DEG
+from hera_sym.model.plant import PARAMS
+from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
+from hera_sym.optimize.mission_ocp import NLP_PARAMS, PATH_CONSTRAINTS, mission_nlp
+from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.simulator import simulator
+
+ALPHA_RANGE = (-5.0 * DEG, 15.0 * DEG)  # [rad], inside the aerodynamic tables' data
+SPEED_RANGE = (40.0, 250.0)  # [m/s]
+BASELINE_SCENARIO = "mission"  # the TECS-flown Table 2 profile
+# design parameters whose sensitivities the report gives (PARAMS names)
+DESIGN = PARAMS.names
+
+
+class MissionError(HeraError):
+    """A mission that cannot be flown (the message names the constraint that binds)."""
+
+
+@dataclass
+class MissionSolution:
+    """An optimal mission.
+
+    Attributes
+    ----------
+    split : ``"deck"`` or ``"free"``
+    status : IPOPT's return status; ``success`` True when it solved
+    iterations, solve_time_s
+    objective : the objective's value in its unit (kg, J, currency or s)
+    t : (N+1,) times of the interval ends [s]; ``z`` (6, N+1) :data:`PATH_STATES` there
+    tc : (3N,) times of the collocation points [s]; ``zc`` (6, 3N), ``v`` (nu, 3N)
+        :data:`PATH_CONTROLS`, ``w`` dict name -> (3N,) :data:`PATH_OUTPUTS` there
+    fuel_kerosene_kg, fuel_h2_kg, co2_kg, time_s, range_km, cruise_altitude_m,
+    min_speed_ratio_stall
+    sensitivities : d objective / d design parameter (per unit of each PARAMS entry) and per
+        unit of the objective's weights
+    x : the scaled NLP solution (a warm start)
+    """
+
+    split: str
+    status: str
+    success: bool
+    iterations: int
+    solve_time_s: float
+    objective: float
+    t: np.ndarray
+    z: np.ndarray
+    tc: np.ndarray
+    zc: np.ndarray
+    v: np.ndarray
+    w: dict
+    fuel_kerosene_kg: float
+    fuel_h2_kg: float
+    co2_kg: float
+    time_s: float
+    range_km: float
+    cruise_altitude_m: float
+    min_speed_ratio_stall: float
+    sensitivities: dict = field(default_factory=dict)
+    x: np.ndarray = None
+    lam_g: np.ndarray = None
+    lam_x: np.ndarray = None
+
+    def state(self, name):
+        """A path state at the interval ends (:data:`PATH_STATES` name)."""
+        return self.z[PATH_STATES.index(name)]
+
+    def figures(self):
+        """The summary's figures of this solution (SI; masses in kg)."""
+        return {"status": self.status, "iterations": self.iterations,
+                "solve_time_s": self.solve_time_s, "objective": self.objective,
+                "fuel_kerosene_kg": self.fuel_kerosene_kg, "fuel_h2_kg": self.fuel_h2_kg,
+                "co2_kg": self.co2_kg, "time_s": self.time_s, "range_km": self.range_km,
+                "cruise_altitude_m": self.cruise_altitude_m,
+                "min_speed_ratio_stall": self.min_speed_ratio_stall}
+
+
+def objective_weights(mission, objective=None):
+    """``(w_kerosene [1/kg], w_hydrogen [1/kg], w_time [1/s])`` of the objective (the
+    objective's unit per kg and per s)."""
+    obj = mission.objective if objective is None else objective
+    fu = mission.fuels
+    if obj.startswith("ci:"):
+        return 1.0, 1.0, float(obj[3:]) / 60.0
+    return {"fuel": (1.0, 1.0, 0.0), "kerosene": (1.0, 0.0, 0.0),
+            "energy": (fu["kerosene_lhv_j_per_kg"], fu["hydrogen_lhv_j_per_kg"], 0.0),
+            "co2": (fu["co2_per_kerosene"], 0.0, 0.0),
+            "cost": (fu["kerosene_price_per_kg"], fu["hydrogen_price_per_kg"], 0.0),
+            "time": (0.0, 0.0, 1.0)}[obj]
+
+
+def objective_value(mission, d_ker, d_h2, t, objective=None):
+    """The objective [its unit] of a flight that burns ``d_ker``, ``d_h2`` [kg] in ``t`` [s]."""
+    wk, wh, wt = objective_weights(mission, objective)
+    return wk * d_ker + wh * d_h2 + wt * t
+
+
+def nlp_parameters(mission, p, j_ref):
+    """The NLP's parameter vector (:data:`NLP_PARAMS`)."""
+    wk, wh, wt = objective_weights(mission)
+    vals = dict(zip(PARAMS.names, np.asarray(p, float), strict=True))
+    vals.update(w_kerosene=wk, w_hydrogen=wh, w_time=wt, J_ref=j_ref)
+    return NLP_PARAMS.pack(vals)
+
+
+def bounds(nlp, ac, mission):
+    """``(lbx, ubx, lbg, ubg)`` of ``mission`` for ``nlp`` (scaled as its variables)."""
+    n, m, nu = nlp.N, 3 * nlp.N, nlp.nu
+    pth, st, en = mission.path, mission.start, mission.end
+    h_top = pth["altitude_max_m"]
+    if math.isfinite(pth["cruise_altitude_m"]):
+        h_top = min(h_top, pth["cruise_altitude_m"])
+    lo = PATH_STATES.pack({"V": SPEED_RANGE[0], "gamma": pth["gamma_min"],
+                           "h": pth["altitude_min_m"], "x": 0.0,
+                           "m_ker": pth["kerosene_reserve_kg"],
+                           "m_H2": pth["hydrogen_reserve_kg"]})
+    hi = PATH_STATES.pack({"V": SPEED_RANGE[1], "gamma": pth["gamma_max"], "h": h_top,
+                           "x": mission.range_m, "m_ker": st["kerosene_kg"],
+                           "m_H2": st["hydrogen_kg"]})
+    z_lo, z_hi = np.repeat(lo[:, None], n + 1, 1), np.repeat(hi[:, None], n + 1, 1)
+    first = PATH_STATES.pack({"V": st["speed_mps"], "gamma": 0.0, "h": st["altitude_m"],
+                              "x": 0.0, "m_ker": st["kerosene_kg"], "m_H2": st["hydrogen_kg"]})
+    z_lo[:, 0] = z_hi[:, 0] = first
+    last = {"V": en["speed_mps"], "gamma": 0.0, "h": en["altitude_m"], "x": mission.range_m}
+    for k, val in last.items():
+        z_lo[PATH_STATES.index(k), n] = z_hi[PATH_STATES.index(k), n] = val
+    _, _, de_min, de_max = ac.operating_limits()
+    u_lo = PATH_CONTROLS.pack({"alpha": ALPHA_RANGE[0], "delta_e": de_min, "delta_T": 0.0,
+                               "Phi": 0.0})[:nu]
+    u_hi = PATH_CONTROLS.pack({"alpha": ALPHA_RANGE[1], "delta_e": de_max, "delta_T": 1.0,
+                               "Phi": 1.0})[:nu]
+    zc_lo, zc_hi = np.repeat(lo[:, None], m, 1), np.repeat(hi[:, None], m, 1)
+    lbx = nlp.pack(mission.time_min_s, z_lo, zc_lo, np.repeat(u_lo[:, None], m, 1))
+    ubx = nlp.pack(mission.time_max_s, z_hi, zc_hi, np.repeat(u_hi[:, None], m, 1))
+    vmo, mmo, _, _ = ac.operating_limits()
+    c_lo = PATH_CONSTRAINTS.pack({"q_dot": 0.0, "speed_ratio_stall": pth["speed_ratio_stall_min"],
+                                  "cas": -np.inf, "mach": -np.inf, "theta": pth["theta_min"],
+                                  "electric_margin": 0.0, "electric_power": 0.0,
+                                  "thermal_margin": 0.0, "thermal_power": 0.0})
+    c_hi = PATH_CONSTRAINTS.pack({"q_dot": 0.0, "speed_ratio_stall": np.inf, "cas": vmo / 100.0,
+                                  "mach": mmo, "theta": pth["theta_max"],
+                                  "electric_margin": np.inf, "electric_power": np.inf,
+                                  "thermal_margin": np.inf, "thermal_power": np.inf})
+    c_lo, c_hi = c_lo[: nlp.n_path], c_hi[: nlp.n_path]
+    lbg = np.concatenate([np.zeros(nlp.n_dynamics), np.tile(c_lo, m)])
+    ubg = np.concatenate([np.zeros(nlp.n_dynamics), np.tile(c_hi, m)])
+    return lbx, ubx, lbg, ubg
+
+
+def fly_baseline(ac, envelope_folder=None, gains_folder=None, scenario=BASELINE_SCENARIO):
+    """The TECS-flown baseline (a :class:`~hera_sym.sim.simulator.SimulationResult`)."""
+    sim = simulator(ac, envelope_folder, gains_folder)
+    res = sim.run(load_scenario(scenario))
+    if res.error:
+        raise MissionError(f"the baseline scenario '{scenario}' did not fly: {res.error}")
+    return res
+
+
+def warm_start(nlp, run, duration=None):
+    """The scaled NLP variables sampled from a flown run (the TECS-flown baseline): its
+    states and its actuator positions at the collocation times of its own duration (or
+    ``duration`` [s])."""
+    t_end = run.t[-1] if duration is None else duration
+    t_nodes, t_col = nlp.tau_nodes * t_end, nlp.tau * t_end
+    y = run.y
+    series = {"V": y["V"], "gamma": y["gamma"], "h": y["h"], "x": run.state("x_E"),
+              "m_ker": y["fuel_kerosene"], "m_H2": y["fuel_h2"]}
+    z = np.array([np.interp(t_nodes, run.t, series[s]) for s in PATH_STATES.names])
+    zc = np.array([np.interp(t_col, run.t, series[s]) for s in PATH_STATES.names])
+    ctrl = {"alpha": y["alpha"], "delta_e": run.state("delta_e"),
+            "delta_T": run.state("delta_T"), "Phi": y["Phi"]}
+    v = np.array([np.interp(t_col, run.t, ctrl[s]) for s in PATH_CONTROLS.names[: nlp.nu]])
+    return nlp.pack(t_end, z, zc, v)
+
+
+def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_folder=None,
+          gains_folder=None, j_ref=None):
+    """The optimal mission (a :class:`MissionSolution`).
+
+    ``p``: design parameters (default the aircraft's); ``x0``: a scaled warm start (a previous
+    solution's ``x``), else ``run`` (a flown baseline, flown here when None) sampled;
+    ``j_ref``: the objective's scale (default: the baseline's objective value). Raises
+    :class:`MissionError` naming the binding constraint when IPOPT finds no feasible path.
+    """
+    p = ac.p_default if p is None else np.asarray(p, float)
+    cl = closed_loop(ac, envelope_folder, gains_folder)
+    nlp = mission_nlp(ac, cl.envelope, mission.intervals, free_split)
+    if x0 is None or j_ref is None:
+        run = fly_baseline(ac, envelope_folder, gains_folder) if run is None else run
+        x0 = warm_start(nlp, run) if x0 is None else x0
+        if j_ref is None:
+            s = run.summary()
+            j_ref = objective_value(mission, s["fuel_kerosene_kg"], s["fuel_h2_kg"],
+                                    s["duration_s"])
+    j_ref = float(j_ref) if j_ref and math.isfinite(j_ref) and j_ref > 0 else 1.0
+    lbx, ubx, lbg, ubg = bounds(nlp, ac, mission)
+    x0 = np.clip(np.asarray(x0, float), lbx, ubx)
+    par = nlp_parameters(mission, p, j_ref)
+    t0 = time.perf_counter()
+    sol = nlp.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    wall = time.perf_counter() - t0
+    stats = nlp.solver.stats()
+    x = np.array(sol["x"]).ravel()
+    if not stats["success"]:
+        raise MissionError(infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg,
+                                         stats["return_status"]))
+    return _solution(nlp, mission, x, sol, par, j_ref, stats, wall)
+
+
+def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):
+    T, Z, Zc, U, W = (np.array(a) for a in nlp.trajectory(x, par))
+    T = float(T.ravel()[0])
+    d_ker, d_h2 = Z[4, 0] - Z[4, -1], Z[5, 0] - Z[5, -1]
+    w = {s.name: W[i] for i, s in enumerate(PATH_OUTPUTS)}
+    lam_p = np.array(sol["lam_p"]).ravel()
+    # lam_p = d(f + lam_g' g)/dp at the solution: the objective's sensitivity to a parameter
+    # (the constraints held), in the objective's unit after J_ref
+    sens = {n: -float(lam_p[NLP_PARAMS.index(n)]) * j_ref for n in DESIGN}
+    ratio = Zc[0] / w["V_S"]
+    return MissionSolution(
+        split="free" if nlp.free_split else "deck", status=stats["return_status"],
+        success=bool(stats["success"]), iterations=int(stats["iter_count"]),
+        solve_time_s=wall, objective=objective_value(mission, d_ker, d_h2, T),
+        t=nlp.tau_nodes * T, z=Z, tc=nlp.tau * T, zc=Zc, v=U, w=w,
+        fuel_kerosene_kg=float(d_ker), fuel_h2_kg=float(d_h2),
+        co2_kg=float(mission.fuels["co2_per_kerosene"] * d_ker), time_s=T,
+        range_km=float(Z[3, -1] / 1e3), cruise_altitude_m=float(np.max(Zc[2])),
+        min_speed_ratio_stall=float(np.min(ratio)), sensitivities=sens, x=x,
+        lam_g=np.array(sol["lam_g"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel())
+
+
+def infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg, status):
+    """One line naming the constraint that binds worst at IPOPT's last point."""
+    g = np.array(nlp.constraint_function(x, par)).ravel()
+    viol = np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0)
+    nd = nlp.n_dynamics
+    where = f"{mission.source or mission.name}: no feasible path ({status})"
+    if viol[nd:].size and np.max(viol[nd:]) > 1e-6 and np.max(viol[nd:]) >= np.max(viol[:nd]):
+        k = int(np.argmax(viol[nd:]))
+        name = PATH_CONSTRAINTS.names[k % nlp.n_path]
+        t = nlp.tau[k // nlp.n_path] * float(nlp.part(x, "T")[0, 0])
+        return f"{where}: the path constraint '{name}' binds at t = {t:.0f} s"
+    d_ker = float(nlp.part(x, "Z")[4, 0] - nlp.part(x, "Z")[4, -1])
+    if np.any(np.isclose(nlp.part(x, "Z")[4:, -1],
+                         [mission.path["kerosene_reserve_kg"],
+                          mission.path["hydrogen_reserve_kg"]], atol=1.0)):
+        return (f"{where}: the range {mission.range_m / 1e3:.0f} km cannot be flown with the "
+                f"fuel on board ({mission.start['kerosene_kg']:.0f} kg kerosene, "
+                f"{mission.start['hydrogen_kg']:.0f} kg hydrogen; {d_ker:.0f} kg kerosene "
+                "burnt at the solver's last point)")
+    return (f"{where}: the dynamics cannot join the start and end states over "
+            f"{mission.range_m / 1e3:.0f} km within {mission.time_min_s:.0f}-"
+            f"{mission.time_max_s:.0f} s")
