@@ -34,7 +34,7 @@ from hera_sym.model.data import json_safe
 # the Monte Carlo runner, the FMU builder, ...: startup time, not work).
 COMMANDS = {"trim": "hera_sym.cli.trim", "envelope": "hera_sym.cli.envelope",
             "sim": "hera_sym.cli.sim", "fmu": "hera_sym.cli.fmu", "mc": "hera_sym.cli.mc",
-            "tune": "hera_sym.cli.tune"}
+            "tune": "hera_sym.cli.tune", "optimize": "hera_sym.cli.optimize"}
 ENTRY_POINTS = "hera_sym.commands"  # the group other packages register subcommands in
 
 

@@ -20,8 +20,8 @@ from hera_sym.core.errors import HeraError
 from hera_sym.core.units import DEG
 from hera_sym.model.plant import PARAMS
 from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
-from hera_sym.optimize.mission_ocp import NLP_PARAMS, PATH_CONSTRAINTS, mission_nlp
-from hera_sym.sim.scenarios import load_scenario
+from hera_sym.optimize.mission_ocp import NLP_PARAMS, PATH_CONSTRAINTS, SMOOTHING, mission_nlp
+from hera_sym.sim.scenarios import Scenario, load_scenario, schedule_phases
 from hera_sym.sim.simulator import simulator
 
 ALPHA_RANGE = (-5.0 * DEG, 15.0 * DEG)  # [rad], inside the aerodynamic tables' data
@@ -50,8 +50,8 @@ class MissionSolution:
         :data:`PATH_CONTROLS`, ``w`` dict name -> (3N,) :data:`PATH_OUTPUTS` there
     fuel_kerosene_kg, fuel_h2_kg, co2_kg, time_s, range_km, cruise_altitude_m,
     min_speed_ratio_stall
-    sensitivities : d objective / d design parameter (per unit of each PARAMS entry) and per
-        unit of the objective's weights
+    sensitivities : d objective / d design parameter (per unit of each PARAMS entry)
+    smoothing_share : the smoothness term's share of the NLP's objective at the optimum [-]
     x : the scaled NLP solution (a warm start)
     """
 
@@ -76,6 +76,7 @@ class MissionSolution:
     min_speed_ratio_stall: float
     sensitivities: dict = field(default_factory=dict)
     x: np.ndarray = None
+    smoothing_share: float = 0.0
     lam_g: np.ndarray = None
     lam_x: np.ndarray = None
 
@@ -90,7 +91,8 @@ class MissionSolution:
                 "fuel_kerosene_kg": self.fuel_kerosene_kg, "fuel_h2_kg": self.fuel_h2_kg,
                 "co2_kg": self.co2_kg, "time_s": self.time_s, "range_km": self.range_km,
                 "cruise_altitude_m": self.cruise_altitude_m,
-                "min_speed_ratio_stall": self.min_speed_ratio_stall}
+                "min_speed_ratio_stall": self.min_speed_ratio_stall,
+                "smoothing_share": self.smoothing_share}
 
 
 def objective_weights(mission, objective=None):
@@ -113,11 +115,11 @@ def objective_value(mission, d_ker, d_h2, t, objective=None):
     return wk * d_ker + wh * d_h2 + wt * t
 
 
-def nlp_parameters(mission, p, j_ref):
+def nlp_parameters(mission, p, j_ref, smoothing=SMOOTHING):
     """The NLP's parameter vector (:data:`NLP_PARAMS`)."""
     wk, wh, wt = objective_weights(mission)
     vals = dict(zip(PARAMS.names, np.asarray(p, float), strict=True))
-    vals.update(w_kerosene=wk, w_hydrogen=wh, w_time=wt, J_ref=j_ref)
+    vals.update(w_kerosene=wk, w_hydrogen=wh, w_time=wt, J_ref=j_ref, w_smooth=smoothing)
     return NLP_PARAMS.pack(vals)
 
 
@@ -192,7 +194,7 @@ def warm_start(nlp, run, duration=None):
 
 
 def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_folder=None,
-          gains_folder=None, j_ref=None):
+          gains_folder=None, j_ref=None, smoothing=SMOOTHING):
     """The optimal mission (a :class:`MissionSolution`).
 
     ``p``: design parameters (default the aircraft's); ``x0``: a scaled warm start (a previous
@@ -213,7 +215,7 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
     j_ref = float(j_ref) if j_ref and math.isfinite(j_ref) and j_ref > 0 else 1.0
     lbx, ubx, lbg, ubg = bounds(nlp, ac, mission)
     x0 = np.clip(np.asarray(x0, float), lbx, ubx)
-    par = nlp_parameters(mission, p, j_ref)
+    par = nlp_parameters(mission, p, j_ref, smoothing)
     t0 = time.perf_counter()
     sol = nlp.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     wall = time.perf_counter() - t0
@@ -235,6 +237,7 @@ def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):
     # (the constraints held), in the objective's unit after J_ref
     sens = {n: -float(lam_p[NLP_PARAMS.index(n)]) * j_ref for n in DESIGN}
     ratio = Zc[0] / w["V_S"]
+    smooth_share = float(nlp.smoothness(x, par)) / float(nlp.objective_function(x, par))
     return MissionSolution(
         split="free" if nlp.free_split else "deck", status=stats["return_status"],
         success=bool(stats["success"]), iterations=int(stats["iter_count"]),
@@ -244,6 +247,7 @@ def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):
         co2_kg=float(mission.fuels["co2_per_kerosene"] * d_ker), time_s=T,
         range_km=float(Z[3, -1] / 1e3), cruise_altitude_m=float(np.max(Zc[2])),
         min_speed_ratio_stall=float(np.min(ratio)), sensitivities=sens, x=x,
+        smoothing_share=smooth_share,
         lam_g=np.array(sol["lam_g"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel())
 
 
@@ -269,3 +273,49 @@ def infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg, status):
     return (f"{where}: the dynamics cannot join the start and end states over "
             f"{mission.range_m / 1e3:.0f} km within {mission.time_min_s:.0f}-"
             f"{mission.time_max_s:.0f} s")
+
+
+def path_series(solution):
+    """``(t [s], h [m], V [m/s])`` of the optimum at the interval ends and collocation points,
+    in time order."""
+    t = np.concatenate([solution.t, solution.tc])
+    order = np.argsort(t, kind="stable")
+    h = np.concatenate([solution.state("h"), solution.zc[PATH_STATES.index("h")]])[order]
+    v = np.concatenate([solution.state("V"), solution.zc[PATH_STATES.index("V")]])[order]
+    return t[order], h, v
+
+
+def optimum_scenario(mission, solution, output_step_s=1.0):
+    """The optimum as a scenario the simulator flies: the mission's start and fuel load, the
+    optimum's h(t) and V(t) as its setpoint schedule
+    (:func:`hera_sym.sim.scenarios.schedule_phases`)."""
+    t, h, v = path_series(solution)
+    duration = output_step_s * math.floor(solution.time_s / output_step_s + 1e-9)
+    st = mission.start
+    return Scenario(name=f"{mission.name}-optimum-{solution.split}",
+                    description=f"the {solution.split}-split optimum of mission "
+                                f"'{mission.name}' as h_c(t), V_c(t)",
+                    path=None, duration_s=duration, output_step_s=output_step_s,
+                    speed_mps=st["speed_mps"], altitude_m=st["altitude_m"], mass_kg=None,
+                    phases=schedule_phases(t, h, v, duration, output_step_s),
+                    kerosene_kg=st["kerosene_kg"], hydrogen_kg=st["hydrogen_kg"])
+
+
+def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None):
+    """The optimum flown by the TECS in closed loop (deck split): the run and its figures
+    beside the optimum's (``difference_pct`` of the fuel mass)."""
+    run = simulator(ac, envelope_folder, gains_folder).run(optimum_scenario(mission, solution))
+    s = run.summary()
+    fuel_cl = s["fuel_kerosene_kg"] + s["fuel_h2_kg"]
+    fuel_ol = solution.fuel_kerosene_kg + solution.fuel_h2_kg
+    y = run.y
+    return run, {
+        "fuel_kerosene_kg": s["fuel_kerosene_kg"], "fuel_h2_kg": s["fuel_h2_kg"],
+        "range_km": s["range_km"], "min_speed_ratio_stall": s["min_speed_ratio_stall"],
+        "difference_pct": 100.0 * (fuel_cl - fuel_ol) / fuel_ol,
+        "max_theta_deg": s["max_theta_deg"], "min_theta_deg": s["min_theta_deg"],
+        "max_gamma_deg": float(np.max(y["gamma"])) / DEG,
+        "min_gamma_deg": float(np.min(y["gamma"])) / DEG,
+        "max_altitude_error_m": float(np.max(np.abs(y["h"] - run.setpoint("h_c")))),
+        "final_altitude_m": s["final_altitude_m"], "final_speed_mps": s["final_speed_mps"],
+        "error": s["error"]}

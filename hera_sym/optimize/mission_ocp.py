@@ -15,7 +15,9 @@ serves every mission and its parametric sensitivities are those of the design.
 
 NLP parameters (:data:`NLP_PARAMS`): the plant's design parameters, the weights of the kerosene
 burnt [1/kg], the hydrogen burnt [1/kg] and the time [1/s], and the objective's reference value
-(the objective is ``(w_ker dm_ker + w_h2 dm_h2 + w_t T) / J_ref``). Path constraints at every
+(the objective is ``(w_ker dm_ker + w_h2 dm_h2 + w_t T) / J_ref``), and the weight of a
+smoothness term on the controls (:data:`SMOOTHING`, off by default; its share of the optimum
+is reported). Path constraints at every
 collocation point (:data:`PATH_CONSTRAINTS`): the trimmed pitching moment, V / V_S, the
 calibrated airspeed and Mach number, theta, and with the free split the electric and thermal
 powers within their limits.
@@ -41,6 +43,7 @@ NLP_PARAMS = NamedVector("P", list(PARAMS) + [
     Signal("w_hydrogen", "1/kg", description="weight of the hydrogen burnt"),
     Signal("w_time", "1/s", description="weight of the mission time"),
     Signal("J_ref", "-", description="the objective's reference value"),
+    Signal("w_smooth", "-", description="weight of the controls' smoothness term"),
 ])
 PATH_CONSTRAINTS = NamedVector("c", [
     Signal("q_dot", "rad/s^2", description="pitch acceleration, = 0 (elevator trims)"),
@@ -53,6 +56,8 @@ PATH_CONSTRAINTS = NamedVector("c", [
     Signal("thermal_margin", "W", description="P_TE,max - P_TE,prop (free split)"),
     Signal("thermal_power", "W", description="P_TE,prop (free split)"),
 ])
+SMOOTHING = 0.0  # default w_smooth [-]: off (1e-3 removed the deck split's chattering in the
+# idle descent but ended in another local optimum, 0.15 % more fuel, in 111 iterations)
 Q_DOT_SCALE = 0.01  # [rad/s^2] per unit of the scaled moment residual
 POWER_SCALE = 1e6  # [W]
 
@@ -135,7 +140,14 @@ class MissionNLP:
         self.n_dynamics = nz * (DEGREE + 1) * n
         d_ker = Z[PATH_STATES.index("m_ker"), 0] - Z[PATH_STATES.index("m_ker"), n]
         d_h2 = Z[PATH_STATES.index("m_H2"), 0] - Z[PATH_STATES.index("m_H2"), n]
-        f = (pv["w_kerosene"] * d_ker + pv["w_hydrogen"] * d_h2 + pv["w_time"] * T) / pv["J_ref"]
+        f_plain = (pv["w_kerosene"] * d_ker + pv["w_hydrogen"] * d_h2
+                   + pv["w_time"] * T) / pv["J_ref"]
+        # the controls' smoothness: the squared differences of the scaled controls between
+        # neighbouring collocation points, per point (a fuel-optimal descent at idle is a
+        # singular arc: without it the controls chatter between the points)
+        dU = parts["U"][:, 1:] - parts["U"][:, :-1]
+        smooth = ca.sumsqr(dU) / m
+        f = f_plain + pv["w_smooth"] * smooth
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-8, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive"}
         opts.update(ipopt or {})
@@ -144,6 +156,7 @@ class MissionNLP:
         self.path_values = ca.Function("path_values", [w, par], [paths])
         self.trajectory = ca.Function("trajectory", [w, par], [T, Z, Zc, U, wout])
         self.objective_function = ca.Function("objective", [w, par], [f])
+        self.smoothness = ca.Function("smoothness", [w, par], [pv["w_smooth"] * smooth])
         self.constraint_function = ca.Function("constraints", [w, par], [g])
 
     def part(self, w, name):

@@ -25,6 +25,18 @@ unit as a suffix (``_m``, ``_mps``, ``_kg``, ``_s``)::
     speed_tolerance_mps = 1.0
     hold_s = 0.0                      # ... for this long
 
+Instead of phases, a scenario may give its setpoints as time series (an optimal mission's
+path, ``hera-sym optimize``)::
+
+    [schedule]                        # h_c(t), V_c(t), linear between the points
+    time_s = [0.0, 60.0, 120.0]       # from 0, increasing, up to at least duration_s
+    altitude_m = [500.0, 800.0, 1100.0]
+    speed_mps = [100.0, 101.0, 102.0]
+
+The simulator holds the series' value at the middle of each output step for that step (a
+staircase of the output step's resolution: with a 1 s step and a climb at 10 m/s, 10 m
+steps, far inside the TECS's bandwidth).
+
 The last phase lasts until the scenario's ``duration_s``; a phase whose targets are not
 reached by then simply ends with the run (the result says so). A wrong key, type, unit or
 value gets a one-line :class:`~hera_sym.core.errors.DataError` naming the file and the key.
@@ -35,6 +47,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError
@@ -137,12 +151,51 @@ def _phase(path, i, raw):
                             "s"))
 
 
+def schedule_phases(times, altitudes, speeds, duration_s, output_step_s):
+    """The phases of a setpoint schedule: one per output step, each holding the series'
+    value (linear between the points) at the middle of its step."""
+    n = output_points(duration_s, output_step_s)
+    mid = (np.arange(n) + 0.5) * output_step_s
+    h = np.interp(mid, times, altitudes)
+    v = np.interp(mid, times, speeds)
+    last = len(mid) - 1
+    return tuple(Phase(altitude_m=float(h[i]), speed_mps=float(v[i]),
+                       until="time" if i < last else "targets",
+                       duration_s=output_step_s if i < last else math.inf)
+                 for i in range(n))
+
+
+def _schedule(path, raw, duration, dt):
+    tf.check_keys(path, "[schedule]", raw, ("time_s", "altitude_m", "speed_mps"),
+                  ("time_s", "altitude_m", "speed_mps"))
+    ranges = {"time_s": (0.0, MAX_DURATION_S, "s"), "altitude_m": (-500.0, 15000.0, "m"),
+              "speed_mps": (20.0, 300.0, "m/s")}
+    series = {}
+    for key, (lo, hi, unit) in ranges.items():
+        vals = raw[key]
+        if not isinstance(vals, list) or len(vals) < 2:
+            raise DataError(f"{path}: [schedule] {key}: expected a list of at least two numbers")
+        series[key] = [tf.check_number(path, f"[schedule] {key}[{i}]", v, lo, hi, unit)
+                       for i, v in enumerate(vals)]
+    t = series["time_s"]
+    if len({len(v) for v in series.values()}) != 1:
+        raise DataError(f"{path}: [schedule]: time_s, altitude_m and speed_mps differ in length")
+    if t[0] != 0.0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        raise DataError(f"{path}: [schedule] time_s: expected increasing times from 0 s")
+    if t[-1] < duration - 1e-9:
+        raise DataError(f"{path}: [schedule] time_s ends at {t[-1]:g} s, before duration_s "
+                        f"{duration:g} s")
+    return schedule_phases(t, series["altitude_m"], series["speed_mps"], duration, dt)
+
+
 def load_scenario(name_or_path):
     """A :class:`Scenario` from a shipped name (``mission``) or a ``.toml`` path."""
     path = tf.resolve(name_or_path, SCENARIO_DIR, "scenario")
     raw = tf.read_toml(path, "scenario file")
     tf.check_keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
-               "initial", "phase"), ("duration_s", "initial", "phase"))
+               "initial", "phase", "schedule"), ("duration_s", "initial"))
+    if ("phase" in raw) == ("schedule" in raw):
+        raise DataError(f"{path}: give either [[phase]] tables or a [schedule] of setpoints")
     ini = raw["initial"]
     tf.check_keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
                "hydrogen_kg"), ("speed_mps", "altitude_m"))
@@ -150,12 +203,16 @@ def load_scenario(name_or_path):
     if fuels and ("mass_kg" in ini or len(fuels) != 2):
         raise DataError(f"{path}: [initial]: give mass_kg, or kerosene_kg and hydrogen_kg "
                         "(the mass is then the zero-fuel mass plus the fuel)")
-    phases = raw["phase"]
+    phases = raw.get("phase", [None])
     if not isinstance(phases, list) or not phases:
         raise DataError(f"{path}: expected at least one [[phase]] table")
     dt = tf.check_number(path, "output_step_s", raw.get("output_step_s", 0.5), 0.01, 60.0, "s")
     duration = tf.check_number(path, "duration_s", raw["duration_s"], dt, MAX_DURATION_S, "s")
     check_output_points(f"{path}: duration_s", duration, dt)
+    if "schedule" in raw:
+        phases = _schedule(path, raw["schedule"], duration, dt)
+    else:
+        phases = tuple(_phase(path, i, p) for i, p in enumerate(phases))
     return Scenario(
         name=tf.data_name(path, raw),
         description=tf.check_text(path, "description", raw.get("description", "")),
@@ -172,7 +229,7 @@ def load_scenario(name_or_path):
                                      1e5, "kg") if fuels else None),
         hydrogen_kg=(tf.check_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0,
                                      1e5, "kg") if fuels else None),
-        phases=tuple(_phase(path, i, p) for i, p in enumerate(phases)))
+        phases=phases)
 
 
 def shipped_scenarios():

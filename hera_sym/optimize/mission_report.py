@@ -1,0 +1,124 @@
+"""``hera-sym optimize`` as a library call: the baseline, both optimal missions, the deck-split
+optimum flown by the TECS, and the output folder's files (numeric driver).
+
+:func:`optimize_mission` returns the summary (the command's ``--json`` object, keys in
+:data:`SUMMARY_KEYS`) and the objects the files are written from; :func:`write_outputs` writes
+them into a folder staged by the caller.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hera_sym.optimize import mission as om
+from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
+
+SUMMARY_KEYS = ("mission", "objective", "status", "iterations", "solve_time_s",
+                "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
+                "cruise_altitude_m", "closed_loop", "baseline", "deck_split", "sensitivities")
+
+
+@dataclass
+class MissionReport:
+    """What one ``hera-sym optimize`` computed."""
+
+    mission: object
+    summary: dict
+    baseline: object  # the TECS-flown Table 2 run
+    deck: om.MissionSolution
+    free: om.MissionSolution
+    flown: object  # the deck-split optimum flown by the TECS
+    scenario: object
+
+
+def _run_figures(mission, run):
+    s = run.summary()
+    return {"fuel_kerosene_kg": s["fuel_kerosene_kg"], "fuel_h2_kg": s["fuel_h2_kg"],
+            "co2_kg": mission.fuels["co2_per_kerosene"] * s["fuel_kerosene_kg"],
+            "time_s": s["duration_s"], "range_km": s["range_km"],
+            "cruise_altitude_m": s["max_altitude_m"],
+            "min_speed_ratio_stall": s["min_speed_ratio_stall"],
+            "objective": om.objective_value(mission, s["fuel_kerosene_kg"], s["fuel_h2_kg"],
+                                            s["duration_s"])}
+
+
+def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
+    """Solve ``mission`` with the deck's split and with the free split (warm-started from the
+    TECS-flown baseline, the free split from the deck's optimum), fly the deck-split optimum
+    with the TECS, and summarize (a :class:`MissionReport`). The headline figures are the
+    free split's (the answer to "the least fuel for this mission")."""
+    baseline = om.fly_baseline(ac, envelope_folder, gains_folder)
+    deck = om.solve(ac, mission, False, run=baseline, envelope_folder=envelope_folder,
+                    gains_folder=gains_folder)
+    free = om.solve(ac, mission, True, run=baseline, envelope_folder=envelope_folder,
+                    gains_folder=gains_folder)
+    flown, closed = om.fly_optimum(ac, mission, deck, envelope_folder, gains_folder)
+    base = _run_figures(mission, baseline)
+    summary = {"mission": mission.name, "objective": mission.objective,
+               **{k: v for k, v in free.figures().items() if k != "min_speed_ratio_stall"},
+               "min_speed_ratio_stall": free.min_speed_ratio_stall,
+               "closed_loop": {"split": "deck", **closed},
+               "baseline": base,
+               "deck_split": deck.figures(),
+               "free_split_saving_pct": 100.0 * (deck.objective - free.objective)
+               / deck.objective,
+               "saving_vs_baseline_pct": 100.0 * (base["objective"] - free.objective)
+               / base["objective"],
+               "sensitivities": {"free_split": free.sensitivities,
+                                 "deck_split": deck.sensitivities}}
+    return MissionReport(mission, summary, baseline, deck, free, flown,
+                         om.optimum_scenario(mission, deck))
+
+
+def write_trajectory_csv(solution, path):
+    """The optimum at its collocation points, one row per point, header ``name [unit]``:
+    the time, :data:`PATH_STATES`, the controls flown and :data:`PATH_OUTPUTS` (Phi once)."""
+    controls = list(PATH_CONTROLS)[: solution.v.shape[0]]
+    outputs = [s for s in PATH_OUTPUTS if s.name not in {c.name for c in controls}]
+    header = ["t [s]"] + [f"{s.name} [{s.unit}]" for s in list(PATH_STATES) + controls + outputs]
+    rows = np.vstack([solution.tc[None, :], solution.zc, solution.v,
+                      np.array([solution.w[s.name] for s in outputs])])
+    with Path(path).open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in rows.T:
+            w.writerow([f"{v:.10g}" for v in row])
+
+
+def scenario_toml(scenario, t, h, v):
+    """The text of a scenario file that flies a setpoint schedule (the optimum's h(t), V(t))."""
+    def arr(a, fmt):
+        return "[" + ", ".join(fmt.format(x) for x in a) + "]"
+    return "\n".join([
+        f"# {scenario.description}; hera-sym sim <this file> flies it with the TECS",
+        f'name = "{scenario.name}"',
+        f'description = "{scenario.description}"',
+        f"duration_s = {scenario.duration_s!r}",
+        f"output_step_s = {scenario.output_step_s!r}",
+        "", "[initial]",
+        f"speed_mps = {scenario.speed_mps!r}",
+        f"altitude_m = {scenario.altitude_m!r}",
+        f"kerosene_kg = {scenario.kerosene_kg!r}",
+        f"hydrogen_kg = {scenario.hydrogen_kg!r}",
+        "", "[schedule]",
+        f"time_s = {arr(t, '{:.6f}')}",
+        f"altitude_m = {arr(h, '{:.4f}')}",
+        f"speed_mps = {arr(v, '{:.5f}')}", ""])
+
+
+def write_outputs(report, folder, plot=False):
+    """The output folder's files: ``trajectory.csv`` (free split), ``trajectory_deck.csv``,
+    ``scenario.toml`` (the deck-split optimum as a schedule), ``summary.json`` is the caller's;
+    with ``plot`` the figures (:mod:`hera_sym.plots.mission`)."""
+    folder = Path(folder)
+    write_trajectory_csv(report.free, folder / "trajectory.csv")
+    write_trajectory_csv(report.deck, folder / "trajectory_deck.csv")
+    t, h, v = om.path_series(report.deck)
+    (folder / "scenario.toml").write_text(scenario_toml(report.scenario, t, h, v))
+    if plot:
+        from hera_sym.plots.mission import mission_figures  # matplotlib only when asked
+        mission_figures(report, folder)

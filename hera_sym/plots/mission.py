@@ -1,0 +1,85 @@
+"""Figures of an optimal mission (numeric drivers): the paper's Fig. 15 layout (altitude, speed
+and the power split against range) for the TECS-flown Table 2 profile, the deck-split optimum,
+its closed-loop flight and the free-split optimum; and the powers of the free split.
+
+Every function takes a :class:`hera_sym.optimize.mission_report.MissionReport` and returns a
+matplotlib ``Figure`` (built without pyplot), written to ``path`` when one is given. Units:
+altitude [m], speed [m/s], range [km], power [kW].
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hera_sym.optimize.mission_model import PATH_STATES
+from hera_sym.plots.envelope import new_figure
+
+
+def _save(fig, path):
+    if path is not None:
+        fig.savefig(Path(path), dpi=110)
+    return fig
+
+
+def _runs(report):
+    """(label, range [km], h [m], V [m/s], Phi [-], style) of each flight."""
+    out = []
+    for label, run, style in (("Table 2, TECS, deck split", report.baseline, "k-"),
+                              ("deck-split optimum, TECS", report.flown, "C0:")):
+        out.append((label, run.state("x_E") / 1e3, run.y["h"], run.y["V"], run.y["Phi"], style))
+    for label, sol, style in (("deck-split optimum", report.deck, "C0-"),
+                              ("free-split optimum", report.free, "C3-")):
+        out.append((label, sol.zc[PATH_STATES.index("x")] / 1e3,
+                    sol.zc[PATH_STATES.index("h")], sol.zc[PATH_STATES.index("V")],
+                    sol.w["Phi"], style))
+    return out
+
+
+def range_figure(report, path=None):
+    """Altitude, speed and the power split Phi against range (the layout of Fig. 15)."""
+    fig = new_figure(figsize=(8.0, 7.5))
+    axs = fig.subplots(3, 1, sharex=True)
+    for label, x, h, v, phi, style in _runs(report):
+        axs[0].plot(x, h, style, label=label, lw=1.2)
+        axs[1].plot(x, v, style, lw=1.2)
+        axs[2].plot(x, phi, style, lw=1.2)
+    axs[0].set_ylabel("altitude h [m]")
+    axs[1].set_ylabel("true airspeed V [m/s]")
+    axs[2].set_ylabel("power split Φ [-]")
+    axs[2].set_xlabel("range [km]")
+    axs[0].legend(fontsize=8, loc="lower center")
+    for ax in axs:
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"mission '{report.mission.name}': objective {report.mission.objective}")
+    return _save(fig, path)
+
+
+def power_figure(report, path=None):
+    """Thermal and electric power per unit of the free-split and deck-split optima, with their
+    limits, against range."""
+    fig = new_figure(figsize=(8.0, 5.0))
+    axs = fig.subplots(2, 1, sharex=True)
+    for ax, sol, what in ((axs[0], report.deck, "deck split"),
+                          (axs[1], report.free, "free split")):
+        x = sol.zc[PATH_STATES.index("x")] / 1e3
+        ax.plot(x, sol.w["P_TE_prop"] / 1e3, "C1-", label="P_TE,prop")
+        ax.plot(x, sol.w["P_TE_max"] / 1e3, "C1:", label="P_TE,max")
+        ax.plot(x, sol.w["P_EM"] / 1e3, "C2-", label="P_EM")
+        ax.plot(x, sol.w["P_EM_max"] / 1e3, "C2:", label="P_EM,max")
+        ax.set_ylabel(f"{what}: power per unit [kW]")
+        ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=0.0, top=1.05 * float(np.max(sol.w["P_TE_max"])) / 1e3)
+    axs[0].legend(fontsize=8, ncol=4)
+    axs[1].set_xlabel("range [km]")
+    return _save(fig, path)
+
+
+def mission_figures(report, folder):
+    """Both figures as PNG files in ``folder``; returns their paths."""
+    folder = Path(folder)
+    paths = [folder / "mission_range.png", folder / "mission_power.png"]
+    range_figure(report, paths[0])
+    power_figure(report, paths[1])
+    return paths
