@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hera_sym.analysis.envelope import operating_speed_limit
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.core.errors import HeraError
 from hera_sym.core.units import DEG
@@ -203,6 +204,7 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
     :class:`MissionError` naming the binding constraint when IPOPT finds no feasible path.
     """
     p = ac.p_default if p is None else np.asarray(p, float)
+    _check_reachable(ac, mission)
     cl = closed_loop(ac, envelope_folder, gains_folder)
     nlp = mission_nlp(ac, cl.envelope, mission.intervals, free_split)
     if x0 is None or j_ref is None:
@@ -225,6 +227,20 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
         raise MissionError(infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg,
                                          stats["return_status"]))
     return _solution(nlp, mission, x, sol, par, j_ref, stats, wall)
+
+
+def _check_reachable(ac, mission):
+    """Refuse a range the operating limits cannot cover in the time window (a one-line
+    :class:`MissionError` before any solve)."""
+    top = mission.path["altitude_max_m"]
+    fastest = max(operating_speed_limit(ac, h) for h in np.linspace(
+        mission.path["altitude_min_m"], top, 25))
+    needed = mission.range_m / mission.time_max_s
+    if needed > fastest:
+        raise MissionError(f"{mission.source or mission.name}: the range "
+                           f"{mission.range_m / 1e3:.0f} km in at most {mission.time_max_s:.0f}"
+                           f" s needs a mean speed of {needed:.1f} m/s, above the operating "
+                           f"limits V_MO/M_MO ({fastest:.1f} m/s at most in the altitude band)")
 
 
 def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):

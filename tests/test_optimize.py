@@ -1,0 +1,201 @@
+"""hera-sym optimize: the mission file's loader, the NLP's optimality (KKT residuals and
+constraints at the solution), the optimum against the TECS-flown Table 2 profile, the free split
+against the deck's, the sensitivities against finite differences, the optimum flown in closed
+loop, infeasible missions named, and the command's output folder."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hera_sym.cli.main import main
+from hera_sym.core.errors import DataError
+from hera_sym.model.plant import PARAMS, Aircraft
+from hera_sym.optimize import mission as om
+from hera_sym.optimize.mission_model import PATH_STATES
+from hera_sym.optimize.mission_ocp import mission_nlp
+from hera_sym.optimize.missions import MISSION_DIR, load_mission
+from hera_sym.sim.scenarios import load_scenario
+
+MISSION = (MISSION_DIR / "table2.toml").read_text()
+
+
+@pytest.fixture(scope="module")
+def ac():
+    return Aircraft.load()
+
+
+@pytest.fixture(scope="module")
+def solved(ac):
+    ms = load_mission()
+    run = om.fly_baseline(ac)
+    deck = om.solve(ac, ms, False, run=run)
+    free = om.solve(ac, ms, True, run=run)
+    return ms, run, deck, free
+
+
+def _kkt(ac, ms, run, sol, free_split):
+    """(stationarity residual, largest constraint violation, largest bound violation)."""
+    nlp = mission_nlp(ac, om.closed_loop(ac).envelope, ms.intervals, free_split)
+    lbx, ubx, lbg, ubg = om.bounds(nlp, ac, ms)
+    s = run.summary()
+    j_ref = om.objective_value(ms, s["fuel_kerosene_kg"], s["fuel_h2_kg"], s["duration_s"])
+    par = om.nlp_parameters(ms, ac.p_default, j_ref)
+    x = ca.MX.sym("x", nlp.size)
+    grad = ca.Function("objective_gradient", [x], [ca.gradient(nlp.objective_function(x, par), x)])
+    jac = ca.Function("constraint_jacobian", [x], [ca.jacobian(nlp.constraint_function(x, par), x)])
+    g = np.array(nlp.constraint_function(sol.x, par)).ravel()
+    stationarity = (np.array(grad(sol.x)).ravel() + np.array(jac(sol.x).T @ sol.lam_g).ravel()
+                    + sol.lam_x)
+    cons = np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))
+    bnds = np.max(np.maximum(lbx - sol.x, 0) + np.maximum(sol.x - ubx, 0))
+    return np.max(np.abs(stationarity)), cons, bnds
+
+
+@pytest.mark.parametrize("split", ["deck", "free"])
+def test_the_solution_satisfies_the_kkt_conditions(ac, solved, split):
+    ms, run, deck, free = solved
+    sol = deck if split == "deck" else free
+    assert sol.success
+    stat, cons, bnds = _kkt(ac, ms, run, sol, split == "free")
+    # IPOPT relaxes the bounds by 1e-8 of their size (bound_relax_factor): scaled variables
+    assert stat < 1e-6 and cons < 1e-7 and bnds < 1e-6
+
+
+def test_the_optimum_keeps_the_mission_and_burns_less_than_the_table_2_profile(solved):
+    ms, run, deck, free = solved
+    base = run.summary()
+    for sol in (deck, free):
+        assert sol.state("x")[-1] == pytest.approx(ms.range_m, abs=1e-6)
+        assert sol.state("h")[-1] == pytest.approx(ms.end["altitude_m"], abs=1e-6)
+        assert sol.state("V")[-1] == pytest.approx(ms.end["speed_mps"], abs=1e-6)
+        assert sol.state("V")[0] == pytest.approx(ms.start["speed_mps"], abs=1e-9)
+        assert sol.time_s <= ms.time_max_s * (1 + 1e-6)
+        assert sol.min_speed_ratio_stall >= ms.path["speed_ratio_stall_min"] - 1e-6
+        # the same range and end states as the TECS-flown profile, in no more time
+        assert base["range_km"] == pytest.approx(ms.range_m / 1e3, abs=0.1)
+        assert sol.fuel_kerosene_kg + sol.fuel_h2_kg < \
+            0.97 * (base["fuel_kerosene_kg"] + base["fuel_h2_kg"])
+    # the free split can fly the deck's split, so it does at least as well, here much better
+    assert free.objective <= deck.objective * (1 + 1e-9)
+    assert free.objective < 0.95 * deck.objective
+    # it flies the motor harder (hydrogen buys more energy per kg than kerosene)
+    assert free.fuel_h2_kg > deck.fuel_h2_kg and free.fuel_kerosene_kg < deck.fuel_kerosene_kg
+    assert np.all(free.w["P_EM"] <= free.w["P_EM_max"] * (1 + 1e-6))
+
+
+@pytest.mark.parametrize("name, step", [("zero_fuel_mass", 50.0),
+                                        ("electric_power_scale", 0.01),
+                                        ("wing_area", 0.5)])
+def test_sensitivities_match_finite_differences(ac, solved, name, step):
+    ms, run, _, free = solved
+    j_ref = free.objective  # any fixed scale: the sensitivities are in the objective's unit
+    base = om.solve(ac, ms, True, x0=free.x, j_ref=j_ref)
+    values = []
+    for sign in (1.0, -1.0):
+        p = ac.p_default.copy()
+        p[PARAMS.index(name)] += sign * step
+        values.append(om.solve(ac, ms, True, p=p, x0=base.x, j_ref=j_ref).objective)
+    fd = (values[0] - values[1]) / (2 * step)
+    assert base.sensitivities[name] == pytest.approx(fd, rel=1e-3)
+
+
+def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved):
+    ms, _, deck, _ = solved
+    run, figures = om.fly_optimum(ac, ms, deck)
+    assert not run.error
+    assert abs(figures["difference_pct"]) < 1.0
+    assert figures["min_speed_ratio_stall"] > 1.3
+    # the TECS follows the schedule: its setpoints are the optimum's path
+    h_c = run.setpoint("h_c")
+    t, h, _ = om.path_series(deck)
+    assert np.max(np.abs(h_c - np.interp(run.t, t, h))) < 30.0  # one output step of climb
+
+
+def test_an_infeasible_mission_names_what_binds(ac, solved):
+    ms, run, _, _ = solved
+    far = dataclasses.replace(ms, range_m=900e3)
+    with pytest.raises(om.MissionError, match="needs a mean speed of 250.0 m/s, above the "
+                                              "operating limits"):
+        om.solve(ac, far, True, run=run)
+    dry = dataclasses.replace(ms, start={**ms.start, "kerosene_kg": 100.0, "hydrogen_kg": 20.0})
+    with pytest.raises(om.MissionError, match="cannot be flown with the fuel on board"):
+        om.solve(ac, dry, True, run=run)
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("[route]", "[route]\nspeed_kt = 3.0"), ("[route]", "unknown key 'speed_kt'")),
+    (('kind = "fuel"', 'kind = "money"'), ("[objective] kind", "'money'")),
+    (('kind = "fuel"', 'kind = "ci:-3"'), ("[objective] kind", "cost index")),
+    (("time_min_s = 1800.0", "time_min_s = 4000.0"), ("time_min_s", "not below")),
+    (("range_km = 445.0", "range_km = 445000.0"), ("[route] range_km", "outside")),
+    (("altitude_m = 500.0\nspeed_mps = 90.0", "altitude_m = 9500.0\nspeed_mps = 90.0"),
+     ("[end] altitude_m", "altitude band")),
+])
+def test_mission_errors_name_file_and_key(tmp_path, edit, words):
+    path = tmp_path / "m.toml"
+    assert edit[0] in MISSION
+    path.write_text(MISSION.replace(edit[0], edit[1], 1))
+    with pytest.raises(DataError) as info:
+        load_mission(path)
+    msg = str(info.value)
+    assert "\n" not in msg and str(path) in msg
+    for w in words:
+        assert w in msg
+
+
+def test_a_schedule_scenario_loads_and_refuses_bad_series(tmp_path):
+    body = """name = "s"\nduration_s = 10.0\noutput_step_s = 1.0\n[initial]
+speed_mps = 100.0\naltitude_m = 1000.0\n[schedule]\ntime_s = [0.0, 10.0]
+altitude_m = [1000.0, 1100.0]\nspeed_mps = [100.0, 104.0]\n"""
+    path = tmp_path / "s.toml"
+    path.write_text(body)
+    sc = load_scenario(path)
+    assert len(sc.phases) == 10
+    assert [p.altitude_m for p in sc.phases][:2] == pytest.approx([1005.0, 1015.0])
+    assert sc.phases[-1].speed_mps == pytest.approx(103.8)
+    for a, b, words in [("time_s = [0.0, 10.0]", "time_s = [0.0, 5.0]", "before duration_s"),
+                        ("time_s = [0.0, 10.0]", "time_s = [1.0, 10.0]", "from 0 s"),
+                        ("speed_mps = [100.0, 104.0]", "speed_mps = [100.0]", "at least two"),
+                        ("[schedule]", "[[phase]]\naltitude_m = 1.0\nspeed_mps = 100.0\n"
+                         "[schedule]", "either [[phase]]")]:
+        path.write_text(body.replace(a, b))
+        with pytest.raises(DataError, match=words.replace("[", r"\[")):
+            load_scenario(path)
+
+
+def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
+    out = tmp_path / "opt"
+    assert main(["optimize", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("mission", "objective", "status", "iterations", "solve_time_s",
+                "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
+                "cruise_altitude_m", "closed_loop", "baseline", "sensitivities"):
+        assert key in summary
+    for key in ("fuel_kerosene_kg", "fuel_h2_kg", "min_speed_ratio_stall", "difference_pct"):
+        assert key in summary["closed_loop"]
+    names = {p.name for p in out.iterdir()}
+    assert {"trajectory.csv", "trajectory_deck.csv", "scenario.toml", "summary.json"} <= names
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header.startswith("t [s],V [m/s],gamma [rad],h [m]") and "Phi [-]" in header
+    assert json.loads((out / "summary.json").read_text())["co2_kg"] == \
+        pytest.approx(summary["co2_kg"])
+    # the scenario file flies the optimum
+    sc = load_scenario(out / "scenario.toml")
+    assert sc.duration_s == pytest.approx(np.floor(summary["deck_split"]["time_s"]))
+    # a bad flag: one line, exit 2, nothing written
+    assert main(["optimize", "--objective", "speed", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--objective" in err and not (tmp_path / "x").exists()
+
+
+def test_co2_objective_weights_only_kerosene(solved):
+    ms = solved[0]
+    co2 = ms.with_objective("co2")
+    assert om.objective_weights(co2) == (ms.fuels["co2_per_kerosene"], 0.0, 0.0)
+    assert om.objective_weights(ms.with_objective("ci:30")) == (1.0, 1.0, 0.5)
+    assert PATH_STATES.names[:3] == ("V", "gamma", "h")
