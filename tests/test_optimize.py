@@ -11,6 +11,7 @@ import json
 import casadi as ca
 import numpy as np
 import pytest
+from readme import assert_quoted
 
 from hera_sym.cli.main import main
 from hera_sym.core.errors import DataError
@@ -18,6 +19,7 @@ from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_model import PATH_STATES
 from hera_sym.optimize.mission_ocp import mission_nlp
+from hera_sym.optimize.mission_report import comparison_table
 from hera_sym.optimize.missions import MISSION_DIR, load_mission
 from hera_sym.sim.scenarios import load_scenario
 
@@ -187,6 +189,25 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     # the scenario file flies the optimum
     sc = load_scenario(out / "scenario.toml")
     assert sc.duration_s == pytest.approx(np.floor(summary["deck_split"]["time_s"]))
+    # the README's table and figures are this run's
+    assert_quoted(comparison_table(summary))
+    assert_quoted(f"saves {summary['free_split_saving_pct']:.1f} % of the deck split's fuel "
+                  f"mass and {summary['saving_vs_baseline_pct']:.1f} % of the Table 2")
+    base = summary["baseline"]["fuel_kerosene_kg"] + summary["baseline"]["fuel_h2_kg"]
+    deck = summary["deck_split"]["fuel_kerosene_kg"] + summary["deck_split"]["fuel_h2_kg"]
+    assert_quoted(f"{100 * (base - deck) / base:.1f} % less fuel than the Table 2 profile")
+    cl = summary["closed_loop"]
+    assert_quoted(f"burns {cl['difference_pct']:.2f} % more than the optimum (target within "
+                  f"1 %), with min V/V_S {cl['min_speed_ratio_stall']:.2f} and θ between "
+                  f"{cl['min_theta_deg']:.1f} and {cl['max_theta_deg']:.1f} deg".replace(
+                      "-", "−"))
+    assert_quoted(f"(up to {round(cl['max_altitude_error_m'], -1):.0f} m in the climb)")
+    assert_quoted(f"climbs gradually to "
+                  f"{round(summary['deck_split']['cruise_altitude_m'], -1):.0f} m")
+    assert_quoted(f"ends {500 - cl['final_altitude_m']:.0f} m low and "
+                  f"{cl['final_speed_mps'] - 90:.0f} m/s fast")
+    assert_quoted(f"27 % less CO2. It uses {summary['fuel_h2_kg']:.0f} of the 400 kg".replace(
+        "27", f"{100 * (1 - summary['co2_kg'] / summary['baseline']['co2_kg']):.0f}"))
     # a bad flag: one line, exit 2, nothing written
     assert main(["optimize", "--objective", "speed", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()

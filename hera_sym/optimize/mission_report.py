@@ -74,6 +74,21 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
                          om.optimum_scenario(mission, deck))
 
 
+def comparison_table(summary):
+    """The three-way comparison as a Markdown table (the README's and the command's): the
+    Table 2 profile flown by the TECS with the deck's split, the optimum with the deck's split
+    and the optimum with the free split."""
+    rows = [("Table 2 profile, TECS, deck split", summary["baseline"]),
+            ("optimum, deck split", summary["deck_split"]),
+            ("optimum, free split", summary)]
+    lines = ["| flight | kerosene [kg] | H2 [kg] | CO2 [kg] | time [s] | range [km] |",
+             "|---|---|---|---|---|---|"]
+    for label, f in rows:
+        lines.append(f"| {label} | {f['fuel_kerosene_kg']:.1f} | {f['fuel_h2_kg']:.1f} | "
+                     f"{f['co2_kg']:.1f} | {f['time_s']:.0f} | {f['range_km']:.1f} |")
+    return "\n".join(lines)
+
+
 def write_trajectory_csv(solution, path):
     """The optimum at its collocation points, one row per point, header ``name [unit]``:
     the time, :data:`PATH_STATES`, the controls flown and :data:`PATH_OUTPUTS` (Phi once)."""
