@@ -58,7 +58,7 @@ print(f"the free split saves {s['free_split_saving_pct']:.1f} % of the deck spli
 The TECS-flown profile climbs to 6000 m, cruises at 140 m/s and descends late; the deck-split
 optimum climbs gradually while it accelerates and descends early at near-idle throttle. The
 free split runs the motors at their limit once the climb is done (Φ = 1): hydrogen through the
-fuel cells gives about three times the shaft energy per kilogram of kerosene through the gas
+fuel cells gives three to four times the shaft energy per kilogram of kerosene through the gas
 turbine.
 """),
     ("code", r"""
