@@ -175,7 +175,7 @@ def test_hera_sym_registers_gains_one_way(capsys):
 
     assert "gains" not in COMMANDS
     found = registered_commands()
-    assert {"trim", "envelope", "sim", "fmu", "mc", "tune", "gains"} == set(found)
+    assert {"trim", "envelope", "sim", "fmu", "mc", "tune", "optimize", "gains"} == set(found)
     assert load_command(found["gains"]) is hera_gains.cli.COMMAND
     with pytest.raises(SystemExit) as exc:
         hera_main(["--help"])

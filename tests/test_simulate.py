@@ -195,7 +195,8 @@ def test_a_table_left_stops_the_run(ac, sim):
 
 
 @pytest.mark.parametrize("text, match", [
-    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n", "missing key .phase."),
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n",
+     "either .{2}phase.{2} tables or a .schedule."),
     ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
      "altitude_m = 1000\n", "either speed_mps"),
     ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"

@@ -12,6 +12,7 @@ from hera_sym.model.data import json_safe
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize.mission_report import optimize_mission, write_outputs
 from hera_sym.optimize.missions import OBJECTIVES, load_mission, shipped_missions
+from hera_sym.plots.mission import mission_figures
 
 OPT_DIR = "hera_optimize"  # default output folder under the current directory
 OWNER = "hera-sym optimize"
@@ -41,7 +42,9 @@ def _run(args):
     report = optimize_mission(ac, mission)
     out = report.summary
     with staged_folder(out_dir, OWNER, f"--out {out_dir}") as tmp:
-        write_outputs(report, tmp, plot=args.plot)
+        write_outputs(report, tmp)
+        if args.plot:
+            mission_figures(report, tmp)
         (tmp / "summary.json").write_text(json.dumps(json_safe(out), indent=2) + "\n")
     out["files"] = sorted(str(out_dir / f.name) for f in out_dir.iterdir()
                           if f.name != MANIFEST)

@@ -125,15 +125,12 @@ def scenario_toml(scenario, t, h, v):
         f"speed_mps = {arr(v, '{:.5f}')}", ""])
 
 
-def write_outputs(report, folder, plot=False):
-    """The output folder's files: ``trajectory.csv`` (free split), ``trajectory_deck.csv``,
-    ``scenario.toml`` (the deck-split optimum as a schedule), ``summary.json`` is the caller's;
-    with ``plot`` the figures (:mod:`hera_sym.plots.mission`)."""
+def write_outputs(report, folder):
+    """The output folder's data files: ``trajectory.csv`` (free split),
+    ``trajectory_deck.csv``, ``scenario.toml`` (the deck-split optimum as a schedule); the
+    summary and the figures (:mod:`hera_sym.plots.mission`) are the caller's."""
     folder = Path(folder)
     write_trajectory_csv(report.free, folder / "trajectory.csv")
     write_trajectory_csv(report.deck, folder / "trajectory_deck.csv")
     t, h, v = om.path_series(report.deck)
     (folder / "scenario.toml").write_text(scenario_toml(report.scenario, t, h, v))
-    if plot:
-        from hera_sym.plots.mission import mission_figures  # matplotlib only when asked
-        mission_figures(report, folder)
