@@ -110,7 +110,8 @@ def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved):
     ms, _, deck, _ = solved
     run, figures = om.fly_optimum(ac, ms, deck)
     assert not run.error
-    assert abs(figures["difference_pct"]) < 1.0
+    assert abs(figures["difference_pct"]) < 1.0 and figures["range_km"] == ms.range_m / 1e3
+    assert figures["time_s"] == pytest.approx(deck.time_s, abs=60.0)
     assert figures["min_speed_ratio_stall"] > 1.3
     # the TECS follows the schedule: its setpoints are the optimum's path
     h_c = run.setpoint("h_c")
@@ -188,7 +189,7 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
         pytest.approx(summary["co2_kg"])
     # the scenario file flies the optimum
     sc = load_scenario(out / "scenario.toml")
-    assert sc.duration_s == pytest.approx(np.floor(summary["deck_split"]["time_s"]))
+    assert sc.duration_s == pytest.approx(np.floor(summary["deck_split"]["time_s"] + 600.0))
     # the README's table and figures are this run's
     assert_quoted(comparison_table(summary))
     assert_quoted(f"saves {summary['free_split_saving_pct']:.1f} % of the deck split's fuel "
@@ -204,8 +205,9 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     assert_quoted(f"(up to {round(cl['max_altitude_error_m'], -1):.0f} m in the climb)")
     assert_quoted(f"climbs gradually to "
                   f"{round(summary['deck_split']['cruise_altitude_m'], -1):.0f} m")
-    assert_quoted(f"ends {500 - cl['final_altitude_m']:.0f} m low and "
-                  f"{cl['final_speed_mps'] - 90:.0f} m/s fast")
+    assert_quoted(f"flies the range {cl['time_s'] - summary['deck_split']['time_s']:.0f} s "
+                  f"later than the optimum and is {500 - cl['final_altitude_m']:.0f} m low "
+                  f"and {cl['final_speed_mps'] - 90:.0f} m/s fast there")
     assert_quoted(f"27 % less CO2. It uses {summary['fuel_h2_kg']:.0f} of the 400 kg".replace(
         "27", f"{100 * (1 - summary['co2_kg'] / summary['baseline']['co2_kg']):.0f}"))
     # a bad flag: one line, exit 2, nothing written

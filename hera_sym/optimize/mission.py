@@ -301,12 +301,22 @@ def path_series(solution):
     return t[order], h, v
 
 
-def optimum_scenario(mission, solution, output_step_s=1.0):
+def schedule_series(solution, duration):
+    """:func:`path_series` with the end state held until ``duration`` [s]."""
+    t, h, v = path_series(solution)
+    return np.append(t, duration), np.append(h, h[-1]), np.append(v, v[-1])
+
+
+HOLD_S = 600.0  # [s] the closed-loop flight's time after the optimum's end (the TECS lags)
+
+
+def optimum_scenario(mission, solution, output_step_s=1.0, hold_s=HOLD_S):
     """The optimum as a scenario the simulator flies: the mission's start and fuel load, the
     optimum's h(t) and V(t) as its setpoint schedule
-    (:func:`hera_sym.sim.scenarios.schedule_phases`)."""
-    t, h, v = path_series(solution)
-    duration = output_step_s * math.floor(solution.time_s / output_step_s + 1e-9)
+    (:func:`hera_sym.sim.scenarios.schedule_phases`), then its end state held ``hold_s``
+    longer (the TECS lags the schedule: the comparison is made where the range is flown)."""
+    duration = output_step_s * math.floor((solution.time_s + hold_s) / output_step_s + 1e-9)
+    t, h, v = schedule_series(solution, duration)
     st = mission.start
     return Scenario(name=f"{mission.name}-optimum-{solution.split}",
                     description=f"the {solution.split}-split optimum of mission "
@@ -318,20 +328,30 @@ def optimum_scenario(mission, solution, output_step_s=1.0):
 
 
 def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None):
-    """The optimum flown by the TECS in closed loop (deck split): the run and its figures
-    beside the optimum's (``difference_pct`` of the fuel mass)."""
+    """The optimum flown by the TECS in closed loop (deck split): the run and its figures up
+    to where it has flown the mission's range (fuel, time, the state there) beside the
+    optimum's (``difference_pct`` of the fuel mass)."""
     run = simulator(ac, envelope_folder, gains_folder).run(optimum_scenario(mission, solution))
-    s = run.summary()
-    fuel_cl = s["fuel_kerosene_kg"] + s["fuel_h2_kg"]
+    y, x = run.y, run.state("x_E") - run.state("x_E")[0]
+    if run.error or x[-1] < mission.range_m:
+        raise MissionError(f"the TECS did not fly the optimum's {mission.range_m / 1e3:.0f} km "
+                           f"({x[-1] / 1e3:.1f} km flown{': ' + run.error if run.error else ''})")
+    k = int(np.searchsorted(x, mission.range_m))  # the first output point past the range
+    at = {n: float(np.interp(mission.range_m, x[k - 1:k + 1], y[n][k - 1:k + 1]))
+          for n in ("fuel_kerosene", "fuel_h2", "h", "V")}
+    t_range = float(np.interp(mission.range_m, x[k - 1:k + 1], run.t[k - 1:k + 1]))
+    d_ker = float(y["fuel_kerosene"][0]) - at["fuel_kerosene"]
+    d_h2 = float(y["fuel_h2"][0]) - at["fuel_h2"]
     fuel_ol = solution.fuel_kerosene_kg + solution.fuel_h2_kg
-    y = run.y
+    upto = slice(0, k + 1)
     return run, {
-        "fuel_kerosene_kg": s["fuel_kerosene_kg"], "fuel_h2_kg": s["fuel_h2_kg"],
-        "range_km": s["range_km"], "min_speed_ratio_stall": s["min_speed_ratio_stall"],
-        "difference_pct": 100.0 * (fuel_cl - fuel_ol) / fuel_ol,
-        "max_theta_deg": s["max_theta_deg"], "min_theta_deg": s["min_theta_deg"],
-        "max_gamma_deg": float(np.max(y["gamma"])) / DEG,
-        "min_gamma_deg": float(np.min(y["gamma"])) / DEG,
-        "max_altitude_error_m": float(np.max(np.abs(y["h"] - run.setpoint("h_c")))),
-        "final_altitude_m": s["final_altitude_m"], "final_speed_mps": s["final_speed_mps"],
-        "error": s["error"]}
+        "fuel_kerosene_kg": d_ker, "fuel_h2_kg": d_h2, "range_km": mission.range_m / 1e3,
+        "time_s": t_range,
+        "min_speed_ratio_stall": float(np.min(y["speed_ratio_stall"][upto])),
+        "difference_pct": 100.0 * (d_ker + d_h2 - fuel_ol) / fuel_ol,
+        "max_theta_deg": float(np.max(y["theta"][upto])) / DEG,
+        "min_theta_deg": float(np.min(y["theta"][upto])) / DEG,
+        "max_gamma_deg": float(np.max(y["gamma"][upto])) / DEG,
+        "min_gamma_deg": float(np.min(y["gamma"][upto])) / DEG,
+        "max_altitude_error_m": float(np.max(np.abs(y["h"] - run.setpoint("h_c"))[upto])),
+        "final_altitude_m": at["h"], "final_speed_mps": at["V"], "error": None}

@@ -132,5 +132,5 @@ def write_outputs(report, folder):
     folder = Path(folder)
     write_trajectory_csv(report.free, folder / "trajectory.csv")
     write_trajectory_csv(report.deck, folder / "trajectory_deck.csv")
-    t, h, v = om.path_series(report.deck)
+    t, h, v = om.schedule_series(report.deck, report.scenario.duration_s)
     (folder / "scenario.toml").write_text(scenario_toml(report.scenario, t, h, v))
