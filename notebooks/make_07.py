@@ -24,7 +24,8 @@ platforms (Sect. 1, 4.2, 6). `hera-sym fmu` exports the same `casadi.Function` t
 integrates: CasADi generates its C code (tables, gains and envelope embedded), hera's FMI 2.0
 wrapper adds the entry points, the system C compiler builds the binary. The FMU has no event
 indicators, needs no Python and no files at run time; its inputs are the setpoints `h_c`,
-`V_c`, `track_vy`, the controller parameters are tunable parameters.
+`V_c`, `track_vy` (and the supervisory power split `Phi_c`, `split_command`), the controller
+parameters are tunable parameters.
 
 From the shell: `hera-sym fmu --out hera_closed_loop.fmu` (or `--what plant`). Here the same
 through the library, into a temporary folder. Set `HERA_SMALL=1` for one scenario only.

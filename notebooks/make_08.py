@@ -70,16 +70,18 @@ power_figure(report)
     ("md", r"""
 ## The optimum flown in closed loop
 
-The deck-split optimum becomes a scenario whose setpoints are the optimum's h(t) and V(t)
-(a `[schedule]`); the TECS flies it on the full plant.
+Each optimum becomes a scenario whose setpoints are the optimum's h(t) and V(t) (a
+`[schedule]`); for the free split its Φ(t) is also the power plant's supervisory command
+(`Phi_c`, `split_command`). The TECS flies both on the full plant; the fuel is compared where
+the range is flown.
 """),
     ("code", r"""
-cl = s["closed_loop"]
-print(f"closed-loop fuel {cl['fuel_kerosene_kg'] + cl['fuel_h2_kg']:.1f} kg, "
-      f"{cl['difference_pct']:+.2f} % of the optimum's; min V/V_S "
-      f"{cl['min_speed_ratio_stall']:.2f}; theta {cl['min_theta_deg']:.1f} to "
-      f"{cl['max_theta_deg']:.1f} deg; largest altitude lag {cl['max_altitude_error_m']:.0f} m")
-assert abs(cl["difference_pct"]) < 1.0
+for what, cl in (("free split", s["closed_loop"]), ("deck split", s["deck_split"]["closed_loop"])):
+    print(f"{what}: closed-loop fuel {cl['fuel_kerosene_kg'] + cl['fuel_h2_kg']:.1f} kg, "
+          f"{cl['difference_pct']:+.2f} % of the optimum's; min V/V_S "
+          f"{cl['min_speed_ratio_stall']:.2f}; theta {cl['min_theta_deg']:.1f} to "
+          f"{cl['max_theta_deg']:.1f} deg; largest altitude lag {cl['max_altitude_error_m']:.0f} m")
+    assert abs(cl["difference_pct"]) < 1.0
 """),
     ("md", r"""
 ## Sensitivity of the optimum to the design

@@ -46,7 +46,7 @@ def test_the_graph_check_would_see_a_switch(cl):
 def test_vectors_are_named(cl):
     assert CL_STATES.names[-4:] == ("xi_T", "xi_L", "xi_e", "xi_dT")
     assert cl.f.size1_in(0) == len(CL_STATES) and cl.f.size1_in(2) == len(CONTROLLER)
-    assert SETPOINTS.names == ("h_c", "V_c", "track_vy")
+    assert SETPOINTS.names == ("h_c", "V_c", "track_vy", "Phi_c", "split_command")
     assert set(cl.output_names) >= {"gamma_c", "accel_c", "T_c", "theta_c", "E_dot", "L_dot",
                                     "sigma_vmin", "sigma_vmax", "soecp", "poecp", "P_TE",
                                     "P_EM", "Phi", "fuel_kerosene", "fuel_h2",
@@ -111,6 +111,30 @@ def test_initial_state_zeroes_every_controller_and_actuator_rate(ac, cl):
     assert CL_STATES.view(xdot).xi_T == pytest.approx(k_ti * e["accel_c"], abs=1e-12)
     assert CL_STATES.view(xdot).xi_L == pytest.approx(-k_ti * e["accel_c"], abs=1e-12)
     assert abs(e["accel_c"]) < 2e-5
+
+
+def test_the_supervisory_split_is_the_decks_when_off_and_the_commands_when_on(ac, cl):
+    """split_command = 0 gives the deck's power plant to the last bit whatever Phi_c says;
+    = 1 flies Phi_c (same shaft power and thrust, the fuel flows shifted); a command beyond
+    the motors' rating is held smoothly at it; halfway blends the two."""
+    c = cl.controller_defaults()
+    op = trim(ac, speed=120.0, altitude=4000.0, mass=26000.0)
+    x0 = cl.initial_state(op, c)
+    base = {"h_c": 4000.0, "V_c": 120.0}
+    deck = cl.evaluate(x0, SETPOINTS.pack(base), c, op.p)
+    off = cl.evaluate(x0, SETPOINTS.pack({**base, "Phi_c": 0.9}), c, op.p)
+    assert off == deck  # bit for bit
+    on = cl.evaluate(x0, SETPOINTS.pack({**base, "Phi_c": 0.3, "split_command": 1.0}), c, op.p)
+    assert on["Phi"] == pytest.approx(0.3, abs=1e-6)
+    assert on["thrust"] == deck["thrust"] and on["P_sh"] == deck["P_sh"]
+    assert deck["Phi"] > 0.5  # the deck flies more electric here: the command burns more
+    assert on["mdot_ker"] > deck["mdot_ker"] and on["mdot_h2"] < deck["mdot_h2"]
+    half = cl.evaluate(x0, SETPOINTS.pack({**base, "Phi_c": 0.3, "split_command": 0.5}), c,
+                       op.p)
+    assert half["P_EM"] == pytest.approx(0.5 * (on["P_EM"] + deck["P_EM"]), rel=1e-12)
+    full = cl.evaluate(x0, SETPOINTS.pack({**base, "Phi_c": 1.0, "split_command": 1.0}), c,
+                       op.p)
+    assert full["P_EM_max"] - 1e3 < full["P_EM"] <= full["P_EM_max"] * (1 + 1e-12)
 
 
 def test_positive_altitude_step_pitches_up_and_adds_thrust(ac, cl):

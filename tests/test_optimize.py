@@ -106,17 +106,27 @@ def test_sensitivities_match_finite_differences(ac, solved, name, step):
     assert base.sensitivities[name] == pytest.approx(fd, rel=1e-3)
 
 
-def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved):
-    ms, _, deck, _ = solved
-    run, figures = om.fly_optimum(ac, ms, deck)
+@pytest.mark.parametrize("split", ["deck", "free"])
+def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved, split):
+    ms, _, deck, free = solved
+    sol = deck if split == "deck" else free
+    run, figures = om.fly_optimum(ac, ms, sol)
     assert not run.error
     assert abs(figures["difference_pct"]) < 1.0 and figures["range_km"] == ms.range_m / 1e3
-    assert figures["time_s"] == pytest.approx(deck.time_s, abs=60.0)
+    assert figures["time_s"] == pytest.approx(sol.time_s, abs=60.0)
     assert figures["min_speed_ratio_stall"] > 1.3
-    # the TECS follows the schedule: its setpoints are the optimum's path
-    h_c = run.setpoint("h_c")
-    t, h, _ = om.path_series(deck)
-    assert np.max(np.abs(h_c - np.interp(run.t, t, h))) < 30.0  # one output step of climb
+    # the TECS follows the schedule: its setpoints are the optimum's path (and split)
+    t, h, _, phi = om.path_series(sol)
+    inside = run.t <= sol.time_s
+    assert np.max(np.abs(run.setpoint("h_c") - np.interp(run.t, t, h))[inside]) < 30.0
+    if split == "free":
+        assert np.all(run.setpoint("split_command") == 1.0)
+        # the power plant flew the commanded split (within the smooth rating limits)
+        flown = np.interp(run.t, t, phi)
+        late = inside & (run.t > 0.3 * sol.time_s)
+        assert np.max(np.abs(run.y["Phi"] - flown)[late]) < 0.02
+    else:
+        assert np.all(run.setpoint("split_command") == 0.0)
 
 
 def test_an_infeasible_mission_names_what_binds(ac, solved):
@@ -182,14 +192,17 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     for key in ("fuel_kerosene_kg", "fuel_h2_kg", "min_speed_ratio_stall", "difference_pct"):
         assert key in summary["closed_loop"]
     names = {p.name for p in out.iterdir()}
-    assert {"trajectory.csv", "trajectory_deck.csv", "scenario.toml", "summary.json"} <= names
+    assert {"trajectory.csv", "trajectory_deck.csv", "scenario.toml", "scenario_deck.toml",
+            "summary.json"} <= names
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t [s],V [m/s],gamma [rad],h [m]") and "Phi [-]" in header
     assert json.loads((out / "summary.json").read_text())["co2_kg"] == \
         pytest.approx(summary["co2_kg"])
     # the scenario file flies the optimum
     sc = load_scenario(out / "scenario.toml")
-    assert sc.duration_s == pytest.approx(np.floor(summary["deck_split"]["time_s"] + 600.0))
+    assert sc.duration_s == pytest.approx(np.floor(summary["time_s"] + 600.0))
+    assert sc.phases[-1].split == pytest.approx(1.0, abs=1e-3)  # the motors at their rating
+    assert load_scenario(out / "scenario_deck.toml").phases[-1].split is None
     # the README's table and figures are this run's
     assert_quoted(comparison_table(summary))
     assert_quoted(f"saves {summary['free_split_saving_pct']:.1f} % of the deck split's fuel "
@@ -197,11 +210,18 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     base = summary["baseline"]["fuel_kerosene_kg"] + summary["baseline"]["fuel_h2_kg"]
     deck = summary["deck_split"]["fuel_kerosene_kg"] + summary["deck_split"]["fuel_h2_kg"]
     assert_quoted(f"{100 * (base - deck) / base:.1f} % less fuel than the Table 2 profile")
+    def signed(value, digits):  # the README's minus sign
+        return f"{value:.{digits}f}".replace("-", "−")
+
     cl = summary["closed_loop"]
-    assert_quoted(f"burns {cl['difference_pct']:.2f} % more than the optimum (target within "
-                  f"1 %), with min V/V_S {cl['min_speed_ratio_stall']:.2f} and θ between "
-                  f"{cl['min_theta_deg']:.1f} and {cl['max_theta_deg']:.1f} deg".replace(
-                      "-", "−"))
+    assert_quoted(f"free-split optimum burns {signed(cl['difference_pct'], 2)} % of the "
+                  f"optimum's fuel (target within 1 %), with min V/V_S "
+                  f"{cl['min_speed_ratio_stall']:.2f} and θ between "
+                  f"{signed(cl['min_theta_deg'], 1)} and {signed(cl['max_theta_deg'], 1)} deg")
+    cl = summary["deck_split"]["closed_loop"]
+    assert_quoted(f"deck-split optimum burns {cl['difference_pct']:.2f} % more than the "
+                  f"optimum, with min V/V_S {cl['min_speed_ratio_stall']:.2f} and θ between "
+                  f"{signed(cl['min_theta_deg'], 1)} and {signed(cl['max_theta_deg'], 1)} deg")
     assert_quoted(f"(up to {round(cl['max_altitude_error_m'], -1):.0f} m in the climb)")
     assert_quoted(f"climbs gradually to "
                   f"{round(summary['deck_split']['cruise_altitude_m'], -1):.0f} m")

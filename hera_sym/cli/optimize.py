@@ -68,9 +68,10 @@ def _run(args):
              f"  the free split saves {out['free_split_saving_pct']:.1f} % of the deck split's "
              f"{mission.objective}, {out['saving_vs_baseline_pct']:.1f} % of the Table 2 "
              "profile's",
-             f"  the deck-split optimum flown by the TECS: fuel {cl['difference_pct']:+.2f} % "
-             f"of the optimum's, min V/V_S {cl['min_speed_ratio_stall']:.2f}, theta "
-             f"{cl['min_theta_deg']:.1f} to {cl['max_theta_deg']:.1f} deg",
+             *[f"  the {what} optimum flown by the TECS: fuel {f['difference_pct']:+.2f} % "
+               f"of the optimum's over the range, min V/V_S {f['min_speed_ratio_stall']:.2f}, "
+               f"theta {f['min_theta_deg']:.1f} to {f['max_theta_deg']:.1f} deg"
+               for what, f in (("free-split", cl), ("deck-split", d["closed_loop"]))],
              f"  wrote {len(out['files'])} files to {out_dir}"]
     return "\n".join(lines)
 

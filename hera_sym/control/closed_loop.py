@@ -56,7 +56,7 @@ from hera_sym.model.actuated import (
     airframe_expressions,
 )
 from hera_sym.model.atmosphere import G0, sound_speed
-from hera_sym.model.plant import PARAMS, STATES
+from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
 from hera_sym.model.propulsion import powerplant
 
 INTEGRATORS = NamedVector("xi", [
@@ -72,7 +72,7 @@ SETPOINTS = NamedVector("r", [
     Signal("V_c", "m/s", description="airspeed setpoint (true airspeed)"),
     Signal("track_vy", "-", 0.0, "1: the speed setpoint follows V_y(h, m) (Sect. 4.3)",
            lower=0.0, upper=1.0),
-])
+] + list(SUPERVISORY))  # the energy management's power split (default: the deck's)
 ENVELOPE_OUTPUTS = NamedVector("y_env", [  # the envelope values the closed loop reports
     Signal("V_S", "m/s", description="1-g stall speed"),
     Signal("speed_ratio_stall", "-", description="V / V_S"),
@@ -139,7 +139,8 @@ def closed_loop_expressions(ac, envelope, gains, x, r, c, p):
     xs, rs, cs = CL_STATES.unpack(x), SETPOINTS.unpack(r), CONTROLLER.unpack(c)
     x_act = ACTUATED_STATES.vertcat({k: xs[k] for k in ACTUATED_STATES.names})
     # the plant at the actuator positions (actuators are states: no algebraic loop)
-    xdot_plant, out = airframe_expressions(ac, x_act, p)
+    s = SUPERVISORY.vertcat({n: rs[n] for n in SUPERVISORY.names})
+    xdot_plant, out = airframe_expressions(ac, x_act, p, s)
 
     def reads(measurements, parameters):  # a block's declared inputs, by name
         return ({n: out[n] for n in measurements.names},

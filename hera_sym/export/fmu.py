@@ -6,9 +6,10 @@ mechanics and the flight control can run as Functional Mock-up Units on other pl
 
 * ``closed-loop``: :func:`hera_sym.control.closed_loop.closed_loop` ``f(x, r, c, p)``. States
   :data:`~hera_sym.control.closed_loop.CL_STATES`, inputs the setpoints
-  :data:`~hera_sym.control.closed_loop.SETPOINTS` (``h_c``, ``V_c``, ``track_vy``), the controller's
-  parameters :data:`~hera_sym.control.parameters.CONTROLLER` as *tunable* parameters, the
-  plant's design parameters as *fixed* parameters, every named output of the closed loop
+  :data:`~hera_sym.control.closed_loop.SETPOINTS` (``h_c``, ``V_c``, ``track_vy``, ``Phi_c``,
+  ``split_command``), the controller's parameters
+  :data:`~hera_sym.control.parameters.CONTROLLER` as *tunable* parameters, the plant's design
+  parameters as *fixed* parameters, every named output of the closed loop
   (the main ones with causality ``output``, the others ``local``).
 * ``plant``: :func:`hera_sym.model.actuated.actuated_plant` ``f(x, u, p)``, inputs
   ``delta_e_cmd`` [rad] and ``delta_T_cmd`` [-].
@@ -743,7 +744,7 @@ def replay_inputs(res):
     """``(start_values, inputs)`` to run the closed-loop FMU like the ``hera-sym sim`` result
     ``res`` (:class:`hera_sym.sim.simulator.SimulationResult`) in FMPy's ``simulate_fmu``: the
     initial state by name, and the setpoint schedule as a structured array (``time`` then
-    ``h_c``, ``V_c``, ``track_vy``), piecewise constant (a switch is a repeated time)."""
+    the :data:`SETPOINTS`), piecewise constant (a switch is a repeated time)."""
 
     start = {n: float(v) for n, v in zip(CL_STATES.names, res.x[0], strict=True)}
     sp, t = np.asarray(res.setpoints, float), np.asarray(res.t, float)

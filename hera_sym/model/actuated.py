@@ -78,18 +78,24 @@ def actuator_rates(const, positions, commands):
     return rates, {"delta_e_target": targets["delta_e"], "delta_T_target": targets["delta_T"]}
 
 
-def airframe_expressions(ac, x, p):
+def airframe_expressions(ac, x, p, s=None):
     """The plant part of the actuated plant: the derivative of the eight plant states and the
     plant's named outputs at the actuator positions of ``x`` (:data:`ACTUATED_STATES`), plus
     the positions ``delta_e``, ``delta_T``. Independent of the commands (no algebraic loop
-    for a controller that reads these outputs)."""
+    for a controller that reads these outputs). ``s``: the supervisory power split
+    (``hera_sym.model.plant.SUPERVISORY``), None for the deck's split."""
     xs = ACTUATED_STATES.unpack(x)
     pos = {k: xs[k] for k in ACTUATORS.names}
     x_plant = STATES.vertcat({k: xs[k] for k in STATES.names})
     u_plant = INPUTS.vertcat(pos)
-    out = dict(zip(ac.output_names, ac.outputs(x_plant, u_plant, p), strict=True))
+    if s is None:
+        outs, xdot = ac.outputs(x_plant, u_plant, p), ac.f(x_plant, u_plant, p)
+    else:
+        outs = ac.outputs_supervised(x_plant, u_plant, p, s)
+        xdot = ac.f_supervised(x_plant, u_plant, p, s)
+    out = dict(zip(ac.output_names, outs, strict=True))
     out.update(pos)
-    return ac.f(x_plant, u_plant, p), out
+    return xdot, out
 
 
 def actuated_expressions(ac, x, u, p):

@@ -103,12 +103,18 @@ OUTPUTS = NamedVector("y", [  # the plant's named outputs
     Signal("fuel_kerosene", "kg", description="kerosene on board"),
     Signal("fuel_h2", "kg", description="hydrogen on board"),
 ])
+SUPERVISORY = NamedVector("s", [  # the power plant's optional energy-management input
+    Signal("Phi_c", "-", 0.0, "commanded power split P_EM / (P_TE,prop + P_EM)", 0.0, 1.0),
+    Signal("split_command", "-", 0.0, "blend of Phi_c into the deck's split: 0 the deck's "
+           "Phi(delta_T, h, M), 1 the command's", 0.0, 1.0),
+])
 OUTPUT_UNITS = dict(zip(OUTPUTS.names, OUTPUTS.units, strict=True))
 
 
-def forces_and_rates(const, tables, x, u, p, split=None):
+def forces_and_rates(const, tables, x, u, p, split=None, supervisory=None):
     """Symbolic right-hand side and named outputs (dict) of the plant at (x, u, p);
-    ``split``: a commanded power split Phi [-] in place of the deck's table (see
+    ``split``: a commanded power split Phi [-] in place of the deck's table;
+    ``supervisory``: ``(Phi_c, b)`` blended into the deck's (see
     :func:`hera_sym.model.propulsion.powerplant`)."""
     geo, mass_c, aero_c, prop_c = (const["geometry"], const["mass"], const["aero"],
                                    const["propulsion"])
@@ -132,7 +138,8 @@ def forces_and_rates(const, tables, x, u, p, split=None):
 
     cl0, cd, cm0 = aero.static_coefficients(tables, alpha, de, lift_scale)
     dcl_q, dcm_q, cl_ad, cm_ad = aero.rate_terms(aero_c, q, speed, chord)
-    pp = propulsion.powerplant(tables, prop_c, dt, speed, h, a_snd, k_te, k_em, split)
+    pp = propulsion.powerplant(tables, prop_c, dt, speed, h, a_snd, k_te, k_em, split,
+                               supervisory)
     thrust = pp["thrust"]
 
     lift0 = qbar * area * (cl0 + dcl_q)
@@ -226,6 +233,16 @@ class Aircraft:
         self.query_low = np.array(lows)
         self.query_high = np.array(highs)
         self.queries = ca.Function("queries", [x, u, p], [ca.vertcat(*exprs)], names_in, ["q"])
+        # the plant with a supervisory power split (Phi_c [-], blend b [-]; b = 0: the deck's)
+        s = SUPERVISORY.sym()
+        xdot_s, out_s = forces_and_rates(self.const, self.tables, x, u, p,
+                                         supervisory=(s[0], s[1]))
+        self.tables.reset_queries()  # the range check (queries) is the plant's, built above
+        self.f_supervised = ca.Function("f_supervised", [x, u, p, s], [xdot_s],
+                                        names_in + ["s"], ["xdot"])
+        self.outputs_supervised = ca.Function("outputs_supervised", [x, u, p, s],
+                                              list(out_s.values()), names_in + ["s"],
+                                              list(out_s))
         mtom, area = self.const["mass"]["mtom"], self.const["geometry"]["wing_area"]
         self.params = PARAMS.with_defaults({
             "zero_fuel_mass": self.const["mass"]["zero_fuel_mass"],

@@ -46,13 +46,17 @@ def _deck_split(tables, throttle, altitude, mach, p_total, p_te_nom, p_em_nom, p
 
 
 def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
-               thermal_scale=1.0, electric_scale=1.0, split=None):
+               thermal_scale=1.0, electric_scale=1.0, split=None, supervisory=None):
     """Power plant outputs for all units.
 
     ``split``: a commanded Phi [-] in place of the deck's table (an energy-management
     control: P_EM = Phi (P_TE,prop + P_EM), no limits applied; whoever commands it keeps
     P_EM within [0, P_EM,max] and P_TE,prop within [0, P_TE,max]); None: the deck's
     Phi(delta_T, h, M) within the scaled ratings (module docstring).
+    ``supervisory``: ``(Phi_c, b)``, an energy-management command blended into the deck's
+    split, P_EM = P_EM,deck + b (P_EM,c - P_EM,deck) with P_EM,c = Phi_c (P_TE,prop + P_EM)
+    held smoothly within [P_tot - P_TE,max, P_EM,max] (softplus clip, ``SPLIT_WIDTH``): b = 0
+    is the deck's split to the last bit, b = 1 the command's (a closed-loop input).
 
     Parameters
     ----------
@@ -84,6 +88,10 @@ def powerplant(tables, prop_const, throttle, speed, altitude, sound_speed,
     if split is None:
         p_em = _deck_split(tables, throttle, altitude, mach, p_total, p_te_nom, p_em_nom,
                            p_te_max, p_em_max)
+        if supervisory is not None:
+            phi_c, blend = supervisory
+            p_em_c = smooth_clip(phi_c * p_total, p_total - p_te_max, p_em_max, SPLIT_WIDTH)
+            p_em = p_em + blend * (p_em_c - p_em)
     else:
         p_em = split * p_total
     p_te_prop = p_total - p_em

@@ -292,19 +292,25 @@ def infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg, status):
 
 
 def path_series(solution):
-    """``(t [s], h [m], V [m/s])`` of the optimum at the interval ends and collocation points,
-    in time order."""
+    """``(t [s], h [m], V [m/s], Phi [-] or None)`` of the optimum at the interval ends and
+    collocation points, in time order; Phi (the free split's, interpolated to the interval
+    ends) is None for the deck's split."""
     t = np.concatenate([solution.t, solution.tc])
     order = np.argsort(t, kind="stable")
     h = np.concatenate([solution.state("h"), solution.zc[PATH_STATES.index("h")]])[order]
     v = np.concatenate([solution.state("V"), solution.zc[PATH_STATES.index("V")]])[order]
-    return t[order], h, v
+    phi = None
+    if solution.split == "free":
+        col = solution.w["Phi"]
+        phi = np.concatenate([np.interp(solution.t, solution.tc, col), col])[order]
+    return t[order], h, v, phi
 
 
 def schedule_series(solution, duration):
     """:func:`path_series` with the end state held until ``duration`` [s]."""
-    t, h, v = path_series(solution)
-    return np.append(t, duration), np.append(h, h[-1]), np.append(v, v[-1])
+    t, h, v, phi = path_series(solution)
+    return (np.append(t, duration), np.append(h, h[-1]), np.append(v, v[-1]),
+            None if phi is None else np.append(phi, phi[-1]))
 
 
 HOLD_S = 600.0  # [s] the closed-loop flight's time after the optimum's end (the TECS lags)
@@ -316,19 +322,20 @@ def optimum_scenario(mission, solution, output_step_s=1.0, hold_s=HOLD_S):
     (:func:`hera_sym.sim.scenarios.schedule_phases`), then its end state held ``hold_s``
     longer (the TECS lags the schedule: the comparison is made where the range is flown)."""
     duration = output_step_s * math.floor((solution.time_s + hold_s) / output_step_s + 1e-9)
-    t, h, v = schedule_series(solution, duration)
+    t, h, v, phi = schedule_series(solution, duration)
     st = mission.start
     return Scenario(name=f"{mission.name}-optimum-{solution.split}",
                     description=f"the {solution.split}-split optimum of mission "
                                 f"'{mission.name}' as h_c(t), V_c(t)",
                     path=None, duration_s=duration, output_step_s=output_step_s,
                     speed_mps=st["speed_mps"], altitude_m=st["altitude_m"], mass_kg=None,
-                    phases=schedule_phases(t, h, v, duration, output_step_s),
+                    phases=schedule_phases(t, h, v, duration, output_step_s, phi),
                     kerosene_kg=st["kerosene_kg"], hydrogen_kg=st["hydrogen_kg"])
 
 
 def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None):
-    """The optimum flown by the TECS in closed loop (deck split): the run and its figures up
+    """The optimum flown by the TECS in closed loop (the free split's optimum with its split as
+    the power plant's supervisory command): the run and its figures up
     to where it has flown the mission's range (fuel, time, the state there) beside the
     optimum's (``difference_pct`` of the fuel mass)."""
     run = simulator(ac, envelope_folder, gains_folder).run(optimum_scenario(mission, solution))

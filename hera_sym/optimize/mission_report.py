@@ -31,8 +31,10 @@ class MissionReport:
     baseline: object  # the TECS-flown Table 2 run
     deck: om.MissionSolution
     free: om.MissionSolution
-    flown: object  # the deck-split optimum flown by the TECS
-    scenario: object
+    flown: object  # the free-split optimum flown by the TECS (its split commanded)
+    flown_deck: object  # the deck-split optimum flown by the TECS
+    scenario: object  # the free-split optimum as a scenario
+    scenario_deck: object
 
 
 def _run_figures(mission, run):
@@ -47,31 +49,33 @@ def _run_figures(mission, run):
 
 
 def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
-    """Solve ``mission`` with the deck's split and with the free split (warm-started from the
-    TECS-flown baseline, the free split from the deck's optimum), fly the deck-split optimum
-    with the TECS, and summarize (a :class:`MissionReport`). The headline figures are the
-    free split's (the answer to "the least fuel for this mission")."""
+    """Solve ``mission`` with the deck's split and with the free split (both warm-started from
+    the TECS-flown baseline), fly both optima with the TECS (the free one with its split as
+    the power plant's supervisory command), and summarize (a :class:`MissionReport`). The
+    headline figures are the free split's (the answer to "the least fuel for this
+    mission")."""
     baseline = om.fly_baseline(ac, envelope_folder, gains_folder)
     deck = om.solve(ac, mission, False, run=baseline, envelope_folder=envelope_folder,
                     gains_folder=gains_folder)
     free = om.solve(ac, mission, True, run=baseline, envelope_folder=envelope_folder,
                     gains_folder=gains_folder)
-    flown, closed = om.fly_optimum(ac, mission, deck, envelope_folder, gains_folder)
+    flown, closed = om.fly_optimum(ac, mission, free, envelope_folder, gains_folder)
+    flown_deck, closed_deck = om.fly_optimum(ac, mission, deck, envelope_folder, gains_folder)
     base = _run_figures(mission, baseline)
     summary = {"mission": mission.name, "objective": mission.objective,
                **{k: v for k, v in free.figures().items() if k != "min_speed_ratio_stall"},
                "min_speed_ratio_stall": free.min_speed_ratio_stall,
-               "closed_loop": {"split": "deck", **closed},
+               "closed_loop": {"split": "free", **closed},
                "baseline": base,
-               "deck_split": deck.figures(),
+               "deck_split": {**deck.figures(), "closed_loop": {"split": "deck", **closed_deck}},
                "free_split_saving_pct": 100.0 * (deck.objective - free.objective)
                / deck.objective,
                "saving_vs_baseline_pct": 100.0 * (base["objective"] - free.objective)
                / base["objective"],
                "sensitivities": {"free_split": free.sensitivities,
                                  "deck_split": deck.sensitivities}}
-    return MissionReport(mission, summary, baseline, deck, free, flown,
-                         om.optimum_scenario(mission, deck))
+    return MissionReport(mission, summary, baseline, deck, free, flown, flown_deck,
+                         om.optimum_scenario(mission, free), om.optimum_scenario(mission, deck))
 
 
 def comparison_table(summary):
@@ -104,8 +108,9 @@ def write_trajectory_csv(solution, path):
             w.writerow([f"{v:.10g}" for v in row])
 
 
-def scenario_toml(scenario, t, h, v):
-    """The text of a scenario file that flies a setpoint schedule (the optimum's h(t), V(t))."""
+def scenario_toml(scenario, t, h, v, phi=None):
+    """The text of a scenario file that flies a setpoint schedule (the optimum's h(t), V(t)
+    and, for the free split, Phi_c(t))."""
     def arr(a, fmt):
         return "[" + ", ".join(fmt.format(x) for x in a) + "]"
     return "\n".join([
@@ -122,15 +127,18 @@ def scenario_toml(scenario, t, h, v):
         "", "[schedule]",
         f"time_s = {arr(t, '{:.6f}')}",
         f"altitude_m = {arr(h, '{:.4f}')}",
-        f"speed_mps = {arr(v, '{:.5f}')}", ""])
+        f"speed_mps = {arr(v, '{:.5f}')}"]
+        + ([] if phi is None else [f"split = {arr(np.clip(phi, 0.0, 1.0), '{:.6f}')}"]) + [""])
 
 
 def write_outputs(report, folder):
-    """The output folder's data files: ``trajectory.csv`` (free split),
-    ``trajectory_deck.csv``, ``scenario.toml`` (the deck-split optimum as a schedule); the
-    summary and the figures (:mod:`hera_sym.plots.mission`) are the caller's."""
+    """The output folder's data files: ``trajectory.csv`` and ``scenario.toml`` (the
+    free-split optimum and the schedule that flies it, its split commanded),
+    ``trajectory_deck.csv`` and ``scenario_deck.toml`` (the deck split's); the summary and the
+    figures (:mod:`hera_sym.plots.mission`) are the caller's."""
     folder = Path(folder)
-    write_trajectory_csv(report.free, folder / "trajectory.csv")
-    write_trajectory_csv(report.deck, folder / "trajectory_deck.csv")
-    t, h, v = om.schedule_series(report.deck, report.scenario.duration_s)
-    (folder / "scenario.toml").write_text(scenario_toml(report.scenario, t, h, v))
+    for sol, sc, suffix in ((report.free, report.scenario, ""),
+                            (report.deck, report.scenario_deck, "_deck")):
+        write_trajectory_csv(sol, folder / f"trajectory{suffix}.csv")
+        t, h, v, phi = om.schedule_series(sol, sc.duration_s)
+        (folder / f"scenario{suffix}.toml").write_text(scenario_toml(sc, t, h, v, phi))

@@ -27,8 +27,12 @@ def _runs(report):
     """(label, range [km], h [m], V [m/s], Phi [-], style) of each flight."""
     out = []
     for label, run, style in (("Table 2, TECS, deck split", report.baseline, "k-"),
-                              ("deck-split optimum, TECS", report.flown, "C0:")):
-        out.append((label, run.state("x_E") / 1e3, run.y["h"], run.y["V"], run.y["Phi"], style))
+                              ("deck-split optimum, TECS", report.flown_deck, "C0:"),
+                              ("free-split optimum, TECS", report.flown, "C3:")):
+        x = run.state("x_E") - run.state("x_E")[0]
+        upto = x <= report.mission.range_m + 1e-6  # to the mission's range
+        out.append((label, x[upto] / 1e3, run.y["h"][upto], run.y["V"][upto],
+                    run.y["Phi"][upto], style))
     for label, sol, style in (("deck-split optimum", report.deck, "C0-"),
                               ("free-split optimum", report.free, "C3-")):
         out.append((label, sol.zc[PATH_STATES.index("x")] / 1e3,

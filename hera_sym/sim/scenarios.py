@@ -32,6 +32,8 @@ path, ``hera-sym optimize``)::
     time_s = [0.0, 60.0, 120.0]       # from 0, increasing, up to at least duration_s
     altitude_m = [500.0, 800.0, 1100.0]
     speed_mps = [100.0, 101.0, 102.0]
+    split = [0.6, 0.8, 1.0]           # optional: the power split Phi_c(t) [-] the power
+                                      # plant follows instead of its deck's table
 
 The simulator holds the series' value at the middle of each output step for that step (a
 staircase of the output step's resolution: with a 1 s step and a climb at 10 m/s, 10 m
@@ -83,7 +85,8 @@ class Phase:
     ``speed_mps`` is None when the speed tracks V_y; ``until`` is ``"targets"`` (reached and
     held ``hold_s``, at most ``duration_s``) or ``"time"`` (``duration_s``). ``speed_scored``
     is read by the tuner's cost only (False: the protection sets the speed, its error is not
-    scored)."""
+    scored). ``split``: a supervisory power split Phi_c [-] for the power plant (None: the
+    deck's table)."""
 
     altitude_m: float
     speed_mps: float | None
@@ -93,6 +96,7 @@ class Phase:
     speed_tolerance_mps: float = 1.0
     hold_s: float = 0.0
     speed_scored: bool = True
+    split: float | None = None
 
     @property
     def track_vy(self):
@@ -151,27 +155,31 @@ def _phase(path, i, raw):
                             "s"))
 
 
-def schedule_phases(times, altitudes, speeds, duration_s, output_step_s):
+def schedule_phases(times, altitudes, speeds, duration_s, output_step_s, splits=None):
     """The phases of a setpoint schedule: one per output step, each holding the series'
-    value (linear between the points) at the middle of its step."""
+    value (linear between the points) at the middle of its step; ``splits``: the optional
+    supervisory power split Phi_c [-] at ``times``."""
     n = output_points(duration_s, output_step_s)
     mid = (np.arange(n) + 0.5) * output_step_s
     h = np.interp(mid, times, altitudes)
     v = np.interp(mid, times, speeds)
+    phi = [None] * n if splits is None else [float(f) for f in np.interp(mid, times, splits)]
     last = len(mid) - 1
     return tuple(Phase(altitude_m=float(h[i]), speed_mps=float(v[i]),
                        until="time" if i < last else "targets",
-                       duration_s=output_step_s if i < last else math.inf)
+                       duration_s=output_step_s if i < last else math.inf, split=phi[i])
                  for i in range(n))
 
 
 def _schedule(path, raw, duration, dt):
-    tf.check_keys(path, "[schedule]", raw, ("time_s", "altitude_m", "speed_mps"),
+    tf.check_keys(path, "[schedule]", raw, ("time_s", "altitude_m", "speed_mps", "split"),
                   ("time_s", "altitude_m", "speed_mps"))
     ranges = {"time_s": (0.0, MAX_DURATION_S, "s"), "altitude_m": (-500.0, 15000.0, "m"),
-              "speed_mps": (20.0, 300.0, "m/s")}
+              "speed_mps": (20.0, 300.0, "m/s"), "split": (0.0, 1.0, "-")}
     series = {}
     for key, (lo, hi, unit) in ranges.items():
+        if key not in raw:
+            continue
         vals = raw[key]
         if not isinstance(vals, list) or len(vals) < 2:
             raise DataError(f"{path}: [schedule] {key}: expected a list of at least two numbers")
@@ -179,13 +187,15 @@ def _schedule(path, raw, duration, dt):
                        for i, v in enumerate(vals)]
     t = series["time_s"]
     if len({len(v) for v in series.values()}) != 1:
-        raise DataError(f"{path}: [schedule]: time_s, altitude_m and speed_mps differ in length")
+        raise DataError(f"{path}: [schedule]: time_s, altitude_m, speed_mps (and split) differ "
+                        "in length")
     if t[0] != 0.0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
         raise DataError(f"{path}: [schedule] time_s: expected increasing times from 0 s")
     if t[-1] < duration - 1e-9:
         raise DataError(f"{path}: [schedule] time_s ends at {t[-1]:g} s, before duration_s "
                         f"{duration:g} s")
-    return schedule_phases(t, series["altitude_m"], series["speed_mps"], duration, dt)
+    return schedule_phases(t, series["altitude_m"], series["speed_mps"], duration, dt,
+                           series.get("split"))
 
 
 def load_scenario(name_or_path):

@@ -368,9 +368,10 @@ class Simulator:
 
     @staticmethod
     def _setpoint(phase):
+        split = {} if phase.split is None else {"Phi_c": phase.split, "split_command": 1.0}
         return SETPOINTS.pack({"h_c": phase.altitude_m,
                                "V_c": phase.speed_mps if phase.speed_mps is not None else 0.0,
-                               "track_vy": 1.0 if phase.track_vy else 0.0})
+                               "track_vy": 1.0 if phase.track_vy else 0.0, **split})
 
     def _eval_outputs(self, xf, r, c, p):
         """Outputs [ny, n] and table queries [nq, n] at the n <= m columns of ``xf``."""
