@@ -106,6 +106,16 @@ def test_sensitivities_match_finite_differences(ac, solved, name, step):
     assert base.sensitivities[name] == pytest.approx(fd, rel=1e-3)
 
 
+def test_weight_sensitivities_are_what_the_optimum_burns(solved):
+    """d objective / d weight is the mass burnt (or the time) at the optimum, by the envelope
+    theorem: a check of the multipliers' sign and scale."""
+    for sol in solved[2:]:
+        sens = sol.sensitivities
+        assert sens["w_kerosene"] == pytest.approx(sol.fuel_kerosene_kg, rel=1e-6)
+        assert sens["w_hydrogen"] == pytest.approx(sol.fuel_h2_kg, rel=1e-6)
+        assert sens["w_time"] == pytest.approx(sol.time_s, rel=1e-6)
+
+
 @pytest.mark.parametrize("split", ["deck", "free"])
 def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved, split):
     ms, _, deck, free = solved
@@ -135,6 +145,11 @@ def test_an_infeasible_mission_names_what_binds(ac, solved):
     with pytest.raises(om.MissionError, match="needs a mean speed of 250.0 m/s, above the "
                                               "operating limits"):
         om.solve(ac, far, True, run=run)
+    high = dataclasses.replace(ms, path={**ms.path, "cruise_altitude_m": 11500.0,
+                                         "altitude_max_m": 12000.0})
+    with pytest.raises(om.MissionError, match=r"cruise_altitude_m 11500 m is above the service "
+                                              r"ceiling 1\d{4} m at the start mass 26000 kg"):
+        om.solve(ac, high, True, run=run)
     dry = dataclasses.replace(ms, start={**ms.start, "kerosene_kg": 100.0, "hydrogen_kg": 20.0})
     with pytest.raises(om.MissionError, match="cannot be flown with the fuel on board"):
         om.solve(ac, dry, True, run=run)
@@ -183,7 +198,7 @@ altitude_m = [1000.0, 1100.0]\nspeed_mps = [100.0, 104.0]\n"""
 
 def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     out = tmp_path / "opt"
-    assert main(["optimize", "--out", str(out), "--json"]) == 0
+    assert main(["optimize", "--out", str(out), "--json", "--plot"]) == 0
     summary = json.loads(capsys.readouterr().out)
     for key in ("mission", "objective", "status", "iterations", "solve_time_s",
                 "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
@@ -193,7 +208,8 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
         assert key in summary["closed_loop"]
     names = {p.name for p in out.iterdir()}
     assert {"trajectory.csv", "trajectory_deck.csv", "scenario.toml", "scenario_deck.toml",
-            "summary.json"} <= names
+            "summary.json", "mission_range.png", "mission_power.png",
+            "mission_envelope.png"} <= names
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t [s],V [m/s],gamma [rad],h [m]") and "Phi [-]" in header
     assert json.loads((out / "summary.json").read_text())["co2_kg"] == \

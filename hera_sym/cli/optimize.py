@@ -44,7 +44,7 @@ def _run(args):
     with staged_folder(out_dir, OWNER, f"--out {out_dir}") as tmp:
         write_outputs(report, tmp)
         if args.plot:
-            mission_figures(report, tmp)
+            mission_figures(ac, report, tmp)
         (tmp / "summary.json").write_text(json.dumps(json_safe(out), indent=2) + "\n")
     out["files"] = sorted(str(out_dir / f.name) for f in out_dir.iterdir()
                           if f.name != MANIFEST)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hera_sym.analysis.envelope import operating_speed_limit
+from hera_sym.analysis.envelope import ceilings, operating_speed_limit
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.core.errors import HeraError
 from hera_sym.core.units import DEG
@@ -28,8 +28,11 @@ from hera_sym.sim.simulator import simulator
 ALPHA_RANGE = (-5.0 * DEG, 15.0 * DEG)  # [rad], inside the aerodynamic tables' data
 SPEED_RANGE = (40.0, 250.0)  # [m/s]
 BASELINE_SCENARIO = "mission"  # the TECS-flown Table 2 profile
-# design parameters whose sensitivities the report gives (PARAMS names)
+# parameters whose sensitivities the report gives: the design (PARAMS names) and the
+# objective's weights (d objective / d weight is the mass burnt or the time, by the envelope
+# theorem: a check of the multipliers)
 DESIGN = PARAMS.names
+WEIGHTS = ("w_kerosene", "w_hydrogen", "w_time")
 
 
 class MissionError(HeraError):
@@ -51,7 +54,8 @@ class MissionSolution:
         :data:`PATH_CONTROLS`, ``w`` dict name -> (3N,) :data:`PATH_OUTPUTS` there
     fuel_kerosene_kg, fuel_h2_kg, co2_kg, time_s, range_km, cruise_altitude_m,
     min_speed_ratio_stall
-    sensitivities : d objective / d design parameter (per unit of each PARAMS entry)
+    sensitivities : d objective / d design parameter (per unit of each PARAMS entry) and
+        d objective / d weight of :data:`WEIGHTS` (the objective's unit per unit weight)
     smoothing_share : the smoothness term's share of the NLP's objective at the optimum [-]
     x : the scaled NLP solution (a warm start)
     """
@@ -204,7 +208,7 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
     :class:`MissionError` naming the binding constraint when IPOPT finds no feasible path.
     """
     p = ac.p_default if p is None else np.asarray(p, float)
-    _check_reachable(ac, mission)
+    _check_reachable(ac, mission, p)
     cl = closed_loop(ac, envelope_folder, gains_folder)
     nlp = mission_nlp(ac, cl.envelope, mission.intervals, free_split)
     if x0 is None or j_ref is None:
@@ -229,9 +233,19 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
     return _solution(nlp, mission, x, sol, par, j_ref, stats, wall)
 
 
-def _check_reachable(ac, mission):
-    """Refuse a range the operating limits cannot cover in the time window (a one-line
-    :class:`MissionError` before any solve)."""
+def _check_reachable(ac, mission, p):
+    """Refuse, before any solve, with a one-line :class:`MissionError`: a range the operating
+    limits cannot cover in the time window, and a fixed cruise altitude above the service
+    ceiling at the start mass."""
+    cruise = mission.path["cruise_altitude_m"]
+    if math.isfinite(cruise):
+        mass = (float(PARAMS.unpack(p)["zero_fuel_mass"]) + mission.start["kerosene_kg"]
+                + mission.start["hydrogen_kg"])
+        service = ceilings(ac, mass, p)[0].value
+        if cruise > service:
+            raise MissionError(f"{mission.source or mission.name}: [path] cruise_altitude_m "
+                               f"{cruise:.0f} m is above the service ceiling {service:.0f} m "
+                               f"at the start mass {mass:.0f} kg")
     top = mission.path["altitude_max_m"]
     fastest = max(operating_speed_limit(ac, h) for h in np.linspace(
         mission.path["altitude_min_m"], top, 25))
@@ -251,7 +265,7 @@ def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):
     lam_p = np.array(sol["lam_p"]).ravel()
     # lam_p = d(f + lam_g' g)/dp at the solution: the objective's sensitivity to a parameter
     # (the constraints held), in the objective's unit after J_ref
-    sens = {n: -float(lam_p[NLP_PARAMS.index(n)]) * j_ref for n in DESIGN}
+    sens = {n: -float(lam_p[NLP_PARAMS.index(n)]) * j_ref for n in DESIGN + WEIGHTS}
     ratio = Zc[0] / w["V_S"]
     smooth_share = float(nlp.smoothness(x, par)) / float(nlp.objective_function(x, par))
     return MissionSolution(

@@ -3,7 +3,8 @@ and the power split against range) for the TECS-flown Table 2 profile, the deck-
 its closed-loop flight and the free-split optimum; and the powers of the free split.
 
 Every function takes a :class:`hera_sym.optimize.mission_report.MissionReport` and returns a
-matplotlib ``Figure`` (built without pyplot), written to ``path`` when one is given. Units:
+matplotlib ``Figure`` (built without pyplot), written to ``path`` when one is given; the paths
+on the flight envelope (Fig. 16) as well. Units:
 altitude [m], speed [m/s], range [km], power [kW].
 """
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from hera_sym.optimize.mission_model import PATH_STATES
 from hera_sym.plots.envelope import new_figure
+from hera_sym.plots.scenario import envelope_trajectories
 
 
 def _save(fig, path):
@@ -80,10 +82,21 @@ def power_figure(report, path=None):
     return _save(fig, path)
 
 
-def mission_figures(report, folder):
-    """Both figures as PNG files in ``folder``; returns their paths."""
+def envelope_figure(ac, report, path=None):
+    """The flights' paths (V, h) on the level-flight envelope at the start mass (the layout of
+    Fig. 16): the Table 2 profile and both optima; S marks the start, E the end."""
+    runs = [(label, v, h, np.zeros(len(v), int)) for label, _, h, v, _, _ in _runs(report)
+            if not label.endswith(", TECS")]  # the closed-loop flights overlie their optima
+    mass = float(report.baseline.y["mass"][0])
+    return envelope_trajectories(ac, runs, path=path, mass=mass)
+
+
+def mission_figures(ac, report, folder):
+    """The three figures as PNG files in ``folder``; returns their paths."""
     folder = Path(folder)
-    paths = [folder / "mission_range.png", folder / "mission_power.png"]
+    paths = [folder / "mission_range.png", folder / "mission_power.png",
+             folder / "mission_envelope.png"]
     range_figure(report, paths[0])
     power_figure(report, paths[1])
+    envelope_figure(ac, report, paths[2])
     return paths
