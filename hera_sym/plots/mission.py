@@ -37,9 +37,16 @@ def _runs(report):
                     run.y["Phi"][upto], style))
     for label, sol, style in (("deck-split optimum", report.deck, "C0-"),
                               ("free-split optimum", report.free, "C3-")):
-        out.append((label, sol.zc[PATH_STATES.index("x")] / 1e3,
-                    sol.zc[PATH_STATES.index("h")], sol.zc[PATH_STATES.index("V")],
-                    sol.w["Phi"], style))
+        # the interval ends (the start and end states among them) and the collocation points
+        t = np.concatenate([sol.t, sol.tc])
+        order = np.argsort(t, kind="stable")
+
+        def both(name, sol=sol, order=order):
+            i = PATH_STATES.index(name)
+            return np.concatenate([sol.z[i], sol.zc[i]])[order]
+
+        phi = np.concatenate([np.interp(sol.t, sol.tc, sol.w["Phi"]), sol.w["Phi"]])[order]
+        out.append((label, both("x") / 1e3, both("h"), both("V"), phi, style))
     return out
 
 
