@@ -4,7 +4,8 @@ Figures (medians over repeats, this process):
 
 * NLP build: the collocation NLP and its IPOPT solver, from the aircraft (first build);
 * cold solve: the free-split optimum warm-started from the TECS-flown profile, after the build
-  (the issue's "cold start": no previous optimum), and the deck-split optimum likewise;
+  (the issue's "cold start": no previous optimum), and the deck-split optimum from the
+  free split's (as ``hera-sym optimize`` solves them);
 * warm re-solve: the free-split optimum again after a design change (zero-fuel mass +100 kg),
   from the previous optimum;
 * the TECS-flown baseline of the same mission (the closed-loop simulation that warm-starts
@@ -48,7 +49,10 @@ def main():
     t_build = time.perf_counter() - t0
     report("NLP build (free split, 40 intervals)", t_build, unit="s")
     free = om.solve(ac, ms, True, run=run)
-    deck = om.solve(ac, ms, False, run=run)
+    deck_nlp = mission_nlp(ac, cl.envelope, ms.intervals, False)
+    deck = om.solve(ac, ms, False, x0=om.warm_start_from(deck_nlp, free),
+                    j_ref=om.objective_value(ms, run.summary()["fuel_kerosene_kg"],
+                                             run.summary()["fuel_h2_kg"], run.t[-1]))
     lm = MissionNLP(ac, cl.envelope, ms.intervals, True,
                     ipopt={"ipopt.hessian_approximation": "limited-memory"})
     lbx, ubx, lbg, ubg = om.bounds(lm, ac, ms)
@@ -62,8 +66,8 @@ def main():
     st = lm.solver.stats()
     report(f"free-split solve, exact Hessian ({free.iterations} it.)", free.solve_time_s,
            f"limited-memory ({st['iter_count']} it., {st['return_status']})", t_lm, unit="s")
-    report(f"deck-split solve, exact Hessian ({deck.iterations} it.)", deck.solve_time_s,
-           unit="s")
+    report(f"deck-split solve from the free optimum ({deck.iterations} it.)",
+           deck.solve_time_s, unit="s")
     p = ac.p_default.copy()
     p[PARAMS.index("zero_fuel_mass")] += 100.0
     warm = median_time(lambda: om.solve(ac, ms, True, p=p, x0=free.x, j_ref=j_ref), repeat=5)

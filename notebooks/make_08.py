@@ -55,8 +55,9 @@ print(f"the free split saves {s['free_split_saving_pct']:.1f} % of the deck spli
     ("md", r"""
 ## Along the range (the layout of the paper's Fig. 15)
 
-The TECS-flown profile climbs to 6000 m, cruises at 140 m/s and descends late; the deck-split
-optimum climbs gradually while it accelerates and descends early at near-idle throttle. The
+The TECS-flown profile climbs to 6000 m, cruises at 140 m/s and descends; the deck-split
+optimum climbs gradually while it accelerates, cruise-climbs and descends late and steeply at
+idle throttle. The
 free split runs the motors at their limit once the climb is done (Φ = 1): hydrogen through the
 fuel cells gives three to four times the shaft energy per kilogram of kerosene through the gas
 turbine.

@@ -238,12 +238,12 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     assert_quoted(f"deck-split optimum burns {cl['difference_pct']:.2f} % more than the "
                   f"optimum, with min V/V_S {cl['min_speed_ratio_stall']:.2f} and θ between "
                   f"{signed(cl['min_theta_deg'], 1)} and {signed(cl['max_theta_deg'], 1)} deg")
-    assert_quoted(f"(up to {round(cl['max_altitude_error_m'], -1):.0f} m in the climb)")
+    assert_quoted(f"(up to {round(cl['max_altitude_error_m'], -1):.0f} m in the descent)")
     assert_quoted(f"climbs gradually to "
-                  f"{round(summary['deck_split']['cruise_altitude_m'], -1):.0f} m")
+                  f"{round(summary['deck_split']['cruise_altitude_m'], -1):.0f} m while it")
     assert_quoted(f"flies the range {cl['time_s'] - summary['deck_split']['time_s']:.0f} s "
-                  f"later than the optimum and is {500 - cl['final_altitude_m']:.0f} m low "
-                  f"and {cl['final_speed_mps'] - 90:.0f} m/s fast there")
+                  f"later than the optimum and is at {cl['final_altitude_m']:.0f} m and "
+                  f"{cl['final_speed_mps']:.0f} m/s there")
     assert_quoted(f"27 % less CO2. It uses {summary['fuel_h2_kg']:.0f} of the 400 kg".replace(
         "27", f"{100 * (1 - summary['co2_kg'] / summary['baseline']['co2_kg']):.0f}"))
     # a bad flag: one line, exit 2, nothing written

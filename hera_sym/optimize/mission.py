@@ -198,12 +198,21 @@ def warm_start(nlp, run, duration=None):
     return nlp.pack(t_end, z, zc, v)
 
 
+def warm_start_from(nlp, solution):
+    """The scaled variables of ``nlp`` from another solution of the same mission (e.g. the
+    deck split's NLP from the free split's optimum: its Phi dropped)."""
+    u = solution.v[: nlp.nu] if solution.v.shape[0] >= nlp.nu else np.vstack(
+        [solution.v, solution.w["Phi"][None, :]])
+    return nlp.pack(solution.time_s, solution.z, solution.zc, u)
+
+
 def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_folder=None,
           gains_folder=None, j_ref=None, smoothing=SMOOTHING):
     """The optimal mission (a :class:`MissionSolution`).
 
     ``p``: design parameters (default the aircraft's); ``x0``: a scaled warm start (a previous
-    solution's ``x``), else ``run`` (a flown baseline, flown here when None) sampled;
+    solution's ``x``, or :func:`warm_start_from` another split's), else ``run`` (a flown
+    baseline, flown here when None) sampled;
     ``j_ref``: the objective's scale (default: the baseline's objective value). Raises
     :class:`MissionError` naming the binding constraint when IPOPT finds no feasible path.
     """

@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hera_sym.control.closed_loop import closed_loop
 from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
+from hera_sym.optimize.mission_ocp import mission_nlp
 
 SUMMARY_KEYS = ("mission", "objective", "status", "iterations", "solve_time_s",
                 "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
@@ -49,16 +51,22 @@ def _run_figures(mission, run):
 
 
 def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
-    """Solve ``mission`` with the deck's split and with the free split (both warm-started from
-    the TECS-flown baseline), fly both optima with the TECS (the free one with its split as
-    the power plant's supervisory command), and summarize (a :class:`MissionReport`). The
-    headline figures are the free split's (the answer to "the least fuel for this
-    mission")."""
+    """Solve ``mission`` with the free split (warm-started from the TECS-flown baseline) and
+    with the deck's split (warm-started from the free split's optimum), fly both optima with
+    the TECS (the free one with its split as the power plant's supervisory command), and
+    summarize (a :class:`MissionReport`). The headline figures are the free split's (the
+    answer to "the least fuel for this mission")."""
     baseline = om.fly_baseline(ac, envelope_folder, gains_folder)
-    deck = om.solve(ac, mission, False, run=baseline, envelope_folder=envelope_folder,
-                    gains_folder=gains_folder)
     free = om.solve(ac, mission, True, run=baseline, envelope_folder=envelope_folder,
                     gains_folder=gains_folder)
+    # the deck split's NLP has several local optima (its Phi table switches near idle
+    # throttle): from the free split's optimum it finds a better one (344.4 kg against
+    # 348.1 kg from the TECS-flown profile on the shipped mission) in fewer iterations
+    deck_nlp = mission_nlp(ac, closed_loop(ac, envelope_folder, gains_folder).envelope,
+                           mission.intervals, False)
+    deck = om.solve(ac, mission, False, x0=om.warm_start_from(deck_nlp, free),
+                    j_ref=_run_figures(mission, baseline)["objective"],
+                    envelope_folder=envelope_folder, gains_folder=gains_folder)
     flown, closed = om.fly_optimum(ac, mission, free, envelope_folder, gains_folder)
     flown_deck, closed_deck = om.fly_optimum(ac, mission, deck, envelope_folder, gains_folder)
     base = _run_figures(mission, baseline)
