@@ -128,7 +128,8 @@ def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved, spli
     # the TECS follows the schedule: its setpoints are the optimum's path (and split)
     t, h, _, phi = om.path_series(sol)
     inside = run.t <= sol.time_s
-    assert np.max(np.abs(run.setpoint("h_c") - np.interp(run.t, t, h))[inside]) < 30.0
+    # continuous, linear between the optimum's points
+    assert np.max(np.abs(run.setpoint("h_c") - np.interp(run.t, t, h))[inside]) < 1e-6
     if split == "free":
         assert np.all(run.setpoint("split_command") == 1.0)
         # the power plant flew the commanded split (within the smooth rating limits)
@@ -176,6 +177,28 @@ def test_mission_errors_name_file_and_key(tmp_path, edit, words):
         assert w in msg
 
 
+def test_a_schedule_is_flown_with_continuous_setpoints(ac, tmp_path):
+    """The setpoints move within each integrator call (the rates are its parameters): the
+    recorded h_c, V_c are the schedule's straight lines at every output time, and the TECS
+    follows a 5 m/s climb ramp with a steady lag instead of a staircase's."""
+    body = """name = "ramp"\nduration_s = 200.0\noutput_step_s = 1.0\n[initial]
+speed_mps = 110.0\naltitude_m = 2000.0\n[schedule]\ntime_s = [0.0, 20.0, 120.0, 200.0]
+altitude_m = [2000.0, 2000.0, 2500.0, 2500.0]\nspeed_mps = [110.0, 110.0, 115.0, 115.0]\n"""
+    path = tmp_path / "ramp.toml"
+    path.write_text(body)
+    sc = load_scenario(path)
+    run = om.simulator(ac).run(sc)
+    assert not run.error
+    times, alts, speeds = [0.0, 20.0, 120.0, 200.0], [2000.0, 2000.0, 2500.0, 2500.0], \
+        [110.0, 110.0, 115.0, 115.0]
+    np.testing.assert_allclose(run.setpoint("h_c"), np.interp(run.t, times, alts), atol=1e-9)
+    np.testing.assert_allclose(run.setpoint("V_c"), np.interp(run.t, times, speeds), atol=1e-9)
+    lag = run.setpoint("h_c") - run.y["h"]
+    late = (run.t > 80.0) & (run.t < 120.0)
+    assert 0.0 < np.min(lag[late]) and np.ptp(lag[late]) < 0.2 * np.max(lag[late])
+    assert abs(run.y["h"][-1] - 2500.0) < 5.0
+
+
 def test_a_schedule_scenario_loads_and_refuses_bad_series(tmp_path):
     body = """name = "s"\nduration_s = 10.0\noutput_step_s = 1.0\n[initial]
 speed_mps = 100.0\naltitude_m = 1000.0\n[schedule]\ntime_s = [0.0, 10.0]
@@ -184,8 +207,12 @@ altitude_m = [1000.0, 1100.0]\nspeed_mps = [100.0, 104.0]\n"""
     path.write_text(body)
     sc = load_scenario(path)
     assert len(sc.phases) == 10
-    assert [p.altitude_m for p in sc.phases][:2] == pytest.approx([1005.0, 1015.0])
-    assert sc.phases[-1].speed_mps == pytest.approx(103.8)
+    # continuous setpoints: each step starts where the last ended and ramps to the next
+    assert [p.altitude_m for p in sc.phases][:2] == pytest.approx([1000.0, 1010.0])
+    assert sc.phases[0].altitude_rate_mps == pytest.approx(10.0)
+    assert sc.phases[0].speed_rate_mps2 == pytest.approx(0.4)
+    assert sc.phases[-1].speed_mps == pytest.approx(104.0)
+    assert sc.phases[-1].altitude_rate_mps == 0.0
     for a, b, words in [("time_s = [0.0, 10.0]", "time_s = [0.0, 5.0]", "before duration_s"),
                         ("time_s = [0.0, 10.0]", "time_s = [1.0, 10.0]", "from 0 s"),
                         ("speed_mps = [100.0, 104.0]", "speed_mps = [100.0]", "at least two"),

@@ -35,9 +35,9 @@ path, ``hera-sym optimize``)::
     split = [0.6, 0.8, 1.0]           # optional: the power split Phi_c(t) [-] the power
                                       # plant follows instead of its deck's table
 
-The simulator holds the series' value at the middle of each output step for that step (a
-staircase of the output step's resolution: with a 1 s step and a climb at 10 m/s, 10 m
-steps, far inside the TECS's bandwidth).
+The setpoints follow the series continuously: each output step is a phase whose setpoints
+start at the series' values and move at the rate that reaches the next step's (the
+integrator takes the rates as parameters).
 
 The last phase lasts until the scenario's ``duration_s``; a phase whose targets are not
 reached by then simply ends with the run (the result says so). A wrong key, type, unit or
@@ -86,7 +86,8 @@ class Phase:
     held ``hold_s``, at most ``duration_s``) or ``"time"`` (``duration_s``). ``speed_scored``
     is read by the tuner's cost only (False: the protection sets the speed, its error is not
     scored). ``split``: a supervisory power split Phi_c [-] for the power plant (None: the
-    deck's table)."""
+    deck's table). The rates [m/s, m/s^2, 1/s] move the setpoints from their values at the
+    phase's start (a schedule's; 0 for a stepped phase)."""
 
     altitude_m: float
     speed_mps: float | None
@@ -97,6 +98,9 @@ class Phase:
     hold_s: float = 0.0
     speed_scored: bool = True
     split: float | None = None
+    altitude_rate_mps: float = 0.0
+    speed_rate_mps2: float = 0.0
+    split_rate_per_s: float = 0.0
 
     @property
     def track_vy(self):
@@ -156,19 +160,33 @@ def _phase(path, i, raw):
 
 
 def schedule_phases(times, altitudes, speeds, duration_s, output_step_s, splits=None):
-    """The phases of a setpoint schedule: one per output step, each holding the series'
-    value (linear between the points) at the middle of its step; ``splits``: the optional
-    supervisory power split Phi_c [-] at ``times``."""
+    """The phases of a setpoint schedule: one per output step, each starting at the series'
+    values (linear between the points) at its start and moving at the rates that reach their
+    values at its end, so the setpoints are continuous in time; the last phase holds the
+    series' final values. ``splits``: the optional supervisory power split Phi_c [-] at
+    ``times``."""
     n = output_points(duration_s, output_step_s)
-    mid = (np.arange(n) + 0.5) * output_step_s
-    h = np.interp(mid, times, altitudes)
-    v = np.interp(mid, times, speeds)
-    phi = [None] * n if splits is None else [float(f) for f in np.interp(mid, times, splits)]
-    last = len(mid) - 1
-    return tuple(Phase(altitude_m=float(h[i]), speed_mps=float(v[i]),
-                       until="time" if i < last else "targets",
-                       duration_s=output_step_s if i < last else math.inf, split=phi[i])
-                 for i in range(n))
+    edges = np.arange(n + 1) * output_step_s
+    h = np.interp(edges, times, altitudes)
+    v = np.interp(edges, times, speeds)
+    phi = None if splits is None else np.interp(edges, times, splits)
+    def rates(a):  # per output step; the last phase holds still
+        return np.append(np.diff(a)[:-1] / output_step_s, 0.0)
+
+    rh, rv = rates(h), rates(v)
+    rp = np.zeros(n) if phi is None else rates(phi)
+    phases = []
+    for i in range(n):
+        last = i == n - 1
+        k = i + 1 if last else i  # the last phase holds the end values
+        phases.append(Phase(
+            altitude_m=float(h[k]), speed_mps=float(v[k]),
+            until="targets" if last else "time",
+            duration_s=math.inf if last else output_step_s,
+            split=None if phi is None else float(phi[k]),
+            altitude_rate_mps=float(rh[i]), speed_rate_mps2=float(rv[i]),
+            split_rate_per_s=float(rp[i])))
+    return tuple(phases)
 
 
 def _schedule(path, raw, duration, dt):

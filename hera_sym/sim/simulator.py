@@ -42,6 +42,7 @@ from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
 from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.jit import compiled_libraries, merged
+from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
 from hera_sym.sim.scenarios import check_output_points
@@ -58,8 +59,16 @@ SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff", "sigma_vmin", "
                 "V_min", "V_max", "accel_c", "accel_c_raw")
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
-# the integrator's parameters: the closed loop's inputs and the chunk length
-SIM_PARAMS = CL_PARAMS + SPAN
+# setpoints that may ramp within an integrator call (a scenario's [schedule]): their rates
+RAMPED = {"h_c": "h_c_rate", "V_c": "V_c_rate", "Phi_c": "Phi_c_rate"}
+RAMPS = NamedVector("r_rate", [
+    Signal("h_c_rate", "m/s", 0.0, "rate of the altitude setpoint within a call"),
+    Signal("V_c_rate", "m/s^2", 0.0, "rate of the airspeed setpoint within a call"),
+    Signal("Phi_c_rate", "1/s", 0.0, "rate of the supervisory power split within a call"),
+])
+# the integrator's parameters: the closed loop's inputs, the setpoints' rates and the chunk
+# length
+SIM_PARAMS = CL_PARAMS + RAMPS + SPAN
 
 
 @dataclass
@@ -197,7 +206,8 @@ class Simulator:
         x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
         span = ca.SX.sym("span")  # chunk length [s]: the ODE runs on tau in [0, 1]
         pp = SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
-                                 **PARAMS.unpack(p), "span": span})
+                                 **PARAMS.unpack(p), **RAMPS.unpack(RAMPS.sym()),
+                                 "span": span})
         ac = cl.aircraft
         xs = CL_STATES.unpack(x)
         xp = STATES.vertcat({k: xs[k] for k in STATES.names})
@@ -213,7 +223,7 @@ class Simulator:
             self._dae = ca.external("cl_dae", libs[0])
             point = ca.external("sim_point", libs[1])
         else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
-            self._dae = {"x": x, "p": pp, "ode": ca.cse(span * cl.xdot_sym)}
+            self._dae = merged(_dae_plain(cl, pp, span))
             point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
                                 ["x", "r", "c", "p"], ["y", "q"])
         self.compiled = libs is not None
@@ -299,7 +309,7 @@ class Simulator:
         done = 0  # output points after t = 0 so far
         while done < n_total and not error:
             phase = scenario.phases[k]
-            r = self._setpoint(phase)
+            r, rates = self._setpoint(phase), self._rates(phase)
             n = min(self.m, n_total - done)  # the last chunk ends at the run's end
             if phase.until == "time" and k < len(scenario.phases) - 1:  # ... a phase at its end
                 left = math.ceil((phase_start + phase.duration_s - t) / dt - 1e-9)
@@ -308,7 +318,7 @@ class Simulator:
             try:
                 (xf,) = self._integrator(n)(x0=x, p=SIM_PARAMS.pack({
                     **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
-                    "span": span}))
+                    **RAMPS.unpack(rates), "span": span}))
             except RuntimeError as err:
                 raise_pending()  # an interrupt inside CVODES comes back as an RHS failure
                 error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
@@ -316,6 +326,10 @@ class Simulator:
                          f"{casadi_reason(err)}")
                 break
             tt = dt * np.arange(done + 1, done + n + 1)
+            if np.any(rates):  # the setpoints in force at each output time
+                r = np.repeat(r[:, None], n, axis=1)
+                for name, rate in RAMPED.items():
+                    r[SETPOINTS.index(name)] += RAMPS.unpack(rates)[rate] * (tt - t)
             y, q = self._eval_outputs(xf, r, c, p)
             n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
                                                          phase_start, reached_at)
@@ -323,7 +337,7 @@ class Simulator:
             ts.append(tt[:n_keep])
             xs.append(xf[:, :n_keep].T)
             ys.append(y[:, :n_keep].T)
-            rs.append(np.repeat(r[None, :], n_keep, axis=0))
+            rs.append(r.T[:n_keep] if r.ndim == 2 else np.repeat(r[None, :], n_keep, axis=0))
             ph.append(np.full(n_keep, k))
             if stop_reason:
                 error = stop_reason
@@ -365,6 +379,12 @@ class Simulator:
                            f"and commands (Vdot/g) {y0['accel_c'] - y0['accel_c_raw']:+.3f} "
                            "beyond the setpoint's")
         return out
+
+    @staticmethod
+    def _rates(phase):
+        return RAMPS.pack({"h_c_rate": phase.altitude_rate_mps,
+                           "V_c_rate": phase.speed_rate_mps2,
+                           "Phi_c_rate": phase.split_rate_per_s})
 
     @staticmethod
     def _setpoint(phase):
@@ -480,10 +500,15 @@ class _Buffered:
 
 def _dae_plain(cl, pp, span):
     """The closed-loop ODE in CVODES' dae signature, in normalized time (``span`` the chunk
-    length [s], a parameter)."""
+    length [s], a parameter): the setpoints of :data:`RAMPED` move at their rates
+    (:data:`RAMPS`, in ``pp``) from the call's start, r(t) = r + rate * tau * span (rates 0:
+    the setpoints the call starts with, exactly)."""
     t, empty = ca.SX.sym("t"), ca.SX(0, 1)
-    return ca.Function("cl_dae", [t, cl.x_sym, empty, pp, empty],
-                       [span * cl.xdot_sym, empty, empty, empty],
+    pv, rv = SIM_PARAMS.unpack(pp), SETPOINTS.unpack(cl.r_sym)
+    moved = SETPOINTS.vertcat({**rv, **{n: rv[n] + pv[rate] * (t * span)
+                                        for n, rate in RAMPED.items()}})
+    ode = span * ca.substitute(cl.xdot_sym, cl.r_sym, moved)
+    return ca.Function("cl_dae", [t, cl.x_sym, empty, pp, empty], [ode, empty, empty, empty],
                        ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
 
 
