@@ -472,13 +472,22 @@ def _context():
     return ctx
 
 
+MANAGER_JOIN_S = 10.0  # [s] at most, for the pool's manager thread to end after the kill
+
+
 def _stop_pool(ex):
-    """Cancel what is queued and end the workers now (interrupt or error)."""
+    """Cancel what is queued and end the workers now (interrupt or error), then wait for the
+    pool's manager thread to notice and close its wake-up pipe: exiting while it is closing
+    it lets the interpreter's exit hook write into the closed pipe (CPython 3.11: "OSError:
+    Bad file descriptor" and a traceback after the one-line interrupt)."""
     procs = list((getattr(ex, "_processes", None) or {}).values())  # 3.11: no kill_workers
+    manager = getattr(ex, "_executor_manager_thread", None)
     ex.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         if p.is_alive():
             p.kill()
+    if manager is not None and manager.is_alive():
+        manager.join(MANAGER_JOIN_S)
 
 
 def _execute_pool(setup, todo, on_record, workers):
