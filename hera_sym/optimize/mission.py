@@ -349,7 +349,9 @@ def optimum_scenario(mission, solution, output_step_s=1.0, hold_s=HOLD_S):
     st = mission.start
     return Scenario(name=f"{mission.name}-optimum-{solution.split}",
                     description=f"the {solution.split}-split optimum of mission "
-                                f"'{mission.name}' as h_c(t), V_c(t)",
+                                f"'{mission.name}' as h_c(t), V_c(t)"
+                                + (", Phi_c(t)" if solution.split == "free" else "")
+                                + f"; its end state held {hold_s:.0f} s",
                     path=None, duration_s=duration, output_step_s=output_step_s,
                     speed_mps=st["speed_mps"], altitude_m=st["altitude_m"], mass_kg=None,
                     phases=schedule_phases(t, h, v, duration, output_step_s, phi),
