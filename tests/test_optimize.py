@@ -18,7 +18,7 @@ from hera_sym.core.errors import DataError
 from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_model import PATH_STATES
-from hera_sym.optimize.mission_ocp import mission_nlp
+from hera_sym.optimize.mission_ocp import MissionNLP, mission_nlp
 from hera_sym.optimize.mission_report import comparison_table
 from hera_sym.optimize.missions import MISSION_DIR, load_mission
 from hera_sym.sim.scenarios import load_scenario
@@ -56,6 +56,23 @@ def _kkt(ac, ms, run, sol, free_split):
     cons = np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0))
     bnds = np.max(np.maximum(lbx - sol.x, 0) + np.maximum(sol.x - ubx, 0))
     return np.max(np.abs(stationarity)), cons, bnds
+
+
+@pytest.mark.parametrize("free_split", [False, True])
+def test_the_structured_hessian_is_casadis_own(ac, solved, free_split):
+    """The Lagrangian's Hessian assembled per collocation point (what IPOPT is given) equals
+    CasADi's Hessian of the whole NLP at a point off the optimum, with random multipliers and
+    the smoothness term on."""
+    ms, run = solved[0], solved[1]
+    nlp = MissionNLP(ac, om.closed_loop(ac).envelope, ms.intervals, free_split,
+                     ipopt={"structured_hessian": False})
+    own = nlp.solver.get_function("nlp_hess_l")
+    par = om.nlp_parameters(ms, ac.p_default, 300.0, smoothing=0.3)
+    x = om.warm_start(nlp, run)
+    lam_g = np.random.default_rng(3).normal(size=nlp.constraint_function.size1_out(0))
+    a = np.array(ca.DM(own(x, par, 1.7, lam_g)).full())
+    b = np.array(ca.DM(nlp.hessian(x, par, 1.7, lam_g)).full())
+    assert np.max(np.abs(a)) > 1.0 and np.max(np.abs(a - b)) < 1e-10 * np.max(np.abs(a))
 
 
 @pytest.mark.parametrize("split", ["deck", "free"])

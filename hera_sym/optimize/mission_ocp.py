@@ -116,26 +116,21 @@ class MissionNLP:
         Zc = parts["Zc"] * ca.repmat(sz, 1, m)
         U = parts["U"] * ca.repmat(su, 1, m)
         Uf = U if free_split else ca.vertcat(U, ca.MX.zeros(1, m))
-        zdot, wout = self.model.map(m)(Zc, Uf, ca.repmat(p, 1, m))
+        _, wout = self.model.map(m)(Zc, Uf, ca.repmat(p, 1, m))  # the outputs, for reports
+        self.n_path = len(PATH_CONSTRAINTS) if free_split else 5
+        # what is nonlinear in the NLP: per collocation point, -(T/N) z_dot / s_z (its share
+        # of the collocation defects) and the path constraints
+        self.point = _point_terms(self.model, free_split, nu, n, self.n_path)
+        rhs, paths = self.point.map(m)(parts["Zc"], parts["U"], ca.repmat(parts["T"], 1, m),
+                                       ca.repmat(p, 1, m))
         defects, continuity = [], []
         for k in range(n):
             cols = [Z[:, k]] + [Zc[:, DEGREE * k + j] for j in range(DEGREE)]
             for j in range(1, DEGREE + 1):
                 slope = sum(c_mat[r, j] * cols[r] for r in range(DEGREE + 1))
-                defects.append((slope - T / n * zdot[:, DEGREE * k + j - 1]) / sz)
+                defects.append(slope / sz + rhs[:, DEGREE * k + j - 1])
             end = sum(d_vec[r] * cols[r] for r in range(DEGREE + 1))
             continuity.append((Z[:, k + 1] - end) / sz)
-        wo = {s.name: wout[i, :] for i, s in enumerate(PATH_OUTPUTS)}
-        zc = {s.name: Zc[i, :] for i, s in enumerate(PATH_STATES)}
-        paths = PATH_CONSTRAINTS.vertcat({
-            "q_dot": wo["q_dot"] / Q_DOT_SCALE, "speed_ratio_stall": zc["V"] / wo["V_S"],
-            "cas": wo["cas"] / 100.0, "mach": wo["mach"], "theta": wo["theta"],
-            "electric_margin": (wo["P_EM_max"] - wo["P_EM"]) / POWER_SCALE,
-            "electric_power": wo["P_EM"] / POWER_SCALE,
-            "thermal_margin": (wo["P_TE_max"] - wo["P_TE_prop"]) / POWER_SCALE,
-            "thermal_power": wo["P_TE_prop"] / POWER_SCALE})
-        self.n_path = len(PATH_CONSTRAINTS) if free_split else 5
-        paths = paths[: self.n_path, :]
         g = ca.vertcat(ca.vertcat(*defects), ca.vertcat(*continuity), ca.vec(paths))
         self.n_dynamics = nz * (DEGREE + 1) * n
         d_ker = Z[PATH_STATES.index("m_ker"), 0] - Z[PATH_STATES.index("m_ker"), n]
@@ -151,6 +146,9 @@ class MissionNLP:
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-8, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive"}
         opts.update(ipopt or {})
+        self.hessian = self._lagrangian_hessian(len(NLP_PARAMS), g.size1())
+        if opts.pop("structured_hessian", True):
+            opts["hess_lag"] = self.hessian
         self.solver = ca.nlpsol("mission", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
         self.objective_parts = ca.Function("objective_parts", [w], [ca.vertcat(d_ker, d_h2, T)])
         self.path_values = ca.Function("path_values", [w, par], [paths])
@@ -158,6 +156,61 @@ class MissionNLP:
         self.objective_function = ca.Function("objective", [w, par], [f])
         self.smoothness = ca.Function("smoothness", [w, par], [pv["w_smooth"] * smooth])
         self.constraint_function = ca.Function("constraints", [w, par], [g])
+
+    def _lagrangian_hessian(self, n_par, n_g):
+        """The Hessian of the Lagrangian (upper triangle), assembled from one small Hessian
+        per collocation point: the defects' collocation part and the continuity conditions
+        are linear, the objective is linear but for the controls' smoothness (a constant
+        second difference), so every curvature sits in a point's (z, v, T) block. CasADi's
+        own Hessian of the whole NLP gives the same matrix (tested) at several times the
+        cost (it differentiates the mapped model once per colour of a pattern coupled
+        through T)."""
+        m, nu, nz = DEGREE * self.N, self.nu, len(PATH_STATES)
+        ny = nz + nu + 1
+        y, lam_d, lam_p = ca.SX.sym("y", ny), ca.SX.sym("ld", nz), ca.SX.sym("lp", self.n_path)
+        p = ca.SX.sym("p", len(PARAMS))
+        rhs, path = self.point(y[:nz], y[nz:nz + nu], y[-1], p)
+        hess = ca.hessian(ca.dot(lam_d, rhs) + ca.dot(lam_p, path), y)[0]
+        pairs = [(a, b) for b in range(ny) for a in range(b + 1)]
+        block = ca.Function("point_hessian", [y, p, lam_d, lam_p],
+                            [ca.cse(ca.vertcat(*[hess[a, b] for a, b in pairs]))])
+        z0, u0 = self.layout["Zc"][0].start, self.layout["U"][0].start
+        rows, cols, src = [], [], []
+        for c in range(m):
+            glob = [z0 + nz * c + i for i in range(nz)] + [u0 + nu * c + i for i in range(nu)]
+            glob.append(self.layout["T"][0].start)
+            for t, (a, b) in enumerate(pairs):
+                i, j = sorted((glob[a], glob[b]))
+                rows.append(i)
+                cols.append(j)
+                src.append(c * len(pairs) + t)
+        smooth = {}  # Hessian of sum((U[:, c+1] - U[:, c])^2) over the scaled controls
+        for i in range(nu):
+            for c in range(m - 1):
+                a, b = u0 + nu * c + i, u0 + nu * (c + 1) + i
+                for key, val in (((a, a), 2.0), ((b, b), 2.0), ((a, b), -2.0)):
+                    smooth[key] = smooth.get(key, 0.0) + val
+        keys = sorted(set(zip(rows, cols, strict=True)) | set(smooth), key=lambda k: (k[1], k[0]))
+        sp = ca.Sparsity.triplet(self.size, self.size, [k[0] for k in keys], [k[1] for k in keys])
+        index = {k: sp.get_nz(k[0], k[1]) for k in keys}
+        gather = ca.DM.triplet([index[(i, j)] for i, j in zip(rows, cols, strict=True)], src,
+                               [1.0] * len(src), sp.nnz(), m * len(pairs))
+        second = np.zeros(sp.nnz())
+        for key, val in smooth.items():
+            second[index[key]] += val
+        x, par = ca.MX.sym("x", self.size), ca.MX.sym("p", n_par)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        pv = NLP_PARAMS.unpack(par)
+        pp = PARAMS.vertcat({k: pv[k] for k in PARAMS.names})
+        zc = ca.reshape(x[self.layout["Zc"][0]], nz, m)
+        uc = ca.reshape(x[self.layout["U"][0]], nu, m)
+        t = ca.repmat(x[self.layout["T"][0]], 1, m)
+        ld = ca.reshape(lam_g[: nz * m], nz, m)  # the defects of each point, in point order
+        lp = ca.reshape(lam_g[self.n_dynamics:], self.n_path, m)
+        local = block.map(m)(ca.vertcat(zc, uc, t), ca.repmat(pp, 1, m), ld, lp)
+        values = ca.mtimes(gather, ca.vec(local)) + ca.DM(second) * (lam_f * pv["w_smooth"] / m)
+        return ca.Function("nlp_hess_l", [x, par, lam_f, lam_g], [ca.MX(sp, values)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
     def part(self, w, name):
         """The unscaled block ``name`` of the decision vector ``w``."""
@@ -177,6 +230,30 @@ class MissionNLP:
             s, _ = self.layout[name]
             w[s] = (np.asarray(block, float) / scale).ravel(order="F")
         return w
+
+
+def _point_terms(model, free_split, nu, n, n_path):
+    """``(z_hat, v_hat, T_hat, p) -> (-(T/N) z_dot / s_z, path constraints)`` at one
+    collocation point, in the NLP's scaled variables (the path constraints scaled as
+    :data:`PATH_CONSTRAINTS` are bounded)."""
+    zh, vh, th = ca.SX.sym("z", len(PATH_STATES)), ca.SX.sym("v", nu), ca.SX.sym("T")
+    p = ca.SX.sym("p", len(PARAMS))
+    sz = ca.DM(STATE_SCALE)
+    z = zh * sz
+    v = vh * ca.DM(CONTROL_SCALE[:nu])
+    zdot, w = model(z, v if free_split else ca.vertcat(v, 0.0), p)
+    wo = PATH_OUTPUTS.unpack(w)
+    zs = PATH_STATES.unpack(z)
+    paths = PATH_CONSTRAINTS.vertcat({
+        "q_dot": wo["q_dot"] / Q_DOT_SCALE, "speed_ratio_stall": zs["V"] / wo["V_S"],
+        "cas": wo["cas"] / 100.0, "mach": wo["mach"], "theta": wo["theta"],
+        "electric_margin": (wo["P_EM_max"] - wo["P_EM"]) / POWER_SCALE,
+        "electric_power": wo["P_EM"] / POWER_SCALE,
+        "thermal_margin": (wo["P_TE_max"] - wo["P_TE_prop"]) / POWER_SCALE,
+        "thermal_power": wo["P_TE_prop"] / POWER_SCALE})[:n_path]
+    rhs = -(th * TIME_SCALE / n) * zdot / sz
+    return ca.Function("point_terms", [zh, vh, th, p], [rhs, paths],
+                       ["z", "v", "T", "p"], ["rhs", "paths"])
 
 
 @built_once

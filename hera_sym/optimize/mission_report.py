@@ -61,7 +61,7 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
                     gains_folder=gains_folder)
     # the deck split's NLP has several local optima (its Phi table switches near idle
     # throttle): from the free split's optimum it finds a better one (344.4 kg against
-    # 348.1 kg from the TECS-flown profile on the shipped mission) in fewer iterations
+    # 348.1 kg from the TECS-flown profile on the shipped mission), in 69 iterations not 89
     deck_nlp = mission_nlp(ac, closed_loop(ac, envelope_folder, gains_folder).envelope,
                            mission.intervals, False)
     deck = om.solve(ac, mission, False, x0=om.warm_start_from(deck_nlp, free),
