@@ -142,6 +142,8 @@ def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved, spli
     assert abs(figures["difference_pct"]) < 1.0 and figures["range_km"] == ms.range_m / 1e3
     assert figures["time_s"] == pytest.approx(sol.time_s, abs=60.0)
     assert figures["min_speed_ratio_stall"] > 1.3
+    assert figures["within_limits"] == {"theta": True, "gamma": True,
+                                        "speed_ratio_stall": True, "thrust": True}
     # the TECS follows the schedule: its setpoints are the optimum's path (and split)
     t, h, _, phi = om.path_series(sol)
     inside = run.t <= sol.time_s

@@ -70,7 +70,9 @@ def _run(args):
              "profile's",
              *[f"  the {what} optimum flown by the TECS: fuel {f['difference_pct']:+.2f} % "
                f"of the optimum's over the range, min V/V_S {f['min_speed_ratio_stall']:.2f}, "
-               f"theta {f['min_theta_deg']:.1f} to {f['max_theta_deg']:.1f} deg"
+               f"theta {f['min_theta_deg']:.1f} to {f['max_theta_deg']:.1f} deg; within "
+               "limits: " + ", ".join(f"{k} {'yes' if v else 'NO'}"
+                                      for k, v in f["within_limits"].items())
                for what, f in (("free-split", cl), ("deck-split", d["closed_loop"]))],
              f"  wrote {len(out['files'])} files to {out_dir}"]
     return "\n".join(lines)

@@ -386,4 +386,21 @@ def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None):
         "max_gamma_deg": float(np.max(y["gamma"][upto])) / DEG,
         "min_gamma_deg": float(np.min(y["gamma"][upto])) / DEG,
         "max_altitude_error_m": float(np.max(np.abs(y["h"] - run.setpoint("h_c"))[upto])),
-        "final_altitude_m": at["h"], "final_speed_mps": at["V"], "error": None}
+        "final_altitude_m": at["h"], "final_speed_mps": at["V"],
+        "within_limits": _within_limits(mission, y, upto), "error": None}
+
+
+def _within_limits(mission, y, upto):
+    """Whether the closed-loop flight kept the mission's path limits up to the range: θ and γ
+    within their bands, V/V_S at or above the margin, and the thrust between its idle and
+    full-throttle values (to 0.1 % of the full-throttle thrust)."""
+    pth = mission.path
+    theta, gamma = y["theta"][upto], y["gamma"][upto]
+    slack = 1e-3 * y["T_max"][upto]
+    return {
+        "theta": bool(np.all((theta >= pth["theta_min"]) & (theta <= pth["theta_max"]))),
+        "gamma": bool(np.all((gamma >= pth["gamma_min"]) & (gamma <= pth["gamma_max"]))),
+        "speed_ratio_stall": bool(np.all(y["speed_ratio_stall"][upto]
+                                         >= pth["speed_ratio_stall_min"])),
+        "thrust": bool(np.all((y["thrust"][upto] >= y["T_idle"][upto] - slack)
+                              & (y["thrust"][upto] <= y["T_max"][upto] + slack)))}
