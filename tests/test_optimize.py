@@ -123,6 +123,23 @@ def test_sensitivities_match_finite_differences(ac, solved, name, step):
     assert base.sensitivities[name] == pytest.approx(fd, rel=1e-3)
 
 
+def test_the_discretization_has_converged_and_the_prices_decide_the_split(ac, solved):
+    """Halving the collocation intervals moves the least fuel by less than 0.1 %; with the
+    mission file's prices the least-cost flight burns no hydrogen (per joule it costs more than
+    kerosene), the least-CO2 one at least as much as the least-fuel one."""
+    ms, run, _, free = solved
+    coarse = om.solve(ac, dataclasses.replace(ms, intervals=20), True, run=run)
+    fuel = free.fuel_kerosene_kg + free.fuel_h2_kg
+    assert abs(coarse.fuel_kerosene_kg + coarse.fuel_h2_kg - fuel) < 1e-3 * fuel
+    assert_quoted("halving the collocation intervals (20 instead of 40) changes the least fuel "
+                  "by less than 0.1 %")
+    cost = om.solve(ac, ms.with_objective("cost"), True, x0=free.x)
+    assert cost.fuel_h2_kg < 1.0 and cost.fuel_kerosene_kg > free.fuel_kerosene_kg
+    assert_quoted("the least-cost mission burns no hydrogen")
+    co2 = om.solve(ac, ms.with_objective("co2"), True, x0=free.x)
+    assert co2.co2_kg <= free.co2_kg + 1e-6 and co2.fuel_h2_kg >= free.fuel_h2_kg - 1e-6
+
+
 def test_weight_sensitivities_are_what_the_optimum_burns(solved):
     """d objective / d weight is the mass burnt (or the time) at the optimum, by the envelope
     theorem: a check of the multipliers' sign and scale."""
