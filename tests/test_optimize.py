@@ -135,7 +135,11 @@ def test_the_discretization_has_converged_and_the_prices_decide_the_split(ac, so
                   "by less than 0.1 %")
     cost = om.solve(ac, ms.with_objective("cost"), True, x0=free.x)
     assert cost.fuel_h2_kg < 1.0 and cost.fuel_kerosene_kg > free.fuel_kerosene_kg
-    assert_quoted("the least-cost mission burns no hydrogen")
+    fu = ms.fuels
+    per_joule = (fu["hydrogen_price_per_kg"] / fu["hydrogen_lhv_j_per_kg"]) / (
+        fu["kerosene_price_per_kg"] / fu["kerosene_lhv_j_per_kg"])
+    assert_quoted(f"per joule of fuel hydrogen costs {per_joule:.1f} times as much) the "
+                  "least-cost mission burns no hydrogen")
     co2 = om.solve(ac, ms.with_objective("co2"), True, x0=free.x)
     assert co2.co2_kg <= free.co2_kg + 1e-6 and co2.fuel_h2_kg >= free.fuel_h2_kg - 1e-6
 
