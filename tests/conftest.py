@@ -1,14 +1,24 @@
-"""Shared fixtures: the bundled aircraft (built once per session) and a few flight points."""
+"""Shared fixtures: the bundled aircraft (built once per session) and a few flight points.
+
+The suite sends SIGINT to itself and to the commands it starts. A shell without job control
+starts background commands with SIGINT ignored, and Python then installs no KeyboardInterrupt
+handler (and its children inherit the ignore): the interrupt tests would test nothing. The
+suite therefore restores Python's own handler when it finds SIGINT ignored (the commands it
+starts then begin with the default disposition, as from a terminal)."""
 
 from __future__ import annotations
 
 import math
+import signal
 
 import numpy as np
 import pytest
 
 from hera_sym import Aircraft
 from hera_sym.analysis.trim import trim
+
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
