@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import signal
 
 import casadi as ca
 import numpy as np
@@ -194,6 +196,53 @@ def test_an_infeasible_mission_names_what_binds(ac, solved):
     dry = dataclasses.replace(ms, start={**ms.start, "kerosene_kg": 100.0, "hydrogen_kg": 20.0})
     with pytest.raises(om.MissionError, match="cannot be flown with the fuel on board"):
         om.solve(ac, dry, True, run=run)
+
+
+class _SignalAtIteration(ca.Callback):
+    """An IPOPT iteration callback that sends SIGINT to this process at iteration ``at``."""
+
+    def __init__(self, nx, ng, npar, at=3):
+        ca.Callback.__init__(self)
+        self.sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": npar}
+        self.k, self.at = 0, at
+        self.construct("signal_at_iteration", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_sparsity_in(self, i):
+        n = self.sizes.get(ca.nlpsol_out(i), 0)
+        return ca.Sparsity.dense(n) if n else ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.k += 1
+        if self.k == self.at:
+            os.kill(os.getpid(), signal.SIGINT)
+        return [0]
+
+
+def test_ctrl_c_in_ipopt_is_an_interrupt_not_an_infeasible_mission(ac, solved, monkeypatch,
+                                                                    tmp_path, capsys):
+    """A Ctrl-C while IPOPT iterates: exit 130 with one line and no output folder (not a
+    'no feasible path' error)."""
+    ms = solved[0]
+    env = om.closed_loop(ac).envelope
+    base = mission_nlp(ac, env, ms.intervals, True)
+    cb = _SignalAtIteration(base.size, base.constraint_function.size1_out(0),
+                            len(om.NLP_PARAMS))
+    nlp = MissionNLP(ac, env, ms.intervals, True, ipopt={"iteration_callback": cb})
+    monkeypatch.setattr(om, "mission_nlp", lambda *args, **kw: nlp)
+    out = tmp_path / "opt"
+    assert main(["optimize", "--out", str(out)]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hera-sym optimize: interrupted"] and cb.k == 3
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("edit, words", [

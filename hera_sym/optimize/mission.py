@@ -18,6 +18,7 @@ import numpy as np
 from hera_sym.analysis.envelope import ceilings, operating_speed_limit
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.core.errors import HeraError
+from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.units import DEG
 from hera_sym.model.plant import PARAMS
 from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
@@ -234,6 +235,7 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
     t0 = time.perf_counter()
     sol = nlp.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     wall = time.perf_counter() - t0
+    raise_pending()  # an interrupt IPOPT turned into a stop is the interrupt, not infeasibility
     stats = nlp.solver.stats()
     x = np.array(sol["x"]).ravel()
     if not stats["success"]:
