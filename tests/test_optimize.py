@@ -21,7 +21,7 @@ from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_model import PATH_STATES
 from hera_sym.optimize.mission_ocp import MissionNLP, mission_nlp
-from hera_sym.optimize.mission_report import comparison_table
+from hera_sym.optimize.mission_report import SUMMARY_KEYS, comparison_table
 from hera_sym.optimize.missions import MISSION_DIR, load_mission
 from hera_sym.sim.scenarios import load_scenario
 
@@ -316,10 +316,10 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     out = tmp_path / "opt"
     assert main(["optimize", "--out", str(out), "--json", "--plot"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    for key in ("mission", "objective", "status", "iterations", "solve_time_s",
-                "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
-                "cruise_altitude_m", "closed_loop", "baseline", "sensitivities"):
-        assert key in summary
+    issue_keys = {"mission", "objective", "status", "iterations", "solve_time_s",
+                  "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
+                  "cruise_altitude_m", "closed_loop", "baseline", "sensitivities"}
+    assert issue_keys <= set(SUMMARY_KEYS) <= set(summary)
     for key in ("fuel_kerosene_kg", "fuel_h2_kg", "min_speed_ratio_stall", "difference_pct"):
         assert key in summary["closed_loop"]
     names = {p.name for p in out.iterdir()}

@@ -3,8 +3,9 @@ mission, the warm start from the TECS-flown profile, the IPOPT solve, the figure
 optimum and their sensitivities to the design.
 
 The baseline is the mission's TECS-flown scenario (the shipped ``mission``, Table 2) with the
-deck's power split: its trajectory warm-starts both solves (deck split, then free split from
-the deck split's optimum) and its fuel is the comparison the report makes.
+deck's power split: its trajectory warm-starts the free split's solve (the deck split's starts
+from the free split's optimum, :func:`warm_start_from`) and its fuel is the comparison the
+report makes.
 """
 
 from __future__ import annotations

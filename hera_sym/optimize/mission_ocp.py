@@ -75,8 +75,12 @@ class MissionNLP:
     nu : controls (3 with the deck's split, 4 with the free split)
     tau : (3N,) normalized times of the collocation points; ``tau_nodes`` (N+1,)
     model : the :func:`~hera_sym.optimize.mission_model.path_model` function
-    objective_parts : ``(w) -> [dm_ker, dm_h2, T]`` (unscaled, kg, kg, s)
-    path_values : ``(w, P) -> constraints (9 x 3N)`` in SI (PATH_CONSTRAINTS order)
+    point : the nonlinear terms of one collocation point (:func:`_point_terms`)
+    hessian : the Lagrangian's Hessian IPOPT is given (:meth:`_lagrangian_hessian`)
+    trajectory : ``(w, P) -> (T, Z, Zc, U, outputs)`` unscaled (s; PATH_STATES,
+        PATH_CONTROLS, PATH_OUTPUTS units)
+    objective_function, smoothness, constraint_function : ``(w, P) ->`` f, its smoothness
+        term, g (the NLP's own, scaled)
     """
 
     def __init__(self, ac, envelope, intervals, free_split, ipopt=None):
@@ -150,8 +154,6 @@ class MissionNLP:
         if opts.pop("structured_hessian", True):
             opts["hess_lag"] = self.hessian
         self.solver = ca.nlpsol("mission", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
-        self.objective_parts = ca.Function("objective_parts", [w], [ca.vertcat(d_ker, d_h2, T)])
-        self.path_values = ca.Function("path_values", [w, par], [paths])
         self.trajectory = ca.Function("trajectory", [w, par], [T, Z, Zc, U, wout])
         self.objective_function = ca.Function("objective", [w, par], [f])
         self.smoothness = ca.Function("smoothness", [w, par], [pv["w_smooth"] * smooth])
