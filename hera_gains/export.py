@@ -65,6 +65,7 @@ from hera_sym.control.gain_schedule import (
 )
 from hera_sym.core.outputs import staged_folder
 from hera_sym.model.data import json_safe, write_table
+from hera_sym.model.plant import PARAMS
 
 OWNER = "hera-sym gains"  # the command that writes gain sets (the folders' manifest)
 
@@ -134,6 +135,8 @@ def write_records(path, result, set_id, files):
                      "least squares in log space of hera_gains.smoothing",
         "summary": {k: v for k, v in result.summary().items() if k not in RUN_KEYS},
     }
+    if result.params is not None:  # a design's set (hera-sym study): the aircraft it belongs to
+        doc["design_parameters"] = dict(zip(PARAMS.names, result.params, strict=True))
     # readable header, then one compact line per grid point (diff-friendly, a third the size)
     head = json.dumps(_clean(doc), indent=1, allow_nan=False)
     pts = ",\n".join("  " + json.dumps(_clean(_point(r)), allow_nan=False,

@@ -46,7 +46,7 @@ from hera_sym.control.gain_schedule import GAIN_NAMES, dataset_fingerprint
 from hera_sym.core.errors import HeraError
 from hera_sym.core.workers import start_worker
 from hera_sym.model.data import json_safe
-from hera_sym.model.plant import Aircraft
+from hera_sym.model.plant import PARAMS, Aircraft
 
 SUMMARY_DIGITS = 8  # significant digits of the floats of the summary (and records.json)
 _INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
@@ -85,13 +85,13 @@ def _init_worker(dataset, single_thread_blas=False, parent=None):
 
 
 def _design_task(args):
-    i, v, h, m, vs, spec = args
-    return i, design_record(_AC, v, h, m, vs, spec)
+    i, v, h, m, vs, spec, p = args
+    return i, design_record(_AC, v, h, m, vs, spec, p)
 
 
 def _check_task(args):
-    i, v, h, m, spec, gains = args
-    return i, check_record(_AC, v, h, m, spec, gains)
+    i, v, h, m, spec, gains, p = args
+    return i, check_record(_AC, v, h, m, spec, gains, p)
 
 
 def _round(a):
@@ -123,6 +123,7 @@ class GridResult:
     jobs: int = 1
     files: list = field(default_factory=list)
     dataset_sha256: str = ""
+    params: tuple | None = None  # the design parameters (PARAMS order), None: the dataset's
 
     def record(self, speed, altitude):
         """The record of the grid point (speed, altitude)."""
@@ -192,7 +193,7 @@ def _progress_bar(progress, label, total):
 
 
 def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, jobs=2,
-                progress=False):
+                progress=False, params=None):
     """Design the inner-loop gains over the (speeds x altitudes) grid at ``mass``.
 
     Parameters
@@ -203,6 +204,8 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     spec : :class:`hera_gains.spec.DesignSpec`
     jobs : worker processes (1 = serial, in this process)
     progress : show a rich progress bar on stderr
+    params : design parameters (``PARAMS`` order, SI; default the dataset's): the gains of
+        that design (a design study's); the default mass then has its zero-fuel mass
 
     Returns
     -------
@@ -214,15 +217,19 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     altitudes = np.asarray(altitudes, float)
     dataset = None if dataset is None else str(dataset)
     ac = Aircraft.load(dataset)  # before the pool: forked workers inherit it
-    mass = ac.default_mass() if mass is None else float(mass)
+    p = None if params is None else tuple(float(v) for v in params)
+    if mass is None:
+        mass = ac.default_mass() if p is None else (
+            ac.default_mass() - ac.zero_fuel_mass + PARAMS.unpack(p)["zero_fuel_mass"])
+    mass = float(mass)
     vs = {}
     for h in altitudes:
         try:
-            vs[h] = stall_speed(ac, h, mass).speed
+            vs[h] = stall_speed(ac, h, mass, p).speed
         except EnvelopeError:
             vs[h] = math.nan  # the trim then decides alone
     nv, nh = len(speeds), len(altitudes)
-    tasks = [(i * nh + j, float(v), float(h), mass, vs[h], spec)
+    tasks = [(i * nh + j, float(v), float(h), mass, vs[h], spec, p)
              for i, v in enumerate(speeds) for j, h in enumerate(altitudes)]
     records = _pool_map(_design_task, tasks, jobs, dataset, progress, "designing")
     status = np.array([r["status"] for r in records]).reshape(nv, nh)
@@ -239,7 +246,8 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
         # every check uses, exactly the tabulated numbers
         tab = {n: _round(smooth_fill_log(raw[n], known, mu)) for n in GAIN_NAMES}
         ctasks = [(k, tasks[k][1], tasks[k][2], mass, spec,
-                   Gains(**{n: float(tab[n].flat[k]) for n in GAIN_NAMES})) for k in trimmable]
+                   Gains(**{n: float(tab[n].flat[k]) for n in GAIN_NAMES}), p)
+                  for k in trimmable]
         res = _pool_map(_check_task, [(i,) + t[1:] for i, t in enumerate(ctasks)], jobs,
                         dataset, progress, f"checking (smoothing {mu:g})")
         checks = {ctasks[i][0]: c for i, c in enumerate(res)}
@@ -260,7 +268,7 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     return GridResult(speeds_mps=speeds, altitudes_m=altitudes, mass_kg=mass, spec=spec,
                       records=records, gains=tab, status=status, smoothing_weight=mu,
                       elapsed_s=time.perf_counter() - t0, jobs=jobs,
-                      dataset_sha256=dataset_fingerprint(dataset))
+                      dataset_sha256=dataset_fingerprint(dataset), params=p)
 
 
 def _finite(values):

@@ -67,12 +67,13 @@ def plant_record(plant):
     }
 
 
-def level_trim(ac, speed, altitude, mass):
-    """Level trim at (speed [m/s], altitude [m], mass [kg]); raises TrimError."""
-    return trim(ac, speed=speed, altitude=altitude, mass=mass)
+def level_trim(ac, speed, altitude, mass, p=None):
+    """Level trim at (speed [m/s], altitude [m], mass [kg]) of the design parameters ``p``
+    (default the dataset's); raises TrimError."""
+    return trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
 
 
-def design_record(ac, speed, altitude, mass, stall_speed, spec):
+def design_record(ac, speed, altitude, mass, stall_speed, spec, p=None):
     """Trim, envelope check, plant and design of one grid point: the point's record (dict).
 
     Parameters
@@ -81,6 +82,7 @@ def design_record(ac, speed, altitude, mass, stall_speed, spec):
     speed, altitude, mass : the point [m/s], [m], [kg]
     stall_speed : 1-g stall speed at (altitude, mass) [m/s] (NaN: unknown, the trim decides)
     spec : hera_gains.spec.DesignSpec
+    p : design parameters (``PARAMS`` order; default the dataset's)
 
     Returns
     -------
@@ -94,7 +96,7 @@ def design_record(ac, speed, altitude, mass, stall_speed, spec):
     rec = {"speed_mps": float(speed), "altitude_m": float(altitude), "mass_kg": float(mass),
            "stall_speed_mps": finite_or_none(stall_speed), "status": None, "reason": ""}
     try:
-        op = level_trim(ac, speed, altitude, mass)
+        op = level_trim(ac, speed, altitude, mass, p)
     except TrimError as err:
         rec.update(status="outside", reason=f"no level trim ({err.limit}): {err}")
         return rec
@@ -121,13 +123,13 @@ def design_record(ac, speed, altitude, mass, stall_speed, spec):
     return rec
 
 
-def check_record(ac, speed, altitude, mass, spec, gains):
+def check_record(ac, speed, altitude, mass, spec, gains, p=None):
     """python-control check (:func:`hera_gains.design.verify`) of ``gains``
-    (:class:`hera_gains.plants.Gains`) at (speed [m/s], altitude [m], mass [kg]); None if the
-    point cannot be trimmed."""
+    (:class:`hera_gains.plants.Gains`) at (speed [m/s], altitude [m], mass [kg]) of the design
+    parameters ``p`` (default the dataset's); None if the point cannot be trimmed."""
 
     try:
-        op = level_trim(ac, speed, altitude, mass)
+        op = level_trim(ac, speed, altitude, mass, p)
     except TrimError:
         return None
     return verify(point_plant(ac, op, spec), gains, spec)

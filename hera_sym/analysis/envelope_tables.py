@@ -39,6 +39,7 @@ from hera_sym.analysis.envelope import EnvelopeError, solve_boundary
 from hera_sym.analysis.equilibrium import env_pack
 from hera_sym.analysis.trim import trim_batch
 from hera_sym.model.data import write_table
+from hera_sym.model.plant import PARAMS
 
 ALTITUDES = np.arange(0.0, 10000.0 + 1.0, 1000.0)  # [m]
 SPEED_RATIOS = np.round(np.arange(0.5, 2.3 + 1e-9, 0.025), 10)  # V/V_S [-]
@@ -62,14 +63,18 @@ VALUE_RANGES = {
 AXIS_RANGES = {"altitude": (-2000.0, 25000.0), "mass": (100.0, 1.0e6),
                "speed_ratio": (0.1, 10.0)}
 
-def default_masses(ac):
-    """Mass breakpoints [kg] from the zero-fuel mass to MTOM."""
-    return np.linspace(ac.zero_fuel_mass, ac.mtom, N_MASSES)
+def default_masses(ac, p=None):
+    """Mass breakpoints [kg] from the zero-fuel mass (of the design parameters ``p``, default
+    the dataset's) to MTOM."""
+    m0 = ac.zero_fuel_mass if p is None else float(PARAMS.unpack(p)["zero_fuel_mass"])
+    return np.linspace(m0, ac.mtom, N_MASSES)
 
 
-def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses=None):
-    """Solve every boundary on the grid; returns {name: (axes, values)}."""
-    masses = default_masses(ac) if masses is None else np.asarray(masses, float)
+def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses=None, p=None):
+    """Solve every boundary on the grid for the design parameters ``p`` (``PARAMS`` order,
+    default the dataset's); returns {name: (axes, values)}."""
+    p = np.asarray(ac.p_default if p is None else p, float)
+    masses = default_masses(ac, p) if masses is None else np.asarray(masses, float)
     na, nm = len(altitudes), len(masses)
     vmin = np.zeros((na, nm))
     vlev = np.zeros((na, nm))
@@ -85,7 +90,7 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
                     x0 = env_pack({"h": h}, base=prev[kind])
                 elif kind == "min_level":
                     x0 = out["stall"].w.copy()
-                out[kind] = solve_boundary(ac, kind, m, h, x0=x0)
+                out[kind] = solve_boundary(ac, kind, m, h, p=p, x0=x0)
                 prev[kind] = out[kind].w
             vmin[i, j] = out["stall"].value
             vlev[i, j] = out["min_level"].value
@@ -93,7 +98,7 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
             vy[i, j] = out["roc"].speed
     hh, rr, mm = np.meshgrid(altitudes, ratios, masses, indexing="ij")
     vv = rr * vmin[:, None, :]
-    res = trim_batch(ac, vv.ravel(), hh.ravel(), mm.ravel(), throttle=1.0)
+    res = trim_batch(ac, vv.ravel(), hh.ravel(), mm.ravel(), p=p, throttle=1.0)
     gam = res["gamma"].reshape(hh.shape)
     conv = res["converged"].reshape(hh.shape)
     # full-throttle gamma and its slope just above V_S; near the ceiling, where the aircraft
@@ -104,8 +109,8 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
     slope = np.full(na * nm, np.nan)  # d gamma / d (V/V_S) [rad]
     for factor in (1.0 + 1e-6, 1.005, 1.01, 1.02):
         va = vmin.ravel() * factor
-        a = trim_batch(ac, va, h2.ravel(), m2.ravel(), throttle=1.0)
-        b = trim_batch(ac, va * 1.002, h2.ravel(), m2.ravel(), throttle=1.0)
+        a = trim_batch(ac, va, h2.ravel(), m2.ravel(), p=p, throttle=1.0)
+        b = trim_batch(ac, va * 1.002, h2.ravel(), m2.ravel(), p=p, throttle=1.0)
         ok = a["converged"] & b["converged"] & np.isnan(g1)
         r1[ok] = factor
         g1[ok] = a["gamma"][ok]
@@ -130,11 +135,12 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
     }
 
 
-def write_envelope_tables(ac, folder=None, **grid):
-    """Compute and write the envelope tables into ``folder`` (default: the dataset folder);
-    returns the list of paths written."""
+def write_envelope_tables(ac, folder=None, p=None, **grid):
+    """Compute and write the envelope tables of the design parameters ``p`` (default the
+    dataset's) into ``folder`` (default: the dataset folder); returns the list of paths
+    written."""
     folder = Path(folder) if folder is not None else ac.dataset.path
-    data = compute_envelope_tables(ac, **grid)
+    data = compute_envelope_tables(ac, p=p, **grid)
     paths = []
     for name, (fname, spec, value) in ENVELOPE_FILES.items():
         axes, values = data[name]

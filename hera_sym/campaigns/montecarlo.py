@@ -40,29 +40,32 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import multiprocessing as mp
 import os
 import socket
 import threading
 import time
-from collections import deque
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from hera_sym.campaigns import records as record_files
 from hera_sym.campaigns.definition import MAX_RUNS
+from hera_sym.campaigns.execution import (  # noqa: F401 -- IN_FLIGHT_PER_WORKER: re-exported
+    IN_FLIGHT_PER_WORKER,
+    ExecutionError,
+    WorkersLost,
+    default_workers,
+)
+from hera_sym.campaigns.execution import execute as run_tasks
 from hera_sym.control import envelope_schedule as es
 from hera_sym.control.closed_loop import CL_STATES
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.outputs import folder_lock, write_text_whole
-from hera_sym.core.workers import start_worker
 from hera_sym.model.data import json_safe
-from hera_sym.model.plant import Aircraft
+from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.sim.scenarios import Phase, Scenario
 from hera_sym.sim.simulator import simulator
 
@@ -74,21 +77,16 @@ OBSERVED = ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max")
 # the closed-loop outputs observe() reads: a run evaluates only these (and the scan's own)
 OBSERVED_OUTPUTS = ("speed_ratio_stall", "h", "V", "sigma_vmin", "fuel_kerosene", "fuel_h2")
 OTHER_OBSERVED = ("settling_time_s", "fuel_kg", "protection_time_s")
-MAX_POOL_RESTARTS = 3  # the local pool stops the campaign at its third dead worker
 EXTENSION_STEP_S = 300.0  # a run not settled at its end is continued this much at a time [s]
-IN_FLIGHT_PER_WORKER = 4  # tasks queued per worker (bounded, so an interrupt is prompt)
 MEAN_ERROR = 0.002  # sample size: absolute error of the mean of V/V_S (0.2 % of V_S) ...
 CONFIDENCE = 0.95  # ... at this confidence
 PERCENTILE = 1.0  # the low percentile of Table 3 [%]
 PERCENTILE_ERROR = 0.005  # ... estimated within +-0.5 % of probability
 
 
-class CampaignError(HeraError):
-    """The campaign cannot run (output folder, resume mismatch, workers lost)."""
-
-
-class WorkersLost(CampaignError):
-    """The local pool's workers kept dying; the finished runs are recorded."""
+class CampaignError(ExecutionError):
+    """The campaign cannot run (output folder, resume mismatch; :class:`WorkersLost`: the
+    pool's workers kept dying)."""
 
 
 # -- sampling ------------------------------------------------------------------------------
@@ -135,6 +133,9 @@ class RunSetup:
     initial_speed_ratio : (V/V_S)_0 [-]
     output_step_s : output grid [s]
     observe : the campaign's ``[observe]`` table
+    params : design parameters in ``PARAMS`` order (SI; None: the dataset's)
+    envelope_folder, gains_folder : the closed loop's tables (None: the dataset's own), so
+        that a design study flies each design with the tables made for it
     """
 
     dataset: str | None
@@ -142,13 +143,18 @@ class RunSetup:
     initial_speed_ratio: float
     output_step_s: float
     observe: tuple  # sorted (key, value) pairs
+    params: tuple | None = None
+    envelope_folder: str | None = None
+    gains_folder: str | None = None
 
 
 class Runner:
-    """The simulator of one process and the runs it executes (built once per process)."""
-    def __init__(self, dataset=None):
+    """The simulator of one process and the runs it executes (built once per process and
+    table folders)."""
+    def __init__(self, dataset=None, envelope_folder=None, gains_folder=None):
         self.ac = Aircraft.load(dataset)
-        self.sim = simulator(self.ac, outputs=OBSERVED_OUTPUTS)  # what observe() reads
+        self.sim = simulator(self.ac, envelope_folder, gains_folder,
+                             outputs=OBSERVED_OUTPUTS)  # what observe() reads
         self.tables = self.sim.cl.envelope.tables
 
     def stall_speed(self, altitude, mass):
@@ -161,6 +167,8 @@ class Runner:
 
         t_wall = time.perf_counter()
         c = np.asarray(setup.controller, float)
+        p = self.ac.p_default if setup.params is None else np.asarray(setup.params, float)
+        zero_fuel = float(PARAMS.unpack(p)["zero_fuel_mass"])
         h0, hf, m = sample["h_0_m"], sample["h_final_m"], sample["mass_kg"]
         rec = {"index": sample["index"], "sample": {k: v for k, v in sample.items()
                                                     if k != "index"},
@@ -172,7 +180,7 @@ class Runner:
             vf = sample["speed_ratio_final"] * vsf
             rec["commands"] = {"V_S_0_mps": vs0, "V_S_final_mps": vsf, "V_0_mps": v0,
                                "V_final_mps": vf}
-            fuel = m - self.ac.zero_fuel_mass
+            fuel = m - zero_fuel
             m_h2 = fuel * sample["hydrogen_share"]
             m_ker = fuel - m_h2
             over = self.ac.over_capacity(m_ker, m_h2)
@@ -184,12 +192,12 @@ class Runner:
                             duration_s=sample["duration_s"], output_step_s=setup.output_step_s,
                             speed_mps=v0, altitude_m=h0, mass_kg=m,
                             phases=(Phase(altitude_m=hf, speed_mps=vf),))
-            x0, _ = self.sim.initial_state(v0, h0, m, c)
+            x0, _ = self.sim.initial_state(v0, h0, m, c, p)
             x0 = np.array(x0, float)
             # the trim depends on the total mass only; the split is the sample's
             xv = CL_STATES.view(x0)
             xv.m_ker, xv.m_H2 = m_ker, m_h2
-            res = self.sim.run(scen, c, x0=x0)
+            res = self.sim.run(scen, c, p, x0=x0)
             settings = dict(setup.observe)
             planned_end = float(res.t[-1])
             budget = settings["settling_extension_s"]  # a run not settled at its end goes on
@@ -197,7 +205,7 @@ class Runner:
                     not observe(res, sample, settings)["settled"]:
                 step = min(EXTENSION_STEP_S, budget - (res.t[-1] - planned_end))
                 more = self.sim.run(replace(scen, name=f"{scen.name}-continued",
-                                            duration_s=step), c, x0=res.x[-1])
+                                            duration_s=step), c, p, x0=res.x[-1])
                 if more.error:  # the run as it was, unsettled: its extension could not go on
                     rec["extension_stopped"] = f"{more.error} (continuing from t = " \
                                                f"{res.t[-1]:.1f} s)"
@@ -276,32 +284,26 @@ def observe(res, sample, settings):
     }
 
 
-_RUNNERS = {}  # dataset -> Runner, one per process
+_RUNNERS = {}  # (dataset, table folders) -> Runner, one per process
 _LOCK = threading.Lock()  # a Runner's buffers are not thread-safe (threaded Dask workers)
 
 
-def runner(dataset=None):
-    """This process's :class:`Runner` of ``dataset`` (built at the first call)."""
+def runner(dataset=None, envelope_folder=None, gains_folder=None):
+    """This process's :class:`Runner` of ``dataset`` and the table folders (built at the
+    first call)."""
+    key = (dataset, envelope_folder, gains_folder)
     with _LOCK:
-        if dataset not in _RUNNERS:
-            _RUNNERS[dataset] = Runner(dataset)
-        return _RUNNERS[dataset]
+        if key not in _RUNNERS:
+            _RUNNERS[key] = Runner(*key)
+        return _RUNNERS[key]
 
 
 def run_one(setup, sample):
     """Execute one sample in this process (the task every executor runs); returns its
     record."""
-    r = runner(setup.dataset)
+    r = runner(setup.dataset, setup.envelope_folder, setup.gains_folder)
     with _LOCK:
         return r.run(setup, sample)
-
-
-def _init_worker(dataset, parent):
-    """Process-pool initializer: Ctrl-C is the parent's business, the worker ends with the
-    command's process ``parent`` (:func:`hera_sym.core.workers.start_worker`); build the
-    simulator."""
-    start_worker(parent)
-    runner(dataset)
 
 
 def run_setup(campaign, controller, dataset=None):
@@ -323,25 +325,10 @@ def read_records(path):
 
 
 def scan_records(path):
-    """``(records, dropped)``: the well-formed records of a ``runs.jsonl`` file, sorted by run
-    index (the first of an index wins), and how many complete lines were not a well-formed
-    record (:func:`record_problem`). The piece after the last newline, a line cut by a kill,
-    is neither. A dropped record's run has no record: a resume runs it again."""
-    path = Path(path)
-    if not path.is_file():
-        return [], 0
-    data = path.read_bytes()
-    seen, dropped = {}, 0
-    for line in data.split(b"\n")[:-1]:  # the piece after the last newline is incomplete
-        try:
-            rec = json.loads(line)
-        except ValueError:
-            rec = None
-        if record_problem(rec) is None:
-            seen.setdefault(rec["index"], rec)
-        elif line.strip():
-            dropped += 1
-    return [seen[i] for i in sorted(seen)], dropped
+    """``(records, dropped)`` of a ``runs.jsonl`` file: the well-formed run records
+    (:func:`record_problem`), sorted by run index, and how many complete lines were not one
+    (:func:`hera_sym.campaigns.records.scan_records`)."""
+    return record_files.scan_records(path, record_problem)
 
 
 def record_problem(rec):
@@ -373,219 +360,36 @@ def _is_number(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-class RecordWriter:
-    """Append-only JSON-lines writer: one line per record, flushed at once. A line cut by a
-    kill is removed when the file is opened again."""
+# -- executors ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CampaignJob:
+    """The Monte Carlo as a job of :mod:`hera_sym.campaigns.execution` (small, picklable)."""
 
-    def __init__(self, path):
-        self.path = Path(path)
-        if self.path.is_file():
-            data = self.path.read_bytes()
-            if data and not data.endswith(b"\n"):
-                os.truncate(self.path, data.rfind(b"\n") + 1)
-        self._fh = self.path.open("a", encoding="utf-8")
+    setup: RunSetup
+    preload = ("hera_sym.campaigns.montecarlo",)
+    key = "mc"
 
-    def append(self, record):
-        self._fh.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
-        self._fh.flush()
+    def prepare(self):
+        runner(self.setup.dataset, self.setup.envelope_folder, self.setup.gains_folder)
 
-    def close(self):
-        if not self._fh.closed:
-            self._fh.flush()
-            os.fsync(self._fh.fileno())
-            self._fh.close()
+    def run(self, sample):
+        return run_one(self.setup, sample)
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-# -- executors -----------------------------------------------------------------------------
-def default_workers():
-    """Worker processes of the local pool: the cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return max(1, os.cpu_count() or 1)
+    def failed(self, sample, message):
+        return json_safe({
+            "index": sample["index"], "sample": {k: v for k, v in sample.items()
+                                                 if k != "index"},
+            "commands": {}, "observables": {}, "worker": None, "error": message,
+            "wall_time_s": 0.0})
 
 
 def execute(setup, samples, on_record, workers=None, scheduler=None, count=None):
-    """Run ``samples`` and call ``on_record(record)`` as each finishes (in completion order).
-
-    ``samples`` may be a generator: a sample is drawn only when a worker is about to need it,
-    so the first runs start at once however large the campaign (``count``: how many there
-    are, when ``samples`` has no length). ``scheduler`` (a Dask address) selects the Dask
-    executor; otherwise ``workers`` processes (default :func:`default_workers`; 1 runs in
-    this process).
-    """
-    count = len(samples) if count is None else int(count)
-    todo = _Queue(samples)
-    if scheduler is not None:
-        return _execute_dask(setup, todo, on_record, scheduler)
-    workers = default_workers() if workers is None else int(workers)
-    if workers < 1:
-        raise CampaignError(f"workers: {workers}, expected at least 1")
-    if workers == 1 or count <= 1:
-        r = runner(setup.dataset)
-        while todo:
-            s = todo.popleft()
-            with _LOCK:
-                rec = r.run(setup, s)
-            on_record(rec)
-        return
-    _execute_pool(setup, todo, on_record, min(workers, count))
-
-
-class _Queue:
-    """The samples still to run: those put back (a lost pool's runs) first, then the rest of
-    the iterator, drawn one at a time."""
-
-    def __init__(self, samples):
-        self._back, self._it, self._next = deque(), iter(samples), None
-
-    def __bool__(self):
-        if self._back or self._next is not None:
-            return True
-        self._next = next(self._it, None)
-        return self._next is not None
-
-    def popleft(self):
-        if self._back:
-            return self._back.popleft()
-        if not self:
-            raise IndexError("no sample left")
-        s, self._next = self._next, None
-        return s
-
-    def appendleft(self, s):
-        self._back.appendleft(s)
-
-
-def _context():
-    try:
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["hera_sym.campaigns.montecarlo"])
-    except ValueError:
-        ctx = mp.get_context("spawn")
-    return ctx
-
-
-MANAGER_JOIN_S = 10.0  # [s] at most, for the pool's manager thread to end after the kill
-
-
-def _stop_pool(ex):
-    """Cancel what is queued and end the workers now (interrupt or error), then wait for the
-    pool's manager thread to notice and close its wake-up pipe: exiting while it is closing
-    it lets the interpreter's exit hook write into the closed pipe (CPython 3.11: "OSError:
-    Bad file descriptor" and a traceback after the one-line interrupt)."""
-    procs = list((getattr(ex, "_processes", None) or {}).values())  # 3.11: no kill_workers
-    manager = getattr(ex, "_executor_manager_thread", None)
-    ex.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        if p.is_alive():
-            p.kill()
-    if manager is not None and manager.is_alive():
-        manager.join(MANAGER_JOIN_S)
-
-
-def _execute_pool(setup, todo, on_record, workers):
-    restarts = 0
-    ctx = _context()
-    while todo:
-        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(setup.dataset, os.getpid()))
-        inflight = {}
-        broken = False
-        try:
-            while todo or inflight:
-                while todo and len(inflight) < IN_FLIGHT_PER_WORKER * workers and not broken:
-                    s = todo.popleft()
-                    try:
-                        inflight[ex.submit(run_one, setup, s)] = s
-                    except BrokenProcessPool:
-                        todo.appendleft(s)
-                        broken = True
-                if not inflight:
-                    break
-                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                for f in sorted(done, key=lambda f: inflight[f]["index"]):
-                    s = inflight.pop(f)
-                    try:
-                        rec = f.result()
-                    except BrokenProcessPool:
-                        todo.appendleft(s)
-                        broken = True
-                        continue
-                    on_record(rec)
-                if broken:
-                    for f, s in inflight.items():
-                        if f.done() and not f.cancelled() and f.exception() is None:
-                            on_record(f.result())
-                        else:
-                            todo.appendleft(s)
-                    inflight.clear()
-                    break
-        except BaseException:
-            _stop_pool(ex)
-            raise
-        if broken:
-            _stop_pool(ex)
-            restarts += 1
-            if restarts >= MAX_POOL_RESTARTS:
-                raise WorkersLost(f"worker processes died {restarts} times; the finished runs "
-                                    "are recorded, rerun with --resume")
-        else:
-            ex.shutdown(wait=True)
-
-
-def _execute_dask(setup, todo, on_record, scheduler):
-    try:
-        from distributed import Client, as_completed  # optional: the mc extra
-    except ImportError:
-        raise CampaignError("--scheduler needs Dask: pip install 'hera-sym[mc]' (dask and "
-                            "distributed)") from None
-    try:
-        client = Client(scheduler, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError) as err:
-        raise CampaignError(f"--scheduler {scheduler}: cannot connect ({err})") from None
-    inflight = {}
-    try:
-        width = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
-        token = hashlib.sha256(repr((setup, time.time_ns())).encode()).hexdigest()[:12]
-
-        def submit():
-            s = todo.popleft()
-            f = client.submit(run_one, setup, s, pure=False, key=f"hera-mc-{token}-{s['index']}")
-            inflight[f.key] = s
-            return f
-
-        first = []
-        while todo and len(first) < width:
-            first.append(submit())
-        queue = as_completed(first, loop=client.loop)
-        for f in queue:
-            s = inflight.pop(f.key)
-            try:
-                rec = f.result()
-            except Exception as err:  # noqa: BLE001 -- e.g. KilledWorker after its retries
-                rec = json_safe({
-                    "index": s["index"], "sample": {k: v for k, v in s.items() if k != "index"},
-                    "commands": {}, "observables": {}, "worker": None,
-                    "error": f"Dask task failed ({type(err).__name__}: {_first_line(err)})",
-                    "wall_time_s": 0.0})
-            on_record(rec)
-            f.release()
-            if todo:
-                queue.add(submit())
-    except BaseException:
-        try:
-            client.cancel(list(inflight))
-        finally:
-            client.close()
-        raise
-    client.close()
+    """Run ``samples`` and call ``on_record(record)`` as each finishes (in completion order);
+    see :func:`hera_sym.campaigns.execution.execute` (a generator of samples is drawn one
+    sample at a time; ``scheduler``: a Dask address; ``workers``: local processes, 1 in this
+    process)."""
+    run_tasks(CampaignJob(setup), samples, on_record, workers=workers, scheduler=scheduler,
+              count=count)
 
 
 # -- statistics ----------------------------------------------------------------------------
@@ -805,26 +609,11 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     records)."""
     rec_path, meta_path = out / RECORDS_FILE, out / CAMPAIGN_FILE
     fp = fingerprint(campaign, controller, ac.dataset.path)
-    existing, dropped = scan_records(rec_path)
-    if not resume and (existing or (rec_path.is_file() and rec_path.stat().st_size)):
-        raise CampaignError(f"{out} already holds the records of a campaign; pass --resume to "
-                            "continue it or choose another --out")
-    if resume and meta_path.is_file():
-        try:
-            old = json.loads(meta_path.read_text())
-        except (ValueError, UnicodeDecodeError):
-            old = None
-        if not isinstance(old, dict) or not isinstance(old.get("fingerprint"), str):
-            raise CampaignError(f"{meta_path}: not a campaign file (a JSON object with the "
-                                "campaign's fingerprint): cannot check that the records "
-                                "belong to this campaign; choose another --out")
-        if old.get("fingerprint") != fp:
-            raise CampaignError(f"{meta_path}: the records were made by another campaign "
-                                "definition (seed, ranges, controller or dataset differ); "
-                                "choose another --out")
-    elif resume and existing:
-        raise CampaignError(f"{out}: records without {CAMPAIGN_FILE}; cannot check they belong "
-                            "to this campaign")
+    try:
+        existing, dropped = record_files.open_records(
+            out, RECORDS_FILE, CAMPAIGN_FILE, fp, resume, record_problem, "campaign")
+    except record_files.RecordsError as err:
+        raise CampaignError(str(err)) from None
     meta = {"fingerprint": fp, "runs": campaign.runs, "definition": campaign.definition(),
             "campaign_file": str(campaign.path) if campaign.path else None,
             "controller_file": str(campaign.controller) if campaign.controller else None,
@@ -837,7 +626,7 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     if progress:
         progress(count[0], campaign.runs)
 
-    with RecordWriter(rec_path) as writer:
+    with record_files.RecordWriter(rec_path) as writer:
         def on_record(rec):
             writer.append(rec)
             count[0] += 1

@@ -174,10 +174,12 @@ def bounds(nlp, ac, mission):
     return lbx, ubx, lbg, ubg
 
 
-def fly_baseline(ac, envelope_folder=None, gains_folder=None, scenario=BASELINE_SCENARIO):
-    """The TECS-flown baseline (a :class:`~hera_sym.sim.simulator.SimulationResult`)."""
+def fly_baseline(ac, envelope_folder=None, gains_folder=None, scenario=BASELINE_SCENARIO,
+                 p=None, c=None):
+    """The TECS-flown baseline (a :class:`~hera_sym.sim.simulator.SimulationResult`) of the
+    design parameters ``p`` and controller parameters ``c`` (defaults: the dataset's)."""
     sim = simulator(ac, envelope_folder, gains_folder)
-    res = sim.run(load_scenario(scenario))
+    res = sim.run(load_scenario(scenario), c, p)
     if res.error:
         raise MissionError(f"the baseline scenario '{scenario}' did not fly: {res.error}")
     return res
@@ -223,7 +225,7 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
     cl = closed_loop(ac, envelope_folder, gains_folder)
     nlp = mission_nlp(ac, cl.envelope, mission.intervals, free_split)
     if x0 is None or j_ref is None:
-        run = fly_baseline(ac, envelope_folder, gains_folder) if run is None else run
+        run = fly_baseline(ac, envelope_folder, gains_folder, p=p) if run is None else run
         x0 = warm_start(nlp, run) if x0 is None else x0
         if j_ref is None:
             s = run.summary()
@@ -361,12 +363,14 @@ def optimum_scenario(mission, solution, output_step_s=1.0, hold_s=HOLD_S):
                     kerosene_kg=st["kerosene_kg"], hydrogen_kg=st["hydrogen_kg"])
 
 
-def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None):
+def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None, p=None, c=None):
     """The optimum flown by the TECS in closed loop (the free split's optimum with its split as
     the power plant's supervisory command): the run and its figures up
     to where it has flown the mission's range (fuel, time, the state there) beside the
-    optimum's (``difference_pct`` of the fuel mass)."""
-    run = simulator(ac, envelope_folder, gains_folder).run(optimum_scenario(mission, solution))
+    optimum's (``difference_pct`` of the fuel mass). ``p``, ``c``: the design and controller
+    parameters (defaults: the dataset's)."""
+    run = simulator(ac, envelope_folder, gains_folder).run(optimum_scenario(mission, solution),
+                                                           c, p)
     y, x = run.y, run.state("x_E") - run.state("x_E")[0]
     if run.error or x[-1] < mission.range_m:
         raise MissionError(f"the TECS did not fly the optimum's {mission.range_m / 1e3:.0f} km "
