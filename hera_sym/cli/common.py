@@ -82,3 +82,18 @@ def stdout_broken():
         return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
     except (OSError, ValueError, AttributeError):  # no real descriptor (a test's capture)
         return False
+
+
+def count_flag(name, lo, hi=None):
+    """argparse type: an integer in [lo, hi] (hi None: no upper bound) for the flag ``name``."""
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} expects an integer, got '{text}'") from None
+        if v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" if hi is None else f"from {lo} to {hi}"
+            raise argparse.ArgumentTypeError(f"{name} expects an integer {rng}, got '{text}'")
+        return v
+    return conv
+

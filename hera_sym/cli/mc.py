@@ -12,23 +12,13 @@ at the end), and with ``--plot`` the figures ``fig17_pdf.png``, ``fig18_running_
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-
 from hera_sym.campaigns.definition import MAX_RUNS, load_campaign
 from hera_sym.campaigns.montecarlo import RECORDS_FILE, read_records, run_campaign
-from hera_sym.cli.common import UsageError, check_writable
+from hera_sym.cli.common import UsageError, check_writable, count_flag
+from hera_sym.cli.progress import progress_bar
 from hera_sym.plots.campaign import campaign_figures
 
 HELP = "Monte Carlo campaign of the stall protection (or any campaign file)"
@@ -37,30 +27,17 @@ ROWS = (("speed_ratio_min", "(V/V_S)_min"), ("speed_ratio_final", "(V/V_S)_final
         ("altitude_ratio_max", "h_max/h_final"))
 
 
-def _count(name, lo, hi=None):
-    def conv(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} expects an integer, got '{text}'") from None
-        if v < lo or (hi is not None and v > hi):
-            rng = f">= {lo}" if hi is None else f"from {lo} to {hi}"
-            raise argparse.ArgumentTypeError(f"{name} expects an integer {rng}, got '{text}'")
-        return v
-    return conv
-
-
 def mc_args(sp):
     """Flags of ``hera-sym mc``."""
     sp.add_argument("campaign", nargs="?", default=None,
                     help="a shipped campaign name (default stall-protection, the paper's "
                          "2900 runs) or a campaign .toml file")
-    sp.add_argument("--runs", type=_count("--runs", 1, MAX_RUNS), default=None, metavar="N",
+    sp.add_argument("--runs", type=count_flag("--runs", 1, MAX_RUNS), default=None, metavar="N",
                     help="sample size (default: the campaign file's)")
-    sp.add_argument("--seed", type=_count("--seed", 0), default=None, metavar="S",
+    sp.add_argument("--seed", type=count_flag("--seed", 0), default=None, metavar="S",
                     help="random seed (default: the campaign file's)")
     ex = sp.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=_count("--workers", 1), default=None, metavar="N",
+    ex.add_argument("--workers", type=count_flag("--workers", 1), default=None, metavar="N",
                     help="local worker processes (default: one per core; 1 runs in this "
                          "process)")
     ex.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
@@ -79,20 +56,6 @@ def mc_args(sp):
                     help="no progress bar (it is shown only when stderr is a terminal)")
 
 
-def _progress_bar(total_hint):
-    """A Rich progress bar on stderr: (callback(done, total), stop())."""
-    bar = Progress(TextColumn("hera-sym mc"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("runs"), TimeElapsedColumn(), TimeRemainingColumn(),
-                   console=Console(stderr=True), transient=False)
-    task = bar.add_task("runs", total=total_hint)
-    bar.start()
-
-    def update(done, total):
-        bar.update(task, completed=done, total=total)
-
-    return update, bar.stop
-
-
 def mc_run(args):
     """Run ``hera-sym mc``; returns the statistics (``--json``) or the Table 3 text."""
     campaign = load_campaign(args.campaign).with_overrides(runs=args.runs, seed=args.seed,
@@ -104,7 +67,7 @@ def mc_run(args):
                          "tcp://HOST:PORT")
     progress, stop = None, None
     if not args.no_progress and sys.stderr.isatty():
-        progress, stop = _progress_bar(campaign.runs)
+        progress, stop = progress_bar("hera-sym mc", "runs", campaign.runs)
     try:
         res = run_campaign(campaign, out, workers=args.workers, scheduler=args.scheduler,
                            resume=args.resume, dataset=args.dataset, progress=progress)

@@ -185,7 +185,9 @@ class ClosedLoop:
         folder = Path(ac.dataset.path)
         self.envelope_folder = Path(envelope_folder) if envelope_folder else folder
         self.gains_folder = Path(gains_folder) if gains_folder else folder / "gains"
-        self.envelope = EnvelopeLimits(es.load_envelope_tables(self.envelope_folder))
+        # the operating limits are the aircraft's (a design's folder holds only its tables)
+        self.envelope = EnvelopeLimits(es.load_envelope_tables(
+            self.envelope_folder, limits=tuple(ac.operating_limits()[:2])))
         self.gains = load_gain_schedule(self.gains_folder)
         self.states, self.setpoints, self.controller = CL_STATES, SETPOINTS, CONTROLLER
         self.params = ac.params

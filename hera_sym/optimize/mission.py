@@ -23,7 +23,13 @@ from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.units import DEG
 from hera_sym.model.plant import PARAMS
 from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
-from hera_sym.optimize.mission_ocp import NLP_PARAMS, PATH_CONSTRAINTS, SMOOTHING, mission_nlp
+from hera_sym.optimize.mission_ocp import (
+    NLP_PARAMS,
+    PATH_CONSTRAINTS,
+    SMOOTHING,
+    STATE_SCALE,
+    mission_nlp,
+)
 from hera_sym.sim.scenarios import Scenario, load_scenario, schedule_phases
 from hera_sym.sim.simulator import simulator
 
@@ -35,6 +41,8 @@ BASELINE_SCENARIO = "mission"  # the TECS-flown Table 2 profile
 # theorem: a check of the multipliers)
 DESIGN = PARAMS.names
 WEIGHTS = ("w_kerosene", "w_hydrogen", "w_time")
+# d objective / d the start's fuel load [objective unit per kg], from the bounds' multipliers
+FUEL_LOADS = {"kerosene_kg": "m_ker", "hydrogen_kg": "m_H2"}
 
 
 class MissionError(HeraError):
@@ -56,8 +64,10 @@ class MissionSolution:
         :data:`PATH_CONTROLS`, ``w`` dict name -> (3N,) :data:`PATH_OUTPUTS` there
     fuel_kerosene_kg, fuel_h2_kg, co2_kg, time_s, range_km, cruise_altitude_m,
     min_speed_ratio_stall
-    sensitivities : d objective / d design parameter (per unit of each PARAMS entry) and
-        d objective / d weight of :data:`WEIGHTS` (the objective's unit per unit weight)
+    sensitivities : d objective / d design parameter (per unit of each PARAMS entry),
+        d objective / d weight of :data:`WEIGHTS` (the objective's unit per unit weight) and
+        d objective / d the start's fuel load (:data:`FUEL_LOADS`: per kg of kerosene, of
+        hydrogen, the other load held)
     smoothing_share : the smoothness term's share of the NLP's objective at the optimum [-]
     x : the scaled NLP solution (a warm start)
     """
@@ -280,6 +290,7 @@ def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):
     # lam_p = d(f + lam_g' g)/dp at the solution: the objective's sensitivity to a parameter
     # (the constraints held), in the objective's unit after J_ref
     sens = {n: -float(lam_p[NLP_PARAMS.index(n)]) * j_ref for n in DESIGN + WEIGHTS}
+    sens.update(fuel_load_sensitivities(nlp, np.array(sol["lam_x"]).ravel(), j_ref))
     ratio = Zc[0] / w["V_S"]
     smooth_share = float(nlp.smoothness(x, par)) / float(nlp.objective_function(x, par))
     return MissionSolution(
@@ -293,6 +304,29 @@ def _solution(nlp, mission, x, sol, par, j_ref, stats, wall):
         min_speed_ratio_stall=float(np.min(ratio)), sensitivities=sens, x=x,
         smoothing_share=smooth_share,
         lam_g=np.array(sol["lam_g"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel())
+
+
+def fuel_load_sensitivities(nlp, lam_x, j_ref):
+    """d objective / d the start's kerosene and hydrogen loads [objective unit per kg]
+    (:data:`FUEL_LOADS`). A load enters the NLP as bounds: the fixed start state and the upper
+    bound of that fuel at every later point (:func:`bounds`); each bound's multiplier is minus
+    the optimum's derivative with respect to it (IPOPT's ``lam_x``: positive on an active upper
+    bound), in the scaled variables. The later points' multipliers count only where the upper
+    bound is the active one (a negative multiplier there belongs to the reserve)."""
+    n, m = nlp.N, 3 * nlp.N
+    out = {}
+    for key, state in FUEL_LOADS.items():
+        row = PATH_STATES.index(state)
+        z, zc = np.zeros((len(PATH_STATES), n + 1)), np.zeros((len(PATH_STATES), m))
+        z[row, 0] = 1.0
+        first = np.flatnonzero(nlp.pack(0.0, z, zc, np.zeros((nlp.nu, m))))
+        z[row, :] = 1.0
+        zc[row, :] = 1.0
+        later = np.setdiff1d(np.flatnonzero(nlp.pack(0.0, z, zc, np.zeros((nlp.nu, m)))),
+                             first)
+        lam = lam_x[first].sum() + np.clip(lam_x[later], 0.0, None).sum()
+        out[key] = -float(lam) * j_ref / float(STATE_SCALE[row])
+    return out
 
 
 def infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg, status):

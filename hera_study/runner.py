@@ -1,0 +1,165 @@
+"""Running a design study: the designs executed as the Monte Carlo runs are, their records,
+resume and results (numeric driver).
+
+Execution is :mod:`hera_sym.campaigns.execution`'s (in process, a local process pool, or a
+Dask cluster: ``scheduler="tcp://host:port"``, every worker with hera installed and the output
+folder at the same path). Each finished design is appended to ``designs.jsonl`` in the output
+folder and flushed; ``study.json`` holds the study's definition and fingerprint. A design whose
+chain fails is recorded with its reason and never stops the study. ``resume=True`` runs only
+the designs without a record (a line cut by a kill is dropped; a design's tables finished
+before the kill are reused, see :mod:`hera_study.chain`). The results are always computed from
+the records read back from the file, sorted by design index, so they are the same bit for bit
+however the designs were executed or interrupted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from hera_study import chain as ch
+from hera_study.definition import StudyError
+from hera_study.results import study_results, write_results
+from hera_sym.campaigns import records as record_files
+from hera_sym.campaigns.execution import default_workers, execute
+from hera_sym.control.gain_schedule import dataset_fingerprint
+from hera_sym.core.outputs import folder_lock, write_text_whole
+from hera_sym.model.data import json_safe
+
+RECORDS_FILE = "designs.jsonl"  # one JSON object per finished design, appended
+STUDY_FILE = "study.json"  # the study's definition and fingerprint
+TABLES_DIR = "tables"  # the designs' envelope and gain tables, one folder per table set
+
+
+@dataclass(frozen=True)
+class StudyJob:
+    """A study's designs as a job of :mod:`hera_sym.campaigns.execution`."""
+
+    setup: ch.StudySetup
+    preload = ("hera_study.chain",)
+    key = "study"
+
+    def prepare(self):
+        ch.prepare(self.setup)
+
+    def run(self, design):
+        return ch.evaluate(self.setup, design)
+
+    def failed(self, design, message):
+        return json_safe({"index": design["index"],
+                          "design": {k: v for k, v in design.items() if k != "index"},
+                          "figures": {}, "gradients": {}, "error": message,
+                          "failed_stage": "executor", "wall_time_s": 0.0, "worker": None})
+
+
+def record_problem(rec):
+    """Why ``rec`` (a decoded ``designs.jsonl`` line) is not a well-formed design record, or
+    None: an object with an integer ``index``, a ``design`` object, a ``figures`` object of
+    numbers and nulls, and ``error`` text or null."""
+    if not isinstance(rec, dict):
+        return "not a JSON object"
+    i = rec.get("index")
+    if isinstance(i, bool) or not isinstance(i, int) or i < 0:
+        return f"index {i!r} is not a design index"
+    if not isinstance(rec.get("design"), dict):
+        return "design is not an object"
+    figs = rec.get("figures")
+    if not isinstance(figs, dict) or not all(
+            v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)
+                          and math.isfinite(v)) for v in figs.values()):
+        return "figures is not an object of numbers"
+    err = rec.get("error")
+    if err is not None and not isinstance(err, str):
+        return "error is not text"
+    return None
+
+
+def fingerprint(study, dataset):
+    """Identity of a study's designs and figures (hex digest)."""
+    ident = {"study": study.definition(), "dataset": dataset_fingerprint(dataset),
+             "tables": ch.TABLES_VERSION}
+    return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
+
+
+def study_setup(study, out, dataset=None):
+    """The :class:`hera_study.chain.StudySetup` of ``study`` writing its tables under
+    ``out``."""
+    return ch.StudySetup(dataset=None if dataset is None else str(dataset),
+                         tables_dir=str(Path(out).resolve() / TABLES_DIR),
+                         chain=tuple(sorted(study.chain.items())),
+                         fixed=tuple(sorted(study.fixed.items())),
+                         variables=tuple(v.name for v in study.variables))
+
+
+def run_study(study, out, workers=None, scheduler=None, resume=False, dataset=None,
+              progress=None, optimize=False, plot=False):
+    """Run (or resume) ``study`` into the folder ``out``; returns the results dict (the JSON
+    of ``hera-sym study``, :func:`hera_study.results.study_results`).
+
+    ``workers``: local processes (default: the cores; 1 in this process); ``scheduler``: a
+    Dask address instead; ``progress``: optional callable ``progress(done, total)``;
+    ``optimize``: also minimize the study's figure with the gradient-based optimizer and
+    verify its optimum in closed loop (:mod:`hera_study.optimizer`); ``plot``: draw the
+    figures into ``out`` (:mod:`hera_study.plots`).
+    """
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, "study", "--out"):  # two studies never mix their records
+        records, executed, dropped = _run_locked(study, out, workers, scheduler, resume,
+                                                 dataset, progress)
+        setup = study_setup(study, out, dataset)
+        optimum = None
+        if optimize:
+            from hera_study.optimizer import optimize_study  # only with --optimize
+
+            optimum = optimize_study(study, setup, records)
+        res = study_results(study, records, optimum)
+        res["executed"], res["dropped_records"] = executed, dropped
+        res["wall_time_s"] = time.perf_counter() - t0
+        res["executor"] = "dask" if scheduler else (
+            "local" if (workers or default_workers()) > 1 else "in-process")
+        res["workers"] = None if scheduler else (workers or default_workers())
+        res["out"] = str(out)
+        res["files"] = write_results(res, records, out, study, plot)
+    return res
+
+
+def _run_locked(study, out, workers, scheduler, resume, dataset, progress):
+    """The designs of ``study`` recorded in ``out`` (locked): ``(records sorted by index,
+    designs executed now, malformed lines dropped)``."""
+    fp = fingerprint(study, dataset)
+    try:
+        existing, dropped = record_files.open_records(out, RECORDS_FILE, STUDY_FILE, fp,
+                                                      resume, record_problem, "study")
+    except record_files.RecordsError as err:
+        raise StudyError(str(err)) from None
+    meta = {"fingerprint": fp, "definition": study.definition(),
+            "study_file": str(study.path) if study.path else None,
+            "dataset": None if dataset is None else str(dataset)}
+    write_text_whole(out / STUDY_FILE, json.dumps(json_safe(meta), indent=2) + "\n")
+    n = len(study.designs)
+    done = {r["index"] for r in existing}
+    pending = [{"index": i, **d} for i, d in enumerate(study.designs) if i not in done]
+    count = [len([i for i in done if i < n])]
+    if progress:
+        progress(count[0], n)
+    job = StudyJob(study_setup(study, out, dataset))
+    with record_files.RecordWriter(out / RECORDS_FILE) as writer:
+        def on_record(rec):
+            writer.append(rec)
+            count[0] += 1
+            if progress:
+                progress(count[0], n)
+
+        execute(job, pending, on_record, workers=workers, scheduler=scheduler)
+    records, _ = record_files.scan_records(out / RECORDS_FILE, record_problem)
+    records = [r for r in records if r["index"] < n]
+    if len(records) < n:
+        raise StudyError(f"{n - len(records)} designs have no record in {out / RECORDS_FILE}; "
+                         "rerun with --resume")
+    return records, len(pending), dropped

@@ -1,0 +1,302 @@
+"""Design studies (``hera-sym study``): the study file, the sample, each design's chain with
+its own tables, exact gradients against finite differences, failures recorded, resume after
+kill -9, Dask equal to the local pool, the optimizer's optimum verified in closed loop, the
+command and its files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from hera_study import chain as ch
+from hera_study import runner
+from hera_study.definition import load_study
+from hera_study.figures import DIFFERENTIABLE, FIGURES
+from hera_study.results import SUMMARY_KEYS, pareto_front
+from hera_sym.core.errors import DataError
+from hera_sym.model.plant import PARAMS, Aircraft
+from hera_sym.optimize import mission as om
+from hera_sym.optimize.missions import load_mission
+
+# two powered designs on a coarse gain grid, and two whose zero-fuel mass puts the mission's
+# start mass above the MTOM (recorded as failed at the checks, the study goes on)
+STUDY = """
+name = "test-study"
+seed = 5
+[variables]
+electric_power_scale = { low = 0.8, high = 1.4, levels = [1.0, 1.3] }
+zero_fuel_mass = { low = 20000.0, high = 24000.0, levels = [22000.0, 24000.0] }
+[chain]
+campaign_runs = 4
+gain_speeds_mps = "70:160:30"
+gain_altitudes_m = "0:8000:2000"
+[constraints]
+service_ceiling_m = { min = 7600.0 }
+stall_speed_mps = { max = 70.0 }
+campaign_speed_ratio_min = { min = 1.05 }
+[optimize]
+minimize = "mission_objective"
+"""
+
+
+def write_study(tmp_path, text=STUDY, name="study.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def ac():
+    return Aircraft.load()
+
+
+@pytest.fixture(scope="module")
+def studied(tmp_path_factory):
+    """The test study run on the local two-worker pool: (study, results, out)."""
+    tmp = tmp_path_factory.mktemp("study")
+    study = load_study(write_study(tmp))
+    res = runner.run_study(study, tmp / "out", workers=2)
+    return study, res, tmp / "out"
+
+
+def figures_by_index(res):
+    return {d["index"]: d["figures"] for d in res["designs"]}
+
+
+# -- the study file ---------------------------------------------------------------------------
+@pytest.mark.parametrize("edit, expected", [
+    (("electric_power_scale = {", "electric_power_scal = {"), "unknown key 'electric_power_scal'"),
+    (("low = 0.8, high = 1.4", "low = 0.8, high = 9.0"), "high: 9 - is outside"),
+    (("levels = [1.0, 1.3]", "levels = [1.3, 1.0]"), "not strictly increasing"),
+    (("campaign_runs = 4", "campaign_runs = -1"), "[chain] campaign_runs"),
+    (('gain_speeds_mps = "70:160:30"', 'gain_speeds_mps = "70:160"'), "gain_speeds_mps"),
+    (("service_ceiling_m = {", "service_ceiling_ft = {"), "unknown key 'service_ceiling_ft'"),
+    (('minimize = "mission_objective"', 'minimize = "campaign_speed_ratio_min"'),
+     "[optimize] minimize"),
+    (("seed = 5", 'seed = 5\n[sample]\nkind = "sobol"\npoints = 4\n[variables.controller]\n'
+                  'files = [""]'), "needs [sample] kind = 'grid'"),
+])
+def test_a_bad_study_file_is_refused_in_one_line_naming_file_and_key(tmp_path, edit, expected):
+    text = STUDY.replace(*edit)
+    assert text != STUDY
+    path = write_study(tmp_path, text)
+    with pytest.raises(DataError) as err:
+        load_study(path)
+    msg = str(err.value)
+    assert str(path) in msg and expected in msg and "\n" not in msg
+
+
+def test_the_sample_is_reproducible_from_the_seed_and_within_the_bounds(tmp_path):
+    text = STUDY.replace("seed = 5", 'seed = 5\n[sample]\nkind = "sobol"\npoints = 8')
+    a = load_study(write_study(tmp_path, text, "a.toml"))
+    b = load_study(write_study(tmp_path, text, "b.toml"))
+    c = load_study(write_study(tmp_path, text.replace("seed = 5", "seed = 6"), "c.toml"))
+    assert a.designs == b.designs and a.designs != c.designs and len(a.designs) == 8
+    for d in a.designs:
+        assert 0.8 <= d["electric_power_scale"] <= 1.4
+        assert 20000.0 <= d["zero_fuel_mass"] <= 24000.0
+    grid = load_study(write_study(tmp_path))
+    assert [tuple(d.values()) for d in grid.designs] == [
+        (1.0, 22000.0), (1.0, 24000.0), (1.3, 22000.0), (1.3, 24000.0)]
+
+
+def test_the_shipped_study_and_its_quick_form_load():
+    full, quick = load_study(), load_study(quick=True)
+    assert len(full.designs) == 12 and 1 < len(quick.designs) <= 4
+    assert quick.chain["campaign_runs"] < full.chain["campaign_runs"]
+    assert {1.0, 1.3} <= {d["electric_power_scale"] for d in full.designs}
+
+
+def test_pareto_front_keeps_exactly_the_non_dominated_points():
+    pts = [(1, 5), (2, 3), (3, 4), (4, 1), (2, 6), (5, 1)]
+    assert pareto_front(pts) == [0, 1, 3]
+
+
+# -- exact gradients ----------------------------------------------------------------------------
+@pytest.mark.parametrize("name, step", [("electric_power_scale", 1e-3),
+                                        ("thermal_power_scale", 1e-3),
+                                        ("wing_area", 0.05), ("lift_scale", 1e-3)])
+def test_envelope_gradients_match_finite_differences(ac, name, step):
+    p = ac.p_default.copy()
+    p[PARAMS.index("electric_power_scale")] = 1.2
+    _, grads = ch.envelope_figures(ac, p, (name,))
+    vals = []
+    for sign in (1.0, -1.0):
+        q = p.copy()
+        q[PARAMS.index(name)] += sign * step
+        vals.append(ch.envelope_figures(ac, q, (name,))[0])
+    for fig in ("stall_speed_mps", "service_ceiling_m", "max_climb_rate_mps"):
+        fd = (vals[0][fig] - vals[1][fig]) / (2 * step)
+        assert grads[fig][name] == pytest.approx(fd, rel=2e-3, abs=1e-6 * max(1.0, abs(fd)))
+
+
+def test_mission_gradient_in_the_hydrogen_share_matches_finite_differences(ac):
+    """At a hydrogen share so small that the optimum burns all of it, the share moves the
+    least fuel (per kilogram hydrogen buys 3-4 times the kerosene's shaft energy): the
+    gradient from the bounds' multipliers equals the finite difference of re-solved optima."""
+    ms = load_mission("table2")
+    total = ms.start["kerosene_kg"] + ms.start["hydrogen_kg"]
+
+    def solve(share, x0=None, j_ref=None):
+        ker, h2 = total * (1 - share), total * share
+        m = dataclasses.replace(ms, start={**ms.start, "kerosene_kg": ker, "hydrogen_kg": h2})
+        return om.solve(ac, m, True, x0=x0, j_ref=j_ref)
+
+    base = solve(0.01)
+    assert base.fuel_h2_kg == pytest.approx(0.01 * total, rel=1e-3)  # the tank is the limit
+    g = ch.mission_gradient(base, ("hydrogen_share",), total)["hydrogen_share"]
+    step = 1e-3
+    up = solve(0.01 + step, base.x, base.objective).objective
+    down = solve(0.01 - step, base.x, base.objective).objective
+    fd = (up - down) / (2 * step)
+    assert g < -100.0  # more hydrogen, less fuel mass
+    assert g == pytest.approx(fd, rel=2e-2)
+
+
+# -- the chain ----------------------------------------------------------------------------------
+def test_failing_designs_are_recorded_and_the_study_goes_on(studied):
+    study, res, _ = studied
+    failed = {f["index"]: f for f in res["failed"]}
+    assert set(failed) == {1, 3}  # zero-fuel mass 24 t: 28 t at the start
+    for f in failed.values():
+        assert f["stage"] == "checks" and "above the MTOM" in f["error"]
+        assert "\n" not in f["error"]
+    assert set(res["feasible"]) == {0, 2}
+    assert set(SUMMARY_KEYS) <= set(res)
+
+
+def test_each_design_flies_its_own_tables_and_the_physics_moves_the_right_way(studied, ac):
+    study, res, out = studied
+    figs = figures_by_index(res)
+    base, more = figs[0], figs[2]  # electric power x1.0 and x1.3
+    assert more["mission_objective"] < base["mission_objective"] - 10.0
+    assert more["service_ceiling_m"] > base["service_ceiling_m"] + 500.0
+    assert more["max_climb_rate_mps"] > base["max_climb_rate_mps"]
+    assert more["stall_speed_mps"] == pytest.approx(base["stall_speed_mps"], rel=1e-6)
+    for f in (base, more):
+        assert f["mission_closed_loop_within_limits"] == 1.0
+        assert abs(f["mission_closed_loop_difference_pct"]) < 2.0
+        assert f["campaign_speed_ratio_min"] > 1.05 and f["campaign_failed_runs"] == 0
+        assert f["gain_points_designed"] >= 10 and f["gain_min_phase_margin_deg"] >= 45.0
+    # the two designs' tables differ and each gain set names the aircraft it belongs to
+    recs = {r["index"]: r for r in runner.record_files.scan_records(
+        out / runner.RECORDS_FILE, runner.record_problem)[0]}
+    folders = {recs[i]["tables"] for i in (0, 2)}
+    assert len(folders) == 2
+    for i in (0, 2):
+        doc = json.loads((ch.Path(recs[i]["tables"]) / "gains" / "records.json").read_text())
+        assert doc["design_parameters"] == recs[i]["parameters"]
+    # the gradient predicts the difference between the two designs to first order
+    g = [res["gradients"][i]["mission_objective"]["electric_power_scale"] for i in (0, 2)]
+    slope = (more["mission_objective"] - base["mission_objective"]) / 0.3
+    assert g[0] < 0.0 and g[1] < 0.0 and min(g) <= slope <= max(g)
+
+
+def test_the_results_files_hold_every_design(studied):
+    study, res, out = studied
+    lines = (out / "designs.csv").read_text().splitlines()
+    assert len(lines) == 1 + len(study.designs)
+    assert lines[0].startswith("index [-],electric_power_scale [-],zero_fuel_mass [kg]")
+    assert "service_ceiling_m [m]" in lines[0]
+    doc = json.loads((out / "study_results.json").read_text())
+    assert doc["feasible"] == res["feasible"] and doc["best"]["index"] == 2
+
+
+# -- execution ----------------------------------------------------------------------------------
+def _hera(*args):
+    return subprocess.Popen([sys.executable, "-m", "hera_sym", "study", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def test_kill_9_then_resume_equals_uninterrupted(studied, tmp_path):
+    study, ref, _ = studied
+    path = write_study(tmp_path)
+    out = tmp_path / "out"
+    proc = _hera(str(path), "--workers", "2", "--out", str(out), "--json")
+    rec = out / runner.RECORDS_FILE
+    deadline = time.monotonic() + 300
+    while not (rec.is_file() and rec.read_text().count("\n") >= 2):  # the two quick failures
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    kept = runner.record_files.scan_records(rec, runner.record_problem)[0]
+    assert 2 <= len(kept) < len(study.designs)
+    res = runner.run_study(load_study(path), out, workers=1, resume=True)
+    assert res["executed"] == len(study.designs) - len(kept)
+    assert figures_by_index(res) == figures_by_index(ref)
+    with pytest.raises(runner.StudyError, match="--resume"):
+        runner.run_study(load_study(path), out, workers=1)
+
+
+def test_dask_local_cluster_equals_local(studied, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    study, ref, _ = studied
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None,
+                                  worker_dashboard_address=None) as cluster:
+        res = runner.run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address)
+    assert res["executor"] == "dask"
+    assert figures_by_index(res) == figures_by_index(ref)
+
+
+def test_optimize_finds_a_feasible_optimum_and_verifies_it_in_closed_loop(studied, tmp_path):
+    """SLSQP over the electric power scale and the zero-fuel mass, from the best design of the
+    sample: the least fuel sits on the bounds (most power, least mass: both gradients say
+    so), the optimum is no worse than the best design and its whole chain, with tables
+    regenerated for it, confirms the prediction and is feasible."""
+    study, ref, out = studied
+    setup = runner.study_setup(study, out)
+    records = runner.record_files.scan_records(out / runner.RECORDS_FILE,
+                                               runner.record_problem)[0]
+    from hera_study.optimizer import optimize_study
+
+    opt = optimize_study(study, setup, records)
+    assert opt["success"], opt["status"]
+    assert opt["design"]["electric_power_scale"] == pytest.approx(1.4, abs=1e-6)
+    assert opt["design"]["zero_fuel_mass"] == pytest.approx(20000.0, abs=1e-3)
+    best = ref["best"]["figures"]["mission_objective"]
+    assert opt["predicted"]["mission_objective"] < best
+    v = opt["verified"]
+    assert v["feasible"], v
+    assert v["figures"]["mission_objective"] == pytest.approx(
+        opt["predicted"]["mission_objective"], rel=1e-4)
+    assert v["figures"]["mission_closed_loop_within_limits"] == 1.0
+
+
+def test_the_command_runs_the_shipped_quick_study_and_plots(tmp_path):
+    out = tmp_path / "quick"
+    proc = subprocess.run([sys.executable, "-m", "hera_sym", "study", "--quick", "--out",
+                           str(out), "--json", "--plot"], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert set(SUMMARY_KEYS) <= set(doc)
+    assert len(doc["designs"]) == len(load_study(quick=True).designs)
+    assert doc["best"] is not None
+    for name in ("study_trade.png", "study_pareto.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert all(k in FIGURES for d in doc["designs"] for k in d["figures"])
+
+
+def test_bad_flags_are_one_line_errors(tmp_path):
+    for args, text in ((["--workers", "0"], "--workers"),
+                       (["--scheduler", "localhost:1"], "--scheduler"),
+                       (["no-such-study"], "study 'no-such-study'")):
+        proc = subprocess.run([sys.executable, "-m", "hera_sym", "study", *args, "--out",
+                               str(tmp_path / "o")], capture_output=True, text=True)
+        assert proc.returncode == 2
+        assert text in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_differentiable_figures_are_figures():
+    assert set(DIFFERENTIABLE) <= set(FIGURES)
