@@ -59,7 +59,7 @@ from hera_sym.campaigns.definition import load_campaign
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.model.data import DEFAULT_DATASET
-from hera_sym.model.plant import PARAMS
+from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize.missions import check_objective, load_mission
 from hera_sym.sim.scenarios import load_scenario
 
@@ -243,8 +243,6 @@ def load_study(name_or_path=None, quick=False, ac=None):
     ``quick``: its ``[quick]`` tables merged over it. ``ac``: the aircraft whose admissible
     ranges bound the variables (default the bundled one). Raises
     :class:`~hera_sym.core.errors.DataError` in one line naming the file and the key."""
-    from hera_sym.model.plant import Aircraft  # the bundled aircraft, when none is given
-
     ac = Aircraft.load() if ac is None else ac
     name_or_path = DEFAULT_STUDY if name_or_path is None else name_or_path
     path = tf.resolve(name_or_path, STUDY_DIR, "study")

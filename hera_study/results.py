@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_study.figures import FIGURES, PARETO, label
+from hera_study.plots import draw_all
 from hera_sym.core.outputs import write_text_whole
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import PARAMS
@@ -79,7 +80,7 @@ def study_results(study, records, optimum=None):
                and by_index[i]["figures"].get(y) is not None]
         pts = [(by_index[i]["figures"][x], by_index[i]["figures"][y]) for i in idx]
         fronts[f"{x}__{y}"] = [idx[k] for k in pareto_front(pts)] if pts else []
-    grads = {r["index"]: r.get("gradients") or {} for r in records if not r.get("error")}
+    grads = {str(r["index"]): r.get("gradients") or {} for r in records if not r.get("error")}
     return json_safe({
         "study": study.name, "designs": designs, "failed": failed, "feasible": feasible,
         "best": best, "pareto": fronts, "gradients": grads, "optimum": optimum,
@@ -120,8 +121,6 @@ def write_results(results, records, out, study, plot=False):
     paths = [out / TABLE_FILE, out / SUMMARY_FILE]
     write_text_whole(paths[0], designs_csv(study, results))
     if plot:
-        from hera_study.plots import draw_all  # matplotlib: only with --plot
-
         paths += draw_all(study, results, out)
     write_text_whole(paths[1], json.dumps(json_safe({**results, "files": [
         str(p) for p in paths]}), indent=1) + "\n")

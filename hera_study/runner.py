@@ -23,6 +23,7 @@ from pathlib import Path
 
 from hera_study import chain as ch
 from hera_study.definition import StudyError
+from hera_study.optimizer import optimize_study
 from hera_study.results import study_results, write_results
 from hera_sym.campaigns import records as record_files
 from hera_sym.campaigns.execution import default_workers, execute
@@ -115,8 +116,6 @@ def run_study(study, out, workers=None, scheduler=None, resume=False, dataset=No
         setup = study_setup(study, out, dataset)
         optimum = None
         if optimize:
-            from hera_study.optimizer import optimize_study  # only with --optimize
-
             optimum = optimize_study(study, setup, records)
         res = study_results(study, records, optimum)
         res["executed"], res["dropped_records"] = executed, dropped

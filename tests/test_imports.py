@@ -1,7 +1,7 @@
 """Package structure: the layers of ``hera_sym`` as folders in one dependency order, no import
 cycle, no function-local import but of a heavy or optional dependency, ``hera_gains`` on top
-of ``hera_sym`` (never the reverse), no private names across modules, and every module
-importable by its path."""
+of ``hera_sym`` and ``hera_study`` on top of both (never the reverse), no private names across
+modules, and every module importable by its path."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("hera_sym", "hera_gains")
+PACKAGES = ("hera_sym", "hera_gains", "hera_study")
 # the layers of hera_sym, bottom first: a module imports only from its own layer and below
 LAYERS = ("core", "model", "analysis", "control", "sim", "campaigns", "optimize", "export",
           "plots", "cli")
@@ -102,6 +102,8 @@ def test_no_import_against_the_layer_order():
         for d in deps:
             if d.split(".")[0] == "hera_gains" and mod.startswith("hera_sym"):
                 wrong.append(f"{mod} -> {d} (hera_sym never imports hera_gains)")
+            if d.split(".")[0] == "hera_study" and not mod.startswith("hera_study"):
+                wrong.append(f"{mod} -> {d} (only hera_study imports hera_study)")
             ld = _layer(d)
             if lm is not None and ld is not None and ld > lm:
                 wrong.append(f"{mod} ({LAYERS[lm]}) -> {d} ({LAYERS[ld]})")
@@ -144,7 +146,7 @@ def test_a_cycle_through_a_function_local_import_would_be_found(tmp_path):
     assert _cycles(graph) == [["hera_sym.core.a", "hera_sym.core.b", "hera_sym.core.a"]]
 
 
-@pytest.mark.parametrize("path", _sources("hera_sym") + _sources("hera_gains"),
+@pytest.mark.parametrize("path", [p for pk in PACKAGES for p in _sources(pk)],
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_function_local_imports_only_for_heavy_or_optional_dependencies(path):
     lines = path.read_text(encoding="utf-8").splitlines()
@@ -155,7 +157,7 @@ def test_function_local_imports_only_for_heavy_or_optional_dependencies(path):
         assert "#" in lines[line - 1], f"{path.name}:{line}: say why the import is local"
 
 
-@pytest.mark.parametrize("path", _sources("hera_sym") + _sources("hera_gains"),
+@pytest.mark.parametrize("path", [p for pk in PACKAGES for p in _sources(pk)],
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_private_names_across_modules(path):
     for module, names, line, _ in _imports(path):
@@ -184,10 +186,10 @@ def test_package_names_do_not_shadow_submodules():
     assert {"Aircraft", "OperatingPoint", "trim_batch", "DataError"} <= set(hera_sym.__all__)
 
 
-def test_only_our_two_names_are_importable_from_the_repository_root():
-    """No top-level package but hera_sym and hera_gains (``tables/`` is data, not the package
-    PyTables owns; the command line is inside hera_sym)."""
+def test_only_our_names_are_importable_from_the_repository_root():
+    """No top-level package but hera_sym, hera_gains and hera_study (``tables/`` is data, not
+    the package PyTables owns; the command line is inside hera_sym)."""
     top = sorted(p.name for p in ROOT.iterdir()
                  if p.is_dir() and (p / "__init__.py").exists())
     modules = sorted(p.name for p in ROOT.glob("*.py"))
-    assert top == ["hera_gains", "hera_sym"] and modules == []
+    assert top == ["hera_gains", "hera_study", "hera_sym"] and modules == []

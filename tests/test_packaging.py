@@ -23,7 +23,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SOURCES = ["pyproject.toml", "README.md", "LICENSE", "hera_sym", "hera_gains", "tables"]
+SOURCES = ["pyproject.toml", "README.md", "LICENSE", "hera_sym", "hera_gains", "hera_study",
+           "tables"]
 ARGO_HERA = "hera[cli]==7.1.0"  # PyPI's hera (Argo Workflows' SDK): distribution, package, command
 SKIP = shutil.ignore_patterns("__pycache__", "*.pyc", ".*", "*.egg-info", "build")
 
@@ -88,14 +89,16 @@ def test_wheel_contains_the_bundled_dataset(installed):
                  "controller.toml"):
         assert data + name in names, name
     assert "hera_sym/bundled/scenarios/mission.toml" in names
+    assert "hera_sym/bundled/studies/hybridization.toml" in names
     assert "hera_sym/cli/main.py" in names and "hera_gains/cli.py" in names
     assert "hera_sym/export/fmu_c/fmi2_model_exchange.c" in names
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
-    assert top == {"hera_sym", "hera_gains"}  # no other top-level name (no hera, no tables)
+    assert top == {"hera_sym", "hera_gains", "hera_study"}  # no other (no hera, no tables)
     meta = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     points = zipfile.ZipFile(whl).read(meta).decode()
     assert "hera-sym = hera_sym.cli.main:main" in points
     assert "gains = hera_gains.cli:COMMAND" in points
+    assert "study = hera_study.cli:COMMAND" in points
 
 
 def test_installed_hera_sym_trim_json(installed):
@@ -115,6 +118,7 @@ def test_installed_import_reads_the_packaged_data(installed):
     code = """
 import json
 import hera_sym, hera_gains, hera_sym.cli.main
+from hera_study.definition import load_study
 from hera_sym.model.data import DEFAULT_DATASET
 from hera_sym.control.gain_schedule import load_gain_schedule
 from hera_sym.analysis.trim import trim
@@ -124,6 +128,7 @@ ts = load_gain_schedule()
 print(json.dumps({"modules": [hera_sym.__file__, hera_gains.__file__,
                               hera_sym.cli.main.__file__],
                   "dataset": str(DEFAULT_DATASET), "throttle": op.throttle,
+                  "study_designs": len(load_study(quick=True).designs),
                   "K_thetaP": float(ts("K_thetaP", 120.0, 5000.0))}))
 """
     res = json.loads(_run([env_dir / "bin" / "python", "-c", code], cwd=work,
@@ -133,6 +138,7 @@ print(json.dumps({"modules": [hera_sym.__file__, hera_gains.__file__,
         assert Path(path).resolve().as_posix().startswith(site), path  # not the repository
     assert res["dataset"].endswith("hera_sym/bundled/uera")
     assert 0.0 < res["throttle"] < 1.0 and res["K_thetaP"] > 0
+    assert res["study_designs"] == 3  # the shipped study file, read from the wheel
 
 
 def test_installed_hera_sim_reads_the_packaged_scenarios(installed):

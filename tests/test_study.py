@@ -73,7 +73,8 @@ def figures_by_index(res):
 # -- the study file ---------------------------------------------------------------------------
 @pytest.mark.parametrize("edit, expected", [
     (("electric_power_scale = {", "electric_power_scal = {"), "unknown key 'electric_power_scal'"),
-    (("low = 0.8, high = 1.4", "low = 0.8, high = 9.0"), "high: 9 - is outside"),
+    (("low = 0.8, high = 1.4", "low = 0.8, high = 1.6"), "fuel_hydrogen table's power axis"),
+    (("low = 20000.0", "low = 2000.0"), "low: 2000 kg is outside"),
     (("levels = [1.0, 1.3]", "levels = [1.3, 1.0]"), "not strictly increasing"),
     (("campaign_runs = 4", "campaign_runs = -1"), "[chain] campaign_runs"),
     (('gain_speeds_mps = "70:160:30"', 'gain_speeds_mps = "70:160"'), "gain_speeds_mps"),
@@ -194,7 +195,7 @@ def test_each_design_flies_its_own_tables_and_the_physics_moves_the_right_way(st
         doc = json.loads((ch.Path(recs[i]["tables"]) / "gains" / "records.json").read_text())
         assert doc["design_parameters"] == recs[i]["parameters"]
     # the gradient predicts the difference between the two designs to first order
-    g = [res["gradients"][i]["mission_objective"]["electric_power_scale"] for i in (0, 2)]
+    g = [res["gradients"][str(i)]["mission_objective"]["electric_power_scale"] for i in (0, 2)]
     slope = (more["mission_objective"] - base["mission_objective"]) / 0.3
     assert g[0] < 0.0 and g[1] < 0.0 and min(g) <= slope <= max(g)
 
