@@ -85,8 +85,8 @@ def _init_worker(dataset, single_thread_blas=False, parent=None):
 
 
 def _design_task(args):
-    i, v, h, m, vs, spec, p = args
-    return i, design_record(_AC, v, h, m, vs, spec, p)
+    i, v, h, m, vs, spec, p, start = args
+    return i, design_record(_AC, v, h, m, vs, spec, p, start)
 
 
 def _check_task(args):
@@ -193,7 +193,7 @@ def _progress_bar(progress, label, total):
 
 
 def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, jobs=2,
-                progress=False, params=None):
+                progress=False, params=None, start=None):
     """Design the inner-loop gains over the (speeds x altitudes) grid at ``mass``.
 
     Parameters
@@ -206,6 +206,10 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     progress : show a rich progress bar on stderr
     params : design parameters (``PARAMS`` order, SI; default the dataset's): the gains of
         that design (a design study's); the default mass then has its zero-fuel mass
+    start : optional ``start(speed, altitude) -> (K_thetaP, K_thetaI, K_thetaD)``: where each
+        point's pitch design starts (a design study starts from the dataset's own gain set:
+        a neighbouring design's optimum is near, and the optimizer needs about half the
+        evaluations); default the normalized start of :mod:`hera_gains.design`
 
     Returns
     -------
@@ -229,7 +233,8 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
         except EnvelopeError:
             vs[h] = math.nan  # the trim then decides alone
     nv, nh = len(speeds), len(altitudes)
-    tasks = [(i * nh + j, float(v), float(h), mass, vs[h], spec, p)
+    tasks = [(i * nh + j, float(v), float(h), mass, vs[h], spec, p,
+              None if start is None else tuple(float(g) for g in start(float(v), float(h))))
              for i, v in enumerate(speeds) for j, h in enumerate(altitudes)]
     records = _pool_map(_design_task, tasks, jobs, dataset, progress, "designing")
     status = np.array([r["status"] for r in records]).reshape(nv, nh)

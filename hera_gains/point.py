@@ -73,7 +73,7 @@ def level_trim(ac, speed, altitude, mass, p=None):
     return trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
 
 
-def design_record(ac, speed, altitude, mass, stall_speed, spec, p=None):
+def design_record(ac, speed, altitude, mass, stall_speed, spec, p=None, start=None):
     """Trim, envelope check, plant and design of one grid point: the point's record (dict).
 
     Parameters
@@ -83,6 +83,8 @@ def design_record(ac, speed, altitude, mass, stall_speed, spec, p=None):
     stall_speed : 1-g stall speed at (altitude, mass) [m/s] (NaN: unknown, the trim decides)
     spec : hera_gains.spec.DesignSpec
     p : design parameters (``PARAMS`` order; default the dataset's)
+    start : pitch gains (K_thetaP, K_thetaI, K_thetaD) to start the optimizer from (default:
+        :meth:`hera_gains.design.PitchProblem.start`, scaled by the elevator's power)
 
     Returns
     -------
@@ -110,7 +112,7 @@ def design_record(ac, speed, altitude, mass, stall_speed, spec, p=None):
                           f"{vmin:.2f} m/s (V_S {stall_speed:.2f} m/s at {altitude:g} m)")
         return rec
     t0 = time.perf_counter()
-    gains, info = design_point(plant, spec)
+    gains, info = design_point(plant, spec, start)
     check = verify(plant, gains, spec)
     brief = {k: v for k, v in check.items() if k != "closed_loop_poles"}
     rec["design"] = {"gains": gains.as_dict(), "cost": info["cost"],

@@ -52,7 +52,7 @@ from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.montecarlo import Runner, campaign_statistics, draw_sample, run_setup
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.gain_schedule import RECORDS_FILE as GAIN_RECORDS
-from hera_sym.control.gain_schedule import dataset_fingerprint
+from hera_sym.control.gain_schedule import dataset_fingerprint, load_gain_schedule
 from hera_sym.control.parameters import load_controller
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
@@ -66,7 +66,8 @@ from hera_sym.sim.scenarios import load_scenario
 from hera_sym.sim.simulator import simulator
 
 OWNER = "hera-sym study"  # the command that writes a design's envelope tables
-TABLES_VERSION = "1"  # bump when what the tables of a design hold changes
+TABLES_VERSION = "2"  # bump when what the tables of a design hold changes
+PITCH_GAINS = ("K_thetaP", "K_thetaI", "K_thetaD")
 MIN_TABLE_ALTITUDES = 4  # a cubic B-spline table needs four breakpoints
 
 
@@ -164,11 +165,26 @@ def design_tables(ac, dataset, p, chain, tables_dir):
         import scipy.optimize  # noqa: F401
 
         with threadpool_limits(limits=1, user_api="blas"):
-            result = design_grid(speeds, alts, dataset=dataset, jobs=1, params=p)
+            result = design_grid(speeds, alts, dataset=dataset, jobs=1, params=p,
+                                 start=dataset_gains_start(ac))
         write_all(result, gains)
         made = True
     summary = json.loads((gains / GAIN_RECORDS).read_text())["summary"]
     return env, gains, summary, made
+
+
+def dataset_gains_start(ac):
+    """Where a design's pitch gains start: the dataset's own gain set at (V [m/s], h [m]) (a
+    callable for :func:`hera_gains.grid.design_grid`), or None when the dataset has none."""
+    folder = Path(ac.dataset.path) / "gains"
+    if not (folder / GAIN_RECORDS).is_file():
+        return None
+    ts = load_gain_schedule(folder)
+
+    def start(speed, altitude):
+        return tuple(float(ts(n, speed, altitude)) for n in PITCH_GAINS)
+
+    return start
 
 
 def envelope_figures(ac, p, variables):

@@ -62,7 +62,7 @@ def study_results(study, records, optimum=None):
                         "figures": r.get("figures") or {}, "feasible": ok,
                         "violations": viol, "error": r.get("error"),
                         "failed_stage": r.get("failed_stage"),
-                        "wall_time_s": r.get("wall_time_s")})
+                        "wall_time_s": r.get("wall_time_s"), "stage_s": r.get("stage_s")})
         if r.get("error"):
             failed.append({"index": r["index"], "design": r["design"],
                            "stage": r.get("failed_stage"), "error": r["error"]})
