@@ -46,7 +46,19 @@ ENVELOPE = ("stall_speed_mps", "service_ceiling_m", "max_climb_rate_mps")
 PARETO = (("mission_fuel_kerosene_kg", "mission_fuel_h2_kg"), ("mission_co2_kg", "mission_time_s"))
 
 
-def label(name):
-    """``name [unit]`` for a table head or an axis."""
+OBJECTIVE_UNITS = {"fuel": "kg", "kerosene": "kg", "co2": "kg", "energy": "J", "cost": "currency",
+                   "time": "s"}
+
+
+def objective_unit(objective):
+    """The unit of a mission objective (``ci:N``: kg, fuel plus N kg per minute)."""
+    return OBJECTIVE_UNITS.get(objective, "kg")
+
+
+def label(name, objective=None):
+    """``name [unit]`` for a table head or an axis (``mission_objective`` in the unit of
+    ``objective`` when given)."""
     unit = FIGURES[name][0] if name in FIGURES else "-"
+    if name == "mission_objective" and objective is not None:
+        unit = objective_unit(objective)
     return f"{name} [{unit}]"

@@ -135,7 +135,7 @@ def contour_figure(study, results, path=None):
     ax = fig.subplots()
     z = np.array([_value(d, study.minimize) for d in ds])
     cs = ax.tricontourf(x, y, z, levels=12, cmap="viridis")
-    fig.colorbar(cs, ax=ax, label=label(study.minimize))
+    fig.colorbar(cs, ax=ax, label=label(study.minimize, study.chain["objective"]))
     for k, (name, (lo, hi)) in enumerate(study.constraints.items()):
         v = np.array([_value(d, name) for d in ds])
         ok = np.isfinite(v)
@@ -159,7 +159,7 @@ def contour_figure(study, results, path=None):
     ax.set_xlabel(a)
     ax.set_ylabel(b)
     ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{study.minimize} over the designs")
+    ax.set_title(f"{study.minimize} ({study.chain['objective']}) over the designs")
     return _save(fig, path)
 
 

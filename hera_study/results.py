@@ -39,14 +39,25 @@ def violations(record, constraints):
     return out
 
 
-def pareto_front(points):
+PARETO_TOLERANCE = 1e-6  # relative: values closer than this are equal (solver round-off)
+
+
+def pareto_front(points, rtol=PARETO_TOLERANCE):
     """Indices (into ``points``, an (n, 2) array, both minimized) of the non-dominated points,
-    sorted by the first coordinate."""
+    sorted by the first coordinate. Coordinates within ``rtol`` (relative to the coordinate's
+    largest magnitude) count as equal: the optimal missions' times all at the window's end
+    differ only by the solver's round-off, and such a "front" would be noise."""
     pts = np.asarray(points, float)
+    if pts.size == 0:
+        return []
+    tol = rtol * np.maximum(np.max(np.abs(pts), axis=0), 1e-300)
     keep = []
     for i, a in enumerate(pts):
-        dominated = np.any(np.all(pts <= a, axis=1) & np.any(pts < a, axis=1))
-        if not dominated:
+        better_eq = np.all(pts <= a + tol, axis=1)
+        better = np.any(pts < a - tol, axis=1)
+        same = np.all(np.abs(pts - a) <= tol, axis=1)
+        first_of_same = not np.any(same[:i])  # of equal points only the first is kept
+        if not np.any(better_eq & better) and first_of_same:
             keep.append(i)
     return sorted(keep, key=lambda i: (pts[i, 0], pts[i, 1]))
 

@@ -14,6 +14,7 @@ import sys
 import time
 
 import pytest
+from readme import assert_quoted
 
 from hera_study import chain as ch
 from hera_study import runner
@@ -118,6 +119,9 @@ def test_the_shipped_study_and_its_quick_form_load():
 def test_pareto_front_keeps_exactly_the_non_dominated_points():
     pts = [(1, 5), (2, 3), (3, 4), (4, 1), (2, 6), (5, 1)]
     assert pareto_front(pts) == [0, 1, 3]
+    # round-off is no trade-off: times equal to 1e-9 give one point, the least CO2
+    assert pareto_front([(900.0, 3600.0 + 4e-9), (380.0, 3600.0 + 7e-9),
+                         (500.0, 3600.0 + 6e-9)]) == [1]
 
 
 # -- exact gradients ----------------------------------------------------------------------------
@@ -287,6 +291,23 @@ def test_the_command_runs_the_shipped_quick_study_and_plots(tmp_path):
     for name in ("study_trade.png", "study_pareto.png"):
         assert (out / name).stat().st_size > 10_000
     assert all(k in FIGURES for d in doc["designs"] for k in d["figures"])
+    # the README's answer to "30 % more electric power", from this quick form
+    f = {d["design"]["electric_power_scale"]: d["figures"] for d in doc["designs"]}
+    low, base, more = f[0.7], f[1.0], f[1.3]
+
+    def fuel(x):
+        return x["mission_fuel_kerosene_kg"] + x["mission_fuel_h2_kg"]
+
+    assert_quoted(f"the optimal mission burns {fuel(more):.1f} kg instead of {fuel(base):.1f} kg "
+                  f"of fuel and {more['mission_co2_kg']:.1f} kg instead of "
+                  f"{base['mission_co2_kg']:.1f} kg of CO2, the service ceiling at MTOM rises "
+                  f"from {base['service_ceiling_m']:.0f} m to {more['service_ceiling_m']:.0f} m,"
+                  f" the stall speed stays {base['stall_speed_mps']:.2f} m/s")
+    assert f"{more['stall_speed_mps']:.2f}" == f"{base['stall_speed_mps']:.2f}"
+    assert min(x["campaign_speed_ratio_min"] for x in f.values()) > 1.14
+    assert_quoted(f"30 % less electric power costs {fuel(low):.1f} kg of fuel")
+    g = doc["gradients"]["1"]["mission_objective"]["electric_power_scale"]
+    assert_quoted(f"The gradient at the dataset's design, {g:.1f} kg per unit".replace("-", "−"))
 
 
 def test_bad_flags_are_one_line_errors(tmp_path):
