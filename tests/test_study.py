@@ -214,6 +214,34 @@ def test_the_results_files_hold_every_design(studied):
     assert doc["feasible"] == res["feasible"] and doc["best"]["index"] == 2
 
 
+def test_a_controller_variable_flies_each_controller_on_the_tables_it_shares(tmp_path):
+    """Two controller files, one aircraft: the second design finds the first's tables by their
+    key (nothing that depends on the aircraft is made again), its TECS flies the Table 2
+    mission differently, and the optimal mission (the aircraft's, not the controller's) is the
+    same."""
+    (tmp_path / "soft.toml").write_text('K_TP = { value = 0.6, unit = "-" }\n'
+                                        'K = { value = 0.03, unit = "1/s" }\n')
+    path = write_study(tmp_path, """
+name = "controllers"
+[variables]
+controller = { files = ["", "soft.toml"] }
+[chain]
+campaign_runs = 2
+gain_speeds_mps = "70:160:30"
+gain_altitudes_m = "0:8000:2000"
+""")
+    res = runner.run_study(load_study(path), tmp_path / "out", workers=1)
+    recs = runner.record_files.scan_records(tmp_path / "out" / runner.RECORDS_FILE,
+                                            runner.record_problem)[0]
+    assert [r["error"] for r in recs] == [None, None]
+    assert recs[0]["tables"] == recs[1]["tables"]
+    assert "tables" in recs[0]["stage_s"] and "tables_reused" in recs[1]["stage_s"]
+    assert recs[1]["controller"].endswith("soft.toml") and recs[0]["controller"] == ""
+    a, b = (d["figures"] for d in res["designs"])
+    assert abs(a["tecs_fuel_kerosene_kg"] - b["tecs_fuel_kerosene_kg"]) > 0.1
+    assert b["mission_objective"] == pytest.approx(a["mission_objective"], rel=1e-6)
+
+
 # -- execution ----------------------------------------------------------------------------------
 def _hera(*args):
     return subprocess.Popen([sys.executable, "-m", "hera_sym", "study", *args],
