@@ -32,7 +32,8 @@ COMMANDS = _shown_commands()
 
 def test_the_readme_shows_every_subcommand():
     shown = {shlex.split(c)[1] for c in COMMANDS}
-    assert shown == {"trim", "envelope", "gains", "sim", "fmu", "mc", "tune"}
+    assert shown == {"trim", "envelope", "gains", "sim", "fmu", "mc", "tune", "optimize",
+                     "study"}
 
 
 @pytest.mark.parametrize("line", COMMANDS)
