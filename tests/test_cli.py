@@ -167,16 +167,20 @@ def test_plot_suffix_checked_before_work(capsys):
 
 # -- the hera-sym console script: registry, limits, outputs, signals ---------------------------
 def test_hera_sym_registers_gains_one_way(capsys):
-    """``hera-sym`` has the model's commands and hera_gains' ``gains``, found through the
-    entry point: hera_sym's own table does not name it (it never imports hera_gains)."""
+    """``hera-sym`` has the model's commands, hera_gains' ``gains`` and hera_study's
+    ``study``, found through their entry points: hera_sym's own table names neither (it never
+    imports them)."""
     import hera_gains.cli
+    import hera_study.cli
     from hera_sym.cli.main import COMMANDS, load_command, registered_commands
     from hera_sym.cli.main import main as hera_main
 
-    assert "gains" not in COMMANDS
+    assert "gains" not in COMMANDS and "study" not in COMMANDS
     found = registered_commands()
-    assert {"trim", "envelope", "sim", "fmu", "mc", "tune", "optimize", "gains"} == set(found)
+    assert {"trim", "envelope", "sim", "fmu", "mc", "tune", "optimize", "gains",
+            "study"} == set(found)
     assert load_command(found["gains"]) is hera_gains.cli.COMMAND
+    assert load_command(found["study"]) is hera_study.cli.COMMAND
     with pytest.raises(SystemExit) as exc:
         hera_main(["--help"])
     assert exc.value.code == 0 and "gains" in capsys.readouterr().out
