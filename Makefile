@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint tables gains readme clean
+.PHONY: demo test bench lint tables gains blocks docs clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/python -m hera_sym.cli.demo --out out
 
 test: $(STAMP)
-	$(BIN)/ruff check hera_sym hera_gains tests benchmarks tables
+	$(BIN)/ruff check hera_sym hera_gains hera_study tests benchmarks tables docs
 	$(BIN)/python tables/generate_uera.py --check
 	$(BIN)/python -m pytest -q
 
@@ -25,14 +25,19 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check hera_sym hera_gains tests benchmarks tables
+	$(BIN)/ruff check hera_sym hera_gains hera_study tests benchmarks tables docs
 
-# the README's measured blocks: the behaviour table (shipped scenarios), Table 3 (shipped
+# the documentation's measured blocks: the behaviour table (shipped scenarios), Table 3 (shipped
 # campaign) and the shipped tuning with its validation (a test fails when one is stale)
-readme: $(STAMP)
-	$(BIN)/python -m hera_sym.sim.behaviour --write README.md
-	$(BIN)/python -m hera_sym.campaigns.report --write README.md
-	$(BIN)/python -m hera_sym.optimize.report --write README.md
+blocks: $(STAMP)
+	$(BIN)/python -m hera_sym.sim.behaviour --write docs/reference/controller.md
+	$(BIN)/python -m hera_sym.campaigns.report --write docs/guide/montecarlo.md
+	$(BIN)/python -m hera_sym.optimize.report --write docs/guide/tuning.md
+
+# the documentation site, built offline with warnings as errors (its examples run)
+docs: $(STAMP)
+	$(BIN)/pip install -q -e '.[test,docs]'
+	$(BIN)/python -m sphinx -q -W --keep-going -b html docs docs/_build/html
 
 # the committed data chain, in dependency order: dataset -> envelope tables -> gain tables.
 # No command writes into the repository unless told to: the folders are named here.

@@ -17,7 +17,7 @@ author = "the hera developers"
 copyright = "2026, the hera developers"  # noqa: A001 -- Sphinx's name
 extensions = ["myst_parser", "sphinx.ext.autodoc", "numpydoc", "sphinx.ext.mathjax",
               "hera_docs"]
-source_suffix = {".md": "markdown"}
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 exclude_patterns = ["_build", "_generated/*.py"]
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
@@ -28,4 +28,3 @@ autodoc_typehints = "none"
 html_theme = "furo"
 html_title = "hera"
 html_static_path = []
-suppress_warnings = ["myst.xref_missing"]

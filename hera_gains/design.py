@@ -110,10 +110,10 @@ def _step_zoh(a, b, c, t):
 class Margins:
     """Classical and disk margins of a loop transfer function.
 
-    phase_margin_deg (at the gain crossover with the smallest |PM|), crossover_radps,
+    phase_margin_deg (at the gain crossover with the smallest abs(PM)), crossover_radps,
     gain_margin_db: distance in dB from 0 dB at the phase crossover closest to it, in either
     direction (the crossover python-control reports; inf if none), gain_margin_upper: True
-    when that margin is a gain increase (|L| < 1 there), False for a gain reduction margin
+    when that margin is a gain increase (abs(L) < 1 there), False for a gain reduction margin
     of a conditionally stable loop, disk_margin (balanced, skew 0) [-],
     disk_gain_margin_db, disk_phase_margin_deg.
     """

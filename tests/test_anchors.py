@@ -146,7 +146,7 @@ def test_readme_lists_the_trim_json_keys_and_the_demo_figures(ac):
     import sys
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = (Path(__file__).resolve().parent.parent / "docs" / "guide" / "trim.md").read_text()
     para = readme[readme.index("The JSON object holds"):readme.index("An infeasible request")]
     listed = set(re.findall(r"[a-z_0-9]+", para))
     hera = Path(sys.executable).parent / "hera-sym"  # the installed command

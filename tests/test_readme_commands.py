@@ -1,23 +1,21 @@
-"""Every command line the README shows is one the command accepts: each ``hera-sym`` line of
-its shell blocks parses with the command's own parser (the flags exist, their values are
-valid), and the quick ones run and succeed."""
+"""Every command line the README and the documentation pages show is one the command accepts:
+each ``hera-sym`` line of their shell blocks parses with the command's own parser (the flags
+exist, their values are valid), and the quick ones run and succeed; their Python blocks run."""
 
 from __future__ import annotations
 
 import json
 import re
 import shlex
-from pathlib import Path
 
 import pytest
+from readme import DOCS, doc_pages
 
 from hera_sym.cli.main import build_parser, main
 
-README = Path(__file__).resolve().parent.parent / "README.md"
-
 
 def _shown_commands():
-    text = README.read_text(encoding="utf-8")
+    text = "\n".join(p.read_text(encoding="utf-8") for p in doc_pages())
     lines = []
     for block in re.findall(r"```sh\n(.*?)```", text, flags=re.S):
         for line in block.splitlines():
@@ -55,15 +53,19 @@ def test_the_readme_python_examples_run(tmp_path, monkeypatch):
     makes what it says it makes."""
     import numpy as np
 
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+    def python_blocks(path):
+        return re.findall(r"```python\n(.*?)```", path.read_text(encoding="utf-8"), flags=re.S)
+
+    start, fmu = DOCS / "getting-started.md", DOCS / "guide" / "fmu.md"
+    blocks = python_blocks(start) + python_blocks(fmu)
     assert len(blocks) == 3
     monkeypatch.chdir(tmp_path)
     ns = {"speeds": [100.0, 120.0], "altitudes": [1000.0, 3000.0]}
-    exec(compile(blocks[0] + blocks[1], str(README), "exec"), ns)  # noqa: S102 -- README code
+    exec(compile(blocks[0] + blocks[1], str(start), "exec"), ns)  # noqa: S102 -- the docs' code
     assert ns["res"].error == "" and ns["res2"].error == ""
     assert ns["res2"].setpoint("h_c").shape == ns["res2"].t.shape
     assert all(p.real < 0 for p in ns["poles"])
-    exec(compile(blocks[2], str(README), "exec"), ns)  # noqa: S102 -- the FMU block
+    exec(compile(blocks[2], str(fmu), "exec"), ns)  # noqa: S102 -- the FMU block
     assert (tmp_path / "hera_closed_loop.fmu").is_file()
     out, res = ns["out"], ns["res"]
     assert abs(out["h"][-1] - np.interp(out["time"][-1], res.t, res.y["h"])) < 50.0

@@ -1,12 +1,12 @@
-"""The README's measured blocks are the measured ones, digit for digit: the behaviour table
+"""The documentation's measured blocks are the measured ones, digit for digit: the behaviour table
 (:mod:`hera_sym.sim.behaviour`), Table 3 of the shipped 2900-run campaign
 (:mod:`hera_sym.campaigns.report`) and the shipped tuning with its validation on that
 campaign and its decoupling figures (:mod:`hera_sym.optimize.report`: a whole ``hera-sym
-tune`` and two campaigns, about 80 s); ``make readme`` rewrites them."""
+tune`` and two campaigns, about 80 s); ``make blocks`` rewrites them."""
 
 from __future__ import annotations
 
-from readme import README
+from readme import page_with
 
 from hera_sym.core.blocks import replace_block
 from hera_sym.sim.behaviour import MARKERS, behaviour_table
@@ -14,14 +14,14 @@ from hera_sym.sim.simulator import simulator
 
 
 def test_the_behaviour_table_in_the_readme_is_the_measured_one(ac):
-    text = README.read_text(encoding="utf-8")
+    text = page_with(MARKERS[0]).read_text(encoding="utf-8")
     assert text.count(MARKERS[0]) == 1 and text.count(MARKERS[1]) == 1
     table = behaviour_table(simulator(ac))
-    assert replace_block(text, table, MARKERS) == text, "the figures moved: run make readme"
+    assert replace_block(text, table, MARKERS) == text, "the figures moved: run make blocks"
 
 
 def test_a_moved_figure_would_fail(ac):
-    text = README.read_text(encoding="utf-8")
+    text = page_with(MARKERS[0]).read_text(encoding="utf-8")
     table = behaviour_table(simulator(ac))
     moved = table.replace("445 km", "446 km")
     assert moved != table and replace_block(text, moved, MARKERS) != text
@@ -30,10 +30,10 @@ def test_a_moved_figure_would_fail(ac):
 def test_table_3_in_the_readme_is_the_shipped_campaigns():
     from hera_sym.campaigns import report
 
-    text = README.read_text(encoding="utf-8")
+    text = page_with(report.MARKERS[0]).read_text(encoding="utf-8")
     block = report.shipped_table3(workers=2)  # the records are the same on any executor
     assert replace_block(text, block, report.MARKERS) == text, \
-        "Table 3 moved: run make readme"
+        "Table 3 moved: run make blocks"
 
 
 def test_the_tuning_blocks_in_the_readme_are_the_shipped_tunings():
@@ -41,11 +41,11 @@ def test_the_tuning_blocks_in_the_readme_are_the_shipped_tunings():
 
     from hera_sym.optimize import report
 
-    text = README.read_text(encoding="utf-8")
+    text = page_with(report.RESULT[0]).read_text(encoding="utf-8")
     result, validation, sentence = report.shipped_report(workers=2)
     moved = replace_block(replace_block(text, result, report.RESULT), validation,
                           report.VALIDATION)
-    assert moved == text, "the tuning or its validation moved: run make readme"
+    assert moved == text, "the tuning or its validation moved: run make blocks"
     assert_quoted(sentence)
 
 

@@ -9,7 +9,7 @@ Three variants (see :mod:`hera_sym.analysis.equilibrium`):
 Each returns an :class:`OperatingPoint`; an infeasible request raises
 :class:`~hera_sym.core.errors.TrimError` naming the violated limit (``stall``, ``thrust``,
 ``idle``, ``elevator``, ``mass``, ``data range``, ``request``) and by how much. Inputs are
-checked (finite, |gamma| <= :data:`GAMMA_LIMIT`) before any solver runs. A free-speed trim
+checked (finite, abs(gamma) <= :data:`GAMMA_LIMIT`) before any solver runs. A free-speed trim
 that the direct Newton solve misses is bracketed by a scan of the given-speed trim's throttle
 over the speeds between the stall and the data's speed range: a trim exists iff that curve
 reaches the requested throttle; the fastest (front-side) crossing is polished by Newton.
@@ -30,7 +30,7 @@ from hera_sym.model.plant import PARAMS
 from hera_sym.model.tables import out_of_range
 
 RESIDUAL_TOL = 1e-9  # largest accepted residual norm [m/s^2, rad/s^2]
-# largest |gamma| a trim request may ask for [rad]: no transport aircraft holds a steeper
+# largest abs(gamma) a trim request may ask for [rad]: no transport aircraft holds a steeper
 # steady flight path, and angles are not wrapped (360 deg is refused, not level flight)
 GAMMA_LIMIT = math.radians(45.0)
 SCAN_POINTS = 40  # speeds of the free-speed trim's bracketing scan [-]
@@ -427,7 +427,7 @@ def _raise_if_infeasible(ac, op):
 
 
 def _raise_if_gamma_out_of_reach(ac, v, altitude, mass, gamma, throttle, p, where):
-    """For a free-speed trim whose throttle curve could not be scanned (|gamma| so steep
+    """For a free-speed trim whose throttle curve could not be scanned (abs(gamma) so steep
     that no given-speed trim converges): the flight-path angles ``throttle`` gives over the
     speeds ``v``; raise if ``gamma`` lies outside them."""
     with np.errstate(all="ignore"):

@@ -16,11 +16,11 @@ One run
 Observed per run (:func:`observe`)
     ``speed_ratio_min`` (min of V/V_S over the run), ``speed_ratio_final`` (at the end),
     ``altitude_ratio_max`` (max h / h_final), ``settling_time_s`` (the earliest time after
-    which |h - h_final| <= max(f |h_final - h_0|, h_min) and |V - V_end| <= dV hold to the end,
-    V_end the speed at the end: the protection may hold the speed above a low command; NaN
-    when that time is less than ``settling_hold_s`` before the end), fuel used and the time
-    the protection was engaged (sigma_Vmin above the threshold), with the bands and the
-    threshold from the campaign's ``[observe]`` table.
+    which abs(h - h_final) <= max(f abs(h_final - h_0), h_min) and abs(V - V_end) <= dV hold
+    to the end, V_end the speed at the end: the protection may hold the speed above a low
+    command; NaN when that time is less than ``settling_hold_s`` before the end), fuel used
+    and the time the protection was engaged (sigma_Vmin above the threshold), with the bands
+    and the threshold from the campaign's ``[observe]`` table.
 
 Execution
     In process (one worker), a local process pool (default: one worker per core; each worker

@@ -7,17 +7,17 @@ CasADi SX/MX expressions alike (a float query returns a ``casadi.DM``; wrap it i
 
 Tables (dataset format, ``altitude [m]`` geometric, ``mass [kg]`` total):
 
-============== ================================== =======================================
-name           file                               value
-============== ================================== =======================================
-``V_S``        ``envelope_stall_speed.csv``       1-g stall speed [m/s] (aerodynamic: the
-                                                  thrust it needs is not limited)
-``V_min_level`` ``envelope_min_level_speed.csv``  least level speed with delta_T <= 1 [m/s]
-``V_max_thrust`` ``envelope_max_thrust_speed.csv`` thrust-limited max level speed [m/s]
-``V_y``        ``envelope_best_climb_speed.csv``  speed of the max rate of climb [m/s]
-``gamma_max``  ``envelope_gamma_max.csv``         full-throttle gamma [rad] over
-                                                  (h, V/V_S, m)
-============== ================================== =======================================
+================ =================================== =======================================
+name             file                                value
+================ =================================== =======================================
+``V_S``          ``envelope_stall_speed.csv``        1-g stall speed [m/s] (aerodynamic: the
+                                                     thrust it needs is not limited)
+``V_min_level``  ``envelope_min_level_speed.csv``    least level speed with delta_T <= 1 [m/s]
+``V_max_thrust`` ``envelope_max_thrust_speed.csv``   thrust-limited max level speed [m/s]
+``V_y``          ``envelope_best_climb_speed.csv``   speed of the max rate of climb [m/s]
+``gamma_max``    ``envelope_gamma_max.csv``          full-throttle gamma [rad] over
+                                                     (h, V/V_S, m)
+================ =================================== =======================================
 
 The operating limit V_MO (CAS) / M_MO is not tabulated: :func:`operating_speed` computes it
 from the atmosphere and the two numbers of ``aircraft.toml [limits]``.

@@ -1,7 +1,7 @@
 """Generated blocks of a text file (the README's measured tables): a block is everything from
 its start marker to its end marker, both included; a generator renders the block whole and
 :func:`replace_block` puts it in place, so a test can compare the file with the measured
-figures and ``make readme`` can rewrite them."""
+figures and ``make blocks`` can rewrite them."""
 
 from __future__ import annotations
 

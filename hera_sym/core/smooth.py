@@ -1,4 +1,4 @@
-"""Smooth (C-infinity) replacements for max, min, clip, switches and |x|.
+"""Smooth (C-infinity) replacements for max, min, clip, switches and abs(x).
 
 These are the only limiting operations used in the plant's table queries and in the closed
 loop: no ``if_else``, ``fmin``/``fmax``, ``fabs``, ``sign`` or comparisons. They accept floats
@@ -8,12 +8,13 @@ The ramp is a softplus, ``w log(1 + exp(x/w))``, written so that it cannot overf
 
     ramp(x, w) = x/2 + s/2 + w log1p(exp(-s/w)),   s = hypot(x, eps),  eps = EPS_FRACTION w
 
-For |x| >> eps, s = |x| and this *is* the softplus (``max(x, 0) + w log(1 + exp(-|x|/w))``);
-its derivative is the logistic function of x/w exactly, so the function is analytic: eps only
-keeps the derivative of s defined at x = 0 and never sets a length scale. Properties:
+For abs(x) >> eps, s = abs(x) and this *is* the softplus
+(``max(x, 0) + w log(1 + exp(-abs(x)/w))``); its derivative is the logistic function of x/w
+exactly, so the function is analytic: eps only keeps the derivative of s defined at x = 0 and
+never sets a length scale. Properties:
 
-* error against max(x, 0): ``w ln 2`` at x = 0, ``w exp(-|x|/w)`` in the tails (below
-  rounding once |x| > 37 w), plus ``eps^2/(4|x|)`` = 2.5e-13 w^2/|x| from eps, far below
+* error against max(x, 0): ``w ln 2`` at x = 0, ``w exp(-abs(x)/w)`` in the tails (below
+  rounding once abs(x) > 37 w), plus ``eps^2/(4abs(x))`` = 2.5e-13 w^2/abs(x) from eps, far below
   rounding of x;
 * monotone, convex, ramp(x) >= max(x, 0);
 * finite with correct derivatives for every finite x (``hypot`` does not overflow, the
@@ -21,7 +22,7 @@ keeps the derivative of s defined at x = 0 and never sets a length scale. Proper
   slope 0.
 
 ``smooth_clip`` is written in a form without cancellation, so it stays inside [lo, hi] even
-for |x| near the largest double; ``smooth_min``/``smooth_max`` are exact to rounding of their
+for abs(x) near the largest double; ``smooth_min``/``smooth_max`` are exact to rounding of their
 arguments' magnitude (``smooth_min(1e308, 5)`` is 0 within an ulp of 1e308, not 5).
 """
 
@@ -31,7 +32,7 @@ EPS_FRACTION = 1e-6  # eps / width of the inner hypot (see the module docstring)
 
 
 def _s(x, width):
-    """C-infinity |x| for the ramp: hypot(x, eps) (overflow-safe)."""
+    """C-infinity abs(x) for the ramp: hypot(x, eps) (overflow-safe)."""
     return ca.hypot(x, EPS_FRACTION * width)
 
 
@@ -43,7 +44,7 @@ def _tail(s, width):
 def ramp(x, width):
     """Smooth max(x, 0): a softplus of width ``width`` (same unit as x).
 
-    ``w ln 2`` at x = 0, ``w exp(-|x|/w)`` away from it (exact to rounding beyond 37 w);
+    ``w ln 2`` at x = 0, ``w exp(-abs(x)/w)`` away from it (exact to rounding beyond 37 w);
     finite with correct derivatives for any finite x.
     """
     s = _s(x, width)
@@ -52,13 +53,13 @@ def ramp(x, width):
 
 def smooth_max(a, b, width):
     """Smooth max(a, b) with transition width ``width`` (same unit as a and b); exceeds the
-    larger argument by ``w ln 2`` where a = b and by ``w exp(-|a - b|/w)`` elsewhere."""
+    larger argument by ``w ln 2`` where a = b and by ``w exp(-abs(a - b)/w)`` elsewhere."""
     return b + ramp(a - b, width)
 
 
 def smooth_min(a, b, width):
     """Smooth min(a, b) with transition width ``width``; lies ``w ln 2`` below where a = b
-    and ``w exp(-|a - b|/w)`` below the smaller argument elsewhere."""
+    and ``w exp(-abs(a - b)/w)`` below the smaller argument elsewhere."""
     return a - ramp(a - b, width)
 
 
@@ -66,7 +67,7 @@ def smooth_clip(x, lo, hi, width):
     """Smoothly clip x into the open interval (lo, hi); identity well inside it.
 
     Equal to ``lo + ramp(x - lo) - ramp(x - hi)``, evaluated without cancellation:
-    monotone, tends to lo for x -> -inf and to hi for x -> +inf (also at |x| = 1e308), and
+    monotone, tends to lo for x -> -inf and to hi for x -> +inf (also at abs(x) = 1e308), and
     exact to rounding of (hi - lo) once x is more than about 37 ``width`` inside; at an edge
     it reads ``w ln 2`` inside.
     """
@@ -87,7 +88,7 @@ def step(x, width):
 
 
 def smooth_abs(x, width):
-    """Smooth |x| = ramp(x) + ramp(-x): ``2 w ln 2`` at zero, ``2 w exp(-|x|/w)`` above |x|
+    """Smooth abs(x) = ramp(x) + ramp(-x): ``2 w ln 2`` at zero, ``2 w exp(-abs(x)/w)`` above abs(x)
     elsewhere (exact to rounding beyond about 37 ``width``)."""
     s = _s(x, width)
     return s + 2.0 * _tail(s, width)

@@ -48,6 +48,8 @@ _FUELS = {"kerosene_lhv_j_per_kg": (3e7, 6e7, "J/kg", 43.2e6),
           "kerosene_price_per_kg": (0.0, 1e3, "1/kg", 0.9),
           "hydrogen_price_per_kg": (0.0, 1e3, "1/kg", 6.0)}
 _SOLVER = {"intervals": (4, 400, "-", 40)}
+MISSION_SCHEMA = {"start": _START, "end": _END, "route": _ROUTE, "path": _PATH, "fuels": _FUELS,
+                  "solver": _SOLVER}  # table -> its keys (what the docs list)
 
 
 @dataclass(frozen=True)

@@ -125,8 +125,14 @@ class Scenario:
     hydrogen_kg: float | None = None
 
 
+# the keys of a scenario file, by table (the loader checks them; the docs list them)
+SCENARIO_KEYS = ("name", "description", "duration_s", "output_step_s", "initial", "phase",
+                 "schedule")
+INITIAL_KEYS = ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg", "hydrogen_kg")
 PHASE_KEYS = ("altitude_m", "speed_mps", "speed", "until", "duration_s",
               "altitude_tolerance_m", "speed_tolerance_mps", "hold_s")
+SCHEDULE_RANGES = {"time_s": (0.0, MAX_DURATION_S, "s"), "altitude_m": (-500.0, 15000.0, "m"),
+                   "speed_mps": (20.0, 300.0, "m/s"), "split": (0.0, 1.0, "-")}
 
 
 def _phase(path, i, raw):
@@ -190,12 +196,10 @@ def schedule_phases(times, altitudes, speeds, duration_s, output_step_s, splits=
 
 
 def _schedule(path, raw, duration, dt):
-    tf.check_keys(path, "[schedule]", raw, ("time_s", "altitude_m", "speed_mps", "split"),
+    tf.check_keys(path, "[schedule]", raw, tuple(SCHEDULE_RANGES),
                   ("time_s", "altitude_m", "speed_mps"))
-    ranges = {"time_s": (0.0, MAX_DURATION_S, "s"), "altitude_m": (-500.0, 15000.0, "m"),
-              "speed_mps": (20.0, 300.0, "m/s"), "split": (0.0, 1.0, "-")}
     series = {}
-    for key, (lo, hi, unit) in ranges.items():
+    for key, (lo, hi, unit) in SCHEDULE_RANGES.items():
         if key not in raw:
             continue
         vals = raw[key]
@@ -220,13 +224,11 @@ def load_scenario(name_or_path):
     """A :class:`Scenario` from a shipped name (``mission``) or a ``.toml`` path."""
     path = tf.resolve(name_or_path, SCENARIO_DIR, "scenario")
     raw = tf.read_toml(path, "scenario file")
-    tf.check_keys(path, "top level", raw, ("name", "description", "duration_s", "output_step_s",
-               "initial", "phase", "schedule"), ("duration_s", "initial"))
+    tf.check_keys(path, "top level", raw, SCENARIO_KEYS, ("duration_s", "initial"))
     if ("phase" in raw) == ("schedule" in raw):
         raise DataError(f"{path}: give either [[phase]] tables or a [schedule] of setpoints")
     ini = raw["initial"]
-    tf.check_keys(path, "[initial]", ini, ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg",
-               "hydrogen_kg"), ("speed_mps", "altitude_m"))
+    tf.check_keys(path, "[initial]", ini, INITIAL_KEYS, ("speed_mps", "altitude_m"))
     fuels = [k for k in ("kerosene_kg", "hydrogen_kg") if k in ini]
     if fuels and ("mass_kg" in ini or len(fuels) != 2):
         raise DataError(f"{path}: [initial]: give mass_kg, or kerosene_kg and hydrogen_kg "
