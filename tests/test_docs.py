@@ -18,6 +18,10 @@ LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of t
 REWRITTEN = {
     "See [the gains section](#gain-scheduling-hera-gains) below.":
         "The method, the target, the outputs and how to read a set are below.",
+    "the README's tuning blocks": "the documentation's tuning blocks",
+    "the README's Table 3 block": "the documentation's Table 3 block",
+    "the README's behaviour table": "the documentation's behaviour table",
+    "the README's generated blocks": "the documentation's generated blocks",
 }
 
 

@@ -1,6 +1,7 @@
-"""The README's Table 3 block: the shipped campaign's statistics beside the paper's, at the
-digits the README quotes (one source of truth; a test runs the campaign and compares, and
-``make blocks`` rewrites the block). Run as ``python -m hera_sym.campaigns.report``."""
+"""The documentation's Table 3 block (``docs/guide/montecarlo.md``): the shipped campaign's
+statistics beside the paper's, at the digits the page quotes (one source of truth; a test
+runs the campaign and compares, and ``make blocks`` rewrites the block). Run as
+``python -m hera_sym.campaigns.report``."""
 
 from __future__ import annotations
 
@@ -77,7 +78,7 @@ def shipped_table3(workers=None):
 
 
 def main(argv=None):
-    """Print the block, or with ``--write README`` rewrite the README's."""
+    """Print the block, or with ``--write README`` rewrite the page's."""
     return blocks_main("hera_sym.campaigns.report", lambda: [(shipped_table3(), MARKERS)], argv)
 
 

@@ -1,4 +1,4 @@
-"""Generated blocks of a text file (the README's measured tables): a block is everything from
+"""Generated blocks of a text file (the documentation's measured tables): a block is everything from
 its start marker to its end marker, both included; a generator renders the block whole and
 :func:`replace_block` puts it in place, so a test can compare the file with the measured
 figures and ``make blocks`` can rewrite them."""
@@ -41,7 +41,7 @@ def blocks_main(prog, make, argv=None):
     ``[(block, markers), ...]``; prints the blocks, or with ``--write FILE`` rewrites them in
     FILE. Returns the exit status."""
     ap = argparse.ArgumentParser(prog=f"python -m {prog}")
-    ap.add_argument("--write", metavar="README", help="rewrite the blocks in this file")
+    ap.add_argument("--write", metavar="PAGE", help="rewrite the blocks in this file")
     args = ap.parse_args(argv)
     blocks = make()
     for block, markers in blocks:

@@ -87,7 +87,7 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
 
 
 def comparison_table(summary):
-    """The three-way comparison as a Markdown table (the README's and the command's): the
+    """The three-way comparison as a Markdown table (the documentation's and the command's): the
     Table 2 profile flown by the TECS with the deck's split, the optimum with the deck's split
     and the optimum with the free split."""
     rows = [("Table 2 profile, TECS, deck split", summary["baseline"]),

@@ -1,7 +1,7 @@
-"""The README's tuning blocks: the shipped tuning's result, its validation on the Monte
-Carlo campaign and its decoupling figures, at the digits the README quotes (one source of
-truth; a test tunes, flies and compares, ``make blocks`` rewrites the blocks). Run as
-``python -m hera_sym.optimize.report``."""
+"""The documentation's tuning blocks (``docs/guide/tuning.md``): the shipped tuning's
+result, its validation on the Monte Carlo campaign and its decoupling figures, at the digits
+the page quotes (one source of truth; a test tunes, flies and compares, ``make blocks``
+rewrites the blocks). Run as ``python -m hera_sym.optimize.report``."""
 
 from __future__ import annotations
 
@@ -149,7 +149,7 @@ def _blocks():
 
 
 def main(argv=None):
-    """Print the blocks, or with ``--write README`` rewrite the README's (the decoupling
+    """Print the blocks, or with ``--write README`` rewrite the page's (the decoupling
     sentence is checked by a test, not rewritten)."""
     return blocks_main("hera_sym.optimize.report", _blocks, argv)
 

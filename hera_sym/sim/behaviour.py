@@ -1,9 +1,10 @@
-"""The behaviour figures of the shipped scenarios, as the README's table quotes them.
+"""The behaviour figures of the shipped scenarios, as the documentation's table quotes them
+(``docs/reference/controller.md``).
 
-One source of truth for the numbers the README states about the closed loop: each figure is
-computed here from a run of a shipped scenario and rounded to the digits it is quoted with;
-:func:`behaviour_table` renders the README's table and a test compares the README with it, so
-a change that moves a figure fails until the text moves too (``make blocks`` rewrites the
+One source of truth for the numbers the documentation states about the closed loop: each
+figure is computed here from a run of a shipped scenario and rounded to the digits it is
+quoted with; :func:`behaviour_table` renders the table and a test compares the page with it,
+so a change that moves a figure fails until the text moves too (``make blocks`` rewrites the
 table).
 """
 
@@ -90,7 +91,7 @@ def measured_text(name, f):
 
 
 def behaviour_table(sim, c=None):
-    """The README's behaviour table (Markdown, between :data:`MARKERS`) from runs of the
+    """The documentation's behaviour table (Markdown, between :data:`MARKERS`) from runs of the
     shipped scenarios on the simulator ``sim`` (controller ``c``: the dataset's)."""
     lines = [MARKERS[0], "| scenario | paper | measured |", "|---|---|---|"]
     for name, what, paper in ROWS:
@@ -103,7 +104,7 @@ def behaviour_table(sim, c=None):
 
 
 def main(argv=None):
-    """Print the table, or with ``--write README`` rewrite the README's block."""
+    """Print the table, or with ``--write README`` rewrite the page's block."""
     return blocks_main("hera_sym.sim.behaviour", lambda: [
         (behaviour_table(simulator(Aircraft.load())), MARKERS)], argv)
 
