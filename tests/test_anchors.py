@@ -139,7 +139,8 @@ def test_monte_carlo_box_and_ceilings(ac, m, vs, dt_vs, service, absolute):
 
 
 def test_readme_lists_the_trim_json_keys_and_the_demo_figures(ac):
-    """README claims: the `hera-sym trim --json` key list and the cruise line of the demo."""
+    """The documentation's claims: the `hera-sym trim --json` key list (the trim guide) and the
+    cruise line of the demo (getting started)."""
     import json
     import re
     import subprocess
@@ -158,7 +159,8 @@ def test_readme_lists_the_trim_json_keys_and_the_demo_figures(ac):
     # the demo's cruise line: 140 m/s, 6000 m at 26 000 kg
     op = trim(ac, speed=140.0, altitude=6000.0, mass=MASS)
     s = op.summary()
-    line = next(ln for ln in readme.splitlines() if re.match(r"\s+140\s+6000\s", ln))
+    start = (Path(__file__).resolve().parent.parent / "docs" / "getting-started.md").read_text()
+    line = next(ln for ln in start.splitlines() if re.match(r"\s+140\s+6000\s", ln))
     cells = line.split()
     assert float(cells[2]) == pytest.approx(s["alpha_deg"], abs=0.006)
     assert float(cells[4]) == pytest.approx(s["throttle"], abs=0.0006)
