@@ -22,6 +22,20 @@ REWRITTEN = {
     "the README's Table 3 block": "the documentation's Table 3 block",
     "the README's behaviour table": "the documentation's behaviour table",
     "the README's generated blocks": "the documentation's generated blocks",
+    # re-measured after the executors were shared with the design studies
+    """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
+earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker.""":
+    """Monte Carlo (`bench_mc`): the shipped 2900 runs took 15.8 s on two workers in an earlier
+session (14.3 s in another; target 20 s); on 2026-12-18, after the executors were factored out
+for the design studies (`hera_sym/campaigns/execution.py`), 21.1 and 21.1 s, against 22.7 and
+19.0 s for the code before that change in the same run, interleaved (600 runs: median 6.04 s
+against 5.86 s over six runs each): no change beyond this machine's spread, which that day put
+the target out of reach (20.1 s in `bench_mc`'s own run, where a run took 12.5 ms in process
+and 15.2 ms inside a pool worker; 8.7 and 10.3 ms in the earlier session).""",
+    """2-worker pool (14.3 s in an earlier run; target 20 s).""":
+    """2-worker pool (14.3 s in an earlier run; target 20 s; 21.1 s on a busier day, the code
+before the executors were shared with the design studies 19.0–22.7 s in the same run:
+Benchmarks).""",
 }
 
 
@@ -54,25 +68,28 @@ def test_the_readme_figure_is_byte_reproducible(tmp_path):
 
 
 def _sentences(text):
-    """The claims of a Markdown text: its prose and code lines (headings aside), flattened
-    and cut at sentence ends."""
-    body = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
-    return [s.strip() for s in re.split(r"(?<=[.;:])\s+", flat(body)) if len(s.strip()) > 3]
+    """The claims of a Markdown text: its prose and code lines (headings aside), flattened,
+    the rewrites of REWRITTEN applied, and cut at sentence ends."""
+    body = flat("\n".join(line for line in text.splitlines() if not line.startswith("#")))
+    for before, after in REWRITTEN.items():
+        body = body.replace(flat(before), flat(after))
+    body = body.replace("make readme", "make blocks")
+    return [s.strip() for s in re.split(r"(?<=[.;:])\s+", body) if len(s.strip()) > 3]
 
 
 def test_nothing_of_the_long_readme_is_lost():
     """Every sentence of the README before the move is on a page of the site (or the new
-    README), verbatim, but for the rewrites listed in REWRITTEN and the renamed ``make
-    blocks`` (which was ``make readme``)."""
+    README), verbatim, but for the rewrites listed in REWRITTEN (a figure re-measured since,
+    a link to a heading that moved) and the renamed ``make blocks`` (which was ``make
+    readme``): a claim changed on a page must be listed there, old and new."""
     try:
         old = subprocess.run(["git", "show", f"{LONG_README}:README.md"], cwd=ROOT,
                              capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError) as err:
         pytest.fail(f"the long README's commit {LONG_README} is not in this clone ({err})")
-    for before, after in REWRITTEN.items():
-        old = old.replace(before, after)
-    old = old.replace("make readme", "make blocks")
     now = " ".join(flat(p.read_text(encoding="utf-8")) for p in doc_pages())
+    for after in REWRITTEN.values():
+        assert flat(after) in now, after
     lost = [s for s in _sentences(old) if s not in now]
     assert lost == [], lost[:5]
 
