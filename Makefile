@@ -37,7 +37,7 @@ blocks: $(STAMP)
 # the documentation site, built offline with warnings as errors (its examples run)
 docs: $(STAMP)
 	$(BIN)/pip install -q -e '.[test,docs]'
-	$(BIN)/python -m sphinx -q -W --keep-going -b html docs docs/_build/html
+	$(BIN)/python -m sphinx -q -E -W --keep-going -b html docs docs/_build/html
 
 # the committed data chain, in dependency order: dataset -> envelope tables -> gain tables.
 # No command writes into the repository unless told to: the folders are named here.

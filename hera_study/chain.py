@@ -6,7 +6,8 @@ For a design (its design parameters ``p``, hydrogen share and controller file):
 2. **Envelope** at MTOM (:mod:`hera_sym.analysis.envelope`): V_S at sea level, the service
    ceiling, the best sea-level rate of climb, each with its exact gradient with respect to the
    design variables (the envelope NLP's ``lam_p``).
-3. **Tables of the design**: its envelope tables (:func:`write_envelope_tables` with ``p``)
+3. **Tables of the design**: its envelope tables (:func:`write_envelope_tables` with ``p``,
+   up to its absolute ceiling at MTOM)
    and its inner-loop gain tables (:func:`hera_gains.grid.design_grid` with ``p``, on the
    chain's grid at the design's default mass), each folder written whole under
    ``tables/<key>/``; ``key`` is a hash of what the tables depend on (the dataset, ``p``, the
@@ -30,6 +31,7 @@ the chain there and is recorded with its reason; the figures computed before it 
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import math
@@ -39,7 +41,6 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hera_gains.cli import parse_range
@@ -47,7 +48,7 @@ from hera_gains.export import write_all
 from hera_gains.grid import design_grid
 from hera_study.figures import ENVELOPE
 from hera_sym.analysis.envelope import ceilings, solve_boundary
-from hera_sym.analysis.envelope_tables import ALTITUDES, ENVELOPE_FILES, compute_envelope_tables
+from hera_sym.analysis.envelope_tables import ALTITUDES, write_envelope_tables
 from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.montecarlo import Runner, campaign_statistics, draw_sample, run_setup
 from hera_sym.control.closed_loop import closed_loop
@@ -57,7 +58,7 @@ from hera_sym.control.parameters import load_controller
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.outputs import MANIFEST, staged_folder
-from hera_sym.model.data import json_safe, write_table
+from hera_sym.model.data import json_safe
 from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_ocp import mission_nlp
@@ -136,39 +137,41 @@ def _complete(folder):
 def design_tables(ac, dataset, p, chain, tables_dir):
     """The design's envelope and gain table folders (made when missing, each written whole)
     and the gain set's summary (``records.json``). Returns ``(envelope_folder, gains_folder,
-    summary, made)``; ``made`` False when both were there already."""
+    summary, made)``; ``made`` False when both were there already. Two processes asking for
+    the same tables (designs that differ only in the hydrogen share or the controller) take
+    turns on a lock file: the second finds them made."""
     base = Path(tables_dir) / tables_key(dataset, p, chain)
     env, gains = base / "envelope", base / "gains"
+    base.parent.mkdir(parents=True, exist_ok=True)
     made = False
-    if not _complete(env):
-        # the tables' altitudes up to the design's absolute ceiling at MTOM: above it there is
-        # no level flight to tabulate (a low-powered design's ceiling is below the dataset's
-        # 10 km top)
-        top = ceilings(ac, ac.mtom, p)[1].value
-        alts = ALTITUDES[ALTITUDES <= top]
-        if alts.size < MIN_TABLE_ALTITUDES:
-            raise HeraError(f"the absolute ceiling at MTOM, {top:.0f} m, leaves fewer than "
-                            f"{MIN_TABLE_ALTITUDES} altitudes of the envelope tables")
-        data = compute_envelope_tables(ac, altitudes=alts, p=p)
-        with staged_folder(env, OWNER) as tmp:
-            for name, (fname, spec, value) in ENVELOPE_FILES.items():
-                axes, values = data[name]
-                write_table(tmp / fname, spec, value, axes, values)
-        made = True
-    if not _complete(gains):
-        speeds = parse_range(chain["gain_speeds_mps"], "[chain] gain_speeds_mps", True)
-        alts = parse_range(chain["gain_altitudes_m"], "[chain] gain_altitudes_m")
-        # one BLAS thread: the designs of a study run side by side on the cores (two
-        # processes each with a two-thread BLAS oversubscribe them, as in hera_gains.grid)
-        import control  # noqa: F401 -- loaded before the limit (it reaches loaded BLAS only)
-        import scipy.linalg  # noqa: F401
-        import scipy.optimize  # noqa: F401
+    with open(base.with_suffix(".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not _complete(env):
+            # the tables' altitudes up to the design's absolute ceiling at MTOM: above it
+            # there is no level flight to tabulate (a low-powered design's ceiling is below
+            # the dataset's 10 km top)
+            top = ceilings(ac, ac.mtom, p)[1].value
+            alts = ALTITUDES[ALTITUDES <= top]
+            if alts.size < MIN_TABLE_ALTITUDES:
+                raise HeraError(f"the absolute ceiling at MTOM, {top:.0f} m, leaves fewer "
+                                f"than {MIN_TABLE_ALTITUDES} altitudes of the envelope tables")
+            with staged_folder(env, OWNER) as tmp:
+                write_envelope_tables(ac, tmp, p=p, altitudes=alts)
+            made = True
+        if not _complete(gains):
+            speeds = parse_range(chain["gain_speeds_mps"], "[chain] gain_speeds_mps", True)
+            alts = parse_range(chain["gain_altitudes_m"], "[chain] gain_altitudes_m")
+            import control  # noqa: F401 -- loaded before the limit (it reaches loaded BLAS)
+            import scipy.linalg  # noqa: F401
+            import scipy.optimize  # noqa: F401
 
-        with threadpool_limits(limits=1, user_api="blas"):
-            result = design_grid(speeds, alts, dataset=dataset, jobs=1, params=p,
-                                 start=dataset_gains_start(ac))
-        write_all(result, gains)
-        made = True
+            # one BLAS thread: the designs of a study run side by side on the cores (two
+            # processes each with a two-thread BLAS oversubscribe them, as in hera_gains.grid)
+            with threadpool_limits(limits=1, user_api="blas"):
+                result = design_grid(speeds, alts, dataset=dataset, jobs=1, params=p,
+                                     start=dataset_gains_start(ac))
+            write_all(result, gains)
+            made = True
     summary = json.loads((gains / GAIN_RECORDS).read_text())["summary"]
     return env, gains, summary, made
 
@@ -350,9 +353,3 @@ def campaign_figures(dataset, chain, c, p, env, gains):
 def _first_line(err, n=300):
     text = str(err)
     return text.splitlines()[0][:n] if text else type(err).__name__
-
-
-def figure_vector(record, names):
-    """The figures ``names`` of a record as floats (NaN where missing)."""
-    f = record.get("figures") or {}
-    return np.array([np.nan if f.get(n) is None else float(f[n]) for n in names])

@@ -2,11 +2,12 @@
 the whole chain with its own envelope and gain tables (registered in the entry-point group
 ``hera_sym.commands``; the work is :func:`hera_study.runner.run_study`).
 
-Output folder (``--out``, default ``./hera_study/<study>``): ``designs.jsonl`` (one record per
-finished design, appended and flushed), ``study.json`` (the definition and its fingerprint,
-checked by ``--resume``), ``tables/<key>/{envelope,gains}`` (each design's tables, each folder
-written whole), ``designs.csv`` and ``study_results.json`` (written whole at the end) and with
-``--plot`` the figures ``study_trade.png``, ``study_pareto.png``, ``study_contours.png``.
+Output folder (``--out``, default ``./hera_studies/<study>``, ``<study>-quick`` with
+``--quick``): ``designs.jsonl`` (one record per finished design, appended and flushed),
+``study.json`` (the definition and its fingerprint, checked by ``--resume``),
+``tables/<key>/{envelope,gains}`` (each design's tables, each folder written whole),
+``designs.csv`` and ``study_results.json`` (written whole at the end) and with ``--plot``
+the figures ``study_trade.png``, ``study_pareto.png``, ``study_contours.png``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from hera_sym.cli.progress import progress_bar
 from hera_sym.model.plant import Aircraft
 
 HELP = "design study: each design's envelope, tables, optimal and TECS-flown missions"
-STUDY_DIR = "hera_study"  # default output folder under the current directory
+# default output folder under the current directory: not "hera_study", the package's own
+# folder name in a clone (a study run from the repository's root would write into it)
+STUDY_DIR = "hera_studies"
 
 
 def add_arguments(sp):
@@ -38,7 +41,8 @@ def add_arguments(sp):
                     help="run on a Dask distributed cluster (the extra hera-sym[mc]; the "
                          "workers need hera and --out at the same path)")
     sp.add_argument("--out", default=None, metavar="DIR",
-                    help=f"output folder (default ./{STUDY_DIR}/<study>)")
+                    help=f"output folder (default ./{STUDY_DIR}/<study>, <study>-quick with "
+                         "--quick)")
     sp.add_argument("--resume", action="store_true",
                     help="continue the study recorded in --out: run only the missing designs")
     sp.add_argument("--quick", action="store_true",
@@ -57,7 +61,11 @@ def run(args):
         raise UsageError(f"--scheduler {args.scheduler}: expected an address such as "
                          "tcp://HOST:PORT")
     study = load_study(args.study, quick=args.quick, ac=Aircraft.load(args.dataset))
-    out = Path(args.out) if args.out else Path(STUDY_DIR) / study.name
+    if args.optimize and not study.continuous:
+        raise UsageError(f"--optimize: {study.path} has no continuous design variable to "
+                         "move (a controller file is not one)")
+    name = f"{study.name}-quick" if args.quick else study.name
+    out = Path(args.out) if args.out else Path(STUDY_DIR) / name
     check_writable(out, f"--out {out}")
     progress, stop = None, None
     if not args.no_progress and sys.stderr.isatty():

@@ -7,7 +7,7 @@ file and the key)::
     name = "hybridization"
     seed = 2026                       # the space-filling designs' seed
     [variables]                       # the design variables and their ranges
-    electric_power_scale = { low = 0.7, high = 1.6, levels = [0.7, 1.0, 1.3, 1.6] }
+    electric_power_scale = { low = 0.7, high = 1.5, levels = [0.7, 1.0, 1.3, 1.5] }
     thermal_power_scale = { low = 0.8, high = 1.2, levels = 3 }
     [fixed]                           # design parameters held at other values than the data's
     [sample]
@@ -195,19 +195,42 @@ DATA_LIMITS = {"electric_power_scale": ("P_EM_max", "fuel_hydrogen"),
 
 def data_limit(ac, name):
     """The largest ``name`` (a power scale) whose rated power stays within the fuel-flow
-    table's power axis: ``(limit, text)`` naming the tables."""
+    table's power axis (the thermal power with the idle power to on-board systems, which the
+    engine delivers on top): ``(limit, text)`` naming the tables."""
     power, fuel = DATA_LIMITS[name]
     top = float(np.max(ac.dataset.tables[power].values))
     axis = float(ac.dataset.tables[fuel].ranges[0][1])
-    return axis / top, (f"{power} up to {top:.4g} W x the scale leaves the {fuel} table's power "
-                        f"axis (up to {axis:.4g} W) above {axis / top:.4g}")
+    extra = ac.const["propulsion"]["thermal_idle_power"] if name == "thermal_power_scale" \
+        else 0.0
+    limit = (axis - extra) / top
+    return limit, (f"{power} up to {top:.4g} W x the scale"
+                   + (f" + {extra:.4g} W idle power" if extra else "")
+                   + f" leaves the {fuel} table's power axis (up to {axis:.4g} W) above "
+                     f"{limit:.4g}")
 
 
-def admissible_ranges(ac):
+def _check_power(path, ac, variables, fixed):
+    """Refuse a design box whose largest shaft power leaves the thrust table's power axis
+    (both power scales at their highest)."""
+    prop = ac.const["propulsion"]
+    top = {n: float(np.max(ac.dataset.tables[t].values)) for n, (t, _) in DATA_LIMITS.items()}
+    hi = {}
+    for n in DATA_LIMITS:
+        var = next((v for v in variables if v.name == n), None)
+        hi[n] = var.high if var is not None else fixed.get(n, 1.0)
+    shaft = prop["gearbox_efficiency"] * sum(hi[n] * top[n] for n in DATA_LIMITS)
+    axis = float(ac.dataset.tables["thrust"].ranges[1][1])
+    if shaft > axis:
+        raise DataError(f"{path}: [variables]: the power scales at their highest give "
+                        f"{shaft:.4g} W of shaft power per unit, beyond the thrust table's "
+                        f"axis ({axis:.4g} W)")
+
+
+def admissible_ranges(ac, mission=None):
     """name -> (low, high, unit) of every continuous design variable on the aircraft ``ac``:
     the design parameters' admissible ranges (the power scales' tops where the fuel-flow
-    tables end, :func:`data_limit`; ``"<name>:why"`` says why) and [0, 1] for the hydrogen
-    share."""
+    tables end, :func:`data_limit`; ``"<name>:why"`` says why) and the hydrogen shares of the
+    ``mission``'s fuel load that both tanks hold ([0, 1] without a mission)."""
     out = {s.name: (s.lower, s.upper, s.unit) for s in ac.params}
     for name in DATA_LIMITS:
         lo, hi, unit = out[name]
@@ -216,6 +239,16 @@ def admissible_ranges(ac):
             out[name] = (lo, top, unit)
             out[f"{name}:why"] = why
     out["hydrogen_share"] = (0.0, 1.0, "-")
+    if mission is not None:
+        m = ac.const["mass"]
+        total = mission.start["kerosene_kg"] + mission.start["hydrogen_kg"]
+        lo = max(0.0, 1.0 - m["kerosene_capacity"] / total)
+        hi = min(1.0, m["hydrogen_capacity"] / total)
+        out["hydrogen_share"] = (lo, hi, "-")
+        if hi < 1.0:
+            out["hydrogen_share:why"] = (f"the hydrogen tank holds {m['hydrogen_capacity']:g} "
+                                         f"kg of the mission's {total:g} kg of fuel: a share "
+                                         f"above {hi:.4g}")
     return out
 
 
@@ -248,12 +281,14 @@ def load_study(name_or_path=None, quick=False, ac=None):
     path = tf.resolve(name_or_path, STUDY_DIR, "study")
     raw = tf.read_toml(path, "study file")
     tf.check_keys(path, "top level", raw, TOP_KEYS, ("variables",))
+    if "quick" in raw:  # checked whether or not it is used
+        tf.check_keys(path, "[quick]", raw["quick"], TOP_KEYS[2:-1])
     if quick:
         if "quick" not in raw:
             raise DataError(f"{path}: --quick: the study has no [quick] table")
-        tf.check_keys(path, "[quick]", raw["quick"], TOP_KEYS[2:-1])
         raw = _merge({k: v for k, v in raw.items() if k != "quick"}, raw["quick"])
-    ranges = admissible_ranges(ac)
+    chain = _chain(path, raw.get("chain", {}))
+    ranges = admissible_ranges(ac, load_mission(chain["mission"]))
     tf.check_keys(path, "[variables]", raw["variables"], VARIABLE_NAMES)
     if not raw["variables"]:
         raise DataError(f"{path}: [variables]: no design variable")
@@ -275,12 +310,13 @@ def load_study(name_or_path=None, quick=False, ac=None):
         raise DataError(f"{path}: [variables.controller]: a categorical variable needs "
                         "[sample] kind = 'grid'")
     seed = tf.check_number(path, "seed", raw.get("seed", 0), 0, 2**63 - 1, "", integer=True)
-    designs = sample_designs(variables, kind, points, seed)
-    if len(designs) > MAX_DESIGNS:
-        raise DataError(f"{path}: [variables]: the grid has {len(designs)} designs, at most "
+    size = math.prod(len(v.levels) for v in variables)
+    if kind == "grid" and size > MAX_DESIGNS:  # counted before any design is made
+        raise DataError(f"{path}: [variables]: the grid has {size} designs, at most "
                         f"{MAX_DESIGNS}")
-    chain = _chain(path, raw.get("chain", {}))
-    constraints = _constraints(path, raw.get("constraints", {}))
+    _check_power(path, ac, variables, fixed)
+    designs = sample_designs(variables, kind, points, seed)
+    constraints = _constraints(path, raw.get("constraints", {}), chain)
     opt = raw.get("optimize", {})
     tf.check_keys(path, "[optimize]", opt, ("minimize",))
     minimize = tf.check_choice(path, "[optimize] minimize",
@@ -299,6 +335,9 @@ def _chain(path, raw):
               "gain_altitudes_m", "objective"):
         tf.check_text(path, f"[chain] {k}", c[k])
     c["objective"] = check_objective(f"{path}: [chain] objective", c["objective"])
+    for k in ("mission", "scenario", "campaign"):  # a file is relative to the study file
+        if c[k].endswith(".toml"):
+            c[k] = str((Path(path).parent / c[k]).resolve())
     try:
         load_mission(c["mission"])
         load_scenario(c["scenario"])
@@ -320,11 +359,14 @@ def _chain(path, raw):
     return c
 
 
-def _constraints(path, raw):
+def _constraints(path, raw, chain):
     tf.check_keys(path, "[constraints]", raw, tuple(FIGURES))
     out = {}
     for name, bound in raw.items():
         where = f"[constraints] {name}"
+        if name.startswith("campaign_") and chain["campaign_runs"] == 0:
+            raise DataError(f"{path}: {where}: [chain] campaign_runs = 0 runs no campaign, "
+                            "so no design could meet it")
         tf.check_keys(path, where, bound, ("min", "max"))
         if not bound:
             raise DataError(f"{path}: {where}: expected min or max")

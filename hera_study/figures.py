@@ -9,6 +9,8 @@ stall-protection Monte Carlo's, flown by the design's closed loop.
 
 from __future__ import annotations
 
+from hera_sym.model.plant import PARAMS
+
 FIGURES = {
     # the flight envelope at MTOM (envelope NLP; exact gradients from its lam_p)
     "stall_speed_mps": ("m/s", "1-g stall speed V_S at sea level, MTOM"),
@@ -62,3 +64,8 @@ def label(name, objective=None):
     if name == "mission_objective" and objective is not None:
         unit = objective_unit(objective)
     return f"{name} [{unit}]"
+
+
+def variable_unit(name):
+    """The unit of a design variable (a design parameter's, ``-`` for the others)."""
+    return dict(zip(PARAMS.names, PARAMS.units, strict=True)).get(name, "-")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_study.figures import PARETO, label
+from hera_study.figures import PARETO, label, variable_unit
 from hera_sym.core.outputs import staged_file
 from hera_sym.plots.envelope import new_figure
 
@@ -47,9 +47,12 @@ def _value(d, name):
 
 
 def trade_figure(study, results, path=None):
-    """The trade figure (module docstring); returns the Figure."""
+    """The trade figure (module docstring); returns the Figure, or None for a study without
+    a continuous variable."""
     cont = study.continuous
-    x_name = cont[0] if cont else study.variables[0].name
+    if not cont:  # a study of controller files alone: nothing to draw against
+        return None
+    x_name = cont[0]
     y_var = cont[1] if len(cont) > 1 else None
     fig = new_figure(figsize=(13, 7.5), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
@@ -75,7 +78,7 @@ def trade_figure(study, results, path=None):
             for b in lim:
                 if b is not None:
                     ax.axhline(b, ls="--", color="r", lw=1)
-        ax.set_xlabel(label(x_name).replace("[?]", "[-]"))
+        ax.set_xlabel(f"{x_name} [{variable_unit(x_name)}]")
         ax.set_ylabel(TRADE_LABELS.get(name, label(name)))
         ax.grid(alpha=0.3)
     opt = results.get("optimum")

@@ -11,11 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_study.figures import FIGURES, PARETO, label
+from hera_study.figures import FIGURES, PARETO, label, variable_unit
 from hera_study.plots import draw_all
 from hera_sym.core.outputs import write_text_whole
 from hera_sym.model.data import json_safe
-from hera_sym.model.plant import PARAMS
 
 TABLE_FILE = "designs.csv"  # every design (sorted by index), written whole at the end
 SUMMARY_FILE = "study_results.json"  # the command's JSON, written whole at the end
@@ -103,8 +102,9 @@ def designs_csv(study, results):
     """Every design as one CSV row (header ``name [unit]``), sorted by index."""
     var_cols = [v.name for v in study.variables]
     fig_cols = list(FIGURES)
-    head = (["index [-]"] + [f"{n} [{_unit(n)}]" for n in var_cols]
-            + [label(n) for n in fig_cols] + ["feasible [-]", "error [-]"])
+    head = (["index [-]"] + [f"{n} [{variable_unit(n)}]" for n in var_cols]
+            + [label(n, study.chain["objective"]) for n in fig_cols]
+            + ["feasible [-]", "error [-]"])
     lines = [",".join(head)]
     for d in results["designs"]:
         row = [str(d["index"])]
@@ -120,19 +120,19 @@ def designs_csv(study, results):
     return "\n".join(lines) + "\n"
 
 
-def _unit(name):
-    """The unit of a design variable."""
-    return dict(zip(PARAMS.names, PARAMS.units, strict=True)).get(name, "-")
-
-
 def write_results(results, records, out, study, plot=False):
     """Write ``designs.csv``, ``study_results.json`` and, with ``plot``, the figures into
     ``out`` (each file whole); returns the paths written."""
     out = Path(out)
     paths = [out / TABLE_FILE, out / SUMMARY_FILE]
-    write_text_whole(paths[0], designs_csv(study, results))
+
+    def write():
+        write_text_whole(paths[0], designs_csv(study, results))
+        write_text_whole(paths[1], json.dumps(json_safe({**results, "files": [
+            str(p) for p in paths]}), indent=1) + "\n")
+
+    write()  # the table and the JSON first: a figure that fails loses neither
     if plot:
         paths += draw_all(study, results, out)
-    write_text_whole(paths[1], json.dumps(json_safe({**results, "files": [
-        str(p) for p in paths]}), indent=1) + "\n")
+        write()
     return [str(p) for p in paths]

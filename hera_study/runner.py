@@ -8,29 +8,42 @@ folder and flushed; ``study.json`` holds the study's definition and fingerprint.
 chain fails is recorded with its reason and never stops the study. ``resume=True`` runs only
 the designs without a record (a line cut by a kill is dropped; a design's tables finished
 before the kill are reused, see :mod:`hera_study.chain`). The results are always computed from
-the records read back from the file, sorted by design index, so they are the same bit for bit
-however the designs were executed or interrupted.
+the records read back from the file, sorted by design index, so every design's figures and
+gradients (and ``designs.csv``) are the same bit for bit however the designs were executed or
+interrupted; the wall times and which design made a shared table set are not.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import math
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
+
+from threadpoolctl import threadpool_limits
 
 from hera_study import chain as ch
 from hera_study.definition import StudyError
 from hera_study.optimizer import optimize_study
 from hera_study.results import study_results, write_results
 from hera_sym.campaigns import records as record_files
+from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.execution import default_workers, execute
 from hera_sym.control.gain_schedule import dataset_fingerprint
+from hera_sym.core import toml_files as tf
+from hera_sym.core.errors import HeraError
+from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.outputs import folder_lock, write_text_whole
 from hera_sym.model.data import json_safe
+from hera_sym.model.plant import Aircraft
+from hera_sym.optimize.missions import load_mission
+from hera_sym.sim.scenarios import SCENARIO_DIR
 
+_RUN_LOCK = threading.Lock()
 RECORDS_FILE = "designs.jsonl"  # one JSON object per finished design, appended
 STUDY_FILE = "study.json"  # the study's definition and fingerprint
 TABLES_DIR = "tables"  # the designs' envelope and gain tables, one folder per table set
@@ -48,7 +61,11 @@ class StudyJob:
         ch.prepare(self.setup)
 
     def run(self, design):
-        return ch.evaluate(self.setup, design)
+        # one design at a time per process (a threaded Dask worker shares the simulators and
+        # the optimizer's NLP between its threads), each on one BLAS thread (so the pool, Dask
+        # and one process compute alike, and two designs do not oversubscribe the cores)
+        with _RUN_LOCK, threadpool_limits(limits=1, user_api="blas"):
+            return ch.evaluate(self.setup, design)
 
     def failed(self, design, message):
         return json_safe({"index": design["index"],
@@ -76,20 +93,46 @@ def record_problem(rec):
     err = rec.get("error")
     if err is not None and not isinstance(err, str):
         return "error is not text"
+    if rec.get("failed_stage") == "executor":  # the executor lost it: not the design's fault
+        return "lost by the executor (run again on resume)"
     return None
 
 
+def _files_sha256(paths):
+    """SHA-256 of the files ``paths`` (each name and its bytes, in order)."""
+    h = hashlib.sha256()
+    for p in paths:
+        h.update(str(p).encode() + b"\0" + Path(p).read_bytes())
+    return h.hexdigest()
+
+
 def fingerprint(study, dataset):
-    """Identity of a study's designs and figures (hex digest)."""
+    """Identity of a study's designs and figures (hex digest): the study's definition, every
+    file of the dataset folder (the aircraft, its tables, its envelope and gain tables, its
+    controller defaults), the mission, scenario and campaign the chain runs, the controller
+    files named, and the code's version. A resume refuses records made with any of them
+    different."""
+    chain = study.chain
+    ac_folder = Path(Aircraft.load(dataset).dataset.path)
+    data_files = sorted(p for p in ac_folder.rglob("*") if p.is_file())
+    controllers = sorted({chain["controller"], *(lv for v in study.variables
+                                                 if not v.continuous for lv in v.levels)}
+                         - {""})
     ident = {"study": study.definition(), "dataset": dataset_fingerprint(dataset),
-             "tables": ch.TABLES_VERSION}
+             "dataset_files": _files_sha256(data_files),
+             "mission": asdict(load_mission(chain["mission"])),
+             "scenario": _files_sha256([tf.resolve(chain["scenario"], SCENARIO_DIR,
+                                                   "scenario")]),
+             "campaign": load_campaign(chain["campaign"]).definition(),
+             "controllers": _files_sha256(controllers),
+             "version": importlib.metadata.version("hera-sym"), "tables": ch.TABLES_VERSION}
     return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
 
 
 def study_setup(study, out, dataset=None):
     """The :class:`hera_study.chain.StudySetup` of ``study`` writing its tables under
     ``out``."""
-    return ch.StudySetup(dataset=None if dataset is None else str(dataset),
+    return ch.StudySetup(dataset=None if dataset is None else str(Path(dataset).resolve()),
                          tables_dir=str(Path(out).resolve() / TABLES_DIR),
                          chain=tuple(sorted(study.chain.items())),
                          fixed=tuple(sorted(study.fixed.items())),
@@ -113,18 +156,27 @@ def run_study(study, out, workers=None, scheduler=None, resume=False, dataset=No
     with folder_lock(out, "study", "--out"):  # two studies never mix their records
         records, executed, dropped = _run_locked(study, out, workers, scheduler, resume,
                                                  dataset, progress)
-        setup = study_setup(study, out, dataset)
-        optimum = None
+        n_workers = None if scheduler else (workers or default_workers())
+
+        def results(optimum):
+            res = study_results(study, records, optimum)
+            res["executed"], res["dropped_records"] = executed, dropped
+            res["wall_time_s"] = time.perf_counter() - t0
+            res["executor"] = "dask" if scheduler else (
+                "local" if n_workers > 1 and executed > 1 else "in-process")
+            res["workers"] = n_workers
+            res["out"] = str(out)
+            res["files"] = write_results(res, records, out, study, plot)
+            return res
+
+        res = results(None)  # the designs' results are written before any optimization
         if optimize:
-            optimum = optimize_study(study, setup, records)
-        res = study_results(study, records, optimum)
-        res["executed"], res["dropped_records"] = executed, dropped
-        res["wall_time_s"] = time.perf_counter() - t0
-        res["executor"] = "dask" if scheduler else (
-            "local" if (workers or default_workers()) > 1 else "in-process")
-        res["workers"] = None if scheduler else (workers or default_workers())
-        res["out"] = str(out)
-        res["files"] = write_results(res, records, out, study, plot)
+            try:
+                optimum = optimize_study(study, study_setup(study, out, dataset), records)
+            except HeraError as err:  # the designs' results stay written; say why
+                raise_pending()
+                optimum = {"error": str(err).splitlines()[0]}
+            res = results(optimum)
     return res
 
 
@@ -155,7 +207,8 @@ def _run_locked(study, out, workers, scheduler, resume, dataset, progress):
             if progress:
                 progress(count[0], n)
 
-        execute(job, pending, on_record, workers=workers, scheduler=scheduler)
+        if pending:  # a resume with nothing left builds nothing
+            execute(job, pending, on_record, workers=workers, scheduler=scheduler)
     records, _ = record_files.scan_records(out / RECORDS_FILE, record_problem)
     records = [r for r in records if r["index"] < n]
     if len(records) < n:

@@ -84,6 +84,15 @@ def figures_by_index(res):
      "[optimize] minimize"),
     (("seed = 5", 'seed = 5\n[sample]\nkind = "sobol"\npoints = 4\n[variables.controller]\n'
                   'files = [""]'), "needs [sample] kind = 'grid'"),
+    (("seed = 5", "seed = 5\n[variables.thermal_power_scale]\nlow = 1.0\nhigh = 1.5"),
+     "idle power leaves the fuel_kerosene table"),
+    (("seed = 5", "seed = 5\n[variables.hydrogen_share]\nlow = 0.1\nhigh = 0.3"),
+     "the hydrogen tank holds 800 kg"),
+    (("campaign_runs = 4", "campaign_runs = 0"), "campaign_runs = 0 runs no campaign"),
+    (("seed = 5", "seed = 5\n[quick]\nbogus = 1"), "[quick]: unknown key 'bogus'"),
+    (("levels = [1.0, 1.3] }", "levels = 50 }\nlift_scale = { low = 0.9, high = 1.1, "
+      "levels = 50 }\nwing_area = { low = 60.0, high = 70.0, levels = 50 }"),
+     "the grid has 250000 designs"),
 ])
 def test_a_bad_study_file_is_refused_in_one_line_naming_file_and_key(tmp_path, edit, expected):
     text = STUDY.replace(*edit)
@@ -230,7 +239,11 @@ campaign_runs = 2
 gain_speeds_mps = "70:160:30"
 gain_altitudes_m = "0:8000:2000"
 """)
-    res = runner.run_study(load_study(path), tmp_path / "out", workers=1)
+    res = runner.run_study(load_study(path), tmp_path / "out", workers=1, plot=True)
+    # no continuous variable: no trade figure, the Pareto one and the results written
+    assert not (tmp_path / "out" / "study_trade.png").exists()
+    assert (tmp_path / "out" / "study_pareto.png").is_file()
+    assert json.loads((tmp_path / "out" / "study_results.json").read_text())["feasible"]
     recs = runner.record_files.scan_records(tmp_path / "out" / runner.RECORDS_FILE,
                                             runner.record_problem)[0]
     assert [r["error"] for r in recs] == [None, None]
@@ -256,17 +269,24 @@ def test_kill_9_then_resume_equals_uninterrupted(studied, tmp_path):
     proc = _hera(str(path), "--workers", "2", "--out", str(out), "--json")
     rec = out / runner.RECORDS_FILE
     deadline = time.monotonic() + 300
-    while not (rec.is_file() and rec.read_text().count("\n") >= 2):  # the two quick failures
+    # killed once a design's gain tables are written whole and before both powered designs
+    # are recorded (the two quick failures may be): the resume finds those tables
+    def tables_made():
+        return list(out.glob(f"{runner.TABLES_DIR}/*/gains/.hera-output.json"))
+
+    while not tables_made():
         assert proc.poll() is None, proc.communicate()[1]
         assert time.monotonic() < deadline
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate()
     kept = runner.record_files.scan_records(rec, runner.record_problem)[0]
-    assert 2 <= len(kept) < len(study.designs)
+    assert len([r for r in kept if not r["error"]]) < 2
     res = runner.run_study(load_study(path), out, workers=1, resume=True)
     assert res["executed"] == len(study.designs) - len(kept)
     assert figures_by_index(res) == figures_by_index(ref)
+    reused = [d for d in res["designs"] if "tables_reused" in (d["stage_s"] or {})]
+    assert reused  # the tables finished before the kill were not made again
     with pytest.raises(runner.StudyError, match="--resume"):
         runner.run_study(load_study(path), out, workers=1)
 
@@ -274,7 +294,9 @@ def test_kill_9_then_resume_equals_uninterrupted(studied, tmp_path):
 def test_dask_local_cluster_equals_local(studied, tmp_path):
     distributed = pytest.importorskip("distributed")
     study, ref, _ = studied
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    # two threads per worker, as a stock `dask worker` runs: the designs of one process take
+    # turns (they share its simulators and the optimizer's NLP)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=2, processes=True,
                                   host="127.0.0.1", dashboard_address=None,
                                   worker_dashboard_address=None) as cluster:
         res = runner.run_study(study, tmp_path / "out", scheduler=cluster.scheduler_address)
@@ -346,6 +368,18 @@ def test_bad_flags_are_one_line_errors(tmp_path):
                                str(tmp_path / "o")], capture_output=True, text=True)
         assert proc.returncode == 2
         assert text in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_optimize_without_a_continuous_variable_is_refused_before_any_work(tmp_path):
+    path = write_study(tmp_path, """
+[variables]
+controller = { files = ["", ""] }
+""")
+    proc = subprocess.run([sys.executable, "-m", "hera_sym", "study", str(path), "--optimize",
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "--optimize" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / runner.RECORDS_FILE).exists()
 
 
 def test_differentiable_figures_are_figures():

@@ -2,9 +2,10 @@
 
 ``hera-example``
     Runs its Python content at build time (one namespace per page, in order, in a scratch
-    folder) and shows the code, what it printed and, when the code leaves a matplotlib
-    ``Figure`` in the variable ``fig``, that figure (PNG, drawn by this build). An exception is
-    a build error, so a renamed function breaks the build, not the reader.
+    folder the build removes at its end: an example writes its files there) and shows the
+    code, what it printed and, when the code leaves a matplotlib ``Figure`` in the variable
+    ``fig``, that figure (PNG, drawn by this build). An exception is a build error, so a
+    renamed function breaks the build, not the reader.
 
 ``hera-api``
     ``automodule`` of every module of ``hera_sym``, ``hera_gains`` and ``hera_study``.
@@ -49,7 +50,10 @@ class HeraExample(SphinxDirective):
         n = count[env.docname] = count.get(env.docname, 0) + 1
         before = ns.get("fig")
         out = io.StringIO()
-        scratch = ns.setdefault("_scratch", tempfile.mkdtemp(prefix="hera-docs-"))
+        if "_scratch" not in ns:
+            ns["_scratch"] = tempfile.mkdtemp(prefix="hera-docs-")
+            SCRATCH.append(ns["_scratch"])
+        scratch = ns["_scratch"]
         cwd = os.getcwd()
         try:
             os.chdir(scratch)
@@ -154,12 +158,25 @@ def _rows(kind):
         return ["table", "key", "range", "default"], rows
     if kind == "study":
         from hera_study import definition as sd
+        from hera_study.figures import DIFFERENTIABLE, FIGURES
+        from hera_sym.model.plant import Aircraft
+        from hera_sym.optimize.missions import load_mission
 
+        ranges = sd.admissible_ranges(Aircraft.load(), load_mission(sd.CHAIN_DEFAULTS["mission"]))
         rows = [["top level", k, ""] for k in sd.TOP_KEYS]
-        rows += [["[variables]", k, "low, high, levels" if k != "controller" else "files"]
+        rows += [["[variables]", k, "files = [controller files], '' the dataset's"
+                  if k == "controller" else
+                  f"low, high in [{_fmt(ranges[k][0])}, {_fmt(ranges[k][1])}] {ranges[k][2]}"
+                  " (the bundled aircraft, table2's fuel); levels: a count or the values"]
                  for k in sd.VARIABLE_NAMES]
+        rows.append(["[fixed]", "any continuous variable", "a value in its range"])
         rows.append(["[sample]", "kind", ", ".join(sd.SAMPLE_KINDS)])
+        rows.append(["[sample]", "points", f"[1, {sd.MAX_DESIGNS}] designs, default 8"])
         rows += [["[chain]", k, f"default {v!r}"] for k, v in sd.CHAIN_DEFAULTS.items()]
+        rows.append(["[constraints]", "a figure", "{ min = ..., max = ... } in the figure's "
+                     f"unit; one of {len(FIGURES)} figures (below)"])
+        rows.append(["[optimize]", "minimize", ", ".join(DIFFERENTIABLE)])
+        rows.append(["[quick]", "any of " + ", ".join(sd.TOP_KEYS[2:-1]), "merged over the file"])
         return ["table", "key", "values"], rows
     if kind == "figures":
         from hera_study.figures import DIFFERENTIABLE, FIGURES
@@ -246,7 +263,22 @@ class HeraApi(SphinxDirective):
         return container.children
 
 
+def _remove_scratch(app, exception):
+    """At the end of the build: remove the examples' scratch folders (and what they wrote)."""
+    import shutil
+
+    for ns in (getattr(app.env, "temp_data", {}) or {}).get("hera_namespaces", {}).values():
+        if "_scratch" in ns:
+            shutil.rmtree(ns["_scratch"], ignore_errors=True)
+    for folder in SCRATCH:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+SCRATCH = []  # every scratch folder the examples got (temp_data may be gone at the end)
+
+
 def setup(app):
+    app.connect("build-finished", _remove_scratch)
     app.add_directive("hera-api", HeraApi)
     app.add_directive("hera-example", HeraExample)
     app.add_directive("hera-schema", HeraSchema)

@@ -85,8 +85,8 @@ PERCENTILE_ERROR = 0.005  # ... estimated within +-0.5 % of probability
 
 
 class CampaignError(ExecutionError):
-    """The campaign cannot run (output folder, resume mismatch; :class:`WorkersLost`: the
-    pool's workers kept dying)."""
+    """The campaign cannot run (output folder, resume mismatch). A pool whose workers kept
+    dying raises :class:`hera_sym.campaigns.execution.WorkersLost`, an ExecutionError too."""
 
 
 # -- sampling ------------------------------------------------------------------------------

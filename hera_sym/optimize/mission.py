@@ -185,11 +185,11 @@ def bounds(nlp, ac, mission):
 
 
 def fly_baseline(ac, envelope_folder=None, gains_folder=None, scenario=BASELINE_SCENARIO,
-                 p=None, c=None):
+                 p=None):
     """The TECS-flown baseline (a :class:`~hera_sym.sim.simulator.SimulationResult`) of the
-    design parameters ``p`` and controller parameters ``c`` (defaults: the dataset's)."""
+    design parameters ``p`` (default: the dataset's)."""
     sim = simulator(ac, envelope_folder, gains_folder)
-    res = sim.run(load_scenario(scenario), c, p)
+    res = sim.run(load_scenario(scenario), None, p)
     if res.error:
         raise MissionError(f"the baseline scenario '{scenario}' did not fly: {res.error}")
     return res
