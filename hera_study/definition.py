@@ -73,6 +73,14 @@ MAX_LEVELS = 50
 MAX_CAMPAIGN_RUNS = 5_000
 TOP_KEYS = ("name", "description", "seed", "variables", "fixed", "sample", "chain",
             "constraints", "optimize", "quick")
+# the keys of each table of a study file (the loader checks them; the docs list them)
+CONTINUOUS_KEYS = ("low", "high", "levels")  # [variables.<a design parameter or share>]
+CATEGORICAL_KEYS = ("files",)  # [variables.controller]
+SAMPLE_KEYS = ("kind", "points")
+DEFAULT_POINTS = 8  # designs of a space-filling sample
+OPTIMIZE_KEYS = ("minimize",)
+BOUND_KEYS = ("min", "max")  # [constraints] <figure> = { min, max }
+QUICK_KEYS = TOP_KEYS[2:-1]  # the tables [quick] may override
 CHAIN_DEFAULTS = {"mission": "table2", "objective": "fuel", "scenario": "mission",
                   "campaign": "stall-protection", "campaign_runs": 40, "controller": "",
                   "gain_speeds_mps": DEFAULT_SPEEDS, "gain_altitudes_m": DEFAULT_ALTITUDES}
@@ -148,7 +156,7 @@ def _merge(base, over):
 def _variable(path, name, raw, ranges):
     where = f"[variables.{name}]"
     if name == "controller":
-        tf.check_keys(path, where, raw, ("files",), ("files",))
+        tf.check_keys(path, where, raw, CATEGORICAL_KEYS, CATEGORICAL_KEYS)
         files = raw["files"]
         if not isinstance(files, list) or not files:
             raise DataError(f"{path}: {where} files: expected a list of controller files")
@@ -163,7 +171,7 @@ def _variable(path, name, raw, ranges):
             else:
                 levels.append("")
         return Variable(name, None, None, tuple(levels))
-    tf.check_keys(path, where, raw, ("low", "high", "levels"), ("low", "high"))
+    tf.check_keys(path, where, raw, CONTINUOUS_KEYS, CONTINUOUS_KEYS[:2])
     lo_ok, hi_ok, unit = ranges[name]
     limit = ranges.get(f"{name}:why")
     high_raw = raw["high"]
@@ -282,7 +290,7 @@ def load_study(name_or_path=None, quick=False, ac=None):
     raw = tf.read_toml(path, "study file")
     tf.check_keys(path, "top level", raw, TOP_KEYS, ("variables",))
     if "quick" in raw:  # checked whether or not it is used
-        tf.check_keys(path, "[quick]", raw["quick"], TOP_KEYS[2:-1])
+        tf.check_keys(path, "[quick]", raw["quick"], QUICK_KEYS)
     if quick:
         if "quick" not in raw:
             raise DataError(f"{path}: --quick: the study has no [quick] table")
@@ -302,10 +310,10 @@ def load_study(name_or_path=None, quick=False, ac=None):
         lo, hi, unit = ranges[n]
         fixed[n] = tf.check_number(path, f"[fixed] {n}", v, lo, hi, unit)
     sample = raw.get("sample", {})
-    tf.check_keys(path, "[sample]", sample, ("kind", "points"))
+    tf.check_keys(path, "[sample]", sample, SAMPLE_KEYS)
     kind = tf.check_choice(path, "[sample] kind", sample.get("kind", "grid"), SAMPLE_KINDS)
-    points = tf.check_number(path, "[sample] points", sample.get("points", 8), 1, MAX_DESIGNS,
-                             "designs", integer=True)
+    points = tf.check_number(path, "[sample] points", sample.get("points", DEFAULT_POINTS), 1,
+                             MAX_DESIGNS, "designs", integer=True)
     if kind != "grid" and any(not v.continuous for v in variables):
         raise DataError(f"{path}: [variables.controller]: a categorical variable needs "
                         "[sample] kind = 'grid'")
@@ -318,7 +326,7 @@ def load_study(name_or_path=None, quick=False, ac=None):
     designs = sample_designs(variables, kind, points, seed)
     constraints = _constraints(path, raw.get("constraints", {}), chain)
     opt = raw.get("optimize", {})
-    tf.check_keys(path, "[optimize]", opt, ("minimize",))
+    tf.check_keys(path, "[optimize]", opt, OPTIMIZE_KEYS)
     minimize = tf.check_choice(path, "[optimize] minimize",
                                opt.get("minimize", "mission_objective"), DIFFERENTIABLE)
     return Study(name=tf.data_name(path, raw),
@@ -367,7 +375,7 @@ def _constraints(path, raw, chain):
         if name.startswith("campaign_") and chain["campaign_runs"] == 0:
             raise DataError(f"{path}: {where}: [chain] campaign_runs = 0 runs no campaign, "
                             "so no design could meet it")
-        tf.check_keys(path, where, bound, ("min", "max"))
+        tf.check_keys(path, where, bound, BOUND_KEYS)
         if not bound:
             raise DataError(f"{path}: {where}: expected min or max")
         unit = FIGURES[name][0]

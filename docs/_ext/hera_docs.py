@@ -158,25 +158,27 @@ def _rows(kind):
         return ["table", "key", "range", "default"], rows
     if kind == "study":
         from hera_study import definition as sd
-        from hera_study.figures import DIFFERENTIABLE, FIGURES
+        from hera_study.figures import DIFFERENTIABLE
         from hera_sym.model.plant import Aircraft
         from hera_sym.optimize.missions import load_mission
 
         ranges = sd.admissible_ranges(Aircraft.load(), load_mission(sd.CHAIN_DEFAULTS["mission"]))
         rows = [["top level", k, ""] for k in sd.TOP_KEYS]
-        rows += [["[variables]", k, "files = [controller files], '' the dataset's"
-                  if k == "controller" else
-                  f"low, high in [{_fmt(ranges[k][0])}, {_fmt(ranges[k][1])}] {ranges[k][2]}"
-                  " (the bundled aircraft, table2's fuel); levels: a count or the values"]
+        rows += [["[variables]", k, f"{', '.join(sd.CATEGORICAL_KEYS)}: controller files, "
+                  "'' the dataset's" if k == "controller" else
+                  f"{', '.join(sd.CONTINUOUS_KEYS)}: low and high in "
+                  f"[{_fmt(ranges[k][0])}, {_fmt(ranges[k][1])}] {ranges[k][2]} (the bundled "
+                  "aircraft, the default mission's fuel); levels a count or the values"]
                  for k in sd.VARIABLE_NAMES]
-        rows.append(["[fixed]", "any continuous variable", "a value in its range"])
-        rows.append(["[sample]", "kind", ", ".join(sd.SAMPLE_KINDS)])
-        rows.append(["[sample]", "points", f"[1, {sd.MAX_DESIGNS}] designs, default 8"])
+        rows.append(["[fixed]", ", ".join(sd.CONTINUOUS), "a value in its range"])
+        rows.append(["[sample]", sd.SAMPLE_KEYS[0], ", ".join(sd.SAMPLE_KINDS)])
+        rows.append(["[sample]", sd.SAMPLE_KEYS[1],
+                     f"[1, {sd.MAX_DESIGNS}] designs, default {sd.DEFAULT_POINTS}"])
         rows += [["[chain]", k, f"default {v!r}"] for k, v in sd.CHAIN_DEFAULTS.items()]
-        rows.append(["[constraints]", "a figure", "{ min = ..., max = ... } in the figure's "
-                     f"unit; one of {len(FIGURES)} figures (below)"])
-        rows.append(["[optimize]", "minimize", ", ".join(DIFFERENTIABLE)])
-        rows.append(["[quick]", "any of " + ", ".join(sd.TOP_KEYS[2:-1]), "merged over the file"])
+        rows.append(["[constraints]", "a figure (below)",
+                     f"{{ {', '.join(sd.BOUND_KEYS)} }} in the figure's unit"])
+        rows.append(["[optimize]", sd.OPTIMIZE_KEYS[0], ", ".join(DIFFERENTIABLE)])
+        rows.append(["[quick]", ", ".join(sd.QUICK_KEYS), "merged over the file"])
         return ["table", "key", "values"], rows
     if kind == "figures":
         from hera_study.figures import DIFFERENTIABLE, FIGURES
