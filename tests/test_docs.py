@@ -25,6 +25,29 @@ REWRITTEN = {
     # the default folder is not the package's own folder name (a run from the clone's root)
     "# the shipped study: ./hera_study/hybridization/":
         "# the shipped study: ./hera_studies/hybridization/",
+    # re-measured once each design ran on one BLAS thread
+    """Design studies (`benchmarks/bench_study.py`, 2026-12-18, one run each, four designs with the
+committed 10 × 9 gain grid and 40 campaign runs, the closed loops compiled by a first run): 4.03
+designs per minute in one process, 6.93 on the local pool of two workers (1.72×) and 6.54 on a
+two-worker Dask `LocalCluster` (1.62×). A design takes 16.7 s (median, on the pool): its
+envelope and gain tables 12.9 s (the gain grid's pitch design and checks; each design's pitch
+optimizer starts from the dataset's own gains, which halves its evaluations: 11.2 s instead of
+13.0 s for one design's tables in one process), the optimal mission 2.7 s, the campaign 0.5 s,
+the TECS-flown mission 0.08 s, the envelope 0.02 s, and the closed loop's build 0.14 s once
+compiled (2–3.5 s the first time, then cached by content). The same designs with another
+hydrogen share find their tables by their key (6 ms) and run at 28.5 designs per minute (4.1×).""":
+    """Design studies (`benchmarks/bench_study.py`, 2026-12-18, one run each, four designs with the
+committed 10 × 9 gain grid and 40 campaign runs, the closed loops compiled by a first run): 4.13
+designs per minute in one process, 7.50 on the local pool of two workers (1.82×) and 6.86 on a
+two-worker Dask `LocalCluster` (1.66×). A design takes 14.7 s (median, on the pool): its
+envelope and gain tables 11.7 s (the gain grid's pitch design and checks; each design's pitch
+optimizer starts from the dataset's own gains, which halves its evaluations: 11.2 s instead of
+13.0 s for one design's tables in one process), the optimal mission 2.4 s, the campaign 0.4 s,
+the TECS-flown mission 0.07 s, the envelope 0.02 s, and the closed loop's build 0.15 s once
+compiled (2–3.5 s the first time, then cached by content); each design runs on one BLAS
+thread (two designs side by side on two cores; the shipped twelve-design study took 110 s
+before, 91 s after, with the same figures to the last bit). The same designs with another
+hydrogen share find their tables by their key (5 ms) and run at 33.9 designs per minute (4.5×).""",
     # re-measured after the executors were shared with the design studies
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
 earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker.""":
