@@ -55,6 +55,7 @@ from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.gain_schedule import RECORDS_FILE as GAIN_RECORDS
 from hera_sym.control.gain_schedule import dataset_fingerprint, load_gain_schedule
 from hera_sym.control.parameters import load_controller
+from hera_sym.core.caching import built_once
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.outputs import MANIFEST, staged_folder
@@ -176,9 +177,11 @@ def design_tables(ac, dataset, p, chain, tables_dir):
     return env, gains, summary, made
 
 
+@built_once
 def dataset_gains_start(ac):
     """Where a design's pitch gains start: the dataset's own gain set at (V [m/s], h [m]) (a
-    callable for :func:`hera_gains.grid.design_grid`), or None when the dataset has none."""
+    callable for :func:`hera_gains.grid.design_grid`, its B-splines fitted once per aircraft),
+    or None when the dataset has none."""
     folder = Path(ac.dataset.path) / "gains"
     if not (folder / GAIN_RECORDS).is_file():
         return None

@@ -18,14 +18,14 @@ from pathlib import Path
 from hera_study.definition import load_study, shipped_studies
 from hera_study.runner import RECORDS_FILE, record_problem, run_study
 from hera_sym.campaigns.records import scan_records
-from hera_sym.cli.common import UsageError, check_writable, count_flag
+from hera_sym.cli.common import UsageError, add_executor_flags, check_scheduler, check_writable
 from hera_sym.cli.progress import progress_bar
 from hera_sym.model.plant import Aircraft
 
 HELP = "design study: each design's envelope, tables, optimal and TECS-flown missions"
 # default output folder under the current directory: not "hera_study", the package's own
 # folder name in a clone (a study run from the repository's root would write into it)
-STUDY_DIR = "hera_studies"
+OUT_DIR = "hera_studies"
 
 
 def add_arguments(sp):
@@ -33,15 +33,9 @@ def add_arguments(sp):
     sp.add_argument("study", nargs="?", default=None,
                     help=f"a shipped study ({', '.join(shipped_studies())}; default "
                          "hybridization) or a study .toml file")
-    ex = sp.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=count_flag("--workers", 1), default=None, metavar="N",
-                    help="local worker processes (default: one per core; 1 runs in this "
-                         "process)")
-    ex.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                    help="run on a Dask distributed cluster (the extra hera-sym[mc]; the "
-                         "workers need hera and --out at the same path)")
+    add_executor_flags(sp, "--out")
     sp.add_argument("--out", default=None, metavar="DIR",
-                    help=f"output folder (default ./{STUDY_DIR}/<study>, <study>-quick with "
+                    help=f"output folder (default ./{OUT_DIR}/<study>, <study>-quick with "
                          "--quick)")
     sp.add_argument("--resume", action="store_true",
                     help="continue the study recorded in --out: run only the missing designs")
@@ -57,15 +51,13 @@ def add_arguments(sp):
 
 def run(args):
     """Run ``hera-sym study``; returns the results (``--json``) or their text."""
-    if args.scheduler is not None and "://" not in args.scheduler:
-        raise UsageError(f"--scheduler {args.scheduler}: expected an address such as "
-                         "tcp://HOST:PORT")
+    check_scheduler(args.scheduler)
     study = load_study(args.study, quick=args.quick, ac=Aircraft.load(args.dataset))
     if args.optimize and not study.continuous:
         raise UsageError(f"--optimize: {study.path} has no continuous design variable to "
                          "move (a controller file is not one)")
     name = f"{study.name}-quick" if args.quick else study.name
-    out = Path(args.out) if args.out else Path(STUDY_DIR) / name
+    out = Path(args.out) if args.out else Path(OUT_DIR) / name
     check_writable(out, f"--out {out}")
     progress, stop = None, None
     if not args.no_progress and sys.stderr.isatty():

@@ -97,3 +97,23 @@ def count_flag(name, lo, hi=None):
         return v
     return conv
 
+
+
+def add_executor_flags(sp, shared):
+    """``--workers N`` or ``--scheduler tcp://HOST:PORT`` (one of them) of a command that runs
+    its tasks on :mod:`hera_sym.campaigns.execution`; ``shared`` says what the Dask workers
+    need at the same path as this process."""
+    ex = sp.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=count_flag("--workers", 1), default=None, metavar="N",
+                    help="local worker processes (default: one per core; 1 runs in this "
+                         "process)")
+    ex.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                    help="run on a Dask distributed cluster (needs the extra hera-sym[mc]; the "
+                         f"workers need hera and {shared} at the same path)")
+
+
+def check_scheduler(address):
+    """Refuse a ``--scheduler`` value that is not an address (one line naming the flag)."""
+    if address is not None and "://" not in address:
+        raise UsageError(f"--scheduler {address}: expected an address such as "
+                         "tcp://HOST:PORT")

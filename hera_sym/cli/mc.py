@@ -17,7 +17,12 @@ from pathlib import Path
 
 from hera_sym.campaigns.definition import MAX_RUNS, load_campaign
 from hera_sym.campaigns.montecarlo import RECORDS_FILE, read_records, run_campaign
-from hera_sym.cli.common import UsageError, check_writable, count_flag
+from hera_sym.cli.common import (
+    add_executor_flags,
+    check_scheduler,
+    check_writable,
+    count_flag,
+)
 from hera_sym.cli.progress import progress_bar
 from hera_sym.plots.campaign import campaign_figures
 
@@ -36,13 +41,7 @@ def mc_args(sp):
                     help="sample size (default: the campaign file's)")
     sp.add_argument("--seed", type=count_flag("--seed", 0), default=None, metavar="S",
                     help="random seed (default: the campaign file's)")
-    ex = sp.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=count_flag("--workers", 1), default=None, metavar="N",
-                    help="local worker processes (default: one per core; 1 runs in this "
-                         "process)")
-    ex.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                    help="run on a Dask distributed cluster (needs the extra hera-sym[mc]; the "
-                         "workers need hera and the dataset at the same path)")
+    add_executor_flags(sp, "the dataset")
     sp.add_argument("--controller", default=None, metavar="FILE",
                     help="TOML file overriding controller parameters (e.g. from hera-sym tune); "
                          "replaces the campaign file's controller")
@@ -62,9 +61,7 @@ def mc_run(args):
                                                            controller=args.controller)
     out = Path(args.out) if args.out else Path(MC_DIR) / campaign.name
     check_writable(out, f"--out {out}")
-    if args.scheduler is not None and "://" not in args.scheduler:
-        raise UsageError(f"--scheduler {args.scheduler}: expected an address such as "
-                         "tcp://HOST:PORT")
+    check_scheduler(args.scheduler)
     progress, stop = None, None
     if not args.no_progress and sys.stderr.isatty():
         progress, stop = progress_bar("hera-sym mc", "runs", campaign.runs)
