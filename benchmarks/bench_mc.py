@@ -15,7 +15,7 @@ runs
   neighbour's load hits them alike. The peer of the pool and of Dask is the one-process figure.
 * the steady-state time per run as the workers measured it (``wall_time_s`` of the records).
 * the full campaign (2900 runs) on the default local pool (one worker per core), once, against
-  the 60 s target (``HERA_BENCH_MC_FULL=0`` skips it).
+  the 20 s target (``HERA_BENCH_MC_FULL=0`` skips it).
 
 The machine is shared: its two cores are also used by other jobs, so two workers do not always
 give twice the throughput of one; the figures say what they got.
@@ -38,7 +38,7 @@ from timing import report, verdict  # noqa: E402
 from hera_sym.campaigns import montecarlo as mc  # noqa: E402
 from hera_sym.campaigns.definition import load_campaign  # noqa: E402
 
-TARGET_FULL_S = 60.0
+TARGET_FULL_S = 20.0  # issue 16, target 4: the shipped 2900 runs on two cores
 
 
 def _run(campaign, folder, **kw):

@@ -26,8 +26,11 @@ def test_plant_calls_only_bspline_tables(ac, name):
     assert interps, "no interpolant found"
     assert set(interps.values()) == {"BSplineInterpolant"}
     if name == "f":
-        # every aerodynamic and propulsion table enters the right-hand side
-        assert PLANT_TABLES <= set(interps)
+        # every aerodynamic and propulsion table enters the right-hand side (tables on the
+        # same breakpoints through their group's multi-output B-spline)
+        held = {ac.tables.interpolants[n][0].name() for n in PLANT_TABLES}
+        assert held <= set(interps)
+        assert {"CL_CD_CM", "P_TE_max_P_EM_max"} <= held
 
 
 def test_trim_residual_and_jacobians_are_smooth(ac):

@@ -42,12 +42,12 @@ def table(ac, name, *args):
     """Value of the table ``name`` read straight from its B-spline interpolant."""
     ranges = ac.dataset.tables[name].ranges
     q = [smooth_clip(a, lo, hi) for a, (lo, hi) in zip(args, ranges, strict=True)]
-    return float(ac.tables.interpolants[name](q))
+    return float(ac.tables.raw(name, q))
 
 
 def table_raw(ac, name, *args):
     """Value of the table ``name`` at the raw (unclipped) query."""
-    return float(ac.tables.interpolants[name](list(args)))
+    return float(ac.tables.raw(name, list(args)))
 
 
 def reference_rhs(ac, x, u, p):

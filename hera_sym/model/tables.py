@@ -9,6 +9,12 @@ The table data extend well beyond the flyable envelope, so the clip only acts fo
 aircraft cannot hold (sea level, idle, full throttle and a motor at zero power are all more
 than 30 w inside, so they are read exactly); the raw queries are exposed (``queries``) so that
 trim and simulation can report when they leave the data.
+
+Tables on the same breakpoints (the aerodynamic coefficients, the two power ratings, the
+envelope speeds, the gains) share one multi-output B-spline: a query of one of them is an
+element of the group's call, and the calls of a group at the same point merge into one
+(``casadi.cse``), which locates the point among the knots once for the whole group. The fit
+is column by column, so every table's values are those of its own B-spline to the last bit.
 """
 
 from __future__ import annotations
@@ -25,15 +31,22 @@ from hera_sym.core.smooth import smooth_clip
 CLIP_FRACTION = 0.002  # clip width as a fraction of each axis range
 
 
-def bspline_interpolant(name, axes, values):
+def bspline_interpolant(name, axes, values, outputs=1):
     """``casadi.interpolant(name, 'bspline', ...)`` with its fit cached on disk.
 
     Fitting a 3-D B-spline takes seconds; the fitted function is serialized under
     :func:`cache_dir`, keyed by a hash of the data and the CasADi version, and reloaded in
-    milliseconds the next time the same table is used.
+    milliseconds the next time the same table is used. ``values``: one array over the grid
+    (``outputs`` = 1), or, for a multi-output B-spline, an array with the grid's shape and
+    a last axis of ``outputs`` values per point.
     """
     axes = [np.ascontiguousarray(a, float) for a in axes]
-    flat = np.ascontiguousarray(np.asarray(values, float).ravel(order="F"))
+    vals = np.asarray(values, float)
+    if outputs == 1:
+        flat = np.ascontiguousarray(vals.ravel(order="F"))
+    else:  # casadi's layout: the outputs of a grid point together, the grid in Fortran order
+        flat = np.ascontiguousarray(np.stack([vals[..., k].ravel(order="F")
+                                              for k in range(outputs)], axis=1).ravel())
     h = hashlib.sha256(ca.__version__.encode() + name.encode())
     for a in axes:
         h.update(a.tobytes())
@@ -64,9 +77,18 @@ class TableSet:
         # a Dataset, or a plain {name: Table} dict (envelope and gain tables)
         self.dataset = dataset
         self._tables = dataset if isinstance(dataset, dict) else dataset.tables
-        self.interpolants = {}
-        for name, tab in self._tables.items():
-            self.interpolants[name] = bspline_interpolant(name, tab.axes, tab.values)
+        self.interpolants = {}  # table name -> (interpolant, index of its output)
+        for members in _same_breakpoints(self._tables).values():
+            first = self._tables[members[0]]
+            if len(members) == 1:
+                fun = bspline_interpolant(members[0], first.axes, first.values)
+            else:
+                values = np.stack([np.asarray(self._tables[n].values, float) for n in members],
+                                  axis=-1)
+                fun = bspline_interpolant("_".join(members), first.axes, values,
+                                          outputs=len(members))
+            for k, name in enumerate(members):
+                self.interpolants[name] = (fun, k)
         self._queries = []
 
     def __call__(self, name, *args):
@@ -78,7 +100,14 @@ class TableSet:
             self._queries.append((f"{name}.{tab.axis_names[k]} [{tab.axis_units[k]}]", arg,
                                   lo, hi))
             clipped.append(smooth_clip(arg, lo, hi, CLIP_FRACTION * (hi - lo)))
-        return self.interpolants[name](ca.vertcat(*clipped))
+        return self.raw(name, ca.vertcat(*clipped))
+
+    def raw(self, name, point):
+        """The B-spline of table ``name`` at ``point`` (its axes' values, unclipped: 0
+        outside the knots)."""
+        fun, k = self.interpolants[name]
+        out = fun(point)
+        return out if fun.nnz_out(0) == 1 else out[k]
 
     def queries(self):
         """List of (label, raw expression, lo, hi) recorded since construction."""
@@ -87,6 +116,15 @@ class TableSet:
     def reset_queries(self):
         """Forget the recorded queries (call before building a new expression graph)."""
         self._queries = []
+
+
+def _same_breakpoints(tables):
+    """``{breakpoints: [table names]}``: the tables grouped by their axes' values, in order."""
+    groups = {}
+    for name, tab in tables.items():
+        key = tuple(np.asarray(a, float).tobytes() for a in tab.axes)
+        groups.setdefault(key, []).append(name)
+    return groups
 
 
 def out_of_range(labels, values, lows, highs):
