@@ -30,6 +30,8 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
+from threadpoolctl import threadpool_limits
+
 from hera_sym.core.errors import HeraError
 from hera_sym.core.workers import start_worker
 
@@ -59,10 +61,16 @@ def run_task(job, sample):
     return job.run(sample)
 
 
+_WORKER_BLAS = []  # the pool worker's BLAS thread limit, held for the worker's life
+
+
 def _init_worker(job, parent):
     """Process-pool initializer: Ctrl-C is the parent's business, the worker ends with the
-    command's process ``parent``; then the job's preparation."""
+    command's process ``parent``; BLAS runs on one thread (a worker runs one task at a time
+    on one core: OpenBLAS's idle threads spin and took the other worker's core, 600 runs of
+    the shipped campaign 4.97 s instead of 4.56 s); then the job's preparation."""
     start_worker(parent)
+    _WORKER_BLAS.append(threadpool_limits(limits=1, user_api="blas"))
     job.prepare()
 
 

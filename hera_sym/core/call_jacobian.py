@@ -18,6 +18,10 @@ from __future__ import annotations
 
 import casadi as ca
 
+# hash of a callee -> its Jacobian in the signature of ``callee.jacobian()``, for callees
+# whose own ``jacobian()`` would not do (the B-spline kernels: hera_sym.core.bspline_kernels)
+KNOWN_JACOBIANS = {}
+
 
 class NotSeparable(ValueError):
     """The graph holds a call this module cannot take apart (several inputs or outputs)."""
@@ -68,12 +72,28 @@ def _taken_apart(f):
 
 def _jacobian_of(callee, cache):
     """The callee's Jacobian as a function an SX graph calls (never inlined)."""
+    if hash(callee) in KNOWN_JACOBIANS:
+        return KNOWN_JACOBIANS[hash(callee)]
     if callee.name() not in cache:
         jac = callee.jacobian()
         cache[callee.name()] = ca.Function(jac.name(), jac.mx_in(), jac.call(jac.mx_in()),
                                            jac.name_in(), jac.name_out(),
                                            {"never_inline": True})
     return cache[callee.name()]
+
+
+def with_callees(f, replace):
+    """``f`` (an SX function) with each call of a callee ``g`` made a call of ``replace(g)``
+    (a function of the same signature), the rest of the graph as it was."""
+    ins, outs, calls = _taken_apart(f)
+    syms, vals = [], []
+    for callee, args, tau in calls:
+        a = ca.substitute([args], syms, vals)[0] if syms else args
+        syms.append(tau)
+        vals.append(replace(callee)(a))
+    if syms:
+        outs = ca.substitute(outs, syms, vals)
+    return ca.Function(f.name(), ins, outs, f.name_in(), f.name_out())
 
 
 def call_jacobians(f, outputs, wrt):

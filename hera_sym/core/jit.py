@@ -24,7 +24,7 @@ import casadi as ca
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2/-O3: no faster here)
-JIT_VERSION = "6"  # bump when what a library holds changes but its key function does not
+JIT_VERSION = "7"  # bump when what a library holds changes but its key function does not
 
 
 def merged(f, name=None):

@@ -9,12 +9,16 @@ reports the count of non-smooth operations of the closed loop it integrated::
 The walk covers the function itself and, recursively, every function it embeds
 (``Function.find_functions``). SX and MX functions are scanned instruction by instruction
 (``Function.instruction_id``); embedded interpolants must be B-splines
-(``BSplineInterpolant``), never ``linear`` ones.
+(``BSplineInterpolant``), never ``linear`` ones, or hera's own C kernels of the same cubic
+B-splines (:mod:`hera_sym.core.bspline_kernels`, which the compiled closed loop calls); any
+other C function is refused, since its code cannot be walked.
 """
 
 from __future__ import annotations
 
 import casadi as ca
+
+from hera_sym.core.bspline_kernels import is_kernel
 
 # Operations that are discontinuous or have a discontinuous first derivative.
 NONSMOOTH_OP_NAMES = (
@@ -63,7 +67,7 @@ def nonsmooth_operations(fun):
         cls = sub.class_name()
         if cls in SCANNED_CLASSES:
             problems += _scan_instructions(sub)
-        elif cls in SMOOTH_INTERPOLANTS or cls in CONTAINER_CLASSES:
+        elif cls in SMOOTH_INTERPOLANTS or cls in CONTAINER_CLASSES or is_kernel(sub):
             continue
         elif "Interpolant" in cls:
             problems.append(f"{sub.name()}: embedded {cls} (only B-spline interpolants are "

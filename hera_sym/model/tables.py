@@ -24,6 +24,7 @@ import hashlib
 import casadi as ca
 import numpy as np
 
+from hera_sym.core import bspline_kernels
 from hera_sym.core.cbuild import cache_dir
 from hera_sym.core.outputs import write_text_whole
 from hera_sym.core.smooth import smooth_clip
@@ -80,13 +81,14 @@ class TableSet:
         self.interpolants = {}  # table name -> (interpolant, index of its output)
         for members in _same_breakpoints(self._tables).values():
             first = self._tables[members[0]]
+            values = np.stack([np.asarray(self._tables[n].values, float) for n in members],
+                              axis=-1)  # [grid..., outputs]
             if len(members) == 1:
                 fun = bspline_interpolant(members[0], first.axes, first.values)
             else:
-                values = np.stack([np.asarray(self._tables[n].values, float) for n in members],
-                                  axis=-1)
                 fun = bspline_interpolant("_".join(members), first.axes, values,
                                           outputs=len(members))
+            bspline_kernels.register(fun, first.axes, values)  # its C kernel's data
             for k, name in enumerate(members):
                 self.interpolants[name] = (fun, k)
         self._queries = []

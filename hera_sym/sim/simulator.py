@@ -37,6 +37,7 @@ from hera_sym.control.closed_loop import (
     closed_loop,
 )
 from hera_sym.control.parameters import CONTROLLER
+from hera_sym.core.bspline_kernels import kernels_of
 from hera_sym.core.caching import built_once
 from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
@@ -516,11 +517,11 @@ def compiled_functions(cl, point, pp, span):
     """The three functions the compiled closed loop is generated from, common subexpressions
     merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae`` and the outputs ``sim_point``
     (what the smoothness proof walks for the compiled libraries)."""
-    return (*_ode_functions(cl, pp, span), merged(point))
+    return (*_ode_functions(cl, pp, span), merged(kernels_of(point)))
 
 
 def _ode_functions(cl, pp, span):
-    plain = _dae_plain(cl, pp, span)
+    plain = kernels_of(_dae_plain(cl, pp, span))  # the tables as C kernels
     # casadi's Jacobian signature, d/dx only (CVODES' Newton iteration needs d(ode)/dx, and
     # nothing differentiates the simulator's integrator with respect to its parameters),
     # each table's gradient from one call (hera_sym.core.call_jacobian)
@@ -541,7 +542,8 @@ def _compiled_closed_loop(cl, point, pp, span):
 
     libs = compiled_libraries({
         "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units),
-        "point": ("hera_cl_point", point, lambda: {"hera_cl_point.c": (merged(point),)})})
+        "point": ("hera_cl_point", point,
+                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)})})
     return None if libs is None else (libs["ode"], libs["point"])
 
 

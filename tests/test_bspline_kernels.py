@@ -1,0 +1,130 @@
+"""The tables' C kernels (hera_sym.core.bspline_kernels): the same cubic B-splines as CasADi's
+interpolants, values and Jacobians, in every table group the closed loop reads; the
+compiled closed loop calls them and nothing else of C; and the simulator flies the same
+trajectory with them as on CasADi's virtual machine."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from graph_check import nonsmooth_operations
+
+from hera_sym.core import bspline_kernels as bk
+from hera_sym.core.cbuild import find_compiler
+from hera_sym.model.tables import TableSet
+from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.simulator import Simulator, simulator
+
+
+def _table_sets(ac):
+    cl = simulator(ac).cl
+    return {"plant": ac.tables, "envelope": cl.envelope.tables, "gains": cl.gains}
+
+
+def _groups(ts):
+    """The distinct interpolants of a TableSet (one per group of tables)."""
+    seen = {}
+    for fun, _ in ts.interpolants.values():
+        seen.setdefault(hash(fun), fun)
+    return list(seen.values())
+
+
+def _evaluated(fun):
+    """(value, Jacobian) of fun's kernels, compiled for the test (CasADi's jit on a wrapper
+    that inlines the kernels' C)."""
+    val, jac = bk.kernel(fun)
+    x = ca.SX.sym("x", fun.size1_in(0))
+    find_compiler()  # a clear error when the machine has none
+    return ca.Function(f"probe_{fun.name()}", [x], [val(x), jac(x, 0)],
+                       {"jit": True, "compiler": "shell", "jit_cleanup": True,
+                        "jit_options": {"flags": ["-O1"], "directory": ""}})
+
+
+@pytest.mark.parametrize("which", ["plant", "envelope", "gains"])
+def test_kernels_equal_the_interpolants_in_value_and_jacobian(ac, which, tmp_path,
+                                                              monkeypatch):
+    monkeypatch.chdir(tmp_path)  # CasADi's jit writes its files in the current folder
+    rng = np.random.default_rng(7)
+    for fun in _groups(_table_sets(ac)[which]):
+        _, axes, values = bk._TABLES[hash(fun)]
+        probe, jac = _evaluated(fun), fun.jacobian()
+        lo = np.array([a[0] for a in axes])
+        hi = np.array([a[-1] for a in axes])
+        scale = np.abs(values).max()
+        worst_v, worst_j, jac_scale = 0.0, 0.0, 0.0
+        # random points, the breakpoints themselves (span edges) and the ends
+        points = [lo + (hi - lo) * rng.random(len(axes)) for _ in range(60)]
+        points += [np.array([a[min(k, len(a) - 1)] for a in axes]) for k in range(0, 80, 7)]
+        points += [lo, hi]
+        for q in points:
+            v, j = probe(q)
+            worst_v = max(worst_v, float(np.abs(v.full() - fun(q).full()).max()))
+            ref = jac(q, 0).full()
+            worst_j = max(worst_j, float(np.abs(j.full() - ref).max()))
+            jac_scale = max(jac_scale, float(np.abs(ref).max()))
+        assert worst_v <= 1e-12 * scale, (fun.name(), worst_v / scale)
+        assert worst_j <= 1e-8 * jac_scale, (fun.name(), worst_j / jac_scale)
+
+
+def test_kernel_jacobian_is_the_derivative_of_its_value(ac, tmp_path, monkeypatch):
+    """Against central differences of the kernel itself, on the 3-D thrust table."""
+    monkeypatch.chdir(tmp_path)
+    fun = ac.tables.interpolants["thrust"][0]
+    probe = _evaluated(fun)
+    _, axes, _ = bk._TABLES[hash(fun)]
+    q = np.array([a[0] + 0.37 * (a[-1] - a[0]) for a in axes])
+    h = np.array([1e-6 * (a[-1] - a[0]) for a in axes])
+    fd = [(probe(q + h[k] * e)[0].full() - probe(q - h[k] * e)[0].full()).ravel() / (2 * h[k])
+          for k, e in enumerate(np.eye(len(axes)))]
+    np.testing.assert_allclose(probe(q)[1].full(), np.column_stack(fd), rtol=1e-6)
+
+
+def test_multi_output_groups_read_each_table(ac):
+    """A group's outputs are its tables in order, each the value of its own data."""
+    for name in ("CL", "CD", "CM", "P_TE_max", "P_EM_max"):
+        tab = ac.dataset.tables[name]
+        idx = tuple(len(a) // 3 for a in tab.axes)
+        at = [a[i] for a, i in zip(tab.axes, idx, strict=True)]
+        assert float(ac.tables.raw(name, at)) == pytest.approx(tab.values[idx], rel=1e-12,
+                                                               abs=1e-12)
+    fun, k = ac.tables.interpolants["CD"]
+    assert (fun.name(), k) == ("CL_CD_CM", 1)
+    assert fun is ac.tables.interpolants["CM"][0]
+
+
+def test_the_compiled_closed_loop_calls_the_kernels_and_no_other_c(ac):
+    funs = simulator(ac).generated_functions()
+    for f in funs:
+        embedded = [g for g in f.find_functions() if g.class_name() == "JitFunction"]
+        assert embedded and all(bk.is_kernel(g) for g in embedded), f.name()
+        assert not any(g.class_name() == "BSplineInterpolant" for g in f.find_functions())
+    # a C function that is not a kernel cannot be walked: the proof refuses it
+    x = ca.SX.sym("x")
+    foreign = ca.Function.jit("foreign", "r[0] = x[0] < 0 ? 0 : x[0];", ["x"], ["r"],
+                              {"jit": False})
+    problems = nonsmooth_operations(ca.Function("g", [x], [foreign(x)]))
+    assert problems and "JitFunction" in problems[0]
+
+
+def test_kernels_fly_the_virtual_machines_trajectory(ac):
+    """The compiled simulator (kernels) and CasADi's VM (its interpolants) on the
+    decoupling-speed scenario: the same trajectory."""
+    compiled = simulator(ac)
+    assert compiled.compiled
+    vm = Simulator(compiled.cl, jit=False)
+    sc = load_scenario("decoupling-speed")
+    a, b = compiled.run(sc), vm.run(sc)
+    # 1e-11 m apart here (as with the interpolants compiled): the same right-hand side to
+    # rounding, so CVODES takes the same steps
+    for name, tol in (("z_E", 1e-7), ("x_E", 1e-7), ("u", 1e-8), ("w", 1e-8)):  # m, m/s
+        gap = np.abs(a.state(name) - b.state(name)).max()
+        assert gap < tol, (name, gap)
+
+
+def test_a_table_set_registers_its_data(ac):
+    ts = TableSet({"CL": ac.dataset.tables["CL"]})
+    fun, k = ts.interpolants["CL"]
+    assert bk.is_registered(fun) and k == 0
+    _, axes, values = bk._TABLES[hash(fun)]
+    assert values.shape == (*ac.dataset.tables["CL"].values.shape, 1)
