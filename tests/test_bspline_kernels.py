@@ -35,10 +35,10 @@ def _evaluated(fun):
     that inlines the kernels' C)."""
     val, jac = bk.kernel(fun)
     x = ca.SX.sym("x", fun.size1_in(0))
-    find_compiler()  # a clear error when the machine has none
+    cc = find_compiler()  # the one hera compiles with (a clear error when there is none)
     return ca.Function(f"probe_{fun.name()}", [x], [val(x), jac(x, 0)],
                        {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                        "jit_options": {"flags": ["-O1"], "directory": ""}})
+                        "jit_options": {"compiler": cc[0], "flags": ["-O1", *cc[1:]]}})
 
 
 @pytest.mark.parametrize("which", ["plant", "envelope", "gains"])
