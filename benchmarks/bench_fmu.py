@@ -40,7 +40,7 @@ if str(HERE) not in sys.path:
 
 from timing import median_time, report  # noqa: E402
 
-from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
+from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, ClosedLoop  # noqa: E402
 from hera_sym.export import fmu  # noqa: E402
 from hera_sym.model.plant import Aircraft  # noqa: E402
 from hera_sym.sim.scenarios import load_scenario  # noqa: E402
@@ -122,7 +122,7 @@ def _rhs_figure(ac, unzipped):
 
         cl = ClosedLoop(ac)
         c, p = cl.controller_defaults(), cl.params.defaults
-        r = np.array([3000.0, 120.0, 0.0])
+        r = SETPOINTS.pack({"h_c": 3000.0, "V_c": 120.0})
         xc = x.copy()
         t_fmu = median_time(fmu_rhs, repeat=7, number=2000)
         t_ca = median_time(lambda: cl.f(xc, r, c, p), repeat=7, number=2000)

@@ -264,40 +264,41 @@ def bench_build(ac):
     return sim, c, ok and ok_cold, res
 
 
-def _breakdown(sim, scenario, c):
-    """Where one run's time goes: integrator calls, the output-and-query map, the rest (trim
-    and Python), by wrapping the simulator's numpy-buffered calls (the integrators it takes
-    from ``_integrator(n)`` and the output maps of ``_output_map(n)``)."""
-    acc = {"integrate": 0.0, "outputs": 0.0}
-    calls = {"n": 0}
+def _breakdown(sim, scenario, c, repeat=REPEAT):
+    """Where one run's time goes (medians of ``repeat`` runs): the integrator calls, the
+    output-and-query maps, and the rest (the start trim and Python), by wrapping the
+    simulator's numpy-buffered calls (the integrators it takes from ``_integrator(n)`` and
+    the output maps of ``_output_map(n)``). Returns ``{part: seconds}`` or None."""
     if not (hasattr(sim, "_integrator") and hasattr(sim, "_output_map")):
         print("  breakdown skipped: the simulator has no _integrator/_output_map calls",
               flush=True)
-        return
+        return None
+    acc = {}
 
     def timed(name, fn):
         def call(*args, **kwargs):
             t0 = time.perf_counter()
             out = fn(*args, **kwargs)
             acc[name] += time.perf_counter() - t0
-            calls["n"] += name == "integrate"
             return out
         return call
 
     integrator, output_map = sim._integrator, sim._output_map
+    parts = {"integrate": [], "outputs": [], "rest": []}
     try:
         sim._integrator = lambda n: timed("integrate", integrator(n))
         sim._output_map = lambda n: timed("outputs", output_map(n))
-        t0 = time.perf_counter()
-        sim.run(scenario, c)
-        total = time.perf_counter() - t0
+        for _ in range(repeat):
+            acc.update(integrate=0.0, outputs=0.0)
+            t0 = time.perf_counter()
+            sim.run(scenario, c)
+            total = time.perf_counter() - t0
+            parts["integrate"].append(acc["integrate"])
+            parts["outputs"].append(acc["outputs"])
+            parts["rest"].append(total - acc["integrate"] - acc["outputs"])
     finally:
         del sim._integrator, sim._output_map  # back to the methods
-    rest = total - sum(acc.values())
-    print(f"  breakdown of one {scenario.name} run ({total * 1e3:.0f} ms): CVODES "
-          f"{acc['integrate'] * 1e3:.0f} ms in {calls['n']} calls, outputs and table queries "
-          f"{acc['outputs'] * 1e3:.0f} ms, trim + Python {rest * 1e3:.0f} ms "
-          f"(compiled: {sim.compiled})", flush=True)
+    return {k: statistics.median(v) for k, v in parts.items()}
 
 
 def _per_call(fn, inputs, repeat=2000):
@@ -373,7 +374,7 @@ def floor_analysis(sim, sc, c, t_run, costs):
           f"{costs['jac'] * 1e6:.1f} us + {counts['output']} output points x "
           f"{costs['output'] * 1e6:.2f} us = {floor * 1e3:.1f} ms; the run took "
           f"{t_run * 1e3:.1f} ms ({t_run / floor:.2f}x the floor; target <= 1.5x)", flush=True)
-    return t_run / floor
+    return t_run / floor, counts
 
 
 def bench_runs(sim, c, jsb, traj):
@@ -431,10 +432,21 @@ def bench_runs(sim, c, jsb, traj):
                 ok["JSBSim DHC6"] = ratio >= JSBSIM_TARGET
                 print(f"  target >= {JSBSIM_TARGET:g}x JSBSim DHC6 on the mission: {ratio:.1f}x"
                       f"   {'PASS' if ok['JSBSim DHC6'] else 'FAIL'}", flush=True)
-            _breakdown(sim, sc, c)
         costs = unit_costs(sim, sc, c)
+        counts = None
         if costs is not None:
-            over[name] = floor_analysis(sim, sc, c, t_full, costs)
+            over[name], counts = floor_analysis(sim, sc, c, t_full, costs)
+        split = _breakdown(traj, sc, c)
+        if split is not None:
+            evals = ("" if counts is None else
+                     f" (its right-hand sides and Jacobians "
+                     f"{(counts['rhs'] * costs['rhs'] + counts['jac'] * costs['jac']) * 1e3:.2f}"
+                     " ms of it, the rest CVODES' own work and the calls)")
+            print(f"  where a trajectory run goes (medians of {REPEAT}): CVODES "
+                  f"{split['integrate'] * 1e3:.2f} ms{evals}, the run's checks at "
+                  f"{counts['output'] if counts else '?'} output points "
+                  f"{split['outputs'] * 1e3:.2f} ms, the start trim and Python "
+                  f"{split['rest'] * 1e3:.2f} ms", flush=True)
         rows.append((name, t_sim, t_hera, peers))
     print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
           "ratio >= "

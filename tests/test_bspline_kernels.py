@@ -128,3 +128,20 @@ def test_a_table_set_registers_its_data(ac):
     assert bk.is_registered(fun) and k == 0
     _, axes, values = bk._TABLES[hash(fun)]
     assert values.shape == (*ac.dataset.tables["CL"].values.shape, 1)
+
+
+def test_a_graph_the_swap_cannot_take_apart_keeps_casadis_interpolants(ac):
+    """A call of several inputs (here a two-input function around a table) is left as it
+    is: the function comes back unchanged, still smooth, still evaluable."""
+    fun = ac.tables.interpolants["CL"][0]
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    two = ca.Function("two", [a, b], [fun(ca.vertcat(a, b))[0]], {"never_inline": True})
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [two(x[0], x[1])])
+    assert bk.kernels_of(f) is f
+    x0 = [4.0, -2.0]
+    assert float(bk.kernels_of(f)(x0)) == float(fun(x0)[0])
+    # the same table called directly is swapped
+    g = ca.Function("g", [x], [fun(x)[0]])
+    assert bk.kernels_of(g) is not g
+    assert any(bk.is_kernel(h) for h in bk.kernels_of(g).find_functions())

@@ -37,34 +37,231 @@ the TECS-flown mission 0.08 s, the envelope 0.02 s, and the closed loop's build 
 compiled (2–3.5 s the first time, then cached by content). The same designs with another
 hydrogen share find their tables by their key (6 ms) and run at 28.5 designs per minute (4.1×).""":
     """Design studies (`benchmarks/bench_study.py`, 2026-12-18, one run each, four designs with the
-committed 10 × 9 gain grid and 40 campaign runs, the closed loops compiled by a first run): 4.13
-designs per minute in one process, 7.50 on the local pool of two workers (1.82×) and 6.86 on a
-two-worker Dask `LocalCluster` (1.66×). A design takes 14.7 s (median, on the pool): its
-envelope and gain tables 11.7 s (the gain grid's pitch design and checks; each design's pitch
+committed 10 × 9 gain grid and 40 campaign runs, the closed loops compiled by a first run):
+8.07 designs per minute on the local pool of two workers and 6.74 on a two-worker Dask
+`LocalCluster` with the grouped tables and the C kernels, against 6.88 and 6.89 for the code
+before them, run next; 4.21 in one process in an earlier, busier run of the same code (whose
+pool made 5.76). A design takes 13.7 s (median, on the pool; 16.3 s before): its envelope and
+gain tables 11.3 s (12.8 s; the gain grid's pitch design and checks; each design's pitch
 optimizer starts from the dataset's own gains, which halves its evaluations: 11.2 s instead of
-13.0 s for one design's tables in one process), the optimal mission 2.4 s, the campaign 0.4 s,
-the TECS-flown mission 0.07 s, the envelope 0.02 s, and the closed loop's build 0.15 s once
-compiled (2–3.5 s the first time, then cached by content); each design runs on one BLAS
-thread (two designs side by side on two cores; the shipped twelve-design study took 110 s
-before, 91 s after, with the same figures to the last bit). The same designs with another
-hydrogen share find their tables by their key (5 ms) and run at 33.9 designs per minute (4.5×).""",
+13.0 s for one design's tables in one process), the optimal mission 2.0 s (2.9 s), the campaign
+0.31 s (0.51 s), the TECS-flown mission 0.05 s (0.08 s), the envelope 0.02 s, and the closed
+loop's build 0.12 s once compiled (2–3.5 s the first time, then cached by content); each design
+runs on one BLAS thread (two designs side by side on two cores; in the session before, the
+shipped twelve-design study took 110 s before that, 91 s after, with the same figures to the
+last bit). The same designs with another hydrogen share find their tables by their key (5 ms)
+and run at 31.8 designs per minute (3.9×).""",
     # re-measured once the compiled closed loop evaluated its tables with its own C kernels
     "stay within 0.005 m of altitude and 0.0003 m/s of speed":
         "stay within 0.002 m of altitude and 0.0002 m/s of speed",
-    # re-measured after the executors were shared with the design studies
+    """**Speed** (`benchmarks/bench_mc.py`, this 2-core machine, 2026-12-18): one run costs 8.7 ms
+in
+process (a 450–1650 s climb: trim, CVODES, observables); 200 runs of the shipped campaign
+(medians of 3, records equal across executors) at 110 runs/s in process, 147 runs/s on the
+2-worker pool (worker start-up included), 115 runs/s on a 2-worker Dask `LocalCluster`
+(scheduler and nannies share the two cores); the full 2900-run campaign ran in 15.8 s on the
+2-worker pool (14.3 s in an earlier run; target 20 s). Two threads in one process, each with its
+own simulator, ran 221
+runs/s against 121 on one (600 runs), as fast as the pool, but some of their runs failed in
+the trim, whose solver the threads share: the pool stays.""":
+    """**Speed** (`benchmarks/bench_mc.py`, this 2-core machine, 2026-12-18, after the grouped
+tables and the simulator's C kernels of issue 16): one run costs 6.6 ms in process (a
+450–1650 s climb: trim, CVODES, observables) and 8.5 ms inside a pool worker; 200 runs of the
+shipped campaign (medians of 3, records equal across executors) at 142 runs/s in process, 168
+runs/s on the 2-worker pool (worker start-up included), 133 runs/s on a 2-worker Dask
+`LocalCluster` (scheduler and nannies share the two cores); the full 2900-run campaign ran in
+10.6 s on the 2-worker pool (target 20 s; 11.7–15.6 s later that session on a busier machine,
+when the code before ran 15.1–17.4 s in turn: Benchmarks). Two threads in one process, each
+with its own simulator, ran 221 runs/s against 121 on one (600 runs, an earlier session), as
+fast as the pool, but some of their runs failed in the trim, whose solver the threads share:
+the pool stays.""",
+    # issue 16: re-measured after the grouped tables and the compiled closed loop's C kernels
+    """extra). `bench_sim` and `bench_mc` on this 2-core machine, 2026-12-18 (medians of 5; the
+machine is shared). The peers compute a trajectory and no outputs, so they are compared with a
+simulator that evaluates only the run's own checks (`simulator(ac, outputs=())`); the run with
+every output (what `hera-sym sim` writes) is the second column:
+
+| | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
+|---|---|---|---|---|---|
+| mission, 3600 s (target ≤ 40 ms) | 42.4 ms | 58.7 ms | 58.5× slower | 15.2× | 8.7× |
+| climb-stall-protection, 1000 s | 14.1 ms | 21.2 ms | 49.5× | 10.6× | 6.1× |
+| descent, 1000 s | 16.4 ms | 24.7 ms | 51.3× | 15.6× | 9.8× |
+| decoupling-speed, 120 s at 0.1 s outputs | 6.7 ms | 11.2 ms | 12.4× | 5.4× | 3.2× |
+
+Targets (issue 16): the mission's trajectory within 40 ms (42.4 ms here, 41.5 ms in another
+run: not met), 100× JSBSim on the mission (58.5×: not met), 20× scipy on every scenario
+(3.2–15.6×: not met); the first build on a machine within 3 s (2.14 s: met) and a cached
+build within 0.2 s (0.13 s: met). Measured after the closed loop gained the supervisory power
+split and the simulator the setpoints' rates (issue 17); the figures before were within this
+run-to-run spread.
+**The floor**: the benchmark counts, per scenario, CVODES' own right-hand sides and Jacobians
+and the output points, times the measured cost of one of each (timed over a map of 100 in one
+call, as CVODES calls them from C: 4.9–6.0 µs a right-hand side, 13.2–14.8 µs a Jacobian,
+4.6–5.2 µs an output point with every output); every run takes 1.43–1.53× that sum (target
+≤ 1.5×: met by five of the six scenarios). The rest is CVODES' own work per step (its Newton
+iterations and linear solves: the `qr` default, `csparse` and `lapacklu` measured alike),
+the start trim and the Python loop (under 7 ms of a mission run: cProfile, which inflates
+it). The
+mission: 2268 steps, 3010 right-hand sides, 395 Jacobians, 4420 output points (3600 kept: the
+chunks that run past a phase reached on its targets are evaluated and dropped; their steps cost
+little, the state being steady). **What 40 ms would take**: the right-hand side is 5.65 µs, of
+which 1.3 µs is its own arithmetic and the rest its 21 B-spline calls (CasADi's generic de Boor
+evaluation: 220 ns a 1-D or 2-D table, 605 ns the 3-D thrust table): cubic B-splines evaluated
+for the tables' own uniform knots, value and gradient in one pass, would take most of that
+(our own C for the tables, which the FMU and the no-compiler fallback would then carry too).
+Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 fly the mission in
+36.8 ms but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and 0.3 mm/s now), which would
+undo the millimetre agreement of the independent re-integration. On the short scenarios (120 s
+at 0.1 s outputs) the trim, the 1200 output points and the Python loop weigh as much as the
+integration, which keeps the ratios to scipy at 3–5×. The C flags were measured: -O2, -O3 and
+-march=native are no faster than -O1.
+The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
+(`hera_sym.core.call_jacobian`: one call of each table's own Jacobian instead of one per
+direction and sweep; d/dx only, as CVODES' Newton iteration needs): 12.8–13.9 µs, 2.6
+right-hand sides (timed one Python call at a time, as the benchmark did before: 25–34 µs,
+against 57–62 µs for CasADi's own Jacobian with its parameter block). The build takes
+0.13 s with the compiled closed loop cached and 2.1–2.2 s the first time on a machine
+(fitting the controller's envelope and gain B-splines, merging common subexpressions and
+compiling the ODE with its Jacobian and the outputs as two libraries).""":
+    """extra). `bench_sim` on this 2-core machine, 2026-12-18, after the compiled closed loop took
+its
+tables as its own C kernels (medians of 5; the machine is shared). The peers compute a
+trajectory and no outputs, so they are compared with a simulator that evaluates only the run's
+own checks (`simulator(ac, outputs=())`); the run with every output (what `hera-sym sim`
+writes) is the second column:
+
+| | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
+|---|---|---|---|---|---|
+| mission, 3600 s (target ≤ 40 ms) | 29.5 ms | 54.5 ms (40.9 ms in the run before) | 83.1× slower |
+21.2× | 13.4× |
+| climb-stall-protection, 1000 s | 10.5 ms | 14.4 ms | 68.0× | 15.9× | 9.5× |
+| descent, 1000 s | 11.2 ms | 15.0 ms | 67.3× | 17.5× | 12.5× |
+| decoupling-speed, 120 s at 0.1 s outputs | 5.0 ms | 7.6 ms | 17.2× | 8.9× | 4.5× |
+
+The same benchmark at the start of that session, on the code before the two changes below:
+the mission's trajectory 43.9 ms (every output 66.8 ms), 57.2× JSBSim, 14.4× scipy BDF, 8.7×
+LSODA; the old and the new code run in turn in one session flew the mission's trajectory in
+43.0–45.9 ms and 28.4–30.5 ms (medians of 20, three pairs).
+Targets (issue 16): the mission's trajectory within 40 ms (29.5 ms: met), the first build on a
+machine within 3 s (2.34 s: met) and a cached build within 0.2 s (0.13 s: met); 100× JSBSim on
+the mission (83.1×: not met), 20× scipy on every scenario (the mission 21.2× BDF but 13.4×
+LSODA, the short scenarios 4.2–8.9×: not met).
+**What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
+(`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
+envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
+instead of 21 and locates each point among the knots once per group; every table's values
+are unchanged to the last bit (the trajectories were bit-identical). The mission: 43.9 → 35.9 ms.
+(2) The compiled closed loop evaluates the tables with C kernels of the same cubic B-splines
+(`hera_sym.core.bspline_kernels`: the knot span by bisection, the Cox–de Boor basis and its
+derivatives, one pass over the span's 4^D coefficients), where CasADi's generated code calls
+its generic de Boor routine and differentiates by one more B-spline per axis; they agree with
+CasADi's interpolants to 1e-13 of each table's values (tested to 1e-12), and the compiled and
+the virtual-machine simulators fly the same trajectory to about 1e-11 m. The mission: 35.9 →
+30.6 ms.
+The VM, the trim, the optimizer and the FMU keep CasADi's interpolants.
+**The floor**: the benchmark counts, per scenario, CVODES' own right-hand sides and Jacobians
+and the output points, times the measured cost of one of each (timed over a map of 100 in one
+call, as CVODES calls them from C): 2.7–3.3 µs a right-hand side (5.1 µs before), 6.5–9.6 µs a
+Jacobian (13.9 µs), 2.5–2.8 µs an output point with every output (4.8 µs). The runs take
+1.63–2.47× that sum (target ≤ 1.5×: not met; 1.41–1.60× before, when the evaluations were
+dearer and the rest the same). Where a trajectory run goes, measured around the simulator's
+calls: the mission 19.6 ms in CVODES (of which its 3027 right-hand sides and 407 Jacobians
+10.9 ms, the rest CVODES' own work per step — its Newton iterations and linear solves, the
+`qr` default, `csparse` and `lapacklu` measured alike — and CasADi's call of the compiled
+functions), 5.8 ms for the run's checks at 4420 output points (3600 kept: the chunks that run
+past a phase reached on its targets are evaluated and dropped), 4.3 ms the start trim and the
+Python loop; decoupling-speed 2.2 ms in CVODES (0.9 ms of evaluations), 2.0 ms checks at 1200
+points, 2.8 ms trim and Python. **What the remaining targets would take**: 100× JSBSim is a
+mission of about 26 ms, 20× LSODA about 22 ms: the evaluations are now the smaller part, and
+what is left is CVODES' own work and calls (8.6 ms), the checks (5.8 ms: the envelope
+protection's values the scan reads, at every output point) and the trim and Python (4.3 ms).
+A right-hand side now spends about a fifth of its time in the smooth clips of the table
+queries (`hypot`, `exp`, `log1p` of `hera_sym.core.smooth`, kept for their overflow-safe form).
+On the short scenarios (120 s at 0.1 s outputs) the trim, the 1200 output points and the
+Python loop weigh as much as the integration, so no right-hand side could lift the ratios to
+scipy much above 5–9×: 20× there would mean a whole run in about 1 ms, trim included.
+Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 flew the mission
+in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and
+0.3 mm/s then, 2 mm and 0.2 mm/s now), which would undo the millimetre agreement of the
+independent re-integration. The C flags were measured: -O2, -O3 and -march=native are no faster
+than -O1.
+The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
+(`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
+instead of one per direction and sweep; d/dx only, as CVODES' Newton iteration needs). The
+build takes 0.13 s with the compiled closed loop cached and 2.0–2.4 s the first time on a
+machine (fitting the controller's envelope and gain B-splines, merging common subexpressions
+and compiling the ODE with its Jacobian and the outputs as two libraries).""",
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
-earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker.""":
-    """Monte Carlo (`bench_mc`): the shipped 2900 runs took 15.8 s on two workers in an earlier
-session (14.3 s in another; target 20 s); on 2026-12-18, after the executors were factored out
-for the design studies (`hera_sym/campaigns/execution.py`), 21.1 and 21.1 s, against 22.7 and
-19.0 s for the code before that change in the same run, interleaved (600 runs: median 6.04 s
-against 5.86 s over six runs each): no change beyond this machine's spread, which that day put
-the target out of reach (20.1 s in `bench_mc`'s own run, where a run took 12.5 ms in process
-and 15.2 ms inside a pool worker; 8.7 and 10.3 ms in the earlier session).""",
-    """2-worker pool (14.3 s in an earlier run; target 20 s).""":
-    """2-worker pool (14.3 s in an earlier run; target 20 s; 21.1 s on a busier day, the code
-before the executors were shared with the design studies 19.0–22.7 s in the same run:
-Benchmarks).""",
+earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker. A
+campaign's simulator evaluates
+only the outputs its observables read (`simulator(ac, outputs=...)`); runs do not integrate
+past their end. Tuning (`bench_tune`): see the speed paragraph of `hera-sym tune` (hera tune
+13.6–15.9 s over six runs, target 15 s; cost and adjoint gradient 6.7–6.8× one cost, target
+3×).""":
+    """Monte Carlo (`bench_mc`, 2026-12-18, after the C kernels): the shipped 2900 runs took 10.6 s
+on two workers (target 20 s: met), a run 6.6 ms in process and 8.5 ms inside a pool worker;
+200 runs at 142 runs/s in process, 168 on the pool, 133 on a two-worker Dask `LocalCluster`.
+The machine grew busier later that session: the new and the old code (before the grouped
+tables and the kernels) run in turn took 11.7, 15.3 and 15.6 s against 15.1, 17.4 and 16.0 s
+for the full campaign, and 3.7–4.0 s against 4.3–4.7 s for 600 runs (three pairs). The runs
+are short climbs whose trim and start weigh as much as their integration, so they gain less
+than the mission. The statistics moved by at most 2.5e-5 kg (the largest fuel burn) and 1e-8
+in the speed ratios (CVODES' steps follow the kernels' last bits); Table 3's printed digits
+did not move. Pool workers run BLAS on one thread (OpenBLAS's idle threads spun on the other
+worker's core: 600 runs 4.97 s before, 4.56 s after). Earlier figures: 15.8 s and 14.3 s in an
+earlier session, 21.1 s on a busier day, after the executors were shared with the design
+studies (19.0–22.7 s for the code before that change in the same run). A campaign's simulator
+evaluates only the outputs its observables read (`simulator(ac, outputs=...)`); runs do not
+integrate past their end. Tuning (`bench_tune`): see the speed paragraph of `hera-sym tune`
+(hera tune 13.8 s, target 15 s; cost and adjoint gradient 7.3× one cost, target 3×).""",
+    """Mission optimization (`benchmarks/bench_optimize.py`, 2026-12-18): the collocation NLP builds
+in 0.58 s; the free-split optimum solves in 1.09 s (27 IPOPT iterations, exact Hessian) against
+3.34 s for the same NLP with IPOPT's limited-memory Hessian from the same warm start (134
+iterations; 3.1×), so build and solve take 1.7 s (target ≤ 5 s: met); the deck-split optimum,
+from the free split's, takes 69 iterations and 3.3 s; a re-solve after a +100 kg zero-fuel mass
+from the previous optimum 0.51 s (target ≤ 1 s: met). The whole `hera-sym optimize` (start-up,
+the baseline flight, both NLPs and solves, both closed-loop flights, the files) takes 8.3 s.""":
+    """Mission optimization (`benchmarks/bench_optimize.py`, 2026-12-18, with the grouped tables):
+the collocation NLP builds in 0.67 s; the free-split optimum solves in 1.10 s (27 IPOPT
+iterations, exact Hessian) against 4.14 s for the same NLP with IPOPT's limited-memory Hessian
+from the same warm start (169 iterations, solved to IPOPT's acceptable level; 3.8×), so build
+and solve take 1.8 s (target ≤ 5 s: met); the deck-split optimum, from the free split's, takes
+77 iterations and 3.7 s; a re-solve after a +100 kg zero-fuel mass from the previous optimum
+0.54 s (target ≤ 1 s: met). The whole `hera-sym optimize` (start-up, the baseline flight, both
+NLPs and solves, both closed-loop flights, the files) takes 8.5–8.8 s (the code before the
+grouped tables 8.5–8.7 s, in turn). The grouped tables cost the NLP's build 0.1 s: run in
+turn, 0.67–0.70 s against 0.56–0.61 s (three pairs), all of it in merging the common
+subexpressions of the per-point Hessian, which now differentiates the aerodynamic and power
+groups' multi-output B-splines; the solves are unchanged (1.1–1.4 s both). The deck-split
+solve's iterations (69 before) follow the Hessian's last bits.""",
+    """it). One cost over the training set (2540 s simulated) takes 0.126 s, against 0.289 s on
+CasADi's virtual machine on one thread (how it ran before) in the same run; cost and gradient
+by the adjoint 0.866 s (VM, one thread: 2.118 s), by forward sensitivities 4.0 s (on the VM:
+they need forward derivatives the compiled library does not hold), against finite differences
+of 0.56 s (forward, n + 1 = 4 simulations) and 0.81 s (central, 2n = 6). With three parameters
+the differences are cheaper, but only accurate to 1.5e-4–2.5e-3 at the default tolerances
+(the adjoint agrees with the forward sensitivities to 1.2e-5). The adjoint's cost does not grow
+with n: with all 10 tunable parameters it takes 0.87 s against 1.45 s for forward differences
+(1.7×) and about 2.6 s for central ones (3.0×). The whole tuning run: 13.6–15.9 s over six runs
+(14.3 s and 15.9 s
+in the two after the closed loop gained the supervisory power split's inputs; 10 iterations,
+12 evaluations at 1.14–1.33 s each: trial points with higher gains take more CVODES steps;
+target 15 s: met by five of the six, with no margin), set-up 0.2 s (one dae for every scenario's
+integrator). Cost and adjoint gradient take 6.8× one cost (target 3×, not met).""":
+    """it). Re-measured after the tables on the same breakpoints were grouped into multi-output
+B-splines (issue 16; the tuner's library keeps CasADi's interpolants, not the simulator's C
+kernels): one cost over the training set (2540 s simulated) takes 0.122 s, against 0.215 s on
+CasADi's virtual machine on one thread (how it ran before) in the same run; cost and gradient
+by the adjoint 0.889 s (VM, one thread: 1.699 s), by forward sensitivities 2.9 s (on the VM:
+they need forward derivatives the compiled library does not hold), against finite differences
+of 0.53 s (forward, n + 1 = 4 simulations) and 0.86 s (central, 2n = 6). With three parameters
+the differences are cheaper, but only accurate to 1.5e-4–2.5e-3 at the default tolerances
+(the adjoint agrees with the forward sensitivities to 1.2e-5). The adjoint's cost does not grow
+with n: with all 10 tunable parameters it takes 0.90 s against 1.39 s for forward differences
+(1.5×) and about 2.5 s for central ones (2.8×). The whole tuning run: 13.8 s (13.6–15.9 s over
+six runs before; 10 iterations, 12 evaluations at 1.15 s each: trial points with higher gains
+take more CVODES steps; target 15 s: met), set-up 0.1 s (one dae for every scenario's
+integrator). Cost and adjoint gradient take 7.3× one cost (6.8× before; target 3×, not met).""",
 }
 
 

@@ -2,21 +2,23 @@
 
 CasADi evaluates a B-spline interpolant with its generic de Boor routine (any degree, any
 dimension, a knot search, a division per recursion step and a strided tensor contraction),
-and its Jacobian as one more B-spline per dimension: the tables were about 60 % of the
-compiled right-hand side. A *kernel* is the same cubic spline written out in C for its own
-knots: the knot span by bisection, the four basis functions of each axis and their
-derivatives by the Cox--de Boor recursion (Piegl and Tiller, *The NURBS Book*, A2.2-A2.3),
-then the sum over the 4^D coefficients of the span. It is a ``casadi.Function.jit`` with
-``jit: False``: never compiled on its own, its C body is inlined where a compiled library
-calls it (:mod:`hera_sym.core.jit`).
+and its Jacobian as one more B-spline per dimension. A *kernel* is the same cubic spline
+written out in C for its own knots: the knot span by bisection, the four basis functions of
+each axis and their derivatives by the Cox--de Boor recursion (Piegl and Tiller, *The NURBS
+Book*, A2.2-A2.3), then the sum over the 4^D coefficients of the span. It is a
+``casadi.Function.jit`` with ``jit: False``: never compiled on its own, its C body is inlined
+where a compiled library calls it (:mod:`hera_sym.core.jit`). With the kernels, one compiled
+right-hand side of the closed loop takes 2.7 us instead of 4.0 us, its Jacobian 6.7 us
+instead of 11.4 us (``benchmarks/bench_sim.py``, same session).
 
-The coefficients are those of CasADi's ``bspline`` interpolant (not-a-knot, every axis):
-its knots are the breakpoints with the second and the second-last left out and the ends
-repeated four times, and the coefficients solve the interpolation conditions axis by axis
-(``scipy.interpolate.make_interp_spline``), so a kernel and the interpolant agree to rounding
-(about 1e-14 of the table's values; tested). Outside its knots a kernel continues the end
-polynomial where CasADi's interpolant reads 0; the tables' queries are clipped inside first
-(:mod:`hera_sym.model.tables`).
+The coefficients are those of CasADi's ``bspline`` interpolant (not-a-knot, every axis): its
+knots are the breakpoints with the second and the second-last left out and the ends repeated
+four times, and the coefficients solve the interpolation conditions axis by axis
+(``scipy.interpolate.make_interp_spline``), so a kernel and the interpolant agree to
+rounding: values within 1e-13 of the table's largest value, Jacobians within 4e-10 of the
+largest derivative on the shipped tables (the test allows 1e-12 and 1e-8). Outside its knots
+a kernel continues the end polynomial where CasADi's interpolant reads 0; the tables' queries
+are clipped inside first (:mod:`hera_sym.model.tables`).
 
 Every interpolant a :class:`~hera_sym.model.tables.TableSet` makes is registered here with
 its data (:func:`register`); :func:`kernels_of` swaps them for their kernels in an SX
@@ -29,9 +31,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from hera_sym.core.call_jacobian import KNOWN_JACOBIANS, with_callees
+from hera_sym.core.call_jacobian import KNOWN_JACOBIANS, NotSeparable, with_callees
 
 DEGREE = 3  # cubic: CasADi's default for its bspline interpolants
+# A change of the C written here needs hera_sym.core.jit.JIT_VERSION bumped: the compiled
+# libraries are keyed by the C of the interpolants' functions, not by the kernels'.
 _TABLES = {}  # hash of a registered interpolant -> (interpolant, axes, values [grid..., m])
 _KERNELS = {}  # hash of a registered interpolant -> (value kernel, Jacobian kernel)
 _IS_KERNEL = {}  # hash of a kernel -> the kernel (kept alive, so the hash stays its own)
@@ -196,6 +200,11 @@ def _body(knots, m, jacobian):
 def kernels_of(f):
     """``f`` (an SX function) with every registered interpolant it calls replaced by its
     value kernel (the same outputs to rounding); its Jacobian by
-    :func:`hera_sym.core.call_jacobian.jacobian_function` calls the Jacobian kernels."""
-    return with_callees(f, lambda callee: kernel(callee)[0] if is_registered(callee)
-                        else callee)
+    :func:`hera_sym.core.call_jacobian.jacobian_function` calls the Jacobian kernels. A graph
+    with a call :func:`~hera_sym.core.call_jacobian.with_callees` cannot take apart (several
+    inputs or outputs) is returned as it is: CasADi's interpolants, the same numbers."""
+    try:
+        return with_callees(f, lambda callee: kernel(callee)[0] if is_registered(callee)
+                            else callee)
+    except NotSeparable:
+        return f

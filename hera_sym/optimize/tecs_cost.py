@@ -41,6 +41,7 @@ import numpy as np
 from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETPOINTS, SPAN
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.call_jacobian import jacobian_function
+from hera_sym.core.interrupts import deferred
 from hera_sym.core.jit import compiled_libraries, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
@@ -284,8 +285,18 @@ class TrainingCost:
         if len(self.groups) == 1:
             parts = [group(self.groups[0])]
         else:
-            with ThreadPoolExecutor(len(self.groups)) as pool:
-                parts = [f.result() for f in [pool.submit(group, g) for g in self.groups]]
+            pool = None
+            try:
+                # every thread is started and known to the pool before an interrupt lands: one
+                # that came between a thread's start and its registration left the thread
+                # running past the call (the pool's shutdown joins only those it knows)
+                with deferred():
+                    pool = ThreadPoolExecutor(len(self.groups))
+                    futures = [pool.submit(group, g) for g in self.groups]
+                parts = [f.result() for f in futures]
+            finally:
+                if pool is not None:
+                    pool.shutdown(wait=True)  # no thread outlives the call, interrupted or not
         self._seconds[method] = seconds
         out = [None] * len(self.scenarios)
         for indices, results in zip(self.groups, parts, strict=True):
