@@ -14,6 +14,11 @@ runs
   Median over ``HERA_BENCH_REPEAT`` (default 3) repeats, the three executors interleaved so a
   neighbour's load hits them alike. The peer of the pool and of Dask is the one-process figure.
 * the steady-state time per run as the workers measured it (``wall_time_s`` of the records).
+* CasADi's own parallel map of the integrator over runs (``Function.map(n, "thread", 2)``:
+  threads in C, no pickling) on the first chunk of the same runs, against one call per run
+  and the same map on one thread; then the throughput a map executor could reach at best
+  (the runs' integrations mapped, their trims, scans and observables in the parent) against
+  the pool's.
 * the full campaign (2900 runs) on the default local pool (one worker per core), once, against
   the 20 s target (``HERA_BENCH_MC_FULL=0`` skips it).
 
@@ -31,12 +36,18 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from timing import report, verdict  # noqa: E402
 
 from hera_sym.campaigns import montecarlo as mc  # noqa: E402
 from hera_sym.campaigns.definition import load_campaign  # noqa: E402
+from hera_sym.control.closed_loop import SETPOINTS  # noqa: E402
+from hera_sym.control.parameters import CONTROLLER  # noqa: E402
+from hera_sym.model.plant import PARAMS  # noqa: E402
+from hera_sym.sim.simulator import RAMPS, SIM_PARAMS  # noqa: E402
 
 TARGET_FULL_S = 20.0  # issue 16, target 4: the shipped 2900 runs on two cores
 
@@ -46,6 +57,70 @@ def _run(campaign, folder, **kw):
     t0 = time.perf_counter()
     res = mc.run_campaign(campaign, folder, **kw)
     return time.perf_counter() - t0, res
+
+
+def _chunks(camp, n):
+    """The first integrator call of ``n`` campaign runs, as the simulator makes it: the
+    start state of each run's trim and the parameters of a full chunk of output points
+    (setpoints, controller, design, no ramps, the chunk's span)."""
+    r = mc.runner(None)
+    sim = r.sim
+    c = sim.controller()
+    p = r.ac.p_default
+    x0s, pars = [], []
+    for i in range(n):
+        smp = mc.draw_sample(camp, i)
+        h0, hf, m = smp["h_0_m"], smp["h_final_m"], smp["mass_kg"]
+        v0 = camp.initial_speed_ratio * r.stall_speed(h0, m)
+        vf = smp["speed_ratio_final"] * r.stall_speed(hf, m)
+        x0, _ = sim.initial_state(v0, h0, m, c, p)
+        x0s.append(np.asarray(x0, float))
+        pars.append(SIM_PARAMS.pack({**SETPOINTS.unpack(SETPOINTS.pack({"h_c": hf, "V_c": vf})),
+                                     **CONTROLLER.unpack(c), **PARAMS.unpack(p),
+                                     **RAMPS.unpack(RAMPS.pack({})),
+                                     "span": sim.m * camp.output_step_s}))
+    return sim, np.array(x0s).T, np.array(pars).T
+
+
+def thread_map_peer(camp, n, repeat, per_run_s, pool_rate):
+    """CasADi's own parallel map of the integrator over runs (threads in C, no pickling)
+    against one call per run, on the first chunk of ``n`` runs; then the campaign a map
+    executor could fly at best: its runs' integrations mapped, their trims, scans and
+    observables in this process (``per_run_s``: a whole run in process), against the pool's
+    measured ``pool_rate`` [runs/s]."""
+    sim, x0, par = _chunks(camp, n)
+    one = sim._integrator(sim.m).fun
+    mapped = one.map(n, "thread", 2)
+
+    def serial():
+        return np.column_stack([np.array(one(x0=x0[:, k], p=par[:, k])["xf"])[:, -1]
+                                for k in range(n)])
+
+    def threads():
+        return np.array(mapped(x0=x0, p=par)["xf"])[:, (sim.m - 1)::sim.m]
+
+    in_turn = one.map(n)  # the same map on one thread: what the threads add
+
+    same = np.array_equal(serial(), threads())
+    t_one = statistics.median(_timed(serial) for _ in range(repeat))
+    t_map = statistics.median(_timed(threads) for _ in range(repeat))
+    t_turn = statistics.median(_timed(lambda: in_turn(x0=x0, p=par)) for _ in range(repeat))
+    report(f"integration of one {sim.m}-point chunk, {n} runs: thread map (2)", t_map,
+           "one call per run", t_one, unit="s")
+    report("  the same map on one thread", t_turn, "thread map (2)", t_map, unit="s")
+    rest = max(per_run_s - t_one / n, 0.0)  # a run's trim, scan and observables
+    best = 1.0 / (rest + t_map / n)
+    print(f"  thread map: the same final states bit for bit: {'yes' if same else 'NO'}; a run "
+          f"{per_run_s * 1e3:.1f} ms in process, {t_one / n * 1e3:.1f} ms of it this chunk: "
+          f"with every run's integration mapped at best {best:.0f} runs/s against the pool's "
+          f"{pool_rate:.0f} runs/s: the {'thread map' if best > pool_rate else 'pool'} is "
+          "faster", flush=True)
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main():
@@ -98,6 +173,8 @@ def main():
             if per_run[key]:
                 report(f"  time per run inside a worker ({key})",
                        statistics.median(per_run[key]), unit="ms")
+        thread_map_peer(camp, n, repeat, statistics.median(per_run["in-process"]),
+                        n / statistics.median(times["pool"]))
         if full:
             workers = mc.default_workers()
             dt, res = _run(camp, tmp / "full", workers=workers)
