@@ -172,19 +172,22 @@ functions), 5.8 ms for the run's checks at 4420 output points (3600 kept: the ch
 past a phase reached on its targets are evaluated and dropped), 4.3 ms the start trim and the
 Python loop; decoupling-speed 2.2 ms in CVODES (0.9 ms of evaluations), 2.0 ms checks at 1200
 points, 2.8 ms trim and Python. **What the remaining targets would take**: 100× JSBSim is a
-mission of about 26 ms, 20× LSODA about 22 ms: the evaluations are now the smaller part, and
+mission of about 25 ms, 20× LSODA about 20 ms: the evaluations are now the smaller part, and
 what is left is CVODES' own work and calls (8.6 ms), the checks (5.8 ms: the envelope
 protection's values the scan reads, at every output point) and the trim and Python (4.3 ms).
-A right-hand side now spends about a fifth of its time in the smooth clips of the table
-queries (`hypot`, `exp`, `log1p` of `hera_sym.core.smooth`, kept for their overflow-safe form).
+perf puts a fifth of a mission run in libm (`hypot`, `exp` and `log1p` of the
+table queries' smooth clips in `hera_sym.core.smooth`, kept for their overflow-safe
+form, and the smooth steps' `tanh`).
 On the short scenarios (120 s at 0.1 s outputs) the trim, the 1200 output points and the
 Python loop weigh as much as the integration, so no right-hand side could lift the ratios to
 scipy much above 5–9×: 20× there would mean a whole run in about 1 ms, trim included.
 Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 flew the mission
 in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and
 0.3 mm/s then, 2 mm and 0.2 mm/s now), which would undo the millimetre agreement of the
-independent re-integration. The C flags were measured: -O2, -O3 and -march=native are no faster
-than -O1.
+independent re-integration. The C flags were measured again with the kernels: -O2 and
+-O3 -march=native fly the mission 3–4 % faster than -O1 (27.5–28.0 ms against
+28.6–29.4 ms, two rounds in turn) but compile the libraries in 2.7–2.8 s against
+1.9–2.4 s, which would take the first build past its 3 s: -O1 stays.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODES' Newton iteration needs). The

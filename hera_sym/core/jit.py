@@ -23,7 +23,8 @@ import casadi as ca
 
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 
-JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2/-O3: no faster here)
+JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2: 3-4 % faster runs,
+# but half a second more to compile, past the first build's 3 s: docs/benchmarks.md)
 JIT_VERSION = "7"  # bump when what a library holds changes but its key function does not
 
 
