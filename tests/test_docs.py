@@ -173,7 +173,10 @@ past a phase reached on its targets are evaluated and dropped), 4.3 ms the start
 Python loop; decoupling-speed 2.2 ms in CVODES (0.9 ms of evaluations), 2.0 ms checks at 1200
 points, 2.8 ms trim and Python. **What the remaining targets would take**: 100× JSBSim is a
 mission of about 25 ms, 20× LSODA about 20 ms: the evaluations are now the smaller part, and
-what is left is CVODES' own work and calls (8.6 ms), the checks (5.8 ms: the envelope
+what is left is CVODES' own work and calls (8.6 ms, of which about 2.7 ms are CasADi timing
+every call of the ODE and its Jacobian with `std::clock()`, a system call of about 0.4 µs
+here, twice a call: strace counts about 6900 per mission; only a driver of CVODES outside
+CasADi's integrator would avoid them), the checks (5.8 ms: the envelope
 protection's values the scan reads, at every output point) and the trim and Python (4.3 ms).
 perf puts a fifth of a mission run in libm (`hypot`, `exp` and `log1p` of the
 table queries' smooth clips in `hera_sym.core.smooth`, kept for their overflow-safe
