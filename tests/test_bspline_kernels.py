@@ -145,3 +145,50 @@ def test_a_graph_the_swap_cannot_take_apart_keeps_casadis_interpolants(ac):
     g = ca.Function("g", [x], [fun(x)[0]])
     assert bk.kernels_of(g) is not g
     assert any(bk.is_kernel(h) for h in bk.kernels_of(g).find_functions())
+
+
+def test_outside_its_knots_a_kernel_holds_the_edge_value(ac, tmp_path, monkeypatch):
+    """Beyond an edge (never queried: the clips keep every query inside) the value is the
+    edge's and its derivative along that axis 0, consistently; along the others it is the
+    edge's derivative."""
+    monkeypatch.chdir(tmp_path)
+    fun = ac.tables.interpolants["CL"][0]
+    probe = _evaluated(fun)
+    _, axes, _ = bk._TABLES[hash(fun)]
+    inside = np.array([axes[0][-1], 0.3 * axes[1][0] + 0.7 * axes[1][-1]])
+    for beyond in (inside + [5.0, 0.0], inside + [500.0, 0.0]):
+        v, j = probe(beyond)
+        v_edge, j_edge = probe(inside)
+        np.testing.assert_array_equal(v.full(), v_edge.full())
+        assert np.all(j.full()[:, 0] == 0.0)
+        np.testing.assert_array_equal(j.full()[:, 1], j_edge.full()[:, 1])
+
+
+def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
+    """The libraries are keyed by their key functions' C (CasADi's interpolants) and by the
+    source of the code that writes the kernels and the Jacobians: a change there compiles
+    them again instead of loading a library with the old kernels."""
+    import hashlib
+    from pathlib import Path
+
+    from hera_sym.core import call_jacobian, jit
+
+    x = ca.SX.sym("x")
+    f = ca.Function("key", [x], [ca.sin(x)])
+    folder, cc = Path("/nowhere"), ["cc"]
+    assert jit._library_path(folder, "s", f, cc, "a") != jit._library_path(folder, "s", f, cc,
+                                                                           "b")
+    assert jit._library_path(folder, "s", f, cc, "a") == jit._library_path(folder, "s", f, cc,
+                                                                           "a")
+    made = hashlib.sha256(Path(bk.__file__).read_bytes()
+                          + Path(call_jacobian.__file__).read_bytes()).hexdigest()[:16]
+    assert bk.SOURCE_KEY == made
+    # the simulator asks for its libraries with that salt
+    from hera_sym.sim import simulator as sim_module
+
+    asked = []
+    monkeypatch.setattr(sim_module, "compiled_libraries",
+                        lambda specs, salt="": asked.append(salt))
+    sim = simulator(ac)
+    assert sim_module._compiled_closed_loop(sim.cl, *sim._sources) is None
+    assert asked == [bk.SOURCE_KEY]

@@ -171,7 +171,9 @@ calls: the mission 19.6 ms in CVODES (of which its 3027 right-hand sides and 407
 functions), 5.8 ms for the run's checks at 4420 output points (3600 kept: the chunks that run
 past a phase reached on its targets are evaluated and dropped), 4.3 ms the start trim and the
 Python loop; decoupling-speed 2.2 ms in CVODES (0.9 ms of evaluations), 2.0 ms checks at 1200
-points, 2.8 ms trim and Python. **What the remaining targets would take**: 100× JSBSim is a
+points, 2.8 ms trim and Python (those five runs took 7.0 ms in all, more than the
+table's median of 5.0 ms: the machine is shared). **What the remaining targets would take**: 100×
+JSBSim is a
 mission of about 25 ms, 20× LSODA about 20 ms: the evaluations are now the smaller part, and
 what is left is CVODES' own work and calls (8.6 ms, of which about 2.7 ms are CasADi timing
 every call of the ODE and its Jacobian with `std::clock()`, a system call of about 0.4 µs
@@ -190,7 +192,7 @@ in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (ag
 independent re-integration. The C flags were measured again with the kernels: -O2 and
 -O3 -march=native fly the mission 3–4 % faster than -O1 (27.5–28.0 ms against
 28.6–29.4 ms, two rounds in turn) but compile the libraries in 2.7–2.8 s against
-1.9–2.4 s, which would take the first build past its 3 s: -O1 stays.
+1.9–2.4 s, which would leave the first build at about 2.9 s of its 3 s: -O1 stays.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODES' Newton iteration needs). The

@@ -16,7 +16,7 @@ class BlasThreads:
     key = "blas"
 
     def prepare(self):
-        pass
+        import scipy.linalg  # noqa: F401 -- loads scipy's own OpenBLAS after the worker started
 
     def run(self, sample):
         counts = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
@@ -32,4 +32,5 @@ def test_pool_workers_run_blas_on_one_thread():
                       workers=2)
     assert sorted(r["index"] for r in records) == list(range(6))
     assert all(r["pid"] != os.getpid() for r in records)  # the pool's, not this process
-    assert all(r["blas_threads"] and set(r["blas_threads"]) == {1} for r in records)
+    # numpy's and scipy's OpenBLAS both (scipy's loaded by the job's preparation)
+    assert all(len(r["blas_threads"]) >= 2 and set(r["blas_threads"]) == {1} for r in records)

@@ -72,6 +72,9 @@ def _init_worker(job, parent):
     start_worker(parent)
     _WORKER_BLAS.append(threadpool_limits(limits=1, user_api="blas"))
     job.prepare()
+    # again for the BLAS libraries the preparation loaded (scipy bundles its own OpenBLAS):
+    # a limit applies to the libraries loaded when it is set
+    _WORKER_BLAS.append(threadpool_limits(limits=1, user_api="blas"))
 
 
 def execute(job, samples, on_record, workers=None, scheduler=None, count=None):

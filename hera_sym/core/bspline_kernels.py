@@ -17,8 +17,9 @@ four times, and the coefficients solve the interpolation conditions axis by axis
 (``scipy.interpolate.make_interp_spline``), so a kernel and the interpolant agree to
 rounding: values within 1e-13 of the table's largest value, Jacobians within 4e-10 of the
 largest derivative on the shipped tables (the test allows 1e-12 and 1e-8). Outside its knots
-a kernel continues the end polynomial where CasADi's interpolant reads 0; the tables' queries
-are clipped inside first (:mod:`hera_sym.model.tables`).
+a kernel holds the value at the nearest edge (its derivative along that axis 0, tested) where
+CasADi's interpolant reads 0; the tables' queries are clipped inside first
+(:mod:`hera_sym.model.tables`), so neither is ever read there.
 
 Every interpolant a :class:`~hera_sym.model.tables.TableSet` makes is registered here with
 its data (:func:`register`); :func:`kernels_of` swaps them for their kernels in an SX
@@ -28,14 +29,22 @@ kernels (a cubic B-spline is twice continuously differentiable however it is eva
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 
+from hera_sym.core import call_jacobian
 from hera_sym.core.call_jacobian import KNOWN_JACOBIANS, NotSeparable, with_callees
 
 DEGREE = 3  # cubic: CasADi's default for its bspline interpolants
-# A change of the C written here needs hera_sym.core.jit.JIT_VERSION bumped: the compiled
-# libraries are keyed by the C of the interpolants' functions, not by the kernels'.
+# The compiled libraries are keyed by the C of the interpolants' functions, not by the
+# kernels' (fitting them takes longer than a cached build may); this hash of the code that
+# writes the kernels and the Jacobians keys them too (hera_sym.core.jit), so a change here
+# compiles them again
+SOURCE_KEY = hashlib.sha256(Path(__file__).read_bytes()
+                            + Path(call_jacobian.__file__).read_bytes()).hexdigest()[:16]
 _TABLES = {}  # hash of a registered interpolant -> (interpolant, axes, values [grid..., m])
 _KERNELS = {}  # hash of a registered interpolant -> (value kernel, Jacobian kernel)
 _IS_KERNEL = {}  # hash of a kernel -> the kernel (kept alive, so the hash stays its own)
@@ -125,9 +134,9 @@ def _basis(d, n_knots, jacobian):
     t = f"hk_t{d}"
     code = f"""  {{
     casadi_real hk_x = x[{d}], hk_left[4], hk_right[4], hk_ndu[4][4], hk_saved, hk_temp;
-    int hk_j, hk_r, hk_lo = {lo}, hk_hi = {hi}, hk_mid;
-    if (hk_x < {t}[{lo}]) hk_x = {t}[{lo}];
-    if (hk_x > {t}[{hi + 1}]) hk_x = {t}[{hi + 1}];
+    int hk_j, hk_r, hk_lo = {lo}, hk_hi = {hi}, hk_mid, hk_held = 0;
+    if (hk_x < {t}[{lo}]) {{ hk_x = {t}[{lo}]; hk_held = 1; }}
+    if (hk_x > {t}[{hi + 1}]) {{ hk_x = {t}[{hi + 1}]; hk_held = 1; }}
     while (hk_lo < hk_hi) {{
       hk_mid = (hk_lo + hk_hi + 1) / 2;
       if ({t}[hk_mid] <= hk_x) hk_lo = hk_mid; else hk_hi = hk_mid - 1;
@@ -156,8 +165,11 @@ def _basis(d, n_knots, jacobian):
       hk_dN{d}[1] = 3 * (hk_D0 - hk_D1);
       hk_dN{d}[2] = 3 * (hk_D1 - hk_D2);
       hk_dN{d}[3] = 3 * hk_D2;
+      if (hk_held) for (hk_r = 0; hk_r < 4; ++hk_r) hk_dN{d}[hk_r] = 0;
     }}
 """
+    else:
+        code += "    (void)hk_held;\n"
     return code + "  }\n"
 
 

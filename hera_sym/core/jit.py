@@ -24,7 +24,7 @@ import casadi as ca
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2: 3-4 % faster runs,
-# but half a second more to compile, past the first build's 3 s: docs/benchmarks.md)
+# but half a second more to compile, the first build at 2.9 of its 3 s: docs/benchmarks.md)
 JIT_VERSION = "7"  # bump when what a library holds changes but its key function does not
 
 
@@ -35,9 +35,13 @@ def merged(f, name=None):
     return ca.Function(name or f.name(), ins, ca.cse(f.call(ins)), f.name_in(), f.name_out())
 
 
-def compiled_libraries(specs):
+def compiled_libraries(specs, salt=""):
     """Paths ``{key: str}`` of the compiled libraries of ``specs``, or None (and a warning)
     when there is no C compiler or it fails: the caller falls back to CasADi's VM.
+
+    ``salt``: a text that also keys the libraries, for what they hold beyond their key
+    functions' C (the simulator's: the source of the code that rewrites its functions before
+    they are generated, :data:`hera_sym.core.bspline_kernels.SOURCE_KEY`).
 
     ``specs`` maps a key to ``(stem, key_function, units)``: the library's file stem, the
     function whose C source keys the cache, and a callable returning ``{unit file name:
@@ -47,7 +51,7 @@ def compiled_libraries(specs):
     except CompilerNotFound:
         return None
     folder = cache_dir() / "jit"
-    paths = {k: _library_path(folder, stem, key_fn, cc) for k, (stem, key_fn, _) in
+    paths = {k: _library_path(folder, stem, key_fn, cc, salt) for k, (stem, key_fn, _) in
              specs.items()}
     missing = {paths[k]: units() for k, (_, _, units) in specs.items()
                if not paths[k].is_file()}
@@ -61,10 +65,11 @@ def compiled_libraries(specs):
     return {k: str(p) for k, p in paths.items()}
 
 
-def _library_path(folder, stem, key_function, cc):
+def _library_path(folder, stem, key_function, cc, salt=""):
     key = ca.CodeGenerator("key.c", {"with_header": False})
     key.add(key_function)
-    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)}".encode())
+    h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)} "
+                       f"{salt}".encode())
     h.update(key.dump().encode())
     return folder / f"{stem}-{h.hexdigest()[:20]}.so"
 

@@ -105,8 +105,8 @@ class TableSet:
         return self.raw(name, ca.vertcat(*clipped))
 
     def raw(self, name, point):
-        """The B-spline of table ``name`` at ``point`` (its axes' values, unclipped: 0
-        outside the knots)."""
+        """The B-spline of table ``name`` at ``point`` (its axes' values, unclipped: CasADi's
+        interpolant reads 0 outside the knots)."""
         fun, k = self.interpolants[name]
         out = fun(point)
         return out if fun.nnz_out(0) == 1 else out[k]

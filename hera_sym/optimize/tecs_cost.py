@@ -295,8 +295,9 @@ class TrainingCost:
                     futures = [pool.submit(group, g) for g in self.groups]
                 parts = [f.result() for f in futures]
             finally:
-                if pool is not None:
-                    pool.shutdown(wait=True)  # no thread outlives the call, interrupted or not
+                if pool is not None:  # no thread outlives the call, interrupted or not (a
+                    with deferred():  # second Ctrl-C waits for the join, then is raised)
+                        pool.shutdown(wait=True)
         self._seconds[method] = seconds
         out = [None] * len(self.scenarios)
         for indices, results in zip(self.groups, parts, strict=True):

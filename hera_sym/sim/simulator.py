@@ -37,7 +37,7 @@ from hera_sym.control.closed_loop import (
     closed_loop,
 )
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.bspline_kernels import kernels_of
+from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
 from hera_sym.core.caching import built_once
 from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
@@ -543,7 +543,8 @@ def _compiled_closed_loop(cl, point, pp, span):
     libs = compiled_libraries({
         "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units),
         "point": ("hera_cl_point", point,
-                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)})})
+                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)})},
+        salt=SOURCE_KEY)  # the kernels' and Jacobians' code keys the libraries too
     return None if libs is None else (libs["ode"], libs["point"])
 
 
