@@ -15,6 +15,10 @@ from
   ``Simulator`` again, files in the OS cache) as a median.
 * each run: ``Simulator.run`` complete (initial trim, integration, output evaluation, checks),
   the figure ``SimulationResult.wall_time_s`` also reports.
+* the floor of each run: CVODES' own counts of right-hand sides and Jacobians and the output
+  points, times the cost of one of each (timed over a map of 100 in one call), against the
+  run with every output; and where a trajectory run goes (medians): the integrator calls,
+  the output-and-query maps, and the rest (the start trim and Python).
 
 Peers
 -----
