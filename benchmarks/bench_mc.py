@@ -89,7 +89,7 @@ def thread_map_peer(camp, n, repeat, per_run_s, pool_rate):
     observables in this process (``per_run_s``: a whole run in process), against the pool's
     measured ``pool_rate`` [runs/s]."""
     sim, x0, par = _chunks(camp, n)
-    one = sim._integrator(sim.m).fun
+    one = sim.integrator  # CasADi's (the map is CasADi's)
     mapped = one.map(n, "thread", 2)
 
     def serial():

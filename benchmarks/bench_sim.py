@@ -14,7 +14,10 @@ from
   pays the integrator's lazy set-up (its Jacobian); a warm rebuild (``ClosedLoop`` +
   ``Simulator`` again, files in the OS cache) as a median.
 * each run: ``Simulator.run`` complete (initial trim, integration, output evaluation, checks),
-  the figure ``SimulationResult.wall_time_s`` also reports.
+  the figure ``SimulationResult.wall_time_s`` also reports. The simulator's integrator is
+  SUNDIALS' CVODE on the compiled closed loop (``hera_sym.sim.cvode``); the mission is also
+  flown by CasADi's CVODES integrator on the same compiled functions (``driver="casadi"``),
+  the driver's peer.
 * the floor of each run: CVODES' own counts of right-hand sides and Jacobians and the output
   points, times the cost of one of each (timed over a map of 100 in one call), against the
   run with every output; and where a trajectory run goes (medians): the integrator calls,
@@ -230,7 +233,7 @@ class JsbsimPeer:
 
 # -- the benchmark ------------------------------------------------------------------------
 def bench_build(ac):
-    print("-- build (Aircraft.load excluded): a new closed loop + CVODES simulator", flush=True)
+    print("-- build (Aircraft.load excluded): a new closed loop + CVODE simulator", flush=True)
     import tempfile
 
 
@@ -352,15 +355,14 @@ def floor_analysis(sim, sc, c, t_run, costs):
     integrator, output_map = sim._integrator, sim._output_map
 
     def counted(n):
-        f = integrator(n).fun
+        f = integrator(n)
 
         def call(x0, p):
-            xf = np.array(f(x0=x0, p=p)["xf"])
-            st = f.stats()
-            counts["rhs"] += st["n_call_daeF"]
-            counts["jac"] += st["n_call_jacF"]
-            counts["steps"] += st["nsteps"]
-            return (xf,)
+            out = f(x0=x0, p=p)
+            last = f.counts()
+            for k in ("rhs", "jac", "steps"):
+                counts[k] += last[k]
+            return out
         return call
 
     def counted_outputs(n):
@@ -381,7 +383,7 @@ def floor_analysis(sim, sc, c, t_run, costs):
     return t_run / floor, counts
 
 
-def bench_runs(sim, c, jsb, traj):
+def bench_runs(sim, c, jsb, traj, traj_casadi=None):
     names = ["mission"] + [n for n in shipped_scenarios() if n != "mission"]
     print(f"-- runs after the build: hera median of {REPEAT}; scipy replay (LSODA, BDF, exact "
           f"Jacobian); JSBSim DHC6 at its default rate", flush=True)
@@ -428,6 +430,11 @@ def bench_runs(sim, c, jsb, traj):
             print(f"    JSBSim: {t_peer / t_sim * 1e6:.1f} us per simulated second; after "
                   f"{st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
                   f"{st['phi']:.1f} deg", flush=True)
+        if name == "mission" and traj_casadi is not None:  # the driver's own gain
+            traj_casadi.run(sc, c)
+            t_cas = median_time(lambda sc=sc: traj_casadi.run(sc, c), repeat=REPEAT)
+            report(f"  hera {name}, {traj.driver} CVODE driver", t_hera,
+                   f"CasADi's CVODES integrator ({traj_casadi.driver})", t_cas)
         if name == "mission":
             ok["mission"] = verdict("mission after the build (the trajectory)", t_hera,
                                     MISSION_TARGET_S, unit="s")
@@ -445,8 +452,8 @@ def bench_runs(sim, c, jsb, traj):
             evals = ("" if counts is None else
                      f" (its right-hand sides and Jacobians "
                      f"{(counts['rhs'] * costs['rhs'] + counts['jac'] * costs['jac']) * 1e3:.2f}"
-                     " ms of it, the rest CVODES' own work and the calls)")
-            print(f"  where a trajectory run goes (medians of {REPEAT}): CVODES "
+                     " ms of it, the rest the integrator's own work and the calls)")
+            print(f"  where a trajectory run goes (medians of {REPEAT}): {traj.driver} CVODE "
                   f"{split['integrate'] * 1e3:.2f} ms{evals}, the run's checks at "
                   f"{counts['output'] if counts else '?'} output points "
                   f"{split['outputs'] * 1e3:.2f} ms, the start trim and Python "
@@ -500,7 +507,8 @@ def main():
         print("JSBSim peer skipped: `pip install jsbsim` (the bench extra)", flush=True)
     try:
         traj = simulator(ac, outputs=())  # the trajectory and the run's own checks only
-        results = {"build": ok_build, **bench_runs(sim, c, jsb, traj)}
+        traj_casadi = simulator(ac, outputs=(), driver="casadi")
+        results = {"build": ok_build, **bench_runs(sim, c, jsb, traj, traj_casadi)}
     finally:
         if jsb is not None:
             jsb.close()

@@ -110,7 +110,7 @@ def test_the_compiled_closed_loop_calls_the_kernels_and_no_other_c(ac):
 def test_kernels_fly_the_virtual_machines_trajectory(ac):
     """The compiled simulator (kernels) and CasADi's VM (its interpolants) on the
     decoupling-speed scenario: the same trajectory."""
-    compiled = simulator(ac)
+    compiled = simulator(ac, driver="casadi")  # the same integrator as the VM's
     assert compiled.compiled
     vm = Simulator(compiled.cl, jit=False)
     sc = load_scenario("decoupling-speed")

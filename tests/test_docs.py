@@ -53,7 +53,7 @@ last bit). The same designs with another hydrogen share find their tables by the
 and run at 31.8 designs per minute (3.9×).""",
     # re-measured once the compiled closed loop evaluated its tables with its own C kernels
     "stay within 0.005 m of altitude and 0.0003 m/s of speed":
-        "stay within 0.002 m of altitude and 0.0002 m/s of speed",
+        "stay within 0.004 m of altitude and 0.0002 m/s of speed",
     """**Speed** (`benchmarks/bench_mc.py`, this 2-core machine, 2026-12-18): one run costs 8.7 ms
 in
 process (a 450–1650 s climb: trim, CVODES, observables); 200 runs of the shipped campaign

@@ -43,17 +43,21 @@ def compiled_libraries(specs, salt=""):
     functions' C (the simulator's: the source of the code that rewrites its functions before
     they are generated, :data:`hera_sym.core.bspline_kernels.SOURCE_KEY`).
 
-    ``specs`` maps a key to ``(stem, key_function, units)``: the library's file stem, the
-    function whose C source keys the cache, and a callable returning ``{unit file name:
-    functions}`` (called only when the library is not cached yet)."""
+    ``specs`` maps a key to ``(stem, key, units)`` or ``(stem, key, units, link)``: the
+    library's file stem; what keys the cache, a function (its C source) or a text (a
+    hand-written C source); a callable returning ``{unit file name: functions or C source
+    text}`` (called only when the library is not cached yet); and the linker's arguments
+    (libraries the unit calls, e.g. SUNDIALS for the CVODE driver), which key it too."""
     try:
         cc = find_compiler()
     except CompilerNotFound:
         return None
     folder = cache_dir() / "jit"
-    paths = {k: _library_path(folder, stem, key_fn, cc, salt) for k, (stem, key_fn, _) in
-             specs.items()}
-    missing = {paths[k]: units() for k, (_, _, units) in specs.items()
+    specs = {k: (*v, ())[:4] for k, v in specs.items()}
+    paths = {k: _library_path(folder, stem, key, cc,
+                                 f"{salt} {shlex.join(link)}" if link else salt)
+             for k, (stem, key, _, link) in specs.items()}
+    missing = {paths[k]: (units(), link) for k, (_, _, units, link) in specs.items()
                if not paths[k].is_file()}
     if missing:
         try:
@@ -65,29 +69,36 @@ def compiled_libraries(specs, salt=""):
     return {k: str(p) for k, p in paths.items()}
 
 
-def _library_path(folder, stem, key_function, cc, salt=""):
-    key = ca.CodeGenerator("key.c", {"with_header": False})
-    key.add(key_function)
+def _library_path(folder, stem, key, cc, salt=""):
     h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)} "
                        f"{salt}".encode())
-    h.update(key.dump().encode())
+    h.update(_c_source(key).encode())
     return folder / f"{stem}-{h.hexdigest()[:20]}.so"
 
 
+def _c_source(what, name="key.c"):
+    """The C source of ``what``: a text as it is, or CasADi's code of the functions (one or
+    a sequence of them) as the unit ``name`` (whose stem prefixes its helpers' names)."""
+    if isinstance(what, str):
+        return what
+    gen = ca.CodeGenerator(name, {"with_header": False})
+    for f in (what if isinstance(what, (list, tuple)) else (what,)):
+        gen.add(f)
+    return gen.dump()
+
+
 def _build_libraries(libraries, folder, cc):
-    """Compile ``{library path: {unit file name: functions}}`` in two lanes (the machine's two
-    cores): the largest unit in the background, the others one after another meanwhile; then
-    each library is linked and renamed into place (whole or not at all)."""
+    """Compile ``{library path: ({unit file name: functions or C text}, link arguments)}`` in
+    two lanes (the machine's two cores): the largest unit in the background, the others one
+    after another meanwhile; then each library is linked and renamed into place (whole or not
+    at all)."""
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         jobs, objs = [], {}
-        for lib, units in libraries.items():
+        for lib, (units, _) in libraries.items():
             for name, funs in units.items():
-                gen = ca.CodeGenerator(name, {"with_header": False})
-                for f in funs:
-                    gen.add(f)
                 src = Path(tmp) / name
-                src.write_text(gen.dump())
+                src.write_text(_c_source(funs, name))
                 obj = src.with_suffix(".o")
                 objs.setdefault(lib, []).append(str(obj))
                 jobs.append((src.stat().st_size, [*cc, *JIT_FLAGS, "-fPIC", "-c", str(src),
@@ -103,6 +114,6 @@ def _build_libraries(libraries, folder, cc):
             raise subprocess.CalledProcessError(big.returncode, big.args, log)
         for lib, lib_objs in objs.items():
             so = Path(tmp) / lib.name
-            subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm"], check=True,
-                           capture_output=True)
+            subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm",
+                            *libraries[lib][1]], check=True, capture_output=True)
             os.replace(so, lib)

@@ -46,6 +46,7 @@ from hera_sym.core.jit import compiled_libraries, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES
+from hera_sym.sim import cvode
 from hera_sym.sim.scenarios import check_output_points
 
 CHUNK_OUTPUTS = 400  # output points per integrator call
@@ -191,9 +192,13 @@ class Simulator:
     outputs : names of the closed loop's outputs the results hold (default: every one); the
         run's own checks need :data:`SCAN_OUTPUTS`, which are always added. A caller that
         reads a few (a campaign's observables) spares the evaluation of the rest.
+    driver : ``"direct"`` (default): SUNDIALS' CVODE on the compiled closed loop through
+        :mod:`hera_sym.sim.cvode`, where it can be built and takes the options; else, or with
+        ``"casadi"``, CasADi's CVODES integrator. :attr:`driver` says which one runs.
     """
 
-    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS, jit=None, outputs=None):
+    def __init__(self, cl, options=None, chunk_outputs=CHUNK_OUTPUTS, jit=None, outputs=None,
+                 driver="direct"):
         self.cl = cl
         if outputs is None:
             self.output_names = tuple(cl.output_names)
@@ -219,8 +224,15 @@ class Simulator:
                             ["x", "r", "c", "p"], ["y", "q"])
         self._sources = (point, pp, span)  # what the compiled library is generated from
         jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
-        libs = _compiled_closed_loop(cl, point, pp, span) if jit else None
+        if driver not in ("direct", "casadi"):
+            raise ValueError(f"driver: {driver!r} is not 'direct' or 'casadi'")
+        want_direct = driver == "direct" and cvode.usable(self.options)
+        libs = _compiled_closed_loop(cl, point, pp, span, want_direct) if jit else None
+        self._direct = None
         if libs is not None:  # ODE, its Jacobian and the outputs as compiled C
+            if len(libs) > 2:
+                self._direct = cvode.DirectCvode(libs[2], libs[0], self.options)
+                libs = libs[:2]
             self._dae = ca.external("cl_dae", libs[0])
             point = ca.external("sim_point", libs[1])
         else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
@@ -229,8 +241,8 @@ class Simulator:
                                 ["x", "r", "c", "p"], ["y", "q"])
         self.compiled = libs is not None
         self.libraries = libs  # (ODE + Jacobian library, outputs library) paths, or None
-        self._integrators = {}  # output points per call -> integrator (see _integrator)
-        self.integrator = self._integrator(self.m).fun
+        self.driver = "direct" if self._direct is not None else "casadi"  # what integrates
+        self._integrators = {}  # output points per call -> CasADi's integrator
         self._point_fn, self._short_outputs = point, {}
         self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
         # numpy in, numpy out (Function.buffer): no DM is built per call
@@ -244,15 +256,27 @@ class Simulator:
         ODE, Jacobian, outputs), built again for inspection (the smoothness proof)."""
         return compiled_functions(self.cl, *self._sources)
 
+    @property
+    def integrator(self):
+        """CasADi's integrator of a full chunk (``x0``, ``p`` -> ``xf`` at :attr:`m` points),
+        e.g. to map it over runs."""
+        return self._casadi_integrator(self.m).fun
+
     def _integrator(self, n):
-        """The integrator of a call of ``n`` output points (n <= m; built once per n): the
-        full chunk has :attr:`m`, the last chunk of a run only as many as are left, so that
-        nothing past the run's end is integrated or scanned."""
+        """The integrator call ``(x0=, p=) -> (xf,)`` of ``n`` output points (n <= m; built
+        once per n): the full chunk has :attr:`m`, the last chunk of a run only as many as
+        are left, so that nothing past the run's end is integrated or scanned. Its
+        ``counts()`` are the last call's steps, right-hand sides and Jacobians."""
+        if self._direct is not None:
+            return self._direct.integrator(n)
+        return self._casadi_integrator(n)
+
+    def _casadi_integrator(self, n):
         if n not in self._integrators:
             grid = np.linspace(0.0, 1.0, n + 1)[1:]
             f = ca.integrator(f"closed_loop_sim_{n}" if n != self.m else "closed_loop_sim",
                               "cvodes", self._dae, 0.0, grid, self.options)
-            self._integrators[n] = _Buffered(f, ("x0", "p"), ("xf",))
+            self._integrators[n] = _Integrated(f, ("x0", "p"), ("xf",))
         return self._integrators[n]
 
     def controller(self, controller_file=None):
@@ -499,6 +523,14 @@ class _Buffered:
         return tuple(a.T.copy() for a in self._out)
 
 
+class _Integrated(_Buffered):
+    """CasADi's integrator through its numpy buffer, with the counts of its last call."""
+
+    def counts(self):
+        st = self.fun.stats()
+        return {"steps": st["nsteps"], "rhs": st["n_call_daeF"], "jac": st["n_call_jacF"]}
+
+
 def _dae_plain(cl, pp, span):
     """The closed-loop ODE in CVODES' dae signature, in normalized time (``span`` the chunk
     length [s], a parameter): the setpoints of :data:`RAMPED` move at their rates
@@ -528,24 +560,31 @@ def _ode_functions(cl, pp, span):
     return merged(plain), merged(jacobian_function(plain, "x"), "jac_cl_dae")
 
 
-def _compiled_closed_loop(cl, point, pp, span):
+def _compiled_closed_loop(cl, point, pp, span, direct=False):
     """Paths ``(ode_lib, point_lib)`` of two shared libraries (:mod:`hera_sym.core.jit`): the
     closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its Jacobian
     ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_point``;
     each keyed by its own C source, so that a simulator with other outputs (a campaign's)
-    compiles only its small outputs library. None when they cannot be compiled (the caller
-    falls back to CasADi's VM); ``HERA_JIT=0`` (or ``Simulator(..., jit=False)``) skips it."""
+    compiles only its small outputs library. With ``direct`` and SUNDIALS found, a third:
+    the CVODE driver (:mod:`hera_sym.sim.cvode`), compiled in the same lanes. None when they
+    cannot be compiled (the caller falls back to CasADi's VM); ``HERA_JIT=0`` (or
+    ``Simulator(..., jit=False)``) skips it."""
 
     def ode_units():
         dae, jac = _ode_functions(cl, pp, span)  # the Jacobian is the larger unit
         return {"hera_cl_jac.c": (jac,), "hera_cl_dae.c": (dae,)}
 
-    libs = compiled_libraries({
+    specs = {
         "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units),
         "point": ("hera_cl_point", point,
-                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)})},
-        salt=SOURCE_KEY)  # the kernels' and Jacobians' code keys the libraries too
-    return None if libs is None else (libs["ode"], libs["point"])
+                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)})}
+    driver = cvode.driver_spec() if direct else None
+    if driver is not None:
+        specs["cvode"] = driver
+    libs = compiled_libraries(specs, salt=SOURCE_KEY)  # the kernels' and Jacobians' code
+    if libs is None:  # keys the libraries too
+        return None
+    return (libs["ode"], libs["point"], *((libs["cvode"],) if driver is not None else ()))
 
 
 def _fuel_load(ac, scenario, p):
@@ -560,9 +599,11 @@ def _fuel_load(ac, scenario, p):
 
 
 @built_once
-def simulator(ac, envelope_folder=None, gains_folder=None, options=None, outputs=None):
-    """The :class:`Simulator` of ``ac`` (built once per folders, options and output names,
-    and cached); its controller parameters are :meth:`Simulator.controller`. ``outputs``
-    (a tuple of names, default every output): see :class:`Simulator`."""
+def simulator(ac, envelope_folder=None, gains_folder=None, options=None, outputs=None,
+              driver="direct"):
+    """The :class:`Simulator` of ``ac`` (built once per folders, options, output names and
+    driver, and cached); its controller parameters are :meth:`Simulator.controller`.
+    ``outputs`` (a tuple of names, default every output) and ``driver``: see
+    :class:`Simulator`."""
     return Simulator(closed_loop(ac, envelope_folder, gains_folder), options,
-                     outputs=None if outputs is None else tuple(outputs))
+                     outputs=None if outputs is None else tuple(outputs), driver=driver)

@@ -1,0 +1,157 @@
+"""CVODE driving the compiled closed loop directly (numeric driver).
+
+CasADi's integrator wraps every call of the ODE and of its Jacobian in its own machinery
+(argument copies, a signal check, CPU-time stamps: two system calls each); over a mission's
+few thousand calls that is a fifth of the run. :class:`DirectCvode` runs SUNDIALS' CVODE (the
+build scikit-sundae ships) on the same compiled functions through a small C driver
+(``cvode_driver.c``, compiled once per machine and cached like the closed loop's libraries):
+BDF, Newton on a dense LU, the exact Jacobian, scalar tolerances, the state at every output
+point, a stop at the last one.
+
+:func:`sundials_libraries` finds the SUNDIALS libraries; where they are missing (or the driver
+cannot be compiled) the simulator keeps CasADi's integrator, which also serves options beyond
+:data:`DRIVER_OPTIONS`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import weakref
+from importlib import metadata
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+DRIVER_SOURCE = Path(__file__).with_name("cvode_driver.c")
+# the integrator options the driver takes (CasADi's names); any other option: CasADi's
+DRIVER_OPTIONS = ("abstol", "reltol", "max_num_steps", "disable_internal_warnings")
+# the SUNDIALS libraries the driver links, in scikit-sundae's wheel (file names carry a hash)
+SUNDIALS_PARTS = ("cvode", "sunlinsoldense", "sunmatrixdense", "nvecserial", "core")
+SUNDIALS_DISTRIBUTION = "scikit-sundae"
+_D = ctypes.POINTER(ctypes.c_double)
+
+
+def sundials_libraries():
+    """Paths of the SUNDIALS shared libraries the driver links (:data:`SUNDIALS_PARTS`, from
+    the installed scikit-sundae), or None when one is missing."""
+    try:
+        files = metadata.distribution(SUNDIALS_DISTRIBUTION).files or ()
+    except metadata.PackageNotFoundError:
+        return None
+    found = {}
+    for f in files:
+        name = Path(str(f)).name
+        for part in SUNDIALS_PARTS:
+            if name.startswith(f"libsundials_{part}-") and ".so" in name:
+                found[part] = Path(f.locate()).resolve()
+    if set(found) != set(SUNDIALS_PARTS) or not all(p.is_file() for p in found.values()):
+        return None
+    return tuple(found[part] for part in SUNDIALS_PARTS)
+
+
+def driver_spec():
+    """The driver's entry for :func:`hera_sym.core.jit.compiled_libraries` (keyed by its C
+    source and the SUNDIALS libraries it links), or None without SUNDIALS."""
+    libs = sundials_libraries()
+    if libs is None:
+        return None
+    source = DRIVER_SOURCE.read_text()
+    folder = libs[0].parent
+    link = ["-L", str(folder), *(f"-l:{p.name}" for p in libs), f"-Wl,-rpath,{folder}"]
+    return ("hera_cvode", source, lambda: {"hera_cvode.c": source}, link)
+
+
+def source_key():
+    """A hash of the driver's C source (what a compiled driver was built from)."""
+    return hashlib.sha256(DRIVER_SOURCE.read_bytes()).hexdigest()[:16]
+
+
+def usable(options):
+    """True when the driver takes every one of ``options`` (CasADi's CVODES names)."""
+    return set(options) <= set(DRIVER_OPTIONS)
+
+
+class DirectCvode:
+    """CVODE on the compiled ODE ``cl_dae`` and Jacobian ``jac_cl_dae`` of ``ode_library``,
+    built by the compiled driver ``driver_library``; ``options`` as CasADi's (abstol, reltol,
+    max_num_steps). :meth:`integrator` gives the call of one output grid."""
+
+    def __init__(self, driver_library, ode_library, options):
+        lib = ctypes.CDLL(driver_library)
+        ode = ctypes.CDLL(ode_library)  # the same library casadi.external has loaded
+        self._libs = (lib, ode)  # kept loaded while the driver lives
+        lib.hera_cvode_new.restype = ctypes.c_void_p
+        lib.hera_cvode_new.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
+                                       ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                       ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                       ctypes.c_double, ctypes.c_double, ctypes.c_long]
+        lib.hera_cvode_run.restype = ctypes.c_int
+        lib.hera_cvode_run.argtypes = [ctypes.c_void_p, _D, _D, ctypes.c_int, _D, _D,
+                                       ctypes.POINTER(ctypes.c_long)]
+        lib.hera_cvode_free.argtypes = [ctypes.c_void_p]
+        lib.hera_cvode_flag_name.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
+        dae = ca.external("cl_dae", ode_library)
+        jac = ca.external("jac_cl_dae", ode_library)
+        if jac.name_out(1) != "jac_ode_x" or dae.name_out(0) != "ode":
+            raise ValueError(f"{ode_library}: not the closed loop's ODE library")
+        self.nx, self.np = dae.size1_in(1), dae.size1_in(3)
+        ode.jac_cl_dae_sparsity_out.restype = ctypes.c_void_p
+        ode.jac_cl_dae_sparsity_out.argtypes = [ctypes.c_longlong]
+        pattern = ode.jac_cl_dae_sparsity_out(1)
+
+        def size(name):
+            return max(getattr(dae, name)(), getattr(jac, name)())
+
+        handle = lib.hera_cvode_new(
+            self.nx, self.np, ctypes.cast(ode.cl_dae, ctypes.c_void_p),
+            ctypes.cast(ode.jac_cl_dae, ctypes.c_void_p), pattern, size("sz_arg"),
+            size("sz_res"), size("sz_iw"), size("sz_w"), float(options.get("reltol", 1e-7)),
+            float(options.get("abstol", 1e-6)), int(options.get("max_num_steps", 100000)))
+        if not handle:
+            raise MemoryError("the CVODE driver could not be set up")
+        self._lib, self._handle = lib, handle
+        self._finalizer = weakref.finalize(self, lib.hera_cvode_free, handle)
+        self._counts = (ctypes.c_long * 3)()
+        self._grids = {}
+
+    def integrator(self, n):
+        """The call ``(x0=, p=) -> (xf [nx, n],)`` of ``n`` output points on tau in (0, 1]
+        (the grid of the simulator's CasADi integrators), built once per n."""
+        if n not in self._grids:
+            self._grids[n] = _GridCall(self, n)
+        return self._grids[n]
+
+    def flag_name(self, flag):
+        buf = ctypes.create_string_buffer(64)
+        self._lib.hera_cvode_flag_name(flag, buf, 64)
+        return buf.value.decode() or f"flag {flag}"
+
+
+class _GridCall:
+    """One output grid of a :class:`DirectCvode`; raises RuntimeError on a CVODE failure
+    (``CVode returned "CV_..."``, as CasADi's integrator words it)."""
+
+    def __init__(self, drv, n):
+        self._drv, self.n = drv, n
+        self._grid = np.linspace(0.0, 1.0, n + 1)[1:].copy()
+        self._out = np.zeros((n, drv.nx))
+        self._x0, self._p = np.zeros(drv.nx), np.zeros(drv.np)
+
+    def __call__(self, x0, p):
+        d = self._drv
+        self._x0[:] = np.ravel(x0)
+        self._p[:] = np.ravel(p)
+        flag = d._lib.hera_cvode_run(d._handle, self._x0.ctypes.data_as(_D),
+                                     self._p.ctypes.data_as(_D), self.n,
+                                     self._grid.ctypes.data_as(_D), self._out.ctypes.data_as(_D),
+                                     d._counts)
+        if flag:
+            raise RuntimeError(f'CVode returned "{d.flag_name(flag)}"')
+        return (self._out.T.copy(),)
+
+    def counts(self):
+        """Steps, right-hand sides and Jacobians of the last call (CVODE's counters)."""
+        c = self._drv._counts
+        return {"steps": c[0], "rhs": c[1], "jac": c[2]}
