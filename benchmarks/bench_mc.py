@@ -100,18 +100,25 @@ def thread_map_peer(camp, n, repeat, per_run_s, pool_rate):
         return np.array(mapped(x0=x0, p=par)["xf"])[:, (sim.m - 1)::sim.m]
 
     in_turn = one.map(n)  # the same map on one thread: what the threads add
+    own = sim._integrator(sim.m)  # what a run integrates with (the direct CVODE driver)
+
+    def own_serial():
+        return np.column_stack([own(x0=x0[:, k], p=par[:, k])[0][:, -1] for k in range(n)])
 
     same = np.array_equal(serial(), threads())
     t_one = statistics.median(_timed(serial) for _ in range(repeat))
     t_map = statistics.median(_timed(threads) for _ in range(repeat))
     t_turn = statistics.median(_timed(lambda: in_turn(x0=x0, p=par)) for _ in range(repeat))
+    t_own = statistics.median(_timed(own_serial) for _ in range(repeat))
     report(f"integration of one {sim.m}-point chunk, {n} runs: thread map (2)", t_map,
            "one call per run", t_one, unit="s")
     report("  the same map on one thread", t_turn, "thread map (2)", t_map, unit="s")
-    rest = max(per_run_s - t_one / n, 0.0)  # a run's trim, scan and observables
+    report(f"  one call per run, the runs' own integrator ({sim.driver} CVODE)", t_own,
+           "thread map (2)", t_map, unit="s")
+    rest = max(per_run_s - t_own / n, 0.0)  # a run's trim, scan and observables
     best = 1.0 / (rest + t_map / n)
     print(f"  thread map: the same final states bit for bit: {'yes' if same else 'NO'}; a run "
-          f"{per_run_s * 1e3:.1f} ms in process, {t_one / n * 1e3:.1f} ms of it this chunk: "
+          f"{per_run_s * 1e3:.1f} ms in process, {t_own / n * 1e3:.1f} ms of it this chunk: "
           f"with every run's integration mapped at best {best:.0f} runs/s against the pool's "
           f"{pool_rate:.0f} runs/s: the {'thread map' if best > pool_rate else 'pool'} is "
           "faster", flush=True)

@@ -101,3 +101,46 @@ def test_an_unknown_driver_is_refused(ac):
 def test_the_driver_source_ships_with_the_package():
     assert cvode.DRIVER_SOURCE.is_file()
     assert "hera_cvode_run" in cvode.DRIVER_SOURCE.read_text()
+
+
+def _signalling_ode_library(sim, folder, after=3):
+    """The simulator's own ODE and Jacobian compiled into a library whose ODE raises SIGINT
+    in C on its ``after``-th call (while CVODE runs inside the driver)."""
+    import subprocess
+
+    from hera_sym.core.cbuild import find_compiler
+    from hera_sym.core.jit import _c_source
+    from hera_sym.sim.simulator import _ode_functions
+
+    dae, jac = _ode_functions(sim.cl, *sim._sources[1:])
+    src = folder / "signalling_ode.c"
+    src.write_text("#include <signal.h>\n#define cl_dae cl_dae_inner\n"
+                   + _c_source(dae, "signalling_dae.c") + "\n#undef cl_dae\n"
+                   "static int calls = 0;\n"
+                   "int cl_dae(const double** arg, double** res, long long int* iw, double* w,"
+                   " int mem) {\n"
+                   f"  if (++calls == {after}) raise(SIGINT);\n"
+                   "  return cl_dae_inner(arg, res, iw, w, mem);\n}\n")
+    jsrc = folder / "signalling_jac.c"
+    jsrc.write_text(_c_source(jac, "signalling_jac.c"))
+    lib = folder / "signalling_ode.so"
+    subprocess.run([*find_compiler(), "-O0", "-fPIC", "-shared", str(src), str(jsrc), "-o",
+                    str(lib), "-lm"], check=True, capture_output=True)
+    return lib
+
+
+def test_an_interrupt_inside_cvode_stops_the_run_instead_of_a_failed_result(ac, tmp_path):
+    """SIGINT raised by the ODE itself, in C, while the driver integrates (no timing, no
+    race): the run raises KeyboardInterrupt when the driver returns, and keeps no result;
+    the simulator flies on afterwards."""
+    sim = Simulator(closed_loop(ac), outputs=())
+    assert sim.driver == "direct"
+    lib = _signalling_ode_library(sim, tmp_path)
+    real = sim._direct
+    sim._direct = cvode.DirectCvode(sim._direct_library, str(lib), sim.options)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sim.run(load_scenario("mission"), sim.controller())
+    finally:
+        sim._direct = real
+    assert sim.run(load_scenario("decoupling-speed"), sim.controller()).error == ""

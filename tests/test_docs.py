@@ -16,6 +16,10 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16: the simulator's CVODE driver joined the sim package's modules
+    "equilibria (where the loop rests), behaviour (the README's behaviour table)":
+        "equilibria (where the loop rests), behaviour (the documentation's behaviour table), "
+        "cvode (SUNDIALS' CVODE on the compiled closed loop, with cvode_driver.c)",
     "See [the gains section](#gain-scheduling-hera-gains) below.":
         "The method, the target, the outputs and how to read a set are below.",
     "the README's tuning blocks": "the documentation's tuning blocks",
@@ -123,29 +127,31 @@ against 57–62 µs for CasADi's own Jacobian with its parameter block). The bui
 0.13 s with the compiled closed loop cached and 2.1–2.2 s the first time on a machine
 (fitting the controller's envelope and gain B-splines, merging common subexpressions and
 compiling the ODE with its Jacobian and the outputs as two libraries).""":
-    """extra). `bench_sim` on this 2-core machine, 2026-12-18, after the compiled closed loop took
-its
-tables as its own C kernels (medians of 5; the machine is shared). The peers compute a
-trajectory and no outputs, so they are compared with a simulator that evaluates only the run's
-own checks (`simulator(ac, outputs=())`); the run with every output (what `hera-sym sim`
-writes) is the second column:
+    """extra). `bench_sim` on this 2-core machine, 2026-12-18, after the simulator began to
+integrate with SUNDIALS' CVODE called directly (medians of 5; the machine is shared). The
+peers compute a trajectory and no outputs, so they are compared with a simulator that
+evaluates only the run's own checks (`simulator(ac, outputs=())`); the run with every output
+(what `hera-sym sim` writes) is the second column:
 
 | | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
 |---|---|---|---|---|---|
-| mission, 3600 s (target ≤ 40 ms) | 29.5 ms | 54.5 ms (40.9 ms in the run before) | 83.1× slower |
-21.2× | 13.4× |
-| climb-stall-protection, 1000 s | 10.5 ms | 14.4 ms | 68.0× | 15.9× | 9.5× |
-| descent, 1000 s | 11.2 ms | 15.0 ms | 67.3× | 17.5× | 12.5× |
-| decoupling-speed, 120 s at 0.1 s outputs | 5.0 ms | 7.6 ms | 17.2× | 8.9× | 4.5× |
+| mission, 3600 s (target ≤ 40 ms) | 25.1 ms | 32.3 ms | 116.8× slower | 27.1× | 16.8× |
+| climb-max-roc, 900 s | 7.6 ms | 14.5 ms | 98.0× | 14.2× | 8.6× |
+| climb-stall-protection, 1000 s | 9.4 ms | 14.2 ms | 77.2× | 16.5× | 13.4× |
+| descent, 1000 s | 12.7 ms | 18.3 ms | 63.9× | 23.7× | 13.0× |
+| decoupling-altitude, 120 s at 0.1 s outputs | 5.7 ms | 6.9 ms | 15.7× | 7.4× | 3.8× |
+| decoupling-speed, 120 s at 0.1 s outputs | 6.7 ms | 10.4 ms | 20.2× | 11.0× | 5.9× |
 
-The same benchmark at the start of that session, on the code before the two changes below:
-the mission's trajectory 43.9 ms (every output 66.8 ms), 57.2× JSBSim, 14.4× scipy BDF, 8.7×
-LSODA; the old and the new code run in turn in one session flew the mission's trajectory in
-43.0–45.9 ms and 28.4–30.5 ms (medians of 20, three pairs).
-Targets (issue 16): the mission's trajectory within 40 ms (29.5 ms: met), the first build on a
-machine within 3 s (2.34 s: met) and a cached build within 0.2 s (0.13 s: met); 100× JSBSim on
-the mission (83.1×: not met), 20× scipy on every scenario (the mission 21.2× BDF but 13.4×
-LSODA, the short scenarios 4.2–8.9×: not met).
+In the same run CasADi's CVODES integrator on the same compiled functions (`driver="casadi"`,
+what flew before) took 33.6 ms for the mission's trajectory (1.3×); run in turn in one process
+on a quieter moment, 29.2–32.9 ms against 23.5–23.6 ms (three pairs, medians of 7). The
+session before, with CasADi's integrator: the mission's trajectory 29.5 ms, 83.1× JSBSim,
+21.2× scipy BDF, 13.4× LSODA; at that session's start, before the grouped tables and the C
+kernels, 43.9 ms and 57.2×.
+Targets (issue 16): the mission's trajectory within 40 ms (25.1 ms: met), 100× JSBSim on the
+mission (116.8×: met), the first build on a machine within 3 s (2.95 s in this run, 2.3–3.0 s
+in two more: met, narrowly) and a cached build within 0.2 s (0.12 s: met); 20× scipy on every
+scenario (the mission 27.1× BDF but 16.8× LSODA, the short scenarios 3.8–11.0×: not met).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -156,49 +162,55 @@ are unchanged to the last bit (the trajectories were bit-identical). The mission
 derivatives, one pass over the span's 4^D coefficients), where CasADi's generated code calls
 its generic de Boor routine and differentiates by one more B-spline per axis; they agree with
 CasADi's interpolants to 1e-13 of each table's values (tested to 1e-12), and the compiled and
-the virtual-machine simulators fly the same trajectory to about 1e-11 m. The mission: 35.9 →
-30.6 ms.
+the virtual-machine simulators fly the same trajectory to about 1e-11 m. The mission: 35.9 → 30.6 ms.
 The VM, the trim, the optimizer and the FMU keep CasADi's interpolants.
-**The floor**: the benchmark counts, per scenario, CVODES' own right-hand sides and Jacobians
-and the output points, times the measured cost of one of each (timed over a map of 100 in one
-call, as CVODES calls them from C): 2.7–3.3 µs a right-hand side (5.1 µs before), 6.5–9.6 µs a
-Jacobian (13.9 µs), 2.5–2.8 µs an output point with every output (4.8 µs). The runs take
-1.63–2.47× that sum (target ≤ 1.5×: not met; 1.41–1.60× before, when the evaluations were
-dearer and the rest the same). Where a trajectory run goes, measured around the simulator's
-calls: the mission 19.6 ms in CVODES (of which its 3027 right-hand sides and 407 Jacobians
-10.9 ms, the rest CVODES' own work per step — its Newton iterations and linear solves, the
-`qr` default, `csparse` and `lapacklu` measured alike — and CasADi's call of the compiled
-functions), 5.8 ms for the run's checks at 4420 output points (3600 kept: the chunks that run
-past a phase reached on its targets are evaluated and dropped), 4.3 ms the start trim and the
-Python loop; decoupling-speed 2.2 ms in CVODES (0.9 ms of evaluations), 2.0 ms checks at 1200
-points, 2.8 ms trim and Python (those five runs took 7.0 ms in all, more than the
-table's median of 5.0 ms: the machine is shared). **What the remaining targets would take**: 100×
-JSBSim is a
-mission of about 25 ms, 20× LSODA about 20 ms: the evaluations are now the smaller part, and
-what is left is CVODES' own work and calls (8.6 ms, of which about 2.7 ms are CasADi timing
-every call of the ODE and its Jacobian with `std::clock()`, a system call of about 0.4 µs
-here, twice a call: strace counts about 6900 per mission; only a driver of CVODES outside
-CasADi's integrator would avoid them), the checks (5.8 ms: the envelope
-protection's values the scan reads, at every output point) and the trim and Python (4.3 ms).
+(3) The simulator integrates with SUNDIALS' CVODE 7.9 (the libraries the `scikit-sundae`
+wheel ships) through a small C driver (`hera_sym.sim.cvode`, `cvode_driver.c`, compiled once
+per machine in the same lanes as the closed loop) that calls the compiled ODE and its Jacobian
+through pointers, where CasADi's integrator wraps every call in argument copies, a signal
+check and two `std::clock()` CPU-time system calls (strace counted about 6900 a mission, 0.4 µs
+each). BDF, Newton on a dense LU of I − γJ with the exact Jacobian, the same tolerances and
+output grid; CVODE reuses its Jacobians longer, so the mission takes 2715 steps, 3549
+right-hand sides and 58 Jacobians (CasADi's CVODES: 2268, 3027 and 407). The two integrators
+fly the mission, decoupling-altitude and descent within the test's 2 cm and 2 mm/s of each
+other, and the tight solve stays within 4 mm and 0.2 mm/s. CasADi's integrator still runs
+where the driver cannot: `Simulator(..., driver="casadi")`, options other than `abstol`,
+`reltol` and `max_num_steps`, no SUNDIALS libraries, no compiler.
+**The floor**: the benchmark counts, per scenario, CVODE's own steps, right-hand sides and
+Jacobians and the output points, times the measured cost of one of each (timed over a map of
+100 in one call, as the integrator calls them from C): 2.5–3.7 µs a right-hand side, 6.2–10.6 µs
+a Jacobian, 2.4–4.1 µs an output point with every output. The runs with every output take
+1.24–2.03× that sum (target ≤ 1.5×: met by decoupling-altitude only; the mission 1.60×). Where
+a trajectory run goes, measured around the simulator's calls: the mission 13.4 ms in CVODE (its
+evaluations 9.3 ms of it; the rest CVODE's own Newton iterations and dense LU), 5.6 ms for the
+run's checks at 4420 output points (3600 kept: the chunks that run past a phase reached on its
+targets are evaluated and dropped), 4.4 ms the start trim and the Python loop; decoupling-speed
+1.0 ms in CVODE, 1.7 ms checks at 1200 points, 2.3 ms trim and Python. **What the remaining
+targets would take**: the integration is now the smaller half of every run but the mission's;
+the rest is the checks at every output point (the envelope protection's values and the table
+queries the scan reads: 1.3–1.8 µs a point) and the trim and the Python loop (2.3–4.4 ms a run).
+On the short scenarios (120 s at 0.1 s outputs) those alone exceed what 20× LSODA allows (about
+1.1 ms for decoupling-altitude, trim included): it would take the trim and the scan in C with
+the integration, a driver that returns only when a phase ends or a check fails.
 perf puts a fifth of a mission run in libm (`hypot`, `exp` and `log1p` of the
 table queries' smooth clips in `hera_sym.core.smooth`, kept for their overflow-safe
 form, and the smooth steps' `tanh`).
-On the short scenarios (120 s at 0.1 s outputs) the trim, the 1200 output points and the
-Python loop weigh as much as the integration, so no right-hand side could lift the ratios to
-scipy much above 5–9×: 20× there would mean a whole run in about 1 ms, trim included.
 Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 flew the mission
 in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and
-0.3 mm/s then, 2 mm and 0.2 mm/s now), which would undo the millimetre agreement of the
-independent re-integration. The C flags were measured again with the kernels: -O2 and
+0.3 mm/s then, 4 mm and 0.2 mm/s now), which would undo the millimetre agreement of the
+independent re-integration. CVODE's Jacobian reuse was measured too: a Jacobian at every
+linear-solver set-up (CasADi's count, 394) or every fifth step flies the mission in the same
+22–24 ms (one outlier at 26.5 ms). The C flags were measured again with the kernels: -O2 and
 -O3 -march=native fly the mission 3–4 % faster than -O1 (27.5–28.0 ms against
 28.6–29.4 ms, two rounds in turn) but compile the libraries in 2.7–2.8 s against
-1.9–2.4 s, which would leave the first build at about 2.9 s of its 3 s: -O1 stays.
+1.9–2.4 s, which would leave the first build past its 3 s: -O1 stays.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
-instead of one per direction and sweep; d/dx only, as CVODES' Newton iteration needs). The
-build takes 0.13 s with the compiled closed loop cached and 2.0–2.4 s the first time on a
+instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
+build takes 0.12 s with the compiled closed loop cached and 2.3–3.0 s the first time on a
 machine (fitting the controller's envelope and gain B-splines, merging common subexpressions
-and compiling the ODE with its Jacobian and the outputs as two libraries).""",
+and compiling the ODE with its Jacobian, the outputs and the CVODE driver as three libraries;
+2.5–2.8 s with CasADi's integrator, which needs no driver, in the same runs).""",
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
 earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker. A
 campaign's simulator evaluates

@@ -228,9 +228,10 @@ class Simulator:
             raise ValueError(f"driver: {driver!r} is not 'direct' or 'casadi'")
         want_direct = driver == "direct" and cvode.usable(self.options)
         libs = _compiled_closed_loop(cl, point, pp, span, want_direct) if jit else None
-        self._direct = None
+        self._direct = self._direct_library = None
         if libs is not None:  # ODE, its Jacobian and the outputs as compiled C
             if len(libs) > 2:
+                self._direct_library = libs[2]  # the CVODE driver
                 self._direct = cvode.DirectCvode(libs[2], libs[0], self.options)
                 libs = libs[:2]
             self._dae = ca.external("cl_dae", libs[0])
