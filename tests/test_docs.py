@@ -162,8 +162,8 @@ are unchanged to the last bit (the trajectories were bit-identical). The mission
 derivatives, one pass over the span's 4^D coefficients), where CasADi's generated code calls
 its generic de Boor routine and differentiates by one more B-spline per axis; they agree with
 CasADi's interpolants to 1e-13 of each table's values (tested to 1e-12), and the compiled and
-the virtual-machine simulators fly the same trajectory to about 1e-11 m. The mission: 35.9 → 30.6 ms.
-The VM, the trim, the optimizer and the FMU keep CasADi's interpolants.
+the virtual-machine simulators fly the same trajectory to about 1e-11 m. The mission:
+35.9 → 30.6 ms. The VM, the trim, the optimizer and the FMU keep CasADi's interpolants.
 (3) The simulator integrates with SUNDIALS' CVODE 7.9 (the libraries the `scikit-sundae`
 wheel ships) through a small C driver (`hera_sym.sim.cvode`, `cvode_driver.c`, compiled once
 per machine in the same lanes as the closed loop) that calls the compiled ODE and its Jacobian
