@@ -332,3 +332,16 @@ def test_a_continued_run_counts_time_from_the_start_and_notes_its_start_once(ac,
         [n for n in first.notes if n.startswith("the start is not quiet")]
     failed = replace(more, error="stopped at t = 12.0 s (h = 1 m, V = 1 m/s, phase 1): x")
     assert "continuation at t = 100.0 s" in first.continued(failed).error
+
+
+def test_the_integrators_parameter_vector_is_packed_in_sim_params_order():
+    from hera_sym.control.closed_loop import SETPOINTS
+    from hera_sym.control.parameters import CONTROLLER
+    from hera_sym.model.plant import PARAMS
+    from hera_sym.sim.simulator import RAMPS, SIM_PARAMS, sim_params
+
+    rng = np.random.default_rng(4)
+    r, c, p, rates = (rng.normal(size=len(v)) for v in (SETPOINTS, CONTROLLER, PARAMS, RAMPS))
+    packed = SIM_PARAMS.pack({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
+                              **PARAMS.unpack(p), **RAMPS.unpack(rates), "span": 12.5})
+    assert np.array_equal(sim_params(r, c, p, rates, 12.5), packed)

@@ -248,8 +248,9 @@ class ClosedLoop:
         """
         r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed}) if r is None else r
         x_act = ACTUATED_STATES.pack({**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)})
-        y0 = self.evaluate(CL_STATES.pack(ACTUATED_STATES.unpack(x_act),
-                                          base=np.zeros(len(CL_STATES))), r, c, op.p)
+        y0 = dict(zip(_GUESS_OUTPUTS, np.array(self._guess_outputs()(
+            CL_STATES.pack(ACTUATED_STATES.unpack(x_act), base=np.zeros(len(CL_STATES))), r, c,
+            op.p)).ravel().tolist(), strict=True))
         guess = INTEGRATORS.pack({
             "xi_T": y0["thrust"] / (y0["mass"] * G0) + CONTROLLER.view(c).K_TP
             * y0["E_dot"],
@@ -264,6 +265,16 @@ class ClosedLoop:
             raise StartError(self._no_start_reason(op, y0, c)) from None
         return CL_STATES.pack({**ACTUATED_STATES.unpack(x_act),
                                **INTEGRATORS.unpack(np.array(sol["x"]).ravel())})
+
+    def _guess_outputs(self):
+        """The outputs the bumpless start's Newton guess reads (:data:`_GUESS_OUTPUTS`), as one
+        function of (x, r, c, p) (built once; the whole output vector costs three times
+        more)."""
+        if "_guess_fn" not in self.__dict__:
+            self.__dict__["_guess_fn"] = ca.Function(
+                "cl_start_guess", [self.x_sym, self.r_sym, self.c_sym, self.p_sym],
+                ca.cse([ca.vertcat(*(self.y_sym[n] for n in _GUESS_OUTPUTS))]))
+        return self.__dict__["_guess_fn"]
 
     @staticmethod
     def _no_start_reason(op, y0, c):
@@ -347,6 +358,10 @@ class ClosedLoop:
         p = self.params.defaults if p is None else p
         vals = self.outputs(x, r, c, p)
         return {k: float(v) for k, v in zip(self.output_names, vals, strict=True)}
+
+
+# the outputs at the trim that the bumpless start's guess and its failure reason read
+_GUESS_OUTPUTS = ("thrust", "mass", "E_dot", "L_dot", "theta", "delta_e", "delta_T")
 
 
 @built_once

@@ -57,8 +57,9 @@ SATURATED = 0.5  # an activation above this counts as engaged (for the summary t
 START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes its start
 START_NOTE = "the start is not quiet"  # how that note begins
 # the outputs a run's own checks read (the failure scan, phase ends, the start note)
-SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff", "sigma_vmin", "sigma_vmax",
-                "V_min", "V_max", "accel_c", "accel_c_raw")
+SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff")
+# the outputs the start note reads, at t = 0 only
+START_OUTPUTS = ("V", "sigma_vmin", "sigma_vmax", "V_min", "V_max", "accel_c", "accel_c_raw")
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
 _ACT = CL_STATES.indices(("delta_e", "delta_T"))
 # setpoints that may ramp within an integrator call (a scenario's [schedule]): their rates
@@ -190,7 +191,8 @@ class Simulator:
     options : dict, CVODES options (default :data:`DEFAULT_OPTIONS`)
     chunk_outputs : output points per integrator call
     outputs : names of the closed loop's outputs the results hold (default: every one); the
-        run's own checks need :data:`SCAN_OUTPUTS`, which are always added. A caller that
+        run's own checks need :data:`SCAN_OUTPUTS` at every point, which are always added
+        (the start note's :data:`START_OUTPUTS` are evaluated at t = 0 only). A caller that
         reads a few (a campaign's observables) spares the evaluation of the rest.
     driver : ``"direct"`` (default): SUNDIALS' CVODE on the compiled closed loop through
         :mod:`hera_sym.sim.cvode`, where it can be built and takes the options; else, or with
@@ -249,6 +251,10 @@ class Simulator:
         # numpy in, numpy out (Function.buffer): no DM is built per call
         self._outputs = _Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
         self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
+        # the start note's values at t = 0 (one evaluation a run, on CasADi's VM)
+        self._start = _Buffered(ca.Function("sim_start", [x, r, c, p], ca.cse([ca.vertcat(
+            *(cl.y_sym[n] for n in START_OUTPUTS))]), ["x", "r", "c", "p"], ["y0"]),
+            ("x", "r", "c", "p"), ("y0",))
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
 
@@ -328,23 +334,25 @@ class Simulator:
         error, notes = "", []
         r = self._setpoint(scenario.phases[0])
         first, _ = self._point(x=x, r=r, c=c, p=p)
-        notes += self._start_notes(dict(zip(self.output_names, np.ravel(first), strict=True)))
+        (y0,) = self._start(x=x, r=r, c=c, p=p)
+        notes += self._start_notes(dict(zip(START_OUTPUTS, np.ravel(y0), strict=True)))
         ys.append(first.T)
         rs.append(r[None, :])
         ph.append(np.array([0]))
         done = 0  # output points after t = 0 so far
+        settings = {}  # phase index -> (setpoints, their rates)
         while done < n_total and not error:
             phase = scenario.phases[k]
-            r, rates = self._setpoint(phase), self._rates(phase)
+            if k not in settings:
+                settings[k] = (self._setpoint(phase), self._rates(phase))
+            r, rates = settings[k]
             n = min(self.m, n_total - done)  # the last chunk ends at the run's end
             if phase.until == "time" and k < len(scenario.phases) - 1:  # ... a phase at its end
                 left = math.ceil((phase_start + phase.duration_s - t) / dt - 1e-9)
                 n = min(n, max(left, 1))
             span = n * dt
             try:
-                (xf,) = self._integrator(n)(x0=x, p=SIM_PARAMS.pack({
-                    **SETPOINTS.unpack(r), **CONTROLLER.unpack(c), **PARAMS.unpack(p),
-                    **RAMPS.unpack(rates), "span": span}))
+                (xf,) = self._integrator(n)(x0=x, p=sim_params(r, c, p, rates, span))
             except RuntimeError as err:
                 raise_pending()  # an interrupt inside CVODES comes back as an RHS failure
                 error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
@@ -489,6 +497,14 @@ class Simulator:
             info["advance"] = True
             return n_end + 1, "", info
         return len(tt), "", info
+
+
+def sim_params(r, c, p, rates, span):
+    """The integrator's parameter vector (:data:`SIM_PARAMS`) of setpoints ``r``, controller
+    ``c``, plant ``p`` (arrays in ``SETPOINTS``, ``CONTROLLER``, ``PARAMS`` order), the
+    setpoints' ``rates`` (``RAMPS``) and the chunk length ``span`` [s]: their concatenation,
+    the order in which ``SIM_PARAMS`` is made of them."""
+    return np.concatenate([np.ravel(r), np.ravel(c), np.ravel(p), np.ravel(rates), [span]])
 
 
 class _Buffered:
