@@ -38,16 +38,32 @@ def built_once(fn=None, *, maxsize=MAXSIZE):
         return functools.partial(built_once, maxsize=maxsize)
     sig = inspect.signature(fn)
     store, lock = OrderedDict(), threading.RLock()
+    # the arguments as passed -> their key: binding them to the signature costs tens of
+    # microseconds, a dictionary lookup well under one (a trim looks up three builders)
+    keys = {}
+
+    def key_of(args, kwargs):
+        bound = sig.bind(*args, **kwargs)
+        bound.apply_defaults()
+        return tuple(_frozen(v) for v in bound.arguments.values())
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        bound = sig.bind(*args, **kwargs)
-        bound.apply_defaults()
-        key = tuple(_frozen(v) for v in bound.arguments.values())
         try:
-            hash(key)
-        except TypeError:  # an argument without a value identity (an array): not cached
-            return fn(*args, **kwargs)
+            raw = (args, tuple(kwargs.items()))
+            key = keys.get(raw)
+        except TypeError:  # unhashable as passed (a dict, a list, an array)
+            raw = key = None
+        if key is None:
+            key = key_of(args, kwargs)
+            try:
+                hash(key)
+            except TypeError:  # an argument without a value identity (an array): not cached
+                return fn(*args, **kwargs)
+            if raw is not None:
+                if len(keys) >= 4 * maxsize:
+                    keys.clear()
+                keys[raw] = key
         with lock:
             if key in store:
                 store.move_to_end(key)
@@ -61,6 +77,10 @@ def built_once(fn=None, *, maxsize=MAXSIZE):
                 store.popitem(last=False)
         return value
 
-    wrapper.cache_clear = store.clear
+    def cache_clear():
+        store.clear()
+        keys.clear()
+
+    wrapper.cache_clear = cache_clear
     wrapper.cache_size = lambda: len(store)
     return wrapper
