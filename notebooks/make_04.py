@@ -22,7 +22,7 @@ CELLS = [
 The TECS closed loop of `hera_sym.control.closed_loop` (commands generator with the envelope
 protection of Eq. 22–25, TECS core of Eq. 15–21 with the control authority allocation, the
 scheduled inner loops and the actuated 3-DoF plant) is one `casadi.Function`; the simulator
-integrates it with CVODES and is built once. Each shipped scenario (`tables/scenarios/*.toml`)
+integrates it with SUNDIALS' CVODE and is built once. Each shipped scenario (`tables/scenarios/*.toml`)
 is a sequence of altitude/airspeed setpoints started from a level trim.
 
 For each scenario of the paper this notebook runs the simulation, draws it in the paper's
@@ -304,6 +304,39 @@ vy_end = np.interp(roc_res.y["h"][-1], env.altitude, env.best_climb_speed)
 say(f"**We see.** The fastest climb ends at {roc_res.y['V'][-1]:.1f} m/s at "
     f"{roc_res.y['h'][-1]:.0f} m, where the envelope's V_y is {vy_end:.1f} m/s; the mission "
     f"trace reaches its cruise point at {mis.y['V'][mis.phase == 2][-1]:.1f} m/s.")
+"""),
+    ("md", r"""
+## The integrator
+
+The simulator drives SUNDIALS' CVODE directly on its compiled closed loop
+(`hera_sym.sim.cvode`: a small C driver calls the generated ODE and Jacobian through pointers);
+`driver="casadi"` flies the same compiled functions with CasADi's CVODES integrator, which
+wraps every call in its own bookkeeping. Both take the same tolerances and output grid; their
+step heuristics differ, so the trajectories agree to the integration tolerance, not to the
+last bit. Both fly the mission's trajectory here (only the run's own checks evaluated), in
+turn, and the cell prints their gap and their times in this run.
+"""),
+    ("code", r"""
+from statistics import median
+
+traj = {d: simulator(ac, outputs=(), driver=d) for d in ("direct", "casadi")}
+scen = load_scenario("mission")
+if SMALL:  # the first two phases
+    scen = dataclasses.replace(scen, duration_s=900.0)
+runs = {d: s.run(scen, c) for d, s in traj.items()}
+gap_h = np.max(np.abs(runs["direct"].y["h"] - runs["casadi"].y["h"]))
+gap_v = np.max(np.abs(runs["direct"].y["V"] - runs["casadi"].y["V"]))
+times = {d: [] for d in traj}
+for _ in range(3 if SMALL else 7):
+    for d, s in traj.items():
+        t0 = time.perf_counter()
+        s.run(scen, c)
+        times[d].append(time.perf_counter() - t0)
+say(f"**We see.** {scen.duration_s:.0f} s of the mission: the direct driver "
+    f"({traj['direct'].driver}) and CasADi's integrator are at most {gap_h * 1000:.1f} mm "
+    f"and {gap_v * 1000:.2f} mm/s apart; medians in this run "
+    f"{median(times['direct']) * 1e3:.1f} ms against {median(times['casadi']) * 1e3:.1f} ms "
+    "(a shared machine: see `docs/benchmarks.md` for the benchmark).")
 """),
     ("md", r"""
 ## Files
