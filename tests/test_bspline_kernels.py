@@ -130,6 +130,22 @@ def test_a_table_set_registers_its_data(ac):
     assert values.shape == (*ac.dataset.tables["CL"].values.shape, 1)
 
 
+def test_single_tables_read_the_grouped_values_to_the_last_bit(ac):
+    """``TableSet(grouped=False)`` (the mission NLP's tables): one B-spline a table, the
+    grouped B-splines' values exactly, at random points inside each table."""
+    from hera_sym.optimize.mission_model import single_tables
+
+    single = single_tables(ac)
+    rng = np.random.default_rng(7)
+    for name in ("CL", "CD", "CM", "P_TE_max", "P_EM_max"):
+        fun, _ = single.interpolants[name]
+        assert fun.name() == name and fun is not ac.tables.interpolants[name][0]
+        tab = ac.dataset.tables[name]
+        for _ in range(20):
+            at = [rng.uniform(a[0], a[-1]) for a in tab.axes]
+            assert float(single.raw(name, at)) == float(ac.tables.raw(name, at))
+
+
 def test_a_graph_the_swap_cannot_take_apart_keeps_casadis_interpolants(ac):
     """A call of several inputs (here a two-input function around a table) is left as it
     is: the function comes back unchanged, still smooth, still evaluable."""

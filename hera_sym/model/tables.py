@@ -71,15 +71,20 @@ class TableSet:
     """Interpolants for every table of a dataset, with smooth range handling.
 
     Calling ``tables("CL", alpha_deg, de_deg)`` returns the interpolated expression and
-    records the raw query so ``queries()`` can list them.
+    records the raw query so ``queries()`` can list them. ``grouped=False``: one B-spline a
+    table (the same values to the last bit), for a graph that is differentiated twice (the
+    mission NLP's Hessian merges the group's second derivatives more slowly than it
+    differentiates single tables).
     """
 
-    def __init__(self, dataset):
+    def __init__(self, dataset, grouped=True):
         # a Dataset, or a plain {name: Table} dict (envelope and gain tables)
         self.dataset = dataset
         self._tables = dataset if isinstance(dataset, dict) else dataset.tables
         self.interpolants = {}  # table name -> (interpolant, index of its output)
-        for members in _same_breakpoints(self._tables).values():
+        groups = _same_breakpoints(self._tables).values() if grouped else \
+            [[name] for name in self._tables]
+        for members in groups:
             first = self._tables[members[0]]
             values = np.stack([np.asarray(self._tables[n].values, float) for n in members],
                               axis=-1)  # [grid..., outputs]

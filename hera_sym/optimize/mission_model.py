@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import casadi as ca
 
+from hera_sym.core.caching import built_once
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.model.plant import PARAMS, STATES, forces_and_rates
+from hera_sym.model.tables import TableSet
 
 PATH_STATES = NamedVector("z", [
     Signal("V", "m/s", description="true airspeed"),
@@ -60,6 +62,14 @@ PATH_OUTPUTS = NamedVector("w", [
 ])
 
 
+@built_once
+def single_tables(ac):
+    """The tables of ``ac`` as one B-spline each (``TableSet(grouped=False)``, built once):
+    the values of the plant's grouped ones to the last bit; the NLP's Hessian builds faster
+    from them (about 0.07 s of a 0.7 s build)."""
+    return TableSet(ac.dataset, grouped=False)
+
+
 def path_model(ac, envelope, free_split):
     """``F(z, v, p) -> (z_dot, w)``: the point-mass mission model of ``ac`` (module docstring).
 
@@ -81,9 +91,9 @@ def path_model(ac, envelope, free_split):
         "u": speed * ca.cos(alpha), "w": speed * ca.sin(alpha), "q": 0.0, "x_E": zs["x"],
         "z_E": -zs["h"], "theta": gamma + alpha, "m_ker": zs["m_ker"], "m_H2": zs["m_H2"]})
     u = ca.vertcat(vs["delta_e"], vs["delta_T"])
-    xdot, out = forces_and_rates(ac.const, ac.tables, x, u, p,
-                                 vs["Phi"] if free_split else None)
-    ac.tables.reset_queries()  # this graph's table queries are not the plant's range check
+    tables = single_tables(ac)
+    xdot, out = forces_and_rates(ac.const, tables, x, u, p, vs["Phi"] if free_split else None)
+    tables.reset_queries()  # this graph's table queries are not the plant's range check
     xd = STATES.unpack(xdot)
     zdot = PATH_STATES.vertcat({
         "V": out["V_dot"], "gamma": -out["alpha_dot"], "h": speed * ca.sin(gamma),
