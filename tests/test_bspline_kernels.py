@@ -204,7 +204,7 @@ def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
 
     asked = []
     monkeypatch.setattr(sim_module, "compiled_libraries",
-                        lambda specs, salt="": asked.append(salt))
+                        lambda specs, salt="", optional=(): asked.append(salt))
     sim = simulator(ac)
     assert sim_module._compiled_closed_loop(sim.cl, *sim._sources) is None
     assert asked == [bk.SOURCE_KEY]

@@ -144,3 +144,62 @@ def test_an_interrupt_inside_cvode_stops_the_run_instead_of_a_failed_result(ac, 
     finally:
         sim._direct = real
     assert sim.run(load_scenario("decoupling-speed"), sim.controller()).error == ""
+
+
+def test_casadis_integrator_reports_its_counts_too(pair):
+    _, casadi, c = pair
+    sc = load_scenario("decoupling-speed")
+    x0, _ = casadi.initial_state(sc.speed_mps, sc.altitude_m,
+                                 casadi.cl.aircraft.default_mass(), c)
+    from hera_sym.sim.simulator import sim_params
+
+    f = casadi._integrator(casadi.m)
+    f(x0=x0, p=sim_params(casadi._setpoint(sc.phases[0]), c, casadi.cl.params.defaults,
+                          np.zeros(3), 40.0))
+    k = f.counts()
+    assert k["steps"] > 0 and k["rhs"] >= k["steps"] and k["jac"] >= 1
+
+
+def test_options_left_out_take_casadis_defaults_with_either_driver(ac):
+    """reltol alone: both integrators run with CasADi's abstol 1e-8 (not the simulator's
+    default 1e-6), so they fly the same trajectory to the tighter tolerance."""
+    cl = closed_loop(ac)
+    sc = load_scenario("decoupling-speed")
+    a = Simulator(cl, {"reltol": 1e-7}, outputs=())
+    b = Simulator(cl, {"reltol": 1e-7}, outputs=(), driver="casadi")
+    loose = Simulator(cl, {"reltol": 1e-7, "abstol": 1e-6}, outputs=())
+    assert a.driver == "direct"
+    ra, rb, rl = (s.run(sc, s.controller()) for s in (a, b, loose))
+    gap = np.max(np.abs(ra.y["h"] - rb.y["h"]))
+    assert gap < 1e-3 and gap < np.max(np.abs(rl.y["h"] - rb.y["h"]))
+
+
+def test_a_driver_that_does_not_build_leaves_the_closed_loop_compiled(ac, monkeypatch):
+    """A link failure of the driver alone: a warning, the compiled closed loop on CasADi's
+    integrator (not the VM), and no second attempt in this process."""
+    stem, source, _, link = cvode.driver_spec()
+    broken = source + "\n/* a variant no cache holds */\n"
+    calls = []
+
+    def spec():
+        calls.append(1)
+        return (stem, broken, lambda: {"hera_cvode.c": broken}, [*link, "-l:libnot-there.so"])
+
+    monkeypatch.setattr(cvode, "driver_spec", spec)
+    cl = closed_loop(ac)
+    with pytest.warns(UserWarning, match="going on without it"):
+        s = Simulator(cl, outputs=())
+    assert s.compiled and s.driver == "casadi"
+    assert s.run(load_scenario("decoupling-speed"), s.controller()).error == ""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not tried (nor warned about) again
+        again = Simulator(cl, outputs=())
+    assert again.compiled and again.driver == "casadi"
+
+
+def test_a_grid_needs_a_point(pair):
+    direct, _, _ = pair
+    with pytest.raises(ValueError, match="at least one output point"):
+        direct._direct.integrator(0)

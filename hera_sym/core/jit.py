@@ -35,7 +35,10 @@ def merged(f, name=None):
     return ca.Function(name or f.name(), ins, ca.cse(f.call(ins)), f.name_in(), f.name_out())
 
 
-def compiled_libraries(specs, salt=""):
+_FAILED = set()  # optional libraries that did not build in this process (not retried)
+
+
+def compiled_libraries(specs, salt="", optional=()):
     """Paths ``{key: str}`` of the compiled libraries of ``specs``, or None (and a warning)
     when there is no C compiler or it fails: the caller falls back to CasADi's VM.
 
@@ -47,7 +50,10 @@ def compiled_libraries(specs, salt=""):
     library's file stem; what keys the cache, a function (its C source) or a text (a
     hand-written C source); a callable returning ``{unit file name: functions or C source
     text}`` (called only when the library is not cached yet); and the linker's arguments
-    (libraries the unit calls, e.g. SUNDIALS for the CVODE driver), which key it too."""
+    (libraries the unit calls, e.g. SUNDIALS for the CVODE driver), which key it too.
+
+    ``optional``: keys of libraries whose failure leaves the others: they are dropped from
+    the result (with a warning, and not tried again in this process) and the rest built."""
     try:
         cc = find_compiler()
     except CompilerNotFound:
@@ -57,15 +63,25 @@ def compiled_libraries(specs, salt=""):
     paths = {k: _library_path(folder, stem, key, cc,
                                  f"{salt} {shlex.join(link)}" if link else salt)
              for k, (stem, key, _, link) in specs.items()}
+    dropped = [k for k in optional if k in paths and paths[k] in _FAILED]
+    specs = {k: v for k, v in specs.items() if k not in dropped}
     missing = {paths[k]: (units(), link) for k, (_, _, units, link) in specs.items()
                if not paths[k].is_file()}
     if missing:
         try:
             _build_libraries(missing, folder, cc)
         except (OSError, subprocess.CalledProcessError) as err:
+            failed = [k for k in optional if k in specs and paths[k] in missing]
+            if failed:  # build the others without them
+                _FAILED.update(paths[k] for k in failed)
+                warnings.warn(f"{', '.join(paths[k].name for k in failed)} not compiled "
+                              f"({err}); going on without it", stacklevel=3)
+                return compiled_libraries({k: v for k, v in specs.items() if k not in failed},
+                                          salt)
             warnings.warn(f"{', '.join(p.name for p in missing)} not compiled ({err}); "
                           "CasADi's VM is used", stacklevel=4)
             return None
+    paths = {k: p for k, p in paths.items() if k in specs}
     return {k: str(p) for k, p in paths.items()}
 
 

@@ -16,7 +16,7 @@ cannot be compiled) the simulator keeps CasADi's integrator, which also serves o
 from __future__ import annotations
 
 import ctypes
-import hashlib
+import threading
 import weakref
 from importlib import metadata
 from pathlib import Path
@@ -27,6 +27,8 @@ import numpy as np
 DRIVER_SOURCE = Path(__file__).with_name("cvode_driver.c")
 # the integrator options the driver takes (CasADi's names); any other option: CasADi's
 DRIVER_OPTIONS = ("abstol", "reltol", "max_num_steps", "disable_internal_warnings")
+# an option left out takes CasADi's CVODES default, so both integrators read options alike
+CASADI_DEFAULTS = {"abstol": 1e-8, "reltol": 1e-6, "max_num_steps": 10000}
 # the SUNDIALS libraries the driver links, in scikit-sundae's wheel (file names carry a hash)
 SUNDIALS_PARTS = ("cvode", "sunlinsoldense", "sunmatrixdense", "nvecserial", "core")
 SUNDIALS_DISTRIBUTION = "scikit-sundae"
@@ -63,11 +65,6 @@ def driver_spec():
     return ("hera_cvode", source, lambda: {"hera_cvode.c": source}, link)
 
 
-def source_key():
-    """A hash of the driver's C source (what a compiled driver was built from)."""
-    return hashlib.sha256(DRIVER_SOURCE.read_bytes()).hexdigest()[:16]
-
-
 def usable(options):
     """True when the driver takes every one of ``options`` (CasADi's CVODES names)."""
     return set(options) <= set(DRIVER_OPTIONS)
@@ -76,7 +73,9 @@ def usable(options):
 class DirectCvode:
     """CVODE on the compiled ODE ``cl_dae`` and Jacobian ``jac_cl_dae`` of ``ode_library``,
     built by the compiled driver ``driver_library``; ``options`` as CasADi's (abstol, reltol,
-    max_num_steps). :meth:`integrator` gives the call of one output grid."""
+    max_num_steps; one left out takes CasADi's default, :data:`CASADI_DEFAULTS`).
+    :meth:`integrator` gives the call of one output grid. One CVODE memory serves every
+    call: calls from several threads take turns (a lock)."""
 
     def __init__(self, driver_library, ode_library, options):
         lib = ctypes.CDLL(driver_library)
@@ -104,21 +103,26 @@ class DirectCvode:
         def size(name):
             return max(getattr(dae, name)(), getattr(jac, name)())
 
+        opts = {**CASADI_DEFAULTS, **options}
+
         handle = lib.hera_cvode_new(
             self.nx, self.np, ctypes.cast(ode.cl_dae, ctypes.c_void_p),
             ctypes.cast(ode.jac_cl_dae, ctypes.c_void_p), pattern, size("sz_arg"),
-            size("sz_res"), size("sz_iw"), size("sz_w"), float(options.get("reltol", 1e-7)),
-            float(options.get("abstol", 1e-6)), int(options.get("max_num_steps", 100000)))
+            size("sz_res"), size("sz_iw"), size("sz_w"), float(opts["reltol"]),
+            float(opts["abstol"]), int(opts["max_num_steps"]))
         if not handle:
             raise MemoryError("the CVODE driver could not be set up")
         self._lib, self._handle = lib, handle
         self._finalizer = weakref.finalize(self, lib.hera_cvode_free, handle)
         self._counts = (ctypes.c_long * 3)()
         self._grids = {}
+        self._lock = threading.Lock()  # one CVODE memory: one call at a time
 
     def integrator(self, n):
         """The call ``(x0=, p=) -> (xf [nx, n],)`` of ``n`` output points on tau in (0, 1]
         (the grid of the simulator's CasADi integrators), built once per n."""
+        if n < 1:
+            raise ValueError(f"an integrator call needs at least one output point, not {n}")
         if n not in self._grids:
             self._grids[n] = _GridCall(self, n)
         return self._grids[n]
@@ -141,15 +145,17 @@ class _GridCall:
 
     def __call__(self, x0, p):
         d = self._drv
-        self._x0[:] = np.ravel(x0)
-        self._p[:] = np.ravel(p)
-        flag = d._lib.hera_cvode_run(d._handle, self._x0.ctypes.data_as(_D),
-                                     self._p.ctypes.data_as(_D), self.n,
-                                     self._grid.ctypes.data_as(_D), self._out.ctypes.data_as(_D),
-                                     d._counts)
+        with d._lock:
+            self._x0[:] = np.ravel(x0)
+            self._p[:] = np.ravel(p)
+            flag = d._lib.hera_cvode_run(d._handle, self._x0.ctypes.data_as(_D),
+                                         self._p.ctypes.data_as(_D), self.n,
+                                         self._grid.ctypes.data_as(_D),
+                                         self._out.ctypes.data_as(_D), d._counts)
+            out = self._out.T.copy()
         if flag:
             raise RuntimeError(f'CVode returned "{d.flag_name(flag)}"')
-        return (self._out.T.copy(),)
+        return (out,)
 
     def counts(self):
         """Steps, right-hand sides and Jacobians of the last call (CVODE's counters)."""

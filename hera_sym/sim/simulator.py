@@ -21,6 +21,7 @@ import csv
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -234,7 +235,11 @@ class Simulator:
         if libs is not None:  # ODE, its Jacobian and the outputs as compiled C
             if len(libs) > 2:
                 self._direct_library = libs[2]  # the CVODE driver
-                self._direct = cvode.DirectCvode(libs[2], libs[0], self.options)
+                try:
+                    self._direct = cvode.DirectCvode(libs[2], libs[0], self.options)
+                except (OSError, ValueError, MemoryError) as err:
+                    warnings.warn(f"the CVODE driver {libs[2]} did not load ({err}); CasADi's "
+                                  "integrator is used", stacklevel=2)
                 libs = libs[:2]
             self._dae = ca.external("cl_dae", libs[0])
             point = ca.external("sim_point", libs[1])
@@ -544,7 +549,7 @@ class _Integrated(_Buffered):
     """CasADi's integrator through its numpy buffer, with the counts of its last call."""
 
     def counts(self):
-        st = self.fun.stats()
+        st = self._buf.stats()  # the buffer's own memory (the Function's is not the one run)
         return {"steps": st["nsteps"], "rhs": st["n_call_daeF"], "jac": st["n_call_jacF"]}
 
 
@@ -598,10 +603,12 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
     driver = cvode.driver_spec() if direct else None
     if driver is not None:
         specs["cvode"] = driver
-    libs = compiled_libraries(specs, salt=SOURCE_KEY)  # the kernels' and Jacobians' code
-    if libs is None:  # keys the libraries too
+    # the kernels' and Jacobians' code keys the libraries too; the driver is optional (a
+    # failure there leaves the closed loop compiled, on CasADi's integrator)
+    libs = compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode",))
+    if libs is None:
         return None
-    return (libs["ode"], libs["point"], *((libs["cvode"],) if driver is not None else ()))
+    return (libs["ode"], libs["point"], *((libs["cvode"],) if "cvode" in libs else ()))
 
 
 def _fuel_load(ac, scenario, p):
