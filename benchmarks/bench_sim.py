@@ -18,10 +18,12 @@ from
   SUNDIALS' CVODE on the compiled closed loop (``hera_sym.sim.cvode``); the mission is also
   flown by CasADi's CVODES integrator on the same compiled functions (``driver="casadi"``),
   the driver's peer.
-* the floor of each run: CVODES' own counts of right-hand sides and Jacobians and the output
-  points, times the cost of one of each (timed over a map of 100 in one call), against the
-  run with every output; and where a trajectory run goes (medians): the integrator calls,
-  the output-and-query maps, and the rest (the start trim and Python).
+* the floor of each run: the integrator's own counts of right-hand sides and Jacobians and the
+  output points, times the cost of one of each (timed over a map of 100 in one call at 100 of
+  the run's own output points; also printed at its first point repeated, which flatters the
+  cost with a warm cache and predicted branches), against the run with every output; and
+  where a trajectory run goes (medians): the integrator calls, the output-and-query maps, and
+  the rest (the start trim and Python).
 
 Peers
 -----
@@ -63,11 +65,16 @@ if str(HERE) not in sys.path:
 
 from timing import median_time, report, verdict  # noqa: E402
 
-from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, ClosedLoop  # noqa: E402
-from hera_sym.control.parameters import CONTROLLER  # noqa: E402
-from hera_sym.model.plant import PARAMS, Aircraft  # noqa: E402
+from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
+from hera_sym.model.plant import Aircraft  # noqa: E402
 from hera_sym.sim.scenarios import load_scenario, shipped_scenarios  # noqa: E402
-from hera_sym.sim.simulator import SIM_PARAMS, Simulator, _Buffered, simulator  # noqa: E402
+from hera_sym.sim.simulator import (  # noqa: E402
+    RAMPS,
+    Simulator,
+    _Buffered,
+    sim_params,
+    simulator,
+)
 
 REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
 MISSION_TARGET_S = 0.040  # the mission's trajectory after the build
@@ -323,29 +330,39 @@ def _per_call(fn, inputs, repeat=2000):
     return statistics.median(times)
 
 
-def unit_costs(sim, sc, c):
+def unit_costs(sim, res, c, p=None):
     """Cost [s] of one right-hand side, one Jacobian and one output point of the compiled
-    closed loop, at the scenario's start (None where the simulator is not compiled)."""
+    closed loop (None where the simulator is not compiled), each timed over a map of
+    :data:`UNIT_BATCH` evaluations in one call (as the integrator calls them: from C, without
+    the Python call around each) at states and setpoints the run ``res`` visits
+    (:data:`UNIT_BATCH` of its output points, evenly spread), and, under ``"one state"``, the
+    same at its first point repeated (a warm cache and predicted branches: the lower figure
+    the floor quoted before)."""
     if not sim.compiled:
         return None
-    x0, op = sim.initial_state(sc.speed_mps, sc.altitude_m, sim.cl.aircraft.default_mass()
-                               if sc.mass_kg is None else sc.mass_kg, c)
-    r = sim._setpoint(sc.phases[0])
-    pp = SIM_PARAMS.pack({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
-                          **PARAMS.unpack(op.p), "span": 1.0})
-    dae = ca.external("cl_dae", sim.libraries[0])
-    jac = ca.external("jac_cl_dae", sim.libraries[0])
-    args = {"t": np.zeros(1), "x": x0, "z": np.zeros(0), "p": pp, "u": np.zeros(0)}
-    jargs = {**args, **{n: np.zeros(jac.size_in(n)[::-1]) for n in jac.name_in()
-                        if n not in args}}
-    point = {"x": x0, "r": r, "c": c, "p": op.p}
-    # each timed over a map of UNIT_BATCH evaluations in one call (as CVODES calls them: from
-    # C, without the Python call around each), per evaluation
-    return {"rhs": _per_call(dae.map(UNIT_BATCH), args, repeat=200) / UNIT_BATCH,
-            "jac": _per_call(jac.map(UNIT_BATCH), jargs, repeat=50) / UNIT_BATCH,
-            "output": _per_call(sim.outputs, {k: np.repeat(np.reshape(v, (-1, 1)), sim.m,
-                                                           axis=1) for k, v in point.items()},
-                                repeat=40) / sim.m}
+    p = sim.cl.params.defaults if p is None else p
+    idx = np.linspace(0, res.t.size - 1, UNIT_BATCH).round().astype(int)
+    dae = ca.external("cl_dae", sim.libraries[0]).map(UNIT_BATCH)
+    jac = ca.external("jac_cl_dae", sim.libraries[0]).map(UNIT_BATCH)
+    point = sim._point_fn.map(UNIT_BATCH)
+
+    def costs(cols):
+        x, r = res.x[cols].T.copy(), res.setpoints[cols].T.copy()
+        pp = np.column_stack([sim_params(r[:, k], c, p, np.zeros(len(RAMPS)), 1.0)
+                              for k in range(len(cols))])
+        z = np.zeros((0, len(cols)))
+        args = {"t": np.zeros((1, len(cols))), "x": x, "z": z, "p": pp, "u": z}
+        jargs = {**args, **{n: np.zeros(jac.size_in(n)[::-1]) for n in jac.name_in()
+                            if n not in args}}
+        cc, pc = np.tile(c[:, None], len(cols)), np.tile(p[:, None], len(cols))
+        return {"rhs": _per_call(dae, args, repeat=200) / UNIT_BATCH,
+                "jac": _per_call(jac, jargs, repeat=50) / UNIT_BATCH,
+                "output": _per_call(point, {"x": x, "r": r, "c": cc, "p": pc},
+                                    repeat=100) / UNIT_BATCH}
+
+    out = costs(idx)
+    out["one state"] = costs(np.zeros(UNIT_BATCH, int))
+    return out
 
 
 def floor_analysis(sim, sc, c, t_run, costs):
@@ -380,6 +397,13 @@ def floor_analysis(sim, sc, c, t_run, costs):
           f"{costs['jac'] * 1e6:.1f} us + {counts['output']} output points x "
           f"{costs['output'] * 1e6:.2f} us = {floor * 1e3:.1f} ms; the run took "
           f"{t_run * 1e3:.1f} ms ({t_run / floor:.2f}x the floor; target <= 1.5x)", flush=True)
+    one = costs.get("one state")
+    if one is not None:
+        floor1 = sum(counts[k] * one[k] for k in ("rhs", "jac", "output"))
+        print(f"    unit costs over {UNIT_BATCH} of the run's output points; at its first state "
+              f"repeated {one['rhs'] * 1e6:.1f} / {one['jac'] * 1e6:.1f} / "
+              f"{one['output'] * 1e6:.2f} us, a floor of {floor1 * 1e3:.1f} ms "
+              f"({t_run / floor1:.2f}x)", flush=True)
     return t_run / floor, counts
 
 
@@ -443,7 +467,7 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                 ok["JSBSim DHC6"] = ratio >= JSBSIM_TARGET
                 print(f"  target >= {JSBSIM_TARGET:g}x JSBSim DHC6 on the mission: {ratio:.1f}x"
                       f"   {'PASS' if ok['JSBSim DHC6'] else 'FAIL'}", flush=True)
-        costs = unit_costs(sim, sc, c)
+        costs = unit_costs(sim, res, c)
         counts = None
         if costs is not None:
             over[name], counts = floor_analysis(sim, sc, c, t_full, costs)

@@ -135,23 +135,26 @@ evaluates only the run's own checks (`simulator(ac, outputs=())`); the run with 
 
 | | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
 |---|---|---|---|---|---|
-| mission, 3600 s (target ≤ 40 ms) | 25.1 ms | 32.3 ms | 116.8× slower | 27.1× | 16.8× |
-| climb-max-roc, 900 s | 7.6 ms | 14.5 ms | 98.0× | 14.2× | 8.6× |
-| climb-stall-protection, 1000 s | 9.4 ms | 14.2 ms | 77.2× | 16.5× | 13.4× |
-| descent, 1000 s | 12.7 ms | 18.3 ms | 63.9× | 23.7× | 13.0× |
-| decoupling-altitude, 120 s at 0.1 s outputs | 5.7 ms | 6.9 ms | 15.7× | 7.4× | 3.8× |
-| decoupling-speed, 120 s at 0.1 s outputs | 6.7 ms | 10.4 ms | 20.2× | 11.0× | 5.9× |
+| mission, 3600 s (target ≤ 40 ms) | 20.1 ms | 41.8 ms | 122.1× slower | 30.5× | 18.9× |
+| climb-max-roc, 900 s | 5.9 ms | 10.3 ms | 108.9× | 21.3× | 11.9× |
+| climb-stall-protection, 1000 s | 6.8 ms | 11.4 ms | 106.9× | 24.8× | 13.0× |
+| descent, 1000 s | 7.7 ms | 12.3 ms | 96.6× | 25.5× | 17.4× |
+| decoupling-altitude, 120 s at 0.1 s outputs | 3.4 ms | 6.3 ms | 25.5× | 8.9× | 6.4× |
+| decoupling-speed, 120 s at 0.1 s outputs | 3.8 ms | 6.6 ms | 23.7× | 10.2× | 5.9× |
 
-In the same run CasADi's CVODES integrator on the same compiled functions (`driver="casadi"`,
-what flew before) took 33.6 ms for the mission's trajectory (1.3×); run in turn in one process
-on a quieter moment, 29.2–32.9 ms against 23.5–23.6 ms (three pairs, medians of 7). The
-session before, with CasADi's integrator: the mission's trajectory 29.5 ms, 83.1× JSBSim,
-21.2× scipy BDF, 13.4× LSODA; at that session's start, before the grouped tables and the C
-kernels, 43.9 ms and 57.2×.
-Targets (issue 16): the mission's trajectory within 40 ms (25.1 ms: met), 100× JSBSim on the
-mission (116.8×: met), the first build on a machine within 3 s (2.95 s in this run, 2.3–3.0 s
-in two more: met, narrowly) and a cached build within 0.2 s (0.12 s: met); 20× scipy on every
-scenario (the mission 27.1× BDF but 16.8× LSODA, the short scenarios 3.8–11.0×: not met).
+Two more runs of the same code within the hour: the mission's trajectory 21.5 ms and, in a
+neighbour's burst, 29.6 ms (121.6× and 87.5× JSBSim; scipy LSODA 29.5× and 19.1×), every
+output 34.6 and 35.0 ms. In each run
+CasADi's CVODES integrator on the same compiled functions (`driver="casadi"`, what flew before)
+took 26.2–28.0 ms for the mission's trajectory; in turn in one process, 27.0–28.0 ms against
+20.4–20.8 ms (four rounds, medians of 9). The session before, with CasADi's integrator: the
+mission's trajectory 29.5 ms, 83.1× JSBSim, 21.2× scipy BDF, 13.4× LSODA; at that session's
+start, before the grouped tables and the C kernels, 43.9 ms and 57.2×.
+Targets (issue 16): the mission's trajectory within 40 ms (20.1 ms: met), 100× JSBSim on the
+mission (122.1×: met), the first build on a machine within 3 s (2.42–2.78 s in the three runs:
+met) and a cached build within 0.2 s (0.12–0.15 s: met); 20× scipy on every scenario (the
+mission 22.5–31.8× BDF and 18.9–29.5× LSODA, the 900–1000 s scenarios 11.9–25.5×, the 120 s ones
+5.9–10.2×: not met).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -175,23 +178,36 @@ right-hand sides and 58 Jacobians (CasADi's CVODES: 2268, 3027 and 407). The two
 fly the mission, decoupling-altitude and descent within the test's 2 cm and 2 mm/s of each
 other, and the tight solve stays within 4 mm and 0.2 mm/s. CasADi's integrator still runs
 where the driver cannot: `Simulator(..., driver="casadi")`, options other than `abstol`,
-`reltol` and `max_num_steps`, no SUNDIALS libraries, no compiler.
+`reltol` and `max_num_steps`, no SUNDIALS libraries, no compiler, or a driver that did not
+build (a warning). The mission: 29.2–32.9 → 23.5–23.6 ms (three pairs in turn, before (4)).
+(4) A run evaluates at every output point only what its scan reads (h, V, the fuels and
+V_c_eff, with the table queries; the start note's protection values once, at t = 0), packs
+the integrator's parameters by concatenation, the bumpless start's guess reads seven outputs
+instead of all of them: the mission's trajectory 23.0 → 20.9 ms, climb-stall-protection
+7.8 → 6.8 ms (in turn, three pairs), every scenario's states, outputs and notes bit-identical;
+and `built_once` looks its arguments up as passed before binding them to the builder's
+signature (a trim alone 0.48 → 0.36 ms).
 **The floor**: the benchmark counts, per scenario, CVODE's own steps, right-hand sides and
-Jacobians and the output points, times the measured cost of one of each (timed over a map of
-100 in one call, as the integrator calls them from C): 2.5–3.7 µs a right-hand side, 6.2–10.6 µs
-a Jacobian, 2.4–4.1 µs an output point with every output. The runs with every output take
-1.24–2.03× that sum (target ≤ 1.5×: met by decoupling-altitude only; the mission 1.60×). Where
-a trajectory run goes, measured around the simulator's calls: the mission 13.4 ms in CVODE (its
-evaluations 9.3 ms of it; the rest CVODE's own Newton iterations and dense LU), 5.6 ms for the
+Jacobians and the output points, times the cost of one of each, timed over a map of 100 in one
+call (as the integrator calls them from C) at 100 of the run's own output points: 3.0–3.3 µs a
+right-hand side, 7.1–7.5 µs a Jacobian, 2.9–3.0 µs an output point with every output (at the
+run's first state repeated, a warm cache and predicted branches, 2.6–3.1, 6.3–8.6 and
+2.4–3.1 µs: the lower figures the floor quoted before). The runs with every output take
+1.37–1.57× that sum but the mission's 1.75× (its every-output figure above; 1.44–1.46× in the
+two other runs), and 1.36–2.60× across the three runs (target ≤ 1.5×: not met). Where a
+trajectory run goes, measured around the simulator's calls: the mission 13.6 ms in CVODE (its
+evaluations 11.2 ms of it; the rest CVODE's own Newton iterations and dense LU), 4.1 ms for the
 run's checks at 4420 output points (3600 kept: the chunks that run past a phase reached on its
-targets are evaluated and dropped), 4.4 ms the start trim and the Python loop; decoupling-speed
-1.0 ms in CVODE, 1.7 ms checks at 1200 points, 2.3 ms trim and Python. **What the remaining
-targets would take**: the integration is now the smaller half of every run but the mission's;
-the rest is the checks at every output point (the envelope protection's values and the table
-queries the scan reads: 1.3–1.8 µs a point) and the trim and the Python loop (2.3–4.4 ms a run).
-On the short scenarios (120 s at 0.1 s outputs) those alone exceed what 20× LSODA allows (about
-1.1 ms for decoupling-altitude, trim included): it would take the trim and the scan in C with
-the integration, a driver that returns only when a phase ends or a check fails.
+targets are evaluated and dropped), 3.3 ms the start trim and the Python loop;
+decoupling-altitude 1.0 ms in CVODE, 1.2 ms checks at 1200 points, 1.7 ms trim and Python.
+**What the remaining targets would take**: the integration is now about half of a long run
+and a quarter of a short one; the rest is the checks at every output point (the table queries
+and V_c_eff the scan reads: about 1 µs a point) and the trim and the Python loop (1.6–3.3 ms a
+run). On the short scenarios (120 s at 0.1 s outputs) those alone exceed what 20× LSODA allows
+(about 1.1 ms for decoupling-altitude, trim included): it would take the trim and the scan in
+C with the integration (root functions of CVODE at its steps instead of checks at every output
+point), and a driver that returns only when a phase ends or a check fails; the 900–1000 s
+scenarios would then reach about 17–23× LSODA (their runs without the checks).
 perf puts a fifth of a mission run in libm (`hypot`, `exp` and `log1p` of the
 table queries' smooth clips in `hera_sym.core.smooth`, kept for their overflow-safe
 form, and the smooth steps' `tanh`).
@@ -207,7 +223,7 @@ linear-solver set-up (CasADi's count, 394) or every fifth step flies the mission
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
-build takes 0.12 s with the compiled closed loop cached and 2.3–3.0 s the first time on a
+build takes 0.12–0.15 s with the compiled closed loop cached and 2.4–2.8 s the first time on a
 machine (fitting the controller's envelope and gain B-splines, merging common subexpressions
 and compiling the ODE with its Jacobian, the outputs and the CVODE driver as three libraries;
 2.5–2.8 s with CasADi's integrator, which needs no driver, in the same runs).""",
