@@ -117,6 +117,7 @@ def _signalling_ode_library(sim, folder, after=3):
     src.write_text("#include <signal.h>\n#define cl_dae cl_dae_inner\n"
                    + _c_source(dae, "signalling_dae.c") + "\n#undef cl_dae\n"
                    "static int calls = 0;\n"
+                   "int signalling_calls(void) { return calls; }\n"
                    "int cl_dae(const double** arg, double** res, long long int* iw, double* w,"
                    " int mem) {\n"
                    f"  if (++calls == {after}) raise(SIGINT);\n"
@@ -131,19 +132,53 @@ def _signalling_ode_library(sim, folder, after=3):
 
 def test_an_interrupt_inside_cvode_stops_the_run_instead_of_a_failed_result(ac, tmp_path):
     """SIGINT raised by the ODE itself, in C, while the driver integrates (no timing, no
-    race): the run raises KeyboardInterrupt when the driver returns, and keeps no result;
-    the simulator flies on afterwards."""
+    race): CVODE stops at once (the ODE is called no more than a step's few times after it,
+    not for the rest of the 400-point chunk), the run raises KeyboardInterrupt and keeps no
+    result; the signal handlers are Python's again, and the simulator flies on afterwards."""
+    import ctypes
+    import signal
+
     sim = Simulator(closed_loop(ac), outputs=())
     assert sim.driver == "direct"
     lib = _signalling_ode_library(sim, tmp_path)
     real = sim._direct
+    before = signal.getsignal(signal.SIGINT)
     sim._direct = cvode.DirectCvode(sim._direct_library, str(lib), sim.options)
     try:
         with pytest.raises(KeyboardInterrupt):
             sim.run(load_scenario("mission"), sim.controller())
     finally:
         sim._direct = real
+    assert ctypes.CDLL(str(lib)).signalling_calls() <= 5
+    assert signal.getsignal(signal.SIGINT) is before
     assert sim.run(load_scenario("decoupling-speed"), sim.controller()).error == ""
+
+
+def test_a_signal_whose_handler_does_not_raise_fails_the_call_by_name(ac, tmp_path):
+    """A handler that only notes the signal: the driver still stops at once and the call
+    says why (the simulator then records a failed run, as for any integration failure)."""
+    import ctypes
+    import signal
+
+    sim = Simulator(closed_loop(ac), outputs=())
+    lib = _signalling_ode_library(sim, tmp_path)
+    drv = cvode.DirectCvode(sim._direct_library, str(lib), sim.options)
+    seen = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
+    try:
+        sc = load_scenario("decoupling-speed")
+        x0, _ = sim.initial_state(sc.speed_mps, sc.altitude_m, ac.default_mass(),
+                                  sim.controller())
+        from hera_sym.sim.simulator import sim_params
+
+        pp = sim_params(sim._setpoint(sc.phases[0]), sim.controller(), sim.cl.params.defaults,
+                        np.zeros(3), 40.0)
+        with pytest.raises(RuntimeError, match="an interrupt"):
+            drv.integrator(400)(x0=x0, p=pp)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert seen == [signal.SIGINT]
+    assert ctypes.CDLL(str(lib)).signalling_calls() <= 5
 
 
 def test_casadis_integrator_reports_its_counts_too(pair):

@@ -33,6 +33,7 @@ CASADI_DEFAULTS = {"abstol": 1e-8, "reltol": 1e-6, "max_num_steps": 10000}
 SUNDIALS_PARTS = ("cvode", "sunlinsoldense", "sunmatrixdense", "nvecserial", "core")
 SUNDIALS_DISTRIBUTION = "scikit-sundae"
 _D = ctypes.POINTER(ctypes.c_double)
+INTERRUPTED = -1000  # the driver's flag of a run stopped by SIGINT or SIGTERM
 
 
 def sundials_libraries():
@@ -88,7 +89,7 @@ class DirectCvode:
                                        ctypes.c_double, ctypes.c_double, ctypes.c_long]
         lib.hera_cvode_run.restype = ctypes.c_int
         lib.hera_cvode_run.argtypes = [ctypes.c_void_p, _D, _D, ctypes.c_int, _D, _D,
-                                       ctypes.POINTER(ctypes.c_long)]
+                                       ctypes.POINTER(ctypes.c_long), ctypes.c_int]
         lib.hera_cvode_free.argtypes = [ctypes.c_void_p]
         lib.hera_cvode_flag_name.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
         dae = ca.external("cl_dae", ode_library)
@@ -145,14 +146,19 @@ class _GridCall:
 
     def __call__(self, x0, p):
         d = self._drv
+        # from the main thread (where signals are handled) the driver watches SIGINT and
+        # SIGTERM and stops at once: Python's handler runs as soon as the call is back
+        watch = threading.current_thread() is threading.main_thread()
         with d._lock:
             self._x0[:] = np.ravel(x0)
             self._p[:] = np.ravel(p)
             flag = d._lib.hera_cvode_run(d._handle, self._x0.ctypes.data_as(_D),
                                          self._p.ctypes.data_as(_D), self.n,
                                          self._grid.ctypes.data_as(_D),
-                                         self._out.ctypes.data_as(_D), d._counts)
+                                         self._out.ctypes.data_as(_D), d._counts, int(watch))
             out = self._out.T.copy()
+        if flag == INTERRUPTED:  # a handler that did not raise: the run fails, named so
+            raise RuntimeError("CVode stopped: an interrupt (SIGINT or SIGTERM) arrived")
         if flag:
             raise RuntimeError(f'CVode returned "{d.flag_name(flag)}"')
         return (out,)

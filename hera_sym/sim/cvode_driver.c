@@ -11,6 +11,7 @@
  * sunindextype int, as the bundled build of scikit-sundae is configured); the library is
  * linked against that build by its file names.
  */
+#include <signal.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -54,6 +55,50 @@ void CVodeFree(void **mem);
 
 #define CV_BDF 2
 #define CV_NORMAL 1
+#define HERA_INTERRUPTED (-1000) /* a run stopped by SIGINT or SIGTERM */
+
+/* Interrupts. While a run called from the main thread integrates, SIGINT and SIGTERM go
+ * through hera_on_signal, which notes them and calls the handler they had (Python's, which
+ * notes them for the interpreter): the ODE and the Jacobian then fail at once, CVODE returns,
+ * and Python raises the interrupt as soon as the call is back (instead of after the chunk). */
+static volatile sig_atomic_t hera_signalled = 0;
+static const int hera_signals[2] = {SIGINT, SIGTERM};
+static struct sigaction hera_previous[2];
+static int hera_installed[2];
+
+static void hera_on_signal(int sig) {
+  int i;
+  hera_signalled = 1;
+  for (i = 0; i < 2; ++i)
+    if (hera_installed[i] && hera_signals[i] == sig) hera_previous[i].sa_handler(sig);
+}
+
+/* chain in front of a handler that is a plain function (not the default, not ignored) */
+static void hera_watch(void) {
+  int i;
+  struct sigaction sa;
+  hera_signalled = 0;
+  for (i = 0; i < 2; ++i) {
+    hera_installed[i] = 0;
+    if (sigaction(hera_signals[i], 0, &hera_previous[i])) continue;
+    if (hera_previous[i].sa_flags & SA_SIGINFO) continue;
+    if (hera_previous[i].sa_handler == SIG_DFL || hera_previous[i].sa_handler == SIG_IGN)
+      continue;
+    sa = hera_previous[i];
+    sa.sa_handler = hera_on_signal;
+    hera_installed[i] = 1;
+    if (sigaction(hera_signals[i], &sa, 0)) hera_installed[i] = 0;
+  }
+}
+
+static void hera_unwatch(void) {
+  int i;
+  for (i = 0; i < 2; ++i)
+    if (hera_installed[i]) {
+      sigaction(hera_signals[i], &hera_previous[i], 0);
+      hera_installed[i] = 0;
+    }
+}
 
 /* a CasADi-generated function: (arg, res, iw, w, mem) -> 0 on success */
 typedef int (*casadi_fn)(const double **, double **, casadi_int *, double *, int);
@@ -86,6 +131,7 @@ static void set_inputs(hera_cvode *d, sunrealtype t, N_Vector y, int n_arg, int 
 
 static int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user) {
   hera_cvode *d = (hera_cvode *)user;
+  if (hera_signalled) return -1; /* unrecoverable: CVODE stops */
   set_inputs(d, t, y, 5, 4); /* cl_dae: (t, x, z, p, u) -> (ode, alg, quad, zero) */
   d->res[0] = N_VGetArrayPointer(ydot);
   return d->ode(d->arg, d->res, d->iw, d->w, 0) ? -1 : 0;
@@ -98,6 +144,7 @@ static int jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix a, void *u
   sunrealtype **cols = SUNDenseMatrix_Cols(a);
   int i, k;
   (void)fy, (void)tmp1, (void)tmp2, (void)tmp3;
+  if (hera_signalled) return -1;
   /* jac_cl_dae: (t, x, z, p, u, out_ode, out_alg, out_quad, out_zero) -> 20 blocks, the
    * second of which is d(ode)/dx */
   set_inputs(d, t, y, 9, 20);
@@ -156,12 +203,14 @@ hera_cvode *hera_cvode_new(int nx, int np, casadi_fn ode, casadi_fn jac,
 
 /* Integrate from x0 at tau = 0 with the parameters p to the n grid points (increasing, the
  * last one the stop); xout: n states of nx, one after another; counts: steps, right-hand
- * sides, Jacobians of this call. 0 on success, else CVODE's flag (the states up to the
- * failure are written, the rest left as they were). */
+ * sides, Jacobians of this call. 0 on success, HERA_INTERRUPTED when SIGINT or SIGTERM
+ * arrived (watched only with ``watch``: a call from the main thread), else CVODE's flag (the
+ * states up to the failure are written, the rest left as they were). */
 int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
-                   const double *grid, double *xout, long *counts) {
+                   const double *grid, double *xout, long *counts, int watch) {
   int i, flag;
   double t;
+  if (watch) hera_watch();
   memcpy(d->p, p, d->np * sizeof(double));
   memcpy(N_VGetArrayPointer(d->y), x0, d->nx * sizeof(double));
   flag = CVodeReInit(d->mem, 0.0, d->y); /* the counters start again from zero too */
@@ -174,6 +223,11 @@ int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
   CVodeGetNumSteps(d->mem, counts);
   CVodeGetNumRhsEvals(d->mem, counts + 1);
   CVodeGetNumJacEvals(d->mem, counts + 2);
+  if (watch) {
+    hera_unwatch();
+    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
+    hera_signalled = 0;
+  }
   return flag < 0 ? flag : 0;
 }
 
