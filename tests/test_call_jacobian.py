@@ -1,5 +1,6 @@
-"""Jacobians through the tables' calls (hera_sym.core.call_jacobian): the same numbers as
-CasADi's own Jacobian, from one call of each table's Jacobian instead of one per direction."""
+"""Jacobians and reverse derivatives through the tables' calls (hera_sym.core.call_jacobian):
+the same numbers as CasADi's own, from one call of each table's Jacobian instead of one per
+direction."""
 
 from __future__ import annotations
 
@@ -9,7 +10,12 @@ import pytest
 
 from hera_sym.control.closed_loop import SETPOINTS
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.call_jacobian import NotSeparable, call_jacobians, jacobian_function
+from hera_sym.core.call_jacobian import (
+    NotSeparable,
+    call_jacobians,
+    jacobian_function,
+    reverse_function,
+)
 from hera_sym.model.plant import PARAMS
 from hera_sym.sim.simulator import SIM_PARAMS, _dae_plain, simulator
 
@@ -78,3 +84,59 @@ def test_a_call_of_several_inputs_falls_back_to_casadis_jacobian():
     ref = ca.Function("ref", [x], [ca.jacobian(f(x), x)])
     np.testing.assert_allclose(np.array(jac([0.3, 0.4], 0)), np.array(ref([0.3, 0.4])),
                                rtol=1e-14)
+
+
+def _chained():
+    """Two calls of one table, the second's argument holding the first, over two inputs."""
+    table = ca.interpolant("T", "bspline", [np.linspace(0, 1, 6), np.linspace(-1, 1, 5)],
+                           np.sin(np.arange(30.0)))
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 2)
+    y = table(ca.vertcat(x[0] ** 2, ca.tanh(x[1]))) * x[0]
+    z = table(ca.vertcat(0.5 + 0.1 * y, x[1] / 3)) * p[0] + p[1] * y
+    return ca.Function("f", [x, p], [ca.vertcat(y, z), z * x[1]], ["x", "p"], ["o", "q"])
+
+
+def test_a_reverse_derivative_through_chained_calls_equals_casadis():
+    f = _chained()
+    mine, ref = reverse_function(f), f.reverse(1)
+    assert mine.name() == "adj1_f" and mine.name_in() == ref.name_in()
+    assert mine.name_out() == ref.name_out()
+    rng = np.random.default_rng(3)
+    for point in ([0.3, 0.4], [0.8, -0.7], [0.1, 0.9]):
+        args = [point, [2.0, -0.5], [0, 0], 0, rng.standard_normal(2), rng.standard_normal(1)]
+        for a, b in zip(mine(*args), ref(*args), strict=True):
+            np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-12, atol=1e-12)
+    # one call of the table's Jacobian per value call, CasADi's one per direction and sweep
+    assert sum(n.startswith("jac_") for n in _calls(mine)) == 2
+    assert sum(n.startswith("adj") or n.startswith("fwd") for n in _calls(ref)) > 0
+
+
+def test_the_tuning_phases_reverse_derivative_equals_casadis(plain, ac):
+    """The tuner's phase (closed loop and cost integrands): every adjoint output, on the
+    interpolants (CasADi's virtual machine), at an off-trim point with random seeds."""
+    from hera_sym.optimize.tecs_cost import PHASE_PARAMS, phase_dae
+
+    sim, _ = plain
+    f = phase_dae(sim.cl)
+    mine, ref = reverse_function(f), f.reverse(1)
+    c = sim.controller()
+    x0, op = sim.initial_state(100.0, 3000.0, 24000.0, c)
+    x0 = x0 * (1.0 + 0.01 * np.sin(np.arange(x0.size)))
+    pp = np.array(PHASE_PARAMS.pack({"h_c": 3100.0, "V_c": 105.0, **CONTROLLER.unpack(c),
+                                     **PARAMS.unpack(op.p), "h_scale": 1.0, "V_scale": 0.2,
+                                     "track_h": 1.0, "track_V": 0.0, "hold_h": 0.0,
+                                     "hold_V": 1.0, "h_dir": 1.0,
+                                     "stall_sharpness": 200.0, "theta_min": -0.09,
+                                     "theta_max": 0.26, "gamma_min": -0.09,
+                                     "gamma_max": 0.21, "angle_tolerance": 0.017,
+                                     "elevator_rate_ref": 0.035, "throttle_rate_ref": 0.05,
+                                     "span": 90.0})).ravel()
+    nominal = f(0.0, x0, [], pp, [])
+    rng = np.random.default_rng(5)
+    seeds = [rng.standard_normal(f.nnz_out(i)) for i in range(f.n_out())]
+    args = [0.0, x0, [], pp, [], *nominal, *seeds]
+    for name, a, b in zip(ref.name_out(), mine(*args), ref(*args), strict=True):
+        a, b = np.array(a).ravel(), np.array(b).ravel()
+        if b.size:
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12 * np.abs(b).max(),
+                                       err_msg=name)

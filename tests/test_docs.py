@@ -16,6 +16,11 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16: re-measured after the tuner's library took the tables' C kernels
+    "adjoint and forward sensitivities agree with the differences to 4.2e-7 (K), 5.3e-7 "
+    "(K_TP), 6.4e-7 (K_TI), 5.5e-7 (V_min_offset);":
+        "adjoint and forward sensitivities agree with the differences to 4.0e-7 (K), 3.3e-7 "
+        "(K_TP), 9.6e-7 (K_TI), 5.8e-7 (V_min_offset);",
     # issue 16: the simulator's CVODE driver joined the sim package's modules
     "equilibria (where the loop rests), behaviour (the README's behaviour table)":
         "equilibria (where the loop rests), behaviour (the documentation's behaviour table), "
@@ -285,8 +290,8 @@ in the two after the closed loop gained the supervisory power split's inputs; 10
 target 15 s: met by five of the six, with no margin), set-up 0.2 s (one dae for every scenario's
 integrator). Cost and adjoint gradient take 6.8× one cost (target 3×, not met).""":
     """it). Re-measured after the tables on the same breakpoints were grouped into multi-output
-B-splines (issue 16; the tuner's library keeps CasADi's interpolants, not the simulator's C
-kernels): one cost over the training set (2540 s simulated) takes 0.122 s, against 0.215 s on
+B-splines (issue 16; the tuner's library then kept CasADi's interpolants, not the simulator's
+C kernels): one cost over the training set (2540 s simulated) takes 0.122 s, against 0.215 s on
 CasADi's virtual machine on one thread (how it ran before) in the same run; cost and gradient
 by the adjoint 0.889 s (VM, one thread: 1.699 s), by forward sensitivities 2.9 s (on the VM:
 they need forward derivatives the compiled library does not hold), against finite differences

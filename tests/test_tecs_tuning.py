@@ -161,6 +161,16 @@ def test_the_compiled_phase_gives_the_vms_cost_and_gradient(ac, tmp_path, monkey
     vm = TuningProblem(ac, ts, names, integrator_options=tight)
     assert compiled.cost.scenarios[0].integrator.oracle().class_name() == "External"
     assert vm.cost.scenarios[0].integrator.oracle().class_name() == "SXFunction"
+    # the library reads the tables through their C kernels only (none of CasADi's
+    # interpolants), its reverse derivative one Jacobian kernel call per table call
+    from hera_sym.core.bspline_kernels import is_kernel
+
+    funs = tecs_cost.compiled_phase_functions(compiled.cl)
+    assert [f.name() for f in funs] == ["tuning_dae", "jac_tuning_dae", "adj1_tuning_dae"]
+    for f in funs:
+        embedded = [g for g in f.find_functions() if g.class_name() == "JitFunction"]
+        assert embedded and all(is_kernel(g) for g in embedded), f.name()
+        assert not any(g.class_name() == "BSplineInterpolant" for g in f.find_functions())
     j_c, g_c = compiled.gradient(compiled.theta0)
     j_v, g_v = vm.gradient(vm.theta0)
     assert j_c == pytest.approx(j_v, rel=1e-8)  # the tolerance, amplified by the stall barrier

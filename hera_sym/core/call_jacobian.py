@@ -159,3 +159,58 @@ def jacobian_function(f, wrt, name=None):
     for (block, _), value in zip(blocks.items(), values, strict=True):
         outs[ref.index_out(block)] = value
     return ca.Function(name or ref.name(), ref_in, outs, ref.name_in(), ref.name_out())
+
+
+def reverse_function(f, name=None):
+    """``f``'s reverse derivative in CasADi's signature (``f.reverse(1)``: the inputs, the
+    nominal outputs, the adjoint seeds ``adj_<out>``; outputs ``adj_<in>``, the seeds'
+    vector-Jacobian products), each call's contribution from one call of its callee's
+    Jacobian. ``casadi.external`` takes it for ``f``'s reverse derivative when it is named
+    ``adj1_<f's name>`` in the same library (CVODES' adjoint: its backward right-hand side
+    and the parameter sensitivities).
+
+    One reverse sweep of the call-free graph differentiates ``L + sum_k abar_k . a_k`` (``L``
+    the seeds times the outputs, ``a_k`` call k's arguments, ``abar_k`` symbols): its
+    gradient in ``tau_k`` holds the later calls' contributions, and
+    ``abar_k = T_k'(a_k)^T dL/dtau_k`` is resolved from the last call to the first. A graph
+    with a call of several inputs or outputs gets CasADi's own reverse derivative."""
+    ref = f.reverse(1)
+    ref_in = ref.sx_in()
+    try:
+        ins, outs, calls = _taken_apart(f)
+    except NotSeparable:
+        return ca.Function(name or ref.name(), ref_in, ref.call(ref_in), ref.name_in(),
+                           ref.name_out())
+    seeds = [ca.SX.sym(f"adj_{f.name_out(i)}", f.sparsity_out(i)) for i in range(f.n_out())]
+    lagrangian = ca.SX(0)
+    for s, o in zip(seeds, outs, strict=True):
+        if o.nnz():
+            lagrangian += ca.dot(s, o)
+    abars = [ca.SX.sym(f"abar_{k}", args.numel()) for k, (_, args, _) in enumerate(calls)]
+    for abar, (_, args, _) in zip(abars, calls, strict=True):
+        lagrangian += ca.dot(abar, args)
+    taus = [tau for _, _, tau in calls]
+    grads = [ca.gradient(lagrangian, v) for v in [*ins, *taus]]
+    g_in, g_tau = grads[:len(ins)], grads[len(ins):]
+    cache, syms, vals = {}, [], []
+    for k in reversed(range(len(calls))):  # abar_k needs the later calls' abar only
+        callee, args, tau = calls[k]
+        g = ca.substitute([g_tau[k]], syms, vals)[0] if syms else g_tau[k]
+        syms.append(abars[k])
+        vals.append(ca.mtimes(_jacobian_of(callee, cache)(args, tau).T, g))
+    if syms:
+        g_in = ca.substitute(g_in, syms, vals)
+    # the symbols back to the calls, in order (an argument may hold earlier calls)
+    syms, vals = [], []
+    for callee, args, tau in calls:
+        a = ca.substitute([args], syms, vals)[0] if syms else args
+        syms.append(tau)
+        vals.append(callee(a))
+    if syms:
+        g_in = ca.substitute(g_in, syms, vals)
+    # in the reference's symbols: its inputs, then the seeds (the nominal outputs unused)
+    n_in, n_out = f.n_in(), f.n_out()
+    at = ca.Function("reverse", [*ins, *seeds], g_in)
+    values = at.call([*ref_in[:n_in], *ref_in[n_in + n_out:]])
+    outs = [ca.project(v, ref.sparsity_out(i)) for i, v in enumerate(values)]
+    return ca.Function(name or ref.name(), ref_in, outs, ref.name_in(), ref.name_out())

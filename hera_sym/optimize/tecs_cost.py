@@ -40,7 +40,8 @@ import numpy as np
 
 from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETPOINTS, SPAN
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.call_jacobian import jacobian_function
+from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
+from hera_sym.core.call_jacobian import jacobian_function, reverse_function
 from hera_sym.core.interrupts import deferred
 from hera_sym.core.jit import compiled_libraries, merged
 from hera_sym.core.signals import NamedVector, Signal
@@ -132,15 +133,17 @@ def phase_dae(cl):
 
 
 def compiled_phase_functions(cl):
-    """What the compiled phase library holds, common subexpressions merged: the dae
-    ``tuning_dae``, its Jacobian ``jac_tuning_dae`` (d/dx only, through
-    :mod:`hera_sym.core.call_jacobian`: the parameters' block is structurally zero; CVODES'
-    Newton iterations, forward and backward, use d/dx) and its
+    """What the compiled phase library holds, the tables as C kernels
+    (:mod:`hera_sym.core.bspline_kernels`) and common subexpressions merged: the dae
+    ``tuning_dae``, its Jacobian ``jac_tuning_dae`` (d/dx only: the parameters' block is
+    structurally zero; CVODES' Newton iterations, forward and backward, use d/dx) and its
     reverse derivative ``adj1_tuning_dae`` (the adjoint's right-hand side and the parameter
-    sensitivities; every parameter differentiated)."""
-    plain = phase_dae(cl)
+    sensitivities; every parameter differentiated), both through
+    :mod:`hera_sym.core.call_jacobian` (one call of a table's Jacobian kernel per table)."""
+    plain = kernels_of(phase_dae(cl))
     jac = jacobian_function(plain, "x")
-    return merged(plain), merged(jac, "jac_tuning_dae"), merged(plain.reverse(1))
+    return (merged(plain), merged(jac, "jac_tuning_dae"),
+            merged(reverse_function(plain), "adj1_tuning_dae"))
 
 
 def phase_dae_function(cl, compiled=None):
@@ -159,7 +162,8 @@ def phase_dae_function(cl, compiled=None):
             dae, jac, adj = compiled_phase_functions(cl)
             return {"hera_tune_adj.c": (adj,), "hera_tune_jac.c": (jac,),
                     "hera_tune_dae.c": (dae,)}
-        libs = compiled_libraries({"phase": ("hera_tune_phase", plain, units)})
+        libs = compiled_libraries({"phase": ("hera_tune_phase", plain, units)},
+                                  salt=SOURCE_KEY)
     return merged(plain) if libs is None else ca.external("tuning_dae", libs["phase"])
 
 
@@ -343,44 +347,45 @@ class _Scenario:
         self.cl, self.data, self.names, self.options = cl, _scenario_data(sc), names, options
         self.k, self._vm_dae = len(sc["phases"]), vm_dae
         self.integrator = phase_integrator(cl, options, dae=dae)
-        theta, cb = ca.MX.sym("theta", len(names)), ca.MX.sym("c", len(CONTROLLER))
-        row, r_min = self._function(self.integrator)(theta, cb, *self.data)
-        self._f = ca.Function("training_scenario", [theta, cb], [row, r_min])
+        # one graph for the cost and its gradient: the gradient's reverse sweep reuses the
+        # cost's nominal integrations (a call of a Function that holds them would integrate
+        # them once more to differentiate)
+        theta, cb, data, row, r_min = self._graph(self.integrator)
+        self._f = ca.Function("training_scenario", [theta, cb, *data], [row, r_min])
         total = ca.sum1(row)
-        self._adjoint = ca.Function("training_scenario_grad_adj", [theta, cb],
+        self._adjoint = ca.Function("training_scenario_grad_adj", [theta, cb, *data],
                                     [row, ca.jtimes(total, theta, ca.MX.ones(1, 1), True)])
         self._forward = None
 
     def evaluate(self, theta, c):
-        row, r_min = self._f(theta, c)
+        row, r_min = self._f(theta, c, *self.data)
         return np.array(row, float).ravel(), float(r_min)
 
     def adjoint(self, theta, c):
-        row, g = self._adjoint(theta, c)
+        row, g = self._adjoint(theta, c, *self.data)
         return np.array(row, float).ravel(), np.array(g, float).ravel()
 
     def forward(self, theta, c):
         """``(row, grad)`` by forward sensitivities; :meth:`build_forward` first."""
-        row, g = self._forward(theta, c)
+        row, g = self._forward(theta, c, *self.data)
         return np.array(row, float).ravel(), np.array(g, float).ravel()
 
     def build_forward(self):
         """The forward-sensitivity function, built at first use, on the VM (call it from
         one thread)."""
         if self._forward is None:
-            theta_s, cb = ca.MX.sym("theta", len(self.names)), ca.MX.sym("c", len(CONTROLLER))
-            fun = self._function(phase_integrator(self.cl, self.options,
-                                                  dae=self._vm_dae()))
-            row, _ = fun(theta_s, cb, *self.data)
+            theta, cb, data, row, _ = self._graph(
+                phase_integrator(self.cl, self.options, dae=self._vm_dae()))
             self._forward = ca.Function(
-                "training_scenario_grad_fwd", [theta_s, cb],
-                [row, ca.jtimes(ca.sum1(row), theta_s, ca.MX.eye(len(self.names)), False).T])
+                "training_scenario_grad_fwd", [theta, cb, *data],
+                [row, ca.jtimes(ca.sum1(row), theta, ca.MX.eye(len(self.names)), False).T])
 
-    def _function(self, integrator):
-        """The scenario of ``k`` phases: ``(theta, c, x_act, xi_guess, p, R, W, S, settings,
-        weights) -> (weighted terms [6], r_min)``; ``R``, ``W``, ``S`` the phases' setpoints,
-        cost settings and lengths [s] as columns, ``settings`` (duration [s], weight,
-        stall_sharpness, stall_target)."""
+    def _graph(self, integrator):
+        """The scenario of ``k`` phases as MX: ``(theta, c, data, row, r_min)``, the symbols
+        ``theta`` and ``c``, the symbols ``data`` = (x_act, xi_guess, p, R, W, S, settings,
+        weights) (the numbers of :func:`_scenario_data`: ``R``, ``W``, ``S`` the phases'
+        setpoints, cost settings and lengths [s] as columns, ``settings`` (duration [s],
+        weight, stall_sharpness, stall_target)), the weighted terms [6] and r_min."""
         k = self.k
         # the bumpless start's rootfinder is shared: a Newton solve from the given guess has
         # no memory between calls, and each concurrent call checks out a memory of its own
@@ -414,9 +419,7 @@ class _Scenario:
                                       dict(zip(TERMS, ca.vertsplit(weights), strict=True)),
                                       sharpness, target)
         row = weight * ca.vertcat(*[terms[n] for n in TERMS])
-        return ca.Function(f"training_scenario_{k}", [theta, cb, xa, xi_guess, p, rr, ww,
-                                                      spans, settings, weights],
-                           [row, r_min])
+        return theta, cb, (xa, xi_guess, p, rr, ww, spans, settings, weights), row, r_min
 
 
 def _scenario_data(sc):
