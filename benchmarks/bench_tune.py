@@ -9,9 +9,10 @@ What is timed
 * the set-up: :class:`hera_sym.optimize.tecs_tuner.TuningProblem` for the shipped ``tecs-core``
   training set (trims, bumpless starts, the phase integrator and the cost graph);
 * one cost evaluation (every scenario simulated once, the cost as quadratures) and one cost
-  and exact gradient from the integrator's adjoint sensitivities, as ``hera-sym tune`` runs
-  them (the phase compiled, the scenarios on the machine's cores), against the same on
-  CasADi's virtual machine on one thread (how they ran before, measured in the same run);
+  and exact gradient from the adjoint, as ``hera-sym tune`` runs them (the phase compiled, on
+  the CVODE phase driver with its own adjoint, the scenarios on the machine's cores), against
+  the same on CasADi's CVODES integrator and its adjoint (the compiled phase; how they ran
+  before) and on CasADi's virtual machine on one thread, measured in the same run;
   the forward sensitivities (n = 3 tuned parameters: K, K_TP, K_TI; on the VM);
 * peers, the same cost by finite differences: forward (n + 1 simulations of the set) and
   central (2n); the gradients are compared (relative error per parameter); then the same
@@ -37,7 +38,13 @@ from timing import median_time, report, verdict  # noqa: E402
 
 from hera_sym.model.plant import Aircraft  # noqa: E402
 from hera_sym.optimize.tecs_cost import TrainingCost  # noqa: E402
-from hera_sym.optimize.tecs_tuner import TUNABLE, TuningProblem, load_training_set, tune  # noqa: E402
+from hera_sym.optimize.tecs_tuner import (  # noqa: E402
+    TUNABLE,
+    TuningProblem,
+    gradient_check,
+    load_training_set,
+    tune,
+)
 
 
 def main():
@@ -54,19 +61,35 @@ def main():
           f"per cost, n = {n} parameters ({', '.join(pb.names)})", flush=True)
     pb.gradient(th, "adjoint")  # the derivative integrators are built at the first call
     pb.gradient(th, "forward")
+    print(f"phase integration: {pb.cost.driver} driver", flush=True)
+    cas = TrainingCost(pb.cl, pb.cost_data, pb.names, driver="casadi")
+    cas.adjoint(th, pb.c)
     vm = TrainingCost(pb.cl, pb.cost_data, pb.names, compiled=False, threads=1)
     vm.adjoint(th, pb.c)
     t_cost = median_time(lambda: pb.value(th), repeat)
+    t_cost_cas = median_time(lambda: cas.evaluate(th, pb.c), repeat)
     t_cost_vm = median_time(lambda: vm.evaluate(th, pb.c), repeat)
     threads = len(pb.cost.groups)
     report(f"cost (one simulation of the set), {threads} threads", t_cost,
+           "CasADi's CVODES", t_cost_cas, unit="s")
+    report(f"cost (one simulation of the set), {threads} threads", t_cost,
            "VM, one thread", t_cost_vm, unit="s")
     t_adj = median_time(lambda: pb.gradient(th, "adjoint"), repeat)
+    t_adj_cas = median_time(lambda: cas.adjoint(th, pb.c), repeat)
     t_adj_vm = median_time(lambda: vm.adjoint(th, pb.c), repeat)
+    report(f"cost + adjoint gradient, {threads} threads", t_adj, "CasADi's CVODES adjoint",
+           t_adj_cas, unit="s")
     report(f"cost + adjoint gradient, {threads} threads", t_adj, "VM, one thread", t_adj_vm,
            unit="s")
-    print(f"  cost + adjoint gradient / cost: VM, one thread {t_adj_vm / t_cost_vm:.1f}x",
-          flush=True)
+    print(f"  cost + adjoint gradient / cost: CasADi's CVODES {t_adj_cas / t_cost_cas:.1f}x, "
+          f"VM, one thread {t_adj_vm / t_cost_vm:.1f}x", flush=True)
+    counts = pb.cost.scenarios[0].phases[0].drv.counts() if pb.cost.driver == "direct" \
+        else None
+    if counts is not None:
+        f, b = counts["forward"], counts["backward"]
+        print(f"  floor, the first scenario's first phase: forward {f['steps']} steps, "
+              f"{f['rhs']} right-hand sides, {f['jac']} Jacobians; adjoint {b['steps']} "
+              f"steps, {b['rhs']} reverse evaluations, {b['jac']} Jacobians", flush=True)
     ratio_ok = t_adj / t_cost <= 3.0
     print(f"  target cost + adjoint gradient <= 3x one cost: {t_adj / t_cost:.1f}x   "
           f"{'PASS' if ratio_ok else 'FAIL'}", flush=True)
@@ -86,6 +109,9 @@ def main():
         print(f"  dJ/d{name:<6} adjoint {a: .6e}  forward {b: .6e}  central FD {c: .6e}  "
               f"rel. diff {abs(a - c) / abs(c):.1e} (default tolerances 1e-8; the test "
               "checks < 1e-4 at 1e-12)", flush=True)
+    for row in gradient_check(pb, th):
+        print(f"  hera-sym tune --check-gradient (differences at 1e-12): dJ/d{row['name']:<6} "
+              f"rel. diff {row['relative_error']:.1e}", flush=True)
     # every tunable parameter (n = 10): the adjoint costs about the same, FD grows with n
     pb10 = TuningProblem(ac, ts, TUNABLE)
     th10 = pb10.theta0

@@ -16,11 +16,11 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
-    # issue 16: re-measured after the tuner's library took the tables' C kernels
+    # issue 16: re-measured after the tuner took the C kernels and its own adjoint driver
     "adjoint and forward sensitivities agree with the differences to 4.2e-7 (K), 5.3e-7 "
     "(K_TP), 6.4e-7 (K_TI), 5.5e-7 (V_min_offset);":
-        "adjoint and forward sensitivities agree with the differences to 4.0e-7 (K), 3.3e-7 "
-        "(K_TP), 9.6e-7 (K_TI), 5.8e-7 (V_min_offset);",
+        "adjoint and forward sensitivities agree with the differences to 4.1e-7 (K), 1.6e-7 "
+        "(K_TP), 9.9e-7 (K_TI), 5.9e-7 (V_min_offset);",
     # issue 16: the simulator's CVODE driver joined the sim package's modules
     "equilibria (where the loop rests), behaviour (the README's behaviour table)":
         "equilibria (where the loop rests), behaviour (the documentation's behaviour table), "

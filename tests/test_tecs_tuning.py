@@ -15,6 +15,7 @@ from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize import tecs_cost
+from hera_sym.optimize.phase_adjoint import PhaseFunction
 from hera_sym.optimize.tecs_cost import TrainingCost, balanced
 from hera_sym.optimize.tecs_tuner import (
     TUNABLE,
@@ -151,30 +152,33 @@ def test_gradient_matches_central_differences(ac, tmp_path):
 
 def test_the_compiled_phase_gives_the_vms_cost_and_gradient(ac, tmp_path, monkeypatch):
     """The compiled phase library (its Jacobian holds d/dx only, its reverse derivative every
-    parameter) gives the cost and the adjoint gradient of CasADi's VM, and the scenarios
-    mapped over two threads give those of one thread."""
+    parameter), on the CVODE phase driver (its own adjoint) and on CasADi's CVODES, gives the
+    cost and the adjoint gradient of CasADi's VM."""
     ts = load_training_set(_write(tmp_path, NEAR_STALL, target=1.25))
     names = ("K", "K_TP", "K_TI", "V_min_offset")
     tight = {"abstol": 1e-11, "reltol": 1e-11}
-    compiled = TuningProblem(ac, ts, names, integrator_options=tight)
+    direct = TuningProblem(ac, ts, names, integrator_options=tight)
+    casadi = TrainingCost(direct.cl, direct.cost_data, names, tight, driver="casadi")
     monkeypatch.setenv("HERA_JIT", "0")
     vm = TuningProblem(ac, ts, names, integrator_options=tight)
-    assert compiled.cost.scenarios[0].integrator.oracle().class_name() == "External"
-    assert vm.cost.scenarios[0].integrator.oracle().class_name() == "SXFunction"
+    assert direct.cost.driver == "direct" and casadi.driver == vm.cost.driver == "casadi"
+    assert isinstance(direct.cost.scenarios[0].phases[0], PhaseFunction)
+    assert casadi.scenarios[0].phases[0].oracle().class_name() == "External"
+    assert vm.cost.scenarios[0].phases[0].oracle().class_name() == "SXFunction"
     # the library reads the tables through their C kernels only (none of CasADi's
     # interpolants), its reverse derivative one Jacobian kernel call per table call
     from hera_sym.core.bspline_kernels import is_kernel
 
-    funs = tecs_cost.compiled_phase_functions(compiled.cl)
+    funs = tecs_cost.compiled_phase_functions(direct.cl)
     assert [f.name() for f in funs] == ["tuning_dae", "jac_tuning_dae", "adj1_tuning_dae"]
     for f in funs:
         embedded = [g for g in f.find_functions() if g.class_name() == "JitFunction"]
         assert embedded and all(is_kernel(g) for g in embedded), f.name()
         assert not any(g.class_name() == "BSplineInterpolant" for g in f.find_functions())
-    j_c, g_c = compiled.gradient(compiled.theta0)
     j_v, g_v = vm.gradient(vm.theta0)
-    assert j_c == pytest.approx(j_v, rel=1e-8)  # the tolerance, amplified by the stall barrier
-    np.testing.assert_allclose(g_c, g_v, rtol=1e-6)
+    for j, g in (direct.gradient(direct.theta0), casadi.adjoint(direct.theta0, direct.c)):
+        assert j == pytest.approx(j_v, rel=1e-8)  # the tolerance, amplified by the barrier
+        np.testing.assert_allclose(g, g_v, rtol=1e-6)
 
 
 def test_the_scenarios_run_on_threads_with_one_threads_results(ac):
@@ -185,8 +189,8 @@ def test_the_scenarios_run_on_threads_with_one_threads_results(ac):
     threaded = TrainingCost(pb.cl, pb.cost_data, pb.names, threads=2)
     serial = TrainingCost(pb.cl, pb.cost_data, pb.names, threads=1)
     assert len(threaded.groups) == 2 and len(serial.groups) == 1
-    integrators = {id(s.integrator) for s in threaded.scenarios}
-    assert len(integrators) == len(threaded.scenarios)
+    integrators = {id(p) for s in threaded.scenarios for p in s.phases}
+    assert len(integrators) == sum(s.k for s in threaded.scenarios)
     reference = [serial.evaluate(pb.theta0, pb.c), serial.adjoint(pb.theta0, pb.c)]
     for _ in range(2):
         got = [threaded.evaluate(pb.theta0, pb.c), threaded.adjoint(pb.theta0, pb.c)]

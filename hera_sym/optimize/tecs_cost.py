@@ -48,6 +48,8 @@ from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.plant import PARAMS
+from hera_sym.optimize.phase_adjoint import PhaseFunction
+from hera_sym.sim import cvode
 
 # settings of the integrands in one phase (numbers from the training set, set at run time)
 COST_SETTINGS = NamedVector("w", [
@@ -146,25 +148,40 @@ def compiled_phase_functions(cl):
             merged(reverse_function(plain), "adj1_tuning_dae"))
 
 
-def phase_dae_function(cl, compiled=None):
-    """The phase's dae as a function for CVODES (built once, shared by every integrator of a
-    training set): the compiled library's ``tuning_dae`` (:func:`compiled_phase_functions`,
-    cached by :mod:`hera_sym.core.jit`; its adjoint derivatives are CVODES backward solves)
-    unless ``compiled`` is False or ``HERA_JIT=0`` or there is no compiler; else
-    :func:`phase_dae` on CasADi's virtual machine with common subexpressions merged (forward
-    and adjoint derivatives)."""
+def phase_libraries(cl, compiled=None):
+    """Paths ``{"phase": ..., "cvode": ...}`` of the compiled phase library
+    (:func:`compiled_phase_functions`, cached by :mod:`hera_sym.core.jit`) and of the CVODE
+    driver (:mod:`hera_sym.sim.cvode`; left out without SUNDIALS or when it does not build),
+    or None when ``compiled`` is False, ``HERA_JIT=0`` or there is no compiler."""
     if compiled is None:
         compiled = os.environ.get("HERA_JIT", "1") != "0"
-    plain = phase_dae(cl)
-    libs = None
-    if compiled:
-        def units():
-            dae, jac, adj = compiled_phase_functions(cl)
-            return {"hera_tune_adj.c": (adj,), "hera_tune_jac.c": (jac,),
-                    "hera_tune_dae.c": (dae,)}
-        libs = compiled_libraries({"phase": ("hera_tune_phase", plain, units)},
-                                  salt=SOURCE_KEY)
-    return merged(plain) if libs is None else ca.external("tuning_dae", libs["phase"])
+    if not compiled:
+        return None
+
+    def units():
+        dae, jac, adj = compiled_phase_functions(cl)
+        return {"hera_tune_adj.c": (adj,), "hera_tune_jac.c": (jac,), "hera_tune_dae.c": (dae,)}
+
+    specs = {"phase": ("hera_tune_phase", phase_dae(cl), units)}
+    driver = cvode.driver_spec()
+    if driver is not None:
+        specs["cvode"] = driver
+    return compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode",))
+
+
+def phase_dae_function(cl, compiled=None, libraries=None):
+    """The phase's dae as a function for CVODES (built once, shared by every integrator of a
+    training set): the compiled library's ``tuning_dae`` (``libraries`` from
+    :func:`phase_libraries`, else found there with ``compiled``; its adjoint derivatives are
+    CVODES backward solves), or :func:`phase_dae` on CasADi's virtual machine with common
+    subexpressions merged (forward and adjoint derivatives) when there is no library."""
+    libs = phase_libraries(cl, compiled) if libraries is None else libraries
+    return merged(phase_dae(cl)) if not libs else ca.external("tuning_dae", libs["phase"])
+
+
+# the phase integrators' options (a failure is reported in one line); a caller's override them
+PHASE_OPTIONS = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000,
+                 "quad_err_con": True, "disable_internal_warnings": True}
 
 
 def phase_integrator(cl, options=None, compiled=None, dae=None):
@@ -174,13 +191,19 @@ def phase_integrator(cl, options=None, compiled=None, dae=None):
     parameter ``span`` [s]); ``p`` is :data:`PHASE_PARAMS` (setpoints, every controller
     parameter, the plant's parameters, the cost settings, the length), ``qf`` the integrals
     of :data:`QUADRATURES` [s]. ``dae``: a prebuilt :func:`phase_dae_function` (else built
-    here, ``compiled`` as there).
+    here, ``compiled`` as there). ``options`` update :data:`PHASE_OPTIONS`.
     """
-    opts = {"abstol": 1e-8, "reltol": 1e-8, "max_num_steps": 200000, "quad_err_con": True,
-            "disable_internal_warnings": True}  # a failure is reported in one line
-    opts.update(options or {})
+    opts = {**PHASE_OPTIONS, **(options or {})}
     dae = phase_dae_function(cl, compiled) if dae is None else dae
     return ca.integrator("tuning_phase", "cvodes", dae, 0.0, 1.0, opts)
+
+
+def direct_usable(options):
+    """True when the CVODE phase driver takes ``options`` (:data:`PHASE_OPTIONS` updated by
+    them): tolerances and the step limit, the quadratures in the error test."""
+    opts = {**PHASE_OPTIONS, **(options or {})}
+    return (set(opts) <= set(cvode.DRIVER_OPTIONS) | {"quad_err_con"}
+            and bool(opts["quad_err_con"]))
 
 
 def scenario_terms(q, duration, weights, stall_sharpness, stall_target):
@@ -221,7 +244,11 @@ class TrainingCost:
     """The training set's cost and its exact gradients, the scenarios on parallel threads.
 
     Each scenario is one MX ``casadi.Function`` (the bumpless start, its phases, its
-    weighted terms) with an integrator of its own; the scenarios are split into ``threads``
+    weighted terms) with integrators of its own: with ``driver="direct"`` (the default, when
+    the phase is compiled, the CVODE driver built and the options its own) one
+    :class:`~hera_sym.optimize.phase_adjoint.PhaseFunction` per phase (the adjoint along the
+    nominal run's trajectory), else one CasADi CVODES integrator for its phases;
+    :attr:`driver` says which. The scenarios are split into ``threads``
     groups of about equal work (:func:`balanced`: by their simulated time at first, then by
     their measured times in the previous call), evaluated on Python threads
     (CasADi releases the interpreter while it computes), each group's scenarios one after
@@ -244,22 +271,35 @@ class TrainingCost:
         gradient always runs on CasADi's VM (it needs forward derivatives of the dae)
     threads : parallel groups (default: the cores this process may use, at most the
         scenarios)
+    driver : ``"direct"`` or ``"casadi"`` (CasADi's CVODES integrator and its adjoint)
 
     Methods return numbers: :meth:`evaluate` ``(J, J_s, terms, r_min)``, :meth:`adjoint` and
     :meth:`forward` ``(J, grad)``; ``c`` holds every controller parameter (the tuned ones are
     replaced by ``theta``).
     """
 
-    def __init__(self, cl, scenarios, names, options=None, compiled=None, threads=None):
+    def __init__(self, cl, scenarios, names, options=None, compiled=None, threads=None,
+                 driver="direct"):
         self.names = tuple(names)
         for n in self.names:
             if n not in CONTROLLER:
                 raise KeyError(n)
-        # one dae for every integrator; each scenario integrates with an integrator (its
-        # CVODES memory) of its own, the forward sensitivities with one on the VM dae
+        if driver not in ("direct", "casadi"):
+            raise ValueError(f"driver: {driver!r} is not 'direct' or 'casadi'")
+        # one dae for every integrator; each scenario integrates with integrators (CVODE
+        # memories) of its own, the forward sensitivities with one on the VM dae
         self.cl, self._vm_dae = cl, None
-        dae = phase_dae_function(cl, compiled)
-        self.scenarios = [_Scenario(cl, sc, self.names, options, dae, self._vm)
+        libs = phase_libraries(cl, compiled)
+        dae = phase_dae_function(cl, libraries=libs)
+        direct = None
+        if driver == "direct" and libs and "cvode" in libs and direct_usable(options):
+            opts = {**PHASE_OPTIONS, **(options or {})}
+            sens = [PHASE_PARAMS.names.index(n) for n in self.names]
+
+            def direct(name):
+                return PhaseFunction(name, libs["cvode"], libs["phase"], opts, sens)
+        self.driver = "casadi" if direct is None else "direct"
+        self.scenarios = [_Scenario(cl, sc, self.names, options, dae, self._vm, direct)
                           for sc in scenarios]
         self.threads = threads or len(os.sched_getaffinity(0))
         self.groups = balanced([sc["duration"] for sc in scenarios], self.threads)
@@ -343,14 +383,24 @@ class TrainingCost:
 class _Scenario:
     """One scenario's functions and its own integrators."""
 
-    def __init__(self, cl, sc, names, options, dae, vm_dae):
+    def __init__(self, cl, sc, names, options, dae, vm_dae, direct=None):
         self.cl, self.data, self.names, self.options = cl, _scenario_data(sc), names, options
         self.k, self._vm_dae = len(sc["phases"]), vm_dae
-        self.integrator = phase_integrator(cl, options, dae=dae)
+        if direct is None:  # one CasADi integrator for every phase
+            integrator = phase_integrator(cl, options, dae=dae)
+            self.phases = [integrator] * self.k
+            phase = _integrated(integrator)
+        else:  # a phase function each: each keeps its phase's trajectory for the adjoint
+            self.phases = [direct(f"tuning_phase_{j}") for j in range(self.k)]
+            sens = self.phases[0].sens
+            rest = self.phases[0].rest.tolist()
+
+            def phase(j, x, pp):
+                return self.phases[j](x, pp[sens.tolist()], pp[rest])
         # one graph for the cost and its gradient: the gradient's reverse sweep reuses the
         # cost's nominal integrations (a call of a Function that holds them would integrate
         # them once more to differentiate)
-        theta, cb, data, row, r_min = self._graph(self.integrator)
+        theta, cb, data, row, r_min = self._graph(phase)
         self._f = ca.Function("training_scenario", [theta, cb, *data], [row, r_min])
         total = ca.sum1(row)
         self._adjoint = ca.Function("training_scenario_grad_adj", [theta, cb, *data],
@@ -374,14 +424,15 @@ class _Scenario:
         """The forward-sensitivity function, built at first use, on the VM (call it from
         one thread)."""
         if self._forward is None:
-            theta, cb, data, row, _ = self._graph(
-                phase_integrator(self.cl, self.options, dae=self._vm_dae()))
+            theta, cb, data, row, _ = self._graph(_integrated(
+                phase_integrator(self.cl, self.options, dae=self._vm_dae())))
             self._forward = ca.Function(
                 "training_scenario_grad_fwd", [theta, cb, *data],
                 [row, ca.jtimes(ca.sum1(row), theta, ca.MX.eye(len(self.names)), False).T])
 
-    def _graph(self, integrator):
-        """The scenario of ``k`` phases as MX: ``(theta, c, data, row, r_min)``, the symbols
+    def _graph(self, phase):
+        """The scenario of ``k`` phases as MX, phase ``j`` integrated by ``phase(j, x0, p)
+        -> (xf, qf)``: ``(theta, c, data, row, r_min)``, the symbols
         ``theta`` and ``c``, the symbols ``data`` = (x_act, xi_guess, p, R, W, S, settings,
         weights) (the numbers of :func:`_scenario_data`: ``R``, ``W``, ``S`` the phases'
         setpoints, cost settings and lengths [s] as columns, ``settings`` (duration [s],
@@ -412,14 +463,22 @@ class _Scenario:
             pp = PHASE_PARAMS.vertcat({**SETPOINTS.unpack(rr[:, j]), **CONTROLLER.unpack(c),
                                        **PARAMS.unpack(p), **COST_SETTINGS.unpack(ww[:, j]),
                                        "span": spans[0, j]})
-            sol = integrator(x0=x, p=pp)
-            x, q = sol["xf"], q + sol["qf"]
+            x, qf = phase(j, x, pp)
+            q = q + qf
         duration, weight, sharpness, target = (settings[i] for i in range(4))
         terms, r_min = scenario_terms(QUADRATURES.unpack(q), duration,
                                       dict(zip(TERMS, ca.vertsplit(weights), strict=True)),
                                       sharpness, target)
         row = weight * ca.vertcat(*[terms[n] for n in TERMS])
         return theta, cb, (xa, xi_guess, p, rr, ww, spans, settings, weights), row, r_min
+
+
+def _integrated(integrator):
+    """A CasADi phase integrator as ``phase(j, x0, p) -> (xf, qf)`` (every phase alike)."""
+    def phase(j, x, pp):
+        sol = integrator(x0=x, p=pp)
+        return sol["xf"], sol["qf"]
+    return phase
 
 
 def _scenario_data(sc):

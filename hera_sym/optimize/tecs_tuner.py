@@ -384,6 +384,7 @@ class TuningProblem:
                 "stall_target": sc.cost["stall_margin_target"], "phases": phases})
         self.scenario_names = tuple(sc.name for sc in training.scenarios)
         self.cost_data = data  # the numbers of every scenario (TrainingCost's input)
+        self.integrator_options = integrator_options
         self.cost = TrainingCost(cl, data, self.names, integrator_options)
         self.evaluations = 0
         self.gradient_evaluations = 0
@@ -432,12 +433,23 @@ class TuningProblem:
         self.gradient_evaluations += 1
         return self._call(fn, theta)
 
-    def fd_gradient(self, theta, rel_step=1e-3, central=True):
+    def fd_gradient(self, theta, rel_step=1e-3, central=True, tolerance=None):
         """Finite-difference gradient: central (2n simulations) or forward (n + 1), with the
-        step ``rel_step * max(|theta_i|, 1e-3)`` in each parameter's unit."""
+        step ``rel_step * max(|theta_i|, 1e-3)`` in each parameter's unit; ``tolerance``: the
+        simulations' abstol and reltol (default the problem's)."""
         theta = np.asarray(theta, float)
         g = np.zeros(theta.size)
-        j0 = None if central else self.value(theta)
+        value = self.value
+        if tolerance is not None:
+            opts = {**(self.integrator_options or {}), "abstol": tolerance,
+                    "reltol": tolerance}
+            _check_tolerances(opts)
+            cost = TrainingCost(self.cl, self.cost_data, self.names, opts)
+
+            def value(th):
+                self.evaluations += 1
+                return self._call(cost.evaluate, th)[0]
+        j0 = None if central else value(theta)
         for i in range(theta.size):
             h = rel_step * max(abs(theta[i]), 1e-3)
             tp = theta.copy()
@@ -445,9 +457,9 @@ class TuningProblem:
             if central:
                 tm = theta.copy()
                 tm[i] -= h
-                g[i] = (self.value(tp) - self.value(tm)) / (2.0 * h)
+                g[i] = (value(tp) - value(tm)) / (2.0 * h)
             else:
-                g[i] = (self.value(tp) - j0) / h
+                g[i] = (value(tp) - j0) / h
         return g
 
 
@@ -534,10 +546,12 @@ class TuningResult:
 
 def gradient_check(problem, theta, mode="adjoint"):
     """The sensitivity gradient at ``theta`` beside central finite differences (2n more
-    simulations): a list of {name, sensitivity, central_difference, relative_error}."""
+    simulations, at the tightest tolerances offered, :data:`MIN_RELTOL`: at the default ones
+    the differences carry the integration's error divided by the step): a list of {name,
+    sensitivity, central_difference, relative_error}."""
     with guard():
         _, g = problem.gradient(theta, mode)
-        fd = problem.fd_gradient(theta)
+        fd = problem.fd_gradient(theta, tolerance=max(MIN_RELTOL, MIN_ABSTOL))
     rel = np.abs(g - fd) / np.maximum(np.abs(fd), 1e-12)
     return [{"name": n, "sensitivity": float(a), "central_difference": float(b),
              "relative_error": float(e)} for n, a, b, e in zip(problem.names, g, fd, rel,

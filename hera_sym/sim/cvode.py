@@ -6,7 +6,9 @@ few thousand calls that is a fifth of the run. :class:`DirectCvode` runs SUNDIAL
 build scikit-sundae ships) on the same compiled functions through a small C driver
 (``cvode_driver.c``, compiled once per machine and cached like the closed loop's libraries):
 BDF, Newton on a dense LU, the exact Jacobian, scalar tolerances, the state at every output
-point, a stop at the last one.
+point, a stop at the last one. :class:`CvodePhase` drives the tuner's phases with the same
+library: the cost's quadratures as states, the trajectory kept, and the adjoint on the way
+back (``hera_phase_*`` in the C file).
 
 :func:`sundials_libraries` finds the SUNDIALS libraries; where they are missing (or the driver
 cannot be compiled) the simulator keeps CasADi's integrator, which also serves options beyond
@@ -34,6 +36,7 @@ SUNDIALS_PARTS = ("cvode", "sunlinsoldense", "sunmatrixdense", "nvecserial", "co
 SUNDIALS_DISTRIBUTION = "scikit-sundae"
 _D = ctypes.POINTER(ctypes.c_double)
 INTERRUPTED = -1000  # the driver's flag of a run stopped by SIGINT or SIGTERM
+NO_MEMORY = -1001  # ... of a phase whose trajectory found no memory
 
 
 def sundials_libraries():
@@ -129,9 +132,7 @@ class DirectCvode:
         return self._grids[n]
 
     def flag_name(self, flag):
-        buf = ctypes.create_string_buffer(64)
-        self._lib.hera_cvode_flag_name(flag, buf, 64)
-        return buf.value.decode() or f"flag {flag}"
+        return _flag_name(self._lib, flag)
 
 
 class _GridCall:
@@ -146,24 +147,130 @@ class _GridCall:
 
     def __call__(self, x0, p):
         d = self._drv
-        # from the main thread (where signals are handled) the driver watches SIGINT and
-        # SIGTERM and stops at once: Python's handler runs as soon as the call is back
-        watch = threading.current_thread() is threading.main_thread()
         with d._lock:
             self._x0[:] = np.ravel(x0)
             self._p[:] = np.ravel(p)
             flag = d._lib.hera_cvode_run(d._handle, self._x0.ctypes.data_as(_D),
                                          self._p.ctypes.data_as(_D), self.n,
                                          self._grid.ctypes.data_as(_D),
-                                         self._out.ctypes.data_as(_D), d._counts, int(watch))
+                                         self._out.ctypes.data_as(_D), d._counts, _watch())
             out = self._out.T.copy()
-        if flag == INTERRUPTED:  # a handler that did not raise: the run fails, named so
-            raise RuntimeError("CVode stopped: an interrupt (SIGINT or SIGTERM) arrived")
-        if flag:
-            raise RuntimeError(f'CVode returned "{d.flag_name(flag)}"')
+        _raise_for(d._lib, flag, "CVode")
         return (out,)
 
     def counts(self):
         """Steps, right-hand sides and Jacobians of the last call (CVODE's counters)."""
         c = self._drv._counts
         return {"steps": c[0], "rhs": c[1], "jac": c[2]}
+
+
+def _flag_name(lib, flag):
+    """CVODE's name of ``flag`` (the driver's own two by their meaning)."""
+    if flag == NO_MEMORY:
+        return "out of memory for the trajectory"
+    buf = ctypes.create_string_buffer(64)
+    lib.hera_cvode_flag_name(flag, buf, 64)
+    return buf.value.decode() or f"flag {flag}"
+
+
+def _raise_for(lib, flag, what):
+    if flag == INTERRUPTED:  # a handler that did not raise: the run fails, named so
+        raise RuntimeError(f"{what} stopped: an interrupt (SIGINT or SIGTERM) arrived")
+    if flag:
+        raise RuntimeError(f'{what} returned "{_flag_name(lib, flag)}"')
+
+
+class CvodePhase:
+    """CVODE on one of the tuner's phases (``tuning_dae``, ``jac_tuning_dae`` and
+    ``adj1_tuning_dae`` of ``phase_library``: :mod:`hera_sym.optimize.tecs_cost`), driven by
+    ``driver_library``, and its adjoint.
+
+    :meth:`forward` integrates the states with the cost's quadratures over tau in [0, 1] (both
+    in the error test, as CVODES' ``quad_err_con``) and keeps every step; :meth:`backward`
+    integrates the adjoint back along the kept steps (the states between two of them by cubic
+    Hermite interpolation, as CVODES' adjoint does), one evaluation of the reverse derivative
+    per right-hand side, nothing integrated forward again. ``sens``: indices of the parameters
+    whose gradient :meth:`backward` returns. ``options`` as :class:`DirectCvode`'s. One CVODE
+    memory each way: calls from several threads take turns (a lock)."""
+
+    def __init__(self, driver_library, phase_library, options, sens):
+        lib = ctypes.CDLL(driver_library)
+        ph = ctypes.CDLL(phase_library)
+        self._libs = (lib, ph)
+        lib.hera_phase_new.restype = ctypes.c_void_p
+        lib.hera_phase_new.argtypes = [ctypes.c_int] * 4 + [ctypes.c_void_p] * 6 + [
+            ctypes.c_int] * 6 + [ctypes.c_double, ctypes.c_double, ctypes.c_long]
+        for name in ("hera_phase_forward", "hera_phase_backward"):
+            getattr(lib, name).restype = ctypes.c_int
+            getattr(lib, name).argtypes = [ctypes.c_void_p, _D, _D, _D, _D,
+                                           ctypes.POINTER(ctypes.c_long), ctypes.c_int]
+        lib.hera_phase_free.argtypes = [ctypes.c_void_p]
+        lib.hera_cvode_flag_name.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
+        funs = [ca.external(n, phase_library)
+                for n in ("tuning_dae", "jac_tuning_dae", "adj1_tuning_dae")]
+        dae, jac, adj = funs
+        if adj.name_out(3) != "adj_p" or dae.name_out(2) != "quad":
+            raise ValueError(f"{phase_library}: not the tuner's phase library")
+        self.nx, self.nq, self.np = dae.size1_in(1), dae.nnz_out(2), dae.size1_in(3)
+        self.sens = np.asarray(sens, dtype=np.intc).copy()
+        slots = [jac.index_out("jac_ode_x"), jac.index_out("jac_quad_x")]
+        ph.jac_tuning_dae_sparsity_out.restype = ctypes.c_void_p
+        ph.jac_tuning_dae_sparsity_out.argtypes = [ctypes.c_longlong]
+        patterns = [ph.jac_tuning_dae_sparsity_out(k) for k in slots]
+
+        def size(name):
+            return max(getattr(f, name)() for f in funs)
+
+        opts = {**CASADI_DEFAULTS, **options}
+        handle = lib.hera_phase_new(
+            self.nx, self.nq, self.np, self.sens.size,
+            self.sens.ctypes.data_as(ctypes.c_void_p),
+            *(ctypes.cast(getattr(ph, n), ctypes.c_void_p)
+              for n in ("tuning_dae", "jac_tuning_dae", "adj1_tuning_dae")),
+            *patterns, *slots, size("sz_arg"), size("sz_res"), size("sz_iw"), size("sz_w"),
+            float(opts["reltol"]), float(opts["abstol"]), int(opts["max_num_steps"]))
+        if not handle:
+            raise MemoryError("the CVODE phase driver could not be set up")
+        self._lib, self._handle = lib, handle
+        self._finalizer = weakref.finalize(self, lib.hera_phase_free, handle)
+        self._lock = threading.Lock()
+        self._fwd, self._bwd = (ctypes.c_long * 3)(), (ctypes.c_long * 3)()
+
+    def forward(self, x0, p):
+        """``(xf [nx], qf [nq])`` from ``x0`` with the parameters ``p``; the trajectory is kept
+        for :meth:`backward`. RuntimeError on a CVODE failure."""
+        x0 = np.ascontiguousarray(x0, float).ravel()
+        p = np.ascontiguousarray(p, float).ravel()
+        xf, qf = np.zeros(self.nx), np.zeros(self.nq)
+        with self._lock:
+            flag = self._lib.hera_phase_forward(self._handle, x0.ctypes.data_as(_D),
+                                                p.ctypes.data_as(_D), xf.ctypes.data_as(_D),
+                                                qf.ctypes.data_as(_D), self._fwd, _watch())
+        _raise_for(self._lib, flag, "CVode")
+        return xf, qf
+
+    def backward(self, adj_xf, adj_qf):
+        """``(adj_x0 [nx], adj_ps [len(sens)])``: the seeds of the last :meth:`forward`'s
+        outputs carried back to its initial state and the sensitive parameters."""
+        a_x = np.ascontiguousarray(adj_xf, float).ravel()
+        a_q = np.ascontiguousarray(adj_qf, float).ravel()
+        x0, ps = np.zeros(self.nx), np.zeros(self.sens.size)
+        with self._lock:
+            flag = self._lib.hera_phase_backward(self._handle, a_x.ctypes.data_as(_D),
+                                                 a_q.ctypes.data_as(_D), x0.ctypes.data_as(_D),
+                                                 ps.ctypes.data_as(_D), self._bwd, _watch())
+        if flag == 1:
+            raise RuntimeError("CVode backward: no forward run to go back along")
+        _raise_for(self._lib, flag, "CVode backward")
+        return x0, ps
+
+    def counts(self):
+        """Steps, right-hand sides and Jacobians of the last forward and backward runs."""
+        return {"forward": dict(zip(("steps", "rhs", "jac"), self._fwd, strict=True)),
+                "backward": dict(zip(("steps", "rhs", "jac"), self._bwd, strict=True))}
+
+
+def _watch():
+    """1 from the main thread (where signals are handled): the driver then watches SIGINT and
+    SIGTERM and stops at once, and Python's handler runs as soon as the call is back."""
+    return int(threading.current_thread() is threading.main_thread())

@@ -1,6 +1,7 @@
 /* CVODE (SUNDIALS 7) driving hera's compiled closed loop: the ODE and its Jacobian are the
  * CasADi-generated C functions of the simulator's library, called through pointers with no
- * wrapper in between (hera_sym.sim.cvode loads this file's library and hands it them).
+ * wrapper in between (hera_sym.sim.cvode loads this file's library and hands it them). The
+ * second half drives the tuner's phases with their adjoint (hera_phase_*).
  *
  * One driver per simulator: BDF with Newton iterations on a dense LU of I - gamma J, J from
  * the generated Jacobian (CasADi's CCS pattern scattered into the dense matrix), scalar
@@ -47,6 +48,7 @@ int CVodeSetStopTime(void *mem, sunrealtype tstop);
 int CVodeSetLinearSolver(void *mem, SUNLinearSolver ls, SUNMatrix a);
 int CVodeSetJacFn(void *mem, CVLsJacFn jac);
 int CVode(void *mem, sunrealtype tout, N_Vector yout, sunrealtype *tret, int itask);
+int CVodeGetDky(void *mem, sunrealtype t, int k, N_Vector dky);
 int CVodeGetNumSteps(void *mem, long *n);
 int CVodeGetNumRhsEvals(void *mem, long *n);
 int CVodeGetNumJacEvals(void *mem, long *n);
@@ -55,7 +57,11 @@ void CVodeFree(void **mem);
 
 #define CV_BDF 2
 #define CV_NORMAL 1
+#define CV_ONE_STEP 2
 #define HERA_INTERRUPTED (-1000) /* a run stopped by SIGINT or SIGTERM */
+#define HERA_NO_MEMORY (-1001)   /* no memory left for a phase's trajectory */
+#define CV_RHSFUNC_FAIL (-8)
+#define CV_TOO_MUCH_WORK (-1)
 
 /* Interrupts. While a run called from the main thread integrates, SIGINT and SIGTERM go
  * through hera_on_signal, which notes them and calls the handler they had (Python's, which
@@ -240,4 +246,318 @@ void hera_cvode_flag_name(int flag, char *buf, int size) {
     buf[size - 1] = 0;
     free(name);
   }
+}
+
+
+/* ---- The tuner's phases: the cost's quadratures and its adjoint --------------------------
+ *
+ * A phase is the closed loop with the cost integrands on tau in [0, 1] (the tuner's library:
+ * tuning_dae (t, x, z, p, u) -> (ode, alg, quad, zero), its Jacobian jac_tuning_dae and its
+ * reverse derivative adj1_tuning_dae). hera_phase_forward integrates y = [x; q] (the
+ * quadratures as states, in the error test as CVODES' quad_err_con) and keeps every step's
+ * x and dx/dtau; hera_phase_backward integrates the adjoint on the way back, in s = 1 - tau:
+ *
+ *   d lambda / ds = adj_x (x(tau), seeds lambda, mu) = (d ode/dx)^T lambda + (d quad/dx)^T mu
+ *   d nu / ds     = adj_p[sens] (the same call)
+ *
+ * from lambda = adj_xf, nu = 0; mu = adj_qf is constant (the quadratures feed nothing back).
+ * Then adj_x0 = lambda(s = 1) and the gradient in the sensitive parameters is nu(s = 1). x(tau)
+ * between two steps is the cubic Hermite interpolant of their states and derivatives (as
+ * CVODES' adjoint interpolates); the backward Newton iteration's Jacobian is d ode/dx
+ * transposed (nu's rows of it are left out: nu feeds nothing back, so the iteration converges
+ * as lambda's does). One evaluation of the reverse derivative per backward right-hand side,
+ * and the forward steps are never recomputed. */
+
+typedef struct {
+  int nx, nq, np, ns;
+  int *sens; /* the sensitive parameters: indices into p */
+  casadi_fn dae, jac, adj;
+  const casadi_int *pat_x, *pat_q; /* d(ode)/dx, d(quad)/dx in CCS */
+  int slot_x, slot_q;              /* their outputs of jac */
+  const double **arg;
+  double **res;
+  casadi_int *iw;
+  double *w, *nz_x, *nz_q, *p, *adj_p, *mu, *xi;
+  double t;
+  /* the trajectory of the last forward run: n points of tau, x, dx/dtau */
+  int n, cap, cursor;
+  long max_steps; /* of a forward run (CV_ONE_STEP: CVODE's limit is per call) */
+  double *tau, *xs, *fs;
+  SUNContext ctx;
+  void *fmem, *bmem;
+  N_Vector y, z, dky;
+  SUNMatrix fa, ba;
+  SUNLinearSolver fls, bls;
+} hera_phase;
+
+static void phase_inputs(hera_phase *d, sunrealtype t, const double *x, int n_arg, int n_res) {
+  memset(d->arg, 0, n_arg * sizeof(double *));
+  memset(d->res, 0, n_res * sizeof(double *));
+  d->t = t;
+  d->arg[0] = &d->t;
+  d->arg[1] = x;
+  d->arg[3] = d->p;
+}
+
+static int phase_rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user) {
+  hera_phase *d = (hera_phase *)user;
+  double *yd = N_VGetArrayPointer(ydot);
+  if (hera_signalled) return -1;
+  phase_inputs(d, t, N_VGetArrayPointer(y), 5, 4);
+  d->res[0] = yd;
+  d->res[2] = yd + d->nx;
+  return d->dae(d->arg, d->res, d->iw, d->w, 0) ? -1 : 0;
+}
+
+/* scatter a CCS block (rows r0.., the pattern's columns) into dense columns, transposed or
+ * not */
+static void scatter(sunrealtype **cols, const casadi_int *pat, const double *nz, int r0,
+                    int transposed) {
+  casadi_int ncol = pat[1], c, k;
+  const casadi_int *colind = pat + 2, *row = pat + 3 + ncol;
+  for (c = 0; c < ncol; ++c)
+    for (k = colind[c]; k < colind[c + 1]; ++k) {
+      if (transposed)
+        cols[row[k]][c] = nz[k];
+      else
+        cols[c][r0 + row[k]] = nz[k];
+    }
+}
+
+static int phase_jac_at(hera_phase *d, sunrealtype t, const double *x) {
+  phase_inputs(d, t, x, 9, 20);
+  d->res[d->slot_x] = d->nz_x;
+  d->res[d->slot_q] = d->nz_q;
+  return d->jac(d->arg, d->res, d->iw, d->w, 0) ? -1 : 0;
+}
+
+static int phase_jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix a, void *user,
+                          N_Vector tmp1, N_Vector tmp2, N_Vector tmp3) {
+  hera_phase *d = (hera_phase *)user;
+  sunrealtype **cols = SUNDenseMatrix_Cols(a);
+  int i, n = d->nx + d->nq;
+  (void)fy, (void)tmp1, (void)tmp2, (void)tmp3;
+  if (hera_signalled || phase_jac_at(d, t, N_VGetArrayPointer(y))) return -1;
+  for (i = 0; i < n; ++i) memset(cols[i], 0, n * sizeof(double));
+  scatter(cols, d->pat_x, d->nz_x, 0, 0);
+  scatter(cols, d->pat_q, d->nz_q, d->nx, 0);
+  return 0;
+}
+
+/* x at tau (cubic Hermite between the two stored steps around it) into d->xi */
+static void phase_state(hera_phase *d, double tau) {
+  int i = d->cursor, k, nx = d->nx;
+  double h, s, h00, h10, h01, h11;
+  const double *x0, *x1, *f0, *f1;
+  while (i > 0 && d->tau[i] > tau) --i;
+  while (i < d->n - 2 && d->tau[i + 1] < tau) ++i;
+  d->cursor = i;
+  h = d->tau[i + 1] - d->tau[i];
+  s = h > 0 ? (tau - d->tau[i]) / h : 0.0;
+  h00 = (1 + 2 * s) * (1 - s) * (1 - s), h10 = s * (1 - s) * (1 - s);
+  h01 = s * s * (3 - 2 * s), h11 = s * s * (s - 1);
+  x0 = d->xs + (size_t)i * nx, x1 = x0 + nx;
+  f0 = d->fs + (size_t)i * nx, f1 = f0 + nx;
+  for (k = 0; k < nx; ++k)
+    d->xi[k] = h00 * x0[k] + h * h10 * f0[k] + h01 * x1[k] + h * h11 * f1[k];
+}
+
+static int phase_adjoint_rhs(sunrealtype s, N_Vector z, N_Vector zdot, void *user) {
+  hera_phase *d = (hera_phase *)user;
+  double *zd = N_VGetArrayPointer(zdot);
+  int k;
+  if (hera_signalled) return -1;
+  phase_state(d, 1.0 - s);
+  /* adj1_tuning_dae: (t, x, z, p, u, out_ode, out_alg, out_quad, out_zero, adj_ode, adj_alg,
+   * adj_quad, adj_zero) -> (adj_t, adj_x, adj_z, adj_p, adj_u); the nominal outputs unused */
+  phase_inputs(d, 1.0 - s, d->xi, 13, 5);
+  d->arg[9] = N_VGetArrayPointer(z);
+  d->arg[11] = d->mu;
+  d->res[1] = zd;
+  d->res[3] = d->adj_p;
+  if (d->adj(d->arg, d->res, d->iw, d->w, 0)) return -1;
+  for (k = 0; k < d->ns; ++k) zd[d->nx + k] = d->adj_p[d->sens[k]];
+  return 0;
+}
+
+static int phase_adjoint_jacobian(sunrealtype s, N_Vector z, N_Vector fz, SUNMatrix a,
+                                  void *user, N_Vector tmp1, N_Vector tmp2, N_Vector tmp3) {
+  hera_phase *d = (hera_phase *)user;
+  sunrealtype **cols = SUNDenseMatrix_Cols(a);
+  int i, n = d->nx + d->ns;
+  (void)z, (void)fz, (void)tmp1, (void)tmp2, (void)tmp3;
+  if (hera_signalled) return -1;
+  phase_state(d, 1.0 - s);
+  if (phase_jac_at(d, 1.0 - s, d->xi)) return -1;
+  for (i = 0; i < n; ++i) memset(cols[i], 0, n * sizeof(double));
+  scatter(cols, d->pat_x, d->nz_x, 0, 1);
+  return 0;
+}
+
+void hera_phase_free(hera_phase *d) {
+  if (!d) return;
+  if (d->fmem) CVodeFree(&d->fmem);
+  if (d->bmem) CVodeFree(&d->bmem);
+  if (d->fls) SUNLinSolFree(d->fls);
+  if (d->bls) SUNLinSolFree(d->bls);
+  if (d->fa) SUNMatDestroy(d->fa);
+  if (d->ba) SUNMatDestroy(d->ba);
+  if (d->y) N_VDestroy(d->y);
+  if (d->z) N_VDestroy(d->z);
+  if (d->dky) N_VDestroy(d->dky);
+  if (d->ctx) SUNContext_Free(&d->ctx);
+  free(d->arg), free(d->res), free(d->iw), free(d->w), free(d->nz_x), free(d->nz_q);
+  free(d->p), free(d->adj_p), free(d->mu), free(d->xi), free(d->sens);
+  free(d->tau), free(d->xs), free(d->fs);
+  free(d);
+}
+
+static int phase_solver(hera_phase *d, int n, CVRhsFn f, CVLsJacFn jac, N_Vector v,
+                        SUNMatrix *a, SUNLinearSolver *ls, void **mem, double rtol,
+                        double atol, long max_steps) {
+  *a = SUNDenseMatrix(n, n, d->ctx);
+  *ls = *a ? SUNLinSol_Dense(v, *a, d->ctx) : 0;
+  *mem = *ls ? CVodeCreate(CV_BDF, d->ctx) : 0;
+  return !*mem || CVodeInit(*mem, f, 0.0, v) || CVodeSStolerances(*mem, rtol, atol) ||
+         CVodeSetUserData(*mem, d) || CVodeSetMaxNumSteps(*mem, max_steps) ||
+         CVodeSetLinearSolver(*mem, *ls, *a) || CVodeSetJacFn(*mem, jac);
+}
+
+/* A phase driver: nx states, nq quadratures, np parameters of which the ns ``sens`` are
+ * differentiated; the functions dae, jac (d(ode)/dx in output slot_x with pattern pat_x,
+ * d(quad)/dx in slot_q with pat_q) and adj; sz_*: the largest work sizes. NULL on failure. */
+hera_phase *hera_phase_new(int nx, int nq, int np, int ns, const int *sens, casadi_fn dae,
+                           casadi_fn jac, casadi_fn adj, const casadi_int *pat_x,
+                           const casadi_int *pat_q, int slot_x, int slot_q, int sz_arg,
+                           int sz_res, int sz_iw, int sz_w, double rtol, double atol,
+                           long max_steps) {
+  hera_phase *d = calloc(1, sizeof(hera_phase));
+  if (!d) return 0;
+  d->nx = nx, d->nq = nq, d->np = np, d->ns = ns;
+  d->dae = dae, d->jac = jac, d->adj = adj, d->pat_x = pat_x, d->pat_q = pat_q;
+  d->slot_x = slot_x, d->slot_q = slot_q, d->max_steps = max_steps;
+  d->arg = calloc(sz_arg < 13 ? 13 : sz_arg, sizeof(double *));
+  d->res = calloc(sz_res < 20 ? 20 : sz_res, sizeof(double *));
+  d->iw = calloc(sz_iw + 1, sizeof(casadi_int));
+  d->w = calloc(sz_w + 1, sizeof(double));
+  d->nz_x = calloc(pat_x[2 + pat_x[1]] + 1, sizeof(double));
+  d->nz_q = calloc(pat_q[2 + pat_q[1]] + 1, sizeof(double));
+  d->p = calloc(np + 1, sizeof(double));
+  d->adj_p = calloc(np + 1, sizeof(double));
+  d->mu = calloc(nq + 1, sizeof(double));
+  d->xi = calloc(nx + 1, sizeof(double));
+  d->sens = calloc(ns + 1, sizeof(int));
+  if (!d->arg || !d->res || !d->iw || !d->w || !d->nz_x || !d->nz_q || !d->p || !d->adj_p ||
+      !d->mu || !d->xi || !d->sens || SUNContext_Create(0, &d->ctx)) {
+    hera_phase_free(d);
+    return 0;
+  }
+  memcpy(d->sens, sens, ns * sizeof(int));
+  SUNContext_ClearErrHandlers(d->ctx);
+  d->y = N_VNew_Serial(nx + nq, d->ctx);
+  d->z = N_VNew_Serial(nx + ns, d->ctx);
+  d->dky = N_VNew_Serial(nx + nq, d->ctx);
+  if (!d->y || !d->z || !d->dky ||
+      phase_solver(d, nx + nq, phase_rhs, phase_jacobian, d->y, &d->fa, &d->fls, &d->fmem,
+                   rtol, atol, max_steps) ||
+      phase_solver(d, nx + ns, phase_adjoint_rhs, phase_adjoint_jacobian, d->z, &d->ba,
+                   &d->bls, &d->bmem, rtol, atol, max_steps)) {
+    hera_phase_free(d);
+    return 0;
+  }
+  return d;
+}
+
+/* keep tau and the first nx entries of y and ydot as the trajectory's next point */
+static int phase_keep(hera_phase *d, double tau, const double *y, const double *ydot) {
+  int nx = d->nx;
+  if (d->n == d->cap) {
+    int cap = d->cap ? 2 * d->cap : 256;
+    double *t = realloc(d->tau, cap * sizeof(double));
+    double *x = t ? realloc(d->xs, (size_t)cap * nx * sizeof(double)) : 0;
+    double *f = x ? realloc(d->fs, (size_t)cap * nx * sizeof(double)) : 0;
+    if (t) d->tau = t;
+    if (x) d->xs = x;
+    if (f) d->fs = f;
+    if (!f) return HERA_NO_MEMORY;
+    d->cap = cap;
+  }
+  d->tau[d->n] = tau;
+  memcpy(d->xs + (size_t)d->n * nx, y, nx * sizeof(double));
+  memcpy(d->fs + (size_t)d->n * nx, ydot, nx * sizeof(double));
+  ++d->n;
+  return 0;
+}
+
+/* Integrate the phase from x0 with the parameters p over tau in [0, 1], keeping its
+ * trajectory; xf, qf: the final state and the quadratures; counts: steps, right-hand sides,
+ * Jacobians. 0, HERA_INTERRUPTED, HERA_NO_MEMORY or CVODE's flag. */
+int hera_phase_forward(hera_phase *d, const double *x0, const double *p, double *xf,
+                       double *qf, long *counts, int watch) {
+  int flag;
+  double t = 0.0, *y = N_VGetArrayPointer(d->y);
+  if (watch) hera_watch();
+  memcpy(d->p, p, d->np * sizeof(double));
+  memcpy(y, x0, d->nx * sizeof(double));
+  memset(y + d->nx, 0, d->nq * sizeof(double));
+  d->n = 0, d->cursor = 0;
+  flag = CVodeReInit(d->fmem, 0.0, d->y);
+  if (!flag) flag = CVodeSetStopTime(d->fmem, 1.0);
+  if (!flag) flag = phase_rhs(0.0, d->y, d->dky, d) ? CV_RHSFUNC_FAIL : 0;
+  if (!flag) flag = phase_keep(d, 0.0, y, N_VGetArrayPointer(d->dky));
+  while (!flag && t < 1.0) {
+    if (d->n > d->max_steps) {
+      flag = CV_TOO_MUCH_WORK;
+      break;
+    }
+    flag = CVode(d->fmem, 1.0, d->y, &t, CV_ONE_STEP);
+    if (flag >= 0) flag = CVodeGetDky(d->fmem, t, 1, d->dky);
+    if (flag >= 0) flag = phase_keep(d, t, y, N_VGetArrayPointer(d->dky));
+  }
+  if (flag >= 0) {
+    memcpy(xf, y, d->nx * sizeof(double));
+    memcpy(qf, y + d->nx, d->nq * sizeof(double));
+  } else {
+    d->n = 0; /* no trajectory to go back along */
+  }
+  CVodeGetNumSteps(d->fmem, counts);
+  CVodeGetNumRhsEvals(d->fmem, counts + 1);
+  CVodeGetNumJacEvals(d->fmem, counts + 2);
+  if (watch) {
+    hera_unwatch();
+    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
+    hera_signalled = 0;
+  }
+  return flag < 0 ? flag : 0;
+}
+
+/* The adjoint of the last forward run: the seeds adj_xf (nx) and adj_qf (nq) of its outputs
+ * give adj_x0 (nx) and adj_ps (ns: the sensitive parameters'); counts as forward's. 1 when
+ * there is no trajectory, else as hera_phase_forward. */
+int hera_phase_backward(hera_phase *d, const double *adj_xf, const double *adj_qf,
+                        double *adj_x0, double *adj_ps, long *counts, int watch) {
+  int flag;
+  double s = 0.0, *z = N_VGetArrayPointer(d->z);
+  if (d->n < 2) return 1;
+  if (watch) hera_watch();
+  memcpy(d->mu, adj_qf, d->nq * sizeof(double));
+  memcpy(z, adj_xf, d->nx * sizeof(double));
+  memset(z + d->nx, 0, d->ns * sizeof(double));
+  d->cursor = d->n - 2;
+  flag = CVodeReInit(d->bmem, 0.0, d->z);
+  if (!flag) flag = CVodeSetStopTime(d->bmem, 1.0);
+  if (!flag) flag = CVode(d->bmem, 1.0, d->z, &s, CV_NORMAL);
+  if (flag >= 0) {
+    memcpy(adj_x0, z, d->nx * sizeof(double));
+    memcpy(adj_ps, z + d->nx, d->ns * sizeof(double));
+  }
+  CVodeGetNumSteps(d->bmem, counts);
+  CVodeGetNumRhsEvals(d->bmem, counts + 1);
+  CVodeGetNumJacEvals(d->bmem, counts + 2);
+  if (watch) {
+    hera_unwatch();
+    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
+    hera_signalled = 0;
+  }
+  return flag < 0 ? flag : 0;
 }
