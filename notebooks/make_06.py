@@ -24,9 +24,10 @@ CELLS = [
 The paper tunes the TECS core gains heuristically and names it "a limitation for strictly
 optimal performance" (Sect. 3 and 6). Here the closed loop is a symbolic CasADi function, so
 the gradient of a *simulated* response with respect to the controller parameters is exact:
-the cost is integrated as quadratures of the same CVODES integrator, and its gradient comes
-from the integrator's adjoint (or forward) sensitivities, through the bumpless start at the
-trim and through every phase.
+the cost is integrated with the closed loop (its integrands as extra states of the same CVODE
+run), and its gradient comes from the adjoint integrated back along that run's own steps
+(`hera_sym.optimize.phase_adjoint`; or from CasADi's forward sensitivities), through the
+bumpless start at the trim and through every phase.
 
 The cost (`hera_sym.optimize.tecs_cost`, weights in `tables/training/tecs-core.toml`) sums, per
 scenario and averaged over time: the normalized tracking error of the stepped setpoints, the
@@ -85,20 +86,24 @@ for sc in training.scenarios:
     ("md", r"""
 ## The exact gradient against finite differences
 
-One cost and gradient from the adjoint sensitivities, one from the forward sensitivities, and
-central finite differences (2n simulations of the set) at the default gains. At the default
-integrator tolerances (1e-8) the finite differences themselves are only accurate to about
-1e-3; the test suite repeats the check at 1e-12, where the three agree to better than 1e-4.
+One cost and gradient from the adjoint, one from the forward sensitivities, and central
+finite differences (2n simulations of the set) at the default gains, at the default
+integrator tolerances (1e-8) and at 1e-12 (what `hera-sym tune --check-gradient` compares
+with). At 1e-8 the finite differences carry the integration's error divided by their step
+and are only good to about 1e-4; at 1e-12 they agree with the exact gradient to better than
+1e-4 (the test suite repeats the check at 1e-12 on a near-stall scenario).
 """),
     ("code", r"""
 th0 = problem.theta0
 t0 = time.perf_counter(); j_adj, g_adj = problem.gradient(th0, "adjoint"); t_adj = time.perf_counter() - t0
 t0 = time.perf_counter(); j_fwd, g_fwd = problem.gradient(th0, "forward"); t_fwd = time.perf_counter() - t0
 t0 = time.perf_counter(); g_fd = problem.fd_gradient(th0, central=True); t_fd = time.perf_counter() - t0
-rows = ["| parameter | adjoint | forward | central FD | rel. diff (adjoint vs FD) |",
-        "|---|---|---|---|---|"]
-for n, a, b, c in zip(problem.names, g_adj, g_fwd, g_fd):
-    rows.append(f"| {n} | {a:.6e} | {b:.6e} | {c:.6e} | {abs(a - c) / abs(c):.1e} |")
+g_tight = problem.fd_gradient(th0, central=True, tolerance=1e-12)
+rows = ["| parameter | adjoint | forward | central FD, 1e-8 | central FD, 1e-12 | "
+        "rel. diff (adjoint vs FD at 1e-8 / 1e-12) |", "|---|---|---|---|---|---|"]
+for n, a, b, c, d in zip(problem.names, g_adj, g_fwd, g_fd, g_tight):
+    rows.append(f"| {n} | {a:.6e} | {b:.6e} | {c:.6e} | {d:.6e} | "
+                f"{abs(a - c) / abs(c):.1e} / {abs(a - d) / abs(d):.1e} |")
 display(Markdown("\n".join(rows)))
 print(f"J = {j_adj:.6f}; cost+gradient: adjoint {t_adj:.2f} s, forward {t_fwd:.2f} s, "
       f"central FD {t_fd:.2f} s")

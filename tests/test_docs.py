@@ -16,6 +16,38 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    "tecs_cost (the training cost as CVODES quadratures, compiled, on threads), tecs_tuner":
+        "tecs_cost (the training cost as CVODES quadratures, compiled, on threads), "
+        "phase_adjoint (a phase with its own adjoint on the CVODE driver), tecs_tuner",
+    # issue 16: the tuner's phases on the CVODE phase driver with its own adjoint
+    "At the default tolerances (1e-8), over the whole training set, the differences themselves "
+    "are only good to 1.5e-4–2.5e-3 (`hera-sym tune --check-gradient`), which is the point of "
+    "exact gradients.":
+        "At the default tolerances (1e-8), over the whole training set, the differences "
+        "themselves are only good to 7.1e-5–4.6e-4 (`benchmarks/bench_tune.py`), which is the "
+        "point of exact gradients; `hera-sym tune --check-gradient` therefore takes them at "
+        "1e-12, where the shipped set's start checks to 7.5e-5 (K), 1.0e-6 (K_TP), 2.2e-6 "
+        "(K_TI) (for K, the differences' own truncation error).",
+    "the phase integrator runs compiled (the closed loop with the cost integrands, its Jacobian "
+    "and its reverse derivative in one C library, cached like the simulator's) and the 12 "
+    "scenarios run on two threads, each with an integrator of its own":
+        "the phase runs compiled (the closed loop with the cost integrands, its Jacobian and "
+        "its reverse derivative in one C library, cached like the simulator's) and the 12 "
+        "scenarios run on two threads, each with integrators of its own",
+    "The floor, from CVODES' counts on a 90 s phase: the cost is 322 steps (332 right-hand sides "
+    "and 330 quadrature evaluations); the adjoint integrates forward again with checkpoints (658 "
+    "right-hand sides: the steps between checkpoints are recomputed on the way back) and "
+    "backward 562 steps, each with two evaluations of the reverse derivative (CasADi's backward "
+    "right-hand side and its parameter quadratures are two functions of it: 632 + 567), plus "
+    "153 Jacobians. Reaching 3× would take one reverse evaluation per backward step and no "
+    "recomputation, i.e. an adjoint outside CasADi's CVODES interface (or a discrete adjoint of "
+    "a fixed scheme).":
+        "The floor, from the driver's counts on the first training scenario's 90 s phase: the "
+        "cost is 293 steps (340 right-hand sides, 5 Jacobians), the adjoint 334 steps (406 "
+        "reverse evaluations, 6 Jacobians). Before, CasADi's CVODES adjoint integrated each "
+        "phase forward again with checkpoints and once more between them on the way back, each "
+        "backward step with two evaluations of the reverse derivative (its backward right-hand "
+        "side and its parameter quadratures): 4.8–7.3× one cost.",
     # issue 16: re-measured after the tuner took the C kernels and its own adjoint driver
     "adjoint and forward sensitivities agree with the differences to 4.2e-7 (K), 5.3e-7 "
     "(K_TP), 6.4e-7 (K_TI), 5.5e-7 (V_min_offset);":
@@ -254,7 +286,8 @@ earlier session, 21.1 s on a busier day, after the executors were shared with th
 studies (19.0–22.7 s for the code before that change in the same run). A campaign's simulator
 evaluates only the outputs its observables read (`simulator(ac, outputs=...)`); runs do not
 integrate past their end. Tuning (`bench_tune`): see the speed paragraph of `hera-sym tune`
-(hera tune 13.8 s, target 15 s; cost and adjoint gradient 7.3× one cost, target 3×).""",
+(hera tune 1.5–1.6 s on the CVODE phase driver with its own adjoint, target 15 s; cost and
+adjoint gradient 2.3–2.8× one cost, target 3×: both met).""",
     """Mission optimization (`benchmarks/bench_optimize.py`, 2026-12-18): the collocation NLP builds
 in 0.58 s; the free-split optimum solves in 1.09 s (27 IPOPT iterations, exact Hessian) against
 3.34 s for the same NLP with IPOPT's limited-memory Hessian from the same warm start (134
@@ -289,20 +322,13 @@ in the two after the closed loop gained the supervisory power split's inputs; 10
 12 evaluations at 1.14–1.33 s each: trial points with higher gains take more CVODES steps;
 target 15 s: met by five of the six, with no margin), set-up 0.2 s (one dae for every scenario's
 integrator). Cost and adjoint gradient take 6.8× one cost (target 3×, not met).""":
-    """it). Re-measured after the tables on the same breakpoints were grouped into multi-output
-B-splines (issue 16; the tuner's library then kept CasADi's interpolants, not the simulator's
-C kernels): one cost over the training set (2540 s simulated) takes 0.122 s, against 0.215 s on
-CasADi's virtual machine on one thread (how it ran before) in the same run; cost and gradient
-by the adjoint 0.889 s (VM, one thread: 1.699 s), by forward sensitivities 2.9 s (on the VM:
-they need forward derivatives the compiled library does not hold), against finite differences
-of 0.53 s (forward, n + 1 = 4 simulations) and 0.86 s (central, 2n = 6). With three parameters
-the differences are cheaper, but only accurate to 1.5e-4–2.5e-3 at the default tolerances
-(the adjoint agrees with the forward sensitivities to 1.2e-5). The adjoint's cost does not grow
-with n: with all 10 tunable parameters it takes 0.90 s against 1.39 s for forward differences
-(1.5×) and about 2.5 s for central ones (2.8×). The whole tuning run: 13.8 s (13.6–15.9 s over
-six runs before; 10 iterations, 12 evaluations at 1.15 s each: trial points with higher gains
-take more CVODES steps; target 15 s: met), set-up 0.1 s (one dae for every scenario's
-integrator). Cost and adjoint gradient take 7.3× one cost (6.8× before; target 3×, not met).""",
+    """it). The phases run on a CVODE phase driver with their own adjoint (issue 16:
+`hera_sym.optimize.phase_adjoint`, beside the simulator's driver in
+`hera_sym/sim/cvode_driver.c`): the nominal run keeps every step (the cost's quadratures as
+states, in the error test as with CVODES' `quad_err_con`), and the gradient integrates the
+adjoint back along those steps (the states between two of them by cubic Hermite
+interpolation, as CVODES' adjoint does), one evaluation of the reverse derivative per
+right-hand side, nothing integrated again.""",
 }
 
 

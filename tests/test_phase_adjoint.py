@@ -199,3 +199,22 @@ def test_an_interrupt_inside_the_phase_driver_stops_it_at_once(problem, tmp_path
         ph.drv.backward(np.ones(ph.drv.nx), np.ones(ph.drv.nq))
     assert ctypes.CDLL(str(lib)).signalling_calls() <= 5
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_the_quoted_floor_and_gradient_check_are_this_codes(problem):
+    """The tuning guide's counts of the first training phase and the figures of
+    ``hera-sym tune --check-gradient`` on the shipped set (differences at 1e-12)."""
+    from readme import assert_quoted
+
+    from hera_sym.optimize.tecs_tuner import gradient_check
+
+    problem.gradient(problem.theta0)
+    c = problem.cost.scenarios[0].phases[0].drv.counts()
+    f, b = c["forward"], c["backward"]
+    assert_quoted(f"the cost is {f['steps']} steps ({f['rhs']} right-hand sides, {f['jac']} "
+                  f"Jacobians), the adjoint {b['steps']} steps ({b['rhs']} reverse "
+                  f"evaluations, {b['jac']} Jacobians)")
+    rows = gradient_check(problem, problem.theta0)
+    assert all(r["relative_error"] < 1e-4 for r in rows)
+    assert_quoted("the shipped set's start checks to " + ", ".join(
+        f"{r['relative_error']:.1e} ({r['name']})".replace("e-0", "e-") for r in rows))

@@ -47,7 +47,8 @@ def tune_args(sp):
                     help="the integrator's adjoint (default) or forward sensitivities")
     sp.add_argument("--check-gradient", action="store_true", dest="check_gradient",
                     help="also compare the gradient at the start with central finite "
-                         "differences (2n more simulations of the training set)")
+                         "differences (2n more simulations of the training set, at "
+                         "tolerances 1e-12)")
 
 
 def tune_run(args):
