@@ -21,7 +21,9 @@ from
 * the floor of each run: the integrator's own counts of right-hand sides and Jacobians and the
   output points, times the cost of one of each (timed over a map of 100 in one call at 100 of
   the run's own output points; also printed at its first point repeated, which flatters the
-  cost with a warm cache and predicted branches), against the run with every output; and
+  cost with a warm cache and predicted branches), against the run with every output, in
+  five rounds that time the run and then its unit costs (each ratio's two figures under the
+  same load; the median ratio is the verdict's); and
   where a trajectory run goes (medians): the integrator calls, the output-and-query maps, and
   the rest (the start trim and Python).
 
@@ -84,6 +86,7 @@ RATIO_TARGET = 20.0  # scipy BDF and LSODA on the same right-hand side, every sc
 JSBSIM_TARGET = 100.0  # JSBSim DHC6 on the mission
 UNIT_BATCH = 100  # evaluations per timed call of a unit cost
 FLOOR_TARGET = 1.5  # a run within this factor of its evaluation counts x their unit costs
+FLOOR_ROUNDS = 5  # rounds of a run and its unit costs timed in turn (the floor's ratio)
 JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
 
 
@@ -365,9 +368,13 @@ def unit_costs(sim, res, c, p=None):
     return out
 
 
-def floor_analysis(sim, sc, c, t_run, costs):
-    """Counts of one run (right-hand sides, Jacobians, output points, from CVODES' own
-    statistics) times the unit costs against the run's measured time ``t_run`` [s]."""
+def floor_analysis(sim, sc, c, res):
+    """Counts of one run (right-hand sides, Jacobians, output points, from CVODE's own
+    statistics) times the unit costs against the run's measured time, in
+    :data:`FLOOR_ROUNDS` rounds that each time the run (median of three) and then the unit
+    costs (:func:`unit_costs`), so that each ratio's two figures share the machine's load of
+    the moment; the median ratio and their range. Returns (median ratio, counts, the first
+    round's costs)."""
     counts = {"rhs": 0, "jac": 0, "output": 0, "steps": 0}
     integrator, output_map = sim._integrator, sim._output_map
 
@@ -391,12 +398,23 @@ def floor_analysis(sim, sc, c, t_run, costs):
         sim.run(sc, c)
     finally:
         del sim._integrator, sim._output_map  # back to the methods
-    floor = sum(counts[k] * costs[k] for k in ("rhs", "jac", "output"))
+    ratios, first = [], None
+    for _ in range(FLOOR_ROUNDS):
+        t_run = median_time(lambda: sim.run(sc, c), repeat=3)
+        costs = unit_costs(sim, res, c)
+        floor = sum(counts[k] * costs[k] for k in ("rhs", "jac", "output"))
+        ratios.append(t_run / floor)
+        if first is None:
+            first = (costs, floor, t_run)
+    costs, floor, t_run = first
+    ratio = statistics.median(ratios)
     print(f"  floor of one {sc.name} run: {counts['steps']} steps, {counts['rhs']} right-hand "
           f"sides x {costs['rhs'] * 1e6:.1f} us + {counts['jac']} Jacobians x "
           f"{costs['jac'] * 1e6:.1f} us + {counts['output']} output points x "
           f"{costs['output'] * 1e6:.2f} us = {floor * 1e3:.1f} ms; the run took "
-          f"{t_run * 1e3:.1f} ms ({t_run / floor:.2f}x the floor; target <= 1.5x)", flush=True)
+          f"{t_run * 1e3:.1f} ms ({t_run / floor:.2f}x); over {FLOOR_ROUNDS} rounds of a run "
+          f"and its unit costs in turn {ratio:.2f}x the floor ({min(ratios):.2f}-"
+          f"{max(ratios):.2f}x; target <= {FLOOR_TARGET:g}x)", flush=True)
     one = costs.get("one state")
     if one is not None:
         floor1 = sum(counts[k] * one[k] for k in ("rhs", "jac", "output"))
@@ -404,7 +422,7 @@ def floor_analysis(sim, sc, c, t_run, costs):
               f"repeated {one['rhs'] * 1e6:.1f} / {one['jac'] * 1e6:.1f} / "
               f"{one['output'] * 1e6:.2f} us, a floor of {floor1 * 1e3:.1f} ms "
               f"({t_run / floor1:.2f}x)", flush=True)
-    return t_run / floor, counts
+    return ratio, counts, costs
 
 
 def bench_runs(sim, c, jsb, traj, traj_casadi=None):
@@ -467,10 +485,9 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                 ok["JSBSim DHC6"] = ratio >= JSBSIM_TARGET
                 print(f"  target >= {JSBSIM_TARGET:g}x JSBSim DHC6 on the mission: {ratio:.1f}x"
                       f"   {'PASS' if ok['JSBSim DHC6'] else 'FAIL'}", flush=True)
-        costs = unit_costs(sim, res, c)
-        counts = None
-        if costs is not None:
-            over[name], counts = floor_analysis(sim, sc, c, t_full, costs)
+        counts = costs = None
+        if sim.compiled:
+            over[name], counts, costs = floor_analysis(sim, sc, c, res)
         split = _breakdown(traj, sc, c)
         if split is not None:
             evals = ("" if counts is None else
