@@ -140,3 +140,16 @@ def test_the_tuning_phases_reverse_derivative_equals_casadis(plain, ac):
         if b.size:
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12 * np.abs(b).max(),
                                        err_msg=name)
+
+
+def test_two_tables_of_one_name_are_differentiated_each_by_its_own_jacobian():
+    a = ca.interpolant("T", "bspline", [np.linspace(0, 1, 6)], np.sin(np.arange(6.0)))
+    b = ca.interpolant("T", "bspline", [np.linspace(0, 1, 6)], np.cos(3 * np.arange(6.0)))
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [a(x) + b(x ** 2)], ["x"], ["o"])
+    jac, ref_jac = jacobian_function(f, "x"), f.jacobian()
+    rev, ref_rev = reverse_function(f), f.reverse(1)
+    for point in (0.2, 0.55, 0.9):
+        np.testing.assert_allclose(float(jac(point, 0)), float(ref_jac(point, 0)), rtol=1e-12)
+        np.testing.assert_allclose(float(rev(point, 0, 1.0)), float(ref_rev(point, 0, 1.0)),
+                                   rtol=1e-12)

@@ -218,3 +218,61 @@ def test_the_quoted_floor_and_gradient_check_are_this_codes(problem):
     assert all(r["relative_error"] < 1e-4 for r in rows)
     assert_quoted("the shipped set's start checks to " + ", ".join(
         f"{r['relative_error']:.1e} ({r['name']})".replace("e-0", "e-") for r in rows))
+
+
+def test_two_threads_on_one_phase_go_back_along_their_own_runs(problem):
+    """Two threads differentiating one scenario (its phase functions shared) at two points, in
+    turn many times: every gradient is its own point's (a forward run and its key, and a key's
+    check and the backward run, are each one step under the phase's lock)."""
+    import threading
+
+    sc = problem.cost.scenarios[0]
+    points = [problem.theta0, 1.2 * problem.theta0]
+    serial = [np.array(sc.adjoint(th, problem.c)[1]) for th in points]
+    got, errors = {0: [], 1: []}, []
+
+    def work(i):
+        try:
+            for _ in range(8):
+                got[i].append(np.array(sc.adjoint(points[i], problem.c)[1]))
+        except Exception as err:  # noqa: BLE001 - reported below
+            errors.append(err)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    for i in (0, 1):
+        for g in got[i]:
+            np.testing.assert_array_equal(g, serial[i])
+
+
+def test_a_failed_run_leaves_no_trajectory_to_go_back_along(problem):
+    """After a good call at A and a failed one at B, a reverse sweep at A runs A again."""
+    x0, p = _phase_point(problem)
+    ph = _phase(problem, options={})
+    ph(x0, p[ph.sens], p[ph.rest])
+    w = np.linspace(-1.0, 1.0, x0.size + 6)
+    reference = ph.backward(x0, p, w[:x0.size], w[x0.size:])
+    bad = x0.copy()
+    bad[0] = np.nan
+    with pytest.raises(RuntimeError):
+        ph(bad, p[ph.sens], p[ph.rest])
+    assert ph._kept is None
+    again = ph.backward(x0, p, w[:x0.size], w[x0.size:])
+    for a, b in zip(again, reference, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_driver_refuses_arrays_of_the_wrong_size(problem):
+    x0, p = _phase_point(problem)
+    drv = _phase(problem, options={}).drv
+    with pytest.raises(ValueError, match="x0: 13 values, expected 14"):
+        drv.forward(x0[:-1], p)
+    with pytest.raises(ValueError, match="p: "):
+        drv.forward(x0, p[:-1])
+    drv.forward(x0, p)
+    with pytest.raises(ValueError, match="adj_qf"):
+        drv.backward(np.zeros(drv.nx), np.zeros(drv.nq + 1))

@@ -71,15 +71,17 @@ def _taken_apart(f):
 
 
 def _jacobian_of(callee, cache):
-    """The callee's Jacobian as a function an SX graph calls (never inlined)."""
+    """The callee's Jacobian as a function an SX graph calls (never inlined); ``cache`` maps
+    a callee's hash to (callee, Jacobian), the callee kept so that its hash stays its own (two
+    callees of one name are two tables)."""
     if hash(callee) in KNOWN_JACOBIANS:
         return KNOWN_JACOBIANS[hash(callee)]
-    if callee.name() not in cache:
+    if hash(callee) not in cache:
         jac = callee.jacobian()
-        cache[callee.name()] = ca.Function(jac.name(), jac.mx_in(), jac.call(jac.mx_in()),
-                                           jac.name_in(), jac.name_out(),
-                                           {"never_inline": True})
-    return cache[callee.name()]
+        cache[hash(callee)] = (callee, ca.Function(jac.name(), jac.mx_in(),
+                                                   jac.call(jac.mx_in()), jac.name_in(),
+                                                   jac.name_out(), {"never_inline": True}))
+    return cache[hash(callee)][1]
 
 
 def with_callees(f, replace):

@@ -16,6 +16,8 @@ call: a scenario gets one per phase, so that its reverse sweep finds every phase
 
 from __future__ import annotations
 
+import threading
+
 import casadi as ca
 import numpy as np
 
@@ -40,7 +42,10 @@ class PhaseFunction(ca.Callback):
         self.sens = np.asarray(sens, dtype=int)
         self.rest = np.setdiff1d(np.arange(self.drv.np), self.sens)
         self._kept = None  # (x0, p) of the trajectory the driver holds
-        self._reverse = None
+        # a forward run and its key, or a key's check and the backward run, as one step: two
+        # threads on one phase would otherwise go back along each other's trajectories
+        self._lock = threading.Lock()
+        self._reverses = []  # every reverse handed to CasADi, alive as long as this
         self.construct(name, {"is_diff_in": [True, True, False]})
 
     def get_n_in(self):
@@ -71,26 +76,34 @@ class PhaseFunction(ca.Callback):
     def eval(self, arg):
         x0 = np.array(arg[0], float).ravel()
         p = self.parameters(arg[1], arg[2])
-        xf, qf = self.drv.forward(x0, p)
-        self._kept = (x0.tobytes(), p.tobytes())
+        with self._lock:
+            xf, qf = self._forward(x0, p)
         return [xf, qf]
+
+    def _forward(self, x0, p):
+        self._kept = None  # a run that fails leaves no trajectory
+        out = self.drv.forward(x0, p)
+        self._kept = (x0.tobytes(), p.tobytes())
+        return out
 
     def backward(self, x0, p, adj_xf, adj_qf):
         """``(adj_x0, adj_ps)`` at ``(x0, p)``: along the kept trajectory when it is this
         point's (the nominal call just before, as in a reverse sweep), else after running
         forward again."""
-        x0 = np.asarray(x0, float).ravel()
-        if self._kept != (x0.tobytes(), p.tobytes()):
-            self.drv.forward(x0, p)
-            self._kept = (x0.tobytes(), p.tobytes())
-        return self.drv.backward(adj_xf, adj_qf)
+        x0 = np.array(x0, float).ravel()
+        p = np.array(p, float).ravel()
+        with self._lock:
+            if self._kept != (x0.tobytes(), p.tobytes()):
+                self._forward(x0, p)
+            return self.drv.backward(adj_xf, adj_qf)
 
     def has_reverse(self, nadj):
         return nadj == 1
 
     def get_reverse(self, nadj, name, inames, onames, opts):
-        self._reverse = _PhaseReverse(name, self, inames, onames)  # kept alive here
-        return self._reverse
+        rev = _PhaseReverse(name, self, inames, onames)
+        self._reverses.append(rev)  # a graph built on it calls it later: keep it alive
+        return rev
 
 
 class _PhaseReverse(ca.Callback):

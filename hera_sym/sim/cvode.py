@@ -239,8 +239,8 @@ class CvodePhase:
     def forward(self, x0, p):
         """``(xf [nx], qf [nq])`` from ``x0`` with the parameters ``p``; the trajectory is kept
         for :meth:`backward`. RuntimeError on a CVODE failure."""
-        x0 = np.ascontiguousarray(x0, float).ravel()
-        p = np.ascontiguousarray(p, float).ravel()
+        x0 = _sized(x0, self.nx, "x0")
+        p = _sized(p, self.np, "p")
         xf, qf = np.zeros(self.nx), np.zeros(self.nq)
         with self._lock:
             flag = self._lib.hera_phase_forward(self._handle, x0.ctypes.data_as(_D),
@@ -252,8 +252,8 @@ class CvodePhase:
     def backward(self, adj_xf, adj_qf):
         """``(adj_x0 [nx], adj_ps [len(sens)])``: the seeds of the last :meth:`forward`'s
         outputs carried back to its initial state and the sensitive parameters."""
-        a_x = np.ascontiguousarray(adj_xf, float).ravel()
-        a_q = np.ascontiguousarray(adj_qf, float).ravel()
+        a_x = _sized(adj_xf, self.nx, "adj_xf")
+        a_q = _sized(adj_qf, self.nq, "adj_qf")
         x0, ps = np.zeros(self.nx), np.zeros(self.sens.size)
         with self._lock:
             flag = self._lib.hera_phase_backward(self._handle, a_x.ctypes.data_as(_D),
@@ -268,6 +268,15 @@ class CvodePhase:
         """Steps, right-hand sides and Jacobians of the last forward and backward runs."""
         return {"forward": dict(zip(("steps", "rhs", "jac"), self._fwd, strict=True)),
                 "backward": dict(zip(("steps", "rhs", "jac"), self._bwd, strict=True))}
+
+
+def _sized(values, n, name):
+    """``values`` as a contiguous float array of ``n`` entries (what the C side reads), or a
+    ValueError naming it."""
+    a = np.ascontiguousarray(values, float).ravel()
+    if a.size != n:
+        raise ValueError(f"{name}: {a.size} values, expected {n}")
+    return a
 
 
 def _watch():

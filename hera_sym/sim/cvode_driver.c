@@ -118,6 +118,7 @@ typedef struct {
   casadi_int *iw;
   double *w, *nz, *p;
   double t;
+  int watch; /* this run watches SIGINT and SIGTERM (only its evaluations stop on them) */
   SUNContext ctx;
   void *mem;
   N_Vector y;
@@ -137,7 +138,7 @@ static void set_inputs(hera_cvode *d, sunrealtype t, N_Vector y, int n_arg, int 
 
 static int rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user) {
   hera_cvode *d = (hera_cvode *)user;
-  if (hera_signalled) return -1; /* unrecoverable: CVODE stops */
+  if (d->watch && hera_signalled) return -1; /* unrecoverable: CVODE stops */
   set_inputs(d, t, y, 5, 4); /* cl_dae: (t, x, z, p, u) -> (ode, alg, quad, zero) */
   d->res[0] = N_VGetArrayPointer(ydot);
   return d->ode(d->arg, d->res, d->iw, d->w, 0) ? -1 : 0;
@@ -150,7 +151,7 @@ static int jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix a, void *u
   sunrealtype **cols = SUNDenseMatrix_Cols(a);
   int i, k;
   (void)fy, (void)tmp1, (void)tmp2, (void)tmp3;
-  if (hera_signalled) return -1;
+  if (d->watch && hera_signalled) return -1;
   /* jac_cl_dae: (t, x, z, p, u, out_ode, out_alg, out_quad, out_zero) -> 20 blocks, the
    * second of which is d(ode)/dx */
   set_inputs(d, t, y, 9, 20);
@@ -216,6 +217,7 @@ int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
                    const double *grid, double *xout, long *counts, int watch) {
   int i, flag;
   double t;
+  d->watch = watch;
   if (watch) hera_watch();
   memcpy(d->p, p, d->np * sizeof(double));
   memcpy(N_VGetArrayPointer(d->y), x0, d->nx * sizeof(double));
@@ -281,7 +283,8 @@ typedef struct {
   double t;
   /* the trajectory of the last forward run: n points of tau, x, dx/dtau */
   int n, cap, cursor;
-  long max_steps; /* of a forward run (CV_ONE_STEP: CVODE's limit is per call) */
+  long max_steps; /* of a forward run (CV_ONE_STEP: CVODE's limit is per call); < 0: none */
+  int watch;      /* as hera_cvode's */
   double *tau, *xs, *fs;
   SUNContext ctx;
   void *fmem, *bmem;
@@ -302,7 +305,7 @@ static void phase_inputs(hera_phase *d, sunrealtype t, const double *x, int n_ar
 static int phase_rhs(sunrealtype t, N_Vector y, N_Vector ydot, void *user) {
   hera_phase *d = (hera_phase *)user;
   double *yd = N_VGetArrayPointer(ydot);
-  if (hera_signalled) return -1;
+  if (d->watch && hera_signalled) return -1;
   phase_inputs(d, t, N_VGetArrayPointer(y), 5, 4);
   d->res[0] = yd;
   d->res[2] = yd + d->nx;
@@ -337,7 +340,7 @@ static int phase_jacobian(sunrealtype t, N_Vector y, N_Vector fy, SUNMatrix a, v
   sunrealtype **cols = SUNDenseMatrix_Cols(a);
   int i, n = d->nx + d->nq;
   (void)fy, (void)tmp1, (void)tmp2, (void)tmp3;
-  if (hera_signalled || phase_jac_at(d, t, N_VGetArrayPointer(y))) return -1;
+  if ((d->watch && hera_signalled) || phase_jac_at(d, t, N_VGetArrayPointer(y))) return -1;
   for (i = 0; i < n; ++i) memset(cols[i], 0, n * sizeof(double));
   scatter(cols, d->pat_x, d->nz_x, 0, 0);
   scatter(cols, d->pat_q, d->nz_q, d->nx, 0);
@@ -366,7 +369,7 @@ static int phase_adjoint_rhs(sunrealtype s, N_Vector z, N_Vector zdot, void *use
   hera_phase *d = (hera_phase *)user;
   double *zd = N_VGetArrayPointer(zdot);
   int k;
-  if (hera_signalled) return -1;
+  if (d->watch && hera_signalled) return -1;
   phase_state(d, 1.0 - s);
   /* adj1_tuning_dae: (t, x, z, p, u, out_ode, out_alg, out_quad, out_zero, adj_ode, adj_alg,
    * adj_quad, adj_zero) -> (adj_t, adj_x, adj_z, adj_p, adj_u); the nominal outputs unused */
@@ -386,7 +389,7 @@ static int phase_adjoint_jacobian(sunrealtype s, N_Vector z, N_Vector fz, SUNMat
   sunrealtype **cols = SUNDenseMatrix_Cols(a);
   int i, n = d->nx + d->ns;
   (void)z, (void)fz, (void)tmp1, (void)tmp2, (void)tmp3;
-  if (hera_signalled) return -1;
+  if (d->watch && hera_signalled) return -1;
   phase_state(d, 1.0 - s);
   if (phase_jac_at(d, 1.0 - s, d->xi)) return -1;
   for (i = 0; i < n; ++i) memset(cols[i], 0, n * sizeof(double));
@@ -435,7 +438,8 @@ hera_phase *hera_phase_new(int nx, int nq, int np, int ns, const int *sens, casa
   if (!d) return 0;
   d->nx = nx, d->nq = nq, d->np = np, d->ns = ns;
   d->dae = dae, d->jac = jac, d->adj = adj, d->pat_x = pat_x, d->pat_q = pat_q;
-  d->slot_x = slot_x, d->slot_q = slot_q, d->max_steps = max_steps;
+  d->slot_x = slot_x, d->slot_q = slot_q;
+  d->max_steps = max_steps ? max_steps : 500; /* CVODE's reading of 0: its default */
   d->arg = calloc(sz_arg < 13 ? 13 : sz_arg, sizeof(double *));
   d->res = calloc(sz_res < 20 ? 20 : sz_res, sizeof(double *));
   d->iw = calloc(sz_iw + 1, sizeof(casadi_int));
@@ -496,6 +500,7 @@ int hera_phase_forward(hera_phase *d, const double *x0, const double *p, double 
                        double *qf, long *counts, int watch) {
   int flag;
   double t = 0.0, *y = N_VGetArrayPointer(d->y);
+  d->watch = watch;
   if (watch) hera_watch();
   memcpy(d->p, p, d->np * sizeof(double));
   memcpy(y, x0, d->nx * sizeof(double));
@@ -506,7 +511,7 @@ int hera_phase_forward(hera_phase *d, const double *x0, const double *p, double 
   if (!flag) flag = phase_rhs(0.0, d->y, d->dky, d) ? CV_RHSFUNC_FAIL : 0;
   if (!flag) flag = phase_keep(d, 0.0, y, N_VGetArrayPointer(d->dky));
   while (!flag && t < 1.0) {
-    if (d->n > d->max_steps) {
+    if (d->max_steps > 0 && d->n > d->max_steps) {
       flag = CV_TOO_MUCH_WORK;
       break;
     }
@@ -539,6 +544,7 @@ int hera_phase_backward(hera_phase *d, const double *adj_xf, const double *adj_q
   int flag;
   double s = 0.0, *z = N_VGetArrayPointer(d->z);
   if (d->n < 2) return 1;
+  d->watch = watch;
   if (watch) hera_watch();
   memcpy(d->mu, adj_qf, d->nq * sizeof(double));
   memcpy(z, adj_xf, d->nx * sizeof(double));
