@@ -248,6 +248,13 @@ run). On the short scenarios (120 s at 0.1 s outputs) those alone exceed what 20
 C with the integration (root functions of CVODE at its steps instead of checks at every output
 point), and a driver that returns only when a phase ends or a check fails; the 900–1000 s
 scenarios would then reach about 17–23× LSODA (their runs without the checks).
+In the later run that re-measured the floor, decoupling-altitude's CVODE alone took 1.17 ms
+(its right-hand sides and Jacobians 0.57 ms of it, the rest CVODE's own work, most of it at the
+run's 1200 output points) against 22.4 ms for LSODA: the integration by itself stands at 19×,
+so 20× on the 120 s scenarios would also take a cheaper integration (fewer calls into CVODE
+than one per output point, or cheaper right-hand sides), not only the checks and the start in
+C. The start alone (trim 0.36 ms, bumpless start 0.21 ms with its Newton guess, on CasADi's
+virtual machine) is a quarter of what the floor leaves uncounted on those runs (2.3 ms).
 perf puts a fifth of a mission run in libm (`hypot`, `exp` and `log1p` of the
 table queries' smooth clips in `hera_sym.core.smooth`, kept for their overflow-safe
 form, and the smooth steps' `tanh`).
