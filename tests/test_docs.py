@@ -231,9 +231,10 @@ right-hand side, 7.1–7.5 µs a Jacobian, 2.9–3.0 µs an output point with ev
 run's first state repeated, a warm cache and predicted branches, 2.6–3.1, 6.3–8.6 and
 2.4–3.1 µs: the lower figures the floor quoted before). Timed in five rounds of a run and
 then its unit costs (each ratio under one load; the medians; `bench_sim`, 2026-12-18, a later
-run of the same simulator), the runs with every output take 1.25× that sum (the mission),
-1.42–1.48× (the 900–1000 s scenarios) and 1.71–1.72× (the 120 s ones, whose start trim and
-Python loop, 1.5–1.7 ms, the floor does not count; target ≤ 1.5×: not met); timed apart, the
+run of the same simulator), the runs with every output take 1.25–1.34× that sum (the mission),
+1.42–1.62× (the 900–1000 s scenarios) and 1.71–1.83× (the 120 s ones, whose start trim and
+Python loop, 1.5–1.7 ms, the floor does not count; target ≤ 1.5×: not met), over two runs
+(the second within `make bench`); timed apart, the
 same ratio had ranged 1.36–2.60× over three runs. Where a
 trajectory run goes, measured around the simulator's calls: the mission 13.6 ms in CVODE (its
 evaluations 11.2 ms of it; the rest CVODE's own Newton iterations and dense LU), 4.1 ms for the
