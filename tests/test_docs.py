@@ -16,6 +16,19 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    "the cost is integrated as quadratures of the same CVODES integrator that integrates the "
+    "closed loop, and its gradient with respect to the controller parameters comes from the "
+    "integrator's adjoint (default) or forward sensitivities":
+        "the cost is integrated with the closed loop, in the same CVODE run, and its gradient "
+        "with respect to the controller parameters comes from that run's adjoint (default) or "
+        "forward sensitivities",
+    "below, the adjoint solve cannot meet the tolerance in double precision (the states reach "
+    "4e3; CVodeB stops at its step limit at 1e-13), so a `TuningProblem` refuses such "
+    "tolerances with that reason.":
+        "below, CasADi's CVODES adjoint, the fallback where the phase driver cannot run, stops "
+        "at CVodeB's step limit (at 1e-13 on that scenario; the phase driver goes on to 1e-14, "
+        "its gradient within 6e-9 of the one at 1e-12), so a `TuningProblem` refuses such "
+        "tolerances with that reason, whichever driver runs.",
     "tecs_cost (the training cost as CVODES quadratures, compiled, on threads), tecs_tuner":
         "tecs_cost (the training cost as CVODES quadratures, compiled, on threads), "
         "phase_adjoint (a phase with its own adjoint on the CVODE driver), tecs_tuner",

@@ -324,7 +324,8 @@ LONG_NEAR_STALL = NEAR_STALL.replace("duration_s = 15.0", "duration_s = 40.0").r
     "duration_s = 25.0", "duration_s = 60.0")
 
 
-def test_a_tight_tolerance_gradient_check_on_a_100_s_near_stall_scenario(ac, tmp_path):
+def test_a_tight_tolerance_gradient_check_on_a_100_s_near_stall_scenario(ac, tmp_path,
+                                                                            monkeypatch):
     """At the tightest tolerance offered (1e-12) the adjoint gradient of a 100 s scenario
     that ends commanded at V_S agrees with central differences; a tighter one is refused
     with its reason instead of failing in CVodeB's step limit."""
@@ -341,6 +342,15 @@ def test_a_tight_tolerance_gradient_check_on_a_100_s_near_stall_scenario(ac, tmp
     assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
     with pytest.raises(TuningError, match="reltol 1e-13: below 1e-12 the adjoint solve"):
         TuningProblem(ac, ts, names, integrator_options={"abstol": 1e-12, "reltol": 1e-13})
+    # the limit is the fallback's (CasADi's CVodeB): the phase driver goes on to 1e-14
+    import hera_sym.optimize.tecs_tuner as tuner
+
+    monkeypatch.setattr(tuner, "_check_tolerances", lambda options: None)
+    tighter = TuningProblem(ac, ts, names, integrator_options={"abstol": 1e-14,
+                                                               "reltol": 1e-14})
+    assert tighter.cost.driver == "direct"
+    _, g14 = tighter.gradient(tighter.theta0, "adjoint")
+    assert np.all(np.abs(g14 - g) / np.abs(g) < 6e-9)
 
 
 def test_a_training_scenario_is_a_scenario_the_simulator_flies(ac, tmp_path):

@@ -1,13 +1,15 @@
 """The cost of the TECS tuning problem and its exact gradient, as CasADi functions.
 
 The cost of one training scenario is integrated *with* the closed loop: its integrands are
-quadratures of the same CVODES integrator that integrates ``hera_sym.control.closed_loop``'s
-right-hand side, so the gradient with respect to the controller parameters comes from the
-integrator's own sensitivities (forward: one sensitivity system per tuned parameter;
-adjoint: one backward solve), through the bumpless start (a rootfinder, differentiated by
-the implicit function theorem) and through every phase. The phase runs compiled
-(:func:`phase_integrator`) and the scenarios on parallel threads (:class:`TrainingCost`); the
-drivers (training set, optimizer, files) are in :mod:`hera_sym.optimize.tecs_tuner`.
+quadratures of the same run that integrates ``hera_sym.control.closed_loop``'s right-hand
+side, so the gradient with respect to the controller parameters comes from that run's own
+sensitivities (adjoint: one backward solve per phase, on the CVODE phase driver of
+:mod:`hera_sym.optimize.phase_adjoint` along the run's kept steps, or CasADi's CVODES
+adjoint; forward: one sensitivity system per tuned parameter, CasADi's), through the
+bumpless start (a rootfinder, differentiated by the implicit function theorem) and through
+every phase. The phase runs compiled (:func:`phase_libraries`) and the scenarios on parallel
+threads (:class:`TrainingCost`); the drivers (training set, optimizer, files) are in
+:mod:`hera_sym.optimize.tecs_tuner`.
 
 Integrands (per unit time; ``e_h = (h - h_c)/h_scale``, ``e_V = (V - V_c)/V_scale``)::
 
@@ -172,9 +174,10 @@ def phase_libraries(cl, compiled=None):
 def phase_dae_function(cl, compiled=None, libraries=None):
     """The phase's dae as a function for CVODES (built once, shared by every integrator of a
     training set): the compiled library's ``tuning_dae`` (``libraries`` from
-    :func:`phase_libraries`, else found there with ``compiled``; its adjoint derivatives are
-    CVODES backward solves), or :func:`phase_dae` on CasADi's virtual machine with common
-    subexpressions merged (forward and adjoint derivatives) when there is no library."""
+    :func:`phase_libraries`, else found there with ``compiled``; CasADi's CVODES takes its
+    Jacobian and reverse derivative from the library too), or :func:`phase_dae` on CasADi's
+    virtual machine with common subexpressions merged (forward and adjoint derivatives) when
+    there is no library."""
     libs = phase_libraries(cl, compiled) if libraries is None else libraries
     return merged(phase_dae(cl)) if not libs else ca.external("tuning_dae", libs["phase"])
 
@@ -359,7 +362,8 @@ class TrainingCost:
         return float(sum(j_s)), j_s, terms, np.array(r_min)
 
     def adjoint(self, theta, c):
-        """``(J, dJ/dtheta)`` by one reverse sweep per scenario (CVODES backward solves)."""
+        """``(J, dJ/dtheta)`` by one reverse sweep per scenario (a backward solve per phase:
+        :attr:`driver`'s)."""
         return self._gradient("adjoint", theta, c)
 
     def forward(self, theta, c):

@@ -308,11 +308,11 @@ class Evaluation:
                 "speed_ratio_smooth_min": self.speed_ratio_smooth_min}
 
 
-# the tightest CVODES tolerances the exact gradient is offered at: below them the backward
-# (adjoint) solve cannot meet the tolerance in double precision -- the states reach 4e3 (fuel
-# in kg, x_E in m), so a relative 1e-13 asks for 4e-10 absolute on quantities whose
-# right-hand side is itself rounded at about 1e-12 relative, and CVodeB gives up with
-# CV_TOO_MUCH_WORK (measured: 1e-12 works on a 100 s near-stall scenario, 1e-13 fails)
+# the tightest tolerances the exact gradient is offered at, whichever driver runs: below them
+# CasADi's CVODES adjoint (the fallback where the phase driver cannot run) gives up with
+# CV_TOO_MUCH_WORK at CVodeB's step limit (measured on a 100 s near-stall scenario: 1e-12
+# works, 1e-13 fails; the phase driver goes on to 1e-14, its gradient within 6e-9 of the
+# one at 1e-12)
 MIN_RELTOL = 1e-12
 MIN_ABSTOL = 1e-12
 
@@ -322,8 +322,8 @@ def _check_tolerances(options):
         v = (options or {}).get(key)
         if v is not None and not v >= least:
             raise TuningError(f"integrator {key} {v:g}: below {least:g} the adjoint solve "
-                              "cannot meet the tolerance in double precision (CVodeB's step "
-                              f"limit); use {least:g} or looser")
+                              "of CasADi's CVODES (the fallback integrator) stops at CVodeB's "
+                              f"step limit; use {least:g} or looser")
 
 
 class TuningProblem:
