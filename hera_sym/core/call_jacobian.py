@@ -88,14 +88,19 @@ def with_callees(f, replace):
     """``f`` (an SX function) with each call of a callee ``g`` made a call of ``replace(g)``
     (a function of the same signature), the rest of the graph as it was."""
     ins, outs, calls = _taken_apart(f)
+    return ca.Function(f.name(), ins, _resolved(outs, calls, replace), f.name_in(),
+                       f.name_out())
+
+
+def _resolved(exprs, calls, replace=None):
+    """``exprs`` with each call's symbols ``tau`` back to the call of its callee (or of
+    ``replace(callee)``), in the graph's order: an argument may hold earlier calls."""
     syms, vals = [], []
     for callee, args, tau in calls:
         a = ca.substitute([args], syms, vals)[0] if syms else args
         syms.append(tau)
-        vals.append(replace(callee)(a))
-    if syms:
-        outs = ca.substitute(outs, syms, vals)
-    return ca.Function(f.name(), ins, outs, f.name_in(), f.name_out())
+        vals.append((callee if replace is None else replace(callee))(a))
+    return ca.substitute(list(exprs), syms, vals) if syms else list(exprs)
 
 
 def call_jacobians(f, outputs, wrt):
@@ -125,16 +130,7 @@ def call_jacobians(f, outputs, wrt):
         if taus:
             j = j + ca.mtimes(ca.jacobian(out, tau_all), total_all)
         jacs[name] = j
-    # the symbols back to the calls, in order (an argument may hold earlier calls)
-    syms, vals = [], []
-    for callee, args, tau in calls:
-        a = ca.substitute([args], syms, vals)[0] if syms else args
-        syms.append(tau)
-        vals.append(callee(a))
-    if syms:
-        resolved = ca.substitute(list(jacs.values()), syms, vals)
-        jacs = dict(zip(jacs, resolved, strict=True))
-    return jacs
+    return dict(zip(jacs, _resolved(jacs.values(), calls), strict=True))
 
 
 def jacobian_function(f, wrt, name=None):
@@ -202,14 +198,7 @@ def reverse_function(f, name=None):
         vals.append(ca.mtimes(_jacobian_of(callee, cache)(args, tau).T, g))
     if syms:
         g_in = ca.substitute(g_in, syms, vals)
-    # the symbols back to the calls, in order (an argument may hold earlier calls)
-    syms, vals = [], []
-    for callee, args, tau in calls:
-        a = ca.substitute([args], syms, vals)[0] if syms else args
-        syms.append(tau)
-        vals.append(callee(a))
-    if syms:
-        g_in = ca.substitute(g_in, syms, vals)
+    g_in = _resolved(g_in, calls)
     # in the reference's symbols: its inputs, then the seeds (the nominal outputs unused)
     n_in, n_out = f.n_in(), f.n_out()
     at = ca.Function("reverse", [*ins, *seeds], g_in)

@@ -205,8 +205,7 @@ def direct_usable(options):
     """True when the CVODE phase driver takes ``options`` (:data:`PHASE_OPTIONS` updated by
     them): tolerances and the step limit, the quadratures in the error test."""
     opts = {**PHASE_OPTIONS, **(options or {})}
-    return (set(opts) <= set(cvode.DRIVER_OPTIONS) | {"quad_err_con"}
-            and bool(opts["quad_err_con"]))
+    return bool(opts.pop("quad_err_con")) and cvode.usable(opts)
 
 
 def scenario_terms(q, duration, weights, stall_sharpness, stall_target):

@@ -106,6 +106,21 @@ static void hera_unwatch(void) {
     }
 }
 
+/* The end of a run of the CVODE memory ``mem``: its counts (steps, right-hand sides,
+ * Jacobians) into counts, the signal watch undone, and the run's flag: 0, HERA_INTERRUPTED
+ * when a watched signal stopped it, else CVODE's (negative) flag. */
+static int run_end(void *mem, long *counts, int watch, int flag) {
+  CVodeGetNumSteps(mem, counts);
+  CVodeGetNumRhsEvals(mem, counts + 1);
+  CVodeGetNumJacEvals(mem, counts + 2);
+  if (watch) {
+    hera_unwatch();
+    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
+    hera_signalled = 0;
+  }
+  return flag < 0 ? flag : 0;
+}
+
 /* a CasADi-generated function: (arg, res, iw, w, mem) -> 0 on success */
 typedef int (*casadi_fn)(const double **, double **, casadi_int *, double *, int);
 
@@ -228,15 +243,7 @@ int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
     if (flag >= 0)
       memcpy(xout + (size_t)i * d->nx, N_VGetArrayPointer(d->y), d->nx * sizeof(double));
   }
-  CVodeGetNumSteps(d->mem, counts);
-  CVodeGetNumRhsEvals(d->mem, counts + 1);
-  CVodeGetNumJacEvals(d->mem, counts + 2);
-  if (watch) {
-    hera_unwatch();
-    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
-    hera_signalled = 0;
-  }
-  return flag < 0 ? flag : 0;
+  return run_end(d->mem, counts, watch, flag);
 }
 
 /* CVODE's name of a return flag (e.g. "CV_TOO_MUCH_WORK") into buf. */
@@ -525,15 +532,7 @@ int hera_phase_forward(hera_phase *d, const double *x0, const double *p, double 
   } else {
     d->n = 0; /* no trajectory to go back along */
   }
-  CVodeGetNumSteps(d->fmem, counts);
-  CVodeGetNumRhsEvals(d->fmem, counts + 1);
-  CVodeGetNumJacEvals(d->fmem, counts + 2);
-  if (watch) {
-    hera_unwatch();
-    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
-    hera_signalled = 0;
-  }
-  return flag < 0 ? flag : 0;
+  return run_end(d->fmem, counts, watch, flag);
 }
 
 /* The adjoint of the last forward run: the seeds adj_xf (nx) and adj_qf (nq) of its outputs
@@ -557,13 +556,5 @@ int hera_phase_backward(hera_phase *d, const double *adj_xf, const double *adj_q
     memcpy(adj_x0, z, d->nx * sizeof(double));
     memcpy(adj_ps, z + d->nx, d->ns * sizeof(double));
   }
-  CVodeGetNumSteps(d->bmem, counts);
-  CVodeGetNumRhsEvals(d->bmem, counts + 1);
-  CVodeGetNumJacEvals(d->bmem, counts + 2);
-  if (watch) {
-    hera_unwatch();
-    if (flag < 0 && hera_signalled) flag = HERA_INTERRUPTED;
-    hera_signalled = 0;
-  }
-  return flag < 0 ? flag : 0;
+  return run_end(d->bmem, counts, watch, flag);
 }
