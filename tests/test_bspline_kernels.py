@@ -196,15 +196,25 @@ def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
                                                                            "b")
     assert jit._library_path(folder, "s", f, cc, "a") == jit._library_path(folder, "s", f, cc,
                                                                            "a")
+    # the key function is read whole: the same graph built again keys the same library, a
+    # changed constant (a table's data is one) or a changed name another
+    y = ca.SX.sym("x")
+    same = ca.Function("key", [y], [ca.sin(y)])
+    assert jit._library_path(folder, "s", same, cc, "a") == jit._library_path(folder, "s", f,
+                                                                              cc, "a")
+    for other in (ca.Function("key", [y], [ca.sin(1.0000000001 * y)]),
+                  ca.Function("key2", [y], [ca.sin(y)])):
+        assert jit._library_path(folder, "s", other, cc, "a") != \
+            jit._library_path(folder, "s", f, cc, "a")
     made = hashlib.sha256(Path(bk.__file__).read_bytes()
                           + Path(call_jacobian.__file__).read_bytes()).hexdigest()[:16]
     assert bk.SOURCE_KEY == made
     # the simulator asks for its libraries with that salt
     from hera_sym.sim import simulator as sim_module
 
+    sim = simulator(ac)  # before the patch (built here, it would be cached uncompiled)
     asked = []
     monkeypatch.setattr(sim_module, "compiled_libraries",
                         lambda specs, salt="", optional=(): asked.append(salt))
-    sim = simulator(ac)
     assert sim_module._compiled_closed_loop(sim.cl, *sim._sources) is None
     assert asked == [bk.SOURCE_KEY]

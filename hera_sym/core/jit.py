@@ -1,9 +1,10 @@
-"""CasADi functions compiled to C shared libraries, cached by their own C source.
+"""CasADi functions compiled to C shared libraries, cached by what they are made of.
 
 One builder for every compiled library (the simulator's closed loop, the tuner's phase):
 :func:`compiled_libraries` returns the paths of libraries under ``cache_dir()/jit``, keyed by
-a hash of the C source of a small *key* function (fast to generate: the function before its
-derivatives), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler; a library
+a hash of a small *key* function (the function before its derivatives) in CasADi's
+serialized form (a whole description of the function, three times faster to make than its C
+source), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler; a library
 missing from the cache is generated (its derivative functions only then), compiled in two
 lanes and renamed into place, whole or not at all. ``casadi.external`` finds a function's
 derivatives in the same library by CasADi's names (``jac_f``, ``adj1_f``).
@@ -25,7 +26,7 @@ from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 
 JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2: 3-4 % faster runs,
 # but half a second more to compile, the first build at 2.9 of its 3 s: docs/benchmarks.md)
-JIT_VERSION = "7"  # bump when what a library holds changes but its key function does not
+JIT_VERSION = "8"  # bump when what a library holds changes but its key function does not
 
 
 def merged(f, name=None):
@@ -47,7 +48,7 @@ def compiled_libraries(specs, salt="", optional=()):
     they are generated, :data:`hera_sym.core.bspline_kernels.SOURCE_KEY`).
 
     ``specs`` maps a key to ``(stem, key, units)`` or ``(stem, key, units, link)``: the
-    library's file stem; what keys the cache, a function (its C source) or a text (a
+    library's file stem; what keys the cache, a function (serialized) or a text (a
     hand-written C source); a callable returning ``{unit file name: functions or C source
     text}`` (called only when the library is not cached yet); and the linker's arguments
     (libraries the unit calls, e.g. SUNDIALS for the CVODE driver), which key it too.
@@ -88,8 +89,17 @@ def compiled_libraries(specs, salt="", optional=()):
 def _library_path(folder, stem, key, cc, salt=""):
     h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)} "
                        f"{salt}".encode())
-    h.update(_c_source(key).encode())
+    h.update(_key_text(key).encode())
     return folder / f"{stem}-{h.hexdigest()[:20]}.so"
+
+
+def _key_text(what):
+    """What keys a library: a text as it is; a function (or a sequence of them) by
+    ``Function.serialize()``, which describes it whole (graph, constants, names) and is
+    three times faster to make than its C source (the first build in a process pays it)."""
+    if isinstance(what, str):
+        return what
+    return "\n".join(f.serialize() for f in (what if isinstance(what, (list, tuple)) else (what,)))
 
 
 def _c_source(what, name="key.c"):

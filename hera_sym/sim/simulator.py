@@ -586,7 +586,7 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
     """Paths ``(ode_lib, point_lib)`` of two shared libraries (:mod:`hera_sym.core.jit`): the
     closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its Jacobian
     ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_point``;
-    each keyed by its own C source, so that a simulator with other outputs (a campaign's)
+    each keyed by its own key function, so that a simulator with other outputs (a campaign's)
     compiles only its small outputs library. With ``direct`` and SUNDIALS found, a third:
     the CVODE driver (:mod:`hera_sym.sim.cvode`), compiled in the same lanes. None when they
     cannot be compiled (the caller falls back to CasADi's VM); ``HERA_JIT=0`` (or
