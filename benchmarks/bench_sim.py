@@ -281,41 +281,97 @@ def bench_build(ac):
     return sim, c, ok and ok_cold, res
 
 
-def _breakdown(sim, scenario, c, repeat=REPEAT):
-    """Where one run's time goes (medians of ``repeat`` runs): the integrator calls, the
-    output-and-query maps, and the rest (the start trim and Python), by wrapping the
-    simulator's numpy-buffered calls (the integrators it takes from ``_integrator(n)`` and
-    the output maps of ``_output_map(n)``). Returns ``{part: seconds}`` or None."""
-    if not (hasattr(sim, "_integrator") and hasattr(sim, "_output_map")):
-        print("  breakdown skipped: the simulator has no _integrator/_output_map calls",
-              flush=True)
-        return None
-    acc = {}
+def _wrapped(sim, on_call):
+    """Shadow the calls a run of ``sim`` integrates through with ones that call
+    ``on_call(kind, seconds, counts)`` after each (kind ``"scan"``: the direct driver's
+    integration and outputs in C, counts its steps, right-hand sides, Jacobians and output
+    points; ``"integrate"`` and ``"outputs"``: CasADi's integrator and the output map, counts
+    the integrator's and the map's points). Returns the undo."""
+    if sim.driver == "direct":
+        scan = sim._segment()
 
-    def timed(name, fn):
-        def call(*args, **kwargs):
+        def scanned(*args):
             t0 = time.perf_counter()
-            out = fn(*args, **kwargs)
-            acc[name] += time.perf_counter() - t0
+            out = scan(*args)
+            on_call("scan", time.perf_counter() - t0, scan.counts())
+            return out
+        sim._segment = lambda: scanned
+        return lambda: delattr(sim, "_segment")  # back to the method
+    integrator, output_map = sim._integrator, sim._output_map
+
+    def integrated(n):
+        f = integrator(n)
+
+        def call(**kwargs):
+            t0 = time.perf_counter()
+            out = f(**kwargs)
+            on_call("integrate", time.perf_counter() - t0, f.counts())
             return out
         return call
 
-    integrator, output_map = sim._integrator, sim._output_map
-    parts = {"integrate": [], "outputs": [], "rest": []}
+    def mapped(n):
+        f = output_map(n)
+
+        def call(**kwargs):
+            t0 = time.perf_counter()
+            out = f(**kwargs)
+            on_call("outputs", time.perf_counter() - t0, {"outputs": n})
+            return out
+        return call
+
+    sim._integrator, sim._output_map = integrated, mapped
+
+    def undo():
+        del sim._integrator, sim._output_map
+    return undo
+
+
+def _breakdown(sim, scenario, c, repeat=REPEAT):
+    """Where one run's time goes (medians of ``repeat`` runs): the direct driver's calls
+    (integration and outputs in C; or CasADi's integrator calls and the output maps), and
+    the rest (the start trim and Python). Returns ``{part: seconds}``."""
+    acc = {}
+
+    def on_call(kind, seconds, _):
+        acc[kind] = acc.get(kind, 0.0) + seconds
+
+    parts = {}
+    undo = _wrapped(sim, on_call)
     try:
-        sim._integrator = lambda n: timed("integrate", integrator(n))
-        sim._output_map = lambda n: timed("outputs", output_map(n))
         for _ in range(repeat):
-            acc.update(integrate=0.0, outputs=0.0)
+            acc.clear()
             t0 = time.perf_counter()
             sim.run(scenario, c)
             total = time.perf_counter() - t0
-            parts["integrate"].append(acc["integrate"])
-            parts["outputs"].append(acc["outputs"])
-            parts["rest"].append(total - acc["integrate"] - acc["outputs"])
+            for kind, v in acc.items():
+                parts.setdefault(kind, []).append(v)
+            parts.setdefault("rest", []).append(total - sum(acc.values()))
     finally:
-        del sim._integrator, sim._output_map  # back to the methods
+        undo()
     return {k: statistics.median(v) for k, v in parts.items()}
+
+
+def run_counts(sim, sc, c):
+    """One run's counts: steps, right-hand sides and Jacobians (CVODE's own statistics) and
+    the output points evaluated."""
+    counts = {"rhs": 0, "jac": 0, "output": 0, "steps": 0}
+
+    def on_call(_, __, k):
+        for name in ("rhs", "jac", "steps"):
+            counts[name] += k.get(name, 0)
+        counts["output"] += k.get("outputs", 0)
+
+    undo = _wrapped(sim, on_call)
+    try:
+        sim.run(sc, c)
+    finally:
+        undo()
+    return counts
+
+
+def floor_of(counts, costs):
+    """Counts times unit costs [s]: the run's evaluations, nothing else."""
+    return sum(counts[k] * costs[k] for k in ("rhs", "jac", "output"))
 
 
 def _per_call(fn, inputs, repeat=2000):
@@ -375,34 +431,12 @@ def floor_analysis(sim, sc, c, res):
     costs (:func:`unit_costs`), so that each ratio's two figures share the machine's load of
     the moment; the median ratio and their range. Returns (median ratio, counts, the first
     round's costs)."""
-    counts = {"rhs": 0, "jac": 0, "output": 0, "steps": 0}
-    integrator, output_map = sim._integrator, sim._output_map
-
-    def counted(n):
-        f = integrator(n)
-
-        def call(x0, p):
-            out = f(x0=x0, p=p)
-            last = f.counts()
-            for k in ("rhs", "jac", "steps"):
-                counts[k] += last[k]
-            return out
-        return call
-
-    def counted_outputs(n):
-        counts["output"] += n
-        return output_map(n)
-
-    try:
-        sim._integrator, sim._output_map = counted, counted_outputs
-        sim.run(sc, c)
-    finally:
-        del sim._integrator, sim._output_map  # back to the methods
+    counts = run_counts(sim, sc, c)
     ratios, first = [], None
     for _ in range(FLOOR_ROUNDS):
         t_run = median_time(lambda: sim.run(sc, c), repeat=3)
         costs = unit_costs(sim, res, c)
-        floor = sum(counts[k] * costs[k] for k in ("rhs", "jac", "output"))
+        floor = floor_of(counts, costs)
         ratios.append(t_run / floor)
         if first is None:
             first = (costs, floor, t_run)
@@ -417,7 +451,7 @@ def floor_analysis(sim, sc, c, res):
           f"{max(ratios):.2f}x; target <= {FLOOR_TARGET:g}x)", flush=True)
     one = costs.get("one state")
     if one is not None:
-        floor1 = sum(counts[k] * one[k] for k in ("rhs", "jac", "output"))
+        floor1 = floor_of(counts, one)
         print(f"    unit costs over {UNIT_BATCH} of the run's output points; at its first state "
               f"repeated {one['rhs'] * 1e6:.1f} / {one['jac'] * 1e6:.1f} / "
               f"{one['output'] * 1e6:.2f} us, a floor of {floor1 * 1e3:.1f} ms "
@@ -489,24 +523,39 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
         if sim.compiled:
             over[name], counts, costs = floor_analysis(sim, sc, c, res)
         split = _breakdown(traj, sc, c)
-        if split is not None:
-            evals = ("" if counts is None else
-                     f" (its right-hand sides and Jacobians "
-                     f"{(counts['rhs'] * costs['rhs'] + counts['jac'] * costs['jac']) * 1e3:.2f}"
-                     " ms of it, the rest the integrator's own work and the calls)")
-            print(f"  where a trajectory run goes (medians of {REPEAT}): {traj.driver} CVODE "
-                  f"{split['integrate'] * 1e3:.2f} ms{evals}, the run's checks at "
-                  f"{counts['output'] if counts else '?'} output points "
-                  f"{split['outputs'] * 1e3:.2f} ms, the start trim and Python "
-                  f"{split['rest'] * 1e3:.2f} ms", flush=True)
-        rows.append((name, t_sim, t_hera, peers))
+        # the trajectory's own floor: what its evaluations cost with no overhead at all, so
+        # the largest ratio to a peer that this run's evaluations allow
+        tcounts = run_counts(traj, sc, c)
+        tcosts = unit_costs(traj, traj.run(sc, c), c)
+        t_floor = floor_of(tcounts, tcosts) if tcosts else None
+        evals = ""
+        if tcosts:
+            ode = tcounts["rhs"] * tcosts["rhs"] + tcounts["jac"] * tcosts["jac"]
+            evals = (f" (its right-hand sides and Jacobians {ode * 1e3:.2f} ms, its "
+                     f"{tcounts['output']} output points "
+                     f"{tcounts['output'] * tcosts['output'] * 1e3:.2f} ms)")
+        inside = (f"the direct driver (integration and the run's checks in C) "
+                  f"{split.get('scan', 0.0) * 1e3:.2f} ms" if traj.driver == "direct" else
+                  f"CasADi's integrator {split.get('integrate', 0.0) * 1e3:.2f} ms, the "
+                  f"output maps {split.get('outputs', 0.0) * 1e3:.2f} ms")
+        print(f"  where a trajectory run goes (medians of {REPEAT}): {inside}{evals}, the start "
+              f"trim and Python {split['rest'] * 1e3:.2f} ms", flush=True)
+        if t_floor:
+            caps = ", ".join(f"{k} {v / t_floor:.1f}x" for k, v in peers.items())
+            print(f"  the trajectory's floor: {tcounts['rhs']} right-hand sides x "
+                  f"{tcosts['rhs'] * 1e6:.1f} us + {tcounts['jac']} Jacobians x "
+                  f"{tcosts['jac'] * 1e6:.1f} us + {tcounts['output']} output points x "
+                  f"{tcosts['output'] * 1e6:.2f} us = {t_floor * 1e3:.2f} ms (the run "
+                  f"{t_hera / t_floor:.2f}x it); at that floor the ratios would be at most: "
+                  f"{caps}", flush=True)
+        rows.append((name, t_sim, t_hera, peers, t_floor))
     print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
           "ratio >= "
           f"{RATIO_TARGET:g}", flush=True)
-    peer_names = sorted({k for _, _, _, pr in rows for k in pr})
+    peer_names = sorted({k for *_, pr, _ in rows for k in pr})
     print(f"  {'scenario':<24}{'hera':>9}" + "".join(f"{k:>24}" for k in peer_names),
           flush=True)
-    for name, t_sim, t_hera, peers in rows:
+    for name, t_sim, t_hera, peers, _ in rows:
         cells = "".join(
             f"{peers[k] / t_sim * 1e6:>14.1f} {peers[k] / t_hera:>7.1f}x" if k in peers
             else f"{'-':>24}" for k in peer_names)
@@ -514,12 +563,18 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
     for k in peer_names:
         if k == "JSBSim DHC6":  # its target is the mission's (above)
             continue
-        ratios = [pr[k] / th for _, _, th, pr in rows if k in pr]
+        ratios = [pr[k] / th for _, _, th, pr, _ in rows if k in pr]
         worst = min(ratios)
         good = worst >= RATIO_TARGET
         print(f"  target >= {RATIO_TARGET:g}x vs {k} per simulated second: worst "
               f"{worst:.1f}x, mission {rows[0][3].get(k, float('nan')) / rows[0][2]:.1f}x   "
               f"{'PASS' if good else 'FAIL'}", flush=True)
+        below = [(name, pr[k] / th, pr[k] / fl if fl else float("nan"))
+                 for name, _, th, pr, fl in rows if k in pr and pr[k] / th < RATIO_TARGET]
+        for name, ratio, cap in below:
+            print(f"    {name}: {ratio:.1f}x; its evaluations alone (the trajectory's floor) "
+                  f"allow at most {cap:.1f}x"
+                  + (": the floor stops it" if cap < RATIO_TARGET else ""), flush=True)
         ok[k] = good
     if over:
         worst = max(over, key=over.get)

@@ -28,9 +28,11 @@ def test_sundials_is_found_and_the_simulator_runs_the_direct_driver(pair):
 @pytest.mark.parametrize("name", ["mission", "decoupling-altitude", "descent"])
 def test_the_direct_driver_flies_the_trajectory_of_casadis_integrator(pair, name):
     """Same ODE, Jacobian, tolerances and output grid: the two CVODE implementations (CasADi's
-    CVODES and SUNDIALS 7.9's CVODE, with their own step heuristics) agree to well within the
-    tolerance-level accuracy the tight-solve test asks of each (0.1 m, 0.01 m/s), phase by
-    phase."""
+    CVODES on 400-point chunks and SUNDIALS 7.9's CVODE on a phase a call, with their own step
+    heuristics) agree to well within the tolerance-level accuracy the tight-solve test asks
+    of each (0.1 m, 0.01 m/s), phase by phase; the kerosene to 3 g of the mission's 302 kg
+    (CVODES, started again at every chunk, drifts 1.6 g from a solve at 1e-12, the direct
+    driver 0.06 g)."""
     direct, casadi, c = pair
     sc = load_scenario(name)
     a, b = direct.run(sc, c), casadi.run(sc, c)
@@ -38,7 +40,7 @@ def test_the_direct_driver_flies_the_trajectory_of_casadis_integrator(pair, name
     assert np.array_equal(a.t, b.t) and np.array_equal(a.phase, b.phase)
     assert np.max(np.abs(a.y["h"] - b.y["h"])) < 0.02
     assert np.max(np.abs(a.y["V"] - b.y["V"])) < 2e-3
-    assert np.max(np.abs(a.y["fuel_kerosene"] - b.y["fuel_kerosene"])) < 1e-3
+    assert np.max(np.abs(a.y["fuel_kerosene"] - b.y["fuel_kerosene"])) < 3e-3
 
 
 def test_a_call_reports_cvodes_counts(pair):
@@ -46,27 +48,24 @@ def test_a_call_reports_cvodes_counts(pair):
     sc = load_scenario("decoupling-speed")
     x0, _ = direct.initial_state(sc.speed_mps, sc.altitude_m, direct.cl.aircraft.default_mass(),
                                  c)
-    seen = {}
-    integrator = direct._integrator
+    seen = []
+    scan = direct._segment()
 
-    def counting(n):
-        f = integrator(n)
+    def counting(*args):
+        out = scan(*args)
+        seen.append(scan.counts())
+        return out
 
-        def call(**kw):
-            out = f(**kw)
-            seen.setdefault("counts", []).append(f.counts())
-            return out
-        return call
-
-    direct._integrator = counting
+    direct._segment = lambda: counting
     try:
         res = direct.run(sc, c)
     finally:
-        del direct._integrator
+        del direct._segment
     assert res.error == ""
-    counts = seen["counts"]
-    assert counts and all(k["steps"] > 0 and k["rhs"] >= k["steps"] and k["jac"] >= 1
-                          for k in counts)
+    # one call for the run's one phase (at most SEGMENT_OUTPUTS points a call), every
+    # point's outputs evaluated in it
+    assert len(seen) == 1 and seen[0]["outputs"] == res.t.size - 1
+    assert all(k["steps"] > 0 and k["rhs"] >= k["steps"] and k["jac"] >= 1 for k in seen)
 
 
 def test_a_failure_in_cvode_stops_the_run_with_cvodes_reason(ac):
@@ -131,10 +130,11 @@ def _signalling_ode_library(sim, folder, after=3):
 
 
 def test_an_interrupt_inside_cvode_stops_the_run_instead_of_a_failed_result(ac, tmp_path):
-    """SIGINT raised by the ODE itself, in C, while the driver integrates (no timing, no
-    race): CVODE stops at once (the ODE is called no more than a step's few times after it,
-    not for the rest of the 400-point chunk), the run raises KeyboardInterrupt and keeps no
-    result; the signal handlers are Python's again, and the simulator flies on afterwards."""
+    """SIGINT raised by the ODE itself, in C, while the driver integrates and scans (no
+    timing, no race): CVODE stops at once (the ODE is called no more than a step's few times
+    after it, not for the rest of the phase's call), the run raises KeyboardInterrupt and
+    keeps no result; the signal handlers are Python's again, and the simulator flies on
+    afterwards."""
     import ctypes
     import signal
 
@@ -143,7 +143,7 @@ def test_an_interrupt_inside_cvode_stops_the_run_instead_of_a_failed_result(ac, 
     lib = _signalling_ode_library(sim, tmp_path)
     real = sim._direct
     before = signal.getsignal(signal.SIGINT)
-    sim._direct = cvode.DirectCvode(sim._direct_library, str(lib), sim.options)
+    sim._direct = sim.direct_driver(str(lib), sim.libraries[1])
     try:
         with pytest.raises(KeyboardInterrupt):
             sim.run(load_scenario("mission"), sim.controller())
@@ -238,3 +238,80 @@ def test_a_grid_needs_a_point(pair):
     direct, _, _ = pair
     with pytest.raises(ValueError, match="at least one output point"):
         direct._direct.integrator(0)
+
+
+def test_a_phase_is_one_call_and_nothing_past_its_end_is_integrated(pair):
+    """The direct driver integrates a phase in one call, evaluates the outputs at its points
+    and stops in C where the phase's targets have held for its hold (or the run fails): on
+    the mission, one call per phase, and every output point it evaluated is one the result
+    keeps (CasADi's integrator integrates and scans 400-point chunks to their ends)."""
+    direct, _, c = pair
+    sc = load_scenario("mission")
+    calls = []
+    scan = direct._segment()
+
+    def counted(*args):
+        out = scan(*args)
+        calls.append(scan.counts()["outputs"])
+        return out
+
+    direct._segment = lambda: counted
+    try:
+        res = direct.run(sc, c)
+    finally:
+        del direct._segment
+    assert res.error == "" and res.notes == []
+    flown = np.unique(res.phase).size
+    assert flown == len(sc.phases) and len(calls) == flown
+    assert sum(calls) == res.t.size - 1
+    # each call ended where the result's phase changes (the phase's last point kept)
+    ends = np.cumsum(calls)
+    assert np.all(res.phase[ends[:-1]] != res.phase[ends[:-1] + 1])
+
+
+def test_a_failure_inside_a_call_keeps_the_points_before_it(pair):
+    """CVODE failing after k points of a call: the run keeps those points and the error names
+    the output step where it failed (a scan cut short, as the C driver returns it)."""
+    direct, _, c = pair
+    sc = load_scenario("decoupling-speed")
+    scan = direct._segment()
+
+    def failing(*args):
+        x, y, q, _ = scan(*args)
+        return x[:, :250], y[:, :250], q[:, :250], 'CVode returned "CV_CONV_FAILURE"'
+
+    direct._segment = lambda: failing
+    try:
+        res = direct.run(sc, c)
+    finally:
+        del direct._segment
+    whole = direct.run(sc, c)
+    assert res.t.size == 251 and np.array_equal(res.x, whole.x[:251])
+    assert res.error.startswith("integration failed between t = 25.0 s and 25.1 s (h = ")
+    assert res.error.endswith('CVode returned "CV_CONV_FAILURE"')
+
+
+def test_a_failure_check_stops_the_call_in_c(pair, ac):
+    """A tank run dry: the call stops at the first point where the fuel output is below
+    zero (evaluated, not kept), not at the end of the phase's 1200 points."""
+    from hera_sym.sim.scenarios import Phase, Scenario
+
+    direct, _, c = pair
+    sc = Scenario(name="dry", description="", path=None, duration_s=600.0, output_step_s=0.5,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=ac.zero_fuel_mass + 5.0,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=105.0),))
+    calls = []
+    scan = direct._segment()
+
+    def counted(*args):
+        out = scan(*args)
+        calls.append(scan.counts()["outputs"])
+        return out
+
+    direct._segment = lambda: counted
+    try:
+        res = direct.run(sc, c)
+    finally:
+        del direct._segment
+    assert "tank ran dry" in res.error
+    assert calls == [res.t.size]  # the kept points after t = 0 and the failing one

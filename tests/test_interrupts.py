@@ -107,8 +107,9 @@ def test_guard_turns_an_error_after_a_swallowed_interrupt_into_the_interrupt():
 
 
 def _patch_integrator(sim, sig):
-    """Make every integrator of ``sim`` signal on its third right-hand side; undo it with
-    :func:`_unpatch_integrator`."""
+    """Make every integrator of ``sim`` signal on its third right-hand side (its runs on
+    CasADi's integrator, the direct driver set aside: an interrupt inside that one is
+    tests/test_cvode_driver.py's); undo it with :func:`_unpatch_integrator`."""
     from hera_sym.sim.simulator import SIM_PARAMS, _Buffered
 
     nx = sim.cl.x_sym.shape[0]
@@ -119,10 +120,12 @@ def _patch_integrator(sim, sig):
         sim._keep = F
         return _Buffered(F, ("x0", "p"), ("xf",))
     sim._integrator = integrator  # shadows the method
+    sim._set_aside, sim._direct = sim._direct, None
 
 
 def _unpatch_integrator(sim):
     del sim._integrator
+    sim._direct = sim.__dict__.pop("_set_aside")
 
 
 @pytest.fixture(scope="module")

@@ -37,6 +37,7 @@ SUNDIALS_DISTRIBUTION = "scikit-sundae"
 _D = ctypes.POINTER(ctypes.c_double)
 INTERRUPTED = -1000  # the driver's flag of a run stopped by SIGINT or SIGTERM
 NO_MEMORY = -1001  # ... of a phase whose trajectory found no memory
+POINT_FAILED = -1002  # ... of a scan whose outputs function failed
 
 
 def sundials_libraries():
@@ -78,8 +79,10 @@ class DirectCvode:
     """CVODE on the compiled ODE ``cl_dae`` and Jacobian ``jac_cl_dae`` of ``ode_library``,
     built by the compiled driver ``driver_library``; ``options`` as CasADi's (abstol, reltol,
     max_num_steps; one left out takes CasADi's default, :data:`CASADI_DEFAULTS`).
-    :meth:`integrator` gives the call of one output grid. One CVODE memory serves every
-    call: calls from several threads take turns (a lock)."""
+    :meth:`integrator` gives the call of one output grid; after :meth:`attach_outputs`,
+    :meth:`scan` gives one that also evaluates the outputs at its points and stops where the
+    run fails or the phase ends. One CVODE memory serves every call: calls from several
+    threads take turns (a lock)."""
 
     def __init__(self, driver_library, ode_library, options):
         lib = ctypes.CDLL(driver_library)
@@ -119,8 +122,45 @@ class DirectCvode:
         self._lib, self._handle = lib, handle
         self._finalizer = weakref.finalize(self, lib.hera_cvode_free, handle)
         self._counts = (ctypes.c_long * 3)()
-        self._grids = {}
+        self._grids, self._scan = {}, None
         self._lock = threading.Lock()  # one CVODE memory: one call at a time
+        self.sizes = None  # (nr, nc, npl, ny, nq) of the outputs, once attached
+
+    def attach_outputs(self, point_library, low, high, positions):
+        """Evaluate ``sim_point`` of ``point_library`` ((x, r, c, p) -> (y, q), dense) at the
+        scans' points; ``low``, ``high``: the data range of the queries q; ``positions``: of
+        h, V, V_c_eff, fuel_kerosene and fuel_h2 in y."""
+        lib = self._lib
+        pt = ctypes.CDLL(point_library)
+        point = ca.external("sim_point", point_library)
+        if point.n_in() != 4 or point.n_out() != 2 or point.size1_in(0) != self.nx or not all(
+                point.sparsity_in(i).is_dense() for i in range(4)) or not all(
+                point.sparsity_out(i).is_dense() for i in range(2)):
+            raise ValueError(f"{point_library}: sim_point is not (x, r, c, p) -> (y, q), dense")
+        sizes = tuple(point.size1_in(i) for i in (1, 2, 3)) + \
+            tuple(point.size1_out(i) for i in (0, 1))
+        low, high = (np.ascontiguousarray(a, float) for a in (low, high))
+        if low.shape != (sizes[4],) or high.shape != (sizes[4],):
+            raise ValueError(f"the queries' range has {low.size}, {high.size} values, not "
+                             f"{sizes[4]}")
+        iy = (ctypes.c_int * 5)(*(int(k) for k in positions))
+        lib.hera_cvode_set_point.restype = ctypes.c_int
+        lib.hera_cvode_set_point.argtypes = [ctypes.c_void_p, ctypes.c_void_p] + \
+            [ctypes.c_int] * 9 + [_D, _D, ctypes.POINTER(ctypes.c_int)]
+        lib.hera_cvode_scan.restype = ctypes.c_int
+        lib.hera_cvode_scan.argtypes = [ctypes.c_void_p, _D, _D, ctypes.c_int, _D, _D, _D,
+                                        ctypes.c_int, _D, _D, _D, _D, _D, _D, _D,
+                                        ctypes.POINTER(ctypes.c_int),
+                                        ctypes.POINTER(ctypes.c_long), ctypes.c_int]
+        flag = lib.hera_cvode_set_point(
+            self._handle, ctypes.cast(pt.sim_point, ctypes.c_void_p), point.sz_arg(),
+            point.sz_res(), point.sz_iw(), point.sz_w(), *sizes, low.ctypes.data_as(_D),
+            high.ctypes.data_as(_D), iy)
+        if flag:
+            raise MemoryError("the CVODE driver's outputs could not be set up")
+        self._libs += (pt,)
+        self.sizes = sizes
+        self._scan = None
 
     def integrator(self, n):
         """The call ``(x0=, p=) -> (xf [nx, n],)`` of ``n`` output points on tau in (0, 1]
@@ -130,6 +170,14 @@ class DirectCvode:
         if n not in self._grids:
             self._grids[n] = _GridCall(self, n)
         return self._grids[n]
+
+    def scan(self):
+        """The scan call (:class:`_Scan`); :meth:`attach_outputs` first."""
+        if self.sizes is None:
+            raise ValueError("the driver has no outputs: attach_outputs first")
+        if self._scan is None:
+            self._scan = _Scan(self)
+        return self._scan
 
     def flag_name(self, flag):
         return _flag_name(self._lib, flag)
@@ -164,10 +212,79 @@ class _GridCall:
         return {"steps": c[0], "rhs": c[1], "jac": c[2]}
 
 
+class _Scan:
+    """The states, outputs and queries of a :class:`DirectCvode` at the points of an output
+    grid, up to where the run fails or the phase ends (``hera_cvode_scan``); its buffers grow
+    to the longest grid asked for."""
+
+    def __init__(self, drv):
+        self._drv, self._cap, self._grid = drv, 0, np.zeros(0)
+        self._x0, self._p = np.zeros(drv.nx), np.zeros(drv.np)
+        nr, nc, npl, ny, nq = drv.sizes
+        self._c, self._pl, self._end = np.zeros(nc), np.zeros(npl), np.zeros(6)
+        self._reached = np.zeros(1)
+        self._done = ctypes.c_int(0)
+
+    def _sized(self, n):
+        if n > self._cap:
+            nr, _, _, ny, nq = self._drv.sizes
+            self._cap = n
+            self._tt, self._r = np.zeros(n), np.zeros((n, nr))
+            self._x, self._y, self._q = (np.zeros((n, m)) for m in (self._drv.nx, ny, nq))
+        if self._grid.size != n:  # the simulator's CasADi integrators' grid
+            self._grid = np.linspace(0.0, 1.0, n + 1)[1:].copy()
+
+    def __call__(self, x0, p, tt, r, c, pl, end, reached):
+        """Integrate from ``x0`` with the ODE's parameters ``p`` (its time normalized to the
+        grid's span) to the points of times ``tt`` [s], evaluating the outputs with the
+        setpoints ``r`` (a column, or one column per point), controller ``c`` and plant
+        parameters ``pl``; ``end``: the phase's end test, ``reached``: when its targets were
+        met [s] (NaN: not yet) (``scan_stop`` in the C file). Returns ``(x [nx, k], y [ny, k],
+        q [nq, k], failure)`` of the k points done (all unless it stopped), ``failure``
+        CVODE's reason when it failed after them (``CVode returned "CV_..."``), else empty."""
+        d = self._drv
+        n = len(tt)
+        if n < 1:
+            raise ValueError("a scan needs at least one output point")
+        r = np.asarray(r, float)
+        cols = 1 if r.ndim == 1 or r.shape[1] == 1 else r.shape[1]
+        with d._lock:
+            self._sized(n)
+            self._x0[:] = np.ravel(x0)
+            self._p[:] = np.ravel(p)
+            self._tt[:n] = tt
+            if cols == 1:
+                self._r[0] = np.ravel(r)
+            else:
+                self._r[:cols] = r.T
+            self._c[:], self._pl[:], self._end[:] = np.ravel(c), np.ravel(pl), end
+            self._reached[0] = reached
+            flag = d._lib.hera_cvode_scan(
+                d._handle, self._x0.ctypes.data_as(_D), self._p.ctypes.data_as(_D), n,
+                self._grid.ctypes.data_as(_D), self._tt.ctypes.data_as(_D),
+                self._r.ctypes.data_as(_D), cols, self._c.ctypes.data_as(_D),
+                self._pl.ctypes.data_as(_D), self._end.ctypes.data_as(_D),
+                self._reached.ctypes.data_as(_D), self._x.ctypes.data_as(_D),
+                self._y.ctypes.data_as(_D), self._q.ctypes.data_as(_D),
+                ctypes.byref(self._done), d._counts, _watch())
+            k = self._done.value
+            out = (self._x[:k].T.copy(), self._y[:k].T.copy(), self._q[:k].T.copy())
+        if flag == INTERRUPTED:
+            _raise_for(d._lib, flag, "CVode")
+        return (*out, f'CVode returned "{_flag_name(d._lib, flag)}"' if flag else "")
+
+    def counts(self):
+        """Steps, right-hand sides, Jacobians and output points of the last call."""
+        c = self._drv._counts
+        return {"steps": c[0], "rhs": c[1], "jac": c[2], "outputs": self._done.value}
+
+
 def _flag_name(lib, flag):
     """CVODE's name of ``flag`` (the driver's own two by their meaning)."""
     if flag == NO_MEMORY:
         return "out of memory for the trajectory"
+    if flag == POINT_FAILED:
+        return "the outputs function failed"
     buf = ctypes.create_string_buffer(64)
     lib.hera_cvode_flag_name(flag, buf, 64)
     return buf.value.decode() or f"flag {flag}"

@@ -6,12 +6,15 @@
  * One driver per simulator: BDF with Newton iterations on a dense LU of I - gamma J, J from
  * the generated Jacobian (CasADi's CCS pattern scattered into the dense matrix), scalar
  * tolerances. hera_cvode_run integrates the ODE in normalized time from tau = 0 to the last
- * point of a grid, stopping exactly there, and writes the state at every grid point.
+ * point of a grid, stopping exactly there, and writes the state at every grid point;
+ * hera_cvode_scan also evaluates the compiled outputs there and stops the integration at the
+ * first point where the run fails or the phase ends.
  *
  * The SUNDIALS declarations below are the stable C API of SUNDIALS 7 (sunrealtype double,
  * sunindextype int, as the bundled build of scikit-sundae is configured); the library is
  * linked against that build by its file names.
  */
+#include <math.h>
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
@@ -60,6 +63,7 @@ void CVodeFree(void **mem);
 #define CV_ONE_STEP 2
 #define HERA_INTERRUPTED (-1000) /* a run stopped by SIGINT or SIGTERM */
 #define HERA_NO_MEMORY (-1001)   /* no memory left for a phase's trajectory */
+#define HERA_POINT_FAILED (-1002) /* the outputs function returned an error */
 #define CV_RHSFUNC_FAIL (-8)
 #define CV_TOO_MUCH_WORK (-1)
 
@@ -139,6 +143,14 @@ typedef struct {
   N_Vector y;
   SUNMatrix a;
   SUNLinearSolver ls;
+  /* the outputs at the grid points (hera_cvode_set_point): sim_point (x, r, c, p) -> (y, q) */
+  casadi_fn point;
+  int nr, nc, npl, ny, nq;
+  const double **parg;
+  double **pres;
+  casadi_int *piw;
+  double *pw, *lo, *hi; /* lo, hi: the queries' data range */
+  int iy[5];            /* y's h, V, V_c_eff, fuel_kerosene, fuel_h2 */
 } hera_cvode;
 
 /* the inputs both functions share: t, x, z (none), p, u (none) */
@@ -187,6 +199,7 @@ void hera_cvode_free(hera_cvode *d) {
   if (d->y) N_VDestroy(d->y);
   if (d->ctx) SUNContext_Free(&d->ctx);
   free(d->arg), free(d->res), free(d->iw), free(d->w), free(d->nz), free(d->p);
+  free(d->parg), free(d->pres), free(d->piw), free(d->pw), free(d->lo), free(d->hi);
   free(d);
 }
 
@@ -242,6 +255,94 @@ int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
     flag = CVode(d->mem, grid[i], d->y, &t, CV_NORMAL);
     if (flag >= 0)
       memcpy(xout + (size_t)i * d->nx, N_VGetArrayPointer(d->y), d->nx * sizeof(double));
+  }
+  return run_end(d->mem, counts, watch, flag);
+}
+
+/* The outputs function of the scans: ``point`` (x [nx], r [nr], c [nc], p [npl]) -> (y [ny],
+ * q [nq]), dense, with its work sizes; lo, hi: the data range of the nq queries; iy: the
+ * positions in y of h, V, V_c_eff, fuel_kerosene and fuel_h2. 0 on success, HERA_NO_MEMORY. */
+int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res, int sz_iw,
+                         int sz_w, int nr, int nc, int npl, int ny, int nq, const double *lo,
+                         const double *hi, const int *iy) {
+  free(d->parg), free(d->pres), free(d->piw), free(d->pw), free(d->lo), free(d->hi);
+  d->point = point, d->nr = nr, d->nc = nc, d->npl = npl, d->ny = ny, d->nq = nq;
+  d->parg = calloc(sz_arg < 4 ? 4 : sz_arg, sizeof(double *));
+  d->pres = calloc(sz_res < 2 ? 2 : sz_res, sizeof(double *));
+  d->piw = calloc(sz_iw + 1, sizeof(casadi_int));
+  d->pw = calloc(sz_w + 1, sizeof(double));
+  d->lo = calloc(nq + 1, sizeof(double));
+  d->hi = calloc(nq + 1, sizeof(double));
+  if (!d->parg || !d->pres || !d->piw || !d->pw || !d->lo || !d->hi) {
+    d->point = 0;
+    return HERA_NO_MEMORY;
+  }
+  memcpy(d->lo, lo, nq * sizeof(double));
+  memcpy(d->hi, hi, nq * sizeof(double));
+  memcpy(d->iy, iy, 5 * sizeof(int));
+  return 0;
+}
+
+/* Where a scan stops: after the first point at which a state is not finite, a tank is
+ * empty (its fuel output below zero), a query is outside the data, or the phase's end test
+ * holds. end: {targets test (1) or none (0), h target [m], its tolerance [m], the speed
+ * tolerance [m/s], hold [s], the phase's time limit [s] (inf: none)}; *reached: when the
+ * targets were first met [s] (NaN: not yet), carried from call to call. The same tests, in
+ * the same arithmetic, as the simulator's scan of the points (hera_sym.sim.simulator), which
+ * decides what the points mean: this one only stops the integration there. */
+static int scan_stop(const hera_cvode *d, const double *x, const double *y, const double *q,
+                     double t, const double *end, double *reached) {
+  int k;
+  for (k = 0; k < d->nx; ++k)
+    if (!isfinite(x[k])) return 1;
+  if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return 1;
+  for (k = 0; k < d->nq; ++k)
+    if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
+  if (end[0] == 0.0) return 0;
+  if (isnan(*reached) && fabs(y[d->iy[0]] - end[1]) <= end[2] &&
+      fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3])
+    *reached = t;
+  if (!isnan(*reached) && t >= *reached + end[4] - 1e-9) return 1;
+  return t >= end[5] - 1e-9;
+}
+
+/* As hera_cvode_run, and at every grid point the outputs (hera_cvode_set_point) at the state
+ * with the setpoints r (nr a point: the same for every point when r_cols is 1, else one
+ * column per point), the controller c and the plant parameters pl into yout and qout (ny and
+ * nq a point), stopping after the point where scan_stop says so; tt: the points' times [s].
+ * *done: the points written (states, outputs, queries), those before a failure included. */
+int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
+                    const double *grid, const double *tt, const double *r, int r_cols,
+                    const double *c, const double *pl, const double *end, double *reached,
+                    double *xout, double *yout, double *qout, int *done, long *counts,
+                    int watch) {
+  int i, flag, stop = 0;
+  double t, *x;
+  *done = 0;
+  if (!d->point) return HERA_POINT_FAILED;
+  d->watch = watch;
+  if (watch) hera_watch();
+  memcpy(d->p, p, d->np * sizeof(double));
+  memcpy(N_VGetArrayPointer(d->y), x0, d->nx * sizeof(double));
+  flag = CVodeReInit(d->mem, 0.0, d->y);
+  if (!flag) flag = CVodeSetStopTime(d->mem, grid[n - 1]);
+  for (i = 0; i < n && flag >= 0 && !stop; ++i) {
+    flag = CVode(d->mem, grid[i], d->y, &t, CV_NORMAL);
+    if (flag < 0) break;
+    x = xout + (size_t)i * d->nx;
+    memcpy(x, N_VGetArrayPointer(d->y), d->nx * sizeof(double));
+    d->parg[0] = x;
+    d->parg[1] = r + (r_cols > 1 ? (size_t)i * d->nr : 0);
+    d->parg[2] = c;
+    d->parg[3] = pl;
+    d->pres[0] = yout + (size_t)i * d->ny;
+    d->pres[1] = qout + (size_t)i * d->nq;
+    if (d->point(d->parg, d->pres, d->piw, d->pw, 0)) {
+      flag = HERA_POINT_FAILED;
+      break;
+    }
+    *done = i + 1;
+    stop = scan_stop(d, x, d->pres[0], d->pres[1], tt[i], end, reached);
   }
   return run_end(d->mem, counts, watch, flag);
 }

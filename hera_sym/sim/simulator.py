@@ -4,10 +4,14 @@
 grid (the chunk length is a parameter): one for a full chunk and, built once each, one per
 point count of a run's last, shorter chunk (nothing past a run's end is integrated); every run
 and phase reuses them: scenario, setpoints, controller parameters and the initial trim enter as
-parameters and initial state. A run integrates chunk by chunk; after each chunk it checks the
-phase's end condition, non-finite states, tables left and empty tanks. A failure stops the run
-with a one-line reason naming the time, the state and the cause, and keeps the results up to
-then.
+parameters and initial state. With the direct driver (SUNDIALS' CVODE on the compiled closed
+loop, :mod:`hera_sym.sim.cvode`) a run integrates a phase in one call (at most
+:data:`SEGMENT_OUTPUTS` points) that evaluates the outputs at every point in C and stops right
+after the point where the phase ends or the run fails; on CasADi's integrator it integrates
+400-point chunks and evaluates their outputs in one mapped call. Either way the points are then
+scanned for the phase's end condition, non-finite states, tables left and empty tanks. A
+failure stops the run with a one-line reason naming the time, the state and the cause, and
+keeps the results up to then.
 
 Outputs: :class:`SimulationResult` with the time histories of the states and of the named
 outputs of the closed loop (``hera_sym.control.closed_loop.CL_OUTPUTS``; every one by default,
@@ -50,7 +54,10 @@ from hera_sym.model.plant import PARAMS, STATES
 from hera_sym.sim import cvode
 from hera_sym.sim.scenarios import check_output_points
 
-CHUNK_OUTPUTS = 400  # output points per integrator call
+CHUNK_OUTPUTS = 400  # output points per call of CasADi's integrator (then scanned in Python)
+# ... and at most per call of the direct driver, which scans in C and stops where the phase
+# ends: a phase is one call (each call starts CVODE again at order 1 with a small step)
+SEGMENT_OUTPUTS = 4000
 # disable_internal_warnings: CVODES prints nothing; a failure is reported in one line
 DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
                    "disable_internal_warnings": True}
@@ -59,6 +66,8 @@ START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes i
 START_NOTE = "the start is not quiet"  # how that note begins
 # the outputs a run's own checks read (the failure scan, phase ends, the start note)
 SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff")
+# the outputs the direct driver's scan reads in C, in its order (cvode.DirectCvode.attach_outputs)
+END_OUTPUTS = ("h", "V", "V_c_eff", "fuel_kerosene", "fuel_h2")
 # the outputs the start note reads, at t = 0 only
 START_OUTPUTS = ("V", "sigma_vmin", "sigma_vmax", "V_min", "V_max", "accel_c", "accel_c_raw")
 _PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
@@ -212,6 +221,7 @@ class Simulator:
             self.output_names = tuple(dict.fromkeys((*outputs, *SCAN_OUTPUTS)))
         self.options = dict(DEFAULT_OPTIONS if options is None else options)
         self.m = int(chunk_outputs)
+        self.segment = SEGMENT_OUTPUTS  # output points per call of the direct driver
         x, r, c, p = cl.x_sym, cl.r_sym, cl.c_sym, cl.p_sym
         span = ca.SX.sym("span")  # chunk length [s]: the ODE runs on tau in [0, 1]
         pp = SIM_PARAMS.vertcat({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
@@ -236,7 +246,7 @@ class Simulator:
             if len(libs) > 2:
                 self._direct_library = libs[2]  # the CVODE driver
                 try:
-                    self._direct = cvode.DirectCvode(libs[2], libs[0], self.options)
+                    self._direct = self.direct_driver(libs[0], libs[1])
                 except (OSError, ValueError, MemoryError) as err:
                     warnings.warn(f"the CVODE driver {libs[2]} did not load ({err}); CasADi's "
                                   "integrator is used", stacklevel=2)
@@ -262,6 +272,16 @@ class Simulator:
             ("x", "r", "c", "p"), ("y0",))
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
+
+    def direct_driver(self, ode_library, point_library):
+        """The direct driver (:class:`hera_sym.sim.cvode.DirectCvode`) of the compiled ODE
+        ``ode_library`` with the outputs of ``point_library`` at its points (what
+        :meth:`run` integrates and scans with)."""
+        drv = cvode.DirectCvode(self._direct_library, ode_library, self.options)
+        ac = self.cl.aircraft
+        drv.attach_outputs(point_library, ac.query_low, ac.query_high,
+                           [self.output_names.index(n) for n in END_OUTPUTS])
+        return drv
 
     def generated_functions(self):
         """The CasADi functions the compiled library holds (:func:`compiled_functions`:
@@ -351,25 +371,41 @@ class Simulator:
             if k not in settings:
                 settings[k] = (self._setpoint(phase), self._rates(phase))
             r, rates = settings[k]
-            n = min(self.m, n_total - done)  # the last chunk ends at the run's end
+            # the last chunk ends at the run's end
+            n = min(self.m if self._direct is None else self.segment, n_total - done)
             if phase.until == "time" and k < len(scenario.phases) - 1:  # ... a phase at its end
                 left = math.ceil((phase_start + phase.duration_s - t) / dt - 1e-9)
                 n = min(n, max(left, 1))
             span = n * dt
-            try:
-                (xf,) = self._integrator(n)(x0=x, p=sim_params(r, c, p, rates, span))
-            except RuntimeError as err:
-                raise_pending()  # an interrupt inside CVODES comes back as an RHS failure
-                error = (f"integration failed between t = {t:.1f} s and {t + span:.1f} s "
-                         f"(h = {self._h(x):.1f} m, V = {self._v(x):.2f} m/s): "
-                         f"{casadi_reason(err)}")
-                break
             tt = dt * np.arange(done + 1, done + n + 1)
             if np.any(rates):  # the setpoints in force at each output time
                 r = np.repeat(r[:, None], n, axis=1)
                 for name, rate in RAMPED.items():
                     r[SETPOINTS.index(name)] += RAMPS.unpack(rates)[rate] * (tt - t)
-            y, q = self._eval_outputs(xf, r, c, p)
+            pp = sim_params(settings[k][0], c, p, rates, span)
+            failed = ""
+            if self._direct is not None:  # integrated and scanned in C, up to a stop
+                xf, y, q, failed = self._segment()(
+                    x, pp, tt, r, c, p, self._end_test(scenario, k, phase, phase_start),
+                    math.nan if reached_at is None else reached_at)
+                n = xf.shape[1]
+                tt = tt[:n]
+                r = r[:, :n] if r.ndim == 2 else r
+            else:
+                try:
+                    (xf,) = self._integrator(n)(x0=x, p=pp)
+                except RuntimeError as err:
+                    failed, n = casadi_reason(err), 0
+                else:
+                    y, q = self._eval_outputs(xf, r, c, p)
+            if failed:
+                raise_pending()  # an interrupt inside CVODE comes back as an RHS failure
+                t_a, x_a = (float(tt[n - 1]), xf[:, n - 1]) if n else (t, x)
+                t_b = t + span if self._direct is None else t_a + dt
+                error = (f"integration failed between t = {t_a:.1f} s and {t_b:.1f} s "
+                         f"(h = {self._h(x_a):.1f} m, V = {self._v(x_a):.2f} m/s): {failed}")
+                if not n:
+                    break
             n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
                                                          phase_start, reached_at)
             reached_at = next_phase.get("reached_at", reached_at)
@@ -378,8 +414,8 @@ class Simulator:
             ys.append(y[:, :n_keep].T)
             rs.append(r.T[:n_keep] if r.ndim == 2 else np.repeat(r[None, :], n_keep, axis=0))
             ph.append(np.full(n_keep, k))
-            if stop_reason:
-                error = stop_reason
+            if stop_reason or error:
+                error = stop_reason or error
                 break
             done += n_keep
             t = float(tt[n_keep - 1])
@@ -431,6 +467,23 @@ class Simulator:
         return SETPOINTS.pack({"h_c": phase.altitude_m,
                                "V_c": phase.speed_mps if phase.speed_mps is not None else 0.0,
                                "track_vy": 1.0 if phase.track_vy else 0.0, **split})
+
+    def _segment(self):
+        """The direct driver's scan (:meth:`hera_sym.sim.cvode.DirectCvode.scan`):
+        integration, outputs and the stop test in C, at most :attr:`segment` output points a
+        call; its ``counts()`` are the last call's steps, right-hand sides, Jacobians and
+        output points."""
+        return self._direct.scan()
+
+    @staticmethod
+    def _end_test(scenario, k, phase, phase_start):
+        """The phase's end test for the scan in C (``scan_stop`` in ``cvode_driver.c``):
+        none for the last phase and for a timed one (its chunks end at its end), else its
+        targets, tolerances, hold and time limit."""
+        if k == len(scenario.phases) - 1 or phase.until == "time":
+            return (0.0, 0.0, 0.0, 0.0, 0.0, math.inf)
+        return (1.0, phase.altitude_m, phase.altitude_tolerance_m, phase.speed_tolerance_mps,
+                phase.hold_s, phase_start + phase.duration_s)
 
     def _eval_outputs(self, xf, r, c, p):
         """Outputs [ny, n] and table queries [nq, n] at the n <= m columns of ``xf``."""
