@@ -1,7 +1,8 @@
 """Write ``docs/_static/mission_envelope.png``, the README's one figure: the paper's reference
 mission (Table 2) flown by the TECS, drawn on the level-flight envelope (Fig. 16) at the
-mission's start mass. Byte-reproducible (no date or version in the file); a test regenerates
-it and compares the bytes.
+mission's start mass. Byte-reproducible on one machine (no date or version in the file); a
+test regenerates it and compares the bytes, or, on a CPU whose arithmetic differs in the last
+bits, the pixels (a level or two in a few of them).
 
     .venv/bin/python docs/readme_figure.py
 """

@@ -202,8 +202,9 @@ def test_an_interrupt_inside_the_phase_driver_stops_it_at_once(problem, tmp_path
 
 
 def test_the_quoted_floor_and_gradient_check_are_this_codes(problem):
-    """The tuning guide's counts of the first training phase and the figures of
-    ``hera-sym tune --check-gradient`` on the shipped set (differences at 1e-12)."""
+    """The tuning guide's counts of the first training phase ("about": to 5 %, as a step
+    or two moves from one machine's arithmetic to another's) and the bounds of ``hera-sym
+    tune --check-gradient`` on the shipped set (differences at 1e-12)."""
     from readme import assert_quoted
 
     from hera_sym.optimize.tecs_tuner import gradient_check
@@ -211,13 +212,15 @@ def test_the_quoted_floor_and_gradient_check_are_this_codes(problem):
     problem.gradient(problem.theta0)
     c = problem.cost.scenarios[0].phases[0].drv.counts()
     f, b = c["forward"], c["backward"]
-    assert_quoted(f"the cost is {f['steps']} steps ({f['rhs']} right-hand sides, {f['jac']} "
-                  f"Jacobians), the adjoint {b['steps']} steps ({b['rhs']} reverse "
-                  f"evaluations, {b['jac']} Jacobians)")
-    rows = gradient_check(problem, problem.theta0)
-    assert all(r["relative_error"] < 1e-4 for r in rows)
-    assert_quoted("the shipped set's start checks to " + ", ".join(
-        f"{r['relative_error']:.1e} ({r['name']})".replace("e-0", "e-") for r in rows))
+    for got, about in ((f["steps"], 290), (f["rhs"], 340), (b["steps"], 330), (b["rhs"], 410)):
+        assert abs(got - about) <= 0.05 * about, (got, about)
+    assert (f["jac"], b["jac"]) == (5, 6)
+    assert_quoted("the cost is about 290 steps (about 340 right-hand sides, 5 Jacobians), the "
+                  "adjoint about 330 steps (about 410 reverse evaluations, 6 Jacobians)")
+    rows = {r["name"]: r["relative_error"] for r in gradient_check(problem, problem.theta0)}
+    assert rows["K"] < 1e-4 and rows["K_TP"] < 1e-5 and rows["K_TI"] < 1e-5, rows
+    assert_quoted("the shipped set's start checks to below 1e-4 for K (the differences' own "
+                  "truncation error) and below 1e-5 for K_TP and K_TI")
 
 
 def test_two_threads_on_one_phase_go_back_along_their_own_runs(problem):

@@ -126,8 +126,10 @@ def test_mission_profile(run):
 
 
 def test_default_tolerances_match_a_tight_solve(ac, run):
-    """Accuracy over the mission: altitude within 0.1 m, speed within 0.01 m/s of a solve
-    with tolerances a thousand times tighter."""
+    """Accuracy over the mission: altitude within 0.01 m, speed within 0.001 m/s of a solve
+    with tolerances a thousand times tighter (the bounds the controller reference quotes;
+    measured 0.003-0.006 m and 0.0002 m/s, which move at the last bits of the machine's
+    arithmetic)."""
     ref = run("mission")
     tight = simulator(ac, options={"abstol": 1e-9, "reltol": 1e-10,
                                       "max_num_steps": 1000000})
@@ -137,8 +139,8 @@ def test_default_tolerances_match_a_tight_solve(ac, run):
     assert np.array_equal(res.phase[:n], ref.phase[:n])
     dh = np.max(np.abs(res.y["h"][:n] - ref.y["h"][:n]))
     dv = np.max(np.abs(res.y["V"][:n] - ref.y["V"][:n]))
-    assert dh < 0.1 and dv < 0.01
-    assert_quoted(f"stay within {dh:.3f} m of altitude and {dv:.4f} m/s of speed")
+    assert dh < 0.01 and dv < 0.001
+    assert_quoted("stay within 0.01 m of altitude and 0.001 m/s of speed")
 
 
 def test_a_tank_run_dry_stops_the_run_with_its_time(ac, sim):

@@ -127,7 +127,9 @@ def test_training_set_errors_name_file_and_key(tmp_path, edit, words):
 
 def test_gradient_matches_central_differences(ac, tmp_path):
     """Adjoint and forward sensitivities (through the bumpless start and both phases, with the
-    stall barrier active) agree with central differences to better than 1e-4 per parameter."""
+    stall barrier active) agree with central differences to better than 2e-6 per parameter
+    (the tuning guide's bound; the figures themselves, 4e-7 to 1e-6, move with the last bits
+    of the machine's arithmetic)."""
     ts = load_training_set(_write(tmp_path, NEAR_STALL, target=1.25))
     names = ("K", "K_TP", "K_TI", "V_min_offset")
     pb = TuningProblem(ac, ts, names, integrator_options={"abstol": 1e-12, "reltol": 1e-12})
@@ -140,14 +142,11 @@ def test_gradient_matches_central_differences(ac, tmp_path):
     # arithmetic to rounding, in another order
     assert j_adj == pytest.approx(ev.total, rel=1e-12) and j_fwd == pytest.approx(ev.total,
                                                                                    rel=1e-9)
-    worst = np.zeros(len(names))
     for g in (g_adj, g_fwd):
         rel = np.abs(g - fd) / np.abs(fd)
-        assert np.all(rel < 1e-4), dict(zip(names, rel, strict=True))
-        worst = np.maximum(worst, rel)
-    assert_quoted("adjoint and forward sensitivities agree with the differences to "
-                  + ", ".join(f"{e:.1e} ({n})".replace("e-0", "e-") for e, n in
-                            zip(worst, names, strict=True)))
+        assert np.all(rel < 2e-6), dict(zip(names, rel, strict=True))
+    assert_quoted("adjoint and forward sensitivities agree with the differences to better "
+                  "than 2e-6 for each parameter")
 
 
 def test_the_compiled_phase_gives_the_vms_cost_and_gradient(ac, tmp_path, monkeypatch):

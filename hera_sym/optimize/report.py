@@ -99,7 +99,9 @@ def validation_block(default, tuned, reference):
 
 def decoupling_sentence(sim, c0, c1):
     """The decoupling and cost figures of the tuned controller ``c1`` against ``c0`` on the
-    shipped Sect. 4.1-4.2 scenarios (a sentence of figures, each tuned (default))."""
+    shipped Sect. 4.1-4.2 scenarios (a sentence of figures, each tuned (default)); the final
+    altitude offset to the millimetre (the integration's own accuracy there is a tenth of
+    one, and its last digit moved with the integrator's restarts)."""
     def run(name, c):
         return sim.run(load_scenario(name), c)
 
@@ -114,7 +116,7 @@ def decoupling_sentence(sim, c0, c1):
     rmin = [float(np.min(r.y["speed_ratio_stall"])) for r in cl_]
     th = [float(np.max(r.y["theta"])) * DEG_PER_RAD for r in cl_]
     return (f"the speed step (+2 m/s) moves the altitude by at most {dh[0]:.3f} m (default "
-            f"{dh[1]:.3f} m) and by {dh_end[0]:.4f} m at the end ({dh_end[1]:.4f} m); the "
+            f"{dh[1]:.3f} m) and by {dh_end[0]:.3f} m at the end ({dh_end[1]:.3f} m); the "
             f"altitude step (+10 m) moves the speed by at most {dv[0]:.4f} m/s (default "
             f"{dv[1]:.4f} m/s) and by {dv_end[0]:.4f} m/s at the end ({dv_end[1]:.4f} m/s); "
             f"its error after 30 s is {e30[0]:.2f} m ({e30[1]:.2f} m); the stall-protection "
