@@ -100,7 +100,8 @@ def thread_map_peer(camp, n, repeat, per_run_s, pool_rate):
         return np.array(mapped(x0=x0, p=par)["xf"])[:, (sim.m - 1)::sim.m]
 
     in_turn = one.map(n)  # the same map on one thread: what the threads add
-    own = sim._integrator(sim.m)  # what a run integrates with (the direct CVODE driver)
+    # the direct CVODE driver on the same chunk (a run's calls also evaluate its outputs)
+    own = sim._integrator(sim.m)
 
     def own_serial():
         return np.column_stack([own(x0=x0[:, k], p=par[:, k])[0][:, -1] for k in range(n)])

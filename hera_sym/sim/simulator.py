@@ -361,7 +361,7 @@ class Simulator:
         first, _ = self._point(x=x, r=r, c=c, p=p)
         (y0,) = self._start(x=x, r=r, c=c, p=p)
         notes += self._start_notes(dict(zip(START_OUTPUTS, np.ravel(y0), strict=True)))
-        ys.append(first.T)
+        ys.append(first)  # outputs as rows [ny, n], one column a point
         rs.append(r[None, :])
         ph.append(np.array([0]))
         done = 0  # output points after t = 0 so far
@@ -411,7 +411,7 @@ class Simulator:
             reached_at = next_phase.get("reached_at", reached_at)
             ts.append(tt[:n_keep])
             xs.append(xf[:, :n_keep].T)
-            ys.append(y[:, :n_keep].T)
+            ys.append(y[:, :n_keep])
             rs.append(r.T[:n_keep] if r.ndim == 2 else np.repeat(r[None, :], n_keep, axis=0))
             ph.append(np.full(n_keep, k))
             if stop_reason or error:
@@ -427,11 +427,11 @@ class Simulator:
             notes.append(f"phase {k + 1} of {len(scenario.phases)} was in force at the end "
                          f"({scenario.duration_s:g} s): later phases never started")
         tcat = np.concatenate(ts)
-        keep = tcat <= scenario.duration_s + 1e-9
-        yarr = np.concatenate(ys)[keep]
+        keep = slice(int(np.searchsorted(tcat, scenario.duration_s + 1e-9, side="right")))
+        yarr = np.concatenate(ys, axis=1)[:, keep]  # each output one contiguous row
         res = SimulationResult(
             scenario=scenario.name, t=tcat[keep], x=np.concatenate(xs)[keep],
-            y={n: yarr[:, i] for i, n in enumerate(self.output_names)},
+            y={n: yarr[i] for i, n in enumerate(self.output_names)},
             setpoints=np.concatenate(rs)[keep], phase=np.concatenate(ph)[keep], error=error,
             notes=notes, wall_time_s=time.perf_counter() - t_wall,
             nonsmooth_ops=self.nonsmooth_ops)
