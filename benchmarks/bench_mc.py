@@ -87,7 +87,7 @@ def thread_map_peer(camp, n, repeat, per_run_s, pool_rate):
     against one call per run, on the first chunk of ``n`` runs; then the campaign a map
     executor could fly at best: its runs' integrations mapped, their trims, scans and
     observables in this process (``per_run_s``: a whole run in process), against the pool's
-    measured ``pool_rate`` [runs/s]."""
+    measured ``pool_rate`` [runs/s] (the full campaign's when it ran)."""
     sim, x0, par = _chunks(camp, n)
     one = sim.integrator  # CasADi's (the map is CasADi's)
     mapped = one.map(n, "thread", 2)
@@ -181,8 +181,10 @@ def main():
             if per_run[key]:
                 report(f"  time per run inside a worker ({key})",
                        statistics.median(per_run[key]), unit="ms")
-        thread_map_peer(camp, n, repeat, statistics.median(per_run["in-process"]),
-                        n / statistics.median(times["pool"]))
+        # the pool's rate the thread map is held against: the full campaign's (its workers'
+        # start-up spread over 2900 runs, as a map executor would have none), else the
+        # small campaign's
+        pool_rate = n / statistics.median(times["pool"])
         if full:
             workers = mc.default_workers()
             dt, res = _run(camp, tmp / "full", workers=workers)
@@ -196,6 +198,8 @@ def main():
                       f"min {d['min']:.4f} max {d['max']:.4f}")
             print(f"  failed {s['failed']}, unsettled {s['unsettled']}, below V_S "
                   f"{s['below_stall']}")
+            pool_rate = s["runs"] / dt
+        thread_map_peer(camp, n, repeat, statistics.median(per_run["in-process"]), pool_rate)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -277,8 +277,8 @@ def test_a_failure_inside_a_call_keeps_the_points_before_it(pair):
     scan = direct._segment()
 
     def failing(*args):
-        x, y, q, _ = scan(*args)
-        return x[:, :250], y[:, :250], q[:, :250], 'CVode returned "CV_CONV_FAILURE"'
+        x, y, q, reached, _ = scan(*args)
+        return x[:, :250], y[:, :250], q[:, :250], reached, 'CVode returned "CV_CONV_FAILURE"'
 
     direct._segment = lambda: failing
     try:

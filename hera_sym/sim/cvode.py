@@ -240,8 +240,9 @@ class _Scan:
         setpoints ``r`` (a column, or one column per point), controller ``c`` and plant
         parameters ``pl``; ``end``: the phase's end test, ``reached``: when its targets were
         met [s] (NaN: not yet) (``scan_stop`` in the C file). Returns ``(x [nx, k], y [ny, k],
-        q [nq, k], failure)`` of the k points done (all unless it stopped), ``failure``
-        CVODE's reason when it failed after them (``CVode returned "CV_..."``), else empty."""
+        q [nq, k], reached, failure)`` of the k points done (all unless it stopped): ``reached``
+        when the targets were met (NaN: not yet), ``failure`` CVODE's reason when it failed
+        after those points (``CVode returned "CV_..."``), else empty."""
         d = self._drv
         n = len(tt)
         if n < 1:
@@ -268,7 +269,8 @@ class _Scan:
                 self._y.ctypes.data_as(_D), self._q.ctypes.data_as(_D),
                 ctypes.byref(self._done), d._counts, _watch())
             k = self._done.value
-            out = (self._x[:k].T.copy(), self._y[:k].T.copy(), self._q[:k].T.copy())
+            out = (self._x[:k].T.copy(), self._y[:k].T.copy(), self._q[:k].T.copy(),
+                   float(self._reached[0]))
         if flag == INTERRUPTED:
             _raise_for(d._lib, flag, "CVode")
         return (*out, f'CVode returned "{_flag_name(d._lib, flag)}"' if flag else "")

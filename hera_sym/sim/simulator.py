@@ -383,14 +383,16 @@ class Simulator:
                 for name, rate in RAMPED.items():
                     r[SETPOINTS.index(name)] += RAMPS.unpack(rates)[rate] * (tt - t)
             pp = sim_params(settings[k][0], c, p, rates, span)
-            failed = ""
+            failed, first = "", 0
             if self._direct is not None:  # integrated and scanned in C, up to a stop
-                xf, y, q, failed = self._segment()(
+                xf, y, q, reached, failed = self._segment()(
                     x, pp, tt, r, c, p, self._end_test(scenario, k, phase, phase_start),
                     math.nan if reached_at is None else reached_at)
                 n = xf.shape[1]
                 tt = tt[:n]
                 r = r[:, :n] if r.ndim == 2 else r
+                # the C test passed every point but the last: only that one is read again
+                first, reached_at = max(n - 1, 0), None if math.isnan(reached) else reached
             else:
                 try:
                     (xf,) = self._integrator(n)(x0=x, p=pp)
@@ -407,7 +409,7 @@ class Simulator:
                 if not n:
                     break
             n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
-                                                         phase_start, reached_at)
+                                                         phase_start, reached_at, first)
             reached_at = next_phase.get("reached_at", reached_at)
             ts.append(tt[:n_keep])
             xs.append(xf[:, :n_keep].T)
@@ -507,8 +509,16 @@ class Simulator:
         xs = CL_STATES.view(x)
         return math.hypot(xs.u, xs.w)
 
-    def _scan(self, scenario, k, phase, tt, xf, y, q, p, phase_start, reached_at):
-        """How many outputs of the chunk to keep, a stop reason, and phase changes."""
+    def _scan(self, scenario, k, phase, tt, xf, y, q, p, phase_start, reached_at, first=0):
+        """How many outputs of the chunk to keep, a stop reason, and phase changes; the points
+        before ``first`` are known to pass (the direct driver tested them in C: its call
+        stops at the first point that fails or ends the phase, and ``reached_at`` is then
+        its own)."""
+        if first:
+            kept, reason, info = self._scan(scenario, k, phase, tt[first:], xf[:, first:],
+                                            y[:, first:], q[:, first:], p, phase_start,
+                                            reached_at)
+            return (max(first, 1) if reason else first + kept), reason, info
         names = self.output_names
         h, v = y[names.index("h")], y[names.index("V")]
         # failures: non-finite state, empty tank, table left
