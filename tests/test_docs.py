@@ -185,34 +185,34 @@ against 57–62 µs for CasADi's own Jacobian with its parameter block). The bui
 0.13 s with the compiled closed loop cached and 2.1–2.2 s the first time on a machine
 (fitting the controller's envelope and gain B-splines, merging common subexpressions and
 compiling the ODE with its Jacobian and the outputs as two libraries).""":
-    """extra). `bench_sim` on this 2-core machine, 2026-12-18, after the simulator began to
-integrate with SUNDIALS' CVODE called directly (medians of 5; the machine is shared). The
-peers compute a trajectory and no outputs, so they are compared with a simulator that
-evaluates only the run's own checks (`simulator(ac, outputs=())`); the run with every output
-(what `hera-sym sim` writes) is the second column:
+    """extra). `bench_sim` on this 2-core machine (an AMD EPYC, shared), 2026-12-24, after the
+simulator began to integrate a phase in one call with the run's checks in C (`make bench`,
+medians of 5; the machine is shared). The peers compute a trajectory and no outputs, so they
+are compared with a simulator that evaluates only the run's own checks
+(`simulator(ac, outputs=())`); the run with every output (what `hera-sym sim` writes) is the
+second column:
 
 | | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
 |---|---|---|---|---|---|
-| mission, 3600 s (target ≤ 40 ms) | 20.1 ms | 41.8 ms | 122.1× slower | 30.5× | 18.9× |
-| climb-max-roc, 900 s | 5.9 ms | 10.3 ms | 108.9× | 21.3× | 11.9× |
-| climb-stall-protection, 1000 s | 6.8 ms | 11.4 ms | 106.9× | 24.8× | 13.0× |
-| descent, 1000 s | 7.7 ms | 12.3 ms | 96.6× | 25.5× | 17.4× |
-| decoupling-altitude, 120 s at 0.1 s outputs | 3.4 ms | 6.3 ms | 25.5× | 8.9× | 6.4× |
-| decoupling-speed, 120 s at 0.1 s outputs | 3.8 ms | 6.6 ms | 23.7× | 10.2× | 5.9× |
+| mission, 3600 s (target ≤ 40 ms) | 23.5 ms | 36.4 ms | 116.6× slower | 23.2× | 16.8× |
+| climb-max-roc, 900 s | 6.0 ms | 11.1 ms | 120.0× | 18.7× | 11.2× |
+| climb-stall-protection, 1000 s | 7.7 ms | 13.3 ms | 101.1× | 18.5× | 11.2× |
+| descent, 1000 s | 9.1 ms | 14.5 ms | 92.7× | 19.6× | 14.7× |
+| decoupling-altitude, 120 s at 0.1 s outputs | 3.6 ms | 6.7 ms | 26.8× | 7.5× | 5.5× |
+| decoupling-speed, 120 s at 0.1 s outputs | 3.6 ms | 7.3 ms | 26.4× | 8.6× | 5.6× |
 
-Two more runs of the same code within the hour: the mission's trajectory 21.5 ms and, in a
-neighbour's burst, 29.6 ms (121.6× and 87.5× JSBSim; scipy LSODA 29.5× and 19.1×), every
-output 34.6 and 35.0 ms. In each run
-CasADi's CVODES integrator on the same compiled functions (`driver="casadi"`, what flew before)
-took 26.2–28.0 ms for the mission's trajectory; in turn in one process, 27.0–28.0 ms against
-20.4–20.8 ms (four rounds, medians of 9). The session before, with CasADi's integrator: the
-mission's trajectory 29.5 ms, 83.1× JSBSim, 21.2× scipy BDF, 13.4× LSODA; at that session's
-start, before the grouped tables and the C kernels, 43.9 ms and 57.2×.
-Targets (issue 16): the mission's trajectory within 40 ms (20.1 ms: met), 100× JSBSim on the
-mission (122.1×: met), the first build on a machine within 3 s (2.42–2.78 s in the three runs:
-met) and a cached build within 0.2 s (0.12–0.15 s: met); 20× scipy on every scenario (the
-mission 22.5–31.8× BDF and 18.9–29.5× LSODA, the 900–1000 s scenarios 11.9–25.5×, the 120 s ones
-5.9–10.2×: not met).
+An earlier, quieter run of `bench_sim` alone (before two changes that only shortened the
+Python part of a run): the mission's trajectory 20.9 ms and 30.3 ms with every output (130.0×
+JSBSim, 25.9× BDF, 17.3× LSODA), the 900–1000 s scenarios 5.2–7.1 ms (18.2–20.7× BDF,
+11.7–15.2× LSODA), the 120 s ones 3.0–3.2 ms (7.6–8.5× BDF, 5.5–5.7× LSODA). CasADi's CVODES
+integrator on the same compiled functions (`driver="casadi"`, 400-point chunks) took 33.6 and
+36.6 ms for the mission's trajectory in the two runs. The session of 2026-12-18 (another
+machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF, 18.9× LSODA.
+Targets (issue 16): the mission's trajectory within 40 ms (20.9–23.5 ms: met), 100× JSBSim on
+the mission (116.6–130.0×: met), the first build on a machine within 3 s (2.71–2.87 s: met)
+and a cached build within 0.2 s (0.085–0.143 s: met); 20× scipy on every scenario (not met:
+the mission 23.2–25.9× BDF but 16.8–17.3× LSODA, the 900–1000 s scenarios 18.2–20.7× BDF and
+11.2–15.2× LSODA, the 120 s ones 7.5–8.6× and 5.5–5.7×); the floor within 1.5× (below).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -245,44 +245,59 @@ instead of all of them: the mission's trajectory 23.0 → 20.9 ms, climb-stall-p
 7.8 → 6.8 ms (in turn, three pairs), every scenario's states, outputs and notes bit-identical;
 and `built_once` looks its arguments up as passed before binding them to the builder's
 signature (a trim alone 0.48 → 0.36 ms).
+(5) The direct driver integrates a phase in one call (up to 4000 output points;
+`hera_cvode_scan` in `cvode_driver.c`): at every output point it evaluates the compiled
+outputs in C and tests the run's checks there (a state not finite, a tank dry, a table query
+outside the data, the phase's targets held for their hold, its time limit), and stops right
+after the point where one holds; the Python scan then reads only the call's last point. Before,
+400-point chunks each started CVODE again at order 1 with a small step, and the chunk in which a
+phase reached its targets ran on to its end (the mission integrated and scanned 4420 output
+points to keep 3600; now 3600 in its five phases' five calls, 2511 steps instead of 2635). In
+turn against the code before (three pairs): 0.68–0.87× the mission's time, 0.64–0.91× the
+900–1000 s scenarios', 0.64–0.87× the 120 s ones'. Fewer restarts fly closer to the tight
+solve: the mission's kerosene 0.06 g from a solve at 1e-12, against 1.6 g for CasADi's chunked
+CVODES. A CVODE failure inside a call keeps the points before it and names its output step.
+The compiled libraries are found by a hash of their key functions' serialized form, three times
+faster to make than their C source: a process's first build 0.085–0.143 s.
 **The floor**: the benchmark counts, per scenario, CVODE's own steps, right-hand sides and
-Jacobians and the output points, times the cost of one of each, timed over a map of 100 in one
-call (as the integrator calls them from C) at 100 of the run's own output points: 3.0–3.3 µs a
-right-hand side, 7.1–7.5 µs a Jacobian, 2.9–3.0 µs an output point with every output (at the
-run's first state repeated, a warm cache and predicted branches, 2.6–3.1, 6.3–8.6 and
-2.4–3.1 µs: the lower figures the floor quoted before). Timed in five rounds of a run and
-then its unit costs (each ratio under one load; the medians; `bench_sim`, 2026-12-18, a later
-run of the same simulator), the runs with every output take 1.25–1.34× that sum (the mission),
-1.42–1.62× (the 900–1000 s scenarios) and 1.71–1.83× (the 120 s ones, whose start trim and
-Python loop, 1.5–1.7 ms, the floor does not count; target ≤ 1.5×: not met), over two runs
-(the second within `make bench`); timed apart, the
-same ratio had ranged 1.36–2.60× over three runs. Where a
-trajectory run goes, measured around the simulator's calls: the mission 13.6 ms in CVODE (its
-evaluations 11.2 ms of it; the rest CVODE's own Newton iterations and dense LU), 4.1 ms for the
-run's checks at 4420 output points (3600 kept: the chunks that run past a phase reached on its
-targets are evaluated and dropped), 3.3 ms the start trim and the Python loop;
-decoupling-altitude 1.0 ms in CVODE, 1.2 ms checks at 1200 points, 1.7 ms trim and Python.
-**What the remaining targets would take**: the integration is now about half of a long run
-and a quarter of a short one; the rest is the checks at every output point (the table queries
-and V_c_eff the scan reads: about 1 µs a point) and the trim and the Python loop (1.6–3.3 ms a
-run). On the short scenarios (120 s at 0.1 s outputs) those alone exceed what 20× LSODA allows
-(about 1.1 ms for decoupling-altitude, trim included): it would take the trim and the scan in
-C with the integration (root functions of CVODE at its steps instead of checks at every output
-point), and a driver that returns only when a phase ends or a check fails; the 900–1000 s
-scenarios would then reach about 17–23× LSODA (their runs without the checks).
-In the later run that re-measured the floor, decoupling-altitude's CVODE alone took 1.17 ms
-(its right-hand sides and Jacobians 0.57 ms of it, the rest CVODE's own work, most of it at the
-run's 1200 output points) against 22.4 ms for LSODA: the integration by itself stands at 19×,
-so 20× on the 120 s scenarios would also take a cheaper integration (fewer calls into CVODE
-than one per output point, or cheaper right-hand sides), not only the checks and the start in
-C. The start alone (trim 0.36 ms, bumpless start 0.21 ms with its Newton guess, on CasADi's
-virtual machine) is a quarter of what the floor leaves uncounted on those runs (2.3 ms).
-perf puts a fifth of a mission run in libm (`hypot`, `exp` and `log1p` of the
-table queries' smooth clips in `hera_sym.core.smooth`, kept for their overflow-safe
-form, and the smooth steps' `tanh`).
+Jacobians and the output points, through the calls a run makes, times the cost of one of each,
+timed over a map of 100 in one call at 100 of the run's own output points: 3.2–4.9 µs a
+right-hand side, 7.3–10.1 µs a Jacobian, 3.0–4.1 µs an output point with every output and
+1.0–1.5 µs with the run's checks only (both runs). Timed in five rounds of a run and then its
+unit costs
+(each ratio under one load; the medians), the runs with every output take 1.21–1.36× that sum
+on the 900–3600 s scenarios and 1.41–1.57× on the 120 s ones over the two runs (target
+≤ 1.5×: met in the quieter run, 1.57× for decoupling-altitude in the other); what the floor
+leaves uncounted there is mostly the start, the trim (0.57 ms) and the bumpless start
+(0.32 ms) on CasADi's virtual machine. Where a trajectory run goes (the table's run): the
+mission 20.3 ms in the driver (its evaluations 18.0 ms: right-hand sides and Jacobians 14.1 ms,
+the checks at 3600 points 3.9 ms; the rest CVODE's own Newton iterations, dense LU and
+interpolation) and 3.5 ms in the start and the Python loop; decoupling-altitude 2.4 ms in the
+driver (its evaluations 2.0 ms) and 1.9 ms in the start and Python.
+**What the remaining targets would take**: `bench_sim` prints each trajectory's own floor (its
+right-hand sides, Jacobians and checked output points times their unit costs, and nothing
+else) and the ratio to each peer that floor allows. Against LSODA it allows at most 9.3–9.7×
+on the 120 s scenarios, 17.1× on the two climbs and 21.6–21.9× on the descent and the mission;
+against BDF 13.3–14.4× on the 120 s scenarios and 28–30× elsewhere (the table's run). On the
+120 s scenarios (both peers) and the climbs (LSODA) the floor itself stops the target: it would
+take cheaper evaluations, not less overhead. A checked output point is 1.1–1.2 µs, 55 % of it
+the three power-table queries (the shaft power the thrust table reads and the thermal and
+electric powers the fuel tables read, through P_TE,max, P_EM,max, the Φ table and four smooth
+clips) and 17 % V_c_eff (measured on compiled variants of the check); a right-hand side is a
+fifth libm (`hypot`, `exp` and `log1p` of the smooth clips, kept for their overflow-safe form,
+and the smooth steps' `tanh`). The 120 s scenarios check 1200 points against 151–158
+right-hand sides; 20× LSODA there allows about 1.0 ms a run, which their integration alone
+already takes (decoupling-altitude: the driver's 2.4 ms less its 1.4 ms of checks): it would
+take cheaper right-hand sides, checks at a fraction of their cost and the start compiled. On
+the descent and the mission the floor allows about 22×,
+and overhead stands between: the start (0.9 ms), the Python loop and CVODE's own work (the
+mission 5.5 ms above its floor); 20× LSODA would take most of it away: the start compiled (a
+trim is CasADi's fast_newton on the VM, which can be generated as C; the bumpless start's
+newton rootfinder cannot) and the phases' sequence in C.
 Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 flew the mission
 in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and
-0.3 mm/s then, 4 mm and 0.2 mm/s now), which would undo the millimetre agreement of the
+0.3 mm/s then, 3 mm and 0.2 mm/s now, a phase a call), which would undo the millimetre
+agreement of the
 independent re-integration. CVODE's Jacobian reuse was measured too: a Jacobian at every
 linear-solver set-up (CasADi's count, 394) or every fifth step flies the mission in the same
 22–24 ms (one outlier at 26.5 ms). The C flags were measured again with the kernels: -O2 and
@@ -292,10 +307,10 @@ linear-solver set-up (CasADi's count, 394) or every fifth step flies the mission
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
-build takes 0.12–0.15 s with the compiled closed loop cached and 2.4–2.8 s the first time on a
-machine (fitting the controller's envelope and gain B-splines, merging common subexpressions
+build takes 0.085–0.143 s with the compiled closed loop cached and 2.71–2.87 s the first time on
+a machine (fitting the controller's envelope and gain B-splines, merging common subexpressions
 and compiling the ODE with its Jacobian, the outputs and the CVODE driver as three libraries;
-2.5–2.8 s with CasADi's integrator, which needs no driver, in the same runs).""",
+the two runs).""",
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
 earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker. A
 campaign's simulator evaluates
