@@ -189,10 +189,13 @@ def test_casadis_integrator_reports_its_counts_too(pair):
     from hera_sym.sim.simulator import sim_params
 
     f = casadi._integrator(casadi.m)
-    f(x0=x0, p=sim_params(casadi._setpoint(sc.phases[0]), c, casadi.cl.params.defaults,
-                          np.zeros(3), 40.0))
+    pp = sim_params(casadi._setpoint(sc.phases[0]), c, casadi.cl.params.defaults, np.zeros(3),
+                    40.0)
+    f(x0=x0, p=pp)
     k = f.counts()
     assert k["steps"] > 0 and k["rhs"] >= k["steps"] and k["jac"] >= 1
+    f(x0=x0, p=pp)  # the same call again: its own counts, not the sum of both
+    assert f.counts() == k
 
 
 def test_options_left_out_take_casadis_defaults_with_either_driver(ac):
@@ -315,3 +318,22 @@ def test_a_failure_check_stops_the_call_in_c(pair, ac):
         del direct._segment
     assert "tank ran dry" in res.error
     assert calls == [res.t.size]  # the kept points after t = 0 and the failing one
+
+
+@pytest.mark.parametrize("duration", [10.0, 10.0000000005, 10.05])
+def test_a_timed_phase_ends_where_the_python_scan_ends_it(pair, duration):
+    """A timed phase whose end lies within 1e-9 s after an output point ends at that point
+    (the scan's tolerance), on the direct driver as on CasADi's integrator: the C test holds
+    the phase's time limit too, so the call does not run one point past it."""
+    from hera_sym.sim.scenarios import Phase, Scenario
+
+    direct, casadi, c = pair
+    sc = Scenario(name="timed", description="", path=None, duration_s=40.0, output_step_s=0.1,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=None,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=110.0, until="time",
+                                duration_s=duration),
+                          Phase(altitude_m=3200.0, speed_mps=105.0)))
+    a, b = direct.run(sc, c), casadi.run(sc, c)
+    assert a.error == b.error == ""
+    switch = [int(np.argmax(r.phase == 1)) for r in (a, b)]
+    assert switch[0] == switch[1] == (102 if duration == 10.05 else 101)

@@ -3,7 +3,7 @@
 One builder for every compiled library (the simulator's closed loop, the tuner's phase):
 :func:`compiled_libraries` returns the paths of libraries under ``cache_dir()/jit``, keyed by
 a hash of a small *key* function (the function before its derivatives) in CasADi's
-serialized form (a whole description of the function, three times faster to make than its C
+serialized form (its graph, constants and names, three times faster to make than its C
 source), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler; a library
 missing from the cache is generated (its derivative functions only then), compiled in two
 lanes and renamed into place, whole or not at all. ``casadi.external`` finds a function's
@@ -95,8 +95,11 @@ def _library_path(folder, stem, key, cc, salt=""):
 
 def _key_text(what):
     """What keys a library: a text as it is; a function (or a sequence of them) by
-    ``Function.serialize()``, which describes it whole (graph, constants, names) and is
-    three times faster to make than its C source (the first build in a process pays it)."""
+    ``Function.serialize()``: its graph, constants (a table's data among them) and names,
+    three times faster to make than its C source (the first build in a process pays it).
+    It leaves out the C body of a ``Function.jit`` function: no key function holds one (the
+    tables become C kernels after the key is taken, and the salt keys the code that writes
+    them)."""
     if isinstance(what, str):
         return what
     return "\n".join(f.serialize() for f in (what if isinstance(what, (list, tuple)) else (what,)))

@@ -128,8 +128,9 @@ class DirectCvode:
 
     def attach_outputs(self, point_library, low, high, positions):
         """Evaluate ``sim_point`` of ``point_library`` ((x, r, c, p) -> (y, q), dense) at the
-        scans' points; ``low``, ``high``: the data range of the queries q; ``positions``: of
-        h, V, V_c_eff, fuel_kerosene and fuel_h2 in y."""
+        scans' points; ``low``, ``high``: the data range of the queries q (copied into the
+        driver: the aircraft's, fixed when it is loaded); ``positions``: of h, V, V_c_eff,
+        fuel_kerosene and fuel_h2 in y."""
         lib = self._lib
         pt = ctypes.CDLL(point_library)
         point = ca.external("sim_point", point_library)
@@ -143,6 +144,9 @@ class DirectCvode:
         if low.shape != (sizes[4],) or high.shape != (sizes[4],):
             raise ValueError(f"the queries' range has {low.size}, {high.size} values, not "
                              f"{sizes[4]}")
+        if len(positions) != 5 or not all(0 <= int(k) < sizes[3] for k in positions):
+            raise ValueError(f"the outputs' positions {list(positions)} are not 5 of y's "
+                             f"{sizes[3]}")
         iy = (ctypes.c_int * 5)(*(int(k) for k in positions))
         lib.hera_cvode_set_point.restype = ctypes.c_int
         lib.hera_cvode_set_point.argtypes = [ctypes.c_void_p, ctypes.c_void_p] + \
@@ -152,10 +156,11 @@ class DirectCvode:
                                         ctypes.c_int, _D, _D, _D, _D, _D, _D, _D,
                                         ctypes.POINTER(ctypes.c_int),
                                         ctypes.POINTER(ctypes.c_long), ctypes.c_int]
-        flag = lib.hera_cvode_set_point(
-            self._handle, ctypes.cast(pt.sim_point, ctypes.c_void_p), point.sz_arg(),
-            point.sz_res(), point.sz_iw(), point.sz_w(), *sizes, low.ctypes.data_as(_D),
-            high.ctypes.data_as(_D), iy)
+        with self._lock:  # the C side frees and allocates the outputs' work arrays
+            flag = lib.hera_cvode_set_point(
+                self._handle, ctypes.cast(pt.sim_point, ctypes.c_void_p), point.sz_arg(),
+                point.sz_res(), point.sz_iw(), point.sz_w(), *sizes, low.ctypes.data_as(_D),
+                high.ctypes.data_as(_D), iy)
         if flag:
             raise MemoryError("the CVODE driver's outputs could not be set up")
         self._libs += (pt,)
@@ -249,6 +254,8 @@ class _Scan:
             raise ValueError("a scan needs at least one output point")
         r = np.asarray(r, float)
         cols = 1 if r.ndim == 1 or r.shape[1] == 1 else r.shape[1]
+        if cols not in (1, n):
+            raise ValueError(f"the setpoints have {cols} columns for {n} points")
         with d._lock:
             self._sized(n)
             self._x0[:] = np.ravel(x0)

@@ -285,8 +285,8 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
 
 /* Where a scan stops: after the first point at which a state is not finite, a tank is
  * empty (its fuel output below zero), a query is outside the data, or the phase's end test
- * holds. end: {targets test (1) or none (0), h target [m], its tolerance [m], the speed
- * tolerance [m/s], hold [s], the phase's time limit [s] (inf: none)}; *reached: when the
+ * holds. end: {targets test (1) or the time limit alone (0), h target [m], its tolerance [m],
+ * the speed tolerance [m/s], hold [s], the phase's time limit [s] (inf: none)}; *reached: when the
  * targets were first met [s] (NaN: not yet), carried from call to call. The same tests, in
  * the same arithmetic, as the simulator's scan of the points (hera_sym.sim.simulator), which
  * decides what the points mean: this one only stops the integration there. */
@@ -298,7 +298,7 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
   if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return 1;
   for (k = 0; k < d->nq; ++k)
     if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
-  if (end[0] == 0.0) return 0;
+  if (end[0] == 0.0) return t >= end[5] - 1e-9; /* a timed phase: its time limit only */
   if (isnan(*reached) && fabs(y[d->iy[0]] - end[1]) <= end[2] &&
       fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3])
     *reached = t;

@@ -480,10 +480,14 @@ class Simulator:
     @staticmethod
     def _end_test(scenario, k, phase, phase_start):
         """The phase's end test for the scan in C (``scan_stop`` in ``cvode_driver.c``):
-        none for the last phase and for a timed one (its chunks end at its end), else its
-        targets, tolerances, hold and time limit."""
-        if k == len(scenario.phases) - 1 or phase.until == "time":
+        none for the last phase, the time limit alone for a timed one (its call ends at the
+        first point past the limit but one, and a limit within 1e-9 s after a point ends the
+        phase there, as the Python scan decides), else its targets, tolerances, hold and time
+        limit."""
+        if k == len(scenario.phases) - 1:
             return (0.0, 0.0, 0.0, 0.0, 0.0, math.inf)
+        if phase.until == "time":
+            return (0.0, 0.0, 0.0, 0.0, 0.0, phase_start + phase.duration_s)
         return (1.0, phase.altitude_m, phase.altitude_tolerance_m, phase.speed_tolerance_mps,
                 phase.hold_s, phase_start + phase.duration_s)
 
@@ -609,11 +613,26 @@ class _Buffered:
 
 
 class _Integrated(_Buffered):
-    """CasADi's integrator through its numpy buffer, with the counts of its last call."""
+    """CasADi's integrator through its numpy buffer, with the counts of its last call (the
+    buffer's statistics hold the steps of the last call but the right-hand sides and
+    Jacobians of every call so far: those are taken as the call's difference)."""
+
+    def __init__(self, fun, inputs, outputs):
+        super().__init__(fun, inputs, outputs)
+        self._before = self._after = (0, 0)
+
+    def __call__(self, **args):
+        self._before = self._after
+        try:
+            return super().__call__(**args)
+        finally:
+            st = self._buf.stats()
+            self._after = (st.get("n_call_daeF", 0), st.get("n_call_jacF", 0))
+            self._steps = st.get("nsteps", 0)
 
     def counts(self):
-        st = self._buf.stats()  # the buffer's own memory (the Function's is not the one run)
-        return {"steps": st["nsteps"], "rhs": st["n_call_daeF"], "jac": st["n_call_jacF"]}
+        (r0, j0), (r1, j1) = self._before, self._after
+        return {"steps": getattr(self, "_steps", 0), "rhs": r1 - r0, "jac": j1 - j0}
 
 
 def _dae_plain(cl, pp, span):
