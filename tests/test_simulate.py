@@ -347,3 +347,44 @@ def test_the_integrators_parameter_vector_is_packed_in_sim_params_order():
     packed = SIM_PARAMS.pack({**SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
                               **PARAMS.unpack(p), **RAMPS.unpack(rates), "span": 12.5})
     assert np.array_equal(sim_params(r, c, p, rates, 12.5), packed)
+
+
+THREADED_RUNS = """
+import threading
+import numpy as np
+from hera_sym.model.plant import Aircraft
+from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.simulator import simulator
+s = simulator(Aircraft.load(), outputs=())
+c = s.controller()
+names = ["decoupling-speed", "descent", "climb-max-roc", "decoupling-altitude"]
+serial = {n: s.run(load_scenario(n), c) for n in names}
+bad = []
+def work(i):
+    for j in range(6):
+        n = names[(i + j) % 4]
+        r, ref = s.run(load_scenario(n), c), serial[n]
+        if not (np.array_equal(r.x, ref.x) and r.notes == ref.notes
+                and all(np.array_equal(r.y[k], ref.y[k]) for k in r.y)):
+            bad.append(n)
+threads = [threading.Thread(target=work, args=(i,)) for i in range(8)]
+for t in threads:
+    t.start()
+for t in threads:
+    t.join()
+print("mismatches", len(bad))
+"""
+
+
+def test_one_simulator_flies_from_several_threads():
+    """Eight threads running one simulator: every run is the serial run to the last bit (its
+    start's rootfinders and its numpy-buffered calls take turns; the bumpless start's
+    rootfinder crashed the process, and the buffers mixed the runs' t = 0 outputs). In a
+    child process, so that a crash fails this test and not the suite."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-X", "faulthandler", "-c", THREADED_RUNS],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "mismatches 0", out.stdout

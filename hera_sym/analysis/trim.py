@@ -18,6 +18,7 @@ reaches the requested throttle; the fastest (front-side) crossing is polished by
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -238,10 +239,16 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     return op
 
 
+# CasADi's rootfinders are shared (built once per aircraft) and neither their calls nor the
+# statistics of their last call are safe from several threads at once: one call at a time
+_SOLVE_LOCK = threading.Lock()
+
+
 def _solve(ac, variant, guess, pp, altitude, mass, p):
     g = eq.rootfinder(ac, variant)
-    zf = np.array(g(guess, pp)).ravel()
-    stats = g.stats()
+    with _SOLVE_LOCK:
+        zf = np.array(g(guess, pp)).ravel()
+        stats = g.stats()
     return _make_op(ac, variant, zf, pp, altitude, mass, p, bool(stats.get("success", False)),
                     str(stats.get("return_status", "")))
 

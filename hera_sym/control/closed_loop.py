@@ -20,6 +20,7 @@ smooth: no switch, no comparison, no linear interpolant
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import casadi as ca
@@ -58,6 +59,9 @@ from hera_sym.model.actuated import (
 from hera_sym.model.atmosphere import G0, sound_speed
 from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
 from hera_sym.model.propulsion import powerplant
+
+# the bumpless start's rootfinder is not safe from several threads at once (it crashed)
+_START_LOCK = threading.Lock()
 
 INTEGRATORS = NamedVector("xi", [
     Signal("xi_T", "-", description="TECS thrust integrator, thrust per weight"),
@@ -259,7 +263,8 @@ class ClosedLoop:
         par = INIT_PARAMS.pack({**ACTUATED_STATES.unpack(x_act), **SETPOINTS.unpack(r),
                                 **CONTROLLER.unpack(c), **PARAMS.unpack(op.p)})
         try:
-            sol = self.start_rootfinder()(x0=guess, p=par)
+            with _START_LOCK:  # CasADi's newton rootfinder: one call at a time
+                sol = self.start_rootfinder()(x0=guess, p=par)
         except RuntimeError:
             raise_pending()  # an interrupt inside the rootfinder comes back as a failure
             raise StartError(self._no_start_reason(op, y0, c)) from None

@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -583,11 +584,13 @@ class _Buffered:
     """A casadi.Function evaluated into preallocated numpy arrays (``Function.buffer``).
 
     Inputs are given by name as arrays of the input's shape, or as a column broadcast over
-    the input's columns; outputs come back as fresh arrays of the outputs' shapes.
+    the input's columns; outputs come back as fresh arrays of the outputs' shapes. The buffer
+    is one memory: calls from several threads take turns (a lock).
     """
 
     def __init__(self, fun, inputs, outputs):
         self.fun = fun
+        self._lock = threading.Lock()
         self._buf, self._eval = fun.buffer()
         # casadi stores matrices column-major: hold each one transposed in C order
         self._in = {n: np.zeros(fun.size_in(n)[::-1]) for n in inputs}
@@ -598,18 +601,19 @@ class _Buffered:
             self._buf.set_res(fun.index_out(n), memoryview(a))
 
     def __call__(self, **args):
-        for n, v in args.items():
-            dst = self._in[n].T
-            v = np.asarray(v, float)
-            if v.size == dst.size:
-                dst[...] = v.reshape(dst.shape)
-            elif v.ndim == 2 and v.shape[0] == dst.shape[0]:  # fewer columns: repeat the last
-                dst[:, :v.shape[1]] = v
-                dst[:, v.shape[1]:] = v[:, -1:]
-            else:
-                dst[...] = v.reshape(-1, 1)
-        self._eval()
-        return tuple(a.T.copy() for a in self._out)
+        with self._lock:
+            for n, v in args.items():
+                dst = self._in[n].T
+                v = np.asarray(v, float)
+                if v.size == dst.size:
+                    dst[...] = v.reshape(dst.shape)
+                elif v.ndim == 2 and v.shape[0] == dst.shape[0]:  # fewer columns: the last
+                    dst[:, :v.shape[1]] = v
+                    dst[:, v.shape[1]:] = v[:, -1:]
+                else:
+                    dst[...] = v.reshape(-1, 1)
+            self._eval()
+            return tuple(a.T.copy() for a in self._out)
 
 
 class _Integrated(_Buffered):
