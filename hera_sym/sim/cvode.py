@@ -289,7 +289,7 @@ class _Scan:
 
 
 def _flag_name(lib, flag):
-    """CVODE's name of ``flag`` (the driver's own two by their meaning)."""
+    """CVODE's name of ``flag`` (the driver's own three by their meaning)."""
     if flag == NO_MEMORY:
         return "out of memory for the trajectory"
     if flag == POINT_FAILED:
