@@ -43,24 +43,28 @@ def test_the_direct_driver_flies_the_trajectory_of_casadis_integrator(pair, name
     assert np.max(np.abs(a.y["fuel_kerosene"] - b.y["fuel_kerosene"])) < 3e-3
 
 
-def test_a_call_reports_cvodes_counts(pair):
-    direct, _, c = pair
-    sc = load_scenario("decoupling-speed")
-    x0, _ = direct.initial_state(sc.speed_mps, sc.altitude_m, direct.cl.aircraft.default_mass(),
-                                 c)
+def _run_counted(sim, sc, c):
+    """``sim.run(sc, c)`` with the counts of each of its direct-driver calls (steps,
+    right-hand sides, Jacobians, output points): ``(result, [counts of each call])``."""
     seen = []
-    scan = direct._segment()
+    scan = sim._segment()
 
     def counting(*args):
         out = scan(*args)
         seen.append(scan.counts())
         return out
 
-    direct._segment = lambda: counting
+    sim._segment = lambda: counting
     try:
-        res = direct.run(sc, c)
+        res = sim.run(sc, c)
     finally:
-        del direct._segment
+        del sim._segment
+    return res, seen
+
+
+def test_a_call_reports_cvodes_counts(pair):
+    direct, _, c = pair
+    res, seen = _run_counted(direct, load_scenario("decoupling-speed"), c)
     assert res.error == ""
     # one call for the run's one phase (at most SEGMENT_OUTPUTS points a call), every
     # point's outputs evaluated in it
@@ -250,19 +254,8 @@ def test_a_phase_is_one_call_and_nothing_past_its_end_is_integrated(pair):
     keeps (CasADi's integrator integrates and scans 400-point chunks to their ends)."""
     direct, _, c = pair
     sc = load_scenario("mission")
-    calls = []
-    scan = direct._segment()
-
-    def counted(*args):
-        out = scan(*args)
-        calls.append(scan.counts()["outputs"])
-        return out
-
-    direct._segment = lambda: counted
-    try:
-        res = direct.run(sc, c)
-    finally:
-        del direct._segment
+    res, seen = _run_counted(direct, sc, c)
+    calls = [k["outputs"] for k in seen]
     assert res.error == "" and res.notes == []
     flown = np.unique(res.phase).size
     assert flown == len(sc.phases) and len(calls) == flown
@@ -303,21 +296,10 @@ def test_a_failure_check_stops_the_call_in_c(pair, ac):
     sc = Scenario(name="dry", description="", path=None, duration_s=600.0, output_step_s=0.5,
                   speed_mps=105.0, altitude_m=3000.0, mass_kg=ac.zero_fuel_mass + 5.0,
                   phases=(Phase(altitude_m=3000.0, speed_mps=105.0),))
-    calls = []
-    scan = direct._segment()
-
-    def counted(*args):
-        out = scan(*args)
-        calls.append(scan.counts()["outputs"])
-        return out
-
-    direct._segment = lambda: counted
-    try:
-        res = direct.run(sc, c)
-    finally:
-        del direct._segment
+    res, seen = _run_counted(direct, sc, c)
     assert "tank ran dry" in res.error
-    assert calls == [res.t.size]  # the kept points after t = 0 and the failing one
+    # the kept points after t = 0 and the failing one
+    assert [k["outputs"] for k in seen] == [res.t.size]
 
 
 @pytest.mark.parametrize("duration", [10.0, 10.0000000005, 10.05])

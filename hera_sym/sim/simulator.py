@@ -200,7 +200,8 @@ class Simulator:
     ----------
     cl : hera_sym.control.closed_loop.ClosedLoop
     options : dict, CVODES options (default :data:`DEFAULT_OPTIONS`)
-    chunk_outputs : output points per integrator call
+    chunk_outputs : output points per call of CasADi's integrator (the direct driver takes a
+        phase a call, at most :data:`SEGMENT_OUTPUTS` points)
     outputs : names of the closed loop's outputs the results hold (default: every one); the
         run's own checks need :data:`SCAN_OUTPUTS` at every point, which are always added
         (the start note's :data:`START_OUTPUTS` are evaluated at t = 0 only). A caller that
