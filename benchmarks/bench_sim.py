@@ -68,12 +68,12 @@ if str(HERE) not in sys.path:
 from timing import median_time, report, verdict  # noqa: E402
 
 from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
+from hera_sym.core.buffered import Buffered  # noqa: E402
 from hera_sym.model.plant import Aircraft  # noqa: E402
 from hera_sym.sim.scenarios import load_scenario, shipped_scenarios  # noqa: E402
 from hera_sym.sim.simulator import (  # noqa: E402
     RAMPS,
     Simulator,
-    _Buffered,
     sim_params,
     simulator,
 )
@@ -244,9 +244,6 @@ class JsbsimPeer:
 # -- the benchmark ------------------------------------------------------------------------
 def bench_build(ac):
     print("-- build (Aircraft.load excluded): a new closed loop + CVODE simulator", flush=True)
-    import tempfile
-
-
     cached = simulator.cache_size() > 0
     t_build, sim = _timed_once(lambda: simulator(ac))
     c = sim.controller()
@@ -259,22 +256,26 @@ def bench_build(ac):
         Simulator(ClosedLoop(ac))
 
     t_rebuild = median_time(rebuild, repeat=3)
-    # the first build on a machine also compiles the closed loop (cached afterwards)
+    # the first build on a machine also compiles the closed loop (cached afterwards): the
+    # median of three, each on an empty cache of its own
     old = os.environ.get("HERA_CACHE")
-    with tempfile.TemporaryDirectory() as tmp:
-        os.environ["HERA_CACHE"] = tmp  # hera_sym.core.cbuild.cache_dir: tables and the C
-        try:
-            t_cold, _ = _timed_once(lambda: Simulator(ClosedLoop(ac)))
-        finally:
-            if old is None:
-                os.environ.pop("HERA_CACHE")
-            else:
-                os.environ["HERA_CACHE"] = old
+    colds = []
+    try:
+        for _ in range(3):
+            with tempfile.TemporaryDirectory() as tmp:
+                os.environ["HERA_CACHE"] = tmp  # hera_sym.core.cbuild.cache_dir: tables, C
+                colds.append(_timed_once(lambda: Simulator(ClosedLoop(ac)))[0])
+    finally:
+        if old is None:
+            os.environ.pop("HERA_CACHE")
+        else:
+            os.environ["HERA_CACHE"] = old
+    t_cold = statistics.median(colds)
     print(f"  build with the compiled closed loop cached: {t_build:.3f} s; first mission run "
           f"(pays the integrator's lazy set-up): {t_first:.3f} s; warm rebuild (median of 3): "
           f"{t_rebuild:.3f} s; first build on a machine (empty cache: controller-table fits and "
-          f"the C compiler): "
-          f"{t_cold:.3f} s", flush=True)
+          f"the C compiler, median of 3): "
+          f"{t_cold:.3f} s ({min(colds):.3f}-{max(colds):.3f} s)", flush=True)
     ok = verdict("build (compiled closed loop cached)", t_build, WARM_BUILD_TARGET_S,
                  unit="s")
     ok_cold = verdict("first build on a machine (compiles)", t_cold, BUILD_TARGET_S, unit="s")
@@ -377,7 +378,7 @@ def floor_of(counts, costs):
 def _per_call(fn, inputs, repeat=2000):
     """Median wall time [s] of one call of the casadi Function ``fn`` on ``inputs`` (numpy,
     by name), through its numpy buffer as the simulator calls it."""
-    buf = _Buffered(fn, tuple(inputs), tuple(fn.name_out()))
+    buf = Buffered(fn, tuple(inputs), tuple(fn.name_out()))
     for _ in range(20):
         buf(**inputs)
     times = []

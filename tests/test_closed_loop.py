@@ -9,10 +9,19 @@ from graph_check import nonsmooth_operations
 from readme import assert_quoted
 
 from hera_sym.analysis.trim import trim
-from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop
+from hera_sym.control.closed_loop import (
+    CL_STATES,
+    INIT_PARAMS,
+    INTEGRATORS,
+    SETPOINTS,
+    closed_loop,
+)
 from hera_sym.control.gain_schedule import load_gain_set
 from hera_sym.control.parameters import CONTROLLER, load_controller, write_controller
 from hera_sym.core.errors import DataError
+from hera_sym.model.actuated import ACTUATED_STATES, ACTUATORS
+from hera_sym.model.atmosphere import G0
+from hera_sym.model.plant import PARAMS, STATES
 from hera_sym.sim.scenarios import Phase, Scenario
 from hera_sym.sim.simulator import simulator
 
@@ -51,6 +60,37 @@ def test_vectors_are_named(cl):
                                     "sigma_vmin", "sigma_vmax", "soecp", "poecp", "P_TE",
                                     "P_EM", "Phi", "fuel_kerosene", "fuel_h2",
                                     "speed_ratio_stall"}
+
+
+def test_the_start_s_layouts_are_concatenations():
+    """ClosedLoop.initial_state builds its vectors by concatenation: the state of the plant
+    and the actuators, then the integrators; the start's parameters, the actuated state then
+    the setpoints, controller and plant parameters."""
+    assert ACTUATED_STATES.names == STATES.names + ACTUATORS.names
+    assert CL_STATES.names == ACTUATED_STATES.names + INTEGRATORS.names
+    assert INIT_PARAMS.names == (ACTUATED_STATES.names + SETPOINTS.names + CONTROLLER.names
+                                 + PARAMS.names)
+
+
+def test_the_start_by_name_and_by_buffers_agree(ac, cl):
+    """The start through numpy buffers and concatenations equals the start packed by name
+    and called through DMs, to the bit."""
+    c = cl.controller_defaults()
+    op = trim(ac, speed=98.0, altitude=1500.0, mass=25500.0)
+    r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed})
+    act = {**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)}
+    y0 = dict(zip(("thrust", "mass", "E_dot", "L_dot", "theta", "delta_e", "delta_T"),
+                  np.array(cl._guess_outputs()(CL_STATES.pack(act, base=np.zeros(
+                      len(CL_STATES))), r, c, op.p)).ravel().tolist(), strict=True))
+    k_tp = CONTROLLER.view(c).K_TP
+    guess = INTEGRATORS.pack({"xi_T": y0["thrust"] / (y0["mass"] * G0) + k_tp * y0["E_dot"],
+                              "xi_L": y0["theta"] - k_tp * y0["L_dot"],
+                              "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
+    par = INIT_PARAMS.pack({**act, **SETPOINTS.unpack(r), **CONTROLLER.unpack(c),
+                            **PARAMS.unpack(op.p)})
+    xi = np.array(cl.start_rootfinder()(x0=guess, p=par)["x"]).ravel()
+    by_name = CL_STATES.pack({**act, **INTEGRATORS.unpack(xi)})
+    assert np.array_equal(cl.initial_state(op, c), by_name)
 
 
 # points over altitude and mass where the paper's protection sigmoids (Eq. 24-25, tanh tails

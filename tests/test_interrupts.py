@@ -110,7 +110,8 @@ def _patch_integrator(sim, sig):
     """Make every integrator of ``sim`` signal on its third right-hand side (its runs on
     CasADi's integrator, the direct driver set aside: an interrupt inside that one is
     tests/test_cvode_driver.py's); undo it with :func:`_unpatch_integrator`."""
-    from hera_sym.sim.simulator import SIM_PARAMS, _Buffered
+    from hera_sym.core.buffered import Buffered
+    from hera_sym.sim.simulator import SIM_PARAMS
 
     nx = sim.cl.x_sym.shape[0]
 
@@ -118,7 +119,7 @@ def _patch_integrator(sim, sig):
         F = signalling_integrator(sig, nx, len(SIM_PARAMS.names),
                                   np.linspace(0.0, 1.0, n + 1)[1:])
         sim._keep = F
-        return _Buffered(F, ("x0", "p"), ("xf",))
+        return Buffered(F, ("x0", "p"), ("xf",))
     sim._integrator = integrator  # shadows the method
     sim._set_aside, sim._direct = sim._direct, None
 

@@ -21,6 +21,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from hera_sym.core.buffered import Buffered
 from hera_sym.core.caching import built_once
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.model.plant import INPUTS, PARAMS, STATES
@@ -194,6 +195,19 @@ def rootfinder(ac, variant):
     """Newton rootfinder ``G(zfree0, P) -> zfree`` for a trim variant (built once)."""
     return ca.rootfinder(f"trim_{variant}", "fast_newton", residual_function(ac, variant),
                          NEWTON_OPTS)
+
+
+@built_once
+def rootfinder_call(ac, variant):
+    """:func:`rootfinder` called through numpy buffers (:class:`Buffered`: no DM per call;
+    hold its ``lock`` around a call and its ``stats()``)."""
+    return Buffered(rootfinder(ac, variant), ("zfree0", "P"), ("zfree",))
+
+
+@built_once
+def post_call(ac, variant):
+    """:func:`post_function` called through numpy buffers."""
+    return Buffered(post_function(ac, variant), ("zfree", "P"), ("x", "u", "r", "y", "q"))
 
 
 @built_once

@@ -18,7 +18,6 @@ reaches the requested throttle; the fastest (front-side) crossing is polished by
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,7 +122,7 @@ def _guess(ac, speed, altitude, mass, gamma, p):
     cl_needed = np.minimum(cl_needed, cl_curve[i_max])
     alpha_deg = np.interp(cl_needed, cl_curve[i_min:i_max + 1], al[i_min:i_max + 1])
     # C_M rows at each alpha (linear weights along alpha), then delta_e where C_M = 0
-    k = np.clip(np.searchsorted(al, alpha_deg) - 1, 0, len(al) - 2)
+    k = np.minimum(np.maximum(np.searchsorted(al, alpha_deg) - 1, 0), len(al) - 2)
     t = ((alpha_deg - al[k]) / (al[k + 1] - al[k]))[:, None]
     cm_rows = (1.0 - t) * tab_cm.values[k, :] + t * tab_cm.values[k + 1, :]
     de_deg = np.array([np.interp(0.0, row[::-1], de[::-1]) for row in cm_rows])
@@ -239,18 +238,13 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     return op
 
 
-# CasADi's rootfinders are shared (built once per aircraft) and neither their calls nor the
-# statistics of their last call are safe from several threads at once: one call at a time
-_SOLVE_LOCK = threading.Lock()
-
-
 def _solve(ac, variant, guess, pp, altitude, mass, p):
-    g = eq.rootfinder(ac, variant)
-    with _SOLVE_LOCK:
-        zf = np.array(g(guess, pp)).ravel()
-        stats = g.stats()
-    return _make_op(ac, variant, zf, pp, altitude, mass, p, bool(stats.get("success", False)),
-                    str(stats.get("return_status", "")))
+    call = eq.rootfinder_call(ac, variant)
+    with call.lock:  # one call at a time, and the statistics of this one
+        (zf,) = call(zfree0=guess, P=pp)
+        stats = call.stats()
+    return _make_op(ac, variant, zf.ravel(), pp, altitude, mass, p,
+                    bool(stats.get("success", False)), str(stats.get("return_status", "")))
 
 
 def _feasible(ac, op):
@@ -338,8 +332,8 @@ def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
 def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
     z = eq.trim_values(variant, zf, pp)
     alpha, de, dt, gamma, v = (z[n] for n in ("alpha", "delta_e", "delta_T", "gamma", "V"))
-    post = eq.post_function(ac, variant)(zf, pp)
-    x, u, res, y, q = (np.array(a, dtype=float).ravel() for a in post)
+    post = eq.post_call(ac, variant)(zfree=zf, P=pp)
+    x, u, res, y, q = (a.ravel() for a in post)
     rnorm = float(np.linalg.norm(res))
     finite = bool(np.all(np.isfinite(zf)))
     ok = success and finite and rnorm < RESIDUAL_TOL

@@ -20,7 +20,6 @@ smooth: no switch, no comparison, no linear interpolant
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 import casadi as ca
@@ -42,6 +41,7 @@ from hera_sym.control.inner_loops import (
 )
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.control.tecs import TECS_MEASUREMENTS, TECS_OUTPUTS, TECS_PARAMETERS, tecs_core
+from hera_sym.core.buffered import Buffered
 from hera_sym.core.caching import built_once
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
@@ -57,11 +57,8 @@ from hera_sym.model.actuated import (
     airframe_expressions,
 )
 from hera_sym.model.atmosphere import G0, sound_speed
-from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
+from hera_sym.model.plant import PARAMS, SUPERVISORY
 from hera_sym.model.propulsion import powerplant
-
-# the bumpless start's rootfinder is not safe from several threads at once (it crashed)
-_START_LOCK = threading.Lock()
 
 INTEGRATORS = NamedVector("xi", [
     Signal("xi_T", "-", description="TECS thrust integrator, thrust per weight"),
@@ -251,25 +248,34 @@ class ClosedLoop:
         ``r`` defaults to holding the trim (h_c = h, V_c = V).
         """
         r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed}) if r is None else r
-        x_act = ACTUATED_STATES.pack({**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)})
-        y0 = dict(zip(_GUESS_OUTPUTS, np.array(self._guess_outputs()(
-            CL_STATES.pack(ACTUATED_STATES.unpack(x_act), base=np.zeros(len(CL_STATES))), r, c,
-            op.p)).ravel().tolist(), strict=True))
+        # ACTUATED_STATES is STATES + ACTUATORS, CL_STATES that + INTEGRATORS, and
+        # INIT_PARAMS ACTUATED_STATES + SETPOINTS + CONTROLLER + PARAMS: concatenations
+        x_act = np.concatenate([np.ravel(op.x), np.ravel(op.u)])
+        guess_outputs, root = self._start_calls()
+        (yv,) = guess_outputs(x=np.concatenate([x_act, np.zeros(len(INTEGRATORS))]), r=r, c=c,
+                              p=op.p)
+        y0 = dict(zip(_GUESS_OUTPUTS, yv.ravel().tolist(), strict=True))
+        k_tp = CONTROLLER.view(c).K_TP
         guess = INTEGRATORS.pack({
-            "xi_T": y0["thrust"] / (y0["mass"] * G0) + CONTROLLER.view(c).K_TP
-            * y0["E_dot"],
-            "xi_L": y0["theta"] - CONTROLLER.view(c).K_TP * y0["L_dot"],
+            "xi_T": y0["thrust"] / (y0["mass"] * G0) + k_tp * y0["E_dot"],
+            "xi_L": y0["theta"] - k_tp * y0["L_dot"],
             "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
-        par = INIT_PARAMS.pack({**ACTUATED_STATES.unpack(x_act), **SETPOINTS.unpack(r),
-                                **CONTROLLER.unpack(c), **PARAMS.unpack(op.p)})
-        try:
-            with _START_LOCK:  # CasADi's newton rootfinder: one call at a time
-                sol = self.start_rootfinder()(x0=guess, p=par)
+        par = np.concatenate([x_act, np.ravel(r), np.ravel(c), np.ravel(op.p)])
+        try:  # CasADi's newton rootfinder, one call at a time (concurrent calls crashed)
+            (xi,) = root(x0=guess, p=par)
         except RuntimeError:
             raise_pending()  # an interrupt inside the rootfinder comes back as a failure
             raise StartError(self._no_start_reason(op, y0, c)) from None
-        return CL_STATES.pack({**ACTUATED_STATES.unpack(x_act),
-                               **INTEGRATORS.unpack(np.array(sol["x"]).ravel())})
+        return np.concatenate([x_act, xi.ravel()])
+
+    def _start_calls(self):
+        """The bumpless start's two calls through numpy buffers (built once; :class:`Buffered`
+        takes turns between threads): its guess's outputs and its rootfinder."""
+        if "_start_fns" not in self.__dict__:
+            self.__dict__["_start_fns"] = (
+                Buffered(self._guess_outputs(), ("x", "r", "c", "p"), ("y",)),
+                Buffered(self.start_rootfinder(), ("x0", "p"), ("x",)))
+        return self.__dict__["_start_fns"]
 
     def _guess_outputs(self):
         """The outputs the bumpless start's Newton guess reads (:data:`_GUESS_OUTPUTS`), as one
@@ -278,7 +284,8 @@ class ClosedLoop:
         if "_guess_fn" not in self.__dict__:
             self.__dict__["_guess_fn"] = ca.Function(
                 "cl_start_guess", [self.x_sym, self.r_sym, self.c_sym, self.p_sym],
-                ca.cse([ca.vertcat(*(self.y_sym[n] for n in _GUESS_OUTPUTS))]))
+                ca.cse([ca.vertcat(*(self.y_sym[n] for n in _GUESS_OUTPUTS))]),
+                ["x", "r", "c", "p"], ["y"])
         return self.__dict__["_guess_fn"]
 
     @staticmethod

@@ -24,7 +24,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import threading
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -44,6 +43,7 @@ from hera_sym.control.closed_loop import (
 )
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
+from hera_sym.core.buffered import Buffered
 from hera_sym.core.caching import built_once
 from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
@@ -266,10 +266,10 @@ class Simulator:
         self._point_fn, self._short_outputs = point, {}
         self.outputs = point.map(self.m)  # (x, r, c, p) -> (y [ny, m], q [nq, m])
         # numpy in, numpy out (Function.buffer): no DM is built per call
-        self._outputs = _Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
-        self._point = _Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
+        self._outputs = Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
+        self._point = Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
         # the start note's values at t = 0 (one evaluation a run, on CasADi's VM)
-        self._start = _Buffered(ca.Function("sim_start", [x, r, c, p], ca.cse([ca.vertcat(
+        self._start = Buffered(ca.Function("sim_start", [x, r, c, p], ca.cse([ca.vertcat(
             *(cl.y_sym[n] for n in START_OUTPUTS))]), ["x", "r", "c", "p"], ["y0"]),
             ("x", "r", "c", "p"), ("y0",))
 
@@ -502,7 +502,7 @@ class Simulator:
         if n == self.m:
             return self._outputs
         if n not in self._short_outputs:
-            self._short_outputs[n] = _Buffered(self._point_fn.map(n), ("x", "r", "c", "p"),
+            self._short_outputs[n] = Buffered(self._point_fn.map(n), ("x", "r", "c", "p"),
                                                ("y", "q"))
         return self._short_outputs[n]
 
@@ -581,43 +581,7 @@ def sim_params(r, c, p, rates, span):
     return np.concatenate([np.ravel(r), np.ravel(c), np.ravel(p), np.ravel(rates), [span]])
 
 
-class _Buffered:
-    """A casadi.Function evaluated into preallocated numpy arrays (``Function.buffer``).
-
-    Inputs are given by name as arrays of the input's shape, or as a column broadcast over
-    the input's columns; outputs come back as fresh arrays of the outputs' shapes. The buffer
-    is one memory: calls from several threads take turns (a lock).
-    """
-
-    def __init__(self, fun, inputs, outputs):
-        self.fun = fun
-        self._lock = threading.Lock()
-        self._buf, self._eval = fun.buffer()
-        # casadi stores matrices column-major: hold each one transposed in C order
-        self._in = {n: np.zeros(fun.size_in(n)[::-1]) for n in inputs}
-        self._out = [np.zeros(fun.size_out(n)[::-1]) for n in outputs]
-        for n, a in self._in.items():
-            self._buf.set_arg(fun.index_in(n), memoryview(a))
-        for n, a in zip(outputs, self._out, strict=True):
-            self._buf.set_res(fun.index_out(n), memoryview(a))
-
-    def __call__(self, **args):
-        with self._lock:
-            for n, v in args.items():
-                dst = self._in[n].T
-                v = np.asarray(v, float)
-                if v.size == dst.size:
-                    dst[...] = v.reshape(dst.shape)
-                elif v.ndim == 2 and v.shape[0] == dst.shape[0]:  # fewer columns: the last
-                    dst[:, :v.shape[1]] = v
-                    dst[:, v.shape[1]:] = v[:, -1:]
-                else:
-                    dst[...] = v.reshape(-1, 1)
-            self._eval()
-            return tuple(a.T.copy() for a in self._out)
-
-
-class _Integrated(_Buffered):
+class _Integrated(Buffered):
     """CasADi's integrator through its numpy buffer, with the counts of its last call (the
     buffer's statistics hold the steps of the last call but the right-hand sides and
     Jacobians of every call so far: those are taken as the call's difference)."""
