@@ -72,12 +72,16 @@ class NamedVector:
         self.name = name
         self.signals = signals
         self._index = {s.name: i for i, s in enumerate(signals)}
+        # the signals are frozen: their names and defaults are made once
+        self._names = tuple(names)
+        self._defaults = np.array([s.default for s in signals], float)
+        self._defaults.flags.writeable = False
 
     # -- description -----------------------------------------------------------------------
     @property
     def names(self):
         """Signal names, in order (tuple of str)."""
-        return tuple(s.name for s in self.signals)
+        return self._names
 
     @property
     def units(self):
@@ -86,8 +90,8 @@ class NamedVector:
 
     @property
     def defaults(self):
-        """Default values as a float array (NaN where a signal has none)."""
-        return np.array([s.default for s in self.signals], float)
+        """Default values as a float array (NaN where a signal has none; a new array)."""
+        return self._defaults.copy()
 
     def signal(self, name):
         """The :class:`Signal` named ``name``."""
@@ -164,8 +168,8 @@ class NamedVector:
             raise ValueError(f"{self.name}: base has {out.size} entries, expected {len(self)}")
         for k, v in values.items():
             out[self._index[k]] = float(v)
-        missing = [n for n, v in zip(self.names, out, strict=True) if math.isnan(v)]
-        if missing:
+        if np.isnan(out).any():
+            missing = [n for n, v in zip(self._names, out, strict=True) if math.isnan(v)]
             raise ValueError(f"{self.name}: no value for '{missing[0]}' (it has no default)")
         return out
 
@@ -179,7 +183,7 @@ class NamedVector:
         arr = np.asarray(vec, float)
         if arr.shape[0] != len(self):
             raise ValueError(f"{self.name}: got {arr.shape[0]} entries, expected {len(self)}")
-        return {n: arr[i] for i, n in enumerate(self.names)}
+        return dict(zip(self._names, arr, strict=True))
 
     def sym(self, kind=ca.SX, name=None):
         """A symbolic column (``casadi.SX`` by default, or ``casadi.MX``)."""
