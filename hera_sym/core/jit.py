@@ -24,8 +24,12 @@ import casadi as ca
 
 from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 
-JIT_FLAGS = ("-O1",)  # C compiler flags of the compiled libraries (-O2: 3-4 % faster runs,
-# but half a second more to compile, the first build at 2.9 of its 3 s: docs/benchmarks.md)
+JIT_FLAGS = ("-O1",)  # C compiler flags of a library's units (quick to compile: the Jacobians)
+# ... and of its hot units, evaluated at every step or output point of a run (the ODE's
+# right-hand side, the outputs): 14-15 % faster than -O1 and the same results to the bit (no
+# -march, so no fused multiply-adds), 0.2 s more each to compile, in the lane beside the
+# Jacobian's (docs/benchmarks.md)
+HOT_FLAGS = ("-O3",)
 JIT_VERSION = "8"  # bump when what a library holds changes but its key function does not
 
 
@@ -47,11 +51,13 @@ def compiled_libraries(specs, salt="", optional=()):
     functions' C (the simulator's: the source of the code that rewrites its functions before
     they are generated, :data:`hera_sym.core.bspline_kernels.SOURCE_KEY`).
 
-    ``specs`` maps a key to ``(stem, key, units)`` or ``(stem, key, units, link)``: the
-    library's file stem; what keys the cache, a function (serialized) or a text (a
-    hand-written C source); a callable returning ``{unit file name: functions or C source
-    text}`` (called only when the library is not cached yet); and the linker's arguments
-    (libraries the unit calls, e.g. SUNDIALS for the CVODE driver), which key it too.
+    ``specs`` maps a key to ``(stem, key, units)``, ``(stem, key, units, link)`` or
+    ``(stem, key, units, link, hot)``: the library's file stem; what keys the cache, a
+    function (serialized) or a text (a hand-written C source); a callable returning ``{unit
+    file name: functions or C source text}`` (called only when the library is not cached
+    yet); the linker's arguments (libraries the unit calls, e.g. SUNDIALS for the CVODE
+    driver); and the names of the units compiled with :data:`HOT_FLAGS` instead of
+    :data:`JIT_FLAGS`. The link arguments and the hot units key the library too.
 
     ``optional``: keys of libraries whose failure leaves the others: they are dropped from
     the result (with a warning, and not tried again in this process) and the rest built."""
@@ -60,14 +66,13 @@ def compiled_libraries(specs, salt="", optional=()):
     except CompilerNotFound:
         return None
     folder = cache_dir() / "jit"
-    specs = {k: (*v, ())[:4] for k, v in specs.items()}
-    paths = {k: _library_path(folder, stem, key, cc,
-                                 f"{salt} {shlex.join(link)}" if link else salt)
-             for k, (stem, key, _, link) in specs.items()}
+    specs = {k: (*v, (), ())[:5] for k, v in specs.items()}
+    paths = {k: _library_path(folder, stem, key, cc, _salted(salt, link, hot))
+             for k, (stem, key, _, link, hot) in specs.items()}
     dropped = [k for k in optional if k in paths and paths[k] in _FAILED]
     specs = {k: v for k, v in specs.items() if k not in dropped}
-    missing = {paths[k]: (units(), link) for k, (_, _, units, link) in specs.items()
-               if not paths[k].is_file()}
+    missing = {paths[k]: (units(), link, tuple(hot))
+               for k, (_, _, units, link, hot) in specs.items() if not paths[k].is_file()}
     if missing:
         try:
             _build_libraries(missing, folder, cc)
@@ -84,6 +89,15 @@ def compiled_libraries(specs, salt="", optional=()):
             return None
     paths = {k: p for k, p in paths.items() if k in specs}
     return {k: str(p) for k, p in paths.items()}
+
+
+def _salted(salt, link, hot):
+    """The salt of a library with its link arguments and its hot units (none: as it was)."""
+    if link:
+        salt = f"{salt} {shlex.join(link)}"
+    if hot:
+        salt = f"{salt} hot {shlex.join(HOT_FLAGS)}: {' '.join(sorted(hot))}"
+    return salt
 
 
 def _library_path(folder, stem, key, cc, salt=""):
@@ -117,21 +131,22 @@ def _c_source(what, name="key.c"):
 
 
 def _build_libraries(libraries, folder, cc):
-    """Compile ``{library path: ({unit file name: functions or C text}, link arguments)}`` in
-    two lanes (the machine's two cores): the largest unit in the background, the others one
-    after another meanwhile; then each library is linked and renamed into place (whole or not
-    at all)."""
+    """Compile ``{library path: ({unit file name: functions or C text}, link arguments, hot
+    unit names)}`` in two lanes (the machine's two cores): the largest unit in the
+    background, the others one after another meanwhile; then each library is linked and
+    renamed into place (whole or not at all)."""
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         jobs, objs = [], {}
-        for lib, (units, _) in libraries.items():
+        for lib, (units, _, hot) in libraries.items():
             for name, funs in units.items():
                 src = Path(tmp) / name
                 src.write_text(_c_source(funs, name))
                 obj = src.with_suffix(".o")
                 objs.setdefault(lib, []).append(str(obj))
-                jobs.append((src.stat().st_size, [*cc, *JIT_FLAGS, "-fPIC", "-c", str(src),
-                                                  "-o", str(obj)]))
+                flags = HOT_FLAGS if name in hot else JIT_FLAGS
+                jobs.append((src.stat().st_size, [*cc, *flags, "-fPIC", "-c", str(src), "-o",
+                                                  str(obj)]))
         jobs.sort(key=lambda j: -j[0])
         big = subprocess.Popen(jobs[0][1], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         try:

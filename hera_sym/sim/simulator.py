@@ -647,10 +647,12 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
         dae, jac = _ode_functions(cl, pp, span)  # the Jacobian is the larger unit
         return {"hera_cl_jac.c": (jac,), "hera_cl_dae.c": (dae,)}
 
+    # the right-hand side and the outputs are evaluated at every step and output point: hot
     specs = {
-        "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units),
+        "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",)),
         "point": ("hera_cl_point", point,
-                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)})}
+                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)}, (),
+                  ("hera_cl_point.c",))}
     driver = cvode.driver_spec() if direct else None
     if driver is not None:
         specs["cvode"] = driver
