@@ -199,34 +199,39 @@ against 57–62 µs for CasADi's own Jacobian with its parameter block). The bui
 0.13 s with the compiled closed loop cached and 2.1–2.2 s the first time on a machine
 (fitting the controller's envelope and gain B-splines, merging common subexpressions and
 compiling the ODE with its Jacobian and the outputs as two libraries).""":
-    """extra). `bench_sim` on this 2-core machine (an AMD EPYC, shared), 2026-12-24, after the
-simulator began to integrate a phase in one call with the run's checks in C (`make bench`,
-medians of 5; the machine is shared). The peers compute a trajectory and no outputs, so they
+    """extra). `bench_sim` on this 2-core machine (an AMD EPYC, shared), 2026-12-25, after the
+run's start went through numpy buffers and the right-hand side and the outputs were compiled
+at -O3 ((6) and (7) below; `make bench`, medians of 5; the machine is shared). The peers
+compute a trajectory and no outputs, so they
 are compared with a simulator that evaluates only the run's own checks
 (`simulator(ac, outputs=())`); the run with every output (what `hera-sym sim` writes) is the
 second column:
 
 | | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
 |---|---|---|---|---|---|
-| mission, 3600 s (target ≤ 40 ms) | 23.5 ms | 36.4 ms | 116.6× slower | 23.2× | 16.8× |
-| climb-max-roc, 900 s | 6.0 ms | 11.1 ms | 120.0× | 18.7× | 11.2× |
-| climb-stall-protection, 1000 s | 7.7 ms | 13.3 ms | 101.1× | 18.5× | 11.2× |
-| descent, 1000 s | 9.1 ms | 14.5 ms | 92.7× | 19.6× | 14.7× |
-| decoupling-altitude, 120 s at 0.1 s outputs | 3.6 ms | 6.7 ms | 26.8× | 7.5× | 5.5× |
-| decoupling-speed, 120 s at 0.1 s outputs | 3.6 ms | 7.3 ms | 26.4× | 8.6× | 5.6× |
+| mission, 3600 s (target ≤ 40 ms) | 19.3 ms | 28.5 ms | 158.7× slower | 42.5× | 19.4× |
+| climb-max-roc, 900 s | 5.1 ms | 9.0 ms | 235.3× | 36.6× | 17.0× |
+| climb-stall-protection, 1000 s | 8.8 ms | 11.5 ms | 101.0× | 17.5× | 10.6× |
+| descent, 1000 s | 7.7 ms | 12.6 ms | 113.9× | 23.8× | 18.2× |
+| decoupling-altitude, 120 s at 0.1 s outputs | 3.2 ms | 5.9 ms | 32.0× | 9.5× | 6.9× |
+| decoupling-speed, 120 s at 0.1 s outputs | 3.4 ms | 6.5 ms | 43.0× | 10.1× | 6.3× |
 
-An earlier, quieter run of `bench_sim` alone (before two changes that only shortened the
-Python part of a run): the mission's trajectory 20.9 ms and 30.3 ms with every output (130.0×
-JSBSim, 25.9× BDF, 17.3× LSODA), the 900–1000 s scenarios 5.2–7.1 ms (18.2–20.7× BDF,
-11.7–15.2× LSODA), the 120 s ones 3.0–3.2 ms (7.6–8.5× BDF, 5.5–5.7× LSODA). CasADi's CVODES
-integrator on the same compiled functions (`driver="casadi"`, 400-point chunks) took 33.6 and
-36.6 ms for the mission's trajectory in the two runs. The session of 2026-12-18 (another
-machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF, 18.9× LSODA.
-Targets (issue 16): the mission's trajectory within 40 ms (20.9–23.5 ms: met), 100× JSBSim on
-the mission (116.6–130.0×: met), the first build on a machine within 3 s (2.71–2.87 s: met)
-and a cached build within 0.2 s (0.085–0.143 s: met); 20× scipy on every scenario (not met:
-the mission 23.2–25.9× BDF but 16.8–17.3× LSODA, the 900–1000 s scenarios 18.2–20.7× BDF and
-11.2–15.2× LSODA, the 120 s ones 7.5–8.6× and 5.5–5.7×); the floor within 1.5× (below).
+A second run of `bench_sim` alone, ten minutes later: the mission's trajectory 19.2 ms and
+27.5 ms with every output (150.4× JSBSim, 31.6× BDF, 22.1× LSODA), the 900–1000 s scenarios
+7.1–9.9 ms (22.6–23.8× BDF, 13.2–14.4× LSODA), the 120 s ones 2.8–4.6 ms (10.0–10.7× BDF,
+6.8–7.5× LSODA). CasADi's CVODES integrator on the same compiled functions
+(`driver="casadi"`, 400-point chunks) took 36.1 and 38.4 ms for the mission's trajectory in
+the two runs. Before (6) and (7), the day before on this machine: the mission's trajectory
+20.9–23.5 ms and 30.3–36.4 ms with every output (116.6–130.0× JSBSim, 23.2–25.9× BDF,
+16.8–17.3× LSODA), the 120 s ones 3.0–3.6 ms (5.5–5.7× LSODA). The session of 2026-12-18
+(another machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF, 18.9× LSODA.
+Targets (issue 16): the mission's trajectory within 40 ms (19.2–19.3 ms: met), 100× JSBSim on
+the mission (150.4–158.7×: met), the first build on a machine within 3 s (medians of three:
+2.96 s and 3.54 s, met in one run of two; (7) costs it about 0.13 s, below) and a cached build
+within 0.2 s (0.150–0.161 s: met); 20× scipy on every scenario (not met: BDF 22.6–42.5× on
+the mission, the climbs and the descent but 17.5× on climb-stall-protection in one run and
+9.5–10.7× on the 120 s ones; LSODA 19.4–22.1× on the mission, 10.6–18.2× on the 900–1000 s
+scenarios and 6.3–7.5× on the 120 s ones); the floor within 1.5× (below).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -272,42 +277,62 @@ turn against the code before (three pairs): 0.68–0.87× the mission's time, 0.
 solve: the mission's kerosene 0.06 g from a solve at 1e-12, against 1.6 g for CasADi's chunked
 CVODES. A CVODE failure inside a call keeps the points before it and names its output step.
 The compiled libraries are found by a hash of their key functions' serialized form, three times
-faster to make than their C source: a process's first build 0.085–0.143 s.
+faster to make than their C source: a process's first build 0.085–0.143 s (that day).
+(6) The run's start calls its CasADi functions through numpy buffers (`Function.buffer`,
+`hera_sym.core.buffered.Buffered`): the trim's Newton solve and its outputs, the bumpless
+start's guess and its Newton solve, where each call built DMs of its arguments and results;
+the start's vectors are concatenations (`NamedVector` makes its names and defaults once). A
+trim alone 0.6 → 0.22 ms and the bumpless start 0.34 → 0.06 ms, warm; inside a run, after the
+integration has filled the caches, the whole start takes 0.7–1.2 ms (timed inside the
+runs; 0.3–0.5 ms alone). Every
+shipped scenario, trim and start bit-identical.
+(7) The closed loop's right-hand side and outputs, evaluated at every step and output point,
+compile at -O3 (`hera_sym.core.jit.HOT_FLAGS`; the Jacobian, 49 a mission, and the CVODE
+driver stay at -O1): a right-hand side 3.9 → 3.3 µs and an output point of the trajectory's
+checks 1.8 → 1.5 µs (over a map of 100), the same results to the bit (no `-march`, hence no
+fused multiply-adds; every scenario bit-identical). Compiling them takes 0.63 and 0.64 s
+instead of 0.41 and 0.40 s, in the lane beside the Jacobian's 1.31 s: the lanes' longer one
+goes from 1.31 to 1.44 s. In turn against the code before (6), three pairs, the fastest of 40
+runs each: the mission 0.84–1.01× its time, the 900–1000 s scenarios 0.55–0.95×, the 120 s
+ones 0.70–1.09×.
 **The floor**: the benchmark counts, per scenario, CVODE's own steps, right-hand sides and
 Jacobians and the output points, through the calls a run makes, times the cost of one of each,
-timed over a map of 100 in one call at 100 of the run's own output points: 3.2–4.9 µs a
-right-hand side, 7.3–10.1 µs a Jacobian, 3.0–4.1 µs an output point with every output and
-1.0–1.5 µs with the run's checks only (both runs). Timed in five rounds of a run and then its
+timed over a map of 100 in one call at 100 of the run's own output points: 3.1–5.0 µs a
+right-hand side, 8.3–12.7 µs a Jacobian, 2.9–4.6 µs an output point with every output and
+1.0–1.6 µs with the run's checks only (both runs). Timed in five rounds of a run and then its
 unit costs
-(each ratio under one load; the medians), the runs with every output take 1.21–1.36× that sum
-on the 900–3600 s scenarios and 1.41–1.57× on the 120 s ones over the two runs (target
-≤ 1.5×: met in the quieter run, 1.57× for decoupling-altitude in the other); what the floor
-leaves uncounted there is mostly the start, the trim (0.57 ms) and the bumpless start
-(0.32 ms) on CasADi's virtual machine. Where a trajectory run goes (the table's run): the
-mission 20.3 ms in the driver (its evaluations 18.0 ms: right-hand sides and Jacobians 14.1 ms,
-the checks at 3600 points 3.9 ms; the rest CVODE's own Newton iterations, dense LU and
-interpolation) and 3.5 ms in the start and the Python loop; decoupling-altitude 2.4 ms in the
-driver (its evaluations 2.0 ms) and 1.9 ms in the start and Python.
+(each ratio under one load; the medians), the runs with every output take 1.18–1.29× that sum
+on the 900–3600 s scenarios and 1.35–1.51× on the 120 s ones over the two runs (target
+≤ 1.5×: met in the second run, 1.51× for decoupling-altitude in the table's); what the floor
+leaves uncounted there is mostly the start (0.7–1.2 ms in a run, (6)). Where a trajectory run
+goes (the table's run): the mission 16.7 ms in the driver (right-hand sides and Jacobians
+11.2 ms, the checks at 3600 points 3.6 ms; the rest CVODE's own Newton iterations, dense LU and
+interpolation) and 1.9 ms in the start and the Python loop; decoupling-altitude 2.1 ms in the
+driver and 1.3 ms in the start and Python.
 **What the remaining targets would take**: `bench_sim` prints each trajectory's own floor (its
 right-hand sides, Jacobians and checked output points times their unit costs, and nothing
-else) and the ratio to each peer that floor allows. Against LSODA it allows at most 9.3–9.7×
-on the 120 s scenarios, 17.1× on the two climbs and 21.6–21.9× on the descent and the mission;
-against BDF 13.3–14.4× on the 120 s scenarios and 28–30× elsewhere (the table's run). On the
-120 s scenarios (both peers) and the climbs (LSODA) the floor itself stops the target: it would
-take cheaper evaluations, not less overhead. A checked output point is 1.1–1.2 µs, 55 % of it
-the three power-table queries (the shaft power the thrust table reads and the thermal and
-electric powers the fuel tables read, through P_TE,max, P_EM,max, the Φ table and four smooth
-clips) and 17 % V_c_eff (measured on compiled variants of the check); a right-hand side is a
+else) and the ratio to each peer that floor allows. Against LSODA it allows at most
+8.6–12.8× on the 120 s scenarios, 16.3–23.8× on the two climbs and 18.4–25.3× on the descent
+and the mission; against BDF 11.4–20.0× on the 120 s scenarios and 26–55× elsewhere (both
+runs). On the 120 s scenarios (both peers) and the climbs (LSODA) the floor itself stops the
+target: it would take cheaper evaluations, not less overhead. A checked output point is
+1.0–1.6 µs; of the 395 instructions of the trajectory's check, 319 are the table queries (the
+shaft power the thrust table reads and the thermal and electric powers the fuel tables read
+come through P_TE,max, P_EM,max, the Φ table and four smooth clips) and 76 are V_c_eff (before
+(7), 55 % and 17 % of its time were measured on compiled variants); a right-hand side is a
 fifth libm (`hypot`, `exp` and `log1p` of the smooth clips, kept for their overflow-safe form,
 and the smooth steps' `tanh`). The 120 s scenarios check 1200 points against 151–158
-right-hand sides; 20× LSODA there allows about 1.0 ms a run, which their integration alone
-already takes (decoupling-altitude: the driver's 2.4 ms less its 1.4 ms of checks): it would
-take cheaper right-hand sides, checks at a fraction of their cost and the start compiled. On
-the descent and the mission the floor allows about 22×,
-and overhead stands between: the start (0.9 ms), the Python loop and CVODE's own work (the
-mission 5.5 ms above its floor); 20× LSODA would take most of it away: the start compiled (a
-trim is CasADi's fast_newton on the VM, which can be generated as C; the bumpless start's
-newton rootfinder cannot) and the phases' sequence in C.
+right-hand sides; 20× LSODA there allows about 1.1–1.6 ms a run, less than their driver's
+2.1–2.7 ms: it would take cheaper right-hand sides and checks at a fraction of their cost (the
+table queries' range tests at CVODE's 121–135 steps instead of 1200 output points, the points
+of a step that fails tested again; or left out where the data's bounds imply them), and a
+cheaper start. On the descent and the mission the floor allows 18–25× against LSODA, and the
+mission reached 19.4–22.1×: what stands between is the start (0.7–1.2 ms in a run: a quarter
+to a third of it the trim's initial guess, numpy calls and the ISA density's CasADi calls on
+arrays, the rest the two Newton solves on CasADi's VM), the Python loop and CVODE's own work.
+The trim
+generated as C moved the last bits on 50 of about 250 random trims, and with them the
+committed gain tables' check; the bumpless start's newton rootfinder cannot be generated.
 Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 flew the mission
 in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and
 0.3 mm/s then, 3 mm and 0.2 mm/s now, a phase a call), which would undo the millimetre
@@ -317,14 +342,21 @@ linear-solver set-up (CasADi's count, 394) or every fifth step flies the mission
 22–24 ms (one outlier at 26.5 ms). The C flags were measured again with the kernels: -O2 and
 -O3 -march=native fly the mission 3–4 % faster than -O1 (27.5–28.0 ms against
 28.6–29.4 ms, two rounds in turn) but compile the libraries in 2.7–2.8 s against
-1.9–2.4 s, which would leave the first build past its 3 s: -O1 stays.
+1.9–2.4 s, which would leave the first build past its 3 s: -O1 stayed then. Measured again
+unit by unit (three compiles each, and the units over a map of 100, 2026-12-25): -O3 alone
+makes the right-hand side and the outputs 14–15 % faster, bit for bit, for 0.2 s more each,
+and the Jacobian's unit, the largest, takes 1.31 s at -O1, 1.85 s at -O2 and 2.66 s at -O3
+(-O0: 0.52 s, but its Jacobian is 17.4 µs against 7.2 µs): hence (7), -O3 where a run
+spends its time and -O1 for the rest; `-march=native` changes the results' last bits (fused
+multiply-adds) and is not used.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
-build takes 0.085–0.143 s with the compiled closed loop cached and 2.71–2.87 s the first time on
-a machine (fitting the controller's envelope and gain B-splines, merging common subexpressions
-and compiling the ODE with its Jacobian, the outputs and the CVODE driver as three libraries;
-the two runs).""",
+build takes 0.150–0.161 s with the compiled closed loop cached and 2.96 s and 3.54 s the first
+time on a machine (medians of three builds, 2.93–4.07 s in all; fitting the controller's
+envelope and gain B-splines, merging common subexpressions and compiling the ODE with its
+Jacobian, the outputs and the CVODE driver as three libraries, in two lanes; the two runs; the
+day before, a single build each: 2.71–2.87 s).""",
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
 earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker. A
 campaign's simulator evaluates
