@@ -16,13 +16,11 @@ class Buffered:
     the input's columns; outputs come back as fresh arrays of the outputs' shapes. A failing
     evaluation raises RuntimeError, as a call of the function does. The buffer is one memory:
     calls from several threads take turns (a lock), and :meth:`stats` are those of the last
-    call (hold :attr:`lock` around a call and its statistics to read them safely). Pickled as
-    the function and the names (the buffer is built again).
+    call (hold :attr:`lock` around a call and its statistics to read them safely).
     """
 
     def __init__(self, fun, inputs, outputs):
         self.fun = fun
-        self._names = (tuple(inputs), tuple(outputs))
         self.lock = threading.RLock()
         self._buf, self._eval = fun.buffer()
         # casadi stores matrices column-major: hold each one transposed in C order
@@ -32,12 +30,6 @@ class Buffered:
             self._buf.set_arg(fun.index_in(n), memoryview(a))
         for n, a in zip(outputs, self._out, strict=True):
             self._buf.set_res(fun.index_out(n), memoryview(a))
-
-    def __getstate__(self):
-        return {"fun": self.fun, "names": self._names}
-
-    def __setstate__(self, state):
-        self.__init__(state["fun"], *state["names"])
 
     def __call__(self, **args):
         with self.lock:
