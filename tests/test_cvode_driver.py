@@ -273,8 +273,9 @@ def test_a_failure_inside_a_call_keeps_the_points_before_it(pair):
     scan = direct._segment()
 
     def failing(*args):
-        x, y, q, reached, _ = scan(*args)
-        return x[:, :250], y[:, :250], q[:, :250], reached, 'CVode returned "CV_CONV_FAILURE"'
+        x, y, q, reached, _, _ = scan(*args)
+        return (x[:, :250], y[:, :250], q[:, :250], reached, 0,
+                'CVode returned "CV_CONV_FAILURE"')
 
     direct._segment = lambda: failing
     try:
@@ -319,3 +320,50 @@ def test_a_timed_phase_ends_where_the_python_scan_ends_it(pair, duration):
     assert a.error == b.error == ""
     switch = [int(np.argmax(r.phase == 1)) for r in (a, b)]
     assert switch[0] == switch[1] == (102 if duration == 10.05 else 101)
+
+
+def test_the_c_scan_s_stop_decides_as_the_python_scan(pair, ac):
+    """Where the C scan says a call ended the phase or went on, the run takes its word; where
+    a check failed, the Python scan of the last point names it. Told that every call stopped
+    on a failed check, the Python scan decides every call's end itself: the runs are the same
+    to the bit, on every shipped scenario, a tank run dry and a table query left."""
+    from hera_sym.sim.scenarios import Phase, Scenario, shipped_scenarios
+
+    direct, _, c = pair
+    cases = [load_scenario(n) for n in shipped_scenarios()]
+    cases.append(Scenario(name="dry", description="", path=None, duration_s=600.0,
+                          output_step_s=0.5, speed_mps=105.0, altitude_m=3000.0,
+                          mass_kg=ac.zero_fuel_mass + 5.0,
+                          phases=(Phase(altitude_m=3000.0, speed_mps=105.0),)))
+    # started 500 m above the tables' 13 km (as test_simulate's table test)
+    from hera_sym.analysis.trim import trim
+    from hera_sym.control.closed_loop import CL_STATES
+
+    high = direct.cl.initial_state(trim(ac, speed=105.0, altitude=3000.0, mass=26000.0), c)
+    CL_STATES.view(high).z_E = -13500.0
+    cases.append(Scenario(name="high", description="", path=None, duration_s=100.0,
+                          output_step_s=0.5, speed_mps=105.0, altitude_m=13500.0,
+                          mass_kg=26000.0, phases=(Phase(altitude_m=13500.0, speed_mps=105.0),)))
+    starts = {"high": high}
+    scan = direct._segment()
+    kinds = []
+
+    def python_decides(*args):
+        *out, stopped, failure = scan(*args)
+        kinds.append(stopped)
+        return (*out, cvode.CHECK_FAILED, failure)
+
+    for sc in cases:
+        ours = direct.run(sc, c, x0=starts.get(sc.name))
+        direct._segment = lambda: python_decides
+        try:
+            theirs = direct.run(sc, c, x0=starts.get(sc.name))
+        finally:
+            del direct._segment
+        assert ours.error == theirs.error and ours.notes == theirs.notes, sc.name
+        assert np.array_equal(ours.t, theirs.t) and np.array_equal(ours.phase, theirs.phase)
+        assert np.array_equal(ours.x, theirs.x), sc.name
+    # every kind of stop was met: phase ends, a run's end and failed checks
+    assert {0, cvode.CHECK_FAILED, cvode.PHASE_ENDED} <= set(kinds)
+    assert "tank ran dry" in direct.run(cases[-2], c).error
+    assert "table query left the data" in direct.run(cases[-1], c, x0=high).error

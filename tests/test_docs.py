@@ -268,7 +268,9 @@ signature (a trim alone 0.48 → 0.36 ms).
 `hera_cvode_scan` in `cvode_driver.c`): at every output point it evaluates the compiled
 outputs in C and tests the run's checks there (a state not finite, a tank dry, a table query
 outside the data, the phase's targets held for their hold, its time limit), and stops right
-after the point where one holds; the Python scan then reads only the call's last point. Before,
+after the point where one holds; the Python scan then reads only the call's last point (and
+since, only when a check failed there: the call returns why it stopped, a failed check or the
+phase's end; a test holds the two ways to the same runs, bit for bit). Before,
 400-point chunks each started CVODE again at order 1 with a small step, and the chunk in which a
 phase reached its targets ran on to its end (the mission integrated and scanned 4420 output
 points to keep 3600; now 3600 in its five phases' five calls, 2511 steps instead of 2635). In

@@ -38,6 +38,9 @@ _D = ctypes.POINTER(ctypes.c_double)
 INTERRUPTED = -1000  # the driver's flag of a run stopped by SIGINT or SIGTERM
 NO_MEMORY = -1001  # ... of a phase whose trajectory found no memory
 POINT_FAILED = -1002  # ... of a scan whose outputs function failed
+# why a scan stopped at its last point (scan_stop in the C file; 0: it did not stop there)
+CHECK_FAILED = 1  # a state not finite, a tank dry or a table query outside the data
+PHASE_ENDED = 2  # the phase's targets held for their hold, or its time limit
 
 
 def sundials_libraries():
@@ -155,6 +158,7 @@ class DirectCvode:
         lib.hera_cvode_scan.argtypes = [ctypes.c_void_p, _D, _D, ctypes.c_int, _D, _D, _D,
                                         ctypes.c_int, _D, _D, _D, _D, _D, _D, _D,
                                         ctypes.POINTER(ctypes.c_int),
+                                        ctypes.POINTER(ctypes.c_int),
                                         ctypes.POINTER(ctypes.c_long), ctypes.c_int]
         with self._lock:  # the C side frees and allocates the outputs' work arrays
             flag = lib.hera_cvode_set_point(
@@ -228,7 +232,7 @@ class _Scan:
         nr, nc, npl, ny, nq = drv.sizes
         self._c, self._pl, self._end = np.zeros(nc), np.zeros(npl), np.zeros(6)
         self._reached = np.zeros(1)
-        self._done = ctypes.c_int(0)
+        self._done, self._stopped = ctypes.c_int(0), ctypes.c_int(0)
 
     def _sized(self, n):
         if n > self._cap:
@@ -245,9 +249,11 @@ class _Scan:
         setpoints ``r`` (a column, or one column per point), controller ``c`` and plant
         parameters ``pl``; ``end``: the phase's end test, ``reached``: when its targets were
         met [s] (NaN: not yet) (``scan_stop`` in the C file). Returns ``(x [nx, k], y [ny, k],
-        q [nq, k], reached, failure)`` of the k points done (all unless it stopped): ``reached``
-        when the targets were met (NaN: not yet), ``failure`` CVODE's reason when it failed
-        after those points (``CVode returned "CV_..."``), else empty."""
+        q [nq, k], reached, stopped, failure)`` of the k points done (all unless it stopped):
+        ``reached`` when the targets were met (NaN: not yet), ``stopped`` why the scan stopped
+        at its last point (:data:`CHECK_FAILED`, :data:`PHASE_ENDED`; 0: it did not),
+        ``failure`` CVODE's reason when it failed after those points (``CVode returned
+        "CV_..."``), else empty."""
         d = self._drv
         n = len(tt)
         if n < 1:
@@ -274,10 +280,10 @@ class _Scan:
                 self._pl.ctypes.data_as(_D), self._end.ctypes.data_as(_D),
                 self._reached.ctypes.data_as(_D), self._x.ctypes.data_as(_D),
                 self._y.ctypes.data_as(_D), self._q.ctypes.data_as(_D),
-                ctypes.byref(self._done), d._counts, _watch())
+                ctypes.byref(self._done), ctypes.byref(self._stopped), d._counts, _watch())
             k = self._done.value
             out = (self._x[:k].T.copy(), self._y[:k].T.copy(), self._q[:k].T.copy(),
-                   float(self._reached[0]))
+                   float(self._reached[0]), self._stopped.value)
         if flag == INTERRUPTED:
             _raise_for(d._lib, flag, "CVode")
         return (*out, f'CVode returned "{_flag_name(d._lib, flag)}"' if flag else "")

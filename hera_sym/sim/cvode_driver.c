@@ -284,8 +284,8 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
 }
 
 /* Where a scan stops: after the first point at which a state is not finite, a tank is
- * empty (its fuel output below zero), a query is outside the data, or the phase's end test
- * holds. end: {targets test (1) or the time limit alone (0), h target [m], its tolerance [m],
+ * empty (its fuel output below zero), a query is outside the data (1), or the phase's end
+ * test holds (2; 0: go on). end: {targets test (1) or the time limit alone (0), h target [m], its tolerance [m],
  * the speed tolerance [m/s], hold [s], the phase's time limit [s] (inf: none)}; *reached: when the
  * targets were first met [s] (NaN: not yet), carried from call to call. The same tests, in
  * the same arithmetic, as the simulator's scan of the points (hera_sym.sim.simulator), which
@@ -298,27 +298,29 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
   if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return 1;
   for (k = 0; k < d->nq; ++k)
     if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
-  if (end[0] == 0.0) return t >= end[5] - 1e-9; /* a timed phase: its time limit only */
+  if (end[0] == 0.0) return t >= end[5] - 1e-9 ? 2 : 0; /* a timed phase: its limit only */
   if (isnan(*reached) && fabs(y[d->iy[0]] - end[1]) <= end[2] &&
       fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3])
     *reached = t;
-  if (!isnan(*reached) && t >= *reached + end[4] - 1e-9) return 1;
-  return t >= end[5] - 1e-9;
+  if (!isnan(*reached) && t >= *reached + end[4] - 1e-9) return 2;
+  return t >= end[5] - 1e-9 ? 2 : 0;
 }
 
 /* As hera_cvode_run, and at every grid point the outputs (hera_cvode_set_point) at the state
  * with the setpoints r (nr a point: the same for every point when r_cols is 1, else one
  * column per point), the controller c and the plant parameters pl into yout and qout (ny and
  * nq a point), stopping after the point where scan_stop says so; tt: the points' times [s].
- * *done: the points written (states, outputs, queries), those before a failure included. */
+ * *done: the points written (states, outputs, queries), those before a failure included;
+ * *stopped: why it stopped at its last point (scan_stop's 1 or 2), 0 when it did not. */
 int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
                     const double *grid, const double *tt, const double *r, int r_cols,
                     const double *c, const double *pl, const double *end, double *reached,
-                    double *xout, double *yout, double *qout, int *done, long *counts,
-                    int watch) {
+                    double *xout, double *yout, double *qout, int *done, int *stopped,
+                    long *counts, int watch) {
   int i, flag, stop = 0;
   double t, *x;
   *done = 0;
+  *stopped = 0;
   if (!d->point) return HERA_POINT_FAILED;
   d->watch = watch;
   if (watch) hera_watch();
@@ -343,6 +345,7 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
     }
     *done = i + 1;
     stop = scan_stop(d, x, d->pres[0], d->pres[1], tt[i], end, reached);
+    *stopped = stop;
   }
   return run_end(d->mem, counts, watch, flag);
 }

@@ -387,13 +387,14 @@ class Simulator:
             pp = sim_params(settings[k][0], c, p, rates, span)
             failed, first = "", 0
             if self._direct is not None:  # integrated and scanned in C, up to a stop
-                xf, y, q, reached, failed = self._segment()(
+                xf, y, q, reached, stopped, failed = self._segment()(
                     x, pp, tt, r, c, p, self._end_test(scenario, k, phase, phase_start),
                     math.nan if reached_at is None else reached_at)
                 n = xf.shape[1]
                 tt = tt[:n]
                 r = r[:, :n] if r.ndim == 2 else r
-                # the C test passed every point but the last: only that one is read again
+                # the C test passed every point but the last: only that one is read again,
+                # when a check failed there (below)
                 first, reached_at = max(n - 1, 0), None if math.isnan(reached) else reached
             else:
                 try:
@@ -410,8 +411,13 @@ class Simulator:
                          f"(h = {self._h(x_a):.1f} m, V = {self._v(x_a):.2f} m/s): {failed}")
                 if not n:
                     break
-            n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q, p,
-                                                         phase_start, reached_at, first)
+            if self._direct is not None and not failed and stopped != cvode.CHECK_FAILED:
+                # the C test passed every point: the phase ended at the last one, or it goes on
+                n_keep, stop_reason = n, ""
+                next_phase = {"advance": True} if stopped == cvode.PHASE_ENDED else {}
+            else:  # the points to name a failure (or CasADi's chunk) are scanned here
+                n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q,
+                                                             p, phase_start, reached_at, first)
             reached_at = next_phase.get("reached_at", reached_at)
             ts.append(tt[:n_keep])
             xs.append(xf[:, :n_keep].T)
