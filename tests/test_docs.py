@@ -209,29 +209,33 @@ second column:
 
 | | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
 |---|---|---|---|---|---|
-| mission, 3600 s (target ≤ 40 ms) | 19.3 ms | 28.5 ms | 158.7× slower | 42.5× | 19.4× |
-| climb-max-roc, 900 s | 5.1 ms | 9.0 ms | 235.3× | 36.6× | 17.0× |
-| climb-stall-protection, 1000 s | 8.8 ms | 11.5 ms | 101.0× | 17.5× | 10.6× |
-| descent, 1000 s | 7.7 ms | 12.6 ms | 113.9× | 23.8× | 18.2× |
-| decoupling-altitude, 120 s at 0.1 s outputs | 3.2 ms | 5.9 ms | 32.0× | 9.5× | 6.9× |
-| decoupling-speed, 120 s at 0.1 s outputs | 3.4 ms | 6.5 ms | 43.0× | 10.1× | 6.3× |
+| mission, 3600 s (target ≤ 40 ms) | 17.7 ms | 25.6 ms | 142.7× slower | 32.2× | 21.3× |
+| climb-max-roc, 900 s | 4.5 ms | 9.2 ms | 153.4× | 20.9× | 14.3× |
+| climb-stall-protection, 1000 s | 6.2 ms | 10.3 ms | 120.3× | 21.3× | 13.0× |
+| descent, 1000 s | 6.0 ms | 10.1 ms | 118.3× | 24.3× | 18.2× |
+| decoupling-altitude, 120 s at 0.1 s outputs | 2.4 ms | 5.0 ms | 36.9× | 10.6× | 7.9× |
+| decoupling-speed, 120 s at 0.1 s outputs | 2.2 ms | 4.4 ms | 39.7× | 12.0× | 7.8× |
 
-A second run of `bench_sim` alone, ten minutes later: the mission's trajectory 19.2 ms and
-27.5 ms with every output (150.4× JSBSim, 31.6× BDF, 22.1× LSODA), the 900–1000 s scenarios
-7.1–9.9 ms (22.6–23.8× BDF, 13.2–14.4× LSODA), the 120 s ones 2.8–4.6 ms (10.0–10.7× BDF,
-6.8–7.5× LSODA). CasADi's CVODES integrator on the same compiled functions
-(`driver="casadi"`, 400-point chunks) took 36.1 and 38.4 ms for the mission's trajectory in
-the two runs. Before (6) and (7), the day before on this machine: the mission's trajectory
+A second run of `bench_sim` alone, ten minutes later: the mission's trajectory 17.0 ms and
+24.6 ms with every output (164.2× JSBSim, 33.3× BDF, 35.0× LSODA, whose replay was slow in
+that run), the 900–1000 s scenarios 3.9–6.2 ms (23.9–26.9× BDF, 14.8–17.7× LSODA), the 120 s
+ones 2.5 ms (9.8–11.4× BDF, 7.2–8.2× LSODA). CasADi's CVODES integrator on the same compiled
+functions (`driver="casadi"`, 400-point chunks) took 27.8 and 33.7 ms for the mission's
+trajectory in the two runs. Two earlier runs the same night, before the C scan returned why it
+stopped (a change within noise, below): the mission's trajectory 19.2–19.3 ms, 19.4–22.1×
+LSODA. Before (6) and (7), the day before on this machine: the mission's trajectory
 20.9–23.5 ms and 30.3–36.4 ms with every output (116.6–130.0× JSBSim, 23.2–25.9× BDF,
 16.8–17.3× LSODA), the 120 s ones 3.0–3.6 ms (5.5–5.7× LSODA). The session of 2026-12-18
 (another machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF, 18.9× LSODA.
-Targets (issue 16): the mission's trajectory within 40 ms (19.2–19.3 ms: met), 100× JSBSim on
-the mission (150.4–158.7×: met), the first build on a machine within 3 s (medians of three:
-2.96 s and 3.54 s, met in one run of two; (7) costs it about 0.13 s, below) and a cached build
-within 0.2 s (0.150–0.161 s: met); 20× scipy on every scenario (not met: BDF 22.6–42.5× on
-the mission, the climbs and the descent but 17.5× on climb-stall-protection in one run and
-9.5–10.7× on the 120 s ones; LSODA 19.4–22.1× on the mission, 10.6–18.2× on the 900–1000 s
-scenarios and 6.3–7.5× on the 120 s ones); the floor within 1.5× (below).
+Targets (issue 16): the mission's trajectory within 40 ms (17.0–17.7 ms: met), 100× JSBSim on
+the mission (142.7–164.2×: met), the first build on a machine within 3 s (medians of three:
+3.45 s and 2.68 s, met in one run of two; in four runs this night 2.68–3.54 s; (7) costs it
+about 0.13 s, below) and a cached build within 0.2 s (0.083 s alone, 0.229 s within `make
+bench`, after the other benchmarks in the same process; a fresh process builds in 0.084 s
+with this code and with the code before (6)); 20× scipy on every scenario (not met: BDF
+20.9–33.3× on the mission, the climbs and the descent in both runs but 9.8–12.0× on the 120 s
+ones; LSODA 21.3–35.0× on the mission, met, but 13.0–18.2× on the 900–1000 s scenarios and
+7.2–8.2× on the 120 s ones); the floor within 1.5× (below: met).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -299,37 +303,39 @@ runs each: the mission 0.84–1.01× its time, the 900–1000 s scenarios 0.55�
 ones 0.70–1.09×.
 **The floor**: the benchmark counts, per scenario, CVODE's own steps, right-hand sides and
 Jacobians and the output points, through the calls a run makes, times the cost of one of each,
-timed over a map of 100 in one call at 100 of the run's own output points: 3.1–5.0 µs a
-right-hand side, 8.3–12.7 µs a Jacobian, 2.9–4.6 µs an output point with every output and
-1.0–1.6 µs with the run's checks only (both runs). Timed in five rounds of a run and then its
-unit costs
-(each ratio under one load; the medians), the runs with every output take 1.18–1.29× that sum
-on the 900–3600 s scenarios and 1.35–1.51× on the 120 s ones over the two runs (target
-≤ 1.5×: met in the second run, 1.51× for decoupling-altitude in the table's); what the floor
-leaves uncounted there is mostly the start (0.7–1.2 ms in a run, (6)). Where a trajectory run
-goes (the table's run): the mission 16.7 ms in the driver (right-hand sides and Jacobians
-11.2 ms, the checks at 3600 points 3.6 ms; the rest CVODE's own Newton iterations, dense LU and
-interpolation) and 1.9 ms in the start and the Python loop; decoupling-altitude 2.1 ms in the
-driver and 1.3 ms in the start and Python.
+timed over a map of 100 in one call at 100 of the run's own output points: 2.5–4.0 µs a
+right-hand side, 6.6–8.7 µs a Jacobian, 2.4–3.0 µs an output point with every output and
+0.78–0.96 µs with the run's checks only (both runs). Timed in five rounds of a run and then
+its unit costs
+(each ratio under one load; the medians), the runs with every output take 1.16–1.31× that sum
+on the 900–3600 s scenarios and 1.27–1.39× on the 120 s ones over the two runs (target
+≤ 1.5×: met; two earlier runs that night, before the C scan's stop word: 1.18–1.29× and
+1.35–1.51×); what the floor leaves uncounted there is mostly the start (0.7–1.2 ms in a run,
+(6)). Where a trajectory run goes (the table's run): the mission 15.5 ms in the driver
+(right-hand sides and Jacobians 10.5 ms, the checks at 3600 points 3.4 ms; the rest CVODE's
+own Newton iterations, dense LU and interpolation) and 1.5 ms in the start and the Python
+loop; decoupling-altitude 1.6 ms in the driver and 0.7 ms in the start and Python.
 **What the remaining targets would take**: `bench_sim` prints each trajectory's own floor (its
 right-hand sides, Jacobians and checked output points times their unit costs, and nothing
 else) and the ratio to each peer that floor allows. Against LSODA it allows at most
-8.6–12.8× on the 120 s scenarios, 16.3–23.8× on the two climbs and 18.4–25.3× on the descent
-and the mission; against BDF 11.4–20.0× on the 120 s scenarios and 26–55× elsewhere (both
-runs). On the 120 s scenarios (both peers) and the climbs (LSODA) the floor itself stops the
-target: it would take cheaper evaluations, not less overhead. A checked output point is
-1.0–1.6 µs; of the 395 instructions of the trajectory's check, 319 are the table queries (the
+11.4–13.4× on the 120 s scenarios, 18.2–23.5× on the two climbs, 19.5–23.1× on the descent
+and 27.2–47.1× on the mission; against BDF 15.9–18.1× on the 120 s scenarios and 26–45×
+elsewhere (both runs). On the 120 s scenarios (both peers) the floor itself stops the
+target, and on the climbs against LSODA it does in one run of two: it would take cheaper
+evaluations, not less overhead. A checked output point is
+0.78–0.96 µs; of the 395 instructions of the trajectory's check, 319 are the table queries (the
 shaft power the thrust table reads and the thermal and electric powers the fuel tables read
 come through P_TE,max, P_EM,max, the Φ table and four smooth clips) and 76 are V_c_eff (before
 (7), 55 % and 17 % of its time were measured on compiled variants); a right-hand side is a
 fifth libm (`hypot`, `exp` and `log1p` of the smooth clips, kept for their overflow-safe form,
 and the smooth steps' `tanh`). The 120 s scenarios check 1200 points against 151–158
-right-hand sides; 20× LSODA there allows about 1.1–1.6 ms a run, less than their driver's
-2.1–2.7 ms: it would take cheaper right-hand sides and checks at a fraction of their cost (the
+right-hand sides; 20× LSODA there allows about 0.9–1.0 ms a run, less than their driver's
+1.6–1.7 ms: it would take cheaper right-hand sides and checks at a fraction of their cost (the
 table queries' range tests at CVODE's 121–135 steps instead of 1200 output points, the points
 of a step that fails tested again; or left out where the data's bounds imply them), and a
-cheaper start. On the descent and the mission the floor allows 18–25× against LSODA, and the
-mission reached 19.4–22.1×: what stands between is the start (0.7–1.2 ms in a run: a quarter
+cheaper start. On the descent the floor allows 19.5–23.1× against LSODA, and it reached 17.7–18.2×;
+the mission reached 21.3–35.0× (19.4–22.1× in the two earlier runs): what stands between is
+the start (0.7–1.2 ms in a run: a quarter
 to a third of it the trim's initial guess, numpy calls and the ISA density's CasADi calls on
 arrays, the rest the two Newton solves on CasADi's VM), the Python loop and CVODE's own work.
 The trim
@@ -354,8 +360,9 @@ multiply-adds) and is not used.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
-build takes 0.150–0.161 s with the compiled closed loop cached and 2.96 s and 3.54 s the first
-time on a machine (medians of three builds, 2.93–4.07 s in all; fitting the controller's
+build takes 0.083 s with the compiled closed loop cached (alone; 0.229 s within `make bench`)
+and 3.45 s and 2.68 s the first time on a machine (medians of three builds, 2.44–3.58 s in
+all; fitting the controller's
 envelope and gain B-splines, merging common subexpressions and compiling the ODE with its
 Jacobian, the outputs and the CVODE driver as three libraries, in two lanes; the two runs; the
 day before, a single build each: 2.71–2.87 s).""",
