@@ -93,6 +93,12 @@ def test_the_start_by_name_and_by_buffers_agree(ac, cl):
     assert np.array_equal(cl.initial_state(op, c), by_name)
 
 
+def test_a_start_with_a_short_controller_vector_is_refused_in_one_line(ac, cl):
+    op = trim(ac, speed=105.0, altitude=3000.0, mass=26000.0)
+    with pytest.raises(ValueError, match=r"parameters p have \d+ entries, expected \d+"):
+        cl.initial_state(op, cl.controller_defaults()[:-1])
+
+
 # points over altitude and mass where the paper's protection sigmoids (Eq. 24-25, tanh tails
 # that never vanish) add less than 2e-5 g to (Vdot/g)_c; nearer V_min or V_max they command a
 # small steady acceleration by design, and the aircraft follows it

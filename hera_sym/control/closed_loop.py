@@ -251,6 +251,10 @@ class ClosedLoop:
         # ACTUATED_STATES is STATES + ACTUATORS, CL_STATES that + INTEGRATORS, and
         # INIT_PARAMS ACTUATED_STATES + SETPOINTS + CONTROLLER + PARAMS: concatenations
         x_act = np.concatenate([np.ravel(op.x), np.ravel(op.u)])
+        par = np.concatenate([x_act, np.ravel(r), np.ravel(c), np.ravel(op.p)])
+        if par.size != len(INIT_PARAMS):
+            raise ValueError(f"the start's state, setpoints r, controller c and parameters p "
+                             f"have {par.size} entries, expected {len(INIT_PARAMS)}")
         guess_outputs, root = self._start_calls()
         (yv,) = guess_outputs(x=np.concatenate([x_act, np.zeros(len(INTEGRATORS))]), r=r, c=c,
                               p=op.p)
@@ -260,7 +264,6 @@ class ClosedLoop:
             "xi_T": y0["thrust"] / (y0["mass"] * G0) + k_tp * y0["E_dot"],
             "xi_L": y0["theta"] - k_tp * y0["L_dot"],
             "xi_e": y0["delta_e"], "xi_dT": y0["delta_T"]})
-        par = np.concatenate([x_act, np.ravel(r), np.ravel(c), np.ravel(op.p)])
         try:  # CasADi's newton rootfinder, one call at a time (concurrent calls crashed)
             (xi,) = root(x0=guess, p=par)
         except RuntimeError:
