@@ -8,11 +8,12 @@ per simulated second. Run with ``.venv/bin/python benchmarks/bench_sim.py`` or
 What is timed
 -------------
 * ``Aircraft.load()`` on its own (excluded from the build figure).
-* the build: ``hera_sym.sim.simulator.simulator(ac)`` the first time in the process (closed loop
-from
-  the envelope and gain tables + the CVODES simulator), then the first ``mission`` run, which
-  pays the integrator's lazy set-up (its Jacobian); a warm rebuild (``ClosedLoop`` +
-  ``Simulator`` again, files in the OS cache) as a median.
+* the build: ``hera_sym.sim.simulator.simulator(ac)`` in a fresh process, as a user's build
+  runs (closed loop from the envelope and gain tables + the CVODE simulator; timed inside
+  that process, after its imports and ``Aircraft.load``), median of three, with the compiled
+  closed loop cached and, the first build on a machine, on an empty cache; then the first
+  ``mission`` run in this process, which pays the integrator's lazy set-up; a rebuild in
+  this process (``ClosedLoop`` + ``Simulator`` again) as a median.
 * each run: ``Simulator.run`` complete (initial trim, integration, output evaluation, checks),
   the figure ``SimulationResult.wall_time_s`` also reports. The simulator's integrator is
   SUNDIALS' CVODE on the compiled closed loop (``hera_sym.sim.cvode``); the mission is also
@@ -53,6 +54,7 @@ from __future__ import annotations
 import os
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -242,13 +244,38 @@ class JsbsimPeer:
 
 
 # -- the benchmark ------------------------------------------------------------------------
+# a user's build happens in a fresh process: the figures are timed inside one (its imports and
+# Aircraft.load before the clock), not in this process, whose earlier benchmarks weigh on it
+_FRESH_BUILD = ("import time\n"
+                "from hera_sym.model.plant import Aircraft\n"
+                "from hera_sym.sim.simulator import simulator\n"
+                "ac = Aircraft.load()\n"
+                "t = time.perf_counter()\n"
+                "simulator(ac)\n"
+                "print(time.perf_counter() - t)\n")
+
+
+def _fresh_build(cache=None):
+    """Seconds a fresh process takes to build the simulator (``HERA_CACHE=cache`` when given:
+    an empty cache is a first build on a machine)."""
+    env = dict(os.environ)
+    if cache is not None:
+        env["HERA_CACHE"] = cache  # hera_sym.core.cbuild.cache_dir: tables and the C
+    out = subprocess.run([sys.executable, "-c", _FRESH_BUILD], env=env, capture_output=True,
+                         text=True, check=True)
+    return float(out.stdout.split()[-1])
+
+
 def bench_build(ac):
-    print("-- build (Aircraft.load excluded): a new closed loop + CVODE simulator", flush=True)
-    cached = simulator.cache_size() > 0
-    t_build, sim = _timed_once(lambda: simulator(ac))
+    print("-- build (Aircraft.load excluded): a new closed loop + CVODE simulator, each in a "
+          "fresh process", flush=True)
+    # this process's own simulator, for the runs below (a new one if another benchmark of this
+    # process built it, so that its first run is a first run)
+    sim = simulator(ac) if simulator.cache_size() == 0 else Simulator(ClosedLoop(ac))
     c = sim.controller()
-    if cached:  # another benchmark of this process built it: time a fresh one instead
-        t_build, sim = _timed_once(lambda: Simulator(ClosedLoop(ac)))
+    _fresh_build()  # the compiled closed loop is in the cache from here on
+    warms = [_fresh_build() for _ in range(3)]
+    t_build = statistics.median(warms)
     mission = load_scenario("mission")
     t_first, res = _timed_once(lambda: sim.run(mission, c))
 
@@ -257,22 +284,15 @@ def bench_build(ac):
 
     t_rebuild = median_time(rebuild, repeat=3)
     # the first build on a machine also compiles the closed loop (cached afterwards): the
-    # median of three, each on an empty cache of its own
-    old = os.environ.get("HERA_CACHE")
+    # median of three fresh processes, each on an empty cache of its own
     colds = []
-    try:
-        for _ in range(3):
-            with tempfile.TemporaryDirectory() as tmp:
-                os.environ["HERA_CACHE"] = tmp  # hera_sym.core.cbuild.cache_dir: tables, C
-                colds.append(_timed_once(lambda: Simulator(ClosedLoop(ac)))[0])
-    finally:
-        if old is None:
-            os.environ.pop("HERA_CACHE")
-        else:
-            os.environ["HERA_CACHE"] = old
+    for _ in range(3):
+        with tempfile.TemporaryDirectory() as tmp:
+            colds.append(_fresh_build(tmp))
     t_cold = statistics.median(colds)
-    print(f"  build with the compiled closed loop cached: {t_build:.3f} s; first mission run "
-          f"(pays the integrator's lazy set-up): {t_first:.3f} s; warm rebuild (median of 3): "
+    print(f"  build with the compiled closed loop cached (median of 3): {t_build:.3f} s "
+          f"({min(warms):.3f}-{max(warms):.3f} s); first mission run (pays the integrator's "
+          f"lazy set-up): {t_first:.3f} s; a rebuild in this process (median of 3): "
           f"{t_rebuild:.3f} s; first build on a machine (empty cache: controller-table fits and "
           f"the C compiler, median of 3): "
           f"{t_cold:.3f} s ({min(colds):.3f}-{max(colds):.3f} s)", flush=True)

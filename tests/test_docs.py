@@ -228,11 +228,13 @@ LSODA. Before (6) and (7), the day before on this machine: the mission's traject
 16.8–17.3× LSODA), the 120 s ones 3.0–3.6 ms (5.5–5.7× LSODA). The session of 2026-12-18
 (another machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF, 18.9× LSODA.
 Targets (issue 16): the mission's trajectory within 40 ms (17.0–17.7 ms: met), 100× JSBSim on
-the mission (142.7–164.2×: met), the first build on a machine within 3 s (medians of three:
-3.45 s and 2.68 s, met in one run of two; in four runs this night 2.68–3.54 s; (7) costs it
-about 0.13 s, below) and a cached build within 0.2 s (0.083 s alone, 0.229 s within `make
-bench`, after the other benchmarks in the same process; a fresh process builds in 0.084 s
-with this code and with the code before (6)); 20× scipy on every scenario (not met: BDF
+the mission (142.7–164.2×: met), the first build on a machine within 3 s (2.23 s and 2.30 s,
+met; (7) costs it about 0.13 s,
+below) and a cached build within 0.2 s (0.079 s and 0.086 s, met), both since timed inside a
+fresh process, as a user's build runs (medians of three, two runs of `bench_sim` alone, the
+same code). Timed in the benchmark's own process, after the benchmarks before it, they had
+read 3.45 s and 2.68 s, and 0.229 s and 0.083 s; a fresh process builds in 0.084 s with this
+code and with the code before (6); 20× scipy on every scenario (not met: BDF
 20.9–33.3× on the mission, the climbs and the descent in both runs but 9.8–12.0× on the 120 s
 ones; LSODA 21.3–35.0× on the mission, met, but 13.0–18.2× on the 900–1000 s scenarios and
 7.2–8.2× on the 120 s ones); the floor within 1.5× (below: met).
@@ -360,12 +362,12 @@ multiply-adds) and is not used.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
-build takes 0.083 s with the compiled closed loop cached (alone; 0.229 s within `make bench`)
-and 3.45 s and 2.68 s the first time on a machine (medians of three builds, 2.44–3.58 s in
-all; fitting the controller's
+build takes 0.079–0.086 s with the compiled closed loop cached and 2.23–2.30 s the first time
+on a machine (each in a fresh process, medians of three, 2.19–2.49 s in all; fitting the
+controller's
 envelope and gain B-splines, merging common subexpressions and compiling the ODE with its
 Jacobian, the outputs and the CVODE driver as three libraries, in two lanes; the two runs; the
-day before, a single build each: 2.71–2.87 s).""",
+day before, a single build each in the benchmark's own process: 2.71–2.87 s).""",
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
 earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker. A
 campaign's simulator evaluates
