@@ -64,6 +64,8 @@ void CVodeFree(void **mem);
 #define HERA_INTERRUPTED (-1000) /* a run stopped by SIGINT or SIGTERM */
 #define HERA_NO_MEMORY (-1001)   /* no memory left for a phase's trajectory */
 #define HERA_POINT_FAILED (-1002) /* the outputs function returned an error */
+#define HERA_CHECK_FAILED 1 /* scan_stop: a run's check failed (cvode.CHECK_FAILED) */
+#define HERA_PHASE_ENDED 2  /* scan_stop: the phase ended (cvode.PHASE_ENDED) */
 #define CV_RHSFUNC_FAIL (-8)
 #define CV_TOO_MUCH_WORK (-1)
 
@@ -283,27 +285,29 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
   return 0;
 }
 
-/* Where a scan stops: after the first point at which a state is not finite, a tank is
- * empty (its fuel output below zero), a query is outside the data (1), or the phase's end
- * test holds (2; 0: go on). end: {targets test (1) or the time limit alone (0), h target [m], its tolerance [m],
- * the speed tolerance [m/s], hold [s], the phase's time limit [s] (inf: none)}; *reached: when the
- * targets were first met [s] (NaN: not yet), carried from call to call. The same tests, in
+/* Where a scan stops: HERA_CHECK_FAILED at the first point at which a state is not finite, a
+ * tank is empty (its fuel output below zero) or a query is outside the data; HERA_PHASE_ENDED
+ * where the phase's end test holds; 0: go on. end: {targets test (1) or the time limit alone
+ * (0), h target [m], its tolerance [m], the speed tolerance [m/s], hold [s], the phase's time
+ * limit [s] (inf: none)}; *reached: when the targets were first met [s] (NaN: not yet),
+ * carried from call to call. The same tests, in
  * the same arithmetic, as the simulator's scan of the points (hera_sym.sim.simulator), which
  * decides what the points mean: this one only stops the integration there. */
 static int scan_stop(const hera_cvode *d, const double *x, const double *y, const double *q,
                      double t, const double *end, double *reached) {
   int k;
   for (k = 0; k < d->nx; ++k)
-    if (!isfinite(x[k])) return 1;
-  if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return 1;
+    if (!isfinite(x[k])) return HERA_CHECK_FAILED;
+  if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return HERA_CHECK_FAILED;
   for (k = 0; k < d->nq; ++k)
-    if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
-  if (end[0] == 0.0) return t >= end[5] - 1e-9 ? 2 : 0; /* a timed phase: its limit only */
+    if (q[k] < d->lo[k] || q[k] > d->hi[k]) return HERA_CHECK_FAILED;
+  if (end[0] == 0.0) /* a timed phase: its limit only */
+    return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;
   if (isnan(*reached) && fabs(y[d->iy[0]] - end[1]) <= end[2] &&
       fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3])
     *reached = t;
-  if (!isnan(*reached) && t >= *reached + end[4] - 1e-9) return 2;
-  return t >= end[5] - 1e-9 ? 2 : 0;
+  if (!isnan(*reached) && t >= *reached + end[4] - 1e-9) return HERA_PHASE_ENDED;
+  return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;
 }
 
 /* As hera_cvode_run, and at every grid point the outputs (hera_cvode_set_point) at the state
@@ -311,7 +315,7 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
  * column per point), the controller c and the plant parameters pl into yout and qout (ny and
  * nq a point), stopping after the point where scan_stop says so; tt: the points' times [s].
  * *done: the points written (states, outputs, queries), those before a failure included;
- * *stopped: why it stopped at its last point (scan_stop's 1 or 2), 0 when it did not. */
+ * *stopped: why it stopped at its last point (scan_stop's answer), 0 when it did not. */
 int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
                     const double *grid, const double *tt, const double *r, int r_cols,
                     const double *c, const double *pl, const double *end, double *reached,

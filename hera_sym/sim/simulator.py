@@ -597,13 +597,14 @@ class _Integrated(Buffered):
         self._before = self._after = (0, 0)
 
     def __call__(self, **args):
-        self._before = self._after
-        try:
-            return super().__call__(**args)
-        finally:
-            st = self._buf.stats()
-            self._after = (st.get("n_call_daeF", 0), st.get("n_call_jacF", 0))
-            self._steps = st.get("nsteps", 0)
+        with self.lock:  # the call and its statistics
+            self._before = self._after
+            try:
+                return super().__call__(**args)
+            finally:
+                st = self.stats()
+                self._after = (st.get("n_call_daeF", 0), st.get("n_call_jacF", 0))
+                self._steps = st.get("nsteps", 0)
 
     def counts(self):
         (r0, j0), (r1, j1) = self._before, self._after
