@@ -568,3 +568,25 @@ def test_bad_flag_values_are_one_line(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--speed expects a positive number" in err
+
+
+def test_the_closed_loop_fmu_checks_the_powers_of_the_split_it_flies(ac):
+    """The closed-loop FMU's range check reads the thrust and fuel tables' queries at the
+    powers its plant flies: with the supervisory split of its inputs Phi_c and
+    split_command, not the deck's."""
+    model = fmu.closed_loop_model(ac)
+    x = model.states.defaults
+    r = SETPOINTS.pack({**SETPOINTS.unpack(model.inputs.defaults), "V_c": 115.0,
+                        "Phi_c": 0.1, "split_command": 1.0})
+    q = model.parameters.defaults
+    _, y = model.function(x, r, q)
+    y = dict(zip(model.outputs.names, np.array(y).ravel(), strict=True))
+    checks = np.array(model.checks(x, r, q)).ravel()
+    for label, name in (("fuel_hydrogen.electric_power [W]", "P_EM"),
+                        ("fuel_kerosene.thermal_power [W]", "P_TE"),
+                        ("thrust.shaft_power [W]", "P_sh")):
+        assert checks[model.check_labels.index(label)] == pytest.approx(y[name], rel=1e-12)
+    deck = np.array(model.checks(x, SETPOINTS.pack({**SETPOINTS.unpack(r), "split_command":
+                                                    0.0}), q)).ravel()
+    k = model.check_labels.index("fuel_hydrogen.electric_power [W]")
+    assert abs(deck[k] - checks[k]) > 1e4  # the deck's split is another one

@@ -388,3 +388,35 @@ def test_one_simulator_flies_from_several_threads():
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "mismatches 0", out.stdout
+
+
+def test_the_range_check_reads_the_powers_of_the_split_flown(ac, sim):
+    """Under a supervisory power split the thrust and fuel tables are read at that split's
+    powers, and so is the run's range check: the queries the simulator tests at each point
+    are the powers the plant flies (P_sh, P_TE, P_EM per unit), not the deck's split. With
+    the deck's split they are the deck's to the last bit."""
+    s, c = sim
+    labels = ac.query_labels
+    flown = {"thrust.shaft_power [W]": "P_sh", "fuel_kerosene.thermal_power [W]": "P_TE",
+             "fuel_hydrogen.electric_power [W]": "P_EM"}
+    sc = Scenario(name="split", description="", path=None, duration_s=30.0, output_step_s=0.5,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=None,
+                  phases=(Phase(altitude_m=3200.0, speed_mps=110.0, split=0.1),))
+    res = s.run(sc, c)
+    assert not res.error
+    cols = np.arange(10, res.t.size, 10)
+    _, q = s._eval_outputs(res.x[cols].T.copy(), res.setpoints[cols].T.copy(), c,
+                           s.cl.params.defaults)
+    for label, name in flown.items():
+        np.testing.assert_allclose(q[labels.index(label)], res.y[name][cols], rtol=1e-12)
+    from hera_sym.control.closed_loop import CL_STATES
+    from hera_sym.model.plant import STATES
+
+    xp, u = res.x[cols][:, CL_STATES.indices(STATES.names)], \
+        res.x[cols][:, CL_STATES.indices(("delta_e", "delta_T"))]
+    deck = np.column_stack([np.array(ac.queries(xp[k], u[k], ac.p_default)).ravel()
+                            for k in range(cols.size)])
+    k_em = labels.index("fuel_hydrogen.electric_power [W]")
+    assert np.max(np.abs(deck[k_em] - q[k_em])) > 1e4  # the deck's split is another one
+    off = np.array(ac.range_queries(xp[0], u[0], ac.p_default, [0.1, 0.0])).ravel()
+    assert np.array_equal(off, deck[:, 0])  # blend 0: the deck's, to the bit

@@ -66,7 +66,7 @@ from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import staged_file
 from hera_sym.core.signals import NamedVector
 from hera_sym.model.actuated import ACTUATED_OUTPUTS, actuated_plant
-from hera_sym.model.plant import STATES
+from hera_sym.model.plant import STATES, SUPERVISORY
 
 FMI_VERSION = "2.0"
 WHATS = ("closed-loop", "plant")
@@ -163,12 +163,13 @@ def _functions(x, u, q, xdot, y):
     return f, fwd
 
 
-def _checks(ac, x, u, q, states, p):
+def _checks(ac, x, u, q, states, p, s=None):
     """``(function, labels, low, high)`` of the checks of an FMU (see :class:`FmuModel`): the
     aircraft's table queries at the plant state and actuator positions in ``states`` (a dict
-    of symbols) and the plant parameters ``p``, and the fuel masses (a tank run dry)."""
+    of symbols), the plant parameters ``p`` and the supervisory power split ``s`` (None: the
+    deck's; see ``Aircraft.range_queries``), and the fuel masses (a tank run dry)."""
     xp = STATES.vertcat({k: states[k] for k in STATES.names})
-    queries = ac.queries(xp, ca.vertcat(states["delta_e"], states["delta_T"]), p)
+    queries = ac.range_queries(xp, ca.vertcat(states["delta_e"], states["delta_T"]), p, s)
     c = ca.vertcat(queries, states["m_ker"], states["m_H2"])
     labels = (*ac.query_labels, "kerosene on board m_ker [kg]", "hydrogen on board m_H2 [kg]")
     low = np.concatenate([ac.query_low, [0.0, 0.0]])
@@ -204,7 +205,9 @@ def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=
     q = ca.vertcat(cl.c_sym, cl.p_sym)
     y = ca.vertcat(*cl.y_sym.values())
     f, fwd = _functions(cl.x_sym, cl.r_sym, q, cl.xdot_sym, y)
-    checks = _checks(ac, cl.x_sym, cl.r_sym, q, CL_STATES.unpack(cl.x_sym), cl.p_sym)
+    rs = SETPOINTS.unpack(cl.r_sym)  # the plant flies the split of these inputs
+    checks = _checks(ac, cl.x_sym, cl.r_sym, q, CL_STATES.unpack(cl.x_sym), cl.p_sym,
+                     SUPERVISORY.vertcat({n: rs[n] for n in SUPERVISORY.names}))
     return FmuModel(
         what="closed-loop", identifier=IDENTIFIERS["closed-loop"],
         description="hera-sym: TECS closed loop of the hybrid-electric regional aircraft "

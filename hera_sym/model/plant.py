@@ -217,27 +217,23 @@ class Aircraft:
         self.output_names = tuple(out)
         self.outputs = ca.Function("outputs", [x, u, p], list(out.values()), names_in,
                                    list(out))
-        qs = self.tables.queries()
-        # deduplicate (the same table axis queried twice with the same expression)
-        seen, labels, exprs, lows, highs = set(), [], [], [], []
-        for lab, e, lo, hi in qs:
-            key = (lab, str(e))
-            if key in seen:
-                continue
-            seen.add(key)
-            labels.append(lab)
-            exprs.append(e)
-            lows.append(lo)
-            highs.append(hi)
+        labels, exprs, lows, highs = _range_check(self.tables)
         self.query_labels = labels
         self.query_low = np.array(lows)
         self.query_high = np.array(highs)
         self.queries = ca.Function("queries", [x, u, p], [ca.vertcat(*exprs)], names_in, ["q"])
         # the plant with a supervisory power split (Phi_c [-], blend b [-]; b = 0: the deck's)
         s = SUPERVISORY.sym()
+        self.tables.reset_queries()
         xdot_s, out_s = forces_and_rates(self.const, self.tables, x, u, p,
                                          supervisory=(s[0], s[1]))
-        self.tables.reset_queries()  # the range check (queries) is the plant's, built above
+        # its range check: the same tables queried, the powers those of the split it flies
+        labels_s, exprs_s, *_ = _range_check(self.tables)
+        if labels_s != labels:
+            raise RuntimeError("the supervised plant queries other tables than the deck's")
+        self.queries_supervised = ca.Function("queries_supervised", [x, u, p, s],
+                                              [ca.vertcat(*exprs_s)], names_in + ["s"], ["q"])
+        self.tables.reset_queries()  # later graphs' queries are not the plant's range check
         self.f_supervised = ca.Function("f_supervised", [x, u, p, s], [xdot_s],
                                         names_in + ["s"], ["xdot"])
         self.outputs_supervised = ca.Function("outputs_supervised", [x, u, p, s],
@@ -301,10 +297,20 @@ class Aircraft:
         res = self.outputs(x=x, u=u, p=p)
         return {k: float(v) for k, v in res.items()}
 
-    def data_violations(self, x, u, p=None):
-        """Table queries outside the data at (x, u, p): list of messages (empty if none)."""
+    def range_queries(self, x, u, p, s=None):
+        """The raw table queries (:attr:`query_labels`, in their order) of the plant at
+        (x, u, p) as it flies: with the deck's power split, or with the supervisory split
+        ``s`` (:data:`SUPERVISORY`: Phi_c [-], its blend [-]) where the plant takes one (the
+        powers the thrust and fuel tables read are then that split's)."""
+        if s is None:
+            return self.queries(x, u, p)
+        return self.queries_supervised(x, u, p, s)
+
+    def data_violations(self, x, u, p=None, s=None):
+        """Table queries outside the data at (x, u, p) and the supervisory split ``s`` (None:
+        the deck's; see :meth:`range_queries`): list of messages (empty if none)."""
         p = self.p_default if p is None else p
-        vals = np.array(self.queries(x, u, p)).ravel()
+        vals = np.array(self.range_queries(x, u, p, s)).ravel()
         return out_of_range(self.query_labels, vals, self.query_low, self.query_high)
 
     def operating_limits(self):
@@ -312,6 +318,22 @@ class Aircraft:
         lim = self.const["limits"]
         return (lim["max_operating_cas"], lim["max_operating_mach"],
                 math.radians(lim["min_elevator"]), math.radians(lim["max_elevator"]))
+
+
+def _range_check(tables):
+    """(labels, raw expressions, lows, highs) of the queries ``tables`` recorded, each table
+    axis queried with the same expression once."""
+    seen, labels, exprs, lows, highs = set(), [], [], [], []
+    for lab, e, lo, hi in tables.queries():
+        key = (lab, str(e))
+        if key in seen:
+            continue
+        seen.add(key)
+        labels.append(lab)
+        exprs.append(e)
+        lows.append(lo)
+        highs.append(hi)
+    return labels, exprs, lows, highs
 
 
 @lru_cache(maxsize=8)

@@ -51,7 +51,8 @@ from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.jit import compiled_libraries, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
-from hera_sym.model.plant import PARAMS, STATES
+from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
+from hera_sym.model.tables import out_of_range
 from hera_sym.sim import cvode
 from hera_sym.sim.scenarios import check_output_points
 
@@ -71,8 +72,6 @@ SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff")
 END_OUTPUTS = ("h", "V", "V_c_eff", "fuel_kerosene", "fuel_h2")
 # the outputs the start note reads, at t = 0 only
 START_OUTPUTS = ("V", "sigma_vmin", "sigma_vmax", "V_min", "V_max", "accel_c", "accel_c_raw")
-_PLANT = CL_STATES.indices(STATES.names)  # the plant's states inside the closed-loop state
-_ACT = CL_STATES.indices(("delta_e", "delta_T"))
 # setpoints that may ramp within an integrator call (a scenario's [schedule]): their rates
 RAMPED = {"h_c": "h_c_rate", "V_c": "V_c_rate", "Phi_c": "Phi_c_rate"}
 RAMPS = NamedVector("r_rate", [
@@ -232,7 +231,9 @@ class Simulator:
         ac = cl.aircraft
         xs = CL_STATES.unpack(x)
         xp = STATES.vertcat({k: xs[k] for k in STATES.names})
-        q = ac.queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]), p)
+        rs = SETPOINTS.unpack(r)  # the range check of the plant as it flies: with the split
+        q = ac.range_queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]), p,
+                             SUPERVISORY.vertcat({n: rs[n] for n in SUPERVISORY.names}))
         # one function for every output and table query of a point: one call per chunk
         point = ca.Function("sim_point", [x, r, c, p],
                             [ca.vertcat(*(cl.y_sym[n] for n in self.output_names)), q],
@@ -417,7 +418,7 @@ class Simulator:
                 next_phase = {"advance": True} if stopped == cvode.PHASE_ENDED else {}
             else:  # the points to name a failure (or CasADi's chunk) are scanned here
                 n_keep, stop_reason, next_phase = self._scan(scenario, k, phase, tt, xf, y, q,
-                                                             p, phase_start, reached_at, first)
+                                                             phase_start, reached_at, first)
             reached_at = next_phase.get("reached_at", reached_at)
             ts.append(tt[:n_keep])
             xs.append(xf[:, :n_keep].T)
@@ -521,14 +522,14 @@ class Simulator:
         xs = CL_STATES.view(x)
         return math.hypot(xs.u, xs.w)
 
-    def _scan(self, scenario, k, phase, tt, xf, y, q, p, phase_start, reached_at, first=0):
+    def _scan(self, scenario, k, phase, tt, xf, y, q, phase_start, reached_at, first=0):
         """How many outputs of the chunk to keep, a stop reason, and phase changes; the points
         before ``first`` are known to pass (the direct driver tested them in C: its call
         stops at the first point that fails or ends the phase, and ``reached_at`` is then
         its own)."""
         if first:
             kept, reason, info = self._scan(scenario, k, phase, tt[first:], xf[:, first:],
-                                            y[:, first:], q[:, first:], p, phase_start,
+                                            y[:, first:], q[:, first:], phase_start,
                                             reached_at)
             return (max(first, 1) if reason else first + kept), reason, info
         names = self.output_names
@@ -537,7 +538,8 @@ class Simulator:
         bad = ~np.all(np.isfinite(xf), axis=0)
         ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
         dry = (ker < 0.0) | (h2 < 0.0)
-        out = (q < self.cl.aircraft.query_low[:, None]) | (q > self.cl.aircraft.query_high[:, None])
+        ac = self.cl.aircraft
+        out = (q < ac.query_low[:, None]) | (q > ac.query_high[:, None])
         fail = bad | dry | np.any(out, axis=0)
         n_fail = int(np.argmax(fail)) if np.any(fail) else None
         # phase end
@@ -568,8 +570,8 @@ class Simulator:
             what = ("a state is not finite" if bad[j] else
                     "the kerosene tank ran dry" if ker[j] < 0.0 else
                     "the hydrogen tank ran dry" if h2[j] < 0.0 else
-                    "a table query left the data: " + "; ".join(
-                        self.cl.aircraft.data_violations(xf[_PLANT, j], xf[_ACT, j], p)[:2]))
+                    "a table query left the data: " + "; ".join(out_of_range(
+                        ac.query_labels, q[:, j], ac.query_low, ac.query_high)[:2]))
             reason = (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
                       f"phase {k + 1}): {what}")
             return max(j, 1), reason, info
