@@ -40,6 +40,7 @@ from hera_sym.cli import fmu as fmu_cli  # noqa: E402
 from hera_sym.cli.main import main  # noqa: E402
 from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop  # noqa: E402
 from hera_sym.control.parameters import CONTROLLER  # noqa: E402
+from hera_sym.core import jit  # noqa: E402
 from hera_sym.core.cbuild import CompilerNotFound, find_compiler  # noqa: E402
 from hera_sym.export import fmu  # noqa: E402
 from hera_sym.model.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
@@ -96,6 +97,9 @@ def test_archive_carries_binary_sources_and_no_event_indicators(fmus, what):
     root = ET.fromstring(zipfile.ZipFile(res.path).read("modelDescription.xml"))
     files = [f.get("name") for f in root.find("ModelExchange/SourceFiles")]
     assert files == [fmu.WRAPPER, fmu.CASADI_SOURCE]
+    # the limiters' helpers with the simulator's shortcuts (the same bits as the libm's)
+    src = zipfile.ZipFile(res.path).read(f"sources/{fmu.CASADI_SOURCE}").decode()
+    assert src == jit.fast_helpers(src) and "0x1p27 * ay" in src
 
 
 def test_closed_loop_variables_follow_the_named_vectors(ac, fmus):

@@ -75,3 +75,57 @@ def test_the_simulator_s_hot_units_are_its_right_hand_side_and_outputs(ac, monke
     assert hot["point"] == {"hera_cl_point.c"}
     units = specs["ode"][2]()
     assert set(units) == {"hera_cl_dae.c", "hera_cl_jac.c"}
+
+
+def _limiter_arguments(rng, n):
+    """Arguments of hypot, log1p and tanh in and around the shortcuts' ranges (|x| > 2^27 |y|,
+    |x| < 2^-54, |x| >= 22), of every magnitude and sign, and the special values."""
+    mag = np.ldexp(1.0 + rng.random(n), rng.integers(-300, 300, n)) * rng.choice([-1.0, 1.0], n)
+    ratio = np.ldexp(1.0 - 0.5 * rng.random(n), -rng.integers(20, 70, n))  # around 2^-27
+    y = mag * ratio * rng.choice([-1.0, 1.0], n)
+    small = np.ldexp(1.0 + rng.random(n), -rng.integers(40, 1070, n)) * rng.choice([-1, 1], n)
+    big = (10.0 + 30.0 * rng.random(n)) * rng.choice([-1.0, 1.0], n)  # tanh around 22
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1e308, 2.0 ** -54, 22.0,
+                        -22.0])
+    a, b = np.meshgrid(special, special)
+    return (np.concatenate([mag, y, a.ravel()]), np.concatenate([y, mag, b.ravel()]),
+            np.concatenate([small, mag, special]), np.concatenate([big, mag, special]))
+
+
+def test_the_shortcut_helpers_give_the_libm_s_results_to_the_bit(tmp_path, monkeypatch):
+    """CasADi's C code of hypot, log1p and tanh is rewritten (jit.fast_helpers) with
+    shortcuts where the correctly rounded result is known; compiled, the functions give the
+    same bits as CasADi's virtual machine (the C library's own functions) over random
+    arguments in and around the shortcuts' ranges, and at the special values."""
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    x, y, z, t = (ca.SX.sym(n) for n in "xyzt")
+    f = ca.Function("limiters", [x, y, z, t], [ca.hypot(x, y), ca.log1p(z), ca.tanh(t)])
+    src = jit._c_source(f, "u_limiters.c")
+    assert "0x1p27 * ay" in src and "fabs(x) < 0x1p-54" in src and "hera_tanh(" in src
+    assert "return hypot(x, y);\n#endif" not in src  # CasADi's own helper was replaced
+    lib = jit.compiled_libraries({"lib": ("limiters", f, lambda: {"u_limiters.c": (f,)},
+                                          (), ("u_limiters.c",))})
+    compiled = ca.external("limiters", lib["lib"])
+    args = _limiter_arguments(np.random.default_rng(11), 200_000)
+    n = min(a.size for a in args)
+    args = [a[:n] for a in args]
+    got = [np.array(v).ravel() for v in compiled.map(n)(*args)]
+    want = [np.array(v).ravel() for v in f.map(n)(*args)]
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g.view(np.int64), w.view(np.int64)) or \
+            np.array_equal(g, w, equal_nan=True) and \
+            np.array_equal(np.signbit(g), np.signbit(w))
+    assert np.any(np.abs(args[0]) > 2.0 ** 27 * np.abs(args[1]))  # the shortcuts were taken
+    assert np.any(np.abs(args[2]) < 2.0 ** -54) and np.any(np.abs(args[3]) >= 22.0)
+
+
+def test_a_helper_of_another_form_is_left_as_it_is():
+    src = "#include <math.h>\ncasadi_real casadi_hypot(casadi_real x, casadi_real y) {\n" \
+          "  return sqrt(x*x+y*y);\n}\n"
+    assert jit.fast_helpers(src) == src
+
+
+def test_rewritten_code_is_not_rewritten_again():
+    x = ca.SX.sym("x")
+    src = jit._c_source(ca.Function("f", [x], [ca.tanh(ca.hypot(x, 1.0))]), "u_f.c")
+    assert jit.fast_helpers(src) == src and src.count("hera_tanh(") == 2

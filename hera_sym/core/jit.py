@@ -8,12 +8,19 @@ source), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler; a li
 missing from the cache is generated (its derivative functions only then), compiled in two
 lanes and renamed into place, whole or not at all. ``casadi.external`` finds a function's
 derivatives in the same library by CasADi's names (``jac_f``, ``adj1_f``).
+
+CasADi's C code is compiled as it is written but for three helpers (:func:`fast_helpers`):
+hypot, log1p and tanh take a shortcut where their correctly rounded result is known without
+the C library's call, as it almost always is in the smooth limiters of every table query.
+The results are the same to the bit; the right-hand side and the outputs of a run cost
+about a sixth less (docs/benchmarks.md).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shlex
 import subprocess
 import tempfile
@@ -103,6 +110,7 @@ def _salted(salt, link, hot):
 def _library_path(folder, stem, key, cc, salt=""):
     h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)} "
                        f"{salt}".encode())
+    h.update(repr((_HELPERS, _TANH)).encode())  # the rewrite of CasADi's code keys it too
     h.update(_key_text(key).encode())
     return folder / f"{stem}-{h.hexdigest()[:20]}.so"
 
@@ -127,7 +135,52 @@ def _c_source(what, name="key.c"):
     gen = ca.CodeGenerator(name, {"with_header": False})
     for f in (what if isinstance(what, (list, tuple)) else (what,)):
         gen.add(f)
-    return gen.dump()
+    return fast_helpers(gen.dump())
+
+
+# CasADi's C helpers for hypot and log1p, as its code generator writes them, and the same
+# functions with a shortcut where the correctly rounded result is known without the libm
+# call: hypot(x, y) = |x| when |x| > 2^27 |y| (the exact value exceeds |x| by less than a
+# quarter of its last place), log1p(x) = x when |x| < 2^-54 (short of x by less than that).
+# The smooth limiters (hera_sym.core.smooth) call both in every table query's clip, where
+# they are almost always in these ranges; the results are the same to the bit (the libm
+# rounds these cases correctly: tests/test_jit.py compares them over 2e5 random arguments)
+_HELPERS = {
+    "hypot": ("casadi_real casadi_hypot(casadi_real x, casadi_real y) {\n"
+              "/* Pre-c99 compatibility */\n#if __STDC_VERSION__ < 199901L\n"
+              "  return sqrt(x*x+y*y);\n#else\n  return hypot(x, y);\n#endif\n}\n",
+              "casadi_real casadi_hypot(casadi_real x, casadi_real y) {\n"
+              "  casadi_real ax = fabs(x), ay = fabs(y);\n"
+              "  if (ax > 0x1p27 * ay) return ax;\n"
+              "  if (ay > 0x1p27 * ax) return ay;\n"
+              "  return hypot(x, y);\n}\n"),
+    "log1p": ("casadi_real casadi_log1p(casadi_real x) {\n"
+              "/* Pre-c99 compatibility */\n#if __STDC_VERSION__ < 199901L\n"
+              "  return log(1+x);\n#else\n  return log1p(x);\n#endif\n}\n",
+              "casadi_real casadi_log1p(casadi_real x) {\n"
+              "  if (fabs(x) < 0x1p-54) return x;\n"
+              "  return log1p(x);\n}\n"),
+}
+
+
+# tanh(x) = sign(x) when |x| >= 22 (1 - tanh(x) < 2e-19 there, below a quarter of the last
+# place of 1): the smooth steps are saturated there almost always
+_TANH = ("static double hera_tanh(double x) {\n"
+         "  return fabs(x) >= 22.0 ? copysign(1.0, x) : (tanh)(x);\n}\n")
+_INCLUDE = "#include <math.h>\n"
+
+
+def fast_helpers(src):
+    """``src`` (CasADi's C code) with its hypot and log1p helpers replaced by the ones of
+    :data:`_HELPERS` and its tanh calls by :data:`_TANH`'s (the same results, faster in the
+    limiters' ranges); a helper written in another form (another CasADi version) is left as
+    it is, and rewritten code is not rewritten again."""
+    for plain, fast in _HELPERS.values():
+        src = src.replace(plain, fast)
+    if _INCLUDE in src and _TANH not in src and re.search(r"(?<![\w.])tanh\(", src):
+        src = re.sub(r"(?<![\w.])tanh\(", "hera_tanh(", src)
+        src = src.replace(_INCLUDE, _INCLUDE + "\n" + _TANH, 1)
+    return src
 
 
 def _build_libraries(libraries, folder, cc):

@@ -63,6 +63,7 @@ from hera_sym.analysis.trim import trim
 from hera_sym.control.closed_loop import CL_OUTPUTS, CL_STATES, SETPOINTS, closed_loop
 from hera_sym.core.cbuild import find_compiler
 from hera_sym.core.errors import HeraError
+from hera_sym.core.jit import fast_helpers
 from hera_sym.core.outputs import staged_file
 from hera_sym.core.signals import NamedVector
 from hera_sym.model.actuated import ACTUATED_OUTPUTS, actuated_plant
@@ -588,7 +589,9 @@ def _casadi_sources(model, folder):
     cg.add(model.forward)
     cg.add(model.checks)
     cg.generate(str(folder) + os.sep)
-    return [folder / CASADI_SOURCE, folder / CASADI_SOURCE.replace(".c", ".h")]
+    source = folder / CASADI_SOURCE  # the shortcuts of the limiters' helpers, as the jit's
+    source.write_text(fast_helpers(source.read_text()))
+    return [source, folder / CASADI_SOURCE.replace(".c", ".h")]
 
 
 def _guid(model, variables, casadi_files):
