@@ -300,8 +300,9 @@ altitude_m = [1000.0, 1100.0]\nspeed_mps = [100.0, 104.0]\n"""
     assert [p.altitude_m for p in sc.phases][:2] == pytest.approx([1000.0, 1010.0])
     assert sc.phases[0].altitude_rate_mps == pytest.approx(10.0)
     assert sc.phases[0].speed_rate_mps2 == pytest.approx(0.4)
-    assert sc.phases[-1].speed_mps == pytest.approx(104.0)
-    assert sc.phases[-1].altitude_rate_mps == 0.0
+    last = sc.phases[-1]  # ... the last step too, to the series' end at the run's end
+    assert last.speed_mps == pytest.approx(103.6) and last.speed_rate_mps2 == pytest.approx(0.4)
+    assert last.altitude_rate_mps == pytest.approx(10.0)
     for a, b, words in [("time_s = [0.0, 10.0]", "time_s = [0.0, 5.0]", "before duration_s"),
                         ("time_s = [0.0, 10.0]", "time_s = [1.0, 10.0]", "from 0 s"),
                         ("speed_mps = [100.0, 104.0]", "speed_mps = [100.0]", "at least two"),

@@ -420,3 +420,66 @@ def test_the_range_check_reads_the_powers_of_the_split_flown(ac, sim):
     assert np.max(np.abs(deck[k_em] - q[k_em])) > 1e4  # the deck's split is another one
     off = np.array(ac.range_queries(xp[0], u[0], ac.p_default, [0.1, 0.0])).ravel()
     assert np.array_equal(off, deck[:, 0])  # blend 0: the deck's, to the bit
+
+
+def test_a_ramp_goes_on_across_the_integrator_s_calls(ac, sim):
+    """A phase whose setpoint ramps for longer than one integrator call ramps from where the
+    last call left it (it restarted from the phase's start value at every call: a sawtooth
+    at 40 s with CasADi's 400-point calls, at 400 s with the direct driver's)."""
+    from hera_sym.sim.simulator import Simulator
+
+    s, c = sim
+    sc = Scenario(name="ramp", description="", path=None, duration_s=100.0, output_step_s=0.1,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=None,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=105.0, altitude_rate_mps=1.0),))
+    short = Simulator(s.cl, outputs=())
+    short.segment = 300  # the direct driver's calls: 300 points
+    runs = [s.run(sc, c), short.run(sc, c), Simulator(s.cl, outputs=(), driver="casadi").run(
+        sc, c)]
+    for res in runs:
+        assert not res.error
+        np.testing.assert_allclose(res.setpoint("h_c"), 3000.0 + res.t, rtol=0, atol=1e-9)
+        late = res.t >= 80.0  # it climbs at the ramp's 1 m/s, a steady lag behind it
+        assert np.polyfit(res.t[late], res.y["h"][late], 1)[0] == pytest.approx(1.0, abs=0.05)
+        assert 3070.0 < res.y["h"][-1] < 3100.0
+    for res in runs[1:]:
+        assert np.max(np.abs(res.y["h"] - runs[0].y["h"])) < 0.01
+
+
+def test_a_schedule_s_setpoints_are_continuous_to_its_end(ac, sim, tmp_path):
+    """The last output step of a schedule ramps as the others (it jumped to the series' end
+    values: a one-step schedule was a step)."""
+    s, c = sim
+    for step in (1.0, 10.0):
+        path = tmp_path / "schedule.toml"
+        path.write_text(f"duration_s = 10\noutput_step_s = {step}\n[initial]\nspeed_mps = 105\n"
+                        "altitude_m = 3000\n[schedule]\ntime_s = [0, 10]\n"
+                        "altitude_m = [3000, 3100]\nspeed_mps = [105, 107]\n"
+                        "split = [0.0, 0.5]\n")
+        res = s.run(load_scenario(path), c)
+        assert not res.error
+        np.testing.assert_allclose(res.setpoint("h_c"), 3000.0 + 10.0 * res.t, atol=1e-9)
+        np.testing.assert_allclose(res.setpoint("V_c"), 105.0 + 0.2 * res.t, atol=1e-12)
+        np.testing.assert_allclose(res.setpoint("Phi_c"), 0.05 * res.t, atol=1e-12)
+
+
+def test_the_failing_point_is_not_kept_however_the_run_is_cut(ac, sim, tmp_path):
+    """A run stopped by a failed check keeps the points before the failing one, whether the
+    failure falls inside an integrator call or at its first point (a schedule's calls are
+    one point each)."""
+    s, c = sim
+    m0 = ac.zero_fuel_mass
+    stepped = Scenario(name="dry", description="", path=None, duration_s=600.0,
+                       output_step_s=0.5, speed_mps=105.0, altitude_m=3000.0,
+                       mass_kg=m0 + 5.0, phases=(Phase(altitude_m=3000.0, speed_mps=105.0),))
+    path = tmp_path / "dry.toml"
+    path.write_text(f"duration_s = 600\noutput_step_s = 0.5\n[initial]\nspeed_mps = 105\n"
+                    f"altitude_m = 3000\nmass_kg = {m0 + 5.0!r}\n[schedule]\n"
+                    "time_s = [0, 600]\naltitude_m = [3000, 3000]\nspeed_mps = [105, 105]\n")
+    runs = [s.run(stepped, c), s.run(load_scenario(path), c)]
+    for res in runs:
+        assert "tank ran dry" in res.error
+        tank = "fuel_h2" if "hydrogen" in res.error else "fuel_kerosene"
+        assert res.y[tank][-1] >= 0.0  # the last point kept passed
+        assert f"t = {res.t[-1] + 0.5:.1f} s" in res.error  # the next one failed
+    assert runs[0].t[-1] == runs[1].t[-1]

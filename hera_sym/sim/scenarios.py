@@ -168,28 +168,28 @@ def _phase(path, i, raw):
 def schedule_phases(times, altitudes, speeds, duration_s, output_step_s, splits=None):
     """The phases of a setpoint schedule: one per output step, each starting at the series'
     values (linear between the points) at its start and moving at the rates that reach their
-    values at its end, so the setpoints are continuous in time; the last phase holds the
-    series' final values. ``splits``: the optional supervisory power split Phi_c [-] at
-    ``times``."""
+    values at its end, so the setpoints are continuous in time, the last step's too (its
+    phase lasts to the run's end, ``duration_s``, where it reaches the series' values).
+    ``splits``: the optional supervisory power split Phi_c [-] at ``times``."""
     n = output_points(duration_s, output_step_s)
     edges = np.arange(n + 1) * output_step_s
     h = np.interp(edges, times, altitudes)
     v = np.interp(edges, times, speeds)
     phi = None if splits is None else np.interp(edges, times, splits)
-    def rates(a):  # per output step; the last phase holds still
-        return np.append(np.diff(a)[:-1] / output_step_s, 0.0)
+
+    def rates(a):  # per output step
+        return np.diff(a) / output_step_s
 
     rh, rv = rates(h), rates(v)
     rp = np.zeros(n) if phi is None else rates(phi)
     phases = []
     for i in range(n):
         last = i == n - 1
-        k = i + 1 if last else i  # the last phase holds the end values
         phases.append(Phase(
-            altitude_m=float(h[k]), speed_mps=float(v[k]),
+            altitude_m=float(h[i]), speed_mps=float(v[i]),
             until="targets" if last else "time",
             duration_s=math.inf if last else output_step_s,
-            split=None if phi is None else float(phi[k]),
+            split=None if phi is None else float(phi[i]),
             altitude_rate_mps=float(rh[i]), speed_rate_mps2=float(rv[i]),
             split_rate_per_s=float(rp[i])))
     return tuple(phases)

@@ -94,7 +94,8 @@ class SimulationResult:
     t : (N,) time [s]
     x : (N, nx) closed-loop states (``hera_sym.control.closed_loop.CL_STATES``)
     y : dict name -> (N,) outputs in the units of ``hera_sym.control.closed_loop.CL_OUTPUTS``
-    setpoints : (N, 3) h_c [m], V_c [m/s], track_vy [-] in force at each time
+    setpoints : (N, 5) the setpoints in force at each time, as columns in ``SETPOINTS`` order
+        (h_c [m], V_c [m/s], track_vy [-], Phi_c [-], split_command [-])
     phase : (N,) index of the phase in force
     error : str, empty when the run finished
     notes : list of str (e.g. a phase whose targets were not reached)
@@ -374,6 +375,10 @@ class Simulator:
             if k not in settings:
                 settings[k] = (self._setpoint(phase), self._rates(phase))
             r, rates = settings[k]
+            if t > phase_start and np.any(rates):  # a ramp goes on from where it has got to
+                r = r.copy()
+                for name, rate in RAMPED.items():
+                    r[SETPOINTS.index(name)] += RAMPS.unpack(rates)[rate] * (t - phase_start)
             # the last chunk ends at the run's end
             n = min(self.m if self._direct is None else self.segment, n_total - done)
             if phase.until == "time" and k < len(scenario.phases) - 1:  # ... a phase at its end
@@ -381,11 +386,11 @@ class Simulator:
                 n = min(n, max(left, 1))
             span = n * dt
             tt = dt * np.arange(done + 1, done + n + 1)
+            pp = sim_params(r, c, p, rates, span)  # the call's ODE ramps from r
             if np.any(rates):  # the setpoints in force at each output time
                 r = np.repeat(r[:, None], n, axis=1)
                 for name, rate in RAMPED.items():
                     r[SETPOINTS.index(name)] += RAMPS.unpack(rates)[rate] * (tt - t)
-            pp = sim_params(settings[k][0], c, p, rates, span)
             failed, first = "", 0
             if self._direct is not None:  # integrated and scanned in C, up to a stop
                 xf, y, q, reached, stopped, failed = self._segment()(
@@ -531,7 +536,7 @@ class Simulator:
             kept, reason, info = self._scan(scenario, k, phase, tt[first:], xf[:, first:],
                                             y[:, first:], q[:, first:], phase_start,
                                             reached_at)
-            return (max(first, 1) if reason else first + kept), reason, info
+            return first + kept, reason, info
         names = self.output_names
         h, v = y[names.index("h")], y[names.index("V")]
         # failures: non-finite state, empty tank, table left
@@ -574,7 +579,7 @@ class Simulator:
                         ac.query_labels, q[:, j], ac.query_low, ac.query_high)[:2]))
             reason = (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
                       f"phase {k + 1}): {what}")
-            return max(j, 1), reason, info
+            return j, reason, info  # the points before the failing one
         if n_end is not None:
             info["advance"] = True
             return n_end + 1, "", info
