@@ -50,7 +50,13 @@ from hera_study.figures import ENVELOPE
 from hera_sym.analysis.envelope import ceilings, solve_boundary
 from hera_sym.analysis.envelope_tables import ALTITUDES, write_envelope_tables
 from hera_sym.campaigns.definition import load_campaign
-from hera_sym.campaigns.montecarlo import Runner, campaign_statistics, draw_sample, run_setup
+from hera_sym.campaigns.montecarlo import (
+    Runner,
+    campaign_statistics,
+    check_campaign,
+    draw_sample,
+    run_setup,
+)
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.gain_schedule import RECORDS_FILE as GAIN_RECORDS
 from hera_sym.control.gain_schedule import dataset_fingerprint, load_gain_schedule
@@ -342,6 +348,9 @@ def campaign_figures(dataset, chain, c, p, env, gains):
     (its first runs: the same samples for every design) flown in this process by the
     design's closed loop."""
     campaign = load_campaign(chain["campaign"]).with_overrides(runs=chain["campaign_runs"])
+    # its masses on this design (a sample below its zero-fuel mass would start with negative
+    # fuel and count as a tank run dry): else the stage fails, naming the campaign's key
+    check_campaign(campaign, Aircraft.load(dataset), c, p)
     setup = replace(run_setup(campaign, c, dataset), params=tuple(float(v) for v in p),
                     envelope_folder=str(env), gains_folder=str(gains))
     r = Runner(setup.dataset, setup.envelope_folder, setup.gains_folder)

@@ -21,6 +21,7 @@ from hera_study import runner
 from hera_study.definition import load_study
 from hera_study.figures import DIFFERENTIABLE, FIGURES
 from hera_study.results import SUMMARY_KEYS, pareto_front
+from hera_sym.control.parameters import load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
@@ -384,3 +385,19 @@ controller = { files = ["", ""] }
 
 def test_differentiable_figures_are_figures():
     assert set(DIFFERENTIABLE) <= set(FIGURES)
+
+
+def test_a_campaign_whose_masses_a_design_cannot_carry_fails_its_stage_by_name(ac):
+    """A design whose zero-fuel mass is above the campaign's lowest sampled mass would start
+    those runs with negative fuel (each counted as a tank run dry, against the design): its
+    campaign stage is refused in one line naming the campaign's key and the design's mass,
+    before any run."""
+    p = PARAMS.pack({**PARAMS.unpack(ac.p_default), "zero_fuel_mass": 24500.0})
+    chain = {"campaign": "stall-protection", "campaign_runs": 4}
+    c = load_controller(ac.dataset.path)
+    with pytest.raises(DataError, match=r"\[sample.mass_kg\]: \[24000, 27600\] kg leaves the "
+                                        r"aircraft's \[24500, 27600\] kg"):
+        ch.campaign_figures(None, chain, c, p, None, None)
+    p[PARAMS.index("zero_fuel_mass")] = 24000.0  # the lowest mass carries no fuel: flown
+    figs = ch.campaign_figures(None, chain, c, p, ac.dataset.path, ac.dataset.path / "gains")
+    assert figs["campaign_failed_runs"] == 0

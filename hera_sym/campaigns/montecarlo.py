@@ -548,15 +548,17 @@ def fingerprint(campaign, controller, dataset):
     return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
 
 
-def check_campaign(campaign, ac, controller):
+def check_campaign(campaign, ac, controller, p=None):
     """Refuse a campaign whose ranges leave the aircraft's or the controller's limits (one
-    line naming the campaign file and the key)."""
+    line naming the campaign file and the key); ``p``: the design parameters it is flown with
+    (``PARAMS``; default the aircraft's), whose zero-fuel mass the sampled masses must reach."""
 
     where = campaign.path or campaign.name
     lo, hi = campaign.sample["mass_kg"].bounds()
-    if lo < ac.zero_fuel_mass or hi > ac.mtom:
+    m0 = ac.zero_fuel_mass if p is None else float(PARAMS.unpack(p)["zero_fuel_mass"])
+    if lo < m0 or hi > ac.mtom:
         raise DataError(f"{where}: [sample.mass_kg]: [{lo:g}, {hi:g}] kg leaves the aircraft's "
-                        f"[{ac.zero_fuel_mass:g}, {ac.mtom:g}] kg (zero-fuel mass to MTOM)")
+                        f"[{m0:g}, {ac.mtom:g}] kg (zero-fuel mass to MTOM)")
     floor = CONTROLLER.view(controller).min_altitude
     lo_f = campaign.sample["h_final_m"].bounds()[0]
     if lo_f < floor:
