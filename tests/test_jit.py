@@ -85,23 +85,27 @@ def _limiter_arguments(rng, n):
     y = mag * ratio * rng.choice([-1.0, 1.0], n)
     small = np.ldexp(1.0 + rng.random(n), -rng.integers(40, 1070, n)) * rng.choice([-1, 1], n)
     big = (10.0 + 30.0 * rng.random(n)) * rng.choice([-1.0, 1.0], n)  # tanh around 22
+    tail = -np.concatenate([700.0 + 60.0 * rng.random(n // 2), 1e4 * rng.random(n - n // 2)])
     special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1e308, 2.0 ** -54, 22.0,
-                        -22.0])
+                        -22.0, -746.0, -745.13])
     a, b = np.meshgrid(special, special)
     return (np.concatenate([mag, y, a.ravel()]), np.concatenate([y, mag, b.ravel()]),
-            np.concatenate([small, mag, special]), np.concatenate([big, mag, special]))
+            np.concatenate([small, mag, special]), np.concatenate([big, mag, special]),
+            np.concatenate([tail, -mag, special]))
 
 
 def test_the_shortcut_helpers_give_the_libm_s_results_to_the_bit(tmp_path, monkeypatch):
-    """CasADi's C code of hypot, log1p and tanh is rewritten (jit.fast_helpers) with
+    """CasADi's C code of hypot, log1p, tanh and exp is rewritten (jit.fast_helpers) with
     shortcuts where the correctly rounded result is known; compiled, the functions give the
     same bits as CasADi's virtual machine (the C library's own functions) over random
     arguments in and around the shortcuts' ranges, and at the special values."""
     monkeypatch.setenv("HERA_CACHE", str(tmp_path))
-    x, y, z, t = (ca.SX.sym(n) for n in "xyzt")
-    f = ca.Function("limiters", [x, y, z, t], [ca.hypot(x, y), ca.log1p(z), ca.tanh(t)])
+    x, y, z, t, e = (ca.SX.sym(n) for n in "xyzte")
+    f = ca.Function("limiters", [x, y, z, t, e],
+                    [ca.hypot(x, y), ca.log1p(z), ca.tanh(t), ca.exp(e)])
     src = jit._c_source(f, "u_limiters.c")
     assert "0x1p27 * ay" in src and "fabs(x) < 0x1p-54" in src and "hera_tanh(" in src
+    assert "=hera_exp(" in src
     assert "return hypot(x, y);\n#endif" not in src  # CasADi's own helper was replaced
     lib = jit.compiled_libraries({"lib": ("limiters", f, lambda: {"u_limiters.c": (f,)},
                                           (), ("u_limiters.c",))})
@@ -117,6 +121,7 @@ def test_the_shortcut_helpers_give_the_libm_s_results_to_the_bit(tmp_path, monke
             np.array_equal(np.signbit(g), np.signbit(w))
     assert np.any(np.abs(args[0]) > 2.0 ** 27 * np.abs(args[1]))  # the shortcuts were taken
     assert np.any(np.abs(args[2]) < 2.0 ** -54) and np.any(np.abs(args[3]) >= 22.0)
+    assert np.any(args[4] < -746.0) and np.any((args[4] > -746.0) & (got[3] == 0.0))
 
 
 def test_a_helper_of_another_form_is_left_as_it_is():

@@ -9,9 +9,9 @@ missing from the cache is generated (its derivative functions only then), compil
 lanes and renamed into place, whole or not at all. ``casadi.external`` finds a function's
 derivatives in the same library by CasADi's names (``jac_f``, ``adj1_f``).
 
-CasADi's C code is compiled as it is written but for three helpers (:func:`fast_helpers`):
-hypot, log1p and tanh take a shortcut where their correctly rounded result is known without
-the C library's call, as it almost always is in the smooth limiters of every table query.
+CasADi's C code is compiled as it is written but for four functions (:func:`fast_helpers`):
+hypot, log1p, tanh and exp take a shortcut where their correctly rounded result is known
+without the C library's call, as it mostly is in the smooth limiters of every table query.
 The results are the same to the bit; the right-hand side and the outputs of a run cost
 about a sixth less (docs/benchmarks.md).
 """
@@ -110,7 +110,7 @@ def _salted(salt, link, hot):
 def _library_path(folder, stem, key, cc, salt=""):
     h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)} "
                        f"{salt}".encode())
-    h.update(repr((_HELPERS, _TANH)).encode())  # the rewrite of CasADi's code keys it too
+    h.update(repr((_HELPERS, _CALLS)).encode())  # the rewrite of CasADi's code keys it too
     h.update(_key_text(key).encode())
     return folder / f"{stem}-{h.hexdigest()[:20]}.so"
 
@@ -143,8 +143,8 @@ def _c_source(what, name="key.c"):
 # call: hypot(x, y) = |x| when |x| > 2^27 |y| (the exact value exceeds |x| by less than a
 # quarter of its last place), log1p(x) = x when |x| < 2^-54 (short of x by less than that).
 # The smooth limiters (hera_sym.core.smooth) call both in every table query's clip, where
-# they are almost always in these ranges; the results are the same to the bit (the libm
-# rounds these cases correctly: tests/test_jit.py compares them over 2e5 random arguments)
+# they are mostly in these ranges; the results are the same to the bit (the libm rounds these
+# cases correctly: tests/test_jit.py compares them over 2e5 random arguments)
 _HELPERS = {
     "hypot": ("casadi_real casadi_hypot(casadi_real x, casadi_real y) {\n"
               "/* Pre-c99 compatibility */\n#if __STDC_VERSION__ < 199901L\n"
@@ -161,25 +161,32 @@ _HELPERS = {
               "  if (fabs(x) < 0x1p-54) return x;\n"
               "  return log1p(x);\n}\n"),
 }
-
-
-# tanh(x) = sign(x) when |x| >= 22 (1 - tanh(x) < 2e-19 there, below a quarter of the last
-# place of 1): the smooth steps are saturated there almost always
-_TANH = ("static double hera_tanh(double x) {\n"
-         "  return fabs(x) >= 22.0 ? copysign(1.0, x) : (tanh)(x);\n}\n")
+# ... and the libm functions CasADi's code calls directly, each through a wrapper with its
+# shortcut: tanh(x) = sign(x) when |x| >= 22 (1 - tanh(x) < 2e-19 there, below a quarter of
+# the last place of 1: a saturated smooth step), exp(x) = 0 when x < -746 (below half the
+# least subnormal: a limiter's tail far from its edge, which the libm reaches through its
+# underflow handler)
+_CALLS = {
+    "tanh": "static double hera_tanh(double x) {\n"
+            "  return fabs(x) >= 22.0 ? copysign(1.0, x) : (tanh)(x);\n}\n",
+    "exp": "static double hera_exp(double x) {\n"
+           "  return x < -746.0 ? 0.0 : (exp)(x);\n}\n",
+}
 _INCLUDE = "#include <math.h>\n"
 
 
 def fast_helpers(src):
     """``src`` (CasADi's C code) with its hypot and log1p helpers replaced by the ones of
-    :data:`_HELPERS` and its tanh calls by :data:`_TANH`'s (the same results, faster in the
-    limiters' ranges); a helper written in another form (another CasADi version) is left as
-    it is, and rewritten code is not rewritten again."""
+    :data:`_HELPERS` and its calls of tanh and exp by :data:`_CALLS`' wrappers (the same
+    results, faster in the limiters' ranges); a helper written in another form (another
+    CasADi version) is left as it is, and rewritten code is not rewritten again."""
     for plain, fast in _HELPERS.values():
         src = src.replace(plain, fast)
-    if _INCLUDE in src and _TANH not in src and re.search(r"(?<![\w.])tanh\(", src):
-        src = re.sub(r"(?<![\w.])tanh\(", "hera_tanh(", src)
-        src = src.replace(_INCLUDE, _INCLUDE + "\n" + _TANH, 1)
+    for name, wrapper in _CALLS.items():
+        call = re.compile(rf"(?<![\w.]){name}\(")
+        if _INCLUDE in src and wrapper not in src and call.search(src):
+            src = call.sub(f"hera_{name}(", src)
+            src = src.replace(_INCLUDE, _INCLUDE + "\n" + wrapper, 1)
     return src
 
 
