@@ -45,8 +45,9 @@ Peers
   at every step; throttle at its trim value. Python calls ``fdm.run()`` once per step.
   Skipped (with a note) if ``jsbsim`` is not installed.
 
-``HERA_BENCH_REPEAT`` (default 5) sets the repeats of hera's runs; peers use 3 (mission) or
-fewer, as they are slower.
+``HERA_BENCH_REPEAT`` (default 5) sets the repeats of hera's runs; every peer's figure is
+the median of :data:`PEER_REPEAT` runs (a single run of a short scenario's peer differed by
+up to 2.5x between two runs of this benchmark on this shared machine).
 """
 
 from __future__ import annotations
@@ -88,6 +89,7 @@ RATIO_TARGET = 20.0  # scipy BDF and LSODA on the same right-hand side, every sc
 JSBSIM_TARGET = 100.0  # JSBSim DHC6 on the mission
 UNIT_BATCH = 100  # evaluations per timed call of a unit cost
 FLOOR_TARGET = 1.5  # a run within this factor of its evaluation counts x their unit costs
+PEER_REPEAT = 3  # runs of each peer on each scenario (the median is its figure)
 FLOOR_ROUNDS = 5  # rounds of a run and its unit costs timed in turn (the floor's ratio)
 JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
 
@@ -502,7 +504,7 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
               f"{len(traj.output_names)} (the run's own checks) in the trajectory"
               f"{'; ERROR ' + res.error if res.error else ''}", flush=True)
         peers = {}
-        reps = 3 if name == "mission" else 1
+        reps = PEER_REPEAT
         replay = ScipyReplay(sim, res, c, p)
         for method in ("LSODA", "BDF"):
             try:
