@@ -8,6 +8,7 @@ import subprocess
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from hera_sym.core import jit
 from hera_sym.sim import simulator as sim_module
@@ -24,17 +25,12 @@ def test_hot_units_are_compiled_with_their_flags_and_key_their_library(tmp_path,
                                                                       monkeypatch):
     monkeypatch.setenv("HERA_CACHE", str(tmp_path))
     commands = []
-    run, popen = subprocess.run, subprocess.Popen
+    popen = subprocess.Popen
 
-    def recording_run(cmd, *a, **k):
-        commands.append(list(cmd))
-        return run(cmd, *a, **k)
-
-    def recording_popen(cmd, *a, **k):
+    def recording_popen(cmd, *a, **k):  # every process started (subprocess.run's too)
         commands.append(list(cmd))
         return popen(cmd, *a, **k)
 
-    monkeypatch.setattr(jit.subprocess, "run", recording_run)
     monkeypatch.setattr(jit.subprocess, "Popen", recording_popen)
     f = _tiny()
     units = {"u_tiny.c": (f,)}
@@ -73,8 +69,9 @@ def test_the_simulator_s_hot_units_are_its_right_hand_side_and_outputs(ac, monke
     hot = {k: (set(v[4]) if len(v) > 4 else set()) for k, v in specs.items()}
     assert hot["ode"] == {"hera_cl_dae.c"}  # the Jacobian (49 a mission) compiles quickly
     assert hot["point"] == {"hera_cl_point.c"}
-    units = specs["ode"][2]()
-    assert set(units) == {"hera_cl_dae.c", "hera_cl_jac.c"}
+    units = dict(specs["ode"][2]())  # made one at a time: the ODE first
+    assert list(units) == ["hera_cl_dae.c", "hera_cl_jac.c"]
+    assert units["hera_cl_jac.c"][0].name() == "jac_cl_dae"
 
 
 def _limiter_arguments(rng, n):
@@ -134,3 +131,20 @@ def test_rewritten_code_is_not_rewritten_again():
     x = ca.SX.sym("x")
     src = jit._c_source(ca.Function("f", [x], [ca.tanh(ca.hypot(x, 1.0))]), "u_f.c")
     assert jit.fast_helpers(src) == src and src.count("hera_tanh(") == 2
+
+
+def test_a_unit_that_does_not_compile_leaves_no_library_and_a_warning(tmp_path, monkeypatch):
+    """A failed compile in either lane: no library is written (the others' units compiled
+    or not), the caller gets None and a warning, and CasADi's VM is used."""
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    f = _tiny()
+
+    def units():
+        yield "u_tiny.c", (f,)
+        yield "u_broken.c", "this is not C;\n"
+        yield "u_tiny2.c", (f,)
+
+    with pytest.warns(UserWarning, match="not compiled"):
+        assert jit.compiled_libraries({"lib": ("broken", f, units)}) is None
+    assert not list((tmp_path / "jit").glob("*.so"))
+    assert not [p for p in (tmp_path / "jit").iterdir() if p.is_dir()]  # no build folder left

@@ -25,6 +25,7 @@ import shlex
 import subprocess
 import tempfile
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
@@ -37,6 +38,7 @@ JIT_FLAGS = ("-O1",)  # C compiler flags of a library's units (quick to compile:
 # -march, so no fused multiply-adds), 0.2 s more each to compile, in the lane beside the
 # Jacobian's (docs/benchmarks.md)
 HOT_FLAGS = ("-O3",)
+LANES = 2  # compiles at a time (the machine's two cores)
 JIT_VERSION = "8"  # bump when what a library holds changes but its key function does not
 
 
@@ -61,8 +63,9 @@ def compiled_libraries(specs, salt="", optional=()):
     ``specs`` maps a key to ``(stem, key, units)``, ``(stem, key, units, link)`` or
     ``(stem, key, units, link, hot)``: the library's file stem; what keys the cache, a
     function (serialized) or a text (a hand-written C source); a callable returning ``{unit
-    file name: functions or C source text}`` (called only when the library is not cached
-    yet); the linker's arguments (libraries the unit calls, e.g. SUNDIALS for the CVODE
+    file name: functions or C source text}``, or an iterator of such pairs (each unit then
+    compiles while the next is made), called only when the library is not cached yet; the
+    linker's arguments (libraries the unit calls, e.g. SUNDIALS for the CVODE
     driver); and the names of the units compiled with :data:`HOT_FLAGS` instead of
     :data:`JIT_FLAGS`. The link arguments and the hot units key the library too.
 
@@ -192,30 +195,31 @@ def fast_helpers(src):
 
 def _build_libraries(libraries, folder, cc):
     """Compile ``{library path: ({unit file name: functions or C text}, link arguments, hot
-    unit names)}`` in two lanes (the machine's two cores): the largest unit in the
-    background, the others one after another meanwhile; then each library is linked and
-    renamed into place (whole or not at all)."""
+    unit names)}`` in :data:`LANES` lanes (the machine's two cores): each unit is handed to
+    the next free lane as soon as its source is written, so the first units compile while
+    the later ones are made and generated, and a lane that finishes early takes the next
+    unit; then each library is linked and renamed
+    into place (whole or not at all). An error or an interrupt cancels the units not
+    started and waits for the running ones: no compiler outlives the build."""
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        pool = ThreadPoolExecutor(LANES, thread_name_prefix="hera-cc")
         jobs, objs = [], {}
-        for lib, (units, _, hot) in libraries.items():
-            for name, funs in units.items():
-                src = Path(tmp) / name
-                src.write_text(_c_source(funs, name))
-                obj = src.with_suffix(".o")
-                objs.setdefault(lib, []).append(str(obj))
-                flags = HOT_FLAGS if name in hot else JIT_FLAGS
-                jobs.append((src.stat().st_size, [*cc, *flags, "-fPIC", "-c", str(src), "-o",
-                                                  str(obj)]))
-        jobs.sort(key=lambda j: -j[0])
-        big = subprocess.Popen(jobs[0][1], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         try:
-            for _, cmd in jobs[1:]:
-                subprocess.run(cmd, check=True, capture_output=True)
+            for lib, (units, _, hot) in libraries.items():
+                for name, funs in (units.items() if isinstance(units, dict) else units):
+                    src = Path(tmp) / name
+                    src.write_text(_c_source(funs, name))
+                    obj = src.with_suffix(".o")
+                    objs.setdefault(lib, []).append(str(obj))
+                    flags = HOT_FLAGS if name in hot else JIT_FLAGS
+                    jobs.append(pool.submit(subprocess.run, [*cc, *flags, "-fPIC", "-c",
+                                                             str(src), "-o", str(obj)],
+                                            check=True, capture_output=True))
+            for job in jobs:
+                job.result()  # a failed compile raises CalledProcessError with its output
         finally:
-            log = big.communicate()[0]
-        if big.returncode:
-            raise subprocess.CalledProcessError(big.returncode, big.args, log)
+            pool.shutdown(wait=True, cancel_futures=True)
         for lib, lib_objs in objs.items():
             so = Path(tmp) / lib.name
             subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm",

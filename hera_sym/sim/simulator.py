@@ -641,10 +641,15 @@ def compiled_functions(cl, point, pp, span):
 
 def _ode_functions(cl, pp, span):
     plain = kernels_of(_dae_plain(cl, pp, span))  # the tables as C kernels
-    # casadi's Jacobian signature, d/dx only (CVODES' Newton iteration needs d(ode)/dx, and
-    # nothing differentiates the simulator's integrator with respect to its parameters),
-    # each table's gradient from one call (hera_sym.core.call_jacobian)
-    return merged(plain), merged(jacobian_function(plain, "x"), "jac_cl_dae")
+    return merged(plain), _jacobian_unit(plain)
+
+
+def _jacobian_unit(plain):
+    """``jac_cl_dae`` of the ODE ``plain`` (its tables C kernels): casadi's Jacobian
+    signature, d/dx only (CVODES' Newton iteration needs d(ode)/dx, and nothing
+    differentiates the simulator's integrator with respect to its parameters), each table's
+    gradient from one call (hera_sym.core.call_jacobian)."""
+    return merged(jacobian_function(plain, "x"), "jac_cl_dae")
 
 
 def _compiled_closed_loop(cl, point, pp, span, direct=False):
@@ -657,9 +662,10 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
     cannot be compiled (the caller falls back to CasADi's VM); ``HERA_JIT=0`` (or
     ``Simulator(..., jit=False)``) skips it."""
 
-    def ode_units():
-        dae, jac = _ode_functions(cl, pp, span)  # the Jacobian is the larger unit
-        return {"hera_cl_jac.c": (jac,), "hera_cl_dae.c": (dae,)}
+    def ode_units():  # one at a time: the ODE compiles while its Jacobian is made
+        plain = kernels_of(_dae_plain(cl, pp, span))
+        yield "hera_cl_dae.c", (merged(plain),)
+        yield "hera_cl_jac.c", (_jacobian_unit(plain),)
 
     # the right-hand side and the outputs are evaluated at every step and output point: hot
     specs = {
