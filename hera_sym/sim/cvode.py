@@ -223,8 +223,9 @@ class _GridCall:
 
 class _Scan:
     """The states, outputs and queries of a :class:`DirectCvode` at the points of an output
-    grid, up to where the run fails or the phase ends (``hera_cvode_scan``); its buffers grow
-    to the longest grid asked for."""
+    grid, up to where the run fails or the phase ends (``hera_cvode_scan``); its input
+    buffers grow to the longest grid asked for, and each call's results are arrays of their
+    own, written by the C scan in place (returned as transposed views: nothing is copied)."""
 
     def __init__(self, drv):
         self._drv, self._cap, self._grid = drv, 0, np.zeros(0)
@@ -239,7 +240,6 @@ class _Scan:
             nr, _, _, ny, nq = self._drv.sizes
             self._cap = n
             self._tt, self._r = np.zeros(n), np.zeros((n, nr))
-            self._x, self._y, self._q = (np.zeros((n, m)) for m in (self._drv.nx, ny, nq))
         if self._grid.size != n:  # the simulator's CasADi integrators' grid
             self._grid = np.linspace(0.0, 1.0, n + 1)[1:].copy()
 
@@ -273,17 +273,18 @@ class _Scan:
                 self._r[:cols] = r.T
             self._c[:], self._pl[:], self._end[:] = np.ravel(c), np.ravel(pl), end
             self._reached[0] = reached
+            _, _, _, ny, nq = d.sizes
+            x, y, q = np.empty((n, d.nx)), np.empty((n, ny)), np.empty((n, nq))
             flag = d._lib.hera_cvode_scan(
                 d._handle, self._x0.ctypes.data_as(_D), self._p.ctypes.data_as(_D), n,
                 self._grid.ctypes.data_as(_D), self._tt.ctypes.data_as(_D),
                 self._r.ctypes.data_as(_D), cols, self._c.ctypes.data_as(_D),
                 self._pl.ctypes.data_as(_D), self._end.ctypes.data_as(_D),
-                self._reached.ctypes.data_as(_D), self._x.ctypes.data_as(_D),
-                self._y.ctypes.data_as(_D), self._q.ctypes.data_as(_D),
-                ctypes.byref(self._done), ctypes.byref(self._stopped), d._counts, _watch())
+                self._reached.ctypes.data_as(_D), x.ctypes.data_as(_D), y.ctypes.data_as(_D),
+                q.ctypes.data_as(_D), ctypes.byref(self._done), ctypes.byref(self._stopped),
+                d._counts, _watch())
             k = self._done.value
-            out = (self._x[:k].T.copy(), self._y[:k].T.copy(), self._q[:k].T.copy(),
-                   float(self._reached[0]), self._stopped.value)
+            out = (x[:k].T, y[:k].T, q[:k].T, float(self._reached[0]), self._stopped.value)
         if flag == INTERRUPTED:
             _raise_for(d._lib, flag, "CVode")
         return (*out, f'CVode returned "{_flag_name(d._lib, flag)}"' if flag else "")
