@@ -200,8 +200,8 @@ against 57–62 µs for CasADi's own Jacobian with its parameter block). The bui
 (fitting the controller's envelope and gain B-splines, merging common subexpressions and
 compiling the ODE with its Jacobian and the outputs as two libraries).""":
     """extra). `bench_sim` on this 2-core machine (an AMD EPYC, shared), 2026-12-25, after the
-run's start went through numpy buffers and the right-hand side and the outputs were compiled
-at -O3 ((6) and (7) below; `make bench`, medians of 5; the machine is shared). The peers
+compiled code's libm shortcuts and the two-lane compiles ((8)–(11) below; `make bench`, hera's
+medians of 5, every peer's of 3; the machine is shared). The peers
 compute a trajectory and no outputs, so they
 are compared with a simulator that evaluates only the run's own checks
 (`simulator(ac, outputs=())`); the run with every output (what `hera-sym sim` writes) is the
@@ -209,35 +209,34 @@ second column:
 
 | | hera, trajectory | hera, every output | JSBSim DHC6 | scipy BDF | scipy LSODA |
 |---|---|---|---|---|---|
-| mission, 3600 s (target ≤ 40 ms) | 17.7 ms | 25.6 ms | 142.7× slower | 32.2× | 21.3× |
-| climb-max-roc, 900 s | 4.5 ms | 9.2 ms | 153.4× | 20.9× | 14.3× |
-| climb-stall-protection, 1000 s | 6.2 ms | 10.3 ms | 120.3× | 21.3× | 13.0× |
-| descent, 1000 s | 6.0 ms | 10.1 ms | 118.3× | 24.3× | 18.2× |
-| decoupling-altitude, 120 s at 0.1 s outputs | 2.4 ms | 5.0 ms | 36.9× | 10.6× | 7.9× |
-| decoupling-speed, 120 s at 0.1 s outputs | 2.2 ms | 4.4 ms | 39.7× | 12.0× | 7.8× |
+| mission, 3600 s (target ≤ 40 ms) | 10.9 ms | 15.9 ms | 204.3× slower | 39.6× | 25.8× |
+| climb-max-roc, 900 s | 2.6 ms | 5.3 ms | 206.5× | 28.1× | 18.0× |
+| climb-stall-protection, 1000 s | 3.4 ms | 6.4 ms | 183.3× | 30.2× | 18.9× |
+| descent, 1000 s | 3.8 ms | 6.5 ms | 171.6× | 33.2× | 24.7× |
+| decoupling-altitude, 120 s at 0.1 s outputs | 1.5 ms | 3.2 ms | 52.8× | 14.4× | 10.4× |
+| decoupling-speed, 120 s at 0.1 s outputs | 1.5 ms | 3.3 ms | 52.6× | 15.3× | 9.7× |
 
-A second run of `bench_sim` alone, ten minutes later: the mission's trajectory 17.0 ms and
-24.6 ms with every output (164.2× JSBSim, 33.3× BDF, 35.0× LSODA, whose replay was slow in
-that run), the 900–1000 s scenarios 3.9–6.2 ms (23.9–26.9× BDF, 14.8–17.7× LSODA), the 120 s
-ones 2.5 ms (9.8–11.4× BDF, 7.2–8.2× LSODA). CasADi's CVODES integrator on the same compiled
-functions (`driver="casadi"`, 400-point chunks) took 27.8 and 33.7 ms for the mission's
-trajectory in the two runs. Two earlier runs the same night, before the C scan returned why it
-stopped (a change within noise, below): the mission's trajectory 19.2–19.3 ms, 19.4–22.1×
-LSODA. Before (6) and (7), the day before on this machine: the mission's trajectory
-20.9–23.5 ms and 30.3–36.4 ms with every output (116.6–130.0× JSBSim, 23.2–25.9× BDF,
-16.8–17.3× LSODA), the 120 s ones 3.0–3.6 ms (5.5–5.7× LSODA). The session of 2026-12-18
-(another machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF, 18.9× LSODA.
-Targets (issue 16): the mission's trajectory within 40 ms (17.0–17.7 ms: met), 100× JSBSim on
-the mission (142.7–164.2×: met), the first build on a machine within 3 s (2.23 s and 2.30 s,
-met; (7) costs it about 0.13 s,
-below) and a cached build within 0.2 s (0.079 s and 0.086 s, met), both since timed inside a
-fresh process, as a user's build runs (medians of three, two runs of `bench_sim` alone, the
-same code). Timed in the benchmark's own process, after the benchmarks before it, they had
-read 3.45 s and 2.68 s, and 0.229 s and 0.083 s; a fresh process builds in 0.084 s with this
-code and with the code before (6); 20× scipy on every scenario (not met: BDF
-20.9–33.3× on the mission, the climbs and the descent in both runs but 9.8–12.0× on the 120 s
-ones; LSODA 21.3–35.0× on the mission, met, but 13.0–18.2× on the 900–1000 s scenarios and
-7.2–8.2× on the 120 s ones); the floor within 1.5× (below: met).
+A second run of `bench_sim` alone, five minutes later and under more load (its unit costs
+15–20 % higher, one scenario's twice as high): the mission's trajectory 14.3 ms and 20.0 ms
+with every output (188.9× JSBSim, 36.8× BDF, 26.5× LSODA), the 900–1000 s scenarios
+5.0–8.0 ms (17.4–27.8× BDF, 11.7–23.1× LSODA), the 120 s ones 1.9–2.0 ms (13.4–13.6× BDF,
+8.9–10.7× LSODA). CasADi's CVODES integrator on the same compiled functions
+(`driver="casadi"`, 400-point chunks) took 22.3 and 26.9 ms for the mission's trajectory in
+the two runs. Before (8)–(11), the night before on this machine (the peers' short scenarios
+timed once then): the mission's trajectory 17.0–17.7 ms and 24.6–25.6 ms with every output
+(142.7–164.2× JSBSim, 32.2–33.3× BDF, 21.3–35.0× LSODA), the 900–1000 s scenarios
+3.9–6.2 ms (13.0–18.2× LSODA), the 120 s ones 2.2–2.5 ms (7.2–8.2× LSODA). Before (6) and
+(7), the day before: the mission's trajectory 20.9–23.5 ms (16.8–17.3× LSODA). The session of
+2026-12-18 (another machine): the mission's trajectory 20.1 ms, 122.1× JSBSim, 30.5× BDF,
+18.9× LSODA.
+Targets (issue 16): the mission's trajectory within 40 ms (10.9–14.3 ms: met), 100× JSBSim on
+the mission (188.9–204.3×: met), the first build on a machine within 3 s (2.12 s and 2.40 s:
+met) and a cached build within 0.2 s (0.088 s and 0.084 s: met), both timed inside a fresh
+process, as a user's build runs (medians of three, the two runs); 20× scipy on every scenario
+(not met: BDF 28.1–39.6× on the mission, the climbs and the descent in the quieter run but
+13.4–15.3× on the 120 s ones in both; LSODA 25.8–26.5× on the mission and 23.1–24.7× on the
+descent, met, but 11.7–18.9× on the climbs and 8.9–10.7× on the 120 s scenarios); the floor
+within 1.5× (below: met).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -303,46 +302,74 @@ instead of 0.41 and 0.40 s, in the lane beside the Jacobian's 1.31 s: the lanes'
 goes from 1.31 to 1.44 s. In turn against the code before (6), three pairs, the fastest of 40
 runs each: the mission 0.84–1.01× its time, the 900–1000 s scenarios 0.55–0.95×, the 120 s
 ones 0.70–1.09×.
+(8) The run's range check reads the powers of the split the plant flies (under a supervisory
+split the thrust and fuel tables' queries had been the deck's): the check's graph holds the
+supervised split's clip too, and an output point of the trajectory's checks cost 1.03–1.10 µs
+against 1.00–1.03 µs (over a map of 100, three runs each; the results bit-identical with the
+deck's split, blend 0).
+(9) The compiled code takes shortcuts in four libm functions where their correctly rounded
+result is known without the call (`hera_sym.core.jit.fast_helpers`): hypot(x, y) = |x| when |x|
+> 2^27 |y|, log1p(x) = x when |x| < 2^-54, tanh(x) = ±1 when |x| ≥ 22 and exp(x) = 0 when x <
+−746. The smooth limiters of every table query call hypot, exp and log1p twice each (65 times a
+right-hand side, 22 an output point), almost always far from their edges: two thirds of the
+right-hand side's hypot calls, 86 % of its log1p calls, half its tanh calls and 13 % of its exp
+calls (27 % of an output point's, which the libm had reached through its underflow handler) take
+the shortcut. The results are the same to the bit: every shipped scenario and output, 320 trims
+and starts, the tuner's cost and gradients and all 2900 runs of the Monte Carlo campaign
+compared array by array, and a test compares the rewritten helpers with the libm over 2e5 random
+arguments around each threshold (it fails for a wrong one). A right-hand side 2.87–3.04 →
+2.59–2.84 µs and an output point 0.89–0.92 → 0.77–0.80 µs for the exp shortcut alone (the
+fastest of 8 unit-cost rounds, three pairs in turn); with hypot, log1p and tanh the runs had
+become 12–28 % faster (three pairs, the fastest of 40 runs each: the mission 16.7–17.6 →
+13.5–14.7 ms). The FMU's C sources take the same helpers.
+(10) The first build compiles in two lanes that each take the next unit as soon as it is made (a
+pool of two compiles; the ODE's unit is made and compiling while its Jacobian is made, 0.44 s of
+symbolic work): the lane beside the Jacobian's 1.2 s had run the ODE, the outputs and the CVODE
+driver one after another, 1.6 s. A first build in a fresh process on an empty cache, in turn
+(three pairs, three builds each): medians 2.26–2.50 s against 2.59–2.66 s.
+(11) The C scan writes each call's states, outputs and queries into arrays of their own and
+returns them as views, where it had copied them out of buffers kept across calls (the same
+results, runs within noise). `bench_sim` times every peer three times (its median the figure):
+one run of the same replay of a 120 s scenario had read 18.6 ms and 47.2 ms in two runs of the
+benchmark, and the ratios and the floor's verdict flipped with it.
 **The floor**: the benchmark counts, per scenario, CVODE's own steps, right-hand sides and
 Jacobians and the output points, through the calls a run makes, times the cost of one of each,
-timed over a map of 100 in one call at 100 of the run's own output points: 2.5–4.0 µs a
-right-hand side, 6.6–8.7 µs a Jacobian, 2.4–3.0 µs an output point with every output and
-0.78–0.96 µs with the run's checks only (both runs). Timed in five rounds of a run and then
-its unit costs
-(each ratio under one load; the medians), the runs with every output take 1.16–1.31× that sum
-on the 900–3600 s scenarios and 1.27–1.39× on the 120 s ones over the two runs (target
-≤ 1.5×: met; two earlier runs that night, before the C scan's stop word: 1.18–1.29× and
-1.35–1.51×); what the floor leaves uncounted there is mostly the start (0.7–1.2 ms in a run,
-(6)). Where a trajectory run goes (the table's run): the mission 15.5 ms in the driver
-(right-hand sides and Jacobians 10.5 ms, the checks at 3600 points 3.4 ms; the rest CVODE's
-own Newton iterations, dense LU and interpolation) and 1.5 ms in the start and the Python
-loop; decoupling-altitude 1.6 ms in the driver and 0.7 ms in the start and Python.
+timed over a map of 100 in one call at 100 of the run's own output points: 2.0–2.5 µs a
+right-hand side, 6.1–7.7 µs a Jacobian, 1.88–2.30 µs an output point with every output and
+0.56–0.75 µs with the run's checks only (both runs; one scenario's twice as high in the second).
+Timed in five rounds of a run and then its unit costs (each ratio under one load; the medians),
+the runs with every output take 1.15–1.38× that sum on the 900–3600 s scenarios and 1.30–1.41×
+on the 120 s ones over the two runs (target ≤ 1.5×: met); what the floor leaves uncounted there
+is mostly the start. Where a trajectory run goes (the table's run): the mission 9.7 ms in the
+driver (right-hand sides and Jacobians 6.7 ms, the checks at 3600 points 2.0 ms; the rest
+CVODE's own Newton iterations, dense LU and interpolation) and 0.8 ms in the start and the
+Python loop; decoupling-altitude 1.1 ms in the driver (0.3 ms and 0.7 ms) and 0.5 ms in the
+start and Python.
 **What the remaining targets would take**: `bench_sim` prints each trajectory's own floor (its
-right-hand sides, Jacobians and checked output points times their unit costs, and nothing
-else) and the ratio to each peer that floor allows. Against LSODA it allows at most
-11.4–13.4× on the 120 s scenarios, 18.2–23.5× on the two climbs, 19.5–23.1× on the descent
-and 27.2–47.1× on the mission; against BDF 15.9–18.1× on the 120 s scenarios and 26–45×
-elsewhere (both runs). On the 120 s scenarios (both peers) the floor itself stops the
-target, and on the climbs against LSODA it does in one run of two: it would take cheaper
-evaluations, not less overhead. A checked output point is
-0.78–0.96 µs; of the 395 instructions of the trajectory's check, 319 are the table queries (the
-shaft power the thrust table reads and the thermal and electric powers the fuel tables read
-come through P_TE,max, P_EM,max, the Φ table and four smooth clips) and 76 are V_c_eff (before
-(7), 55 % and 17 % of its time were measured on compiled variants); a right-hand side is a
-fifth libm (`hypot`, `exp` and `log1p` of the smooth clips, kept for their overflow-safe form,
-and the smooth steps' `tanh`). The 120 s scenarios check 1200 points against 151–158
-right-hand sides; 20× LSODA there allows about 0.9–1.0 ms a run, less than their driver's
-1.6–1.7 ms: it would take cheaper right-hand sides and checks at a fraction of their cost (the
-table queries' range tests at CVODE's 121–135 steps instead of 1200 output points, the points
-of a step that fails tested again; or left out where the data's bounds imply them), and a
-cheaper start. On the descent the floor allows 19.5–23.1× against LSODA, and it reached 17.7–18.2×;
-the mission reached 21.3–35.0× (19.4–22.1× in the two earlier runs): what stands between is
-the start (0.7–1.2 ms in a run: a quarter
-to a third of it the trim's initial guess, numpy calls and the ISA density's CasADi calls on
-arrays, the rest the two Newton solves on CasADi's VM), the Python loop and CVODE's own work.
-The trim
-generated as C moved the last bits on 50 of about 250 random trims, and with them the
-committed gain tables' check; the bumpless start's newton rootfinder cannot be generated.
+right-hand sides, Jacobians and checked output points times their unit costs, and nothing else)
+and the ratio to each peer that floor allows. In the quieter run it allows at most 13.6–14.6×
+against LSODA on the 120 s scenarios, 21.0–22.4× on the two climbs, 29.0× on the descent and
+32.5× on the mission, and 20.2–21.4× against BDF on the 120 s scenarios and 32.8–49.9×
+elsewhere. On the 120 s scenarios against LSODA the floor itself stops the target (in both
+runs): it would take cheaper evaluations, not less overhead. They check 1200 points against
+151–158 right-hand sides; a checked output point is 0.56–0.75 µs, most of its 427 instructions
+the table queries (the shaft, thermal and electric powers the thrust and fuel tables read come
+through P_TE,max, P_EM,max, the Φ table and five smooth clips) and V_c_eff. After (9) the libm
+still takes the calls the shortcuts cannot answer: about 23 hypot, 12 tanh and 57 exp calls a
+right-hand side (counted over a mission), near the limiters' edges and in their tails. Checks at
+a fraction of their cost would take the table queries' range tests at CVODE's 121–135 steps
+instead of 1200 output points (the points of a step that fails tested again), which changes what
+a run tests between its steps, or the power queries left out where the data's bounds imply them
+(a plain interval bound over the graph is too loose: by hand, the electric power's comes out
+near −3 MW against its axis's −0.3 MW). Against BDF on the 120 s scenarios (14.4–15.3×, the
+floor allowing 20.2–21.4×) and against LSODA on the climbs (18.0–18.9× in the quieter run, the
+floor allowing 21.0–22.4×) what stands between is the start and the Python loop: 0.45–0.65 ms of
+a 1.5–3.4 ms run, a third of a 120 s run. In the start, the trim's initial guess is numpy calls
+and the ISA density's CasADi calls on arrays: numpy's SIMD `pow` and `exp` differ from libm in
+the last bit on this AVX-512 machine (100 of 3000 densities), so they cannot move to floats
+without moving the trims' bits; the rest is the two Newton solves on CasADi's VM. The trim
+generated as C moved the last bits on 50 of about 250 random trims, and with them the committed
+gain tables' check; the bumpless start's newton rootfinder cannot be generated.
 Looser tolerances were measured and not taken: reltol 1e-6 and abstol 1e-5 flew the mission
 in 36.8 ms (against 42.4 ms then) but 2 cm and 0.9 mm/s from the tight solve (against 5 mm and
 0.3 mm/s then, 3 mm and 0.2 mm/s now, a phase a call), which would undo the millimetre
@@ -362,12 +389,12 @@ multiply-adds) and is not used.
 The Jacobian is CasADi's Jacobian signature built by the chain rule through the tables' calls
 (`hera_sym.core.call_jacobian`: one call of each table's own Jacobian — now its kernel's —
 instead of one per direction and sweep; d/dx only, as CVODE's Newton iteration needs). The
-build takes 0.079–0.086 s with the compiled closed loop cached and 2.23–2.30 s the first time
-on a machine (each in a fresh process, medians of three, 2.19–2.49 s in all; fitting the
-controller's
-envelope and gain B-splines, merging common subexpressions and compiling the ODE with its
-Jacobian, the outputs and the CVODE driver as three libraries, in two lanes; the two runs; the
-day before, a single build each in the benchmark's own process: 2.71–2.87 s).""",
+build takes 0.084–0.088 s with the compiled closed loop cached and 2.12–2.40 s the first time
+on a machine (each in a fresh process, medians of three, the two runs; fitting the
+controller's envelope and gain B-splines, merging common subexpressions and compiling the ODE
+with its Jacobian, the outputs and the CVODE driver as three libraries, in two lanes that take
+each unit as it is made, (10); the night before, 2.23–2.30 s; the day before, a single build
+each in the benchmark's own process: 2.71–2.87 s).""",
     """Monte Carlo (`bench_mc`): the shipped 2900 runs take 15.8 s on two workers (14.3 s in an
 earlier run; target 20 s); a run takes 8.7 ms in process and 10.3 ms inside a pool worker. A
 campaign's simulator evaluates
