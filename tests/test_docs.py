@@ -120,13 +120,14 @@ and run at 31.8 designs per minute (3.9×).""",
     "FMU matches `hera-sym sim` within 0.001 m and 3e-6 m/s (`decoupling-altitude`) and "
     "0.004 m and 1e-4 m/s (`climb-stall-protection`, 1000 s), and runs 3.8–4.4 times "
     "slower than `hera-sym sim` (FMPy drives CVode through Python callbacks);":
-        "Measured on this machine on 2026-12-24 (`benchmarks/bench_fmu.py`, tests in "
-        "`tests/test_fmu.py`): the export takes about 3.0 s for the closed loop (0.2 s "
-        "code generation, 2.6 s C compiler, 1.86 MB) and 1.9 s for the plant (1.9 s and "
-        "1.2 s on the machine of 2026-12-18); FMPy's CVode on the FMU matches `hera-sym "
-        "sim` within 0.0006 m and 7e-6 m/s (`decoupling-altitude`) and 0.003 m and 3e-5 "
-        "m/s (`climb-stall-protection`, 1000 s), and runs 8.6–9.6 times slower than "
-        "`hera-sym sim` (FMPy drives CVode through Python callbacks);",
+        "Measured on this machine on 2026-12-25 (`benchmarks/bench_fmu.py`, tests in "
+        "`tests/test_fmu.py`; the FMU's C sources take the simulator's libm shortcuts): the "
+        "export takes 1.7–2.6 s for the closed loop (0.2–0.5 s code generation, 1.2–2.0 s C "
+        "compiler, 1.86 MB) and 1.0–1.3 s for the plant (two runs; 3.0 s and 1.9 s on "
+        "2026-12-24, 1.9 s and 1.2 s on the machine of 2026-12-18); FMPy's CVode on the FMU "
+        "matches `hera-sym sim` within 0.0006 m and 7e-6 m/s (`decoupling-altitude`) and "
+        "0.003 m and 3e-5 m/s (`climb-stall-protection`, 1000 s), and runs 10.6–13.6 times "
+        "slower than `hera-sym sim` (FMPy drives CVode through Python callbacks);",
     # the final altitude offset to the millimetre the integration resolves (its tenth of a
     # millimetre moved with the integrator's restarts)
     "and by 0.0076 m at the end (0.0139 m);": "and by 0.008 m at the end (0.014 m);",
