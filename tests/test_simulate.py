@@ -193,7 +193,12 @@ def test_a_table_left_stops_the_run(ac, sim):
                   phases=(Phase(altitude_m=13500.0, speed_mps=105.0),))
     res = s.run(sc, c, x0=x0)
     assert "left the data" in res.error and "altitude" in res.error
-    assert res.t[-1] <= 1.0
+    assert res.t.tolist() == [0.0] and "t = 0.0 s" in res.error  # the start itself is tested
+    x0 = s.cl.initial_state(op, c)
+    CL_STATES.view(x0).m_ker = -1.0  # a given start with a tank below empty
+    res = s.run(replace(sc, altitude_m=3000.0), c, x0=x0)
+    assert res.error.startswith("stopped at t = 0.0 s") and "kerosene tank ran dry" in res.error
+    assert res.t.tolist() == [0.0] and len(res.y["h"]) == 1
 
 
 @pytest.mark.parametrize("text, match", [

@@ -360,9 +360,12 @@ class Simulator:
         ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
         t, x, k = 0.0, np.asarray(x0, float), 0
         phase_start, reached_at = 0.0, None
-        error, notes = "", []
+        notes = []
         r = self._setpoint(scenario.phases[0])
-        first, _ = self._point(x=x, r=r, c=c, p=p)
+        first, q0 = self._point(x=x, r=r, c=c, p=p)
+        # a start that fails the run's checks (a given x0 outside the data, say) stops the
+        # run at t = 0, its point kept
+        _, error = self._failure(0, np.zeros(1), x[:, None], first, q0)
         (y0,) = self._start(x=x, r=r, c=c, p=p)
         notes += self._start_notes(dict(zip(START_OUTPUTS, np.ravel(y0), strict=True)))
         ys.append(first)  # outputs as rows [ny, n], one column a point
@@ -539,14 +542,7 @@ class Simulator:
             return first + kept, reason, info
         names = self.output_names
         h, v = y[names.index("h")], y[names.index("V")]
-        # failures: non-finite state, empty tank, table left
-        bad = ~np.all(np.isfinite(xf), axis=0)
-        ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
-        dry = (ker < 0.0) | (h2 < 0.0)
-        ac = self.cl.aircraft
-        out = (q < ac.query_low[:, None]) | (q > ac.query_high[:, None])
-        fail = bad | dry | np.any(out, axis=0)
-        n_fail = int(np.argmax(fail)) if np.any(fail) else None
+        n_fail, reason = self._failure(k, tt, xf, y, q)
         # phase end
         last = k == len(scenario.phases) - 1
         n_end, info = None, {}
@@ -571,19 +567,35 @@ class Simulator:
                     if hit.size and (n_end is None or hit[0] < n_end):
                         n_end = int(hit[0])
         if n_fail is not None and (n_end is None or n_fail <= n_end):
-            j = n_fail
-            what = ("a state is not finite" if bad[j] else
-                    "the kerosene tank ran dry" if ker[j] < 0.0 else
-                    "the hydrogen tank ran dry" if h2[j] < 0.0 else
-                    "a table query left the data: " + "; ".join(out_of_range(
-                        ac.query_labels, q[:, j], ac.query_low, ac.query_high)[:2]))
-            reason = (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
-                      f"phase {k + 1}): {what}")
-            return j, reason, info  # the points before the failing one
+            return n_fail, reason, info  # the points before the failing one
         if n_end is not None:
             info["advance"] = True
             return n_end + 1, "", info
         return len(tt), "", info
+
+
+    def _failure(self, k, tt, xf, y, q):
+        """The first of the points (times ``tt``, states ``xf``, outputs ``y``, queries ``q``,
+        one column a point, in phase ``k``) at which a run's check fails: a state not finite,
+        a tank dry, a table query outside the data; ``(index, reason)``, or ``(None, "")``."""
+        names = self.output_names
+        bad = ~np.all(np.isfinite(xf), axis=0)
+        ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
+        dry = (ker < 0.0) | (h2 < 0.0)
+        ac = self.cl.aircraft
+        out = (q < ac.query_low[:, None]) | (q > ac.query_high[:, None])
+        fail = bad | dry | np.any(out, axis=0)
+        if not np.any(fail):
+            return None, ""
+        j = int(np.argmax(fail))
+        what = ("a state is not finite" if bad[j] else
+                "the kerosene tank ran dry" if ker[j] < 0.0 else
+                "the hydrogen tank ran dry" if h2[j] < 0.0 else
+                "a table query left the data: " + "; ".join(out_of_range(
+                    ac.query_labels, q[:, j], ac.query_low, ac.query_high)[:2]))
+        h, v = y[names.index("h")], y[names.index("V")]
+        return j, (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
+                   f"phase {k + 1}): {what}")
 
 
 def sim_params(r, c, p, rates, span):
