@@ -99,7 +99,7 @@ def test_archive_carries_binary_sources_and_no_event_indicators(fmus, what):
     assert files == [fmu.WRAPPER, fmu.CASADI_SOURCE]
     # the limiters' helpers with the simulator's shortcuts (the same bits as the libm's)
     src = zipfile.ZipFile(res.path).read(f"sources/{fmu.CASADI_SOURCE}").decode()
-    assert src == jit.fast_helpers(src) and "0x1p27 * ay" in src
+    assert src == jit.fast_helpers(src) and "134217728.0 * ay" in src
 
 
 def test_closed_loop_variables_follow_the_named_vectors(ac, fmus):

@@ -101,9 +101,10 @@ def test_the_shortcut_helpers_give_the_libm_s_results_to_the_bit(tmp_path, monke
     f = ca.Function("limiters", [x, y, z, t, e],
                     [ca.hypot(x, y), ca.log1p(z), ca.tanh(t), ca.exp(e)])
     src = jit._c_source(f, "u_limiters.c")
-    assert "0x1p27 * ay" in src and "fabs(x) < 0x1p-54" in src and "hera_tanh(" in src
+    assert "134217728.0 * ay" in src and "fabs(x) < 5.5511151231257827e-17" in src
+    assert "hera_tanh(" in src
     assert "=hera_exp(" in src
-    assert "return hypot(x, y);\n#endif" not in src  # CasADi's own helper was replaced
+    assert jit._HELPERS["hypot"][0] not in src  # CasADi's own helper was replaced
     lib = jit.compiled_libraries({"lib": ("limiters", f, lambda: {"u_limiters.c": (f,)},
                                           (), ("u_limiters.c",))})
     compiled = ca.external("limiters", lib["lib"])
@@ -148,3 +149,57 @@ def test_a_unit_that_does_not_compile_leaves_no_library_and_a_warning(tmp_path, 
         assert jit.compiled_libraries({"lib": ("broken", f, units)}) is None
     assert not list((tmp_path / "jit").glob("*.so"))
     assert not [p for p in (tmp_path / "jit").iterdir() if p.is_dir()]  # no build folder left
+
+
+def test_the_rewritten_code_compiles_as_c89_and_names_are_left_alone(tmp_path):
+    """The shortcuts keep CasADi's pre-C99 branch (decimal constants, no C99 calls there),
+    and only the calls on the right of an assignment are rewritten, not a name that reads
+    like one."""
+    from hera_sym.core.cbuild import find_compiler
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [ca.tanh(x) + ca.exp(x) + ca.hypot(x, 2.0) + ca.log1p(x)],
+                    ["in_exp(x)"], ["tanh(y)"])
+    src = jit._c_source(f, "u_f.c")
+    assert '"in_exp(x)"' in src and '"tanh(y)"' in src and "=hera_exp(" in src
+    path = tmp_path / "u_f.c"
+    path.write_text(src)
+    subprocess.run([*find_compiler(), "-std=c89", "-Werror=implicit-function-declaration", "-c",
+                    str(path), "-o",
+                    str(tmp_path / "u_f.o")], check=True, capture_output=True)
+
+
+def test_an_interrupt_during_the_build_stops_its_compilers(tmp_path, monkeypatch):
+    """An interrupt while the units are made (here: raised by the next unit, the first one's
+    compiler running, a command that would take a minute) ends the running compilers and
+    leaves no library and no build folder, at once."""
+    import sys
+    import time
+
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    monkeypatch.setattr(jit, "find_compiler",
+                        lambda: [sys.executable, "-c", "import time; time.sleep(60)"])
+    started, popen = [], subprocess.Popen
+
+    def recording_popen(*a, **k):
+        proc = popen(*a, **k)
+        started.append(proc)
+        return proc
+
+    monkeypatch.setattr(jit.subprocess, "Popen", recording_popen)
+    f = _tiny()
+
+    def units():
+        yield "u_tiny.c", (f,)
+        deadline = time.perf_counter() + 10.0
+        while not started and time.perf_counter() < deadline:  # its compiler has started
+            time.sleep(0.01)
+        raise KeyboardInterrupt
+
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        jit.compiled_libraries({"lib": ("slow", f, units)})
+    assert time.perf_counter() - t0 < 20.0
+    assert started and all(proc.poll() is not None for proc in started)  # none outlives it
+    assert not list((tmp_path / "jit").glob("*.so"))
+    assert not [p for p in (tmp_path / "jit").iterdir() if p.is_dir()]

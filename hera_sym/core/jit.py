@@ -24,6 +24,7 @@ import re
 import shlex
 import subprocess
 import tempfile
+import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -113,7 +114,7 @@ def _salted(salt, link, hot):
 def _library_path(folder, stem, key, cc, salt=""):
     h = hashlib.sha256(f"{JIT_VERSION} {ca.__version__} {JIT_FLAGS} {shlex.join(cc)} "
                        f"{salt}".encode())
-    h.update(repr((_HELPERS, _CALLS)).encode())  # the rewrite of CasADi's code keys it too
+    h.update(_REWRITE_KEY.encode())  # the rewrite of CasADi's code keys it too
     h.update(_key_text(key).encode())
     return folder / f"{stem}-{h.hexdigest()[:20]}.so"
 
@@ -147,35 +148,42 @@ def _c_source(what, name="key.c"):
 # quarter of its last place), log1p(x) = x when |x| < 2^-54 (short of x by less than that).
 # The smooth limiters (hera_sym.core.smooth) call both in every table query's clip, where
 # they are mostly in these ranges; the results are the same to the bit (the libm rounds these
-# cases correctly: tests/test_jit.py compares them over 2e5 random arguments)
+# cases correctly: tests/test_jit.py compares them over 2e5 random arguments). Decimal
+# constants (2^27, 2^-54 to 17 digits) and CasADi's own pre-C99 branch keep the code C89.
 _HELPERS = {
     "hypot": ("casadi_real casadi_hypot(casadi_real x, casadi_real y) {\n"
               "/* Pre-c99 compatibility */\n#if __STDC_VERSION__ < 199901L\n"
               "  return sqrt(x*x+y*y);\n#else\n  return hypot(x, y);\n#endif\n}\n",
               "casadi_real casadi_hypot(casadi_real x, casadi_real y) {\n"
+              "#if __STDC_VERSION__ < 199901L\n  return sqrt(x*x+y*y);\n#else\n"
               "  casadi_real ax = fabs(x), ay = fabs(y);\n"
-              "  if (ax > 0x1p27 * ay) return ax;\n"
-              "  if (ay > 0x1p27 * ax) return ay;\n"
-              "  return hypot(x, y);\n}\n"),
+              "  if (ax > 134217728.0 * ay) return ax;\n"
+              "  if (ay > 134217728.0 * ax) return ay;\n"
+              "  return hypot(x, y);\n#endif\n}\n"),
     "log1p": ("casadi_real casadi_log1p(casadi_real x) {\n"
               "/* Pre-c99 compatibility */\n#if __STDC_VERSION__ < 199901L\n"
               "  return log(1+x);\n#else\n  return log1p(x);\n#endif\n}\n",
               "casadi_real casadi_log1p(casadi_real x) {\n"
-              "  if (fabs(x) < 0x1p-54) return x;\n"
-              "  return log1p(x);\n}\n"),
+              "#if __STDC_VERSION__ < 199901L\n  return log(1+x);\n#else\n"
+              "  if (fabs(x) < 5.5511151231257827e-17) return x;\n"
+              "  return log1p(x);\n#endif\n}\n"),
 }
-# ... and the libm functions CasADi's code calls directly, each through a wrapper with its
-# shortcut: tanh(x) = sign(x) when |x| >= 22 (1 - tanh(x) < 2e-19 there, below a quarter of
-# the last place of 1: a saturated smooth step), exp(x) = 0 when x < -746 (below half the
-# least subnormal: a limiter's tail far from its edge, which the libm reaches through its
-# underflow handler)
+# ... and the libm functions CasADi's code calls directly (``aN=tanh(aM);``), each through a
+# wrapper with its shortcut: tanh(x) = sign(x) when |x| >= 22 (1 - tanh(x) < 2e-19 there,
+# below a quarter of the last place of 1: a saturated smooth step), exp(x) = 0 when
+# x < -746 (below half the least subnormal: a limiter's tail far from its edge, which the
+# libm reaches through its underflow handler). Only calls on the right of an assignment are
+# rewritten (never a name in a string, nor a helper's own code)
 _CALLS = {
     "tanh": "static double hera_tanh(double x) {\n"
-            "  return fabs(x) >= 22.0 ? copysign(1.0, x) : (tanh)(x);\n}\n",
+            "  return fabs(x) >= 22.0 ? (x > 0.0 ? 1.0 : -1.0) : (tanh)(x);\n}\n",
     "exp": "static double hera_exp(double x) {\n"
            "  return x < -746.0 ? 0.0 : (exp)(x);\n}\n",
 }
+_CALL = r"(?<==){name}\("  # the call of a direct libm function in CasADi's statements
 _INCLUDE = "#include <math.h>\n"
+# what the rewrite is made of keys the libraries
+_REWRITE_KEY = repr((_HELPERS, _CALLS, _CALL, _INCLUDE))
 
 
 def fast_helpers(src):
@@ -186,7 +194,7 @@ def fast_helpers(src):
     for plain, fast in _HELPERS.values():
         src = src.replace(plain, fast)
     for name, wrapper in _CALLS.items():
-        call = re.compile(rf"(?<![\w.]){name}\(")
+        call = re.compile(_CALL.format(name=name))
         if _INCLUDE in src and wrapper not in src and call.search(src):
             src = call.sub(f"hera_{name}(", src)
             src = src.replace(_INCLUDE, _INCLUDE + "\n" + wrapper, 1)
@@ -198,13 +206,13 @@ def _build_libraries(libraries, folder, cc):
     unit names)}`` in :data:`LANES` lanes (the machine's two cores): each unit is handed to
     the next free lane as soon as its source is written, so the first units compile while
     the later ones are made and generated, and a lane that finishes early takes the next
-    unit; then each library is linked and renamed
-    into place (whole or not at all). An error or an interrupt cancels the units not
-    started and waits for the running ones: no compiler outlives the build."""
+    unit; then each library is linked and renamed into place (whole or not at all). An
+    error or an interrupt cancels the units not started and stops the running compilers
+    before the build's folder goes: no compiler outlives the build."""
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        pool = ThreadPoolExecutor(LANES, thread_name_prefix="hera-cc")
-        jobs, objs = [], {}
+        lanes = _Lanes()
+        objs = {}
         try:
             for lib, (units, _, hot) in libraries.items():
                 for name, funs in (units.items() if isinstance(units, dict) else units):
@@ -213,15 +221,50 @@ def _build_libraries(libraries, folder, cc):
                     obj = src.with_suffix(".o")
                     objs.setdefault(lib, []).append(str(obj))
                     flags = HOT_FLAGS if name in hot else JIT_FLAGS
-                    jobs.append(pool.submit(subprocess.run, [*cc, *flags, "-fPIC", "-c",
-                                                             str(src), "-o", str(obj)],
-                                            check=True, capture_output=True))
-            for job in jobs:
-                job.result()  # a failed compile raises CalledProcessError with its output
+                    lanes.compile([*cc, *flags, "-fPIC", "-c", str(src), "-o", str(obj)])
+            lanes.wait()  # a failed compile raises CalledProcessError with its output
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            lanes.stop()
         for lib, lib_objs in objs.items():
             so = Path(tmp) / lib.name
             subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm",
                             *libraries[lib][1]], check=True, capture_output=True)
             os.replace(so, lib)
+
+
+class _Lanes:
+    """:data:`LANES` compiles at a time on a thread pool, each compiler a process this
+    object knows, so that :meth:`stop` can end them."""
+
+    def __init__(self):
+        self._pool = ThreadPoolExecutor(LANES, thread_name_prefix="hera-cc")
+        self._jobs, self._procs, self._lock, self._stopping = [], [], threading.Lock(), False
+
+    def compile(self, cmd):
+        self._jobs.append(self._pool.submit(self._run, cmd))
+
+    def _run(self, cmd):
+        with self._lock:
+            if self._stopping:
+                return
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+            self._procs.append(proc)
+        out = proc.communicate()[0]
+        if proc.returncode and not self._stopping:
+            raise subprocess.CalledProcessError(proc.returncode, cmd, out)
+
+    def wait(self):
+        for job in self._jobs:
+            job.result()
+
+    def stop(self):
+        """Cancel the compiles not started, end the running ones and wait for the lanes
+        (at once when every compile has finished)."""
+        with self._lock:
+            self._stopping = True
+            running = [p for p in self._procs if p.poll() is None]
+        for proc in running:
+            proc.kill()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        for proc in running:
+            proc.wait()
