@@ -398,6 +398,10 @@ def test_a_campaign_whose_masses_a_design_cannot_carry_fails_its_stage_by_name(a
     with pytest.raises(DataError, match=r"\[sample.mass_kg\]: \[24000, 27600\] kg leaves the "
                                         r"aircraft's \[24500, 27600\] kg"):
         ch.campaign_figures(None, chain, c, p, None, None)
+    p[PARAMS.index("zero_fuel_mass")] = 20000.0  # the heaviest needs more than the tanks hold
+    with pytest.raises(DataError, match=r"up to 27600 kg on a zero-fuel mass of 20000 kg "
+                                        r"needs 6840 kg of kerosene .*tank holds"):
+        ch.campaign_figures(None, chain, c, p, None, None)
     p[PARAMS.index("zero_fuel_mass")] = 24000.0  # the lowest mass carries no fuel: flown
     figs = ch.campaign_figures(None, chain, c, p, ac.dataset.path, ac.dataset.path / "gains")
     assert figs["campaign_failed_runs"] == 0

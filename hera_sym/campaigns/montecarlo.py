@@ -557,8 +557,19 @@ def check_campaign(campaign, ac, controller, p=None):
     lo, hi = campaign.sample["mass_kg"].bounds()
     m0 = ac.zero_fuel_mass if p is None else float(PARAMS.unpack(p)["zero_fuel_mass"])
     if lo < m0 or hi > ac.mtom:
-        raise DataError(f"{where}: [sample.mass_kg]: [{lo:g}, {hi:g}] kg leaves the aircraft's "
-                        f"[{m0:g}, {ac.mtom:g}] kg (zero-fuel mass to MTOM)")
+        raise DataError(f"{where}: [sample.mass_kg]: [{lo:.10g}, {hi:.10g}] kg leaves the "
+                        f"aircraft's [{m0:.10g}, {ac.mtom:.10g}] kg (zero-fuel mass to MTOM)")
+    # the heaviest sample's fuel (its mass less the zero-fuel mass) in the tanks, at the
+    # campaign's extreme hydrogen shares
+    s_lo, s_hi = campaign.sample["hydrogen_share"].bounds()
+    for ker, h2 in (((hi - m0) * (1.0 - s_lo), 0.0), (0.0, (hi - m0) * s_hi)):
+        over = ac.over_capacity(ker, h2)
+        if over:
+            fuel, load, cap = over
+            raise DataError(f"{where}: [sample.mass_kg]: up to {hi:.10g} kg on a zero-fuel "
+                            f"mass of {m0:.10g} kg needs {load:.0f} kg of {fuel} (hydrogen "
+                            f"share {s_lo if fuel == 'kerosene' else s_hi:g}), more than the "
+                            f"tank holds ({cap:g} kg)")
     floor = CONTROLLER.view(controller).min_altitude
     lo_f = campaign.sample["h_final_m"].bounds()[0]
     if lo_f < floor:
