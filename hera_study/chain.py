@@ -53,7 +53,7 @@ from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.montecarlo import (
     Runner,
     campaign_statistics,
-    check_campaign,
+    carried,
     draw_sample,
     run_setup,
 )
@@ -348,18 +348,20 @@ def campaign_figures(dataset, chain, c, p, env, gains):
     (its first runs: the same samples for every design) flown in this process by the
     design's closed loop."""
     campaign = load_campaign(chain["campaign"]).with_overrides(runs=chain["campaign_runs"])
-    # its masses on this design (a sample below its zero-fuel mass would start with negative
-    # fuel and count as a tank run dry): else the stage fails, naming the campaign's key
-    check_campaign(campaign, Aircraft.load(dataset), c, p)
     setup = replace(run_setup(campaign, c, dataset), params=tuple(float(v) for v in p),
                     envelope_folder=str(env), gains_folder=str(gains))
     r = Runner(setup.dataset, setup.envelope_folder, setup.gains_folder)
-    records = [r.run(setup, draw_sample(campaign, i)) for i in range(campaign.runs)]
+    # a sample whose mass this design cannot carry (below its zero-fuel mass, or more fuel
+    # than its tanks hold) is left out and counted: it is not a failure of the design's flight
+    samples = [draw_sample(campaign, i) for i in range(campaign.runs)]
+    flown = [s for s in samples if carried(r.ac, s, p)]
+    records = [r.run(setup, s) for s in flown]
     stats = campaign_statistics(records, campaign)
     ratio = stats["speed_ratio_min"]
     return {"campaign_speed_ratio_min": ratio["min"] if ratio["n"] else math.nan,
             "campaign_speed_ratio_p1": ratio["p1"] if ratio["n"] else math.nan,
-            "campaign_failed_runs": stats["failed"]}
+            "campaign_failed_runs": stats["failed"],
+            "campaign_uncarried_runs": len(samples) - len(flown)}
 
 
 def _first_line(err, n=300):

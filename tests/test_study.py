@@ -387,21 +387,27 @@ def test_differentiable_figures_are_figures():
     assert set(DIFFERENTIABLE) <= set(FIGURES)
 
 
-def test_a_campaign_whose_masses_a_design_cannot_carry_fails_its_stage_by_name(ac):
-    """A design whose zero-fuel mass is above the campaign's lowest sampled mass would start
-    those runs with negative fuel (each counted as a tank run dry, against the design): its
-    campaign stage is refused in one line naming the campaign's key and the design's mass,
-    before any run."""
-    p = PARAMS.pack({**PARAMS.unpack(ac.p_default), "zero_fuel_mass": 24500.0})
+def test_a_campaign_s_runs_a_design_cannot_carry_are_left_out_and_counted(ac):
+    """A campaign sample whose mass a design cannot carry (below its zero-fuel mass: negative
+    fuel; or more fuel than its tanks hold) is not flown and is counted apart, not as a
+    failure of the design's flight; the statistics are those of the runs flown. (They had
+    been flown and counted as failed: a tank run dry, or no trim.)"""
+    from hera_sym.campaigns.definition import load_campaign
+    from hera_sym.campaigns.montecarlo import carried, draw_sample
+
     chain = {"campaign": "stall-protection", "campaign_runs": 4}
+    campaign = load_campaign("stall-protection").with_overrides(runs=4)
+    masses = [draw_sample(campaign, i)["mass_kg"] for i in range(4)]
     c = load_controller(ac.dataset.path)
-    with pytest.raises(DataError, match=r"\[sample.mass_kg\]: \[24000, 27600\] kg leaves the "
-                                        r"aircraft's \[24500, 27600\] kg"):
-        ch.campaign_figures(None, chain, c, p, None, None)
-    p[PARAMS.index("zero_fuel_mass")] = 20000.0  # the heaviest needs more than the tanks hold
-    with pytest.raises(DataError, match=r"up to 27600 kg on a zero-fuel mass of 20000 kg "
-                                        r"needs 6840 kg of kerosene .*tank holds"):
-        ch.campaign_figures(None, chain, c, p, None, None)
-    p[PARAMS.index("zero_fuel_mass")] = 24000.0  # the lowest mass carries no fuel: flown
-    figs = ch.campaign_figures(None, chain, c, p, ac.dataset.path, ac.dataset.path / "gains")
-    assert figs["campaign_failed_runs"] == 0
+    folders = (ac.dataset.path, ac.dataset.path / "gains")
+    for m0 in (min(masses) + 10.0, 20000.0, 22000.0):
+        p = PARAMS.pack({**PARAMS.unpack(ac.p_default), "zero_fuel_mass": m0})
+        fuel = [m - m0 for m in masses]
+        expected = sum(f < 0.0 or 0.9 * f > ac.const["mass"]["kerosene_capacity"]
+                       for f in fuel)
+        assert sum(not carried(ac, draw_sample(campaign, i), p) for i in range(4)) == expected
+        figs = ch.campaign_figures(None, chain, c, p, *folders)
+        assert figs["campaign_uncarried_runs"] == expected
+        assert figs["campaign_failed_runs"] == 0
+        assert 1.05 < figs["campaign_speed_ratio_min"] < 1.5
+    assert expected == 0  # the dataset's own zero-fuel mass carries them all

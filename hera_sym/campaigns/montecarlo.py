@@ -548,14 +548,22 @@ def fingerprint(campaign, controller, dataset):
     return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
 
 
-def check_campaign(campaign, ac, controller, p=None):
+def carried(ac, sample, p):
+    """True when the aircraft ``ac`` with the design parameters ``p`` (``PARAMS``) can carry
+    the ``sample``'s mass: its fuel (the mass less the zero-fuel mass) not negative and, split
+    by the sample's hydrogen share, within both tanks."""
+    fuel = sample["mass_kg"] - float(PARAMS.unpack(p)["zero_fuel_mass"])
+    h2 = fuel * sample["hydrogen_share"]
+    return fuel >= 0.0 and ac.over_capacity(fuel - h2, h2) is None
+
+
+def check_campaign(campaign, ac, controller):
     """Refuse a campaign whose ranges leave the aircraft's or the controller's limits (one
-    line naming the campaign file and the key); ``p``: the design parameters it is flown with
-    (``PARAMS``; default the aircraft's), whose zero-fuel mass the sampled masses must reach."""
+    line naming the campaign file and the key)."""
 
     where = campaign.path or campaign.name
     lo, hi = campaign.sample["mass_kg"].bounds()
-    m0 = ac.zero_fuel_mass if p is None else float(PARAMS.unpack(p)["zero_fuel_mass"])
+    m0 = ac.zero_fuel_mass
     if lo < m0 or hi > ac.mtom:
         raise DataError(f"{where}: [sample.mass_kg]: [{lo:.10g}, {hi:.10g}] kg leaves the "
                         f"aircraft's [{m0:.10g}, {ac.mtom:.10g}] kg (zero-fuel mass to MTOM)")
