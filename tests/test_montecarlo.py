@@ -625,3 +625,23 @@ def test_a_run_whose_extension_fails_is_kept_unsettled_not_failed(tmp_path, monk
         assert not x.get("error") and x["observables"]["settled"] is False
         assert x["observables"]["extended_s"] == 0.0 and "made to fail" in x["extension_stopped"]
         assert mc.record_problem(x) is None
+
+
+def test_the_fingerprint_holds_the_tables_the_closed_loop_flies(tmp_path):
+    """A resume is refused when a table of the dataset changed in place (the fingerprint
+    held the dataset's path only: a resume after an edit mixed two aircraft's runs)."""
+    import shutil
+
+    data = tmp_path / "ds"
+    shutil.copytree(DEFAULT_DATASET, data)
+    camp = load_campaign()
+    c = load_controller(DEFAULT_DATASET, camp.controller)
+    first = mc.fingerprint(camp, c, data)
+    assert mc.fingerprint(camp, c, data) == first
+    for name in ("aircraft.toml", "thrust.csv", "envelope_stall_speed.csv", "gains/K_thetaP.csv"):
+        path = data / name
+        before = path.read_bytes()
+        path.write_bytes(before.replace(b"0", b"1", 1))
+        assert mc.fingerprint(camp, c, data) != first, name
+        path.write_bytes(before)
+    assert mc.fingerprint(camp, c, data) == first

@@ -541,8 +541,16 @@ class CampaignResult:
 
 
 def fingerprint(campaign, controller, dataset):
-    """Identity of a campaign's samples and observables (hex digest)."""
+    """Identity of a campaign's samples and observables (hex digest): its definition, the
+    controller and the dataset folder by its path and by the contents of the tables the
+    closed loop flies (its TOML and CSV files and its gains', so that a resume after a table
+    changed in place is refused, not mixed)."""
+    root = Path(dataset)
+    data = hashlib.sha256()
+    for path in sorted([*root.glob("*.toml"), *root.glob("*.csv"), *root.glob("gains/*.csv")]):
+        data.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
     ident = {"campaign": campaign.definition(), "dataset": str(dataset),
+             "data": data.hexdigest(),
              "controller": {n: float(v) for n, v in zip(CONTROLLER.names, controller,
                                                          strict=True)}}
     return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
