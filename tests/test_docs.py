@@ -113,6 +113,13 @@ and run at 31.8 designs per minute (3.9×).""",
         "stay within 0.01 m of altitude and 0.001 m/s of speed",
     "over the whole mission (test: 0.1 m and 0.01 m/s).":
         "over the whole mission (a test asserts both bounds).",
+    # the optimum's summary names its objective and gives its value apart (the value had
+    # written over the name)
+    "`--json` (and `summary.json`) hold the keys `mission, objective, status, iterations, "
+    "solve_time_s,":
+        "`--json` (and `summary.json`) hold the keys `mission, objective` (what was minimised, "
+        "e.g. `fuel`), `objective_value` (in the objective's unit), `status, iterations, "
+        "solve_time_s,",
     # issue 16: bench_fmu re-measured on this machine for the phase-a-call simulator
     "Measured on this machine on 2026-12-18 (`benchmarks/bench_fmu.py`, tests in "
     "`tests/test_fmu.py`): the export takes about 1.9 s for the closed loop (0.1 s code "

@@ -331,6 +331,10 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     assert header.startswith("t [s],V [m/s],gamma [rad],h [m]") and "Phi [-]" in header
     assert json.loads((out / "summary.json").read_text())["co2_kg"] == \
         pytest.approx(summary["co2_kg"])
+    # "objective" names what was minimised (its value is objective_value, not written over)
+    assert summary["objective"] == "fuel"
+    assert summary["objective_value"] == pytest.approx(summary["fuel_kerosene_kg"]
+                                                       + summary["fuel_h2_kg"])
     # the scenario file flies the optimum
     sc = load_scenario(out / "scenario.toml")
     assert sc.duration_s == pytest.approx(np.floor(summary["time_s"] + 600.0))

@@ -19,7 +19,7 @@ from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_model import PATH_CONTROLS, PATH_OUTPUTS, PATH_STATES
 from hera_sym.optimize.mission_ocp import mission_nlp
 
-SUMMARY_KEYS = ("mission", "objective", "status", "iterations", "solve_time_s",
+SUMMARY_KEYS = ("mission", "objective", "objective_value", "status", "iterations", "solve_time_s",
                 "fuel_kerosene_kg", "fuel_h2_kg", "co2_kg", "time_s", "range_km",
                 "cruise_altitude_m", "closed_loop", "baseline", "deck_split", "sensitivities")
 
@@ -70,8 +70,10 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
     flown, closed = om.fly_optimum(ac, mission, free, envelope_folder, gains_folder)
     flown_deck, closed_deck = om.fly_optimum(ac, mission, deck, envelope_folder, gains_folder)
     base = _run_figures(mission, baseline)
+    figures = free.figures()  # its numeric objective under its own key: "objective" names it
     summary = {"mission": mission.name, "objective": mission.objective,
-               **{k: v for k, v in free.figures().items() if k != "min_speed_ratio_stall"},
+               "objective_value": figures.pop("objective"),
+               **{k: v for k, v in figures.items() if k != "min_speed_ratio_stall"},
                "min_speed_ratio_stall": free.min_speed_ratio_stall,
                "closed_loop": {"split": "free", **closed},
                "baseline": base,
