@@ -140,7 +140,7 @@ def power_tables(a, ac):
 
 
 def hybridization_table(a, ac):
-    """Phi = P_EM / (P_TE + P_EM) [-] on the (delta_T, h, M) grid (Eq. 14).
+    """Phi = P_EM / (P_TE_prop + P_EM) [-] on the (delta_T, h, M) grid (Eq. 14).
 
     The split asks for ``phi_target`` of the demanded power from the electric motor, ramps
     from zero at idle (motor off), and is capped smoothly so that P_EM never exceeds its

@@ -49,3 +49,26 @@ def test_fmu_variables_come_from_the_table(ac, what):
     for s in model.outputs:
         ref = table.signal(s.name)
         assert (s.unit, s.description, s.default) == (ref.unit, ref.description, 0.0)
+
+
+def test_csv_times_and_setpoints_keep_their_digits(ac, tmp_path):
+    """The time column and the setpoints carry ten significant digits: a run past 10000 s on
+    a sub-second grid reads back its own times (six digits wrote 10000.75 s as 10000.8)."""
+    import csv
+    from dataclasses import replace
+
+    import numpy as np
+
+    from hera_sym.sim.scenarios import load_scenario
+    from hera_sym.sim.simulator import simulator
+
+    res = simulator(ac).run(load_scenario("decoupling-speed"))
+    late = replace(res, t=res.t * 2.5 + 10000.0,
+                   setpoints=res.setpoints + np.array([0.0689, 0.0012, 0, 0, 0]))
+    late.write_csv(tmp_path / "t.csv")
+    with (tmp_path / "t.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["t [s]"]) for r in rows] == late.t.tolist()
+    np.testing.assert_allclose([float(r["h_c [m]"]) for r in rows], late.setpoint("h_c"),
+                               rtol=1e-10)
+    assert float(rows[3]["t [s]"]) == 10000.75

@@ -151,7 +151,7 @@ DERIVED_RANGES = {
     "lift_slope": Range("[2, 8]", "1/rad"),
     "pitch_stiffness": Range("[-8, 0)", "1/rad"),
     "elevator_power": Range("[-6, 0)", "1/rad"),
-    # Phi = P_EM / (P_TE + P_EM) between idle and full throttle
+    # Phi = P_EM / (P_TE_prop + P_EM) between idle and full throttle
     "split_fraction": Range("[0, 1]", "-"),
     # kerosene flow over thermal power at >= half the power axis (0.11-0.72 kg/kWh)
     "kerosene_specific": Range("[3e-8, 2e-7]", "kg/J"),

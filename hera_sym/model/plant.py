@@ -91,7 +91,8 @@ OUTPUTS = NamedVector("y", [  # the plant's named outputs
     Signal("P_sh", "W", description="shaft power per unit"),
     Signal("P_TE_max", "W", description="available thermal engine power per unit"),
     Signal("P_EM_max", "W", description="available electric power per unit"),
-    Signal("Phi", "-", description="hybridization P_EM / (P_TE + P_EM) (Eq. 14)"),
+    Signal("Phi", "-", description="hybridization P_EM / (P_TE_prop + P_EM), P_TE_prop the "
+           "thermal engine's propulsive power (Eq. 14)"),
     Signal("mdot_ker", "kg/s", description="kerosene flow (all engines)"),
     Signal("mdot_h2", "kg/s", description="hydrogen flow (all fuel cells)"),
     Signal("load_factor", "-", description="load factor"),

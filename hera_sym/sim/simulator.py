@@ -180,9 +180,11 @@ class SimulationResult:
             w = csv.writer(fh)
             w.writerow(header)
             for k in range(len(self.t)):
-                w.writerow([f"{self.t[k]:.6g}"] + [f"{self.y[n][k]:.10g}" for n in names]
+                # ten digits each: the times of a six-hour run on a 0.01 s grid, and a ramped
+                # setpoint's, stay exact (six had rounded 10000.75 s to 10000.8)
+                w.writerow([f"{self.t[k]:.10g}"] + [f"{self.y[n][k]:.10g}" for n in names]
                            + [f"{self.x[k, i]:.10g}" for i in extra]
-                           + [f"{h_c[k]:.6g}", f"{v_c[k]:.6g}", str(int(self.phase[k]))])
+                           + [f"{h_c[k]:.10g}", f"{v_c[k]:.10g}", str(int(self.phase[k]))])
         return path
 
 
