@@ -113,6 +113,11 @@ and run at 31.8 designs per minute (3.9×).""",
         "stay within 0.01 m of altitude and 0.001 m/s of speed",
     "over the whole mission (test: 0.1 m and 0.01 m/s).":
         "over the whole mission (a test asserts both bounds).",
+    # a study's campaign leaves out the samples a design cannot carry, counted apart
+    "campaign (the same samples for every design).":
+        "campaign (the same samples for every design; a sample whose mass the design cannot "
+        "carry, below its zero-fuel mass or over its tanks, is left out and counted in "
+        "`campaign_uncarried_runs`).",
     # the optimum's summary names its objective and gives its value apart (the value had
     # written over the name)
     "`--json` (and `summary.json`) hold the keys `mission, objective, status, iterations, "
