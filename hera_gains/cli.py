@@ -38,6 +38,7 @@ from hera_gains.plots import write_plots
 from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
 from hera_sym.cli.common import check_writable
 from hera_sym.cli.main import main as hera_main
+from hera_sym.control.gain_schedule import AXIS_RANGES
 from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import check_output_folder
 from hera_sym.model.plant import Aircraft
@@ -53,9 +54,12 @@ class GainsUsageError(HeraError):
     """A ``hera-sym gains`` flag has a bad value."""
 
 
-def parse_range(text, flag, positive=False, example=None):
+def parse_range(text, flag, positive=False, example=None, axis=None):
     """Breakpoints from ``start:stop:step`` (stop included when on the step) or a
-    comma-separated list; raises :class:`GainsUsageError` naming ``flag``."""
+    comma-separated list; raises :class:`GainsUsageError` naming ``flag``. ``axis``
+    (``"airspeed"`` or ``"altitude"``): the breakpoints must lie in the range a gain set's
+    reader accepts (``hera_sym.control.gain_schedule.AXIS_RANGES``: a unit slip, feet for
+    metres, is refused here, before a set its reader would refuse is written)."""
 
     example = example or {"--altitudes": DEFAULT_ALTITUDES}.get(flag, DEFAULT_SPEEDS)
     form = (f"{flag}: expected start:stop:step (e.g. {example}) or a comma-separated "
@@ -94,6 +98,13 @@ def parse_range(text, flag, positive=False, example=None):
         raise GainsUsageError(f"{form}, got '{text}' (not strictly increasing)")
     if positive and vals[0] <= 0:
         raise GainsUsageError(f"{flag}: speeds must be positive, got '{text}'")
+    if axis is not None:
+        lo, hi = AXIS_RANGES[axis]
+        unit = "m/s" if axis == "airspeed" else "m"
+        bad = vals[(vals < lo) | (vals > hi)]
+        if bad.size:
+            raise GainsUsageError(f"{flag}: {bad[0]:g} {unit} is outside the plausible {axis} "
+                                  f"range [{lo:g}, {hi:g}] {unit} of a gain set")
     return vals
 
 
@@ -123,8 +134,8 @@ def add_arguments(parser):
 
 def run(args):
     """Run ``hera-sym gains``; returns the summary dict with ``--json``, else a short text."""
-    speeds = parse_range(args.speeds, "--speeds", positive=True)
-    altitudes = parse_range(args.altitudes, "--altitudes")
+    speeds = parse_range(args.speeds, "--speeds", positive=True, axis="airspeed")
+    altitudes = parse_range(args.altitudes, "--altitudes", axis="altitude")
     if len(speeds) * len(altitudes) > MAX_POINTS:
         raise GainsUsageError(f"--speeds/--altitudes: {len(speeds)} x {len(altitudes)} = "
                               f"{len(speeds) * len(altitudes)} grid points, at most "

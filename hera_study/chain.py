@@ -166,8 +166,10 @@ def design_tables(ac, dataset, p, chain, tables_dir):
                 write_envelope_tables(ac, tmp, p=p, altitudes=alts)
             made = True
         if not _complete(gains):
-            speeds = parse_range(chain["gain_speeds_mps"], "[chain] gain_speeds_mps", True)
-            alts = parse_range(chain["gain_altitudes_m"], "[chain] gain_altitudes_m")
+            speeds = parse_range(chain["gain_speeds_mps"], "[chain] gain_speeds_mps", True,
+                                 axis="airspeed")
+            alts = parse_range(chain["gain_altitudes_m"], "[chain] gain_altitudes_m",
+                               axis="altitude")
             import control  # noqa: F401 -- loaded before the limit (it reaches loaded BLAS)
             import scipy.linalg  # noqa: F401
             import scipy.optimize  # noqa: F401

@@ -359,9 +359,10 @@ def _chain(path, raw):
         if not p.is_file():
             raise DataError(f"{path}: [chain] controller: {p} not found")
         c["controller"] = str(p)
-    for k, positive in (("gain_speeds_mps", True), ("gain_altitudes_m", False)):
+    for k, positive, axis in (("gain_speeds_mps", True, "airspeed"),
+                              ("gain_altitudes_m", False, "altitude")):
         try:
-            parse_range(c[k], f"{path}: [chain] {k}", positive=positive)
+            parse_range(c[k], f"{path}: [chain] {k}", positive=positive, axis=axis)
         except HeraError as err:
             raise DataError(str(err)) from None
     return c

@@ -432,6 +432,8 @@ def test_a_parameter_or_input_outside_its_declared_range_is_refused(fmus, tmp_pa
     ("z_E", -20000.0, "altitude"),     # h = 20 000 m, above them
     ("m_ker", -5.0, "kerosene on board"),
     ("m_H2", -1.0, "hydrogen on board"),
+    ("m_ker", 9000.0, "kerosene on board"),  # more than the tank holds (5100 kg), as sim
+    ("m_H2", 2000.0, "hydrogen on board"),   # refuses a scenario's fuel load
 ])
 def test_a_state_outside_the_data_is_refused_and_changes_nothing(fmus, tmp_path, name, value,
                                                                  words):

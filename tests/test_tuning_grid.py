@@ -242,11 +242,17 @@ def test_grid_with_no_flyable_point_is_an_error():
 @pytest.mark.parametrize("argv,flag", [(["--speeds", "70:160"], "--speeds"),
                                        (["--altitudes", "0:8000:x"], "--altitudes"),
                                        (["--mass", "90000"], "--mass"),
-                                       (["--jobs", "0"], "--jobs")])
-def test_cli_bad_flags(argv, flag):
+                                       (["--jobs", "0"], "--jobs"),
+                                       # the reader's plausible ranges: refused before any
+                                       # work (feet for metres; a set it would not load)
+                                       (["--altitudes", "0,3000,6000,16000"], "--altitudes"),
+                                       (["--altitudes", "0:26000:2000"], "--altitudes"),
+                                       (["--speeds", "100:400:50"], "--speeds")])
+def test_cli_bad_flags(argv, flag, tmp_path):
     with pytest.raises(HeraError) as err:
-        cli.run(make_args(argv))
-    assert str(err.value).startswith(flag)
+        cli.run(make_args([*argv, "--out", str(tmp_path / "g")]))
+    assert str(err.value).startswith(flag) and "\n" not in str(err.value)
+    assert not (tmp_path / "g").exists()
 
 
 def test_committed_default_tables():

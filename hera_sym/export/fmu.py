@@ -168,13 +168,17 @@ def _checks(ac, x, u, q, states, p, s=None):
     """``(function, labels, low, high)`` of the checks of an FMU (see :class:`FmuModel`): the
     aircraft's table queries at the plant state and actuator positions in ``states`` (a dict
     of symbols), the plant parameters ``p`` and the supervisory power split ``s`` (None: the
-    deck's; see ``Aircraft.range_queries``), and the fuel masses (a tank run dry)."""
+    deck's; see ``Aircraft.range_queries``), and the fuel masses (a tank run dry, or more
+    than it holds)."""
     xp = STATES.vertcat({k: states[k] for k in STATES.names})
     queries = ac.range_queries(xp, ca.vertcat(states["delta_e"], states["delta_T"]), p, s)
     c = ca.vertcat(queries, states["m_ker"], states["m_H2"])
     labels = (*ac.query_labels, "kerosene on board m_ker [kg]", "hydrogen on board m_H2 [kg]")
     low = np.concatenate([ac.query_low, [0.0, 0.0]])
-    high = np.concatenate([ac.query_high, [math.inf, math.inf]])
+    # no more than the tanks hold (to round-off, as hera-sym sim refuses a scenario's load)
+    caps = [ac.const["mass"][f"{fuel}_capacity"] * (1 + 1e-12)
+            for fuel in ("kerosene", "hydrogen")]
+    high = np.concatenate([ac.query_high, caps])
     return (ca.Function("hera_fmu_check", [x, u, q], [c], ["x", "u", "q"], ["c"]), labels,
             low, high)
 
