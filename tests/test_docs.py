@@ -113,6 +113,13 @@ and run at 31.8 designs per minute (3.9×).""",
         "stay within 0.01 m of altitude and 0.001 m/s of speed",
     "over the whole mission (test: 0.1 m and 0.01 m/s).":
         "over the whole mission (a test asserts both bounds).",
+    # what checks the interpolated gains between the grid points: the tests (a review)
+    "the tabulated gains are checked again, and so are the B-spline-interpolated gains at "
+    "every cell centre.":
+        "the tabulated gains are checked again. The B-spline-interpolated gains between the "
+        "grid points are checked by the tests, not by the command: at the centres of a small "
+        "grid's cells whose four corners were designed (`hera_gains.check_between`, which "
+        "takes any off-grid points).",
     # a study's campaign leaves out the samples a design cannot carry, counted apart
     "campaign (the same samples for every design).":
         "campaign (the same samples for every design; a sample whose mass the design cannot "
