@@ -364,3 +364,18 @@ def test_above_the_ceiling_is_named(ac):
     with pytest.raises(TrimError) as info:
         trim(ac, speed=185.0, altitude=3000.0, mass=26000.0)
     assert info.value.limit == "thrust" and "ceiling" not in str(info.value)
+
+
+def test_a_free_speed_trim_is_on_the_front_side_of_the_power_curve(ac):
+    """Where a throttle holds level flight at two speeds, the free-speed trim is the faster
+    one (more throttle, more speed), whichever the Newton solve first met: just above the
+    least throttle at sea level the speed grows with the throttle (it had dropped from
+    75.4 to 68.6 m/s, just above the stall, between throttles 0.199 and 0.1997)."""
+    from hera_sym.analysis.envelope import solve_boundary
+
+    least = solve_boundary(ac, "min_throttle", 26000.0, 0.0, gamma=0.0)
+    throttles = least.value + np.array([0.0005, 0.0013, 0.002, 0.0023, 0.0033, 0.0123])
+    speeds = [trim(ac, altitude=0.0, mass=26000.0, gamma=0.0, throttle=float(t)).speed
+              for t in throttles]
+    assert np.all(np.diff(speeds) > 0)
+    assert min(speeds) > least.speed  # all on the front side of the power curve

@@ -34,6 +34,7 @@ RESIDUAL_TOL = 1e-9  # largest accepted residual norm [m/s^2, rad/s^2]
 # steady flight path, and angles are not wrapped (360 deg is refused, not level flight)
 GAMMA_LIMIT = math.radians(45.0)
 SCAN_POINTS = 40  # speeds of the free-speed trim's bracketing scan [-]
+BACK_SIDE_STEP = 1e-3  # relative speed step of the free-speed trim's power-curve side test [-]
 # positions of the design parameters this module reads (p is a PARAMS vector)
 _P_M0, _P_S, _P_CL = PARAMS.indices(("zero_fuel_mass", "wing_area", "lift_scale"))
 
@@ -231,7 +232,7 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     if guess is None:
         guess = _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p)
     op = _solve(ac, variant, guess, pp, altitude, mass, p)
-    if variant == "free_speed" and not _feasible(ac, op):
+    if variant == "free_speed" and (not _feasible(ac, op) or _back_side(ac, op, p)):
         op = _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check)
     if check:
         _raise_if_infeasible(ac, op)
@@ -253,6 +254,19 @@ def _feasible(ac, op):
     return (op.success and -1e-9 <= op.throttle <= 1.0 + 1e-9
             and op.alpha <= _alpha_stall_table(ac) and de_min <= op.elevator <= de_max
             and not op.warnings)
+
+
+def _back_side(ac, op, p):
+    """True when the free-speed trim ``op`` lies on the back side of the power curve: a
+    slightly faster trim at its flight-path angle needs less throttle. Where a throttle holds
+    the angle at two speeds, the free-speed trim is the faster one (the front side, where
+    more throttle means more speed); the scan finds it."""
+    try:
+        faster = trim(ac, speed=op.speed * (1.0 + BACK_SIDE_STEP), altitude=op.altitude,
+                      mass=op.mass, gamma=op.gamma, p=p, check=False)
+    except TrimError:  # at the data's top speed, say: the faster side does not exist
+        return False
+    return faster.success and faster.throttle < op.throttle
 
 
 def _speed_scan_range(ac, altitude, mass, gamma, p):
