@@ -220,8 +220,8 @@ against 57–62 µs for CasADi's own Jacobian with its parameter block). The bui
 (fitting the controller's envelope and gain B-splines, merging common subexpressions and
 compiling the ODE with its Jacobian and the outputs as two libraries).""":
     """extra). `bench_sim` on this 2-core machine (an AMD EPYC, shared), 2026-12-25, after the
-compiled code's libm shortcuts and the two-lane compiles ((8)–(11) below; `make bench`, hera's
-medians of 5, every peer's of 3; the machine is shared). The peers
+compiled code's libm shortcuts and the two-lane compiles ((8)–(10) below, the second run also
+(11); `make bench`, hera's medians of 5, every peer's of 3; the machine is shared). The peers
 compute a trajectory and no outputs, so they
 are compared with a simulator that evaluates only the run's own checks
 (`simulator(ac, outputs=())`); the run with every output (what `hera-sym sim` writes) is the
