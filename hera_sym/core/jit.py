@@ -12,8 +12,8 @@ derivatives in the same library by CasADi's names (``jac_f``, ``adj1_f``).
 CasADi's C code is compiled as it is written but for four functions (:func:`fast_helpers`):
 hypot, log1p, tanh and exp take a shortcut where their correctly rounded result is known
 without the C library's call, as it mostly is in the smooth limiters of every table query.
-The results are the same to the bit; the right-hand side and the outputs of a run cost
-about a sixth less (docs/benchmarks.md).
+The results are the same to the bit; a right-hand side and an output point cost about a
+sixth and a fifth less (docs/benchmarks.md, item (9)).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
 JIT_FLAGS = ("-O1",)  # C compiler flags of a library's units (quick to compile: the Jacobians)
 # ... and of its hot units, evaluated at every step or output point of a run (the ODE's
 # right-hand side, the outputs): 14-15 % faster than -O1 and the same results to the bit (no
-# -march, so no fused multiply-adds), 0.2 s more each to compile, in the lane beside the
+# -march, so no fused multiply-adds), 0.2 s more each to compile, in the other lane than the
 # Jacobian's (docs/benchmarks.md)
 HOT_FLAGS = ("-O3",)
 LANES = 2  # compiles at a time (the machine's two cores)

@@ -36,7 +36,7 @@ from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.model import aero, propulsion
 from hera_sym.model.atmosphere import G0, cas_from_tas, isa
 from hera_sym.model.data import load_dataset
-from hera_sym.model.tables import TableSet, out_of_range
+from hera_sym.model.tables import TableSet
 
 STATES = NamedVector("x", [
     Signal("u", "m/s", description="body-axis forward velocity"),
@@ -197,7 +197,8 @@ class Aircraft:
     outputs : casadi.Function
         ``outputs(x, u, p)`` with one named output per signal of :data:`OUTPUTS`.
     queries : casadi.Function
-        ``queries(x, u, p) -> raw table query values``; see :meth:`data_violations`.
+        ``queries(x, u, p) -> raw table query values`` (:attr:`query_labels`, within
+        :attr:`query_low` and :attr:`query_high` inside the data); see :meth:`range_queries`.
     params : NamedVector
         The design parameters with this dataset's defaults (``PARAMS`` with the zero-fuel
         mass and wing area of ``aircraft.toml``).
@@ -306,13 +307,6 @@ class Aircraft:
         if s is None:
             return self.queries(x, u, p)
         return self.queries_supervised(x, u, p, s)
-
-    def data_violations(self, x, u, p=None, s=None):
-        """Table queries outside the data at (x, u, p) and the supervisory split ``s`` (None:
-        the deck's; see :meth:`range_queries`): list of messages (empty if none)."""
-        p = self.p_default if p is None else p
-        vals = np.array(self.range_queries(x, u, p, s)).ravel()
-        return out_of_range(self.query_labels, vals, self.query_low, self.query_high)
 
     def operating_limits(self):
         """(V_MO CAS [m/s], M_MO [-], delta_e min [rad], delta_e max [rad])."""

@@ -237,9 +237,8 @@ class _Scan:
 
     def _sized(self, n):
         if n > self._cap:
-            nr, _, _, ny, nq = self._drv.sizes
             self._cap = n
-            self._tt, self._r = np.zeros(n), np.zeros((n, nr))
+            self._tt, self._r = np.zeros(n), np.zeros((n, self._drv.sizes[0]))
         if self._grid.size != n:  # the simulator's CasADi integrators' grid
             self._grid = np.linspace(0.0, 1.0, n + 1)[1:].copy()
 
