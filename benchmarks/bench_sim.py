@@ -27,6 +27,8 @@ What is timed
   same load; the median ratio is the verdict's); and
   where a trajectory run goes (medians): the integrator calls, the output-and-query maps, and
   the rest (the start trim and Python).
+* a short run given no controller parameters (the dataset's ``controller.toml``, read once
+  and then again only when it changes) next to the same run given them.
 
 Peers
 -----
@@ -82,6 +84,7 @@ from hera_sym.sim.simulator import (  # noqa: E402
 )
 
 REPEAT = int(os.environ.get("HERA_BENCH_REPEAT", "5"))
+DEFAULTS_SCENARIO = "decoupling-altitude"  # a short run, timed again with no c given
 MISSION_TARGET_S = 0.040  # the mission's trajectory after the build
 BUILD_TARGET_S = 3.0  # the first build on a machine (empty cache)
 WARM_BUILD_TARGET_S = 0.2  # a build with the compiled closed loop cached
@@ -499,6 +502,10 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
         label = f"{name} ({t_sim:.0f} s simulated)"
         report(f"hera {label}, every output", t_full)
         report(f"hera {label}, the trajectory", t_hera)
+        if name == DEFAULTS_SCENARIO:  # a caller who passes no controller: the dataset's file
+            t_own = median_time(lambda sc=sc: traj.run(sc), repeat=REPEAT)
+            report(f"  hera {name}, the trajectory with the dataset's controller (no c)", t_own,
+                   "the same, c given", t_hera)
         print(f"    {t_hera / t_sim * 1e6:.1f} us per simulated second; {res.t.size} points, "
               f"{len(sim.output_names)} outputs each in the full run, "
               f"{len(traj.output_names)} (the run's own checks) in the trajectory"

@@ -1,6 +1,7 @@
 """The closed loop: smoothness, bumpless trims, signs, stability, named parameters."""
 
 import math
+import os
 
 import casadi as ca
 import numpy as np
@@ -255,6 +256,22 @@ def test_controller_file_overrides_and_validates(tmp_path, ac):
     # a written file reads back exactly
     out = write_controller(tmp_path / "all.toml", got)
     assert np.array_equal(load_controller(ac.dataset.path, out), got)
+
+
+def test_a_controller_file_is_read_again_once_edited(tmp_path, ac):
+    """Files read before are kept by path, size and modification time: an edit in place, of
+    the same size, is read afresh; a result handed out and changed leaves the next one be."""
+    user = tmp_path / "mine.toml"
+    user.write_text('K_TP = { value = 1.5, unit = "-" }\n')
+    first = load_controller(ac.dataset.path, user)
+    first[:] = 0.0  # the caller's array: the kept values stay as read
+    again = load_controller(ac.dataset.path, user)
+    assert CONTROLLER.view(again).K_TP == 1.5
+    assert CONTROLLER.view(again).K == CONTROLLER.view(load_controller(ac.dataset.path)).K
+    user.write_text('K_TP = { value = 1.6, unit = "-" }\n')
+    st = user.stat()
+    os.utime(user, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))  # a later write
+    assert CONTROLLER.view(load_controller(ac.dataset.path, user)).K_TP == 1.6
 
 
 @pytest.mark.parametrize("text, match", [

@@ -82,10 +82,32 @@ CONTROLLER = NamedVector("c", [
 ])
 
 _ANGLE_UNITS = {"rad": 1.0, "deg": DEG}
+# the values of files read before, by (path, inode, size, modification time [ns], required):
+# a run given no controller reads the dataset's file again, unchanged, at a tenth of a short
+# run's time; an edit of the file (a new size or time) is read afresh
+_READ = {}
+_READ_MAX = 64
 
 
 def _read_file(path, required):
     path = Path(path)
+    try:
+        st = path.stat()
+    except OSError:
+        key = None  # read_toml names the missing file
+    else:
+        key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns, required)
+        if key in _READ:
+            return dict(_READ[key])
+    values = _parse_file(path, required)
+    if key is not None:
+        if len(_READ) >= _READ_MAX:
+            _READ.clear()
+        _READ[key] = dict(values)
+    return values
+
+
+def _parse_file(path, required):
     raw = read_toml(path, "controller file")
     values = {}
     for key, entry in raw.items():
