@@ -10,6 +10,7 @@ from hera_sym import Aircraft
 from hera_sym.analysis.envelope import (
     DESIGN_PARAMS,
     SERVICE_ROC,
+    EnvelopeError,
     ceilings,
     envelope,
     max_speed,
@@ -52,6 +53,37 @@ def test_stall_speed_times_sqrt_rho_is_constant(ac):
     vals = [stall_speed(ac, h, 26000.0).speed * math.sqrt(float(density(h)))
             for h in (0.0, 3000.0, 6000.0, 9000.0)]
     assert np.ptp(vals) / np.mean(vals) < 1e-4
+
+
+@pytest.mark.parametrize("mass", [26000.0, 27600.0])
+def test_stall_speed_beyond_the_propulsion_data_scales_with_the_density(ac, mass):
+    """High up the stall's thrust needs more than the deck's highest throttle (1.2): V_S
+    there is the aerodynamic one, V_S sqrt(rho) as low down (it read 2 % high at 12000 m with
+    the throttle held at the data's end, and had no answer at 12900 m)."""
+    low = stall_speed(ac, 3000.0, mass)
+    assert not low.beyond_deck and low.throttle < 1.0
+    ref = low.speed * math.sqrt(float(density(3000.0)))
+    for h in (11500.0, 12000.0, 12900.0, 13000.0):
+        b = stall_speed(ac, h, mass)
+        assert b.beyond_deck and b.throttle == ac.dataset.tables["Phi"].ranges[0][1]
+        assert b.speed * math.sqrt(float(density(h))) == pytest.approx(ref, rel=1e-6)
+        assert b.altitude == h and b.alpha == pytest.approx(low.alpha, rel=1e-6)
+    # where the stall reaches the data's end (the envelope guide says it)
+    below, above = {26000.0: (10500.0, 11000.0), 27600.0: (10000.0, 10500.0)}[mass]
+    assert not stall_speed(ac, below, mass).beyond_deck
+    assert stall_speed(ac, above, mass).beyond_deck
+
+
+def test_a_stall_no_altitude_of_the_data_has_thrust_for_is_named(ac):
+    weak = ac.params.pack({"thermal_power_scale": 0.1, "electric_power_scale": 0.1})
+    with pytest.raises(EnvelopeError, match=r"stall boundary not found at 26000 kg and 5000 m "
+                       r"\(.*\), nor at -1000 m, the data's densest air"):
+        stall_speed(ac, 5000.0, 26000.0, p=weak)
+    # a third of the power flies the stall low down, not at 5000 m: scaled from -1000 m
+    third = ac.params.pack({"thermal_power_scale": 0.3, "electric_power_scale": 0.3})
+    b = stall_speed(ac, 5000.0, 26000.0, p=third)
+    assert b.beyond_deck and b.speed == pytest.approx(stall_speed(ac, 5000.0, 26000.0).speed,
+                                                      rel=1e-6)
 
 
 def test_stall_speed_scales_with_sqrt_mass(ac):
@@ -132,7 +164,7 @@ def test_max_speed_is_full_throttle_or_operating_limit(ac):
     assert max_speed(ac, 8000.0, 26000.0)[1].value < operating_speed_limit(ac, 8000.0)
 
 
-@pytest.mark.parametrize("kind,altitude", [("stall", 2000.0), ("roc", 4000.0),
+@pytest.mark.parametrize("kind,altitude", [("stall", 2000.0), ("stall", 12000.0), ("roc", 4000.0),
                                            ("gamma_max", 1000.0), ("ceiling", None)])
 def test_sensitivities_against_finite_differences(ac, kind, altitude):
     m = 26000.0

@@ -286,6 +286,21 @@ def test_infeasible_trim_raises(ac, kw, limit, word):
     assert math.isfinite(err.excess) and err.excess > 0, err.excess
 
 
+def test_a_trim_above_the_ceiling_reads_stall_only_below_the_aerodynamic_stall(ac):
+    """At 12000 m the stall's thrust is beyond the propulsion data; V_S there is still the
+    aerodynamic one (125.0 m/s at 26 t), so 126 m/s is a thrust limit, 120 m/s a stall (126
+    m/s read "stall" against a V_S of 127.7 m/s while the data's throttle end held it)."""
+    vs = stall_speed(ac, 12000.0, 26000.0).speed
+    assert vs == pytest.approx(125.0, abs=0.05)
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=126.0, altitude=12000.0, mass=26000.0)
+    assert info.value.limit == "thrust" and "above the absolute ceiling" in str(info.value)
+    with pytest.raises(TrimError) as info:
+        trim(ac, speed=120.0, altitude=12000.0, mass=26000.0)
+    assert info.value.limit == "stall"
+    assert info.value.excess == pytest.approx(vs - 120.0, abs=1e-9)
+
+
 def test_infeasible_excess_values(ac):
     with pytest.raises(TrimError) as info:
         trim(ac, speed=45.0, altitude=0.0, mass=27600.0)

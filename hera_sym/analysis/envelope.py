@@ -5,7 +5,11 @@ wings-level trim equations as constraints), so it agrees with the plant by const
 its gradient with respect to the design parameters comes out of CasADi (``lam_p``):
 
 * ``stall``      V_S: min V in 1-g level flight (aerodynamic: C_L,max with the elevator that
-                 trims there; the thrust it needs is not limited to full throttle);
+                 trims there; the thrust it needs is not limited to full throttle). Every
+                 force of that trim scales with the dynamic pressure, so V_S sqrt(rho) is the
+                 same at every altitude; where the propulsion data end below the thrust the
+                 stall needs (high up: the deck's throttle axis ends at 1.2), V_S is the one
+                 solved in the densest air of the data, scaled by the density;
 * ``min_level``  the smallest level-flight speed with delta_T <= 1 (= V_S until thrust runs
                  out near the ceiling);
 * ``max_level``  thrust-limited maximum level speed (delta_T <= 1);
@@ -40,6 +44,9 @@ from hera_sym.model.plant import PARAMS
 SERVICE_ROC = 200.0 * 0.3048 / 60.0  # residual rate of climb at the service ceiling [m/s]
 GAMMA_BOUND = math.radians(35.0)  # |gamma| bound of the envelope NLP [rad]
 MIN_SPEED = 20.0  # lowest speed the envelope NLP considers [m/s]
+# a stall throttle this close to the deck's highest is held by the data's end, not by the
+# aerodynamics [-] (IPOPT lands within about 1e-8 of an active bound)
+THROTTLE_END_TOL = 1e-6
 # sensitivity key -> (design parameter of PARAMS, the dataset constant it scales, if any)
 _SENSITIVITY_OF = {
     "mass_kg": ("zero_fuel_mass", None), "wing_area_m2": ("wing_area", None),
@@ -88,6 +95,9 @@ class Boundary:
         lift scale, per W of rated thermal and of rated electric power per unit
     w : the scaled NLP solution (an :data:`hera_sym.analysis.equilibrium.ENV_VARS` array), a warm
         start for a neighbouring boundary
+    beyond_deck : a stall whose thrust is beyond the propulsion data at this altitude: solved
+        at :attr:`altitude` of the data's densest air and scaled by the density
+        (``throttle`` is then the deck's highest, less than the stall needs)
     """
 
     kind: str
@@ -101,6 +111,7 @@ class Boundary:
     mass: float
     sensitivities: dict = field(default_factory=dict)
     w: np.ndarray = None
+    beyond_deck: bool = False
 
 
 def operating_speed_limit(ac, h):
@@ -167,8 +178,17 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     st = solver.stats()
     w = np.array(sol["x"]).ravel()
     where = f"{mass:g} kg" + (f" and {altitude:g} m" if altitude is not None else "")
-    if not st.get("success", False):
+    success = st.get("success", False)
+    if not success:
         raise_pending()  # Ctrl-C inside IPOPT: an interrupt, not a missing boundary
+    if kind == "stall" and (not success
+                            or eq.env_point(w)["delta_T"] >= t_hi - THROTTLE_END_TOL):
+        why = (f"the thrust it needs is beyond the propulsion data's throttle {t_hi:g}"
+               if success else st.get("return_status"))
+        if altitude != h_lo:  # the data's end holds it: the stall of the densest air, scaled
+            return _stall_scaled(ac, mass, altitude, p, alpha_max, h_lo, f"{where} ({why})")
+        raise EnvelopeError(f"envelope: stall boundary not found at {where} ({why})")
+    if not success:
         raise EnvelopeError(f"envelope: {kind} boundary not found at {where} "
                             f"({st.get('return_status')})")
     scale = _VALUE[kind]
@@ -184,6 +204,29 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     return Boundary(kind=kind, value=value, speed=pt["V"], altitude=pt["h"], alpha=pt["alpha"],
                     elevator=pt["delta_e"], throttle=pt["delta_T"], gamma=pt["gamma"],
                     mass=float(mass), sensitivities=sens, w=w)
+
+
+def _stall_scaled(ac, mass, altitude, p, alpha_max, h_ref, failed):
+    """The 1-g stall at ``altitude`` where the propulsion data end below its thrust: solved
+    at ``h_ref`` (the data's lowest altitude, the densest air) and scaled by the density.
+    The stall trim's forces (lift, drag, the thrust that balances them, the pitching moments)
+    all scale with the dynamic pressure, so its angles and qbar = rho V_S^2 / 2 do not depend
+    on the altitude; so do the sensitivities, scaled with V_S. ``failed`` says where and why
+    the direct solve failed, for the error when the reference fails too."""
+    try:
+        ref = solve_boundary(ac, "stall", mass, h_ref, p=p, alpha_max=alpha_max)
+    except EnvelopeError as err:
+        why = str(err).split(f"{h_ref:g} m (", 1)[-1].rstrip(")")
+        raise EnvelopeError(f"envelope: stall boundary not found at {failed}, nor at {h_ref:g} "
+                            f"m, the data's densest air, from which it scales ({why})") from None
+    t_hi = ac.dataset.tables["Phi"].ranges[0][1]
+    k = math.sqrt(float(density(h_ref)) / float(density(altitude)))
+    v = ref.value * k
+    w = eq.env_pack({"V": v, "h": altitude, "delta_T": t_hi}, base=ref.w)
+    return Boundary(kind="stall", value=v, speed=v, altitude=float(altitude), alpha=ref.alpha,
+                    elevator=ref.elevator, throttle=t_hi, gamma=0.0, mass=float(mass),
+                    sensitivities={key: d * k for key, d in ref.sensitivities.items()}, w=w,
+                    beyond_deck=True)
 
 
 @built_once
