@@ -18,6 +18,7 @@ from hera_sym.core.outputs import (
     read_manifest,
     remove_stale_temporaries,
     staged_file,
+    staged_files,
     staged_folder,
 )
 
@@ -309,3 +310,55 @@ def test_a_write_error_about_a_file_moved_into_the_temporary_names_the_users_pat
             raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "src.csv"),
                           None, str(tmp / "a.csv"))
     assert str(err.value).startswith(f"{tmp_path / 'out' / 'a.csv'}: cannot be written")
+
+
+def _table_set(folder, text):
+    with staged_files(folder) as tmp:
+        for name in ("a.csv", "b.csv", "c.csv"):
+            (tmp / name).write_text(text)
+
+
+def test_a_set_of_files_added_to_a_folder_survives_an_interrupt_during_its_renames(
+        tmp_path, monkeypatch):
+    """The envelope tables go into the dataset folder, beside its other data, one rename a
+    file: a Ctrl-C after the first rename waits until the last one, so the folder never
+    holds old and new tables side by side (before: two old tables stayed beside a new one)."""
+    import os
+
+    import hera_sym.core.outputs as outputs
+
+    _table_set(tmp_path, "old")
+    (tmp_path / "mine.toml").write_text("kept")
+    real, calls = os.replace, []
+
+    def replace(a, b):
+        real(a, b)
+        calls.append(b)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+    monkeypatch.setattr(outputs.os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        _table_set(tmp_path, "new")
+    assert len(calls) == 3
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == {
+        "a.csv": "new", "b.csv": "new", "c.csv": "new", "mine.toml": "kept"}
+
+
+def test_a_set_of_files_names_the_users_paths_and_replaces_nothing_on_an_error(tmp_path):
+    """A write error names the file in the folder, not the temporary; a table name that is a
+    folder there is refused before any file is replaced."""
+    import errno
+
+    _table_set(tmp_path, "old")
+    with pytest.raises(OutputError) as err:
+        with staged_files(tmp_path) as tmp:
+            (tmp / "a.csv").write_text("new")
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp / "b.csv"))
+    assert str(err.value) == f"{tmp_path / 'b.csv'}: cannot be written (No space left on device)"
+    (tmp_path / "d.csv").mkdir()
+    with pytest.raises(OutputError, match=r"d\.csv is a folder, expected a file name"):
+        with staged_files(tmp_path) as tmp:
+            for name in ("a.csv", "b.csv", "d.csv"):
+                (tmp / name).write_text("new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.csv", "c.csv", "d.csv"]
+    assert all((tmp_path / n).read_text() == "old" for n in ("a.csv", "b.csv", "c.csv"))

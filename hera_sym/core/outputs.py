@@ -12,7 +12,8 @@ leaves either the old set or the new one:
   folder at the target, never a mix.
 * :func:`staged_files` adds files to a folder that holds other data too (the dataset folder):
   every file is written in full first, then each is renamed into place (``os.replace``,
-  atomic per file).
+  atomic per file; Ctrl-C and SIGTERM wait for the last rename, and a name that is a folder
+  there is refused before the first).
 
 A replaced folder is one of the command's own outputs, never a folder of the user's: every
 folder :func:`staged_folder` writes holds a manifest (:data:`MANIFEST`: which command wrote it
@@ -313,15 +314,24 @@ def write_text_whole(path, text):
 def staged_files(folder):
     """Context manager: yield a temporary folder inside ``folder``; when the block ends
     normally every file written there is renamed into ``folder`` (each file replaced whole),
-    when it raises nothing in ``folder`` changes."""
+    when it raises nothing in ``folder`` changes. An error about a temporary file names the
+    file in ``folder``; a name that is a folder there is refused before any file is replaced;
+    Ctrl-C or SIGTERM during the renames waits until the set is in place (only a kill -9
+    between two renames, microseconds apart, could leave old and new files side by side)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     tmp = _temporary_folder(folder, "hera-output")
     try:
-        yield tmp
+        with _errors_named(tmp, folder):
+            yield tmp
         raise_pending()
-        for path in sorted(tmp.iterdir()):
-            os.replace(path, folder / path.name)
+        paths = sorted(tmp.iterdir())
+        for path in paths:
+            if (folder / path.name).is_dir():
+                raise OutputError(f"{folder / path.name} is a folder, expected a file name")
+        with deferred():
+            for path in paths:
+                os.replace(path, folder / path.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
