@@ -45,7 +45,7 @@ from hera_sym.core.cbuild import CompilerNotFound, find_compiler  # noqa: E402
 from hera_sym.export import fmu  # noqa: E402
 from hera_sym.model.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
 from hera_sym.model.plant import PARAMS  # noqa: E402
-from hera_sym.sim.scenarios import load_scenario  # noqa: E402
+from hera_sym.sim.scenarios import SCHEDULE_RANGES, load_scenario  # noqa: E402
 from hera_sym.sim.simulator import simulator  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -116,6 +116,10 @@ def test_closed_loop_variables_follow_the_named_vectors(ac, fmus):
     assert [v.name for v in md.modelVariables if v.causality == "input"] == list(SETPOINTS.names)
     assert by["h_c"].unit == "m" and by["V_c"].unit == "m/s"
     assert float(by["track_vy"].min) == 0.0 and float(by["track_vy"].max) == 1.0
+    # the setpoints' ranges are a scenario's (V_c from 0: its placeholder while V_y is tracked)
+    alt, speed = SCHEDULE_RANGES["altitude_m"], SCHEDULE_RANGES["speed_mps"]
+    assert (float(by["h_c"].min), float(by["h_c"].max)) == alt[:2]
+    assert (float(by["V_c"].min), float(by["V_c"].max)) == (0.0, speed[1])
     tunable = [v for v in md.modelVariables if v.variability == "tunable"]
     assert [v.name for v in tunable] == list(CONTROLLER.names)
     assert all(v.causality == "parameter" for v in tunable)
@@ -412,6 +416,8 @@ def _set_states(m, x):
     ("zero_fuel_mass", -1.0, "zero_fuel_mass = -1 is outside its range"),
     ("lift_scale", 10.0, "lift_scale = 10 is outside its range"),
     ("track_vy", 2.0, "track_vy = 2 is outside its range"),
+    ("h_c", 20000.0, "h_c = 20000 is outside its range"),
+    ("V_c", -5.0, "V_c = -5 is outside its range"),
 ])
 def test_a_parameter_or_input_outside_its_declared_range_is_refused(fmus, tmp_path, name,
                                                                       value, words):

@@ -69,8 +69,11 @@ INTEGRATORS = NamedVector("xi", [
 CL_STATES = NamedVector("x", ACTUATED_STATES.signals + INTEGRATORS.signals)
 POLE_EXCLUDED = ("x_E", "m_ker", "m_H2")
 SETPOINTS = NamedVector("r", [
-    Signal("h_c", "m", description="altitude setpoint"),
-    Signal("V_c", "m/s", description="airspeed setpoint (true airspeed)"),
+    # the ranges a scenario accepts (hera_sym.sim.scenarios; V_c from 0, its value while
+    # track_vy = 1 leaves it unused): the FMU's inputs declare and check them
+    Signal("h_c", "m", description="altitude setpoint", lower=-500.0, upper=15000.0),
+    Signal("V_c", "m/s", description="airspeed setpoint (true airspeed)", lower=0.0,
+           upper=300.0),
     Signal("track_vy", "-", 0.0, "1: the speed setpoint follows V_y(h, m) (Sect. 4.3)",
            lower=0.0, upper=1.0),
 ] + list(SUPERVISORY))  # the energy management's power split (default: the deck's)
