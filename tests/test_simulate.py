@@ -427,6 +427,32 @@ def test_the_range_check_reads_the_powers_of_the_split_flown(ac, sim):
     assert np.array_equal(off, deck[:, 0])  # blend 0: the deck's, to the bit
 
 
+@pytest.mark.parametrize("driver", ["direct", "casadi"])
+def test_a_split_switched_on_out_of_the_data_stops_the_run_at_the_switch(ac, sim, driver):
+    """A phase that switches the supervisory split on moves the table queries at the same
+    state: with the electric rating doubled, a full-electric split in a climb asks the
+    hydrogen table for 1.46 MW, beyond its data (1.2 MW). The run stops at the switch, whose
+    point (phase 1's, which passed) is the last one kept; it had stopped half a second later,
+    at the next output point."""
+    from hera_sym.sim.simulator import Simulator
+
+    s, c = sim
+    fly = s if driver == "direct" else Simulator(s.cl, outputs=(), driver="casadi")
+    p = ac.params.pack({"electric_power_scale": 2.0})
+    sc = Scenario(name="switch", description="", path=None, duration_s=60.0, output_step_s=0.5,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=None,
+                  phases=(Phase(altitude_m=5000.0, speed_mps=105.0, until="time",
+                                duration_s=20.0),
+                          Phase(altitude_m=5000.0, speed_mps=105.0, split=1.0)))
+    res = fly.run(sc, c, p)
+    assert res.error.startswith("stopped at t = 20.0 s (h = 3136.8 m"), res.error
+    assert "phase 2): a table query left the data: fuel_hydrogen.electric_power" in res.error
+    assert res.t[-1] == 20.0 and res.phase[-1] == 0
+    # the same switch inside the data goes on: the check costs one point at a switch
+    ok = fly.run(sc, c, ac.params.pack({"electric_power_scale": 1.6}))
+    assert not ok.error and ok.t[-1] == 60.0 and ok.phase[-1] == 1
+
+
 def test_a_ramp_goes_on_across_the_integrator_s_calls(ac, sim):
     """A phase whose setpoint ramps for longer than one integrator call ramps from where the
     last call left it (it restarted from the phase's start value at every call: a sawtooth

@@ -74,6 +74,7 @@ END_OUTPUTS = ("h", "V", "V_c_eff", "fuel_kerosene", "fuel_h2")
 START_OUTPUTS = ("V", "sigma_vmin", "sigma_vmax", "V_min", "V_max", "accel_c", "accel_c_raw")
 # setpoints that may ramp within an integrator call (a scenario's [schedule]): their rates
 RAMPED = {"h_c": "h_c_rate", "V_c": "V_c_rate", "Phi_c": "Phi_c_rate"}
+_SPLIT_INDICES = list(SETPOINTS.indices(SUPERVISORY.names))  # the setpoints' power split
 RAMPS = NamedVector("r_rate", [
     Signal("h_c_rate", "m/s", 0.0, "rate of the altitude setpoint within a call"),
     Signal("V_c_rate", "m/s^2", 0.0, "rate of the airspeed setpoint within a call"),
@@ -444,6 +445,8 @@ class Simulator:
             if next_phase.get("advance"):
                 k += 1
                 phase_start, reached_at = t, None
+                error = self._switch_failure(scenario, k, t, x,
+                                             r[:, n_keep - 1] if r.ndim == 2 else r, c, p)
         if not error and k < len(scenario.phases) - 1:
             notes.append(f"phase {k + 1} of {len(scenario.phases)} was in force at the end "
                          f"({scenario.duration_s:g} s): later phases never started")
@@ -475,6 +478,17 @@ class Simulator:
                            f"and commands (Vdot/g) {y0['accel_c'] - y0['accel_c_raw']:+.3f} "
                            "beyond the setpoint's")
         return out
+
+    def _switch_failure(self, scenario, k, t, x, r, c, p):
+        """The run's check of the state ``x`` at the switch time ``t`` under phase ``k``'s
+        setpoints, when its power split differs from the one in force (``r``): the split
+        moves the table queries at the same state, and the next output point comes a step
+        later. A stop reason, or ``""``."""
+        r_new = self._setpoint(scenario.phases[k])
+        if np.array_equal(r_new[_SPLIT_INDICES], r[_SPLIT_INDICES]):
+            return ""
+        y, q = self._point(x=x, r=r_new, c=c, p=p)
+        return self._failure(k, np.array([t]), x[:, None], y, q)[1]
 
     @staticmethod
     def _rates(phase):
