@@ -67,12 +67,6 @@ class StudyJob:
         with _RUN_LOCK, threadpool_limits(limits=1, user_api="blas"):
             return ch.evaluate(self.setup, design)
 
-    def failed(self, design, message):
-        return json_safe({"index": design["index"],
-                          "design": {k: v for k, v in design.items() if k != "index"},
-                          "figures": {}, "gradients": {}, "error": message,
-                          "failed_stage": "executor", "wall_time_s": 0.0, "worker": None})
-
 
 def record_problem(rec):
     """Why ``rec`` (a decoded ``designs.jsonl`` line) is not a well-formed design record, or
@@ -93,7 +87,8 @@ def record_problem(rec):
     err = rec.get("error")
     if err is not None and not isinstance(err, str):
         return "error is not text"
-    if rec.get("failed_stage") == "executor":  # the executor lost it: not the design's fault
+    # a record an older version wrote for a design its executor lost: not the design's fault
+    if rec.get("failed_stage") == "executor":
         return "lost by the executor (run again on resume)"
     return None
 

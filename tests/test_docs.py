@@ -17,6 +17,11 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16's session: a task the Dask cluster loses is no failed run (a resume runs it)
+    "Dask retries a task on another worker and a task that still fails is recorded as a failed "
+    "run.":
+        "Dask retries a task on another worker, and a task it still loses gets no record: the "
+        "campaign stops once the others have finished, naming it, and `--resume` runs it again.",
     "the cost is integrated as quadratures of the same CVODES integrator that integrates the "
     "closed loop, and its gradient with respect to the controller parameters comes from the "
     "integrator's adjoint (default) or forward sensitivities":

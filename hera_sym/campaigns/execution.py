@@ -7,8 +7,6 @@ A *job* is a small picklable object describing what every task shares, with
   pool worker's start and before the first task in process;
 * ``job.run(sample)`` -- execute one task (a dict with an ``index``) and return its record;
   a task's own failures are the record's business, never an exception;
-* ``job.failed(sample, message)`` -- the record of a task the executor lost (a Dask task that
-  failed after its retries);
 * ``job.preload`` -- the modules a forkserver imports once for all workers;
 * ``job.key`` -- a short name for Dask task keys (``hera-<key>-...``).
 
@@ -16,7 +14,9 @@ A *job* is a small picklable object describing what every task shares, with
 drawn from the iterator only when a worker is about to need one, and at most
 :data:`IN_FLIGHT_PER_WORKER` per worker are queued, so an interrupt is prompt and stops the
 workers (:func:`stop_pool`); a pool whose workers keep dying stops at its
-:data:`MAX_POOL_RESTARTS`-th loss with :class:`WorkersLost`, the finished records kept.
+:data:`MAX_POOL_RESTARTS`-th loss with :class:`WorkersLost`, the finished records kept; a task
+a Dask cluster loses (its worker died on every retry: ``KilledWorker``) gets no record, and
+:class:`WorkersLost` names it once the others have finished (a resume runs it again).
 Workers end with the command's process (:func:`hera_sym.core.workers.start_worker`).
 """
 
@@ -225,14 +225,16 @@ def _execute_dask(job, todo, on_record, scheduler):
         while todo and len(first) < width:
             first.append(submit())
         queue = as_completed(first, loop=client.loop)
+        lost = []  # tasks the cluster lost: no record (not the task's failure), named at the end
         for f in queue:
             s = inflight.pop(f.key)
             try:
                 rec = f.result()
             except Exception as err:  # noqa: BLE001 -- e.g. KilledWorker after its retries
                 text = str(err).splitlines()[0][:200] if str(err) else ""
-                rec = job.failed(s, f"Dask task failed ({type(err).__name__}: {text})")
-            on_record(rec)
+                lost.append((s["index"], f"{type(err).__name__}: {text}"))
+            else:
+                on_record(rec)
             f.release()
             if todo:
                 queue.add(submit())
@@ -243,4 +245,10 @@ def _execute_dask(job, todo, on_record, scheduler):
             client.close()
         raise
     client.close()
+    if lost:
+        tasks = ", ".join(str(i) for i, _ in sorted(lost)[:10]) + (", ..." if len(lost) > 10
+                                                                   else "")
+        raise WorkersLost(f"the Dask cluster lost {len(lost)} of its tasks (task {tasks}; "
+                          f"{lost[0][1]}); the finished records are kept: rerun with --resume "
+                          "to run the lost ones")
 

@@ -375,13 +375,6 @@ class CampaignJob:
     def run(self, sample):
         return run_one(self.setup, sample)
 
-    def failed(self, sample, message):
-        return json_safe({
-            "index": sample["index"], "sample": {k: v for k, v in sample.items()
-                                                 if k != "index"},
-            "commands": {}, "observables": {}, "worker": None, "error": message,
-            "wall_time_s": 0.0})
-
 
 def execute(setup, samples, on_record, workers=None, scheduler=None, count=None):
     """Run ``samples`` and call ``on_record(record)`` as each finishes (in completion order);
