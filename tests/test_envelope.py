@@ -75,15 +75,21 @@ def test_stall_speed_beyond_the_propulsion_data_scales_with_the_density(ac, mass
 
 
 def test_a_stall_no_altitude_of_the_data_has_thrust_for_is_named(ac):
-    weak = ac.params.pack({"thermal_power_scale": 0.1, "electric_power_scale": 0.1})
+    """With 15 % of the power the stall's thrust is beyond the data even at -1000 m: the
+    error names both altitudes. With a third, the stall at 5000 m is the aerodynamic one,
+    scaled from -1000 m; with a tenth IPOPT finds no stall anywhere: its own reason."""
+    weak = ac.params.pack({"thermal_power_scale": 0.15, "electric_power_scale": 0.15})
     with pytest.raises(EnvelopeError, match=r"stall boundary not found at 26000 kg and 5000 m "
-                       r"\(.*\), nor at -1000 m, the data's densest air"):
+                       r"\(.*\), nor at 26000 kg and -1000 m \(the thrust it needs is beyond "
+                       r"the propulsion data's throttle 1.2 in their densest air\)$"):
         stall_speed(ac, 5000.0, 26000.0, p=weak)
-    # a third of the power flies the stall low down, not at 5000 m: scaled from -1000 m
     third = ac.params.pack({"thermal_power_scale": 0.3, "electric_power_scale": 0.3})
     b = stall_speed(ac, 5000.0, 26000.0, p=third)
     assert b.beyond_deck and b.speed == pytest.approx(stall_speed(ac, 5000.0, 26000.0).speed,
                                                       rel=1e-6)
+    tenth = ac.params.pack({"thermal_power_scale": 0.1, "electric_power_scale": 0.1})
+    with pytest.raises(EnvelopeError, match=r"not found at 26000 kg and 5000 m \([A-Za-z_]+\)$"):
+        stall_speed(ac, 5000.0, 26000.0, p=tenth)
 
 
 def test_stall_speed_scales_with_sqrt_mass(ac):

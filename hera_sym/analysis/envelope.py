@@ -80,6 +80,10 @@ class EnvelopeError(HeraError):
     """An envelope boundary could not be solved (the message says which and where)."""
 
 
+class _BeyondDeck(EnvelopeError):
+    """The stall's thrust is beyond the propulsion data (their throttle axis) there."""
+
+
 @dataclass
 class Boundary:
     """One envelope boundary.
@@ -95,8 +99,8 @@ class Boundary:
         lift scale, per W of rated thermal and of rated electric power per unit
     w : the scaled NLP solution (an :data:`hera_sym.analysis.equilibrium.ENV_VARS` array), a warm
         start for a neighbouring boundary
-    beyond_deck : a stall whose thrust is beyond the propulsion data at this altitude: solved
-        at :attr:`altitude` of the data's densest air and scaled by the density
+    beyond_deck : a stall whose thrust is beyond the propulsion data at :attr:`altitude`:
+        solved at the data's lowest altitude (the densest air) and scaled by the density
         (``throttle`` is then the deck's highest, less than the stall needs)
     """
 
@@ -181,13 +185,18 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
     success = st.get("success", False)
     if not success:
         raise_pending()  # Ctrl-C inside IPOPT: an interrupt, not a missing boundary
-    if kind == "stall" and (not success
-                            or eq.env_point(w)["delta_T"] >= t_hi - THROTTLE_END_TOL):
-        why = (f"the thrust it needs is beyond the propulsion data's throttle {t_hi:g}"
-               if success else st.get("return_status"))
-        if altitude != h_lo:  # the data's end holds it: the stall of the densest air, scaled
-            return _stall_scaled(ac, mass, altitude, p, alpha_max, h_lo, f"{where} ({why})")
-        raise EnvelopeError(f"envelope: stall boundary not found at {where} ({why})")
+    at_end = kind == "stall" and success and \
+        eq.env_point(w)["delta_T"] >= t_hi - THROTTLE_END_TOL
+    beyond = f"the thrust it needs is beyond the propulsion data's throttle {t_hi:g}"
+    if kind == "stall" and (at_end or not success) and altitude != h_lo:
+        # held by the data's end (or lost near it, as the scaled point then shows): the stall
+        # solved in the densest air, scaled
+        scaled = _stall_scaled(ac, mass, altitude, p, alpha_max, h_lo, success)
+        if scaled is not None:
+            return scaled
+    if at_end:
+        raise _BeyondDeck(f"envelope: stall boundary not found at {where} ({beyond} "
+                          f"{'in their densest air' if altitude == h_lo else 'there'})")
     if not success:
         raise EnvelopeError(f"envelope: {kind} boundary not found at {where} "
                             f"({st.get('return_status')})")
@@ -206,27 +215,44 @@ def solve_boundary(ac, kind, mass, altitude=None, p=None, x0=None, roc=None, alp
                     mass=float(mass), sensitivities=sens, w=w)
 
 
-def _stall_scaled(ac, mass, altitude, p, alpha_max, h_ref, failed):
+def _stall_scaled(ac, mass, altitude, p, alpha_max, h_ref, converged):
     """The 1-g stall at ``altitude`` where the propulsion data end below its thrust: solved
     at ``h_ref`` (the data's lowest altitude, the densest air) and scaled by the density.
     The stall trim's forces (lift, drag, the thrust that balances them, the pitching moments)
     all scale with the dynamic pressure, so its angles and qbar = rho V_S^2 / 2 do not depend
-    on the altitude; so do the sensitivities, scaled with V_S. ``failed`` says where and why
-    the direct solve failed, for the error when the reference fails too."""
+    on the altitude; so do the sensitivities, scaled with V_S. After a solve that did not
+    converge (``converged`` False) the scaled point must show it: the deck's highest throttle
+    decelerates it; else, and when the reference fails too, None (the caller's error)."""
     try:
         ref = solve_boundary(ac, "stall", mass, h_ref, p=p, alpha_max=alpha_max)
     except EnvelopeError as err:
-        why = str(err).split(f"{h_ref:g} m (", 1)[-1].rstrip(")")
-        raise EnvelopeError(f"envelope: stall boundary not found at {failed}, nor at {h_ref:g} "
-                            f"m, the data's densest air, from which it scales ({why})") from None
+        if not converged and not isinstance(err, _BeyondDeck):
+            return None
+        why = "its thrust is beyond the propulsion data there" if converged else "not converged"
+        raise EnvelopeError(f"envelope: stall boundary not found at {mass:g} kg and "
+                            f"{altitude:g} m ({why}), nor at "
+                            f"{str(err).split(' not found at ', 1)[-1]}") from None
     t_hi = ac.dataset.tables["Phi"].ranges[0][1]
     k = math.sqrt(float(density(h_ref)) / float(density(altitude)))
     v = ref.value * k
+    if not converged and _stall_excess(ac, ref, v, altitude, t_hi, p) >= 0.0:
+        return None  # the deck holds this stall: the solve failed for another reason
     w = eq.env_pack({"V": v, "h": altitude, "delta_T": t_hi}, base=ref.w)
     return Boundary(kind="stall", value=v, speed=v, altitude=float(altitude), alpha=ref.alpha,
                     elevator=ref.elevator, throttle=t_hi, gamma=0.0, mass=float(mass),
                     sensitivities={key: d * k for key, d in ref.sensitivities.items()}, w=w,
                     beyond_deck=True)
+
+
+def _stall_excess(ac, ref, speed, altitude, throttle, p):
+    """dV/dt [m/s^2] at the stall ``ref``'s angles flown at ``speed`` and ``altitude`` with
+    ``throttle``: below zero where that throttle's thrust is less than the stall needs."""
+    m_ker, m_h2 = ac.fuel_split(ref.mass, p[_P_M0])
+    x, u = eq.state_from_trim({"alpha": ref.alpha, "delta_e": ref.elevator,
+                               "delta_T": throttle, "gamma": 0.0, "V": speed},
+                              altitude, m_ker, m_h2)
+    outs = ac.outputs(x, u, p)
+    return float(outs[ac.output_names.index("V_dot")])
 
 
 @built_once
