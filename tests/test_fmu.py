@@ -49,7 +49,8 @@ from hera_sym.sim.scenarios import SCHEDULE_RANGES, load_scenario  # noqa: E402
 from hera_sym.sim.simulator import simulator  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIOS = ("decoupling-altitude", "climb-stall-protection")
+# with the mission's five phases: the FMU takes each phase's setpoints from its switch point
+SCENARIOS = ("decoupling-altitude", "climb-stall-protection", "mission")
 ISSUE_OUTPUTS = ("V", "h", "theta", "q", "gamma", "delta_e_cmd", "delta_T_cmd", "T_c",
                  "theta_c", "gamma_c", "P_TE", "P_EM", "P_sh", "Phi", "fuel_kerosene",
                  "fuel_h2", "speed_ratio_stall", "soecp", "poecp", "sat_hi", "sat_lo")
@@ -180,12 +181,39 @@ def test_closed_loop_fmu_matches_hera_sim(fmus, hera_runs, name):
                        output=["h", "V", "Phi", "T_c", "soecp"])
     h = np.interp(res.t, out["time"], out["h"])
     v = np.interp(res.t, out["time"], out["V"])
-    assert np.max(np.abs(h - res.y["h"])) < 1.0
-    assert np.max(np.abs(v - res.y["V"])) < 0.1
+    # millimetres (the mission's phases switched a step late: 9.8 m and 0.52 m/s)
+    assert np.max(np.abs(h - res.y["h"])) < 0.01
+    assert np.max(np.abs(v - res.y["V"])) < 1e-3
     assert out["time"][-1] == pytest.approx(res.t[-1])
     # the compiled outputs are the CasADi outputs (at t = 0, same state)
     for key in ("Phi", "T_c", "soecp"):
         assert out[key][0] == pytest.approx(res.y[key][0], rel=1e-9, abs=1e-9)
+
+
+def test_a_schedule_s_ramps_replay_through_the_fmu(ac, fmus, tmp_path):
+    """A ``[schedule]`` ramps its setpoints (one phase an output step): the replay's inputs
+    are the setpoints hera flew at its points, linear between them, with no step. FMPy holds
+    an input over each of its output intervals at the interval's first value, so the FMU then
+    lags a ramp by half an interval: the gap shrinks with FMPy's interval."""
+    path = tmp_path / "ramps.toml"
+    path.write_text('name = "ramps"\ndescription = ""\nduration_s = 120.0\noutput_step_s = 0.5\n'
+                    "[initial]\nspeed_mps = 100.0\naltitude_m = 3000.0\n"
+                    "[schedule]\ntime_s = [0.0, 60.0, 120.0]\n"
+                    "altitude_m = [3000.0, 3150.0, 3150.0]\nspeed_mps = [100.0, 106.0, 104.0]\n")
+    sim = simulator(ac)
+    res = sim.run(load_scenario(path), sim.controller())
+    assert not res.error and np.ptp(res.setpoint("h_c")) == 150.0
+    start, inputs = fmu.replay_inputs(res)
+    assert np.array_equal(inputs["time"], res.t)  # no step: the series is continuous
+    for name in SETPOINTS.names:
+        assert np.array_equal(inputs[name], res.setpoint(name))
+    gaps = []
+    for interval in (0.5, 0.05):
+        out = simulate_fmu(str(fmus["closed-loop"].path), stop_time=120.0, solver="CVode",
+                           relative_tolerance=1e-8, output_interval=interval,
+                           start_values=start, input=inputs, output=["h"])
+        gaps.append(np.max(np.abs(np.interp(res.t, out["time"], out["h"]) - res.y["h"])))
+    assert gaps[1] < 0.1 and gaps[1] < gaps[0] / 5.0, gaps
 
 
 def test_plant_fmu_matches_the_native_plant(ac, fmus):

@@ -754,13 +754,24 @@ def replay_inputs(res):
     """``(start_values, inputs)`` to run the closed-loop FMU like the ``hera-sym sim`` result
     ``res`` (:class:`hera_sym.sim.simulator.SimulationResult`) in FMPy's ``simulate_fmu``: the
     initial state by name, and the setpoint schedule as a structured array (``time`` then
-    the :data:`SETPOINTS`), piecewise constant (a switch is a repeated time)."""
+    the :data:`SETPOINTS`), linear between the result's points (FMPy interpolates them: a
+    ramp of a ``[schedule]``, one phase a step, is followed as hera flew it) with a step,
+    a repeated time, where a phase of more than one point starts: its setpoints are in force
+    from the switch point on (the last point of the phase before, whose row holds the old
+    ones). FMPy holds an input over each output interval at the interval's first value, so
+    it follows a ramp half an interval late (a shorter ``output_interval`` follows it closer)."""
 
     start = {n: float(v) for n, v in zip(CL_STATES.names, res.x[0], strict=True)}
     sp, t = np.asarray(res.setpoints, float), np.asarray(res.t, float)
+    ph = np.asarray(res.phase)
     rows = [(t[0], *sp[0])]
-    for i in np.nonzero(np.any(np.diff(sp, axis=0) != 0.0, axis=1))[0]:
-        rows += [(t[i + 1], *sp[i]), (t[i + 1], *sp[i + 1])]
-    rows.append((t[-1], *sp[-1]))
+    for i in range(t.size - 1):
+        starts = ph[i + 1] != ph[i] and np.any(sp[i + 1] != sp[i])
+        # a phase of one point (a schedule's step) continues the ramp of the one before
+        longer = (i + 2 < t.size and ph[i + 2] == ph[i + 1]) or \
+            (i + 2 == t.size and i > 0 and ph[i - 1] == ph[i])
+        if starts and longer:
+            rows.append((t[i], *sp[i + 1]))
+        rows.append((t[i + 1], *sp[i + 1]))
     dtype = [("time", float)] + [(n, float) for n in SETPOINTS.names]
     return start, np.array(rows, dtype=dtype)
