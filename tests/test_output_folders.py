@@ -362,3 +362,33 @@ def test_a_set_of_files_names_the_users_paths_and_replaces_nothing_on_an_error(t
                 (tmp / name).write_text("new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.csv", "c.csv", "d.csv"]
     assert all((tmp_path / n).read_text() == "old" for n in ("a.csv", "b.csv", "c.csv"))
+
+
+@pytest.mark.parametrize("module", ["envelope", "campaign", "mission", "scenario"])
+def test_a_figure_is_written_whole_or_not_at_all(tmp_path, monkeypatch, module):
+    """``hera-sym envelope --plot``, ``mc --plot`` and the mission's and a run's figures are
+    saved through a temporary file: a kill while matplotlib writes leaves the figure before,
+    never a truncated PNG (they were written straight to their names)."""
+    import importlib
+    from pathlib import Path
+
+    from hera_sym.plots.envelope import new_figure
+
+    mod = importlib.import_module(f"hera_sym.plots.{module}")
+    save = mod.save_figure if module == "envelope" else mod._save
+    target = tmp_path / "fig.png"
+    fig = new_figure(figsize=(2, 2))
+    fig.add_subplot().plot([0.0, 1.0])
+    args = (fig, target, 50) if module == "envelope" else (fig, target)
+    save(*args)
+    good = target.read_bytes()
+    assert good.startswith(b"\x89PNG") and good.endswith(b"IEND\xaeB`\x82")
+
+    def killed(fname, **kw):  # matplotlib had written a part when the signal came
+        Path(fname).write_bytes(good[:100])
+        raise KeyboardInterrupt
+    monkeypatch.setattr(fig, "savefig", killed)
+    with pytest.raises(KeyboardInterrupt):
+        save(*args)
+    assert target.read_bytes() == good
+    assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]

@@ -12,18 +12,14 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.campaigns.montecarlo import MEAN_ERROR, PERCENTILE, running_statistics
-from hera_sym.plots.envelope import new_figure
+from hera_sym.plots.envelope import new_figure, save_figure
 
 FIGURE_FILES = {"pdf": "fig17_pdf.png", "running_mean": "fig18_running_mean.png",
                 "histogram": "fig19_histogram.png"}
 
 
 def _save(fig, path):
-    if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
-    return fig
+    return save_figure(fig, path, 120)
 
 
 def _ref(reference, key, stat):

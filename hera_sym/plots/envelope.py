@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.analysis.trim import trim_batch
+from hera_sym.core.outputs import staged_file
 
 
 def new_figure(**kw):
@@ -20,6 +21,18 @@ def new_figure(**kw):
     from matplotlib.figure import Figure  # heavy import: matplotlib
 
     return Figure(**kw)
+
+
+def save_figure(fig, path, dpi):
+    """Write ``fig`` to ``path`` (its folder made; the format from its suffix: .png, .svg,
+    .pdf) whole or not at all (:func:`hera_sym.core.outputs.staged_file`: a kill while the
+    file is written leaves the one before, never a truncated image); returns ``fig``."""
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with staged_file(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
+    return fig
 
 
 def roc_map(ac, env, speeds=None, n_alt=30):
@@ -75,12 +88,9 @@ def envelope_figure(ac, env, path=None, trajectories=None, roc=None):
     ax.set_ylim(0.0, env.absolute_ceiling.value * 1.05)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
-    if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=130)
-        if path.suffix.lower() == ".png":
-            fig.savefig(path.with_suffix(".svg"))
+    save_figure(fig, path, 130)
+    if path is not None and Path(path).suffix.lower() == ".png":
+        save_figure(fig, Path(path).with_suffix(".svg"), 130)
     return fig
 
 
@@ -103,7 +113,4 @@ def trim_curves_figure(ac, speeds, altitudes, mass, path=None):
     for a in axs:
         a.grid(alpha=0.3)
     axs[0].legend(fontsize=8)
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=130)
-    return fig
+    return save_figure(fig, path, 130)

@@ -15,14 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.optimize.mission_model import PATH_STATES
-from hera_sym.plots.envelope import new_figure
+from hera_sym.plots.envelope import new_figure, save_figure
 from hera_sym.plots.scenario import envelope_trajectories
 
 
 def _save(fig, path):
-    if path is not None:
-        fig.savefig(Path(path), dpi=110)
-    return fig
+    return save_figure(fig, path, 110)
 
 
 def _runs(report):

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.analysis.envelope import envelope
-from hera_sym.plots.envelope import envelope_figure, new_figure
+from hera_sym.plots.envelope import envelope_figure, new_figure, save_figure
 
 # Decoupling-type scenario: setpoint changes at most this large (Sect. 4.1, Fig. 6).
 DECOUPLING_MAX_DH = 100.0  # [m]
@@ -56,11 +56,7 @@ def _deg(a):
 
 
 def _save(fig, path):
-    if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=DPI)
-    return fig
+    return save_figure(fig, path, DPI)
 
 
 def phase_changes(res):
