@@ -119,6 +119,14 @@ def test_shipped_campaign_is_the_papers():
      ["[sample.mass_kg]", "above high"]),
     (("[sample.mass_kg]", "[sample.weight_kg]"), ["unknown key 'weight_kg'"]),
     (("low = 1.0\nhigh = 1.2", "low = 1.0\nhigh = 9.0"), ["[sample.speed_ratio_final] high"]),
+    # a zero-width triangle or truncation (numpy's triangular raised a traceback; the
+    # truncated normal gave up after 10000 draws)
+    (('"uniform"\nlow = 24000.0\nhigh = 27000.0',
+      '"triangular"\nlow = 25000.0\nmode = 25000.0\nhigh = 25000.0'),
+     ["[sample.mass_kg]", "low = high = 25000", "needs low < high", '"constant"']),
+    (('"uniform"\nlow = 24000.0\nhigh = 27000.0',
+      '"normal"\nmean = 25000.0\nstd = 100.0\nlow = 25000.0\nhigh = 25000.0'),
+     ["[sample.mass_kg]", "a normal distribution needs low < high"]),
 ])
 def test_campaign_errors_name_the_file_and_key(tmp_path, edit, words):
     path = write_campaign(tmp_path)
@@ -143,6 +151,16 @@ def test_campaign_outside_the_aircraft_is_refused(tmp_path):
                              "low = 50.0\nhigh = 3000.0\n[sample.speed"))
     with pytest.raises(DataError, match="min_altitude"):
         mc.run_campaign(load_campaign(path), tmp_path / "out2", workers=1)
+    # a final altitude of 0 m under a controller that flies that low: its runs' altitude
+    # ratio max(h) / h_final had no value, so no run got a record and no resume could end
+    low = tmp_path / "low.toml"
+    low.write_text('min_altitude = { value = -500.0, unit = "m" }\n')
+    path.write_text(path.read_text().replace("low = 50.0\nhigh = 3000.0\n[sample.speed",
+                                             "low = 0.0\nhigh = 3000.0\n[sample.speed")
+                    .replace('output_step_s = 1.0', f'output_step_s = 1.0\ncontroller = "{low}"'))
+    with pytest.raises(DataError, match=r"\[sample.h_final_m\]: low 0 m: the altitude ratio"):
+        mc.run_campaign(load_campaign(path), tmp_path / "out3", workers=1)
+    assert not (tmp_path / "out3" / "runs.jsonl").exists()
 
 
 # -- sampling and statistics -----------------------------------------------------------------

@@ -196,6 +196,11 @@ def _distribution(path, name, raw):
                         f"{params['high']:g} [{unit}]")
     if kind == "triangular" and not params["low"] <= params["mode"] <= params["high"]:
         raise DataError(f"{path}: {where}: expected low <= mode <= high [{unit}]")
+    if kind in ("triangular", "normal") and "low" in params and "high" in params \
+            and params["low"] == params["high"]:
+        raise DataError(f"{path}: {where}: low = high = {params['low']:g} [{unit}]: a "
+                        f"{kind} distribution needs low < high (one value is distribution = "
+                        "\"constant\")")
     if kind == "normal":
         lo_, hi_ = params.get("low", -math.inf), params.get("high", math.inf)
         if params["mean"] + 4 * params["std"] < lo_ or params["mean"] - 4 * params["std"] > hi_:

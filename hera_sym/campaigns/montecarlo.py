@@ -581,6 +581,9 @@ def check_campaign(campaign, ac, controller):
                             f"tank holds ({cap:g} kg)")
     floor = CONTROLLER.view(controller).min_altitude
     lo_f = campaign.sample["h_final_m"].bounds()[0]
+    if lo_f <= 0.0:  # the observed altitude ratio is max(h) / h_final
+        raise DataError(f"{where}: [sample.h_final_m]: low {lo_f:g} m: the altitude ratio "
+                        "max(h) / h_final needs a final altitude above 0 m")
     if lo_f < floor:
         raise DataError(f"{where}: [sample.h_final_m]: low {lo_f:g} m is below the controller's "
                         f"altitude floor min_altitude = {floor:g} m (never followed)")
