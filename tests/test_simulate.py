@@ -453,6 +453,36 @@ def test_a_split_switched_on_out_of_the_data_stops_the_run_at_the_switch(ac, sim
     assert not ok.error and ok.t[-1] == 60.0 and ok.phase[-1] == 1
 
 
+@pytest.mark.parametrize("driver", ["direct", "casadi"])
+def test_a_phase_ends_once_its_targets_are_held_for_hold_s(ac, sim, driver):
+    """``hold_s``: the targets met without a break for that long. Here the altitude band
+    (0.1 m) is met at 18 s and left again while the speed settles; the phase ends at the
+    first point that closes 30 s inside both bands (it ended 30 s after they were first met,
+    at 48 s, outside them at most of the points between; found by a review)."""
+    from hera_sym.sim.simulator import Simulator
+
+    s, c = sim
+    fly = s if driver == "direct" else Simulator(s.cl, driver="casadi")
+    sc = Scenario(name="hold", description="", path=None, duration_s=120.0, output_step_s=0.1,
+                  speed_mps=105.0, altitude_m=3000.0, mass_kg=None,
+                  phases=(Phase(altitude_m=3000.0, speed_mps=107.0, altitude_tolerance_m=0.1,
+                                speed_tolerance_mps=1.0, hold_s=30.0),
+                          Phase(altitude_m=3000.0, speed_mps=100.0)))
+    res = fly.run(sc, c)
+    assert not res.error
+    ok = (np.abs(res.y["h"] - 3000.0) <= 0.1) & (np.abs(res.y["V"] - res.y["V_c_eff"]) <= 1.0)
+    since, ends = None, None  # the first point that closes 30 s in the bands, by hand
+    for j, t in enumerate(res.t):
+        since = (t if since is None else since) if ok[j] else None
+        if since is not None and t >= since + 30.0 - 1e-9:
+            ends = j
+            break
+    switch = int(np.nonzero(np.diff(res.phase))[0][0])
+    assert res.t[int(np.argmax(ok))] == pytest.approx(18.0)
+    assert switch == ends and res.t[switch] > 90.0
+    assert ok[res.t >= res.t[switch] - 30.0 - 1e-9][:301].all()
+
+
 def test_a_ramp_goes_on_across_the_integrator_s_calls(ac, sim):
     """A phase whose setpoint ramps for longer than one integrator call ramps from where the
     last call left it (it restarted from the phase's start value at every call: a sawtooth

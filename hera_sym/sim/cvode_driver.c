@@ -289,8 +289,8 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
  * tank is empty (its fuel output below zero) or a query is outside the data; HERA_PHASE_ENDED
  * where the phase's end test holds; 0: go on. end: {targets test (1) or the time limit alone
  * (0), h target [m], its tolerance [m], the speed tolerance [m/s], hold [s], the phase's time
- * limit [s] (inf: none)}; *reached: when the targets were first met [s] (NaN: not yet),
- * carried from call to call. The same tests, in
+ * limit [s] (inf: none)}; *reached: since when the targets have been met without a break [s]
+ * (NaN: not met at the last point), carried from call to call. The same tests, in
  * the same arithmetic, as the simulator's scan of the points (hera_sym.sim.simulator), which
  * decides what the points mean: this one only stops the integration there. */
 static int scan_stop(const hera_cvode *d, const double *x, const double *y, const double *q,
@@ -303,8 +303,9 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
     if (q[k] < d->lo[k] || q[k] > d->hi[k]) return HERA_CHECK_FAILED;
   if (end[0] == 0.0) /* a timed phase: its limit only */
     return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;
-  if (isnan(*reached) && fabs(y[d->iy[0]] - end[1]) <= end[2] &&
-      fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3])
+  if (!(fabs(y[d->iy[0]] - end[1]) <= end[2] && fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3]))
+    *reached = NAN; /* outside the bands: held only while met */
+  else if (isnan(*reached))
     *reached = t;
   if (!isnan(*reached) && t >= *reached + end[4] - 1e-9) return HERA_PHASE_ENDED;
   return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;

@@ -571,13 +571,11 @@ class Simulator:
                 v_c = y[names.index("V_c_eff")]
                 ok = (np.abs(h - phase.altitude_m) <= phase.altitude_tolerance_m) & \
                     (np.abs(v - v_c) <= phase.speed_tolerance_mps)
-                if reached_at is None and np.any(ok):
-                    reached_at = float(tt[int(np.argmax(ok))])
-                    info["reached_at"] = reached_at
-                if reached_at is not None:
-                    hit = np.nonzero(tt >= reached_at + phase.hold_s - 1e-9)[0]
-                    if hit.size:
-                        n_end = int(hit[0])
+                since = _held_since(tt, ok, reached_at)
+                hit = np.nonzero(ok & (tt >= since + phase.hold_s - 1e-9))[0]
+                if hit.size:
+                    n_end = int(hit[0])
+                info["reached_at"] = float(since[-1]) if ok[-1] else None
                 if math.isfinite(phase.duration_s):
                     hit = np.nonzero(tt >= phase_start + phase.duration_s - 1e-9)[0]
                     if hit.size and (n_end is None or hit[0] < n_end):
@@ -612,6 +610,18 @@ class Simulator:
         h, v = y[names.index("h")], y[names.index("V")]
         return j, (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
                    f"phase {k + 1}): {what}")
+
+
+def _held_since(tt, ok, carried):
+    """At each point (times ``tt`` [s]), since when the targets have been met without a break
+    (``ok``: met at the point) [s], NaN where not met; ``carried``: since when they were met
+    at the point before the first (None: not met there)."""
+    n = tt.size
+    starts = ok & ~np.r_[carried is not None, ok[:-1]]
+    last = np.maximum.accumulate(np.where(starts, np.arange(n), -1))
+    since = np.where(last >= 0, tt[np.maximum(last, 0)],
+                     np.nan if carried is None else carried)
+    return np.where(ok, since, np.nan)
 
 
 def sim_params(r, c, p, rates, span):
