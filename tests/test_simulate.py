@@ -483,6 +483,28 @@ def test_a_phase_ends_once_its_targets_are_held_for_hold_s(ac, sim, driver):
     assert ok[res.t >= res.t[switch] - 30.0 - 1e-9][:301].all()
 
 
+def test_an_altitude_setpoint_below_the_controller_s_floor_is_refused_or_noted(ac, sim):
+    """The controller floors h_c at min_altitude (100 m): a targets phase below it would
+    never end, so its later phases never started (one generic note said so); a last phase
+    below it is flown at the floor, and the run says so (it said nothing; found by a
+    review)."""
+    s, c = sim
+
+    def low(*phases):
+        return Scenario(name="low", description="", path=None, duration_s=60.0,
+                        output_step_s=0.5, speed_mps=100.0, altitude_m=50.0, mass_kg=None,
+                        phases=phases)
+    with pytest.raises(DataError, match=r"scenario low: \[\[phase\]\] 1 altitude_m = 50 m is "
+                       r"below the controller's floor min_altitude = 100 m: its targets are "
+                       r"never met$"):
+        s.run(low(Phase(altitude_m=50.0, speed_mps=100.0),
+                  Phase(altitude_m=600.0, speed_mps=100.0)), c)
+    res = s.run(low(Phase(altitude_m=50.0, speed_mps=100.0)), c)
+    assert not res.error and res.y["h"][-1] > 90.0  # climbing to the floor
+    assert res.notes[0] == ("the altitude setpoint of phase 1 (50 m) is below the controller's "
+                            "floor min_altitude = 100 m: the aircraft holds the floor instead")
+
+
 def test_a_ramp_goes_on_across_the_integrator_s_calls(ac, sim):
     """A phase whose setpoint ramps for longer than one integrator call ramps from where the
     last call left it (it restarted from the phase's start value at every call: a sawtooth

@@ -349,6 +349,7 @@ class Simulator:
         if scenario.kerosene_kg is not None:
             fuels = _fuel_load(cl.aircraft, scenario, p)
             mass = float(PARAMS.unpack(p)["zero_fuel_mass"]) + sum(fuels.values())
+        notes = self._below_floor(scenario, c)
         t_wall = time.perf_counter()
         if x0 is None:
             try:
@@ -363,7 +364,6 @@ class Simulator:
         ts, xs, ys, rs, ph = [np.array([0.0])], [x0[None, :]], [], [], []
         t, x, k = 0.0, np.asarray(x0, float), 0
         phase_start, reached_at = 0.0, None
-        notes = []
         r = self._setpoint(scenario.phases[0])
         first, q0 = self._point(x=x, r=r, c=c, p=p)
         # a start that fails the run's checks (a given x0 outside the data, say) stops the
@@ -478,6 +478,27 @@ class Simulator:
                            f"and commands (Vdot/g) {y0['accel_c'] - y0['accel_c_raw']:+.3f} "
                            "beyond the setpoint's")
         return out
+
+    @staticmethod
+    def _below_floor(scenario, c):
+        """The controller floors the altitude command at ``min_altitude``: a phase that ends
+        on its targets below it would never end (its later phases never start), refused in
+        one line; another setpoint below it (a timed phase, the last one, a schedule's) gets
+        a note, as the aircraft holds the floor instead. Returns the notes."""
+        floor = float(CONTROLLER.view(c).min_altitude)
+        where = scenario.path if scenario.path is not None else f"scenario {scenario.name}"
+        last = len(scenario.phases) - 1
+        for i, phase in enumerate(scenario.phases):
+            if phase.altitude_m >= floor:
+                continue
+            if phase.until == "targets" and i < last:
+                raise DataError(f"{where}: [[phase]] {i + 1} altitude_m = "
+                                f"{phase.altitude_m:g} m is below the controller's floor "
+                                f"min_altitude = {floor:g} m: its targets are never met")
+            return [f"the altitude setpoint of phase {i + 1} ({phase.altitude_m:g} m) is below "
+                    f"the controller's floor min_altitude = {floor:g} m: the aircraft holds "
+                    "the floor instead"]
+        return []
 
     def _switch_failure(self, scenario, k, t, x, r, c, p):
         """The run's check of the state ``x`` at the switch time ``t`` under phase ``k``'s
