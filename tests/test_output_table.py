@@ -72,3 +72,10 @@ def test_csv_times_and_setpoints_keep_their_digits(ac, tmp_path):
     np.testing.assert_allclose([float(r["h_c [m]"]) for r in rows], late.setpoint("h_c"),
                                rtol=1e-10)
     assert float(rows[3]["t [s]"]) == 10000.75
+    # every setpoint in force, as the guide says (the split and track_vy were left out)
+    from hera_sym.control.closed_loop import SETPOINTS
+
+    for sig in SETPOINTS:
+        np.testing.assert_allclose([float(r[f"{sig.name} [{sig.unit}]"]) for r in rows],
+                                   late.setpoint(sig.name), rtol=1e-10)
+    assert [int(r["phase [-]"]) for r in rows] == late.phase.tolist()

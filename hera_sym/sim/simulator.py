@@ -169,14 +169,15 @@ class SimulationResult:
         }
 
     def write_csv(self, path):
-        """All outputs and states, one row per time, header ``name [unit]``."""
+        """All outputs and states, then every setpoint in force (:data:`SETPOINTS`: ``V_c``
+        is 0 where ``track_vy`` = 1 makes the speed command V_y) and the phase index, one row
+        per time, header ``name [unit]``."""
         names = list(self.y)
         header = ["t [s]"] + [f"{n} [{CL_OUTPUTS.unit(n)}]" for n in names] + \
             [f"{s.name} [{s.unit}]" for s in CL_STATES if s.name not in self.y] + \
-            ["h_c [m]", "V_c [m/s]", "phase [-]"]
+            [f"{s.name} [{s.unit}]" for s in SETPOINTS] + ["phase [-]"]
         extra = [i for i, s in enumerate(CL_STATES) if s.name not in self.y]
         path = Path(path)
-        h_c, v_c = self.setpoint("h_c"), self.setpoint("V_c")
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(header)
@@ -185,7 +186,8 @@ class SimulationResult:
                 # setpoint's, stay exact (six had rounded 10000.75 s to 10000.8)
                 w.writerow([f"{self.t[k]:.10g}"] + [f"{self.y[n][k]:.10g}" for n in names]
                            + [f"{self.x[k, i]:.10g}" for i in extra]
-                           + [f"{h_c[k]:.10g}", f"{v_c[k]:.10g}", str(int(self.phase[k]))])
+                           + [f"{v:.10g}" for v in self.setpoints[k]]
+                           + [str(int(self.phase[k]))])
         return path
 
 
