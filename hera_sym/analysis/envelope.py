@@ -44,6 +44,7 @@ from hera_sym.model.plant import PARAMS
 SERVICE_ROC = 200.0 * 0.3048 / 60.0  # residual rate of climb at the service ceiling [m/s]
 GAMMA_BOUND = math.radians(35.0)  # |gamma| bound of the envelope NLP [rad]
 MIN_SPEED = 20.0  # lowest speed the envelope NLP considers [m/s]
+TOP_FRACTION = 0.995  # the envelope's top altitude / the absolute ceiling (level flight there)
 # a stall throttle this close to the deck's highest is held by the data's end, not by the
 # aerodynamics [-] (IPOPT lands within about 1e-8 of an active bound)
 THROTTLE_END_TOL = 1e-6
@@ -361,14 +362,15 @@ class Envelope:
 
 def envelope(ac, mass, n_altitudes=40, p=None):
     """Solve the whole envelope of ``mass`` [kg] on ``n_altitudes`` altitudes from sea level
-    to just below the absolute ceiling (warm-started from one altitude to the next)."""
+    to :data:`TOP_FRACTION` of the absolute ceiling (warm-started from one altitude to the
+    next)."""
     p = np.asarray(ac.p_default if p is None else p, float)
     if not ac.zero_fuel_mass <= mass <= ac.mtom:
         raise EnvelopeError(f"envelope: mass {mass:g} kg outside [{ac.zero_fuel_mass:g}, "
                             f"{ac.mtom:g}] kg (zero-fuel mass, MTOM)")
     service, absolute = ceilings(ac, mass, p)
     top = absolute.value
-    alts = np.linspace(0.0, top * 0.995, n_altitudes)
+    alts = np.linspace(0.0, top * TOP_FRACTION, n_altitudes)
     res = {k: [] for k in ("stall", "min_level", "max_level", "gamma_max", "roc")}
     prev = {}
     sea = {}

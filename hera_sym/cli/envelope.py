@@ -21,8 +21,8 @@ def _envelope_args(sp):
                     help="total mass [kg] (default: the dataset's zero-fuel mass plus its "
                          "default fuel load, 26000 for tables/uera)")
     sp.add_argument("--n-altitudes", type=int, default=40, dest="altitudes", metavar="N",
-                    help="number of altitudes from sea level to the absolute ceiling "
-                         f"(2 to {MAX_ENVELOPE_ALTITUDES}, default 40)")
+                    help="number of altitudes from sea level to 0.995 of the absolute "
+                         f"ceiling (2 to {MAX_ENVELOPE_ALTITUDES}, default 40)")
     sp.add_argument("--plot", default=None, metavar="FILE",
                     help="write the (V, h) envelope picture to FILE (.png, plus an .svg)")
     sp.add_argument("--write-tables", nargs="?", const=ENVELOPE_TABLES_DIR, default=None,
