@@ -663,3 +663,15 @@ def test_the_fingerprint_holds_the_tables_the_closed_loop_flies(tmp_path):
         assert mc.fingerprint(camp, c, data) != first, name
         path.write_bytes(before)
     assert mc.fingerprint(camp, c, data) == first
+
+
+def test_a_resume_on_the_other_integrator_is_refused(monkeypatch):
+    """HERA_JIT=0 flies CasADi's integrator on its virtual machine, the same to the
+    tolerance, not to the bit: a resume that switched would mix the records of two."""
+    camp = load_campaign()
+    c = load_controller(DEFAULT_DATASET, camp.controller)
+    compiled = mc.fingerprint(camp, c, DEFAULT_DATASET)
+    monkeypatch.setenv("HERA_JIT", "0")
+    assert mc.fingerprint(camp, c, DEFAULT_DATASET) != compiled
+    monkeypatch.setenv("HERA_JIT", "1")
+    assert mc.fingerprint(camp, c, DEFAULT_DATASET) == compiled

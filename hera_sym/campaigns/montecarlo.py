@@ -63,6 +63,7 @@ from hera_sym.control.closed_loop import CL_STATES
 from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.core.interrupts import raise_pending
+from hera_sym.core.jit import jit_enabled
 from hera_sym.core.outputs import folder_lock, write_text_whole
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import PARAMS, Aircraft
@@ -537,13 +538,15 @@ def fingerprint(campaign, controller, dataset):
     """Identity of a campaign's samples and observables (hex digest): its definition, the
     controller and the dataset folder by its path and by the contents of the tables the
     closed loop flies (its TOML and CSV files and its gains', so that a resume after a table
-    changed in place is refused, not mixed)."""
+    changed in place is refused, not mixed), and whether the closed loop runs compiled
+    (:func:`hera_sym.core.jit.jit_enabled`: a resume with ``HERA_JIT=0`` would mix records of
+    two integrators)."""
     root = Path(dataset)
     data = hashlib.sha256()
     for path in sorted([*root.glob("*.toml"), *root.glob("*.csv"), *root.glob("gains/*.csv")]):
         data.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
     ident = {"campaign": campaign.definition(), "dataset": str(dataset),
-             "data": data.hexdigest(),
+             "data": data.hexdigest(), "compiled": jit_enabled(),
              "controller": {n: float(v) for n, v in zip(CONTROLLER.names, controller,
                                                          strict=True)}}
     return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()

@@ -43,6 +43,13 @@ LANES = 2  # compiles at a time (the machine's two cores)
 JIT_VERSION = "8"  # bump when what a library holds changes but its key function does not
 
 
+def jit_enabled():
+    """Whether the closed loop runs compiled (the default) or on CasADi's virtual machine
+    (``HERA_JIT=0`` in the environment); the two agree to the integrator's tolerance, not
+    to the bit."""
+    return os.environ.get("HERA_JIT", "1") != "0"
+
+
 def merged(f, name=None):
     """``f`` (an SX function) rebuilt with its common subexpressions merged (``casadi.cse``),
     under ``name`` (default its own)."""

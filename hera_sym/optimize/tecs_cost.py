@@ -45,7 +45,7 @@ from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
 from hera_sym.core.call_jacobian import jacobian_function, reverse_function
 from hera_sym.core.interrupts import deferred
-from hera_sym.core.jit import compiled_libraries, merged
+from hera_sym.core.jit import compiled_libraries, jit_enabled, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
 from hera_sym.model.actuated import ACTUATED_STATES
@@ -156,7 +156,7 @@ def phase_libraries(cl, compiled=None):
     driver (:mod:`hera_sym.sim.cvode`; left out without SUNDIALS or when it does not build),
     or None when ``compiled`` is False, ``HERA_JIT=0`` or there is no compiler."""
     if compiled is None:
-        compiled = os.environ.get("HERA_JIT", "1") != "0"
+        compiled = jit_enabled()
     if not compiled:
         return None
 

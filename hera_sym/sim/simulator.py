@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -48,7 +47,7 @@ from hera_sym.core.caching import built_once
 from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.errors import DataError, HeraError, casadi_reason, in_context
 from hera_sym.core.interrupts import guard, raise_pending
-from hera_sym.core.jit import compiled_libraries, merged
+from hera_sym.core.jit import compiled_libraries, jit_enabled, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
@@ -245,7 +244,7 @@ class Simulator:
                             [ca.vertcat(*(cl.y_sym[n] for n in self.output_names)), q],
                             ["x", "r", "c", "p"], ["y", "q"])
         self._sources = (point, pp, span)  # what the compiled library is generated from
-        jit = os.environ.get("HERA_JIT", "1") != "0" if jit is None else jit
+        jit = jit_enabled() if jit is None else jit
         if driver not in ("direct", "casadi"):
             raise ValueError(f"driver: {driver!r} is not 'direct' or 'casadi'")
         want_direct = driver == "direct" and cvode.usable(self.options)
