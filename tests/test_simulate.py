@@ -216,6 +216,13 @@ def test_a_table_left_stops_the_run(ac, sim):
      "altitude_m = 1000\nspeed_mps = 100\nuntil = \"time\"\n", "needs duration_s"),
     ("duration_s = nan\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
      "altitude_m = 1000\nspeed_mps = 100\n", "not a finite number"),
+    # keys that did nothing: a timed phase's targets, a phase of no length (it lasted a step)
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed_mps = 100\nuntil = \"time\"\nduration_s = 5\nhold_s = 3\n",
+     "phase 1 hold_s: a phase with until = \"time\" ends after duration_s and has no targets"),
+    ("duration_s = 10\n[initial]\nspeed_mps = 100\naltitude_m = 1000\n[[phase]]\n"
+     "altitude_m = 1000\nspeed_mps = 100\nuntil = \"time\"\nduration_s = 0\n",
+     "phase 1 duration_s: expected a positive duration"),
 ])
 def test_bad_scenarios_get_one_line_errors(tmp_path, text, match):
     path = tmp_path / "bad.toml"

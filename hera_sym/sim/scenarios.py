@@ -129,8 +129,8 @@ class Scenario:
 SCENARIO_KEYS = ("name", "description", "duration_s", "output_step_s", "initial", "phase",
                  "schedule")
 INITIAL_KEYS = ("speed_mps", "altitude_m", "mass_kg", "kerosene_kg", "hydrogen_kg")
-PHASE_KEYS = ("altitude_m", "speed_mps", "speed", "until", "duration_s",
-              "altitude_tolerance_m", "speed_tolerance_mps", "hold_s")
+TARGET_KEYS = ("altitude_tolerance_m", "speed_tolerance_mps", "hold_s")  # until = "targets"
+PHASE_KEYS = ("altitude_m", "speed_mps", "speed", "until", "duration_s", *TARGET_KEYS)
 SCHEDULE_RANGES = {"time_s": (0.0, MAX_DURATION_S, "s"), "altitude_m": (-500.0, 15000.0, "m"),
                    "speed_mps": (20.0, 300.0, "m/s"), "split": (0.0, 1.0, "-")}
 
@@ -155,6 +155,14 @@ def _phase(path, i, raw):
         raise DataError(f"{path}: {where}: until = \"time\" needs duration_s")
     dur = (tf.check_number(path, f"{where} duration_s", raw["duration_s"], 0.0, MAX_DURATION_S, "s")
            if "duration_s" in raw else math.inf)
+    if dur <= 0.0:  # it would last an output step all the same
+        raise DataError(f"{path}: {where} duration_s: expected a positive duration [s]")
+    if until == "time":  # the targets' keys end a targets phase only
+        unused = [k for k in TARGET_KEYS if k in raw]
+        if unused:
+            raise DataError(f"{path}: {where} {unused[0]}: a phase with until = \"time\" ends "
+                            "after duration_s and has no targets; drop it or use until = "
+                            "\"targets\"")
     return Phase(
         altitude_m=alt, speed_mps=speed, until=until, duration_s=dur,
         altitude_tolerance_m=tf.check_number(path, f"{where} altitude_tolerance_m",
