@@ -75,6 +75,9 @@ from hera_sym.sim.simulator import simulator
 
 OWNER = "hera-sym study"  # the command that writes a design's envelope tables
 TABLES_VERSION = "2"  # bump when what the tables of a design hold changes
+# bump when what a design's evaluation computes changes (a study's fingerprint holds it, so
+# a resume does not mix records of two): 2, the chain's controller is flown
+EVALUATION_VERSION = "2"
 PITCH_GAINS = ("K_thetaP", "K_thetaI", "K_thetaD")
 MIN_TABLE_ALTITUDES = 4  # a cubic B-spline table needs four breakpoints
 
@@ -103,10 +106,11 @@ class StudySetup:
         return dict(self.chain)
 
 
-def design_point(ac, design, fixed=(), mission=None):
+def design_point(ac, design, fixed=(), mission=None, controller=""):
     """``(p, hydrogen_share, controller_file)`` of a design dict: the design parameters in
     ``PARAMS`` order (the dataset's, then ``fixed``, then the design's), the hydrogen share
-    of the fuel load (default the mission's) and the controller file ("" the dataset's)."""
+    of the fuel load (default the mission's) and the controller file: the design's own, else
+    ``controller`` (the chain's, a resolved path; "" the dataset's)."""
     vals = dict(zip(PARAMS.names, ac.p_default, strict=True))
     fixed = dict(fixed)
     share = None
@@ -119,7 +123,7 @@ def design_point(ac, design, fixed=(), mission=None):
     if share is None:
         st = mission.start
         share = st["hydrogen_kg"] / (st["kerosene_kg"] + st["hydrogen_kg"])
-    return PARAMS.pack(vals), share, str(design.get("controller", "") or "")
+    return PARAMS.pack(vals), share, str(design.get("controller") or controller or "")
 
 
 def fuel_load(mission, share):
@@ -262,7 +266,7 @@ def evaluate(setup, design):
     mission = load_mission(chain["mission"]).with_objective(chain["objective"])
     variables = tuple(v for v in setup.variables if v != "controller")
     spec = {k: v for k, v in design.items() if k != "index"}
-    p, share, controller = design_point(ac, spec, setup.fixed, mission)
+    p, share, controller = design_point(ac, spec, setup.fixed, mission, chain["controller"])
     rec = {"index": int(design["index"]), "design": spec,
            "parameters": dict(zip(PARAMS.names, (float(v) for v in p), strict=True)),
            "hydrogen_share": share, "controller": controller, "figures": {},
@@ -277,14 +281,9 @@ def evaluate(setup, design):
 
     try:
         ker, h2 = fuel_load(mission, share)
-        over = ac.over_capacity(ker, h2)
-        if over:
-            raise HeraError(f"the mission's {over[0]} load {over[1]:.0f} kg is more than the "
-                            f"tank holds ({over[2]:g} kg)")
-        m_start = float(PARAMS.unpack(p)["zero_fuel_mass"]) + ker + h2
-        if m_start > ac.mtom * (1 + 1e-12):
-            raise HeraError(f"the start mass {m_start:.0f} kg (zero-fuel mass and the "
-                            f"mission's fuel) is above the MTOM {ac.mtom:g} kg")
+        problem = om.fuel_load_problem(ac, p, ker, h2)
+        if problem:
+            raise HeraError(f"the mission's fuel load: {problem[1]}")
         mission = replace(mission, start={**mission.start, "kerosene_kg": ker,
                                           "hydrogen_kg": h2})
         stage = "envelope"

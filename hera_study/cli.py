@@ -114,7 +114,9 @@ def results_text(study, res):
         x, y = key.split("__")
         lines.append(f"Pareto front {x} vs {y}: designs {', '.join(map(str, idx)) or 'none'}")
     opt = res.get("optimum")
-    if opt:
+    if opt and "error" in opt:
+        lines.append(f"optimum: not found ({opt['error']})")
+    elif opt:
         lines.append(f"optimum ({opt['status']}, {opt['iterations']} iterations): "
                      + ", ".join(f"{k} = {v:.4f}" for k, v in opt["design"].items())
                      + f"; {study.minimize} {opt['predicted'][study.minimize]:.2f}, verified "

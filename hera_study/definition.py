@@ -19,7 +19,8 @@ file and the key)::
     scenario = "mission"              # the Table 2 mission flown by the TECS
     campaign = "stall-protection"     # the stall-protection Monte Carlo ...
     campaign_runs = 40                # ... this many runs of it (0: none)
-    controller = ""                   # a controller file (default: the dataset's)
+    controller = ""                   # every design's controller file (default: the
+                                      # dataset's; a controller variable overrides it)
     gain_speeds_mps = "70:160:10"     # the design's gain grid (hera-sym gains --speeds)
     gain_altitudes_m = "0:8000:1000"
     [constraints]                     # a design is feasible when every one holds
@@ -32,7 +33,8 @@ Design variables: the aircraft's design parameters (``hera_sym.model.plant.PARAM
 ``zero_fuel_mass`` [kg], ``wing_area`` [m^2], ``lift_scale``, ``thermal_power_scale``,
 ``electric_power_scale`` [-]), ``hydrogen_share`` [-] (the hydrogen fraction of the mission's
 fuel load, the total load held) and ``controller`` (``files = [...]``: controller files
-relative to the study file, ``""`` the dataset's; a categorical variable, grid only).
+relative to the study file, ``""`` the chain's controller, by default the dataset's; a
+categorical variable, grid only).
 A continuous variable has ``low`` and ``high`` (within the parameter's admissible range) and,
 for a grid, ``levels``: a count (evenly spaced from low to high) or the list of values.
 

@@ -36,6 +36,13 @@ def _save(fig, path):
     return fig
 
 
+def _optimum(results):
+    """The optimizer's optimum of ``results``, or None when there is none (no ``--optimize``,
+    or it failed: ``{"error": ...}`` has no design to mark)."""
+    opt = results.get("optimum")
+    return opt if opt and "design" in opt else None
+
+
 def _value(d, name):
     f = d["figures"]
     if name in ("mission_fuel_kg", "tecs_fuel_kg"):
@@ -81,7 +88,7 @@ def trade_figure(study, results, path=None):
         ax.set_xlabel(f"{x_name} [{variable_unit(x_name)}]")
         ax.set_ylabel(TRADE_LABELS.get(name, label(name)))
         ax.grid(alpha=0.3)
-    opt = results.get("optimum")
+    opt = _optimum(results)
     if opt and x_name in opt["design"]:
         v = opt["verified"]["figures"]
         xo = opt["design"][x_name]
@@ -155,7 +162,7 @@ def contour_figure(study, results, path=None):
     if best and a in best["design"] and b in best["design"]:
         ax.plot(best["design"][a], best["design"][b], "*", ms=16, color="gold", mec="k",
                 label="best design")
-    opt = results.get("optimum")
+    opt = _optimum(results)
     if opt:
         ax.plot(opt["design"][a], opt["design"][b], "X", ms=12, color="r", mec="k",
                 label="optimum")

@@ -105,8 +105,8 @@ def fingerprint(study, dataset):
     """Identity of a study's designs and figures (hex digest): the study's definition, every
     file of the dataset folder (the aircraft, its tables, its envelope and gain tables, its
     controller defaults), the mission, scenario and campaign the chain runs, the controller
-    files named, and the code's version. A resume refuses records made with any of them
-    different."""
+    files named, and the code's version (the package's, its tables' and its evaluation's). A
+    resume refuses records made with any of them different."""
     chain = study.chain
     ac_folder = Path(Aircraft.load(dataset).dataset.path)
     data_files = sorted(p for p in ac_folder.rglob("*") if p.is_file())
@@ -120,7 +120,8 @@ def fingerprint(study, dataset):
                                                    "scenario")]),
              "campaign": load_campaign(chain["campaign"]).definition(),
              "controllers": _files_sha256(controllers),
-             "version": importlib.metadata.version("hera-sym"), "tables": ch.TABLES_VERSION}
+             "version": importlib.metadata.version("hera-sym"), "tables": ch.TABLES_VERSION,
+             "evaluation": ch.EVALUATION_VERSION}
     return hashlib.sha256(json.dumps(json_safe(ident), sort_keys=True).encode()).hexdigest()
 
 

@@ -253,11 +253,23 @@ def test_ctrl_c_in_ipopt_is_an_interrupt_not_an_infeasible_mission(ac, solved, m
     (("range_km = 445.0", "range_km = 445000.0"), ("[route] range_km", "outside")),
     (("altitude_m = 500.0\nspeed_mps = 90.0", "altitude_m = 9500.0\nspeed_mps = 90.0"),
      ("[end] altitude_m", "altitude band")),
+    # the cruise altitude is the path's highest: below the start or the end it is no path
+    (("altitude_max_m = 7600.0", "altitude_max_m = 7600.0\ncruise_altitude_m = 400.0"),
+     ("[path] cruise_altitude_m 400 m is below [start] altitude_m 500 m",)),
+    ((("altitude_m = 500.0\nspeed_mps = 90.0", "altitude_m = 3000.0\nspeed_mps = 90.0"),
+      ("altitude_max_m = 7600.0", "altitude_max_m = 7600.0\ncruise_altitude_m = 2500.0")),
+     ("[path] cruise_altitude_m 2500 m is below [end] altitude_m 3000 m",)),
+    # no fuel on board: no mission to fly (a study's hydrogen share had divided by it)
+    ((("kerosene_kg = 3600.0", "kerosene_kg = 0.0"), ("hydrogen_kg = 400.0", "hydrogen_kg = 0.0")),
+     ("[start] kerosene_kg, hydrogen_kg: no fuel on board",)),
 ])
 def test_mission_errors_name_file_and_key(tmp_path, edit, words):
     path = tmp_path / "m.toml"
-    assert edit[0] in MISSION
-    path.write_text(MISSION.replace(edit[0], edit[1], 1))
+    text = MISSION
+    for a, b in edit if isinstance(edit[0], tuple) else (edit,):
+        assert a in text
+        text = text.replace(a, b, 1)
+    path.write_text(text)
     with pytest.raises(DataError) as info:
         load_mission(path)
     msg = str(info.value)
@@ -371,6 +383,76 @@ def test_the_command_writes_its_folder_and_json(tmp_path, capsys):
     assert main(["optimize", "--objective", "speed", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--objective" in err and not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("edit, words", [
+    (None, None),
+    (("range_km = 445.0", "range_km = 400.0"), "[route] range_km 400 km, the baseline's 445.0"),
+    (("hydrogen_kg = 400.0", "hydrogen_kg = 390.0"), "[start] hydrogen_kg 390 kg"),
+    (("altitude_m = 500.0\nspeed_mps = 100.0", "altitude_m = 800.0\nspeed_mps = 100.0"),
+     "[start] altitude_m 800 m"),
+    (("altitude_m = 500.0\nspeed_mps = 90.0", "altitude_m = 500.0\nspeed_mps = 95.0"),
+     "[end] speed_mps 95 m/s"),
+    (("time_max_s = 3600.0", "time_max_s = 3000.0"), "without the baseline's 3600 s"),
+])
+def test_only_the_mission_the_baseline_flies_is_compared_with_it(solved, tmp_path, edit, words):
+    """The TECS-flown Table 2 profile is the comparison for table2 alone (and a copy of it):
+    another start or end state, fuel load, range or time window is another flight."""
+    run = solved[1]
+    path = tmp_path / "m.toml"
+    path.write_text(MISSION if edit is None else MISSION.replace(*edit, 1))
+    assert edit is None or path.read_text() != MISSION
+    why = om.baseline_difference(load_mission(path), run)
+    assert why is None if words is None else words in why
+
+
+def test_another_mission_is_not_compared_with_the_table_2_profile(tmp_path, capsys):
+    """``hera-sym optimize`` on a mission the baseline does not fly (10 kg less hydrogen):
+    the summary has no baseline figures nor saving against it and says why in one line; the
+    text has no Table 2 row (they had compared the mission with the Table 2 flight)."""
+    path = tmp_path / "h390.toml"
+    path.write_text(MISSION.replace("hydrogen_kg = 400.0", "hydrogen_kg = 390.0", 1)
+                    .replace('name = "table2"', 'name = "h390"'))
+    out = tmp_path / "opt"
+    assert main(["optimize", str(path), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["baseline"] is None and summary["saving_vs_baseline_pct"] is None
+    note = summary["baseline_note"]
+    assert note.startswith(f"{path}: not the Table 2 profile's flight ([start] hydrogen_kg 390 "
+                           "kg, the baseline's 400 kg)") and "\n" not in note
+    assert f"  {note}" in text.splitlines() and "Table 2 profile, TECS" not in text
+    assert summary["fuel_h2_kg"] <= 390.0 and summary["deck_split"]["fuel_h2_kg"] > 0.0
+    assert "Table 2 profile" not in comparison_table(summary)
+
+
+@pytest.mark.parametrize("edit, words", [
+    ({"hydrogen_kg = 400.0": "hydrogen_kg = 2000.0"},
+     "[start] hydrogen_kg: 2000 kg of hydrogen is more than the tank holds (800 kg)"),
+    # 22 000 kg zero-fuel mass: both loads within their tanks, their sum above the MTOM
+    ({"kerosene_kg = 3600.0": "kerosene_kg = 5100.0", "hydrogen_kg = 400.0": "hydrogen_kg = 600.0"},
+     "[start] kerosene_kg, hydrogen_kg: the start mass 27700 kg (zero-fuel mass and fuel) is "
+     "above the MTOM 27600 kg"),
+])
+def test_a_fuel_load_the_aircraft_cannot_carry_is_refused_before_any_solve(
+        tmp_path, capsys, monkeypatch, edit, words):
+    """Over a tank or over the MTOM: one line naming the mission file and its [start] key,
+    before any NLP is built (it had been found after both solves, by the simulator flying the
+    optimum, naming the generated scenario)."""
+    path = tmp_path / "heavy.toml"
+    text = MISSION
+    for a, b in edit.items():
+        text = text.replace(a, b, 1)
+    path.write_text(text)
+
+    def no_solve(*args, **kw):
+        raise AssertionError("an NLP was built")
+
+    monkeypatch.setattr(om, "mission_nlp", no_solve)
+    assert main(["optimize", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"{path}: {words}" in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_co2_objective_weights_only_kerosene(solved):

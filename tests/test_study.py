@@ -25,7 +25,7 @@ from hera_sym.control.parameters import load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
-from hera_sym.optimize.missions import load_mission
+from hera_sym.optimize.missions import MISSION_DIR, load_mission
 
 # two powered designs on a coarse gain grid, and two whose zero-fuel mass puts the mission's
 # start mass above the MTOM (recorded as failed at the checks, the study goes on)
@@ -80,6 +80,8 @@ def figures_by_index(res):
     (("levels = [1.0, 1.3]", "levels = [1.3, 1.0]"), "not strictly increasing"),
     (("campaign_runs = 4", "campaign_runs = -1"), "[chain] campaign_runs"),
     (('gain_speeds_mps = "70:160:30"', 'gain_speeds_mps = "70:160"'), "gain_speeds_mps"),
+    (('gain_altitudes_m = "0:8000:2000"', 'gain_altitudes_m = "0:8:2"'),
+     "[chain] gain_altitudes_m: '0:8:2' spans 8 m, less than 100 m: altitudes are in metres"),
     (("service_ceiling_m = {", "service_ceiling_ft = {"), "unknown key 'service_ceiling_ft'"),
     (('minimize = "mission_objective"', 'minimize = "campaign_speed_ratio_min"'),
      "[optimize] minimize"),
@@ -103,6 +105,21 @@ def test_a_bad_study_file_is_refused_in_one_line_naming_file_and_key(tmp_path, e
         load_study(path)
     msg = str(err.value)
     assert str(path) in msg and expected in msg and "\n" not in msg
+
+
+def test_a_study_whose_mission_carries_no_fuel_is_refused_naming_the_mission_file(tmp_path):
+    """No fuel on board leaves no hydrogen share (it had raised ZeroDivisionError): one line
+    naming the study file, the mission file and its [start] keys."""
+    text = (MISSION_DIR / "table2.toml").read_text()
+    mission = tmp_path / "empty.toml"
+    mission.write_text(text.replace("kerosene_kg = 3600.0", "kerosene_kg = 0.0", 1)
+                       .replace("hydrogen_kg = 400.0", "hydrogen_kg = 0.0", 1))
+    path = write_study(tmp_path, STUDY.replace("[chain]", '[chain]\nmission = "empty.toml"'))
+    with pytest.raises(DataError) as err:
+        load_study(path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: [chain]: {mission}: [start] kerosene_kg, hydrogen_kg: no "
+                          "fuel on board") and "\n" not in msg
 
 
 def test_the_sample_is_reproducible_from_the_seed_and_within_the_bounds(tmp_path):
@@ -256,6 +273,35 @@ gain_altitudes_m = "0:8000:2000"
     assert b["mission_objective"] == pytest.approx(a["mission_objective"], rel=1e-6)
 
 
+def test_the_chain_s_controller_flies_every_design_without_its_own(tmp_path, ac):
+    """``[chain] controller`` is every design's controller unless the design names its own
+    (it had been read, hashed and ignored: every design flew the dataset's controller.toml).
+    Design 0 (``""``) flies the chain's soft file, design 1 a copy of the dataset's defaults:
+    their records name them and their TECS flights differ."""
+    (tmp_path / "soft.toml").write_text('K_TP = { value = 0.6, unit = "-" }\n'
+                                        'K = { value = 0.03, unit = "1/s" }\n')
+    (tmp_path / "stock.toml").write_bytes((ac.dataset.path / "controller.toml").read_bytes())
+    path = write_study(tmp_path, """
+name = "chain-controller"
+[variables]
+controller = { files = ["", "stock.toml"] }
+[chain]
+controller = "soft.toml"
+campaign_runs = 0
+gain_speeds_mps = "70:160:30"
+gain_altitudes_m = "0:8000:2000"
+""")
+    res = runner.run_study(load_study(path), tmp_path / "out", workers=1)
+    recs = runner.record_files.scan_records(tmp_path / "out" / runner.RECORDS_FILE,
+                                            runner.record_problem)[0]
+    assert [r["error"] for r in recs] == [None, None]
+    assert recs[0]["controller"] == str(tmp_path / "soft.toml")
+    assert recs[1]["controller"] == str(tmp_path / "stock.toml")
+    soft, stock = (d["figures"] for d in res["designs"])
+    assert abs(soft["tecs_fuel_kerosene_kg"] - stock["tecs_fuel_kerosene_kg"]) > 0.1
+    assert soft["mission_objective"] == pytest.approx(stock["mission_objective"], rel=1e-6)
+
+
 # -- execution ----------------------------------------------------------------------------------
 def _hera(*args):
     return subprocess.Popen([sys.executable, "-m", "hera_sym", "study", *args],
@@ -327,6 +373,66 @@ def test_optimize_finds_a_feasible_optimum_and_verifies_it_in_closed_loop(studie
     assert v["figures"]["mission_objective"] == pytest.approx(
         opt["predicted"]["mission_objective"], rel=1e-4)
     assert v["figures"]["mission_closed_loop_within_limits"] == 1.0
+
+
+def _made_up_records(study):
+    """Records of every design of ``study`` as the chain writes them, with made-up figures
+    (feasible, each design's different): the results and figures without running a chain."""
+    out = []
+    for i, d in enumerate(study.designs):
+        f = 300.0 - 10.0 * i
+        figs = {"mission_objective": f, "mission_fuel_kerosene_kg": f - 50.0,
+                "mission_fuel_h2_kg": 50.0, "mission_co2_kg": 3.16 * (f - 50.0),
+                "mission_time_s": 3600.0 + i, "tecs_fuel_kerosene_kg": f - 20.0,
+                "tecs_fuel_h2_kg": 60.0, "service_ceiling_m": 9000.0 + 100.0 * i,
+                "stall_speed_mps": 65.0, "campaign_speed_ratio_min": 1.15}
+        out.append({"index": i, "design": dict(d), "figures": figs, "gradients": {},
+                    "error": None, "failed_stage": None})
+    return out
+
+
+def test_a_failed_optimization_is_one_line_of_the_text_and_no_marker_of_the_figures(tmp_path):
+    """``--optimize`` that fails leaves ``optimum = {"error": ...}``: the text says it was not
+    found and why, the figures are drawn whole without an optimum (both had raised KeyError
+    on the missing status and design)."""
+    from hera_study.cli import results_text
+    from hera_study.plots import trade_figure
+    from hera_study.results import study_results, write_results
+
+    study = load_study(write_study(tmp_path))
+    records = _made_up_records(study)
+    res = study_results(study, records, {"error": "the optimal mission is infeasible"})
+    res.update(executed=len(records), wall_time_s=1.0, executor="in-process")
+    res["files"] = write_results(res, records, tmp_path, study, plot=True)
+    text = results_text(study, res)
+    assert "optimum: not found (the optimal mission is infeasible)" in text.splitlines()
+    for name in ("study_trade.png", "study_pareto.png", "study_contours.png"):
+        data = (tmp_path / name).read_bytes()
+        assert len(data) > 10_000 and data.endswith(b"IEND\xaeB`\x82"), name
+    assert "X = optimum" not in trade_figure(study, res)._suptitle.get_text()
+    doc = json.loads((tmp_path / "study_results.json").read_text())
+    assert doc["optimum"] == {"error": "the optimal mission is infeasible"}
+
+
+def test_a_study_whose_optimization_fails_keeps_its_results_and_says_why(tmp_path):
+    """The runner records the optimizer's failure (here: no continuous variable to move, the
+    designs failing at their checks) and the command's text reports it in one line."""
+    from hera_study.cli import results_text
+
+    path = write_study(tmp_path, """
+[variables]
+controller = { files = ["", ""] }
+[fixed]
+zero_fuel_mass = 24000.0
+[chain]
+campaign_runs = 0
+""")
+    study = load_study(path)
+    res = runner.run_study(study, tmp_path / "out", workers=1, optimize=True, plot=True)
+    assert "no continuous variable" in res["optimum"]["error"]
+    assert [d["failed_stage"] for d in res["designs"]] == ["checks", "checks"]
+    lines = [ln for ln in results_text(study, res).splitlines() if ln.startswith("optimum")]
+    assert lines == [f"optimum: not found ({res['optimum']['error']})"]
 
 
 def test_the_command_runs_the_shipped_quick_study_and_plots(tmp_path):

@@ -52,6 +52,9 @@ def _run(args):
         return out
     b, d, cl = out["baseline"], out["deck_split"], out["closed_loop"]
     row = "  {:<30} {:>9.1f} {:>8.1f} {:>8.1f} {:>7.0f} {:>7.1f}"
+    table2 = [] if b is None else [row.format("Table 2 profile, TECS", b["fuel_kerosene_kg"],
+                                              b["fuel_h2_kg"], b["co2_kg"], b["time_s"],
+                                              b["range_km"])]
     lines = [f"{mission.name}: {mission.description}",
              f"  objective {mission.objective}; IPOPT: {out['status']} in {out['iterations']} "
              f"iterations, {out['solve_time_s']:.2f} s (deck split {d['iterations']}, "
@@ -59,15 +62,12 @@ def _run(args):
              "  {:<30} {:>9} {:>8} {:>8} {:>7} {:>7}".format(
                  "", "kerosene", "H2", "CO2", "time", "range"),
              "  {:<30} {:>9} {:>8} {:>8} {:>7} {:>7}".format("", "kg", "kg", "kg", "s", "km"),
-             row.format("Table 2 profile, TECS", b["fuel_kerosene_kg"], b["fuel_h2_kg"],
-                        b["co2_kg"], b["time_s"], b["range_km"]),
+             *table2,
              row.format("optimum, deck split", d["fuel_kerosene_kg"], d["fuel_h2_kg"],
                         d["co2_kg"], d["time_s"], d["range_km"]),
              row.format("optimum, free split", out["fuel_kerosene_kg"], out["fuel_h2_kg"],
                         out["co2_kg"], out["time_s"], out["range_km"]),
-             f"  the free split saves {out['free_split_saving_pct']:.1f} % of the deck split's "
-             f"{mission.objective}, {out['saving_vs_baseline_pct']:.1f} % of the Table 2 "
-             "profile's",
+             *_saving_lines(mission, out),
              *[f"  the {what} optimum flown by the TECS: fuel {f['difference_pct']:+.2f} % "
                f"of the optimum's over the range, min V/V_S {f['min_speed_ratio_stall']:.2f}, "
                f"theta {f['min_theta_deg']:.1f} to {f['max_theta_deg']:.1f} deg; within "
@@ -76,6 +76,16 @@ def _run(args):
                for what, f in (("free-split", cl), ("deck-split", d["closed_loop"]))],
              f"  wrote {len(out['files'])} files to {out_dir}"]
     return "\n".join(lines)
+
+
+def _saving_lines(mission, out):
+    """What the free split saves: against the deck split, and against the Table 2 profile for
+    a mission it flies (otherwise the line saying why it is not compared)."""
+    deck = (f"  the free split saves {out['free_split_saving_pct']:.1f} % of the deck split's "
+            f"{mission.objective}")
+    if out["baseline"] is None:
+        return [deck, f"  {out['baseline_note']}"]
+    return [f"{deck}, {out['saving_vs_baseline_pct']:.1f} % of the Table 2 profile's"]
 
 
 COMMAND = ("optimal mission and power split on the same model, flown by the TECS", _args, _run)

@@ -4,8 +4,8 @@ optimum and their sensitivities to the design.
 
 The baseline is the mission's TECS-flown scenario (the shipped ``mission``, Table 2) with the
 deck's power split: its trajectory warm-starts the free split's solve (the deck split's starts
-from the free split's optimum, :func:`warm_start_from`) and its fuel is the comparison the
-report makes.
+from the free split's optimum, :func:`warm_start_from`) and, for a mission it flies
+(:func:`baseline_difference`), its fuel is the comparison the report makes.
 """
 
 from __future__ import annotations
@@ -36,6 +36,11 @@ from hera_sym.sim.simulator import simulator
 ALPHA_RANGE = (-5.0 * DEG, 15.0 * DEG)  # [rad], inside the aerodynamic tables' data
 SPEED_RANGE = (40.0, 250.0)  # [m/s]
 BASELINE_SCENARIO = "mission"  # the TECS-flown Table 2 profile
+# how closely a mission must match the baseline's flight to be compared with it: its start
+# and end altitudes [m] and speeds [m/s], fuel loads [kg], range [-, relative: the TECS flies
+# 444.97 km of the 445 km profile] and its time window holding the flight's duration [s]
+BASELINE_MATCH = {"altitude_m": 1.0, "speed_mps": 0.1, "fuel_kg": 0.1, "range": 1e-3,
+                  "time_s": 1.0}
 # parameters whose sensitivities the report gives: the design (PARAMS names) and the
 # objective's weights (d objective / d weight is the mass burnt or the time, by the envelope
 # theorem: a check of the multipliers)
@@ -195,6 +200,35 @@ def fly_baseline(ac, envelope_folder=None, gains_folder=None, scenario=BASELINE_
     return res
 
 
+def baseline_difference(mission, run):
+    """Why ``mission`` is not the flight of the baseline ``run`` (:func:`fly_baseline`), as
+    text naming the first difference, or None when it is: the same start and end altitudes
+    and speeds, fuel loads and range, and a time window that holds the flight's duration
+    (tolerances :data:`BASELINE_MATCH`). Only such a mission is compared with the baseline."""
+    tol, y, st, en = BASELINE_MATCH, run.y, mission.start, mission.end
+    x = run.state("x_E")
+    flown = ((st, "start", "altitude_m", y["h"][0], "m", tol["altitude_m"]),
+             (st, "start", "speed_mps", y["V"][0], "m/s", tol["speed_mps"]),
+             (st, "start", "kerosene_kg", y["fuel_kerosene"][0], "kg", tol["fuel_kg"]),
+             (st, "start", "hydrogen_kg", y["fuel_h2"][0], "kg", tol["fuel_kg"]),
+             (en, "end", "altitude_m", y["h"][-1], "m", tol["altitude_m"]),
+             (en, "end", "speed_mps", y["V"][-1], "m/s", tol["speed_mps"]))
+    for table, section, key, value, unit, within in flown:
+        if abs(table[key] - float(value)) > within:
+            return (f"[{section}] {key} {table[key]:g} {unit}, the baseline's "
+                    f"{float(value):.4g} {unit}")
+    flown_m = float(x[-1] - x[0])
+    if abs(mission.range_m - flown_m) > tol["range"] * flown_m:
+        return (f"[route] range_km {mission.range_m / 1e3:g} km, the baseline's "
+                f"{flown_m / 1e3:.1f} km")
+    duration = float(run.t[-1] - run.t[0])
+    if not (mission.time_min_s - tol["time_s"] <= duration
+            <= mission.time_max_s + tol["time_s"]):
+        return (f"[route] time window {mission.time_min_s:g}-{mission.time_max_s:g} s, "
+                f"without the baseline's {duration:.0f} s")
+    return None
+
+
 def warm_start(nlp, run, duration=None):
     """The scaled NLP variables sampled from a flown run (the TECS-flown baseline): its
     states and its actuator positions at the collocation times of its own duration (or
@@ -255,6 +289,35 @@ def solve(ac, mission, free_split=False, p=None, x0=None, run=None, envelope_fol
         raise MissionError(infeasibility(nlp, ac, mission, x, par, lbx, ubx, lbg, ubg,
                                          stats["return_status"]))
     return _solution(nlp, mission, x, sol, par, j_ref, stats, wall)
+
+
+def fuel_load_problem(ac, p, kerosene_kg, hydrogen_kg):
+    """Why the design ``p`` cannot start with this fuel load [kg], or None: ``(key, text)``,
+    ``key`` the mission file's ``[start]`` key(s) it comes from and ``text`` what is wrong: a
+    load above its tank (:meth:`~hera_sym.model.plant.Aircraft.over_capacity`) or a start mass
+    (the zero-fuel mass and the fuel) above the MTOM."""
+    over = ac.over_capacity(kerosene_kg, hydrogen_kg)
+    if over:
+        fuel, load, cap = over
+        return f"{fuel}_kg", f"{load:.0f} kg of {fuel} is more than the tank holds ({cap:g} kg)"
+    mass = float(PARAMS.unpack(p)["zero_fuel_mass"]) + kerosene_kg + hydrogen_kg
+    if mass > ac.mtom * (1 + 1e-12):
+        return "kerosene_kg, hydrogen_kg", (f"the start mass {mass:.0f} kg (zero-fuel mass and "
+                                            f"fuel) is above the MTOM {ac.mtom:g} kg")
+    return None
+
+
+def check_fuel_load(ac, mission, p=None):
+    """Refuse with a one-line :class:`MissionError` naming the mission file and its
+    ``[start]`` key a fuel load the design ``p`` (default the aircraft's) cannot start with
+    (:func:`fuel_load_problem`). ``hera-sym optimize`` checks it before any flight or solve
+    (:func:`solve` does not: an optimizer's iterate may pass over the MTOM on its way)."""
+    p = ac.p_default if p is None else p
+    problem = fuel_load_problem(ac, p, mission.start["kerosene_kg"],
+                                mission.start["hydrogen_kg"])
+    if problem:
+        raise MissionError(f"{mission.source or mission.name}: [start] {problem[0]}: "
+                           f"{problem[1]}")
 
 
 def _check_reachable(ac, mission, p):

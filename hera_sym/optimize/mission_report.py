@@ -30,7 +30,8 @@ class MissionReport:
 
     mission: object
     summary: dict
-    baseline: object  # the TECS-flown Table 2 run
+    baseline: object  # the TECS-flown Table 2 run (the warm start; compared only when the
+    # mission is its flight: summary["baseline"] not None)
     deck: om.MissionSolution
     free: om.MissionSolution
     flown: object  # the free-split optimum flown by the TECS (its split commanded)
@@ -55,8 +56,15 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
     with the deck's split (warm-started from the free split's optimum), fly both optima with
     the TECS (the free one with its split as the power plant's supervisory command), and
     summarize (a :class:`MissionReport`). The headline figures are the free split's (the
-    answer to "the least fuel for this mission")."""
+    answer to "the least fuel for this mission"). The baseline's figures and the saving
+    against it are given only for a mission the baseline flies
+    (:func:`~hera_sym.optimize.mission.baseline_difference`); otherwise they are None and
+    ``baseline_note`` says why (the baseline still warm-starts the free split's solve). A fuel
+    load the aircraft cannot carry is refused first
+    (:func:`~hera_sym.optimize.mission.check_fuel_load`)."""
+    om.check_fuel_load(ac, mission)  # before any flight: the tanks and the MTOM
     baseline = om.fly_baseline(ac, envelope_folder, gains_folder)
+    differs = om.baseline_difference(mission, baseline)
     free = om.solve(ac, mission, True, run=baseline, envelope_folder=envelope_folder,
                     gains_folder=gains_folder)
     # the deck split's NLP has several local optima (its Phi table switches near idle
@@ -69,7 +77,7 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
                     envelope_folder=envelope_folder, gains_folder=gains_folder)
     flown, closed = om.fly_optimum(ac, mission, free, envelope_folder, gains_folder)
     flown_deck, closed_deck = om.fly_optimum(ac, mission, deck, envelope_folder, gains_folder)
-    base = _run_figures(mission, baseline)
+    base = None if differs else _run_figures(mission, baseline)
     figures = free.figures()  # its numeric objective under its own key: "objective" names it
     summary = {"mission": mission.name, "objective": mission.objective,
                "objective_value": figures.pop("objective"),
@@ -77,11 +85,14 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
                "min_speed_ratio_stall": free.min_speed_ratio_stall,
                "closed_loop": {"split": "free", **closed},
                "baseline": base,
+               "baseline_note": None if differs is None else (
+                   f"{mission.source or mission.name}: not the Table 2 profile's flight "
+                   f"({differs}): no comparison with it"),
                "deck_split": {**deck.figures(), "closed_loop": {"split": "deck", **closed_deck}},
                "free_split_saving_pct": 100.0 * (deck.objective - free.objective)
                / deck.objective,
-               "saving_vs_baseline_pct": 100.0 * (base["objective"] - free.objective)
-               / base["objective"],
+               "saving_vs_baseline_pct": None if base is None else
+               100.0 * (base["objective"] - free.objective) / base["objective"],
                "sensitivities": {"free_split": free.sensitivities,
                                  "deck_split": deck.sensitivities}}
     return MissionReport(mission, summary, baseline, deck, free, flown, flown_deck,
@@ -91,10 +102,12 @@ def optimize_mission(ac, mission, envelope_folder=None, gains_folder=None):
 def comparison_table(summary):
     """The three-way comparison as a Markdown table (the documentation's and the command's): the
     Table 2 profile flown by the TECS with the deck's split, the optimum with the deck's split
-    and the optimum with the free split."""
+    and the optimum with the free split (the first row only when the summary compares the
+    mission with the baseline)."""
     rows = [("Table 2 profile, TECS, deck split", summary["baseline"]),
             ("optimum, deck split", summary["deck_split"]),
             ("optimum, free split", summary)]
+    rows = [(label, f) for label, f in rows if f is not None]
     lines = ["| flight | kerosene [kg] | H2 [kg] | CO2 [kg] | time [s] | range [km] |",
              "|---|---|---|---|---|---|"]
     for label, f in rows:

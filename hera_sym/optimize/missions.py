@@ -143,6 +143,15 @@ def load_mission(name_or_path=None):
         if math.isfinite(h) and not pth["altitude_min_m"] <= h <= pth["altitude_max_m"]:
             raise DataError(f"{path}: {where} {h:g} m is outside the altitude band "
                             f"[{pth['altitude_min_m']:g}, {pth['altitude_max_m']:g}] m of [path]")
+    cruise = pth["cruise_altitude_m"]
+    for where, h in (("[start] altitude_m", start["altitude_m"]),
+                     ("[end] altitude_m", end["altitude_m"])):
+        if math.isfinite(cruise) and cruise < h:
+            raise DataError(f"{path}: [path] cruise_altitude_m {cruise:g} m is below {where} "
+                            f"{h:g} m (the cruise altitude is the path's highest)")
+    if start["kerosene_kg"] + start["hydrogen_kg"] <= 0.0:
+        raise DataError(f"{path}: [start] kerosene_kg, hydrogen_kg: no fuel on board (both "
+                        "0 kg): expected a fuel load to fly the mission on")
     angles = {k.removesuffix("_deg"): math.radians(v) if k.endswith("_deg") else v
               for k, v in pth.items()}
     return Mission(name=tf.data_name(path, raw),
