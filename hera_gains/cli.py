@@ -46,6 +46,7 @@ from hera_sym.model.plant import Aircraft
 MIN_BREAKPOINTS = 4  # a cubic B-spline axis needs at least 4 breakpoints
 MAX_BREAKPOINTS = 200  # per axis
 MAX_POINTS = 5000  # per grid: about 6 minutes on two processes (the default 90 take 7 s)
+MIN_ALTITUDE_SPAN_M = 100.0  # [m] an altitude grid spanning less is a unit slip (km for m)
 DEFAULT_OUT = "gains"  # under the current folder
 HELP = "design the scheduled inner-loop gains over a (V, h) grid and write the tables"
 
@@ -59,9 +60,11 @@ def parse_range(text, flag, positive=False, example=None, axis=None):
     comma-separated list; raises :class:`GainsUsageError` naming ``flag``. ``axis``
     (``"airspeed"`` or ``"altitude"``): the breakpoints must lie in the range a gain set's
     reader accepts (``hera_sym.control.gain_schedule.AXIS_RANGES``: a unit slip, feet for
-    metres, is refused here, before a set its reader would refuse is written)."""
+    metres, is refused here, before a set its reader would refuse is written; an altitude
+    grid spanning less than :data:`MIN_ALTITUDE_SPAN_M`, kilometres for metres, too)."""
 
-    example = example or {"--altitudes": DEFAULT_ALTITUDES}.get(flag, DEFAULT_SPEEDS)
+    altitudes = axis == "altitude" or flag == "--altitudes"
+    example = example or (DEFAULT_ALTITUDES if altitudes else DEFAULT_SPEEDS)
     form = (f"{flag}: expected start:stop:step (e.g. {example}) or a comma-separated "
             "list of increasing numbers")
     text = str(text).strip()
@@ -105,6 +108,10 @@ def parse_range(text, flag, positive=False, example=None, axis=None):
         if bad.size:
             raise GainsUsageError(f"{flag}: {bad[0]:g} {unit} is outside the plausible {axis} "
                                   f"range [{lo:g}, {hi:g}] {unit} of a gain set")
+    if axis == "altitude" and vals[-1] - vals[0] < MIN_ALTITUDE_SPAN_M:
+        raise GainsUsageError(f"{flag}: '{text}' spans {vals[-1] - vals[0]:g} m, less than "
+                              f"{MIN_ALTITUDE_SPAN_M:g} m: altitudes are in metres (e.g. "
+                              f"{example}), not kilometres")
     return vals
 
 
@@ -154,6 +161,7 @@ def run(args):
     # the set is written into a temporary folder beside --out: that parent must be writable
     check_writable(out.absolute().parent, f"--out {out}")  # before the design: no work lost
     if args.plots:
+        _check_plots_folder(Path(args.plots), out)
         check_writable(Path(args.plots), "--plots")
     result = design_grid(speeds, altitudes, mass=args.mass, dataset=dataset, jobs=args.jobs,
                          progress=sys.stderr.isatty())
@@ -164,6 +172,16 @@ def run(args):
     if getattr(args, "json", False):
         return summary
     return format_summary(result, summary)
+
+
+def _check_plots_folder(plots, out):
+    """Refuse a ``--plots`` folder that is ``--out`` or inside it: the gain set's folder holds
+    the set alone (its PNGs there would make the next run refuse the folder as not its own)."""
+    p, o = plots.resolve(), out.resolve()
+    if p == o or o in p.parents:
+        raise GainsUsageError(f"--plots {plots}: expected a folder outside --out {out} (the "
+                              "gain set's folder holds the set alone: PNGs there make the next "
+                              "run refuse it)")
 
 
 def format_summary(result, s):

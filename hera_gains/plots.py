@@ -21,6 +21,7 @@ from hera_sym.analysis.trim import trim
 from hera_sym.control.gain_schedule import GAIN_NAMES, GAIN_UNITS
 from hera_sym.model.plant import Aircraft
 from hera_sym.model.tables import bspline_interpolant
+from hera_sym.plots.envelope import save_figure
 
 _TEX = {"K_thetaP": r"$K_{\theta P}$", "K_thetaI": r"$K_{\theta I}$",
         "K_thetaD": r"$K_{\theta D}$", "K_dTP": r"$K_{\delta TP}$", "K_dTI": r"$K_{\delta TI}$"}
@@ -181,7 +182,9 @@ def corner_steps_figure(gs, dataset=None, spec=DEFAULT_SPEC, points=None, horizo
 
 
 def write_plots(gs, folder, dataset=None, spec=DEFAULT_SPEC):
-    """Save every gain surface, the margins map and the corner steps as PNG in ``folder``."""
+    """Save every gain surface, the margins map and the corner steps as PNG in ``folder``,
+    each whole or not at all (:func:`hera_sym.plots.envelope.save_figure`: a kill while one is
+    written leaves the file before, never a truncated PNG)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     files = []
@@ -189,6 +192,6 @@ def write_plots(gs, folder, dataset=None, spec=DEFAULT_SPEC):
     figs.append(("margins_map.png", margins_figure(gs, spec)))
     figs.append(("corner_steps.png", corner_steps_figure(gs, dataset, spec)))
     for fname, fig in figs:
-        fig.savefig(folder / fname, dpi=110)
+        save_figure(fig, folder / fname, 110)
         files.append(folder / fname)
     return files

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -253,6 +254,87 @@ def test_cli_bad_flags(argv, flag, tmp_path):
         cli.run(make_args([*argv, "--out", str(tmp_path / "g")]))
     assert str(err.value).startswith(flag) and "\n" not in str(err.value)
     assert not (tmp_path / "g").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    # a grid in km is a grid 8 m high: refused with the unit, the altitudes' example
+    (["--altitudes", "0:8:2"], ("'0:8:2' spans 8 m, less than 100 m: altitudes are in metres "
+                                f"(e.g. {DEFAULT_ALTITUDES}), not kilometres",)),
+    (["--altitudes", "0,0.5,1,1.5"], ("spans 1.5 m",)),
+    (["--altitudes", "0:8000"], (f"start:stop:step (e.g. {DEFAULT_ALTITUDES})",)),
+])
+def test_an_altitude_grid_in_kilometres_is_refused_naming_the_unit(argv, words, tmp_path,
+                                                                   monkeypatch):
+    def no_design(*args, **kwargs):
+        raise AssertionError("a grid was designed")
+
+    monkeypatch.setattr(cli, "design_grid", no_design)
+    with pytest.raises(cli.GainsUsageError) as err:
+        cli.run(make_args([*argv, "--out", str(tmp_path / "g")]))
+    msg = str(err.value)
+    assert msg.startswith("--altitudes: ") and "\n" not in msg
+    assert all(w in msg for w in words), msg
+    # the altitude axis alone: any flag name (a study's key) gets the altitudes' example
+    with pytest.raises(cli.GainsUsageError, match=r"e\.g\. 0:8000:1000\)"):
+        cli.parse_range("0:8000", "[chain] gain_altitudes_m", axis="altitude")
+
+
+@pytest.mark.parametrize("plots", ["g", "g/plots", "g/./figures/png", "new/../g/plots"])
+def test_plots_in_the_gain_set_folder_are_refused_before_any_work(plots, tmp_path,
+                                                                  monkeypatch):
+    """``--plots`` equal to ``--out`` or inside it put PNGs into the published set's folder,
+    which the next run then refused as not its own: one line naming both flags, nothing
+    designed nor written."""
+    def no_design(*args, **kwargs):
+        raise AssertionError("a grid was designed")
+
+    monkeypatch.setattr(cli, "design_grid", no_design)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(cli.GainsUsageError) as err:
+        cli.run(make_args(["--speeds", SPEEDS, "--altitudes", ALTITUDES, "--out", "g",
+                           "--plots", plots]))
+    msg = str(err.value)
+    assert msg == (f"--plots {Path(plots)}: expected a folder outside --out g (the gain set's "
+                   "folder holds the set alone: PNGs there make the next run refuse it)")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_plots_are_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    """``--plots``: each PNG goes through a temporary file; a kill while matplotlib writes
+    one leaves the figure before, never a truncated PNG (they were written straight to their
+    names)."""
+    from matplotlib.figure import Figure
+
+    import hera_gains.plots as gp
+    from hera_sym.plots.envelope import new_figure
+
+    def cheap_steps(*args, **kwargs):  # the corner steps' simulations are not the point
+        fig = new_figure(figsize=(2, 2))
+        fig.add_subplot().plot([0.0, 1.0])
+        return fig
+
+    monkeypatch.setattr(gp, "corner_steps_figure", cheap_steps)
+    gs = load_gain_set(gains_folder())
+    folder = tmp_path / "plots"
+    names = [p.name for p in gp.write_plots(gs, folder)]
+    before = {n: (folder / n).read_bytes() for n in names}
+    assert all(b.startswith(b"\x89PNG") and b.endswith(b"IEND\xaeB`\x82")
+               for b in before.values())
+    save, calls = Figure.savefig, []
+
+    def killed(fig, fname, **kw):  # matplotlib had written a part of the third figure
+        calls.append(fname)
+        if len(calls) < 3:
+            return save(fig, fname, **kw)
+        with open(fname, "wb") as fh:
+            fh.write(b"\x89PNG half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Figure, "savefig", killed)
+    with pytest.raises(KeyboardInterrupt):
+        gp.write_plots(gs, folder)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(names)  # no temporary left
+    assert {n: (folder / n).read_bytes() for n in names} == before
 
 
 def test_committed_default_tables():
