@@ -203,3 +203,23 @@ def test_an_interrupt_during_the_build_stops_its_compilers(tmp_path, monkeypatch
     assert started and all(proc.poll() is not None for proc in started)  # none outlives it
     assert not list((tmp_path / "jit").glob("*.so"))
     assert not [p for p in (tmp_path / "jit").iterdir() if p.is_dir()]
+
+
+def test_an_empty_hera_cache_is_the_default_cache_not_the_current_folder(monkeypatch,
+                                                                         tmp_path):
+    """``HERA_CACHE=`` (set, empty) had put the compiled libraries and fitted B-splines into
+    the current folder; it is the default folder, as unset. ``~`` is the home folder."""
+    from pathlib import Path
+
+    from hera_sym.core.cbuild import cache_dir
+
+    monkeypatch.delenv("HERA_CACHE", raising=False)
+    default = cache_dir()
+    assert default == Path.home() / ".cache" / "hera"
+    for empty in ("", "  "):
+        monkeypatch.setenv("HERA_CACHE", empty)
+        assert cache_dir() == default
+    monkeypatch.setenv("HERA_CACHE", "~/hera-cache")
+    assert cache_dir() == Path.home() / "hera-cache"
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    assert cache_dir() == tmp_path

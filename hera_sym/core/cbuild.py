@@ -22,8 +22,10 @@ class CompilerNotFound(HeraError):
 
 def cache_dir():
     """Folder of the on-disk caches (fitted B-splines, compiled closed loops):
-    ``$HERA_CACHE`` or ``~/.cache/hera``."""
-    return Path(os.environ.get("HERA_CACHE", Path.home() / ".cache" / "hera"))
+    ``$HERA_CACHE`` (``~`` expanded) or, when it is unset or empty, ``~/.cache/hera`` (an
+    empty ``HERA_CACHE=`` had put the caches into the current folder)."""
+    value = os.environ.get("HERA_CACHE", "").strip()
+    return Path(value).expanduser() if value else Path.home() / ".cache" / "hera"
 
 
 def find_compiler(cc=None):
