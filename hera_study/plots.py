@@ -19,8 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_study.figures import PARETO, label, variable_unit
-from hera_sym.core.outputs import staged_file
-from hera_sym.plots.envelope import new_figure
+from hera_sym.plots.envelope import new_figure, save_figure
 
 TRADE = ("mission_fuel_kg", "mission_co2_kg", "tecs_fuel_kg", "service_ceiling_m",
          "stall_speed_mps", "campaign_speed_ratio_min")
@@ -30,10 +29,7 @@ TRADE_LABELS = {"mission_fuel_kg": "optimal mission fuel [kg]",
 
 def _save(fig, path):
     """Write ``fig`` to ``path`` (PNG) whole or not at all; returns it."""
-    if path is not None:
-        with staged_file(path) as tmp:
-            fig.savefig(tmp, dpi=100, format="png")
-    return fig
+    return save_figure(fig, path, 100)
 
 
 def _optimum(results):
