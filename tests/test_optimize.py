@@ -406,7 +406,8 @@ def test_only_the_mission_the_baseline_flies_is_compared_with_it(solved, tmp_pat
     assert why is None if words is None else words in why
 
 
-def test_another_mission_is_not_compared_with_the_table_2_profile(tmp_path, capsys):
+def test_another_mission_is_not_compared_with_the_table_2_profile(tmp_path, capsys,
+                                                                   monkeypatch):
     """``hera-sym optimize`` on a mission the baseline does not fly (10 kg less hydrogen):
     the summary has no baseline figures nor saving against it and says why in one line; the
     text has no Table 2 row (they had compared the mission with the Table 2 flight)."""
@@ -414,9 +415,28 @@ def test_another_mission_is_not_compared_with_the_table_2_profile(tmp_path, caps
     path.write_text(MISSION.replace("hydrogen_kg = 400.0", "hydrogen_kg = 390.0", 1)
                     .replace('name = "table2"', 'name = "h390"'))
     out = tmp_path / "opt"
-    assert main(["optimize", str(path), "--out", str(out)]) == 0
+    from hera_sym.plots import mission as mission_plots
+
+    drawn, masses = [], []
+    real_runs, real_paths = mission_plots._runs, mission_plots.envelope_trajectories
+
+    def runs(report):
+        out = real_runs(report)
+        drawn.extend(label for label, *_ in out)
+        return out
+
+    def paths(ac, runs, path=None, mass=None):
+        masses.append(mass)
+        return real_paths(ac, runs, path=path, mass=mass)
+    monkeypatch.setattr(mission_plots, "_runs", runs)
+    monkeypatch.setattr(mission_plots, "envelope_trajectories", paths)
+    assert main(["optimize", str(path), "--out", str(out), "--plot"]) == 0
     text = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
+    # the figures leave the Table 2 flight out too, and draw the envelope at this mission's
+    # start mass (they drew the Table 2 flight and its mass)
+    assert drawn and not any(label.startswith("Table 2") for label in drawn)
+    assert masses == [pytest.approx(22000.0 + 3600.0 + 390.0)]
     assert summary["baseline"] is None and summary["saving_vs_baseline_pct"] is None
     note = summary["baseline_note"]
     assert note.startswith(f"{path}: not the Table 2 profile's flight ([start] hydrogen_kg 390 "

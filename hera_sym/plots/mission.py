@@ -23,12 +23,20 @@ def _save(fig, path):
     return save_figure(fig, path, 110)
 
 
+def _compared(report):
+    """Whether the report compares its mission with the Table 2 profile (the mission is that
+    flight: :func:`hera_sym.optimize.mission.baseline_difference`); another mission's figures
+    leave the profile out."""
+    return report.summary.get("baseline") is not None
+
+
 def _runs(report):
     """(label, range [km], h [m], V [m/s], Phi [-], style) of each flight."""
     out = []
-    for label, run, style in (("Table 2, TECS, deck split", report.baseline, "k-"),
-                              ("deck-split optimum, TECS", report.flown_deck, "C0:"),
-                              ("free-split optimum, TECS", report.flown, "C3:")):
+    flights = (("Table 2, TECS, deck split", report.baseline, "k-"),
+               ("deck-split optimum, TECS", report.flown_deck, "C0:"),
+               ("free-split optimum, TECS", report.flown, "C3:"))
+    for label, run, style in flights[0 if _compared(report) else 1:]:
         x = run.state("x_E") - run.state("x_E")[0]
         upto = x <= report.mission.range_m + 1e-6  # to the mission's range
         out.append((label, x[upto] / 1e3, run.y["h"][upto], run.y["V"][upto],
@@ -89,10 +97,12 @@ def power_figure(report, path=None):
 
 def envelope_figure(ac, report, path=None):
     """The flights' paths (V, h) on the level-flight envelope at the start mass (the layout of
-    Fig. 16): the Table 2 profile and both optima; S marks the start, E the end."""
+    Fig. 16): the Table 2 profile (when the mission is its flight) and both optima; S marks
+    the start, E the end."""
     runs = [(label, v, h, np.zeros(len(v), int)) for label, _, h, v, _, _ in _runs(report)
             if not label.endswith(", TECS")]  # the closed-loop flights overlie their optima
-    mass = float(report.baseline.y["mass"][0])
+    start = report.baseline if _compared(report) else report.flown  # the mission's start
+    mass = float(start.y["mass"][0])
     return envelope_trajectories(ac, runs, path=path, mass=mass)
 
 
