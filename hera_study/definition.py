@@ -58,6 +58,7 @@ from hera_gains.cli import parse_range
 from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
 from hera_study.figures import DIFFERENTIABLE, FIGURES
 from hera_sym.campaigns.definition import load_campaign
+from hera_sym.control.parameters import load_controller
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.model.data import DEFAULT_DATASET
@@ -155,6 +156,16 @@ def _merge(base, over):
     return out
 
 
+def _check_controller(path, where, file):
+    """Read the controller ``file`` as a design will (over the bundled dataset's defaults): a
+    bad key or value is refused on load, naming the study file, ``where`` and the file (it
+    failed every design at its closed-loop stage)."""
+    try:
+        load_controller(DEFAULT_DATASET, file)
+    except DataError as err:
+        raise DataError(f"{path}: {where}: {err}") from None
+
+
 def _variable(path, name, raw, ranges):
     where = f"[variables.{name}]"
     if name == "controller":
@@ -169,6 +180,7 @@ def _variable(path, name, raw, ranges):
                 p = (Path(path).parent / f).resolve()
                 if not p.is_file():
                     raise DataError(f"{path}: {where} files: {p} not found")
+                _check_controller(path, f"{where} files", p)
                 levels.append(str(p))
             else:
                 levels.append("")
@@ -360,6 +372,7 @@ def _chain(path, raw):
         p = (Path(path).parent / c["controller"]).resolve()
         if not p.is_file():
             raise DataError(f"{path}: [chain] controller: {p} not found")
+        _check_controller(path, "[chain] controller", p)
         c["controller"] = str(p)
     for k, positive, axis in (("gain_speeds_mps", True, "airspeed"),
                               ("gain_altitudes_m", False, "altitude")):

@@ -107,6 +107,26 @@ def test_a_bad_study_file_is_refused_in_one_line_naming_file_and_key(tmp_path, e
     assert str(path) in msg and expected in msg and "\n" not in msg
 
 
+@pytest.mark.parametrize("where", ["[chain] controller", "[variables.controller] files"])
+def test_a_bad_controller_file_of_a_study_is_refused_on_load(tmp_path, where):
+    """A controller file with a bad key is refused when the study is loaded, naming the study
+    file, its key and the controller file (it was only looked for, and failed every design
+    at its closed-loop stage)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('K_TPP = { value = 1.0, unit = "-" }\n')
+    if where == "[chain] controller":
+        text = STUDY.replace("campaign_runs = 4", 'campaign_runs = 4\ncontroller = "bad.toml"')
+    else:
+        text = STUDY.replace("seed = 5", 'seed = 5\n[variables.controller]\nfiles = ["", '
+                             '"bad.toml"]')
+    assert text != STUDY
+    path = write_study(tmp_path, text)
+    with pytest.raises(DataError) as err:
+        load_study(path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: {where}: {bad}: unknown key 'K_TPP'") and "\n" not in msg
+
+
 def test_a_study_whose_mission_carries_no_fuel_is_refused_naming_the_mission_file(tmp_path):
     """No fuel on board leaves no hydrogen share (it had raised ZeroDivisionError): one line
     naming the study file, the mission file and its [start] keys."""
