@@ -23,7 +23,7 @@ import pytest
 from hera_sym.campaigns import montecarlo as mc
 from hera_sym.campaigns.definition import load_campaign, shipped_campaigns
 from hera_sym.cli.main import main
-from hera_sym.control.parameters import load_controller
+from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError
 from hera_sym.core.outputs import OutputError
 from hera_sym.model.data import DEFAULT_DATASET
@@ -675,3 +675,16 @@ def test_a_resume_on_the_other_integrator_is_refused(monkeypatch):
     assert mc.fingerprint(camp, c, DEFAULT_DATASET) != compiled
     monkeypatch.setenv("HERA_JIT", "1")
     assert mc.fingerprint(camp, c, DEFAULT_DATASET) == compiled
+
+
+def test_the_campaign_file_holds_the_controller_values_flown(reference):
+    """campaign.json says what flew the runs: the controller's parameters by name (SI), the
+    dataset's defaults with the campaign's file, and whether the closed loop ran compiled (it
+    held the controller file's path and the fingerprint only)."""
+    path, res = reference
+    meta = json.loads((Path(res.out) / mc.CAMPAIGN_FILE).read_text())
+    camp = load_campaign(path)
+    flown = load_controller(DEFAULT_DATASET, camp.controller)
+    assert meta["controller"] == dict(zip(CONTROLLER.names, flown.tolist(), strict=True))
+    assert meta["compiled"] is True and meta["fingerprint"] == mc.fingerprint(
+        camp, flown, DEFAULT_DATASET)

@@ -645,7 +645,11 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     meta = {"fingerprint": fp, "runs": campaign.runs, "definition": campaign.definition(),
             "campaign_file": str(campaign.path) if campaign.path else None,
             "controller_file": str(campaign.controller) if campaign.controller else None,
-            "dataset": str(ac.dataset.path)}
+            # the values flown (the dataset's defaults with the file's), SI: the folder says
+            # what flew its runs without the files it was made from
+            "controller": {n: float(v) for n, v in zip(CONTROLLER.names, controller,
+                                                       strict=True)},
+            "dataset": str(ac.dataset.path), "compiled": jit_enabled()}
     write_text_whole(meta_path, json.dumps(json_safe(meta), indent=2) + "\n")
     done = {r["index"] for r in existing}
     pending = [i for i in range(campaign.runs) if i not in done]
