@@ -36,7 +36,7 @@ from hera_gains.export import OWNER, write_all
 from hera_gains.grid import design_grid
 from hera_gains.plots import write_plots
 from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
-from hera_sym.cli.common import check_writable
+from hera_sym.cli.common import MAX_LOCAL_WORKERS, check_writable
 from hera_sym.cli.main import main as hera_main
 from hera_sym.control.gain_schedule import AXIS_RANGES
 from hera_sym.core.errors import HeraError
@@ -136,7 +136,8 @@ def add_arguments(parser):
                         help="also write the gain surfaces, margins map and corner steps "
                              "(PNG) to DIR")
     parser.add_argument("--jobs", type=int, default=2,
-                        help="worker processes (default 2; 1 = serial)")
+                        help=f"worker processes (default 2; 1 = serial; at most "
+                             f"{MAX_LOCAL_WORKERS})")
 
 
 def run(args):
@@ -147,8 +148,9 @@ def run(args):
         raise GainsUsageError(f"--speeds/--altitudes: {len(speeds)} x {len(altitudes)} = "
                               f"{len(speeds) * len(altitudes)} grid points, at most "
                               f"{MAX_POINTS} are allowed")
-    if args.jobs < 1:
-        raise GainsUsageError(f"--jobs: expected a positive integer, got {args.jobs}")
+    if not 1 <= args.jobs <= MAX_LOCAL_WORKERS:
+        raise GainsUsageError(f"--jobs: expected an integer from 1 to {MAX_LOCAL_WORKERS}, got "
+                              f"{args.jobs}")
     dataset = getattr(args, "dataset", None)
     ac = Aircraft.load(dataset)
     if args.mass is not None:

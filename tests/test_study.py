@@ -489,6 +489,8 @@ def test_the_command_runs_the_shipped_quick_study_and_plots(tmp_path):
 
 def test_bad_flags_are_one_line_errors(tmp_path):
     for args, text in ((["--workers", "0"], "--workers"),
+                       # a process each: a local pool has at most 64
+                       (["--workers", "100000"], "--workers expects an integer from 1 to 64"),
                        (["--scheduler", "localhost:1"], "--scheduler"),
                        (["no-such-study"], "study 'no-such-study'")):
         proc = subprocess.run([sys.executable, "-m", "hera_sym", "study", *args, "--out",

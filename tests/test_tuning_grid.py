@@ -244,6 +244,7 @@ def test_grid_with_no_flyable_point_is_an_error():
                                        (["--altitudes", "0:8000:x"], "--altitudes"),
                                        (["--mass", "90000"], "--mass"),
                                        (["--jobs", "0"], "--jobs"),
+                                       (["--jobs", "100000"], "--jobs"),  # a process each
                                        # the reader's plausible ranges: refused before any
                                        # work (feet for metres; a set it would not load)
                                        (["--altitudes", "0,3000,6000,16000"], "--altitudes"),

@@ -84,6 +84,11 @@ def stdout_broken():
         return False
 
 
+# local worker processes a command starts at most (each holds a compiled closed loop; more
+# are a cluster's work: --scheduler)
+MAX_LOCAL_WORKERS = 64
+
+
 def count_flag(name, lo, hi=None):
     """argparse type: an integer in [lo, hi] (hi None: no upper bound) for the flag ``name``."""
     def conv(text):
@@ -104,9 +109,10 @@ def add_executor_flags(sp, shared):
     its tasks on :mod:`hera_sym.campaigns.execution`; ``shared`` says what the Dask workers
     need at the same path as this process."""
     ex = sp.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=count_flag("--workers", 1), default=None, metavar="N",
+    ex.add_argument("--workers", type=count_flag("--workers", 1, MAX_LOCAL_WORKERS),
+                    default=None, metavar="N",
                     help="local worker processes (default: one per core; 1 runs in this "
-                         "process)")
+                         f"process; at most {MAX_LOCAL_WORKERS})")
     ex.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="run on a Dask distributed cluster (needs the extra hera-sym[mc]; the "
                          f"workers need hera and {shared} at the same path)")
