@@ -93,6 +93,9 @@ def figures_by_index(res):
      "the hydrogen tank holds 800 kg"),
     (("campaign_runs = 4", "campaign_runs = 0"), "campaign_runs = 0 runs no campaign"),
     (("seed = 5", "seed = 5\n[quick]\nbogus = 1"), "[quick]: unknown key 'bogus'"),
+    # the [quick] form's values, checked without --quick too (only its keys were), named so
+    (("seed = 5", "seed = 5\n[quick.chain]\ncampaign_runs = -1"),
+     "the [quick] form: [chain] campaign_runs"),
     (("levels = [1.0, 1.3] }", "levels = 50 }\nlift_scale = { low = 0.9, high = 1.1, "
       "levels = 50 }\nwing_area = { low = 60.0, high = 70.0, levels = 50 }"),
      "the grid has 250000 designs"),
