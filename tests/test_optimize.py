@@ -481,3 +481,17 @@ def test_co2_objective_weights_only_kerosene(solved):
     assert om.objective_weights(co2) == (ms.fuels["co2_per_kerosene"], 0.0, 0.0)
     assert om.objective_weights(ms.with_objective("ci:30")) == (1.0, 1.0, 0.5)
     assert PATH_STATES.names[:3] == ("V", "gamma", "h")
+
+
+def test_another_objective_does_not_replace_the_mission_s_own_results():
+    """``hera-sym optimize table2 --objective co2`` wrote into ./hera_optimize/table2 too,
+    replacing the fuel optimum's folder (found by a review)."""
+    from pathlib import Path
+
+    from hera_sym.cli.optimize import default_out
+
+    ms = load_mission("table2")
+    assert default_out(ms, ms.objective) == Path("hera_optimize") / "table2"
+    assert default_out(ms.with_objective("co2"), ms.objective) == \
+        Path("hera_optimize") / "table2-co2"
+    assert default_out(ms.with_objective("ci:30"), ms.objective).name == "table2-ci30"

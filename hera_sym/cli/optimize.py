@@ -27,15 +27,26 @@ def _args(sp):
     sp.add_argument("--out", default=None, metavar="DIR",
                     help=f"folder for the trajectories (CSV), the scenario that flies the "
                          f"optimum, the summary (JSON) and the plots (default ./{OPT_DIR}/"
-                         "<mission>); written whole or not at all")
+                         "<mission>, or <mission>-<objective> with --objective); written "
+                         "whole or not at all")
     sp.add_argument("--plot", action="store_true", help="also draw the figures (PNG)")
+
+
+def default_out(mission, own_objective):
+    """The default output folder of ``mission``: ``./hera_optimize/<mission>`` for its own
+    objective (``own_objective``), ``<mission>-<objective>`` for another one (``ci:30`` as
+    ``ci30``), so that a run with ``--objective`` does not replace the mission's own."""
+    name = mission.name if mission.objective == own_objective else \
+        f"{mission.name}-{mission.objective.replace(':', '')}"
+    return Path(OPT_DIR) / name
 
 
 def _run(args):
     mission = load_mission(args.mission)
+    own = mission.objective
     if args.objective is not None:
         mission = mission.with_objective(args.objective)
-    out_dir = Path(args.out) if args.out else Path(OPT_DIR) / mission.name
+    out_dir = Path(args.out) if args.out else default_out(mission, own)
     check_output_folder(out_dir, OWNER, f"--out {out_dir}")
     check_writable(out_dir.absolute().parent, f"--out {out_dir}")
     ac = Aircraft.load(args.dataset)
