@@ -525,6 +525,11 @@ CORRUPTIONS = {
     "grid of the records differs": (
         lambda f: (_edit_json(f, lambda d: d["grid"]["speeds_mps"].__setitem__(0, 81.0)),
                    _reseal(f)), "records.json", "key 'grid.speeds_mps'"),
+    # records.json of another shape (tracebacks: a list has no .get, a string no float)
+    "grid a list": (lambda f: _edit_json(f, lambda d: d.update(grid=[1, 2])),
+                    "records.json", "key 'grid' is list, expected a table"),
+    "speeds as text": (lambda f: _edit_json(f, lambda d: d["grid"].update(speeds_mps="70:160")),
+                       "records.json", "key 'grid.speeds_mps' is '70:160', expected a list"),
 }
 
 
@@ -541,6 +546,17 @@ def test_reader_refuses_a_corrupted_set(small, tmp_path, case):
         msg = str(err.value)
         assert len(msg.splitlines()) == 1, msg
         assert filename in msg and what in msg, msg
+
+
+def test_the_set_reader_refuses_points_that_are_no_list(small, tmp_path):
+    """records.json's 'points' a number: one line naming the key (the error's own f-string
+    raised a TypeError)."""
+    out, _, _ = small
+    folder = tmp_path / "gains"
+    shutil.copytree(out, folder)
+    _edit_json(folder, lambda d: d.update(points=3))
+    with pytest.raises(DataError, match=r"records.json: key 'points' is int, expected a list"):
+        load_gain_set(folder)
 
 
 def test_reader_accepts_the_written_set(small):

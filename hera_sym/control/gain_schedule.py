@@ -223,8 +223,16 @@ def _read_set(folder):
         check_gain_table(tab)
         tabs[n] = tab
     grid = doc["grid"]
+    if not isinstance(grid, dict):
+        raise DataError(f"{folder / RECORDS_FILE}: key 'grid' is {type(grid).__name__}, "
+                        "expected a table of speeds_mps and altitudes_m")
     for k, key in enumerate(("speeds_mps", "altitudes_m")):
-        want = np.asarray(grid.get(key, []), float)
+        values = grid.get(key, [])
+        if not isinstance(values, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise DataError(f"{folder / RECORDS_FILE}: key 'grid.{key}' is {values!r:.60}, "
+                            "expected a list of numbers")
+        want = np.asarray(values, float)
         for n, tab in tabs.items():
             if want.shape != tab.axes[k].shape or not np.allclose(want, tab.axes[k],
                                                                   rtol=1e-12, atol=0):
@@ -296,7 +304,10 @@ def load_gain_set(folder=None):
     nv, nh = len(t0.axes[0]), len(t0.axes[1])
     recs = doc["points"]
     path = folder / RECORDS_FILE
-    if not isinstance(recs, list) or len(recs) != nv * nh:
+    if not isinstance(recs, list):
+        raise DataError(f"{path}: key 'points' is {type(recs).__name__}, expected a list of "
+                        f"{nv * nh} records")
+    if len(recs) != nv * nh:
         raise DataError(f"{path}: key 'points' has {len(recs)} records, expected {nv * nh} "
                         f"for the {nv} x {nh} grid")
     try:
