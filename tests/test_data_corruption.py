@@ -84,7 +84,8 @@ def _thrust_times(k):
 
 
 CASES = {
-    "max_elevator_below_min": (_max_below_min_elevator, TOML, ["max_elevator", "min_elevator"]),
+    # trailing edge down at -30 deg: refused by its own range now, before the order check
+    "max_elevator_below_min": (_max_below_min_elevator, TOML, ["[limits] max_elevator", "-30"]),
     "elevator_limits_swapped": (_swap_elevator, TOML, ["[limits]", "elevator"]),
     "thrust_airspeed_breakpoint_1e30": (_airspeed_breakpoint_1e30, "thrust.csv",
                                         ["airspeed", "1e+30", "line"]),
@@ -181,6 +182,18 @@ CASES = {
     "elevator_time_constant_in_ms": (lambda f: set_toml(f, "actuators",
                                                         "elevator_time_constant", 80.0),
                                      TOML, ["[actuators] elevator_time_constant"]),
+    # slips that loaded (found by a review): the elevator limits in radians under "deg" (V_S
+    # read 118.9 m/s instead of about 70), its rate in rad/s under "deg/s", V_MO's number in
+    # knots under "m/s" (250: no overspeed advisory any more)
+    "elevator_limits_in_radians": (lambda f: (set_toml(f, "limits", "max_elevator", 0.349),
+                                              set_toml(f, "limits", "min_elevator", -0.436)),
+                                   TOML, ["[limits] max_elevator", "0.349"]),
+    "elevator_rate_in_rad_per_s": (lambda f: set_toml(f, "actuators", "elevator_rate_limit",
+                                                      0.7),
+                                   TOML, ["[actuators] elevator_rate_limit"]),
+    "vmo_knots_number_in_mps": (lambda f: set_toml(f, "limits", "max_operating_cas", 250.0),
+                                TOML, ["max_operating_cas / (max_operating_mach * a_0)",
+                                       "knots"]),
 }
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from hera_sym.core.errors import DataError
 from hera_sym.core.toml_files import check_keys
-from hera_sym.model.atmosphere import density
+from hera_sym.model.atmosphere import GAMMA_AIR, R_AIR, T0, density
 
 
 def _bundled_dataset():
@@ -116,13 +116,14 @@ AIRCRAFT_SCHEMA = {
     "limits": {
         "max_operating_cas": Range("[30, 250]", "m/s"),
         "max_operating_mach": Range("(0, 0.95]", "-"),
-        "max_elevator": Range("[-45, 45]", "deg"),
-        "min_elevator": Range("[-45, 45]", "deg"),
+        # trailing edge down / up: a few degrees at least (radians under "deg" are refused)
+        "max_elevator": Range("[5, 45]", "deg"),
+        "min_elevator": Range("[-45, -5]", "deg"),
     },
     "actuators": {
         "elevator_time_constant": Range("(0, 2]", "s"),
         "power_time_constant": Range("(0, 30]", "s"),
-        "elevator_rate_limit": Range("(0, 300]", "deg/s"),
+        "elevator_rate_limit": Range("[5, 300]", "deg/s"),  # rad/s under "deg/s": refused
         "power_rate_limit": Range("(0, 20]", "1/s"),
     },
 }
@@ -141,6 +142,9 @@ DERIVED_RANGES = {
     # installed shaft power over MTOM, units * eta_GB * (P_TE + P_EM) / MTOM
     "power_loading": Range("[50, 800]", "W/kg"),
     "idle_fraction": Range("[0, 0.5]", "-"),  # thermal_idle_power / thermal_power_sl
+    # V_MO (CAS) over M_MO at sea level, M_MO a_0: above 1, V_MO could never bind (a V_MO in
+    # knots under "m/s", 250 "m/s" for 250 kt, is refused so)
+    "operating_speed_ratio": Range("[0.2, 1]", "-"),
     # the power tables at sea level, Mach 0 over the ratings of aircraft.toml
     "rating_ratio": Range("[0.8, 1.25]", "-"),
     # actuator-disk figure of merit T (V + v_i) / P_sh at P_sh > 0 (ideal propeller: 1)
@@ -436,6 +440,11 @@ def check_constants(path, const):
             "electric_power) / [mass] mtom", r["power_loading"], shaft / m["mtom"])
     _refuse(path, "[propulsion] thermal_idle_power / thermal_power_sl", r["idle_fraction"],
             prop["thermal_idle_power"] / prop["thermal_power_sl"])
+    a0 = math.sqrt(GAMMA_AIR * R_AIR * T0)  # [m/s], the ISA sea level's
+    _refuse(path, "[limits] max_operating_cas / (max_operating_mach * a_0)",
+            r["operating_speed_ratio"],
+            lim["max_operating_cas"] / (lim["max_operating_mach"] * a0),
+            " (V_MO in knots under m/s?)")
     if not lim["min_elevator"] < 0.0 < lim["max_elevator"]:
         raise DataError(f"{path}: [limits] min_elevator {lim['min_elevator']:g} deg and "
                         f"max_elevator {lim['max_elevator']:g} deg: expected min_elevator < 0 < "
