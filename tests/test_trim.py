@@ -351,6 +351,22 @@ def test_free_speed_below_minimum_power_names_thrust(ac):
     assert op.throttle == pytest.approx(least.value, abs=1e-6)
 
 
+def test_a_free_speed_trim_beyond_full_throttle_says_so_and_names_the_ceiling(ac):
+    """Full throttle that cannot hold the angle at any speed: the message says so (it named
+    "the least throttle that can", 1.197, a throttle no engine has) and, level above the
+    absolute ceiling, names the ceiling as the given-speed trim does (found by a review)."""
+    with pytest.raises(TrimError) as info:
+        trim(ac, altitude=12500.0, mass=26000.0, gamma=0.0, throttle=1.0)
+    msg = str(info.value)
+    assert info.value.limit == "thrust" and "even full throttle cannot (it would need 1.1" in msg
+    assert "least throttle that can" not in msg
+    assert msg.endswith("12500 m is above the absolute ceiling 11423 m at this mass")
+    with pytest.raises(TrimError) as info:  # a climb: no ceiling to name
+        trim(ac, altitude=3000.0, mass=26000.0, gamma=math.radians(10.0), throttle=1.0)
+    assert "even full throttle cannot" in str(info.value)
+    assert "ceiling" not in str(info.value)
+
+
 @pytest.mark.parametrize("throttle", [-0.2, 1.5])
 def test_throttle_outside_unit_interval_is_refused(ac, throttle):
     with pytest.raises(TrimError) as info:

@@ -321,10 +321,13 @@ def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check):
     k_min, k_max = int(np.nanargmin(dt)), int(np.nanargmax(dt))
     vs = float(v[ok][0])
     if throttle < dt[k_min]:
+        least = (f"the least throttle that can is {dt[k_min]:.3f}, at {v[k_min]:.1f} m/s"
+                 if dt[k_min] <= 1.0 else  # the data's throttle reaches 1.2: not a throttle
+                 f"even full throttle cannot (it would need {dt[k_min]:.3f}, at "
+                 f"{v[k_min]:.1f} m/s)")
         raise TrimError(f"thrust: throttle {throttle:.4g} cannot hold gamma {g_deg:.2f} deg "
-                        f"{where} at any speed from {vs:.1f} to {v[ok][-1]:.1f} m/s; the least "
-                        f"throttle that can is {dt[k_min]:.3f}, at {v[k_min]:.1f} m/s", "thrust",
-                        float(dt[k_min] - throttle))
+                        f"{where} at any speed from {vs:.1f} to {v[ok][-1]:.1f} m/s; {least}"
+                        f"{_ceiling_note(ac, op)}", "thrust", float(dt[k_min] - throttle))
     raise TrimError(f"data range: throttle {throttle:.4g} at gamma {g_deg:.2f} deg {where} "
                     f"would fly faster than the data's speed range (up to {v[ok][-1]:.1f} m/s, "
                     f"where it needs only throttle {dt[k_max]:.3f})", "data range",
@@ -493,10 +496,13 @@ def _raise_if_below_min_throttle(ac, op, where):
     except EnvelopeError:
         return
     if op.throttle < b.value:
+        least = (f"the least throttle that can is {max(b.value, 0.0):.3f}, at {b.speed:.1f} m/s"
+                 if b.value <= 1.0 else
+                 f"even full throttle cannot (it would need {b.value:.3f}, at {b.speed:.1f} "
+                 "m/s)")
         raise TrimError(f"thrust: throttle {op.throttle:.3f} cannot hold gamma "
-                        f"{math.degrees(op.gamma):.2f} deg {where}; the least throttle that can "
-                        f"is {max(b.value, 0.0):.3f}, at {b.speed:.1f} m/s", "thrust",
-                        b.value - op.throttle)
+                        f"{math.degrees(op.gamma):.2f} deg {where}; {least}"
+                        f"{_ceiling_note(ac, op)}", "thrust", b.value - op.throttle)
 
 
 def _raise_if_beyond_throttle(ac, op, where):
