@@ -351,6 +351,18 @@ def test_free_speed_below_minimum_power_names_thrust(ac):
     assert op.throttle == pytest.approx(least.value, abs=1e-6)
 
 
+def test_a_free_speed_trim_never_answers_upside_down(ac):
+    """The trim variables also solve the equations inverted and backwards: at 3000 m a 5 deg
+    climb at throttle 0.1 converged on V = -87.5 m/s, alpha = -196 deg, theta = -191 deg and
+    was returned as a trim (found by a review). It is the thrust limit it is."""
+    with pytest.raises(TrimError) as info:
+        trim(ac, altitude=3000.0, mass=26000.0, gamma=math.radians(5.0), throttle=0.1)
+    assert info.value.limit == "thrust" and "cannot hold gamma 5.00 deg" in str(info.value)
+    op = trim(ac, altitude=3000.0, mass=26000.0, gamma=math.radians(5.0), throttle=0.1,
+              check=False)
+    assert not op.success or (op.speed > 0.0 and op.alpha > math.radians(-20.0))
+
+
 def test_a_free_speed_trim_beyond_full_throttle_says_so_and_names_the_ceiling(ac):
     """Full throttle that cannot hold the angle at any speed: the message says so (it named
     "the least throttle that can", 1.197, a throttle no engine has) and, level above the

@@ -249,11 +249,20 @@ def _solve(ac, variant, guess, pp, altitude, mass, p):
 
 
 def _feasible(ac, op):
-    """Converged, within throttle, stall and elevator limits and inside the data."""
+    """Converged (upright: :func:`_upright`), within throttle, stall and elevator limits and
+    inside the data."""
     de_min, de_max = ac.operating_limits()[2:4]
     return (op.success and -1e-9 <= op.throttle <= 1.0 + 1e-9
             and op.alpha <= _alpha_stall_table(ac) and de_min <= op.elevator <= de_max
             and not op.warnings)
+
+
+def _upright(ac, speed, alpha):
+    """A positive speed [m/s] and an angle of attack [rad] not below the lift table's: the
+    trim variables (V, alpha) also solve the equations upside down and backwards (V < 0,
+    alpha -196 deg is the state of an inverted aircraft at -16 deg), a root the Newton solve
+    can land on; a trim there is not a success."""
+    return speed > 0.0 and alpha >= math.radians(ac.dataset.tables["CL"].ranges[0][0])
 
 
 def _back_side(ac, op, p):
@@ -353,7 +362,9 @@ def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
     x, u, res, y, q = (a.ravel() for a in post)
     rnorm = float(np.linalg.norm(res))
     finite = bool(np.all(np.isfinite(zf)))
-    ok = success and finite and rnorm < RESIDUAL_TOL
+    converged = success and finite and rnorm < RESIDUAL_TOL
+    inverted = converged and not _upright(ac, v, alpha)
+    ok = converged and not inverted
     outs = dict(zip(ac.output_names, y.tolist(), strict=True)) if finite else {}
     if ok and not all(math.isfinite(v) for v in outs.values()):
         bad = sorted(k for k, v in outs.items() if not math.isfinite(v))
@@ -363,7 +374,9 @@ def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
     op = OperatingPoint(speed=v, altitude=float(altitude), mass=float(mass), gamma=gamma,
                         alpha=alpha, theta=alpha + gamma, elevator=de, throttle=dt, x=x, u=u,
                         p=np.asarray(p, float), residual_norm=rnorm, success=ok,
-                        status=_status(ok, finite, rnorm, status),
+                        status=(f"converged on an inverted or backward root (V {v:.1f} m/s, "
+                                f"alpha {math.degrees(alpha):.1f} deg)" if inverted else
+                                _status(ok, finite, rnorm, status)),
                         variant=variant,
                         outputs=outs, warnings=warn, advisories=_advisories(ac, outs),
                         units=int(ac.const["propulsion"]["units"]))
@@ -571,8 +584,9 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
     converged = (rnorm < RESIDUAL_TOL) & np.all(np.isfinite(zf), axis=0)
     de_min, de_max = ac.operating_limits()[2:4]
     alpha, de = zs["alpha"], zs["delta_e"]
+    a_lo = math.radians(ac.dataset.tables["CL"].ranges[0][0])  # not inverted (_upright)
     ok = (converged & (dt_out >= -1e-9) & (dt_out <= 1.0 + 1e-9) & (alpha <= a_stall)
-          & (de >= de_min) & (de <= de_max))
+          & (alpha >= a_lo) & (de >= de_min) & (de <= de_max))
     return {"speed": v.copy(), "altitude": h.copy(), "mass": m.copy(), "gamma": gam_out,
             "alpha": alpha, "delta_e": de, "delta_T": dt_out, "residual_norm": rnorm,
             "converged": converged, "success": ok}
