@@ -17,6 +17,17 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16's session: the getting-started example's batch trim ran on undefined names
+    # (and three speeds with two altitudes do not broadcast): a grid made by numpy.meshgrid
+    "```python from hera_sym import Aircraft, trim_batch from hera_sym.analysis.linearize "
+    "import linearize, matrices, modes":
+        "```python import numpy as np from hera_sym import Aircraft, trim_batch from "
+        "hera_sym.analysis.linearize import linearize, matrices, modes",
+    "grid = trim_batch(ac, speeds, altitudes, 26000.0) # one mapped rootfinder, nothing "
+    "rebuilt":
+        "speeds, altitudes = np.meshgrid(np.linspace(80.0, 160.0, 9), [0.0, 3000.0, 6000.0]) "
+        "grid = trim_batch(ac, speeds.ravel(), altitudes.ravel(), 26000.0) # element-wise, "
+        "one mapped # rootfinder, nothing rebuilt",
     # issue 16's session: a task the Dask cluster loses is no failed run (a resume runs it)
     "Dask retries a task on another worker and a task that still fails is recorded as a failed "
     "run.":

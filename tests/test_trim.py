@@ -351,6 +351,15 @@ def test_free_speed_below_minimum_power_names_thrust(ac):
     assert op.throttle == pytest.approx(least.value, abs=1e-6)
 
 
+def test_trim_batch_of_unbroadcastable_points_is_a_one_line_request_error(ac):
+    """Three speeds and two altitudes are no grid: the points go element by element (a raw
+    numpy shape mismatch came out; the getting-started example did it)."""
+    with pytest.raises(TrimError) as info:
+        trim_batch(ac, [80.0, 90.0, 100.0], [0.0, 3000.0], 26000.0)
+    assert info.value.limit == "request" and "\n" not in str(info.value)
+    assert "speeds (3,), altitudes (2,)" in str(info.value) and "meshgrid" in str(info.value)
+
+
 def test_a_free_speed_trim_never_answers_upside_down(ac):
     """The trim variables also solve the equations inverted and backwards: at 3000 m a 5 deg
     climb at throttle 0.1 converged on V = -87.5 m/s, alpha = -196 deg, theta = -191 deg and

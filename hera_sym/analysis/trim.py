@@ -561,7 +561,15 @@ def trim_batch(ac, speeds, altitudes, masses=None, gammas=None, p=None, throttle
     m = np.atleast_1d(np.asarray(ac.default_mass() if masses is None else masses, float))
     gm = np.atleast_1d(np.asarray(0.0 if gammas is None else gammas, float))
     dtv = np.atleast_1d(np.asarray(0.0 if throttle is None else throttle, float))
-    v, h, m, gm, dtv = np.broadcast_arrays(v, h, m, gm, dtv)
+    try:
+        v, h, m, gm, dtv = np.broadcast_arrays(v, h, m, gm, dtv)
+    except ValueError:
+        given = (("speeds", v), ("altitudes", h), ("masses", m), ("gammas", gm),
+                 *((("throttle", dtv),) if throttle is not None else ()))
+        shapes = ", ".join(f"{k} {a.shape}" for k, a in given)
+        raise TrimError(f"request: trim_batch takes its points element by element, and "
+                        f"{shapes} do not broadcast to one shape (a grid: numpy.meshgrid, "
+                        "then ravel)", "request") from None
     n = v.size
     variant = "speed" if throttle is None else "throttle"
     m_ker, m_h2 = ac.fuel_split(m, p[_P_M0])
