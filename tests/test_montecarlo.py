@@ -688,3 +688,49 @@ def test_the_campaign_file_holds_the_controller_values_flown(reference):
     assert meta["controller"] == dict(zip(CONTROLLER.names, flown.tolist(), strict=True))
     assert meta["compiled"] is True and meta["fingerprint"] == mc.fingerprint(
         camp, flown, DEFAULT_DATASET)
+
+
+def test_a_campaign_writes_only_into_a_folder_of_its_own(tmp_path, monkeypatch):
+    """--out DIR holding a user's file, the current folder, or another command's output is
+    refused before any run, the files left as they were (a user's runs.csv was overwritten
+    and the current folder filled); the campaign's own folder, with a temporary a killed
+    write left, is resumed."""
+    from hera_sym.core.outputs import OutputError
+
+    camp = load_campaign(write_campaign(tmp_path, runs=2))
+    mine = tmp_path / "mydata"
+    mine.mkdir()
+    (mine / "runs.csv").write_text("my precious data\n")
+    with pytest.raises(OutputError, match=r"mydata holds files that hera-sym mc did not write"):
+        mc.run_campaign(camp, mine, workers=1)
+    (mine / "notes.txt").write_text("mine")
+    (mine / "runs.csv").unlink()
+    with pytest.raises(OutputError, match=r"notes.txt"):
+        mc.run_campaign(camp, mine, workers=1)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    monkeypatch.chdir(mine)
+    with pytest.raises(OutputError, match=r"is the current folder or holds it"):
+        mc.run_campaign(camp, ".", workers=1)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    out = tmp_path / "out"
+    first = mc.run_campaign(camp, out, workers=1)
+    (out / ".statistics.json.host-1.x.tmp").write_text("{")  # left by a kill
+    again = mc.run_campaign(camp.with_overrides(runs=3), out, workers=1, resume=True)
+    assert len(again.records) == 3 and again.records[:2] == first.records
+
+
+def test_a_resume_without_plot_leaves_no_figures_of_fewer_runs(tmp_path):
+    """The figures go with the statistics: a resume to more runs without --plot removed
+    nothing, so the 2-run figures stayed beside the 3-run statistics (found by a review)."""
+    from hera_sym.cli.main import main
+
+    path = write_campaign(tmp_path, runs=2)
+    out = tmp_path / "out"
+    assert main(["mc", str(path), "--workers", "1", "--out", str(out), "--plot",
+                 "--no-progress"]) == 0
+    figures = sorted(out.glob("fig1*.png"))
+    assert len(figures) == 3
+    assert main(["mc", str(path), "--runs", "3", "--workers", "1", "--out", str(out),
+                 "--resume", "--no-progress"]) == 0
+    assert not list(out.glob("fig1*.png"))
+    assert json.loads((out / mc.STATISTICS_FILE).read_text())["runs"] == 3

@@ -64,7 +64,12 @@ from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.core.errors import DataError, HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.jit import jit_enabled
-from hera_sym.core.outputs import folder_lock, write_text_whole
+from hera_sym.core.outputs import (
+    check_output_folder,
+    folder_lock,
+    write_manifest,
+    write_text_whole,
+)
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.sim.scenarios import Phase, Scenario
@@ -72,8 +77,15 @@ from hera_sym.sim.simulator import simulator
 
 RECORDS_FILE = "runs.jsonl"  # one JSON object per finished run, appended
 CAMPAIGN_FILE = "campaign.json"  # the campaign's definition and fingerprint
+OWNER = "hera-sym mc"  # the command that writes a campaign's folder (the messages name it)
 STATISTICS_FILE = "statistics.json"  # written whole at the end
 TABLE_FILE = "runs.csv"  # every run (sorted by index), written whole at the end
+# the figures (hera_sym.plots.campaign), drawn with --plot
+FIGURE_FILES = {"pdf": "fig17_pdf.png", "running_mean": "fig18_running_mean.png",
+                "histogram": "fig19_histogram.png"}
+# every name a campaign writes into its folder: a folder holding anything else is refused
+CAMPAIGN_OUTPUTS = (RECORDS_FILE, CAMPAIGN_FILE, STATISTICS_FILE, TABLE_FILE,
+                    *FIGURE_FILES.values())
 OBSERVED = ("speed_ratio_min", "speed_ratio_final", "altitude_ratio_max")
 # the closed-loop outputs observe() reads: a run evaluates only these (and the scan's own)
 OBSERVED_OUTPUTS = ("speed_ratio_stall", "h", "V", "sigma_vmin", "fuel_kerosene", "fuel_h2")
@@ -624,8 +636,12 @@ def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, data
     controller = load_controller(ac.dataset.path, campaign.controller)
     check_campaign(campaign, ac, controller)
     out = Path(out)
+    # the campaign's own folder: new, empty, or one its manifest says a campaign wrote (a
+    # user's runs.csv there was overwritten, the current folder taken)
+    check_output_folder(out, OWNER, f"--out {out}")
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out, "campaign", "--out"):  # two campaigns never mix their records
+        write_manifest(out, OWNER, CAMPAIGN_OUTPUTS)
         stats, records = _run_locked(campaign, out, ac, controller, workers, scheduler,
                                      resume, dataset, progress, t0)
     return CampaignResult(stats, records, out)
@@ -679,6 +695,8 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     stats["workers"] = None if scheduler else (workers or default_workers())
     stats["wall_time_s"] = time.perf_counter() - t0
     stats["out"] = str(out)
+    for name in FIGURE_FILES.values():  # an earlier set's figures: drawn again with --plot
+        (out / name).unlink(missing_ok=True)
     write_text_whole(out / STATISTICS_FILE, json.dumps(json_safe(stats), indent=2) + "\n")
     write_text_whole(out / TABLE_FILE, records_csv(records))
     stats["files"] = [str(out / n) for n in (RECORDS_FILE, CAMPAIGN_FILE, STATISTICS_FILE,

@@ -183,14 +183,23 @@ def read_manifest(folder):
         return None, set()
 
 
+def write_manifest(folder, owner, names):
+    """Write the manifest of ``folder``: the command ``owner`` wrote it, and ``names`` are its
+    files (:func:`check_output_folder` accepts them, and nothing else, on the next run)."""
+    text = json.dumps({"written_by": owner, "files": sorted(names)}, indent=1) + "\n"
+    write_text_whole(Path(folder) / MANIFEST, text)  # a kill leaves the old one or this
+
+
 def check_output_folder(target, owner, flag, new=()):
     """Check that the command ``owner`` (e.g. ``"hera-sym sim"``) may replace the folder
     ``target`` whole; raises :class:`OutputError` naming ``flag`` when it may not.
 
     It may when ``target`` does not exist, is empty, or holds only the files listed in the
     manifest of an earlier output of ``owner`` (and the names in ``new``, the set about to be
-    published). It may not when ``target`` is a file, the current folder or a folder that
-    holds it, or holds anything else.
+    published, or the names a command that appends to its folder writes there: a campaign's
+    records), besides temporaries of its own (``.<name>.<tag>.tmp``, a killed write's). It
+    may not when ``target`` is a file, the current folder or a folder that holds it, or holds
+    anything else.
     """
     target = Path(target)
     if target.exists() and not target.is_dir():
@@ -198,11 +207,13 @@ def check_output_folder(target, owner, flag, new=()):
     full, here = target.resolve(), Path.cwd().resolve()
     if full == here or full in here.parents:
         raise OutputError(f"{flag}: {target} is the current folder or holds it; {owner} "
-                          "replaces its output folder whole: name a new folder below it")
+                          "writes a folder of its own: name a new folder below it")
     if not target.is_dir():
         return
     written_by, files = read_manifest(target)
-    entries = {p.name for p in target.iterdir()} - {MANIFEST} - OS_LITTER
+    entries = {p.name for p in target.iterdir()
+               if not (p.name.startswith(".") and p.name.endswith(".tmp"))} - {MANIFEST} \
+        - OS_LITTER
     if written_by is not None and written_by != owner and entries:
         raise OutputError(f"{flag}: {target} holds the output of {written_by}, not of "
                           f"{owner}; name another folder")
@@ -243,8 +254,7 @@ def staged_folder(target, owner, flag=None):
         with _errors_named(tmp, target):
             yield tmp
             names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
-            (tmp / MANIFEST).write_text(json.dumps({"written_by": owner, "files": names},
-                                                   indent=1) + "\n", encoding="utf-8")
+            write_manifest(tmp, owner, names)
         raise_pending()  # an interrupt swallowed on the way: publish nothing
         try:
             check_output_folder(target, owner, flag, new=names)  # changed meanwhile?

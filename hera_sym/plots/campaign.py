@@ -11,11 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_sym.campaigns.montecarlo import MEAN_ERROR, PERCENTILE, running_statistics
+from hera_sym.campaigns.montecarlo import (
+    FIGURE_FILES,
+    MEAN_ERROR,
+    PERCENTILE,
+    running_statistics,
+)
 from hera_sym.plots.envelope import new_figure, save_figure
-
-FIGURE_FILES = {"pdf": "fig17_pdf.png", "running_mean": "fig18_running_mean.png",
-                "histogram": "fig19_histogram.png"}
 
 
 def _save(fig, path):
