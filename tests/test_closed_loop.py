@@ -333,3 +333,26 @@ def test_each_block_reads_exactly_the_inputs_it_declares(ac, monkeypatch):
         assert given_m == read_m == set(meas.names), name
         second = actuated.COMMANDS if params is None else params
         assert given_c == read_c == set(second.names), name
+
+
+def test_a_dataset_whose_aircraft_changed_since_its_gains_is_not_flown(tmp_path):
+    """The dataset's own gain set records the fingerprint of the aircraft data it was designed
+    for: after an edit of aircraft.toml the closed loop is refused in one line saying how to
+    regenerate the set (it flew the old gains without a word)."""
+    import shutil
+
+    from hera_sym.control.closed_loop import ClosedLoop
+    from hera_sym.model.data import DEFAULT_DATASET
+    from hera_sym.model.plant import Aircraft
+
+    ds = tmp_path / "ds"
+    shutil.copytree(DEFAULT_DATASET, ds)
+    ClosedLoop(Aircraft.load(ds))  # a copy as shipped flies
+    toml = ds / "aircraft.toml"
+    toml.write_text(toml.read_text().replace("max_operating_cas = { value = 128.6",
+                                             "max_operating_cas = { value = 128.5", 1))
+    with pytest.raises(DataError) as err:
+        ClosedLoop(Aircraft.load(ds))
+    msg = str(err.value)
+    assert msg.startswith(f"{ds / 'gains'}: the gains were designed for other aircraft data")
+    assert f"'hera-sym gains --dataset {ds} --out {ds / 'gains'}'" in msg and "\n" not in msg

@@ -333,6 +333,9 @@ def stale_reason(folder=None, dataset=None):
     except DataError as err:
         return str(err)
     if doc.get("dataset_sha256") != dataset_fingerprint(dataset):
+        ds = Path(dataset) if dataset is not None else Path(DEFAULT_DATASET)
         return (f"{folder}: the gains were designed for other aircraft data (dataset "
-                "fingerprint differs); regenerate them with 'hera-sym gains'")
+                f"fingerprint differs); regenerate them with 'hera-sym gains --dataset {ds} "
+                f"--out {folder}' (and the envelope tables with 'hera-sym envelope --dataset "
+                f"{ds} --write-tables {ds}')")
     return ""
