@@ -6,6 +6,7 @@ failures and interrupts named; and the fallbacks to CasADi's integrator."""
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import signal
 import subprocess
 
@@ -253,7 +254,8 @@ def test_two_threads_on_one_phase_go_back_along_their_own_runs(problem):
 
 
 def test_a_failed_run_leaves_no_trajectory_to_go_back_along(problem):
-    """After a good call at A and a failed one at B, a reverse sweep at A runs A again."""
+    """After a good call at A and a failed one at B (NaN out, its reason kept), a reverse
+    sweep at A runs A again."""
     x0, p = _phase_point(problem)
     ph = _phase(problem, options={})
     ph(x0, p[ph.sens], p[ph.rest])
@@ -261,8 +263,8 @@ def test_a_failed_run_leaves_no_trajectory_to_go_back_along(problem):
     reference = ph.backward(x0, p, w[:x0.size], w[x0.size:])
     bad = x0.copy()
     bad[0] = np.nan
-    with pytest.raises(RuntimeError):
-        ph(bad, p[ph.sens], p[ph.rest])
+    assert all(np.all(np.isnan(np.array(o))) for o in ph(bad, p[ph.sens], p[ph.rest]))
+    assert list(ph.take_failures()) == ["forward"]
     assert ph._kept is None
     again = ph.backward(x0, p, w[:x0.size], w[x0.size:])
     for a, b in zip(again, reference, strict=True):
@@ -279,3 +281,38 @@ def test_the_driver_refuses_arrays_of_the_wrong_size(problem):
     drv.forward(x0, p)
     with pytest.raises(ValueError, match="adj_qf"):
         drv.backward(np.zeros(drv.nx), np.zeros(drv.nq + 1))
+
+
+def test_a_failed_phase_prints_nothing_and_the_tuner_names_it(ac, capfd):
+    """A run that fails in the phase driver (the step limit), forward or on its way back, is
+    one line naming the scenario, the phase and CVODE's flag, and nothing on stderr: no
+    traceback, no CasADi dump of the callback's inputs."""
+    from hera_sym.optimize.tecs_tuner import TuningError
+
+    ts = load_training_set()
+    ts = dataclasses.replace(ts, scenarios=ts.scenarios[:1])
+    pb = TuningProblem(ac, ts, integrator_options={"max_num_steps": 5})
+    capfd.readouterr()
+    messages = []
+    for call in (pb.value, pb.gradient):
+        with pytest.raises(TuningError) as err:
+            call(pb.theta0)
+        messages.append(str(err.value))
+    assert capfd.readouterr().err == ""
+    for msg in messages:
+        assert "training scenario 'speed-up-low-heavy': phase 1: CVode returned " \
+               '"CV_TOO_MUCH_WORK"' in msg, msg
+    x0, p = _phase_point(pb)
+    ph = _phase(pb, options={})
+    xf, qf = ph(x0, p[ph.sens], p[ph.rest])
+
+    def backward(adj_xf, adj_qf):
+        raise RuntimeError('CVode backward returned "CV_TOO_MUCH_WORK"')
+
+    ph.drv.backward = backward
+    out = ph.reverse(1)(x0, p[ph.sens], p[ph.rest], xf, qf, np.ones(x0.size),
+                        np.ones(ph.drv.nq))  # the reverse as CasADi calls it
+    assert all(np.all(np.isnan(np.array(o))) for o in out[:2])  # NaN out, the reason kept
+    assert ph.take_failures() == {"backward": 'CVode backward returned "CV_TOO_MUCH_WORK"'}
+    assert ph.take_failures() == {}
+    assert capfd.readouterr().err == ""

@@ -364,3 +364,146 @@ def test_a_training_scenario_is_a_scenario_the_simulator_flies(ac, tmp_path):
     res = simulator(ac).run(sc)
     assert res.error == "" and res.t[-1] == pytest.approx(40.0)
     assert abs(res.y["V"][-1] - 108.0) < 1.0  # the phase's speed step is flown
+
+
+# -- a start or a trial point that fails (a review's findings) -----------------------------
+STALL_QUADRATURE = tecs_cost.TERMS.index("stall")
+
+
+def _nan_stall_integral(monkeypatch, when):
+    """The CVODE phase driver's forward run, its stall integral NaN where ``when(p)`` (``p``
+    the phase's parameters, :data:`tecs_cost.PHASE_PARAMS`)."""
+    from hera_sym.sim import cvode
+
+    run = cvode.CvodePhase.forward
+
+    def forward(self, x0, p):
+        xf, qf = run(self, x0, p)
+        if when(np.asarray(p, float)):
+            qf = qf.copy()
+            qf[STALL_QUADRATURE] = np.nan
+        return xf, qf
+
+    monkeypatch.setattr(cvode.CvodePhase, "forward", forward)
+
+
+def _refused(argv, capfd, out):
+    """``hera-sym tune argv`` fails in one line, writing no file: that line."""
+    assert main(argv) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert not out.exists()
+    return err[0]
+
+
+def test_a_start_whose_gradient_fails_is_refused_and_nothing_is_written(tmp_path, capfd,
+                                                                         monkeypatch):
+    """The start's gradient fails (the phase driver's backward run stops): no 'convergence'
+    at iteration 0 with the start written, but one line naming the file, the scenario and
+    the cause."""
+    from hera_sym.sim import cvode
+
+    def backward(self, adj_xf, adj_qf):
+        raise RuntimeError('CVode backward returned "CV_TOO_MUCH_WORK"')
+
+    monkeypatch.setattr(cvode.CvodePhase, "backward", backward)
+    path, out = _write(tmp_path, SPEED_STEP), tmp_path / "tuned.toml"
+    line = _refused(["tune", str(path), "--max-iter", "3", "--out", str(out)], capfd, out)
+    for word in (str(path), "training scenario 'speed-step'", "adjoint gradient",
+                 'CVode backward returned "CV_TOO_MUCH_WORK"', "the starting controller"):
+        assert word in line, line
+
+
+def test_a_start_whose_cost_is_not_finite_is_refused(tmp_path, capfd, monkeypatch):
+    """A NaN cost at the start (its penalty NaN too, and 'never worse than the start' never
+    true) is refused in one line naming the scenario and the term; no file."""
+    _nan_stall_integral(monkeypatch, lambda p: True)
+    path, out = _write(tmp_path, SPEED_STEP), tmp_path / "tuned.toml"
+    line = _refused(["tune", str(path), "--max-iter", "3", "--out", str(out)], capfd, out)
+    for word in (str(path), "training scenario 'speed-step'", "not finite", "stall nan",
+                 "the starting controller"):
+        assert word in line, line
+
+
+def test_a_run_whose_every_trial_point_fails_writes_nothing(ac, tmp_path, capfd, monkeypatch):
+    """Every point but the start has a NaN cost: each is a failed trial (as one the
+    integrator cannot follow), no iteration succeeds, and no controller file is written."""
+    tuned = [tecs_cost.PHASE_PARAMS.names.index(n) for n in ("K_TP", "K_TI")]
+    start = load_controller(ac.dataset.path)[[CONTROLLER.index(n) for n in ("K_TP", "K_TI")]]
+    _nan_stall_integral(monkeypatch, lambda p: not np.array_equal(p[tuned], start))
+    path, out = _write(tmp_path, SPEED_STEP), tmp_path / "tuned.toml"
+    line = _refused(["tune", str(path), "--max-iter", "3", "--out", str(out)], capfd, out)
+    for word in (str(path), "no iteration succeeded", "not finite", "stall nan"):
+        assert word in line, line
+
+
+def test_a_trial_point_whose_cost_is_not_finite_is_rejected(ac, tmp_path):
+    """The first trial point away from the start returns a NaN cost and gradient: it is
+    rejected as a failed one, the optimizer backs off and the result is finite and better."""
+    pb = TuningProblem(ac, load_training_set(_write(tmp_path, SPEED_STEP)))
+    real, bad = pb.cost.adjoint, []
+
+    def adjoint(theta, c):
+        j, g = real(theta, c)
+        if not bad and not np.allclose(theta, pb.theta0, rtol=1e-12, atol=0.0):
+            bad.append(np.array(theta))
+            return float("nan"), g * np.nan
+        return j, g
+
+    pb.cost.adjoint = adjoint
+    res = tune(pb, max_iter=3)
+    assert bad and "1 trial points failed" in res.status, res.status
+    assert np.isfinite(res.after.total) and res.after.total < res.before.total
+    assert all(np.isfinite(h["cost"]) for h in res.history)
+    assert res.iterations >= 1 and not np.array_equal(res.theta, bad[0])
+
+
+def test_a_sharp_stall_minimum_far_above_the_stall_is_finite(ac, tmp_path):
+    """At the sharpest k the training file accepts (2000), a scenario flown at about 1.4 V_S
+    has exp(-k (V/V_S - 1)) below the smallest double all along: its smooth minimum of V/V_S,
+    the cost and the gradient are still finite, the minimum lies just above the flown one and
+    below the one at k = 200 (a smooth minimum falls as k grows)."""
+    from hera_sym.sim.simulator import simulator
+
+    path = _write(tmp_path, SPEED_STEP)
+    soft = TuningProblem(ac, load_training_set(path))
+    path.write_text(path.read_text().replace("stall_sharpness = 200.0",
+                                             "stall_sharpness = 2000.0"))
+    ts = load_training_set(path)
+    sharp = TuningProblem(ac, ts)
+    ev = sharp.evaluate(sharp.theta0)
+    r_min = ev.speed_ratio_smooth_min["speed-step"]
+    assert np.isfinite(ev.total) and ev.terms["speed-step"]["stall"] < 1e-12
+    flown = float(np.min(simulator(ac).run(ts.scenarios[0]).y["speed_ratio_stall"]))
+    assert 2000.0 * (flown - 1.0) > 745.0  # exp(-k (V/V_S - 1)) underflows everywhere
+    assert flown - 1e-4 <= r_min <= flown + np.log(40.0 / 0.01) / 2000.0, (flown, r_min)
+    assert r_min < soft.evaluate(soft.theta0).speed_ratio_smooth_min["speed-step"]
+    j, g = sharp.gradient(sharp.theta0)
+    assert j == pytest.approx(ev.total, rel=1e-12) and np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("edit, where", [
+    (("altitude_m = 3000.0\nspeed_mps = 105.0", "altitude_m = 50.0\nspeed_mps = 105.0"),
+     "[initial] altitude_m = 50 m"),
+    (("altitude_m = 3000.0\nspeed_mps = 108.0", "altitude_m = 50.0\nspeed_mps = 108.0"),
+     "phase 1 altitude_m = 50 m"),
+])
+def test_a_training_scenario_below_the_altitude_floor_is_refused(ac, tmp_path, edit, where):
+    """The controller floors its altitude command at min_altitude: a training scenario below
+    it would score an error no parameter can remove. Refused in one line naming the file,
+    the scenario, the phase and the floor (the floor of the controller in use)."""
+    from hera_sym.optimize.tecs_tuner import TuningError
+
+    path = _write(tmp_path, SPEED_STEP)
+    path.write_text(path.read_text().replace(*edit, 1))
+    ts = load_training_set(path)
+    with pytest.raises(TuningError) as err:
+        TuningProblem(ac, ts)
+    msg = str(err.value)
+    assert "\n" not in msg
+    for word in (str(path), "training scenario 'speed-step'", where,
+                 "below the controller's floor min_altitude = 100 m"):
+        assert word in msg, msg
+    c = load_controller(ac.dataset.path)
+    CONTROLLER.view(c).min_altitude = 20.0
+    TuningProblem(ac, ts, controller=c)  # under a lower floor the scenario is fine

@@ -12,6 +12,11 @@ gradient is taken in (the tuned controller parameters) and ``pr`` the rest, decl
 differentiable (setpoints, plant parameters, cost settings, the length: data of the
 scenario). Each :class:`PhaseFunction` owns one driver and keeps the trajectory of its last
 call: a scenario gets one per phase, so that its reverse sweep finds every phase's.
+
+A run that fails (CVODE's step limit, say), forward or backward, raises nothing into CasADi:
+CasADi prints an exception raised in a callback, with a dump of its inputs, before its caller
+sees it. The call returns NaN instead and keeps its reason, which the caller takes with
+:meth:`PhaseFunction.take_failures` and reports in one line.
 """
 
 from __future__ import annotations
@@ -34,6 +39,9 @@ class PhaseFunction(ca.Callback):
     driver_library, phase_library : paths of the compiled CVODE driver and phase library
     options : CVODE options (abstol, reltol, max_num_steps)
     sens : indices into the phase parameters of ``ps``
+
+    A call (or a call of its reverse) that fails returns NaN outputs and keeps the reason for
+    :meth:`take_failures` (per calling thread: CasADi runs a callback on its caller's thread).
     """
 
     def __init__(self, name, driver_library, phase_library, options, sens):
@@ -46,6 +54,7 @@ class PhaseFunction(ca.Callback):
         # threads on one phase would otherwise go back along each other's trajectories
         self._lock = threading.Lock()
         self._reverses = []  # every reverse handed to CasADi, alive as long as this
+        self._failures = threading.local()  # per thread: its first failed run of each kind
         self.construct(name, {"is_diff_in": [True, True, False]})
 
     def get_n_in(self):
@@ -77,8 +86,27 @@ class PhaseFunction(ca.Callback):
         x0 = np.array(arg[0], float).ravel()
         p = self.parameters(arg[1], arg[2])
         with self._lock:
-            xf, qf = self._forward(x0, p)
+            try:
+                xf, qf = self._forward(x0, p)
+            except Exception as err:  # noqa: BLE001 - kept for the caller (module docstring)
+                self.fail(err)
+                return [np.full(self.drv.nx, np.nan), np.full(self.drv.nq, np.nan)]
         return [xf, qf]
+
+    def fail(self, err, kind="forward"):
+        """Keep the reason of ``err`` as this thread's failed run of ``kind`` (``forward``
+        or ``backward``; the first of each since the last :meth:`take_failures`)."""
+        kept = getattr(self._failures, "kept", None)
+        if kept is None:
+            kept = self._failures.kept = {}
+        kept.setdefault(kind, str(err))
+
+    def take_failures(self):
+        """``{kind: reason}`` of this thread's first failed run of each kind (``forward``,
+        ``backward``) since the last take (empty: none); the record is cleared."""
+        kept = getattr(self._failures, "kept", None) or {}
+        self._failures.kept = {}
+        return kept
 
     def _forward(self, x0, p):
         self._kept = None  # a run that fails leaves no trajectory
@@ -108,7 +136,8 @@ class PhaseFunction(ca.Callback):
 
 class _PhaseReverse(ca.Callback):
     """``(x0, ps, pr, out_xf, out_qf, adj_xf, adj_qf) -> (adj_x0, adj_ps, adj_pr)`` of a
-    :class:`PhaseFunction` (``adj_pr`` is zero: ``pr`` is declared not differentiable)."""
+    :class:`PhaseFunction` (``adj_pr`` is zero: ``pr`` is declared not differentiable); a
+    failed backward run gives NaN and is kept as the phase's failure."""
 
     def __init__(self, name, phase, inames, onames):
         ca.Callback.__init__(self)
@@ -137,5 +166,9 @@ class _PhaseReverse(ca.Callback):
     def eval(self, arg):
         ph = self.phase
         p = ph.parameters(arg[1], arg[2])
-        adj_x0, adj_ps = ph.backward(arg[0], p, arg[5], arg[6])
+        try:
+            adj_x0, adj_ps = ph.backward(arg[0], p, arg[5], arg[6])
+        except Exception as err:  # noqa: BLE001 - kept for the caller (module docstring)
+            ph.fail(err, "backward")
+            adj_x0, adj_ps = np.full(ph.drv.nx, np.nan), np.full(ph.sens.size, np.nan)
         return [adj_x0, adj_ps, np.zeros(ph.rest.size)]

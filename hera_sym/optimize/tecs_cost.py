@@ -16,7 +16,7 @@ Integrands (per unit time; ``e_h = (h - h_c)/h_scale``, ``e_V = (V - V_c)/V_scal
     tracking  = track_h e_h^2 + track_V e_V^2            (the stepped variables)
     coupling  = hold_h e_h^2 + hold_V e_V^2              (the variable that should stay put)
     overshoot = h_dir^2 ramp(h_dir (h - h_c)/h_scale)^2  (beyond the altitude target)
-    stall     = exp(-k (V/V_S - 1))                      (smooth minimum of V/V_S, below)
+    stall     = exp(-k (V/V_S - r_ref))                  (smooth minimum of V/V_S, below)
     comfort   = [ramp(theta - theta_max)^2 + ramp(theta_min - theta)^2
                  + ramp(gamma - gamma_max)^2 + ramp(gamma_min - gamma)^2] / angle_tol^2
     activity  = (delta_e_dot / elevator_rate_ref)^2 + (delta_T_dot / throttle_rate_ref)^2
@@ -25,10 +25,16 @@ Scenario cost from the integrals ``Q`` over its duration ``T`` (:func:`scenario_
 
     J = w_tracking Q_tracking/T + w_coupling Q_coupling/T + w_overshoot Q_overshoot/T
         + w_stall (ramp(r_target - r_min)/0.01)^2 + w_comfort Q_comfort/T
-        + w_activity Q_activity/T,     r_min = 1 - ln(Q_stall/T)/k
+        + w_activity Q_activity/T,     r_min = r_ref - ln(Q_stall/T)/k
 
 ``r_min`` is a smooth minimum of V/V_S over the run (log-mean-exp; it lies above the true
-minimum by at most ln(T/t_dwell)/k). The weights are data (the training-set file).
+minimum by at most ln(T/t_dwell)/k), the same number for any reference ``r_ref``: the tuner
+takes 1 (``1 - ln((1/T) int exp(-k (V/V_S - 1)) dt)/k``) unless the scenario flies so far
+above the stall that the integrand would underflow to 0 (:func:`hera_sym.optimize.tecs_tuner.
+stall_reference`). The weights are data (the training-set file).
+
+A scenario that fails to simulate, or whose cost or gradient is not finite, raises
+:class:`ScenarioFailure` (one line: the scenario, the phase, the reason).
 """
 
 from __future__ import annotations
@@ -44,7 +50,8 @@ from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETP
 from hera_sym.control.parameters import CONTROLLER
 from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
 from hera_sym.core.call_jacobian import jacobian_function, reverse_function
-from hera_sym.core.interrupts import deferred
+from hera_sym.core.errors import casadi_reason
+from hera_sym.core.interrupts import deferred, pending
 from hera_sym.core.jit import compiled_libraries, jit_enabled, merged
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smooth import ramp
@@ -68,6 +75,9 @@ COST_SETTINGS = NamedVector("w", [
     Signal("h_dir", "-", description="side of an altitude overshoot: +1 climb, -1 descent, "
            "0 none", lower=-1.0, upper=1.0),
     Signal("stall_sharpness", "-", description="k of the smooth minimum of V/V_S"),
+    Signal("stall_reference", "-", default=1.0, description="r_ref: the stall integrand is "
+           "exp(-k (V/V_S - r_ref)), the same smooth minimum for any r_ref (it keeps the "
+           "integrand from underflowing far above the stall)"),
     Signal("theta_min", "rad", description="comfort limit: lowest pitch angle"),
     Signal("theta_max", "rad", description="comfort limit: highest pitch angle"),
     Signal("gamma_min", "rad", description="comfort limit: lowest flight-path angle"),
@@ -115,7 +125,8 @@ def cost_integrands(cl, w):
         "tracking": s["track_h"] * e_h ** 2 + s["track_V"] * e_v ** 2,
         "coupling": s["hold_h"] * e_h ** 2 + s["hold_V"] * e_v ** 2,
         "overshoot": over,
-        "stall": ca.exp(-s["stall_sharpness"] * (y["speed_ratio_stall"] - 1.0)),
+        "stall": ca.exp(-s["stall_sharpness"] * (y["speed_ratio_stall"]
+                                                 - s["stall_reference"])),
         "comfort": comfort,
         "activity": activity,
     }
@@ -208,7 +219,7 @@ def direct_usable(options):
     return bool(opts.pop("quad_err_con")) and cvode.usable(opts)
 
 
-def scenario_terms(q, duration, weights, stall_sharpness, stall_target):
+def scenario_terms(q, duration, weights, stall_sharpness, stall_target, stall_reference=1.0):
     """The weighted cost terms of one scenario (MX or numbers).
 
     Parameters
@@ -218,16 +229,33 @@ def scenario_terms(q, duration, weights, stall_sharpness, stall_target):
     weights : dict of the weights of :data:`TERMS` [-]
     stall_sharpness : k [-] of the smooth minimum of V/V_S
     stall_target : (V/V_S) below which the smooth minimum is penalized [-]
+    stall_reference : r_ref [-] of the stall integrand, exp(-k (V/V_S - r_ref))
 
     Returns
     -------
     (terms, r_min): dict of the weighted :data:`TERMS` [-] and the smooth minimum of V/V_S
     """
-    r_min = 1.0 - ca.log(q["stall"] / duration) / stall_sharpness
+    r_min = stall_reference - ca.log(q["stall"] / duration) / stall_sharpness
     short = ramp(stall_target - r_min, 0.2 * STALL_MARGIN_UNIT) / STALL_MARGIN_UNIT
     terms = {n: weights[n] * q[n] / duration for n in TERMS if n != "stall"}
     terms["stall"] = weights["stall"] * short ** 2
     return {n: terms[n] for n in TERMS}, r_min
+
+
+NAMED_FAILURES = 3  # failed scenarios a ScenarioFailure's message names
+
+
+class ScenarioFailure(RuntimeError):
+    """Training scenarios that failed to simulate, or whose cost or gradient is not finite:
+    ``scenarios`` (their names, in the set's order) and ``reasons`` (one line each); the
+    message names at most :data:`NAMED_FAILURES` of them."""
+
+    def __init__(self, scenarios, reasons):
+        self.scenarios, self.reasons = tuple(scenarios), tuple(reasons)
+        parts = [f"training scenario '{n}': {r}" for n, r in
+                 zip(self.scenarios[:NAMED_FAILURES], self.reasons, strict=False)]
+        more = len(self.scenarios) - NAMED_FAILURES
+        super().__init__("; ".join(parts) + (f"; and {more} more" if more > 0 else ""))
 
 
 def balanced(loads, bins):
@@ -262,10 +290,11 @@ class TrainingCost:
     Parameters
     ----------
     cl : hera_sym.control.closed_loop.ClosedLoop
-    scenarios : list of dict, one per scenario, numbers only:
+    scenarios : list of dict, one per scenario: ``name``, and numbers:
         ``x_act`` (actuated state of the start trim), ``xi_guess`` (integrators at the start,
         the Newton guess), ``p`` (plant parameters), ``duration`` [s], ``weight`` [-],
-        ``weights`` (dict of the :data:`TERMS`), ``stall_sharpness``, ``stall_target`` [-],
+        ``weights`` (dict of the :data:`TERMS`), ``stall_sharpness``, ``stall_target``,
+        ``stall_reference`` [-] (the last as in every phase's cost settings),
         ``phases``: list of (r, w, span) (setpoints, cost settings, length [s])
     names : tuned controller parameters (in this order in ``theta``)
     options : CVODES options of the phase integrators (tolerances)
@@ -277,7 +306,9 @@ class TrainingCost:
 
     Methods return numbers: :meth:`evaluate` ``(J, J_s, terms, r_min)``, :meth:`adjoint` and
     :meth:`forward` ``(J, grad)``; ``c`` holds every controller parameter (the tuned ones are
-    replaced by ``theta``).
+    replaced by ``theta``). Scenarios that fail to simulate, or whose cost or gradient is not
+    finite, raise one :class:`ScenarioFailure` naming them (the others still run, unless an
+    interrupt is on its way).
     """
 
     def __init__(self, cl, scenarios, names, options=None, compiled=None, threads=None,
@@ -324,7 +355,12 @@ class TrainingCost:
             results = []
             for i in indices:
                 t0 = time.perf_counter()
-                results.append(getattr(self.scenarios[i], method)(theta, c))
+                try:
+                    results.append(getattr(self.scenarios[i], method)(theta, c))
+                except ScenarioFailure as err:
+                    if pending() is not None:  # an interrupt, not a failure: stop at once
+                        raise
+                    results.append(err)
                 seconds[i] = time.perf_counter() - t0
             return results
 
@@ -349,6 +385,10 @@ class TrainingCost:
         for indices, results in zip(self.groups, parts, strict=True):
             for i, r in zip(indices, results, strict=True):
                 out[i] = r
+        failures = [r for r in out if isinstance(r, ScenarioFailure)]
+        if failures:
+            raise ScenarioFailure([n for f in failures for n in f.scenarios],
+                                  [r for f in failures for r in f.reasons])
         return out
 
     def evaluate(self, theta, c):
@@ -388,13 +428,15 @@ class _Scenario:
 
     def __init__(self, cl, sc, names, options, dae, vm_dae, direct=None):
         self.cl, self.data, self.names, self.options = cl, _scenario_data(sc), names, options
+        self.name = sc["name"]
         self.k, self._vm_dae = len(sc["phases"]), vm_dae
+        self._direct = []  # the phase functions that keep their failures (the phase driver's)
         if direct is None:  # one CasADi integrator for every phase
             integrator = phase_integrator(cl, options, dae=dae)
             self.phases = [integrator] * self.k
             phase = _integrated(integrator)
         else:  # a phase function each: each keeps its phase's trajectory for the adjoint
-            self.phases = [direct(f"tuning_phase_{j}") for j in range(self.k)]
+            self.phases = self._direct = [direct(f"tuning_phase_{j}") for j in range(self.k)]
             sens = self.phases[0].sens
             rest = self.phases[0].rest.tolist()
 
@@ -411,17 +453,56 @@ class _Scenario:
         self._forward = None
 
     def evaluate(self, theta, c):
-        row, r_min = self._f(theta, c, *self.data)
-        return np.array(row, float).ravel(), float(r_min)
+        (row, r_min), kept = self._called(self._f, theta, c)
+        return self._checked(row, None, kept), float(r_min)
 
     def adjoint(self, theta, c):
-        row, g = self._adjoint(theta, c, *self.data)
-        return np.array(row, float).ravel(), np.array(g, float).ravel()
+        (row, g), kept = self._called(self._adjoint, theta, c)
+        return self._checked(row, g, kept)
 
     def forward(self, theta, c):
         """``(row, grad)`` by forward sensitivities; :meth:`build_forward` first."""
-        row, g = self._forward(theta, c, *self.data)
-        return np.array(row, float).ravel(), np.array(g, float).ravel()
+        (row, g), kept = self._called(self._forward, theta, c)
+        return self._checked(row, g, kept)
+
+    def _failure(self, reason):
+        return ScenarioFailure([self.name], [reason])
+
+    def _called(self, fn, theta, c):
+        """``(outputs, kept)``: ``fn``'s outputs at ``(theta, c)`` and each phase's failed runs
+        (the phase driver's, kept by its function: ``{kind: reason}``); CasADi's own error as
+        a :class:`ScenarioFailure`."""
+        for ph in self._direct:
+            ph.take_failures()  # a record left by a call that raised before it was taken
+        try:
+            out = fn(theta, c, *self.data)
+        except RuntimeError as err:
+            raise self._failure(casadi_reason(err)) from None
+        return out, [ph.take_failures() for ph in self._direct]
+
+    def _checked(self, row, grad, kept):
+        """``row`` (and ``grad``) as arrays; a :class:`ScenarioFailure` for the first of, in
+        the order of their causes: a phase's failed forward run, a cost term not finite, a
+        phase's failed backward run, a gradient entry not finite."""
+        self._raise_kept(kept, "forward")
+        row = np.array(row, float).ravel()
+        bad = [f"{t} {v:g}" for t, v in zip(TERMS, row, strict=True) if not np.isfinite(v)]
+        if bad:
+            raise self._failure(f"the cost is not finite ({', '.join(bad)})")
+        if grad is None:
+            return row
+        self._raise_kept(kept, "backward")
+        grad = np.array(grad, float).ravel()
+        bad = [f"d/d{n} {v:g}" for n, v in zip(self.names, grad, strict=True)
+               if not np.isfinite(v)]
+        if bad:
+            raise self._failure(f"the gradient is not finite ({', '.join(bad)})")
+        return row, grad
+
+    def _raise_kept(self, kept, kind):
+        for j, runs in enumerate(kept):
+            if kind in runs:
+                raise self._failure(f"phase {j + 1}: {runs[kind]}")
 
     def build_forward(self):
         """The forward-sensitivity function, built at first use, on the VM (call it from
@@ -439,7 +520,8 @@ class _Scenario:
         ``theta`` and ``c``, the symbols ``data`` = (x_act, xi_guess, p, R, W, S, settings,
         weights) (the numbers of :func:`_scenario_data`: ``R``, ``W``, ``S`` the phases'
         setpoints, cost settings and lengths [s] as columns, ``settings`` (duration [s],
-        weight, stall_sharpness, stall_target)), the weighted terms [6] and r_min."""
+        weight, stall_sharpness, stall_target, stall_reference)), the weighted terms [6] and
+        r_min."""
         k = self.k
         # the bumpless start's rootfinder is shared: a Newton solve from the given guess has
         # no memory between calls, and each concurrent call checks out a memory of its own
@@ -450,7 +532,7 @@ class _Scenario:
         xi_guess = ca.MX.sym("xi", len(CL_STATES) - len(ACTUATED_STATES))  # the integrators
         p = ca.MX.sym("p", len(PARAMS))
         rr, ww = ca.MX.sym("R", len(SETPOINTS), k), ca.MX.sym("W", len(COST_SETTINGS), k)
-        spans, settings = ca.MX.sym("S", 1, k), ca.MX.sym("settings", 4)
+        spans, settings = ca.MX.sym("S", 1, k), ca.MX.sym("settings", 5)
         weights = ca.MX.sym("weights", len(TERMS))
         cv = CONTROLLER.unpack(cb)
         cv.update({n: theta[i] for i, n in enumerate(self.names)})
@@ -468,10 +550,10 @@ class _Scenario:
                                        "span": spans[0, j]})
             x, qf = phase(j, x, pp)
             q = q + qf
-        duration, weight, sharpness, target = (settings[i] for i in range(4))
+        duration, weight, sharpness, target, reference = (settings[i] for i in range(5))
         terms, r_min = scenario_terms(QUADRATURES.unpack(q), duration,
                                       dict(zip(TERMS, ca.vertsplit(weights), strict=True)),
-                                      sharpness, target)
+                                      sharpness, target, reference)
         row = weight * ca.vertcat(*[terms[n] for n in TERMS])
         return theta, cb, (xa, xi_guess, p, rr, ww, spans, settings, weights), row, r_min
 
@@ -492,5 +574,5 @@ def _scenario_data(sc):
     return (np.asarray(sc["x_act"], float), np.asarray(sc["xi_guess"], float),
             np.asarray(sc["p"], float), r, w, span,
             np.array([sc["duration"], sc["weight"], sc["stall_sharpness"],
-                      sc["stall_target"]], float),
+                      sc["stall_target"], sc["stall_reference"]], float),
             np.array([sc["weights"][n] for n in TERMS], float))

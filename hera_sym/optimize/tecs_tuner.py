@@ -47,7 +47,9 @@ Training-set file (keys carry their unit as a suffix; angles in degrees where th
 
 A variable whose setpoint has been stepped (by more than its tolerance) is *tracked*, its
 error normalized by the largest step so far; one never stepped *should stay put*, its error
-normalized by the tolerance (the cross-coupling of Sect. 4.1).
+normalized by the tolerance (the cross-coupling of Sect. 4.1). A scenario's altitudes (start
+and phases) must not lie below the starting controller's floor ``min_altitude``: the
+controller floors its altitude command there, and the error below it no parameter removes.
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ from hera_sym.core.interrupts import guard, raise_pending
 from hera_sym.core.units import DEG
 from hera_sym.model.actuated import ACTUATED_STATES
 from hera_sym.model.data import DEFAULT_DATASET
-from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, TrainingCost
+from hera_sym.optimize.tecs_cost import COST_SETTINGS, TERMS, ScenarioFailure, TrainingCost
 from hera_sym.sim.scenarios import Phase, Scenario
 
 TRAINING_DIR = DEFAULT_DATASET.parent / "training"  # tables/training, shipped in the wheel
@@ -94,7 +96,10 @@ MAX_DURATION_S = 3600.0
 # the optimizer's variables: each parameter scaled to [0, BOX] by its bounds, so L-BFGS-B's
 # first step (of unit length) moves a tenth of the range, not from corner to corner
 BOX = 10.0
-FAILURE_PENALTY = 10.0  # cost of a trial point that fails to simulate [x the starting cost]
+FAILURE_PENALTY = 10.0  # cost of a trial point that fails (or is not finite) [x the start's]
+# [-] k (r_lo - r_ref) at most, r_lo a scenario's lowest speed ratio: its stall integrand
+# exp(-k (V/V_S - r_ref)) is at least exp(-300) = 5e-131 there, 445 above exp's underflow
+STALL_HEADROOM = 300.0
 TRAINING_OUTPUT_STEP_S = 0.5  # output grid when a training scenario is flown by the simulator
 
 
@@ -253,11 +258,28 @@ def _bundled_stall_speed():
 
 
 # -- the problem ---------------------------------------------------------------------------
-def phase_settings(training, scenario):
-    """The :data:`hera_sym.optimize.tecs_cost.COST_SETTINGS` of each phase (arrays, SI)."""
+def stall_reference(scenario, stall_speed):
+    """r_ref [-] of ``scenario``'s stall integrand exp(-k (V/V_S - r_ref)) (the smooth minimum
+    of V/V_S is the same number for any r_ref, :mod:`hera_sym.optimize.tecs_cost`).
+
+    1, the formula's own, unless the scenario's lowest speed ratio r_lo (its start's or a
+    phase's setpoint, V / V_S(h, m0) with ``stall_speed(h [m], m [kg]) -> V_S [m/s]``) lies more
+    than :data:`STALL_HEADROOM`/k above it; then r_lo - STALL_HEADROOM/k. With r_ref = 1 a
+    run above 1 + 745/k all along (1.37 at the sharpest k accepted) integrates to 0 in double
+    precision, and its smooth minimum, cost and gradient are not finite.
+    """
+    k, m = scenario.cost["stall_sharpness"], scenario.mass_kg
+    ratios = [scenario.speed_mps / stall_speed(scenario.altitude_m, m)]
+    ratios += [ph.speed_mps / stall_speed(ph.altitude_m, m) for ph in scenario.phases]
+    return max(1.0, min(ratios) - STALL_HEADROOM / k)
+
+
+def phase_settings(training, scenario, stall_ref=1.0):
+    """The :data:`hera_sym.optimize.tecs_cost.COST_SETTINGS` of each phase (arrays, SI);
+    ``stall_ref``: the scenario's :func:`stall_reference`."""
     cost = scenario.cost
     tol_h, tol_v = cost["altitude_tolerance_m"], cost["speed_tolerance_mps"]
-    shape = {"stall_sharpness": cost["stall_sharpness"],
+    shape = {"stall_sharpness": cost["stall_sharpness"], "stall_reference": stall_ref,
              "theta_min": cost["theta_min_deg"] * DEG, "theta_max": cost["theta_max_deg"] * DEG,
              "gamma_min": cost["gamma_min_deg"] * DEG, "gamma_max": cost["gamma_max_deg"] * DEG,
              "angle_tolerance": cost["angle_tolerance_deg"] * DEG,
@@ -365,6 +387,7 @@ class TuningProblem:
         if outside:
             raise TuningError(f"the starting controller has {outside[0]}, outside its bounds "
                               f"in {training.path}")
+        _check_floor(training, self.c)
         data = []
         for sc in training.scenarios:
             try:
@@ -373,15 +396,19 @@ class TuningProblem:
             except HeraError as err:
                 where = f"{training.path}: " if training.path else ""
                 raise TuningError(f"{where}training scenario '{sc.name}': {err}") from None
+            ref = stall_reference(sc, lambda h, m: float(cl.envelope.stall_speed(h, m)))
             phases = [(SETPOINTS.pack({"h_c": ph.altitude_m, "V_c": ph.speed_mps}), w,
-                       ph.duration_s) for ph, w in zip(sc.phases, phase_settings(training, sc),
-                                                       strict=True)]
+                       ph.duration_s)
+                      for ph, w in zip(sc.phases, phase_settings(training, sc, ref),
+                                       strict=True)]
             data.append({
+                "name": sc.name,
                 "x_act": ACTUATED_STATES.pack({n: x0[n] for n in ACTUATED_STATES.names}),
                 "xi_guess": INTEGRATORS.pack({n: x0[n] for n in INTEGRATORS.names}),
                 "p": op.p, "duration": sc.duration_s, "weight": sc.weight,
                 "weights": sc.weights, "stall_sharpness": sc.cost["stall_sharpness"],
-                "stall_target": sc.cost["stall_margin_target"], "phases": phases})
+                "stall_target": sc.cost["stall_margin_target"], "stall_reference": ref,
+                "phases": phases})
         self.scenario_names = tuple(sc.name for sc in training.scenarios)
         self.cost_data = data  # the numbers of every scenario (TrainingCost's input)
         self.integrator_options = integrator_options
@@ -397,13 +424,23 @@ class TuningProblem:
         return c
 
     def _call(self, fn, theta):
+        """``fn(theta, c)``, whose first two outputs (the cost, and the costs per scenario or
+        the gradient) must be finite; a failure as a TuningError naming the file, the point,
+        the scenarios and the reason."""
         try:
-            return fn(np.asarray(theta, float), self.c)
+            out = fn(np.asarray(theta, float), self.c)
         except RuntimeError as err:
             raise_pending()  # Ctrl-C or SIGTERM inside CVODES: an interrupt, not a failure
-            pars = ", ".join(f"{n} = {v:.6g}" for n, v in zip(self.names, theta, strict=True))
-            raise TuningError(f"the training simulation failed at {pars}: "
-                              f"{casadi_reason(err)}") from None
+            reason = err if isinstance(err, ScenarioFailure) else casadi_reason(err)
+            raise self._failure(theta, reason) from None
+        if not all(np.all(np.isfinite(v)) for v in out[:2]):
+            raise self._failure(theta, "the cost or its gradient is not finite")
+        return out
+
+    def _failure(self, theta, reason):
+        where = f"{self.training.path}: " if self.training.path else ""
+        pars = ", ".join(f"{n} = {v:.6g}" for n, v in zip(self.names, theta, strict=True))
+        return TuningError(f"{where}the training simulation failed at {pars}: {reason}")
 
     def evaluate(self, theta):
         """:class:`Evaluation` of the cost at ``theta`` (one simulation of the set)."""
@@ -461,6 +498,23 @@ class TuningProblem:
             else:
                 g[i] = (value(tp) - j0) / h
         return g
+
+
+def _check_floor(training, c):
+    """Refuse a training altitude (a start's or a phase's) below the floor ``min_altitude``
+    [m] of the controller ``c``: the controller floors its altitude command there, so the
+    cost would score an error that no parameter can remove."""
+    floor = float(CONTROLLER.view(c).min_altitude)
+    where = f"{training.path}: " if training.path else ""
+    for sc in training.scenarios:
+        points = [("[initial]", sc.altitude_m)]
+        points += [(f"phase {k + 1}", ph.altitude_m) for k, ph in enumerate(sc.phases)]
+        for what, h in points:
+            if h < floor:
+                raise TuningError(f"{where}training scenario '{sc.name}': {what} altitude_m = "
+                                  f"{h:g} m is below the controller's floor min_altitude = "
+                                  f"{floor:g} m, where it floors its altitude command: an "
+                                  "error no parameter can remove")
 
 
 # -- the optimizer -------------------------------------------------------------------------
@@ -596,11 +650,36 @@ def tune(problem, max_iter=30, gradient="adjoint", tol=1e-6, progress=None):
     -------
     :class:`TuningResult`
 
+    Raises :class:`TuningError` (one line) when the start's cost is not finite or its
+    gradient fails (there is nothing to tune from), when no iteration succeeds (the result
+    would be the start, not found optimal: after failed trial points or with the optimizer's
+    failure) and when the optimizer's last point fails. A trial point that fails
+    to simulate, or whose cost or gradient is not finite, is rejected: it costs
+    :data:`FAILURE_PENALTY` times the start, and the optimizer backs off.
+
     Ctrl-C or SIGTERM stops the tuning (also when it lands inside CVODES, where it would
     look like a failed trial point): :mod:`hera_sym.core.interrupts`.
     """
     with guard():
         return _tune(problem, max_iter, gradient, tol, progress)
+
+
+def _start(problem, theta, gradient):
+    """``(Evaluation, (J, dJ/dtheta))`` at the start: the evaluation at ``problem.theta0``,
+    the gradient at ``theta`` (the start as the optimizer's variables give it back); a
+    TuningError when either fails or is not finite."""
+    def refused(err, what):
+        return TuningError(f"{err}; that is the {what} at the starting controller: nothing to "
+                           "tune from")
+
+    try:
+        before = problem.evaluate(problem.theta0)
+    except TuningError as err:
+        raise refused(err, "cost") from None
+    try:
+        return before, problem.gradient(theta, gradient)
+    except TuningError as err:
+        raise refused(err, f"{gradient} gradient") from None
 
 
 def _tune(problem, max_iter, gradient, tol, progress):
@@ -609,18 +688,24 @@ def _tune(problem, max_iter, gradient, tol, progress):
     t0 = time.perf_counter()
     lo, hi = problem.lower, problem.upper
     span = (hi - lo) / BOX  # theta = lo + span z, z in [0, BOX]
+    z0 = (problem.theta0 - lo) / span
+    theta_start = lo + span * np.clip(z0, 0.0, BOX)  # as fun sees the start
+    before, start = _start(problem, theta_start, gradient)
     calls, failed = [0], []
-    before = problem.evaluate(problem.theta0)
     penalty = FAILURE_PENALTY * max(abs(before.total), 1.0)
+    where = f"{problem.training.path}: " if problem.training.path else ""
 
     def fun(z):
         calls[0] += 1
         theta = lo + span * np.clip(z, 0.0, BOX)
-        try:
-            j, g = problem.gradient(theta, gradient)
-        except TuningError as err:  # a trial point the integrator cannot follow: back off
-            failed.append(str(err))
-            return penalty, np.zeros(z.size)
+        if np.array_equal(theta, theta_start):
+            j, g = start  # computed (and checked) once
+        else:
+            try:
+                j, g = problem.gradient(theta, gradient)
+            except TuningError as err:  # a trial point the integrator cannot follow, or
+                failed.append(str(err).removeprefix(where))  # its cost not finite: back off
+                return penalty, np.zeros(z.size)
         return j, g * span
 
     history = [{"iteration": 0, "cost": before.total, "theta": problem.theta0.copy()}]
@@ -634,15 +719,22 @@ def _tune(problem, max_iter, gradient, tol, progress):
         if progress:
             progress(len(history) - 1, float(intermediate_result.fun), theta)
 
-    z0 = (problem.theta0 - lo) / span
     sol = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, BOX)] * z0.size,
                    callback=callback,
                    options={"maxiter": int(max_iter), "ftol": tol, "gtol": tol})
-    theta = lo + span * np.clip(sol.x, 0.0, BOX)
-    after = problem.evaluate(theta)
-    if after.total > before.total:  # never hand back a worse controller
-        theta, after = problem.theta0.copy(), before
     status = str(sol.message)
+    theta = lo + span * np.clip(sol.x, 0.0, BOX)
+    try:
+        after = problem.evaluate(theta)
+    except TuningError as err:
+        raise TuningError(f"{err}; that is the optimizer's last point: no result") from None
+    if not after.total <= before.total:  # never hand back a worse controller
+        theta, after = problem.theta0.copy(), before
+    if (np.array_equal(theta, problem.theta0) or np.array_equal(theta, theta_start)) \
+            and (failed or not sol.success):  # the start again, not as an optimum
+        cause = f"; {len(failed)} trial points failed, the first: {failed[0]}" if failed else ""
+        raise TuningError(f"{where}no iteration succeeded: the optimizer ended at the start "
+                          f"(L-BFGS-B: {status.lower()}){cause}")
     if failed:
         status += f" ({len(failed)} trial points failed to simulate and were rejected)"
     return TuningResult(
