@@ -122,7 +122,8 @@ def _count(x):
 def add_arguments(parser):
     """Add the ``hera-sym gains`` flags to an argparse (sub)parser."""
     parser.add_argument("--mass", type=float, default=None,
-                        help="total mass [kg] (default: the dataset's default fuel load)")
+                        help="total mass [kg] (default: the dataset's zero-fuel mass plus its "
+                             "default fuel load, 26000 for tables/uera)")
     parser.add_argument("--speeds", default=DEFAULT_SPEEDS,
                         help=f"true airspeeds [m/s], start:stop:step or a list "
                              f"(default {DEFAULT_SPEEDS})")

@@ -199,7 +199,7 @@ def design_grid(speeds, altitudes, mass=None, dataset=None, spec=DEFAULT_SPEC, j
     Parameters
     ----------
     speeds, altitudes : 1-D increasing breakpoints [m/s], [m] (at least 4 each)
-    mass : total mass [kg] (default: the dataset's default fuel load)
+    mass : total mass [kg] (default: the dataset's zero-fuel mass plus its default fuel load)
     dataset : dataset folder (default: bundled tables/uera)
     spec : :class:`hera_gains.spec.DesignSpec`
     jobs : worker processes (1 = serial, in this process)

@@ -269,3 +269,108 @@ def test_gains_stops_on_a_signal_in_one_line(tmp_path, sig, code, word):
     assert proc.returncode == code, err
     assert err.strip().splitlines() == [f"hera-sym gains: {word}"], err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+# -- errors that name the problem: a folder, a file of the wrong kind, a subcommand's flag --------
+@pytest.mark.parametrize("kind", ["folder", "txt"])
+def test_scenario_that_is_a_folder_or_not_toml_is_named_so(capsys, tmp_path, monkeypatch, kind):
+    """``hera-sym sim adir`` (a folder) and ``hera-sym sim ascen.txt`` (a file without .toml)
+    exist: the one line says what they are, not "no such file"."""
+    monkeypatch.chdir(tmp_path)
+    if kind == "folder":
+        (tmp_path / "adir").mkdir()
+        name, words = "adir", "is a folder, expected a .toml file or a shipped scenario"
+    else:
+        (tmp_path / "ascen.txt").write_text("x = 1\n")
+        name, words = "ascen.txt", "is not a .toml file"
+    code, out, err = run(capsys, "sim", name)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and f"scenario '{name}': {words}" in lines[0], err
+    assert "no such file" not in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name]  # refused before any work
+
+
+def test_toml_file_that_is_a_folder_is_named_so(tmp_path):
+    """read_toml on a folder (``--controller adir``, ``hera-sym sim adir.toml``) says it is a
+    folder; a missing path is still "not found"."""
+    from hera_sym.core.errors import DataError
+    from hera_sym.core.toml_files import read_toml
+
+    (tmp_path / "adir.toml").mkdir()
+    with pytest.raises(DataError, match=r"adir\.toml: is a folder, expected a controller file"):
+        read_toml(tmp_path / "adir.toml", "controller file")
+    with pytest.raises(DataError, match="nope.toml: controller file not found"):
+        read_toml(tmp_path / "nope.toml", "controller file")
+
+
+def test_unrecognized_argument_names_the_subcommand(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["trim", "--speed", "100", "--altitude", "3000", "--bogus"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err == ("hera-sym trim: unrecognized arguments: --bogus "
+                   "(see hera-sym trim --help)\n")
+
+
+def test_version_prints_the_installed_version(capsys):
+    import importlib.metadata
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    cap = capsys.readouterr()
+    assert cap.out == f"hera-sym {importlib.metadata.version('hera-sym')}\n" and cap.err == ""
+
+
+@pytest.mark.parametrize("command", ["trim", "gains"])
+def test_mass_help_names_the_total_default_mass(capsys, ac, command):
+    """The --mass default is the total mass (zero-fuel mass plus the default fuel load), in the
+    same words for trim and gains; 26000 kg for the bundled dataset, as the help says."""
+    with pytest.raises(SystemExit) as info:
+        main([command, "--help"])
+    assert info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert ("--mass MASS total mass [kg] (default: the dataset's zero-fuel mass plus its default "
+            "fuel load, 26000 for tables/uera)") in text, text
+    assert ac.default_mass() == 26000.0
+
+
+def test_a_file_flag_given_a_folder_says_so(tmp_path):
+    """check_file_flag (for --controller FILE): a folder is named a folder, a missing path
+    not found; both name the flag."""
+    from hera_sym.cli.common import UsageError, check_file_flag
+
+    (tmp_path / "adir").mkdir()
+    with pytest.raises(UsageError, match=r"^--controller .*adir: is a folder, expected a "
+                                         r"controller file \(a \.toml file\)$"):
+        check_file_flag("--controller", tmp_path / "adir", "controller file")
+    with pytest.raises(UsageError, match=r"^--controller .*c\.toml: controller file not found$"):
+        check_file_flag("--controller", tmp_path / "c.toml", "controller file")
+    (tmp_path / "c.toml").write_text("")
+    assert check_file_flag("--controller", tmp_path / "c.toml", "x") == tmp_path / "c.toml"
+    assert check_file_flag("--controller", None, "x") is None
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sim", "mission", "--controller", "{d}"], "--controller {d}: is a folder, expected a "
+                                                 "controller file"),
+    (["tune", "--max-iter", "0", "--controller", "{d}"], "--controller {d}: is a folder"),
+    (["mc", "--runs", "2", "--controller", "{d}"], "is a folder, expected a controller file"),
+    (["trim", "--speed", "100", "--altitude", "3000", "--dataset", "{f}"],
+     "{f}: is a file, expected a dataset folder"),
+    (["trim", "--speed", "100", "--altitude", "3000", "--dataset", "{d}"],
+     "{d}: not a dataset folder (no aircraft.toml)"),
+])
+def test_a_folder_for_a_file_and_a_file_for_a_folder_are_named_so(tmp_path, capsys, argv,
+                                                                  words):
+    """--controller given a folder said "file not found"; --dataset given a file "dataset
+    folder not found", given a folder without aircraft.toml its aircraft.toml "not found"
+    (found by a review)."""
+    d, f = tmp_path / "adir", tmp_path / "afile.txt"
+    d.mkdir()
+    f.write_text("x")
+    argv = [a.format(d=d, f=f) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert words.format(d=d, f=f) in err and len(err.splitlines()) == 1, err

@@ -149,9 +149,10 @@ class Campaign:
         --seed --controller``)."""
 
         if controller is not None:
-            controller = Path(controller).resolve()
-            if not controller.is_file():
-                raise DataError(f"--controller {controller}: file not found")
+            try:
+                controller = tf.check_file(Path(controller).resolve(), "controller file")
+            except DataError as err:  # a folder says so, as the commands' own check
+                raise DataError(f"--controller {err}") from None
         return replace(self, runs=self.runs if runs is None else int(runs),
                        seed=self.seed if seed is None else int(seed),
                        controller=self.controller if controller is None else controller)

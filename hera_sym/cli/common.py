@@ -11,7 +11,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from hera_sym.core.errors import HeraError
+from hera_sym.core.errors import DataError, HeraError
+from hera_sym.core.toml_files import check_file
 
 
 class UsageError(HeraError):
@@ -49,6 +50,19 @@ def add_common_flags(sp):
                     help="dataset folder (default: the bundled UERA dataset)")
     sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sp.add_argument("--debug", action="store_true", help="show tracebacks")
+
+
+def check_file_flag(flag, path, kind):
+    """``path``, the value of ``flag`` (None: not given), refused unless it is a file:
+    ``--controller adir: is a folder, expected a controller file (a .toml file)``, or
+    ``... controller file not found`` (:func:`hera_sym.core.toml_files.check_file`; ``kind``
+    names the file). Raises :class:`UsageError` naming the flag."""
+    if path is None:
+        return None
+    try:
+        return check_file(path, kind)
+    except DataError as err:
+        raise UsageError(f"{flag} {err}") from None
 
 
 def check_writable(folder, flag):

@@ -7,7 +7,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hera_sym.cli.common import UsageError, check_writable, finite_flag, positive_flag
+from hera_sym.cli.common import (
+    UsageError,
+    check_file_flag,
+    check_writable,
+    finite_flag,
+    positive_flag,
+)
 from hera_sym.export.fmu import default_out, export_fmu
 from hera_sym.model.plant import Aircraft
 
@@ -48,8 +54,7 @@ def fmu_run(args):
     if args.controller is not None:
         if args.what != "closed-loop":
             raise UsageError("--controller applies to the closed loop only (--what closed-loop)")
-        if not Path(args.controller).is_file():
-            raise UsageError(f"--controller {args.controller}: file not found")
+        check_file_flag("--controller", args.controller, "controller file")
     check_writable(out.absolute().parent, f"--out {out}")
     ac = Aircraft.load(args.dataset)
     res = export_fmu(ac, args.what, out, controller_file=args.controller, speed=args.speed,

@@ -3,7 +3,8 @@
 Each subcommand is a module of this package holding ``COMMAND = (help, add_arguments, run)``;
 :data:`COMMANDS` lists them. Other packages add theirs through the entry-point group
 ``hera_sym.commands`` (``hera-sym gains`` of :mod:`hera_gains`), found without this package
-importing them (:func:`registered_commands`). ``python -m hera_sym`` runs :func:`main` too.
+importing them (:func:`registered_commands`). ``python -m hera_sym`` runs :func:`main` too;
+``hera-sym --version`` prints the installed distribution's version.
 
 Exit status: 0 on success, 2 for a usage, data or solver error (one line on stderr), 130
 when interrupted (Ctrl-C, SIGINT), 143 when terminated (SIGTERM).
@@ -36,6 +37,7 @@ COMMANDS = {"trim": "hera_sym.cli.trim", "envelope": "hera_sym.cli.envelope",
             "sim": "hera_sym.cli.sim", "fmu": "hera_sym.cli.fmu", "mc": "hera_sym.cli.mc",
             "tune": "hera_sym.cli.tune", "optimize": "hera_sym.cli.optimize"}
 ENTRY_POINTS = "hera_sym.commands"  # the group other packages register subcommands in
+DISTRIBUTION = "hera-sym"  # the installed distribution whose version --version prints
 
 
 def registered_commands():
@@ -58,12 +60,31 @@ def load_command(spec):
     return spec
 
 
+def installed_version():
+    """The version of the installed distribution :data:`DISTRIBUTION` (``"unknown"`` in a
+    source tree that was never installed)."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors: ``hera-sym trim: argument --speed: ... (hera-sym trim
-    --help)``."""
+    --help)``; an unrecognized argument is reported by the subcommand's parser (its ``prog``
+    and ``--help``), found in :attr:`commands`."""
+
+    commands = {}  # subcommand name -> its parser (set by build_parser on the top parser)
 
     def error(self, message):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+    def parse_args(self, args=None, namespace=None):
+        args, extras = self.parse_known_args(args, namespace)
+        if extras:
+            parser = self.commands.get(getattr(args, "command", None), self)
+            parser.error(f"unrecognized arguments: {' '.join(extras)}")
+        return args
 
 
 def build_parser(commands=None, only=None):
@@ -73,6 +94,7 @@ def build_parser(commands=None, only=None):
     commands = registered_commands() if commands is None else commands
     ap = _Parser(prog="hera-sym", description="Hybrid-electric regional aircraft toolchain: "
                  + ", ".join(commands) + ".")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {installed_version()}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
                             parser_class=_Parser)
     for name, spec in commands.items():
@@ -83,6 +105,7 @@ def build_parser(commands=None, only=None):
         sp = sub.add_parser(name, help=help_text, description=help_text)
         add_common_flags(sp)
         add_args(sp)
+    ap.commands = sub.choices
     return ap
 
 

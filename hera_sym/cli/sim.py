@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_sym.cli.common import UsageError, check_writable, reader_gone
+from hera_sym.cli.common import check_file_flag, check_writable, reader_gone
 from hera_sym.core.errors import HeraError
 from hera_sym.core.outputs import MANIFEST, check_output_folder, staged_folder
 from hera_sym.model.data import json_safe
@@ -41,8 +41,7 @@ def _sim_run(args):
     out_dir = Path(args.out) if args.out else Path(SIM_DIR) / scenario.name
     check_output_folder(out_dir, OWNER, f"--out {out_dir}")
     check_writable(out_dir.absolute().parent, f"--out {out_dir}")
-    if args.controller is not None and not Path(args.controller).is_file():
-        raise UsageError(f"--controller {args.controller}: file not found")
+    check_file_flag("--controller", args.controller, "controller file")
     ac = Aircraft.load(args.dataset)
     sim = simulator(ac)
     c = sim.controller(args.controller)

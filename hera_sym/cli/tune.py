@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hera_sym.cli.common import UsageError, check_writable
+from hera_sym.cli.common import UsageError, check_file_flag, check_writable
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.core.outputs import staged_file
 from hera_sym.model.plant import Aircraft
@@ -58,8 +58,7 @@ def tune_run(args):
     out = Path(args.out) if args.out else Path(DEFAULT_OUT)
     if out.is_dir() and args.max_iter != 0:
         raise UsageError(f"--out {out}: is a folder, expected a file name")
-    if args.controller is not None and not Path(args.controller).is_file():
-        raise UsageError(f"--controller {args.controller}: file not found")
+    check_file_flag("--controller", args.controller, "controller file")
     if args.max_iter < 0:
         raise UsageError(f"--max-iter {args.max_iter}: expected 0 (evaluate the start) or a "
                          "positive integer")

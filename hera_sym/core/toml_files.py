@@ -2,8 +2,9 @@
 files) with one-line errors that name the file and the key.
 
 Every reader resolves a shipped name or a path (:func:`resolve`), reads the file
-(:func:`read_toml`) and checks its tables and numbers (:func:`check_keys`,
-:func:`check_number`), each raising :class:`~hera_sym.core.errors.DataError`.
+(:func:`read_toml`; :func:`check_file` tells a missing path from a folder) and checks its
+tables and numbers (:func:`check_keys`, :func:`check_number`), each raising
+:class:`~hera_sym.core.errors.DataError`.
 """
 
 from __future__ import annotations
@@ -23,23 +24,44 @@ def shipped(folder):
 
 def resolve(name_or_path, folder, kind):
     """The path of ``name_or_path``: a ``.toml`` path as given, otherwise the shipped file
-    ``folder/<name>.toml``; ``kind`` names the thing in the error (e.g. ``"scenario"``)."""
+    ``folder/<name>.toml``; ``kind`` names the thing in the error (e.g. ``"scenario"``). The
+    one-line error says whether the name is a folder, a file without ``.toml`` or nothing at
+    all, and lists the shipped names."""
     path = Path(name_or_path)
     if path.suffix == ".toml":
         return path
-    path = Path(folder) / f"{name_or_path}.toml"
-    if not path.is_file():
-        raise DataError(f"{kind} '{name_or_path}': no such file or shipped {kind} (shipped: "
-                        f"{', '.join(shipped(folder))})")
-    return path
+    found = Path(folder) / f"{name_or_path}.toml"
+    if found.is_file():
+        return found
+    names = f"shipped: {', '.join(shipped(folder))}"
+    if path.is_dir():
+        raise DataError(f"{kind} '{name_or_path}': is a folder, expected a .toml file or a "
+                        f"shipped {kind} ({names})")
+    if path.exists():
+        raise DataError(f"{kind} '{name_or_path}': is not a .toml file, expected a file "
+                        f"named *.toml or a shipped {kind} ({names})")
+    raise DataError(f"{kind} '{name_or_path}': no such file or shipped {kind} ({names})")
+
+
+def check_file(path, kind):
+    """``path`` as a :class:`~pathlib.Path`, refused unless it is a file: the one-line error
+    tells a missing path from a folder or another non-file; ``kind`` names the file (e.g.
+    ``"scenario file"``)."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if path.is_dir():
+        raise DataError(f"{path}: is a folder, expected a {kind} (a .toml file)")
+    if path.exists():
+        raise DataError(f"{path}: is not a regular file, expected a {kind} (a .toml file)")
+    raise DataError(f"{path}: {kind} not found")
 
 
 def read_toml(path, kind):
     """The parsed TOML of ``path`` (a byte-order mark is accepted); ``kind`` names the file in
-    the error when it is missing (e.g. ``"scenario file"``)."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: {kind} not found")
+    the error when it is missing or not a file (e.g. ``"scenario file"``, see
+    :func:`check_file`)."""
+    path = check_file(path, kind)
     try:
         return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except UnicodeDecodeError:

@@ -28,10 +28,11 @@ from hera_sym.model.atmosphere import GAMMA_AIR, R_AIR, T0, density
 def _bundled_dataset():
     """The bundled UERA dataset folder.
 
-    ``tables/`` of the repository is installed as the package ``hera_sym.bundled`` (a
-    ``package-dir`` mapping in ``pyproject.toml``), so the same files are found through
-    :mod:`importlib.resources` in a wheel, an editable install and a source checkout on
-    ``sys.path`` alike; without any install the repository folder is used directly.
+    The data folders of the repository's ``tables/`` are installed as the packages
+    ``hera_sym.bundled.*`` (a ``package-dir`` mapping in ``pyproject.toml``), so a wheel's
+    files are found through :mod:`importlib.resources`; where ``hera_sym.bundled`` does not
+    import (an editable install, a source tree never installed) the repository's folder is
+    used directly, the same files.
     """
     try:
         return Path(str(importlib.resources.files("hera_sym.bundled") / "uera"))
@@ -640,7 +641,10 @@ def load_dataset(path=None):
     """
     path = Path(path) if path is not None else DEFAULT_DATASET
     if not path.is_dir():
-        raise DataError(f"{path}: dataset folder not found")
+        raise DataError(f"{path}: is a file, expected a dataset folder" if path.exists()
+                        else f"{path}: dataset folder not found")
+    if not (path / "aircraft.toml").is_file():
+        raise DataError(f"{path}: not a dataset folder (no aircraft.toml)")
     const = load_aircraft_toml(path / "aircraft.toml")
     tables = {}
     for name, (fname, axes, value) in TABLE_SCHEMA.items():
