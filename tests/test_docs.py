@@ -17,6 +17,15 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16's session: the wheel ships tables/' data folders as packages of their own (no
+    # build warnings, no table generator in it); an editable install reads the repository's
+    "`tables/` of the repository is installed as the package `hera_sym.bundled`, and "
+    "`hera_sym.model.data.DEFAULT_DATASET` finds `hera_sym/bundled/uera` with "
+    "`importlib.resources`, in an editable install and a wheel alike.":
+        "the data folders of the repository's `tables/` are installed as the packages "
+        "`hera_sym.bundled.*`, and `hera_sym.model.data.DEFAULT_DATASET` finds "
+        "`hera_sym/bundled/uera` with `importlib.resources` (in an editable install, the "
+        "repository's `tables/uera`).",
     # issue 16's session: the getting-started example's batch trim ran on undefined names
     # (and three speeds with two altitudes do not broadcast): a grid made by numpy.meshgrid
     "```python from hera_sym import Aircraft, trim_batch from hera_sym.analysis.linearize "

@@ -5,8 +5,9 @@ The fresh environment reuses the dependencies (casadi, numpy, control, ...) of t
 environment through a path line in a ``.pth`` file (the path is put on ``sys.path``, the
 ``.pth`` files found there are not run, so the test environment's editable install of hera is
 not active), so nothing is downloaded; hera itself comes only from the wheel. The wheel is
-built without build isolation when setuptools >= 68 and wheel are installed (``pip install
--e '.[test]'`` installs them), else pip fetches them from the package index.
+built without build isolation when setuptools >= 77 and wheel are installed (``pip install
+-e '.[test]'`` installs them), else pip fetches them from the package index; the build's
+output is kept beside the wheel (``build.log``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def _can_build_offline():
         import wheel  # noqa: F401
     except ImportError:
         return False
-    return int(setuptools.__version__.split(".")[0]) >= 68
+    return int(setuptools.__version__.split(".")[0]) >= 77  # the SPDX license (PEP 639)
 
 
 def _run(cmd, cwd, env=None, timeout=300):
@@ -58,11 +59,12 @@ def installed(tmp_path_factory):
         elif path.exists():
             shutil.copy2(path, src / name)
     dist = base / "dist"
-    build = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", dist, src]
+    build = [sys.executable, "-m", "pip", "wheel", "-v", "--no-deps", "-w", dist, src]
     if _can_build_offline():
         build.insert(5, "--no-build-isolation")
-    _run(build, cwd=base)
+    proc = _run(build, cwd=base)
     (whl,) = dist.glob("hera_sym-*.whl")
+    (dist / "build.log").write_text(proc.stdout + proc.stderr)  # what the build printed
 
     env_dir = base / "env"
     _run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", "--without-pip",
@@ -99,6 +101,25 @@ def test_wheel_contains_the_bundled_dataset(installed):
     assert "hera-sym = hera_sym.cli.main:main" in points
     assert "gains = hera_gains.cli:COMMAND" in points
     assert "study = hera_study.cli:COMMAND" in points
+
+
+def test_the_build_warns_of_nothing(installed):
+    """setuptools warns of nothing: the license an SPDX expression (a TOML table is
+    deprecated), every data folder a listed package (else one warning each)."""
+    log = installed[0].with_name("build.log").read_text()
+    assert "running bdist_wheel" in log  # the backend's own output is there to be read
+    warned = [ln.strip() for ln in log.splitlines() if "Warning: " in ln]
+    assert warned == [], warned[:3]
+
+
+def test_the_wheel_ships_no_table_generator(installed):
+    """tables/generate_uera.py writes the repository's tables: not a module of the installed
+    package (hera_sym.bundled.generate_uera, whose default --out was the installed folder)."""
+    whl = installed[0]
+    names = zipfile.ZipFile(whl).namelist()
+    assert [n for n in names if n.startswith("hera_sym/bundled/") and n.endswith(".py")] == []
+    meta = next(n for n in names if n.endswith(".dist-info/METADATA"))
+    assert "License-Expression: BSD-3-Clause" in zipfile.ZipFile(whl).read(meta).decode()
 
 
 def test_installed_hera_sym_trim_json(installed):
