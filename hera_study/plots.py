@@ -5,7 +5,8 @@
   continuous variable, one line per level of the second; constraint limits dashed, infeasible
   designs hollow, the best design starred, the optimizer's optimum crossed;
 * ``study_pareto.png`` -- kerosene against hydrogen and CO2 against time of the optimal
-  missions, the feasible designs' Pareto fronts drawn;
+  missions, the feasible designs' Pareto fronts drawn (ringed); an axis whose values differ
+  by round-off only is drawn as one value;
 * ``study_contours.png`` -- the minimized figure over the first two continuous variables
   (triangulated over the designs), the constraints' limits as lines, best and optimum marked.
 
@@ -23,8 +24,18 @@ from hera_sym.plots.envelope import new_figure, save_figure
 
 TRADE = ("mission_fuel_kg", "mission_co2_kg", "tecs_fuel_kg", "service_ceiling_m",
          "stall_speed_mps", "campaign_speed_ratio_min")
+# the trade figure's panel labels: what each figure is, its unit once (hera_study.figures.label
+# gives the key and its unit: "mission_co2_kg [kg]")
 TRADE_LABELS = {"mission_fuel_kg": "optimal mission fuel [kg]",
-                "tecs_fuel_kg": "Table 2 by TECS, fuel [kg]"}
+                "mission_co2_kg": "optimal mission CO2 [kg]",
+                "tecs_fuel_kg": "Table 2 by TECS, fuel [kg]",
+                "service_ceiling_m": "service ceiling at MTOM [m]",
+                "stall_speed_mps": "stall speed V_S at MTOM [m/s]",
+                "campaign_speed_ratio_min": "campaign's least (V/V_S)_min [-]"}
+# values within this (relative) are one value: hera_study.results.PARETO_TOLERANCE, the fronts'
+# (not imported: hera_study.results imports this module; a test keeps the two equal)
+ROUND_OFF = 1e-6
+FLAT_SPAN = 0.01  # an axis of one value (see _flat_axis) spans it +- 1 % (+- 1 at zero)
 
 
 def _save(fig, path):
@@ -47,6 +58,23 @@ def _value(d, name):
         return np.nan if a is None or b is None else a + b
     v = f.get(name)
     return np.nan if v is None else float(v)
+
+
+def _flat_axis(ax, axis):
+    """Draw ``axis`` (``"x"`` or ``"y"``) of ``ax`` as the one value it holds when everything
+    drawn on it (its data limits: marks and constraint lines) spreads less than
+    :data:`ROUND_OFF` (relative; the tolerance the Pareto fronts compare with: solver
+    round-off): no offset label such as ``1e-8+3.600000036e3``, limits :data:`FLAT_SPAN`
+    around the value. Call it once all is drawn; returns True when it did."""
+    lo, hi = getattr(ax.dataLim, f"interval{axis}")
+    if not (np.isfinite(lo) and np.isfinite(hi)) or \
+            hi - lo > ROUND_OFF * max(abs(lo), abs(hi)):
+        return False
+    mid = 0.5 * (lo + hi)
+    half = FLAT_SPAN * abs(mid) or 1.0
+    getattr(ax, f"set_{axis}lim")(mid - half, mid + half)
+    ax.ticklabel_format(axis=axis, useOffset=False)
+    return True
 
 
 def trade_figure(study, results, path=None):
@@ -82,7 +110,7 @@ def trade_figure(study, results, path=None):
                 if b is not None:
                     ax.axhline(b, ls="--", color="r", lw=1)
         ax.set_xlabel(f"{x_name} [{variable_unit(x_name)}]")
-        ax.set_ylabel(TRADE_LABELS.get(name, label(name)))
+        ax.set_ylabel(TRADE_LABELS[name])
         ax.grid(alpha=0.3)
     opt = _optimum(results)
     if opt and x_name in opt["design"]:
@@ -92,6 +120,8 @@ def trade_figure(study, results, path=None):
             yo = _value({"figures": v}, name)
             if np.isfinite(yo):
                 ax.plot(xo, yo, "X", ms=11, color="k", zorder=6)
+    for ax in axes:
+        _flat_axis(ax, "y")
     if y_var:
         axes[0].legend(fontsize=8)
     fig.suptitle(f"study {study.name}: hollow = infeasible, star = best feasible"
@@ -111,14 +141,17 @@ def pareto_figure(study, results, path=None):
             ax.plot(xv, yv, "o", color="C0" if d["feasible"] else "0.6",
                     mfc="C0" if d["feasible"] else "none")
         front = results["pareto"].get(f"{x}__{y}", [])
-        if front:
+        if front:  # ringed: a front of one design is a point, which a line alone would hide
             fx = [_value(by_index[i], x) for i in front]
             fy = [_value(by_index[i], y) for i in front]
-            ax.plot(fx, fy, "r-", lw=1.5, label="Pareto front (feasible)")
+            ax.plot(fx, fy, "r-", marker="o", ms=11, mfc="none", mew=1.5, lw=1.5,
+                    label="Pareto front (feasible)")
             ax.legend(fontsize=8)
         ax.set_xlabel(label(x))
         ax.set_ylabel(label(y))
         ax.grid(alpha=0.3)
+        _flat_axis(ax, "x")
+        _flat_axis(ax, "y")
     fig.suptitle(f"study {study.name}: optimal missions (filled = feasible)")
     return _save(fig, path)
 

@@ -542,3 +542,56 @@ def test_a_campaign_s_runs_a_design_cannot_carry_are_left_out_and_counted(ac):
         assert figs["campaign_failed_runs"] == 0
         assert 1.05 < figs["campaign_speed_ratio_min"] < 1.5
     assert expected == 0  # the dataset's own zero-fuel mass carries them all
+
+
+def _round_off_results(study):
+    """Results of made-up records whose optimal missions' times and TECS-flown fuels differ by
+    solver round-off only: the CO2/time front is the one design of least CO2."""
+    from hera_study.results import study_results
+
+    records = _made_up_records(study)
+    for i, r in enumerate(records):
+        r["figures"]["mission_time_s"] = 3600.000036 + 1e-8 * i
+        r["figures"]["tecs_fuel_kerosene_kg"] = 240.000003 + 1e-9 * i
+    return study_results(study, records)
+
+
+def _offset(ax, axis):
+    ax.figure.draw_without_rendering()  # the tick formatters choose their offsets
+    return getattr(ax, f"{axis}axis").get_major_formatter().get_offset()
+
+
+def test_a_pareto_front_of_one_design_is_drawn_and_round_off_is_one_value(tmp_path):
+    """A front of one design is a ringed point (a line alone drew nothing); an axis whose
+    values differ by round-off (less than the fronts' 1e-6 relative tolerance) shows the one
+    value without an offset label such as 1e-8+3.600000036e3."""
+    from hera_study.plots import ROUND_OFF, pareto_figure
+    from hera_study.results import PARETO_TOLERANCE
+
+    assert ROUND_OFF == PARETO_TOLERANCE  # the figures' one value is the fronts' equal
+    study = load_study(write_study(tmp_path))
+    res = _round_off_results(study)
+    assert len(res["pareto"]["mission_co2_kg__mission_time_s"]) == 1
+    ax = pareto_figure(study, res).axes[1]
+    (front,) = [ln for ln in ax.get_lines() if ln.get_label() == "Pareto front (feasible)"]
+    assert len(front.get_xdata()) == 1 and front.get_marker() not in ("None", "", None)
+    assert _offset(ax, "y") == "" and _offset(ax, "x") == ""
+    lo, hi = ax.get_ylim()
+    assert lo < 3600.000036 < hi and hi - lo >= 1.0  # round-off not magnified
+
+
+def test_every_trade_panel_names_its_figure_with_one_unit(tmp_path):
+    """study_trade.png: each panel's label says what the figure is and its unit once (not the
+    key with its unit repeated, "mission_co2_kg [kg]"); a panel of round-off has no offset."""
+    from hera_study.plots import TRADE, TRADE_LABELS, trade_figure
+
+    study = load_study(write_study(tmp_path))
+    fig = trade_figure(study, _round_off_results(study))
+    labels = [ax.get_ylabel() for ax in fig.axes[:len(TRADE)]]
+    assert set(TRADE_LABELS) == set(TRADE) and labels == [TRADE_LABELS[n] for n in TRADE]
+    for name, text in zip(TRADE, labels, strict=True):
+        assert name not in text and text.count("[") == 1 and text.endswith("]"), text
+    ax = fig.axes[TRADE.index("tecs_fuel_kg")]
+    assert _offset(ax, "y") == "" and ax.get_ylim()[1] - ax.get_ylim()[0] >= 1.0
+    ax = fig.axes[TRADE.index("campaign_speed_ratio_min")]  # one value and its constraint line
+    assert ax.get_ylim()[0] < 1.05 and ax.get_ylim()[1] > 1.15
