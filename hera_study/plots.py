@@ -22,6 +22,7 @@ import numpy as np
 from hera_study.figures import PARETO, label, variable_unit
 from hera_sym.plots.envelope import new_figure, save_figure
 
+FIGURE_FILES = ("study_trade.png", "study_pareto.png", "study_contours.png")  # draw_all's
 TRADE = ("mission_fuel_kg", "mission_co2_kg", "tecs_fuel_kg", "service_ceiling_m",
          "stall_speed_mps", "campaign_speed_ratio_min")
 # the trade figure's panel labels: what each figure is, its unit once (hera_study.figures.label
@@ -206,8 +207,8 @@ def draw_all(study, results, out):
     """Write the study's figures into ``out``; returns the paths written."""
     out = Path(out)
     paths = []
-    for name, fn in (("study_trade.png", trade_figure), ("study_pareto.png", pareto_figure),
-                     ("study_contours.png", contour_figure)):
+    for name, fn in zip(FIGURE_FILES, (trade_figure, pareto_figure, contour_figure),
+                        strict=True):
         if fn(study, results, out / name) is not None:
             paths.append(out / name)
     return paths

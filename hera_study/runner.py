@@ -29,7 +29,8 @@ from threadpoolctl import threadpool_limits
 from hera_study import chain as ch
 from hera_study.definition import StudyError
 from hera_study.optimizer import optimize_study
-from hera_study.results import study_results, write_results
+from hera_study.plots import FIGURE_FILES
+from hera_study.results import SUMMARY_FILE, TABLE_FILE, study_results, write_results
 from hera_sym.campaigns import records as record_files
 from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.execution import default_workers, execute
@@ -37,7 +38,12 @@ from hera_sym.control.gain_schedule import dataset_fingerprint
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
-from hera_sym.core.outputs import folder_lock, write_text_whole
+from hera_sym.core.outputs import (
+    check_output_folder,
+    folder_lock,
+    write_manifest,
+    write_text_whole,
+)
 from hera_sym.model.data import json_safe
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize.missions import load_mission
@@ -47,6 +53,9 @@ _RUN_LOCK = threading.Lock()
 RECORDS_FILE = "designs.jsonl"  # one JSON object per finished design, appended
 STUDY_FILE = "study.json"  # the study's definition and fingerprint
 TABLES_DIR = "tables"  # the designs' envelope and gain tables, one folder per table set
+# every name a study writes into its folder: a folder holding anything else is refused
+STUDY_OUTPUTS = (RECORDS_FILE, STUDY_FILE, TABLES_DIR, TABLE_FILE, SUMMARY_FILE,
+                 *FIGURE_FILES)
 
 
 @dataclass(frozen=True)
@@ -148,8 +157,12 @@ def run_study(study, out, workers=None, scheduler=None, resume=False, dataset=No
     """
     t0 = time.perf_counter()
     out = Path(out)
+    # the study's own folder: new, empty, or one its manifest says a study wrote (a user's
+    # file there would be overwritten, the current folder filled)
+    check_output_folder(out, ch.OWNER, f"--out {out}")
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out, "study", "--out"):  # two studies never mix their records
+        write_manifest(out, ch.OWNER, STUDY_OUTPUTS)
         records, executed, dropped = _run_locked(study, out, workers, scheduler, resume,
                                                  dataset, progress)
         n_workers = None if scheduler else (workers or default_workers())

@@ -595,3 +595,21 @@ def test_every_trade_panel_names_its_figure_with_one_unit(tmp_path):
     assert _offset(ax, "y") == "" and ax.get_ylim()[1] - ax.get_ylim()[0] >= 1.0
     ax = fig.axes[TRADE.index("campaign_speed_ratio_min")]  # one value and its constraint line
     assert ax.get_ylim()[0] < 1.05 and ax.get_ylim()[1] > 1.15
+
+
+def test_a_study_writes_only_into_a_folder_of_its_own(tmp_path, monkeypatch):
+    """--out DIR holding a user's file, or the current folder, is refused before any design
+    (a user's designs.csv there was overwritten, as a campaign's runs.csv was)."""
+    from hera_sym.core.outputs import OutputError
+
+    study = load_study(write_study(tmp_path))
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "designs.csv").write_text("my precious data\n")
+    with pytest.raises(OutputError, match=r"mine holds files that hera-sym study did not "
+                                          r"write \(designs.csv\)"):
+        runner.run_study(study, mine, workers=1)
+    assert [p.name for p in mine.iterdir()] == ["designs.csv"]
+    monkeypatch.chdir(mine)
+    with pytest.raises(OutputError, match=r"is the current folder or holds it"):
+        runner.run_study(study, ".", workers=1)
