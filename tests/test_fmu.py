@@ -162,7 +162,8 @@ def test_cli_constants_match_the_library():
 
 def test_wrapper_is_package_data():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    assert "fmu_c/*.c" in cfg["tool"]["setuptools"]["package-data"]["hera_sym.export"]
+    assert "hera_sym.export.fmu_c" in cfg["tool"]["setuptools"]["packages"]
+    assert "*.c" in cfg["tool"]["setuptools"]["package-data"]["hera_sym.export.fmu_c"]
     assert "fmi2Instantiate" in fmu.wrapper_source()
     extras = cfg["project"]["optional-dependencies"]
     assert any(d.startswith("fmpy") for d in extras["fmu"])
