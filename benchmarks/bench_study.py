@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hera_study.definition import load_study  # noqa: E402
 from hera_study.runner import TABLES_DIR, run_study  # noqa: E402
+from hera_sym.core.outputs import MANIFEST  # noqa: E402
 
 STUDY = """
 name = "bench-study"
@@ -101,6 +102,7 @@ def main():
         out = tmp / "share"
         out.mkdir()
         shutil.copytree(tmp / "pool" / TABLES_DIR, out / TABLES_DIR)
+        shutil.copy(tmp / "pool" / MANIFEST, out / MANIFEST)  # a study's folder, as it says
         sec, again = _run(share, out, workers=2)
         reused = [d["stage_s"].get("tables_reused") for d in again["designs"]
                   if d.get("stage_s")]
