@@ -32,7 +32,7 @@ from hera_sym.control.commands import (
     COMMAND_PARAMETERS,
     normalized_commands,
 )
-from hera_sym.control.gain_schedule import load_gain_schedule, stale_reason
+from hera_sym.control.gain_schedule import load_gain_schedule
 from hera_sym.control.inner_loops import (
     INNER_LOOP_MEASUREMENTS,
     INNER_LOOP_OUTPUTS,
@@ -43,7 +43,7 @@ from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.control.tecs import TECS_MEASUREMENTS, TECS_OUTPUTS, TECS_PARAMETERS, tecs_core
 from hera_sym.core.buffered import Buffered
 from hera_sym.core.caching import built_once
-from hera_sym.core.errors import DataError, HeraError
+from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.units import DEG_PER_RAD
@@ -192,11 +192,9 @@ class ClosedLoop:
         # the operating limits are the aircraft's (a design's folder holds only its tables)
         self.envelope = EnvelopeLimits(es.load_envelope_tables(
             self.envelope_folder, limits=tuple(ac.operating_limits()[:2])))
-        self.gains = load_gain_schedule(self.gains_folder)
-        if not gains_folder:  # the dataset's own set: designed for its aircraft data?
-            stale = stale_reason(self.gains_folder, folder)
-            if stale:  # a controller never flies an aircraft it was not designed for
-                raise DataError(stale)
+        # the dataset's own set must have been designed for its aircraft data
+        self.gains = load_gain_schedule(self.gains_folder,
+                                        dataset=None if gains_folder else folder)
         self.states, self.setpoints, self.controller = CL_STATES, SETPOINTS, CONTROLLER
         self.params = ac.params
         x, r = CL_STATES.sym(), SETPOINTS.sym()

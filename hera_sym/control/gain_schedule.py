@@ -241,13 +241,16 @@ def _read_set(folder):
     return tabs, doc
 
 
-def load_gain_schedule(folder=None):
+def load_gain_schedule(folder=None, dataset=None):
     """The gain schedule the controller reads.
 
     Parameters
     ----------
     folder : str or Path, optional
         A gain set written by ``hera-sym gains`` (default: the bundled ``<dataset>/gains``).
+    dataset : str or Path, optional
+        The dataset folder whose aircraft the set must have been designed for: a set that
+        was not (:func:`stale_reason`) raises :class:`DataError` (None: not checked).
 
     Returns
     -------
@@ -258,7 +261,12 @@ def load_gain_schedule(folder=None):
         range clip as every other table (outside the grid a gain holds its edge value).
     """
 
-    return TableSet(load_gain_tables(folder))
+    folder = Path(folder) if folder is not None else gains_folder()
+    tabs, doc = _read_set(folder)
+    stale = _stale(doc, folder, dataset) if dataset is not None else ""
+    if stale:  # a controller never flies an aircraft it was not designed for
+        raise DataError(stale)
+    return TableSet(tabs)
 
 
 @dataclass
@@ -332,6 +340,11 @@ def stale_reason(folder=None, dataset=None):
         doc = read_records(folder)
     except DataError as err:
         return str(err)
+    return _stale(doc, folder, dataset)
+
+
+def _stale(doc, folder, dataset):
+    """:func:`stale_reason` of a set's parsed ``records.json``, ``doc``."""
     if doc.get("dataset_sha256") != dataset_fingerprint(dataset):
         ds = Path(dataset) if dataset is not None else Path(DEFAULT_DATASET)
         return (f"{folder}: the gains were designed for other aircraft data (dataset "
