@@ -506,6 +506,10 @@ def test_an_altitude_setpoint_below_the_controller_s_floor_is_refused_or_noted(a
                        r"never met$"):
         s.run(low(Phase(altitude_m=50.0, speed_mps=100.0),
                   Phase(altitude_m=600.0, speed_mps=100.0)), c)
+    with pytest.raises(DataError, match=r"\[\[phase\]\] 2 altitude_m = 50 m"):  # after a timed
+        s.run(low(Phase(altitude_m=50.0, speed_mps=100.0, until="time", duration_s=10.0),
+                  Phase(altitude_m=50.0, speed_mps=100.0),
+                  Phase(altitude_m=600.0, speed_mps=100.0)), c)
     res = s.run(low(Phase(altitude_m=50.0, speed_mps=100.0)), c)
     assert not res.error and res.y["h"][-1] > 90.0  # climbing to the floor
     assert res.notes[0] == ("the altitude setpoint of phase 1 (50 m) is below the controller's "

@@ -489,17 +489,19 @@ class Simulator:
         floor = float(CONTROLLER.view(c).min_altitude)
         where = scenario.path if scenario.path is not None else f"scenario {scenario.name}"
         last = len(scenario.phases) - 1
-        for i, phase in enumerate(scenario.phases):
-            if phase.altitude_m >= floor:
-                continue
+        low = [i for i, phase in enumerate(scenario.phases) if phase.altitude_m < floor]
+        for i in low:
+            phase = scenario.phases[i]
             if phase.until == "targets" and i < last:
                 raise DataError(f"{where}: [[phase]] {i + 1} altitude_m = "
                                 f"{phase.altitude_m:g} m is below the controller's floor "
                                 f"min_altitude = {floor:g} m: its targets are never met")
-            return [f"the altitude setpoint of phase {i + 1} ({phase.altitude_m:g} m) is below "
-                    f"the controller's floor min_altitude = {floor:g} m: the aircraft holds "
-                    "the floor instead"]
-        return []
+        if not low:
+            return []
+        i = low[0]
+        return [f"the altitude setpoint of phase {i + 1} ({scenario.phases[i].altitude_m:g} m) "
+                f"is below the controller's floor min_altitude = {floor:g} m: the aircraft holds "
+                "the floor instead"]
 
     def _switch_failure(self, scenario, k, t, x, r, c, p):
         """The run's check of the state ``x`` at the switch time ``t`` under phase ``k``'s
