@@ -392,3 +392,15 @@ def test_a_figure_is_written_whole_or_not_at_all(tmp_path, monkeypatch, module):
         save(*args)
     assert target.read_bytes() == good
     assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]
+
+
+@pytest.mark.parametrize("suffix", [".png", ".svg", ".pdf"])
+def test_a_figure_saved_twice_is_the_same_bytes(tmp_path, suffix):
+    """No creation date in the file (matplotlib stamps one into SVG and PDF by default)."""
+    from hera_sym.plots.envelope import new_figure, save_figure
+
+    fig = new_figure(figsize=(2, 2))
+    fig.add_subplot().plot([0.0, 1.0])
+    save_figure(fig, tmp_path / f"a{suffix}", 50)
+    save_figure(fig, tmp_path / f"b{suffix}", 50)
+    assert (tmp_path / f"a{suffix}").read_bytes() == (tmp_path / f"b{suffix}").read_bytes()

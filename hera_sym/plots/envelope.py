@@ -26,12 +26,19 @@ def new_figure(**kw):
 def save_figure(fig, path, dpi):
     """Write ``fig`` to ``path`` (its folder made; the format from its suffix: .png, .svg,
     .pdf) whole or not at all (:func:`hera_sym.core.outputs.staged_file`: a kill while the
-    file is written leaves the one before, never a truncated image); returns ``fig``."""
+    file is written leaves the one before, never a truncated image), the same bytes for the
+    same figure (no date); returns ``fig``."""
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with staged_file(path) as tmp:
-            fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
+        fmt = path.suffix.lstrip(".").lower() or "png"
+        # no creation date in an SVG or PDF: the same figure gives the same bytes
+        meta = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt)
+        from matplotlib import rc_context  # heavy import: matplotlib
+
+        # the SVG's element ids from a fixed salt, not a random one
+        with staged_file(path) as tmp, rc_context({"svg.hashsalt": "hera"}):
+            fig.savefig(tmp, dpi=dpi, format=fmt, metadata=meta)
     return fig
 
 
