@@ -303,25 +303,21 @@ def load_study(name_or_path=None, quick=False, ac=None):
     path = tf.resolve(name_or_path, STUDY_DIR, "study")
     raw = tf.read_toml(path, "study file")
     tf.check_keys(path, "top level", raw, TOP_KEYS, ("variables",))
-    if "quick" in raw:  # checked whether or not it is used: its keys, and its form whole
+    if "quick" in raw:
         tf.check_keys(path, "[quick]", raw["quick"], QUICK_KEYS)
-        if not quick:
-            try:
-                _study(path, _merge({k: v for k, v in raw.items() if k != "quick"},
-                                    raw["quick"]), True, ac)
-            except DataError as err:
-                raise DataError(f"{path}: the [quick] form: "
-                                f"{str(err).removeprefix(f'{path}: ')}") from None
-    if quick:
-        if "quick" not in raw:
-            raise DataError(f"{path}: --quick: the study has no [quick] table")
-        raw = _merge({k: v for k, v in raw.items() if k != "quick"}, raw["quick"])
+    elif quick:
+        raise DataError(f"{path}: --quick: the study has no [quick] table")
+    main = None if quick else _study(path, raw, False, ac)
+    if "quick" in raw:  # checked whether or not it is used, its errors named its own
         try:
-            return _study(path, raw, True, ac)
+            fast = _study(path, _merge({k: v for k, v in raw.items() if k != "quick"},
+                                       raw["quick"]), True, ac)
         except DataError as err:
             raise DataError(f"{path}: the [quick] form: "
                             f"{str(err).removeprefix(f'{path}: ')}") from None
-    return _study(path, raw, False, ac)
+        if quick:
+            return fast
+    return main
 
 
 def _study(path, raw, quick, ac):

@@ -47,6 +47,9 @@ DIFFERENTIABLE = ("mission_objective", "stall_speed_mps", "service_ceiling_m",
                   "max_climb_rate_mps")
 ENVELOPE = ("stall_speed_mps", "service_ceiling_m", "max_climb_rate_mps")
 # the Pareto fronts drawn and reported: (x, y), both minimized
+# relative: two values closer than this are equal (solver round-off): the Pareto fronts
+# compare with it, and a figure's axis spreading less shows one value
+PARETO_TOLERANCE = 1e-6
 PARETO = (("mission_fuel_kerosene_kg", "mission_fuel_h2_kg"), ("mission_co2_kg", "mission_time_s"))
 
 

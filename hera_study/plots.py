@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_study.figures import PARETO, label, variable_unit
+from hera_study.figures import PARETO, PARETO_TOLERANCE, label, variable_unit
 from hera_sym.plots.envelope import new_figure, save_figure
 
 FIGURE_FILES = ("study_trade.png", "study_pareto.png", "study_contours.png")  # draw_all's
@@ -33,9 +33,6 @@ TRADE_LABELS = {"mission_fuel_kg": "optimal mission fuel [kg]",
                 "service_ceiling_m": "service ceiling at MTOM [m]",
                 "stall_speed_mps": "stall speed V_S at MTOM [m/s]",
                 "campaign_speed_ratio_min": "campaign's least (V/V_S)_min [-]"}
-# values within this (relative) are one value: hera_study.results.PARETO_TOLERANCE, the fronts'
-# (not imported: hera_study.results imports this module; a test keeps the two equal)
-ROUND_OFF = 1e-6
 FLAT_SPAN = 0.01  # an axis of one value (see _flat_axis) spans it +- 1 % (+- 1 at zero)
 
 
@@ -64,12 +61,12 @@ def _value(d, name):
 def _flat_axis(ax, axis):
     """Draw ``axis`` (``"x"`` or ``"y"``) of ``ax`` as the one value it holds when everything
     drawn on it (its data limits: marks and constraint lines) spreads less than
-    :data:`ROUND_OFF` (relative; the tolerance the Pareto fronts compare with: solver
+    :data:`hera_study.figures.PARETO_TOLERANCE` (relative; the Pareto fronts' equal: solver
     round-off): no offset label such as ``1e-8+3.600000036e3``, limits :data:`FLAT_SPAN`
     around the value. Call it once all is drawn; returns True when it did."""
     lo, hi = getattr(ax.dataLim, f"interval{axis}")
     if not (np.isfinite(lo) and np.isfinite(hi)) or \
-            hi - lo > ROUND_OFF * max(abs(lo), abs(hi)):
+            hi - lo > PARETO_TOLERANCE * max(abs(lo), abs(hi)):
         return False
     mid = 0.5 * (lo + hi)
     half = FLAT_SPAN * abs(mid) or 1.0

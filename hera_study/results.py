@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hera_study.figures import FIGURES, PARETO, label, variable_unit
-from hera_study.plots import draw_all
+from hera_study.figures import FIGURES, PARETO, PARETO_TOLERANCE, label, variable_unit
+from hera_study.plots import FIGURE_FILES, draw_all
 from hera_sym.core.outputs import write_text_whole
 from hera_sym.model.data import json_safe
 
@@ -38,7 +38,6 @@ def violations(record, constraints):
     return out
 
 
-PARETO_TOLERANCE = 1e-6  # relative: values closer than this are equal (solver round-off)
 
 
 def pareto_front(points, rtol=PARETO_TOLERANCE):
@@ -122,7 +121,8 @@ def designs_csv(study, results):
 
 def write_results(results, records, out, study, plot=False):
     """Write ``designs.csv``, ``study_results.json`` and, with ``plot``, the figures into
-    ``out`` (each file whole); returns the paths written."""
+    ``out`` (each file whole; an earlier run's figures are removed, as a campaign's); returns
+    the paths written."""
     out = Path(out)
     paths = [out / TABLE_FILE, out / SUMMARY_FILE]
 
@@ -131,6 +131,8 @@ def write_results(results, records, out, study, plot=False):
         write_text_whole(paths[1], json.dumps(json_safe({**results, "files": [
             str(p) for p in paths]}), indent=1) + "\n")
 
+    for name in FIGURE_FILES:  # an earlier run's figures go with its results
+        (out / name).unlink(missing_ok=True)
     write()  # the table and the JSON first: a figure that fails loses neither
     if plot:
         paths += draw_all(study, results, out)

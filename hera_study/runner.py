@@ -96,9 +96,6 @@ def record_problem(rec):
     err = rec.get("error")
     if err is not None and not isinstance(err, str):
         return "error is not text"
-    # a record an older version wrote for a design its executor lost: not the design's fault
-    if rec.get("failed_stage") == "executor":
-        return "lost by the executor (run again on resume)"
     return None
 
 

@@ -96,6 +96,9 @@ def figures_by_index(res):
     # the [quick] form's values, checked without --quick too (only its keys were), named so
     (("seed = 5", "seed = 5\n[quick.chain]\ncampaign_runs = -1"),
      "the [quick] form: [chain] campaign_runs"),
+    # an error of the main form is the main form's, whatever [quick] holds
+    (("seed = 5", "seed = 5\n[sample]\nkind = \"sobol\"\npoints = 0\n[quick.chain]\n"
+                  "campaign_runs = 2"), "study.toml: [sample] points"),
     (("levels = [1.0, 1.3] }", "levels = 50 }\nlift_scale = { low = 0.9, high = 1.1, "
       "levels = 50 }\nwing_area = { low = 60.0, high = 70.0, levels = 50 }"),
      "the grid has 250000 designs"),
@@ -435,6 +438,9 @@ def test_a_failed_optimization_is_one_line_of_the_text_and_no_marker_of_the_figu
     assert "X = optimum" not in trade_figure(study, res)._suptitle.get_text()
     doc = json.loads((tmp_path / "study_results.json").read_text())
     assert doc["optimum"] == {"error": "the optimal mission is infeasible"}
+    # results written again without --plot take the figures of the earlier ones away
+    write_results(res, records, tmp_path, study, plot=False)
+    assert not list(tmp_path.glob("study_*.png"))
 
 
 def test_a_study_whose_optimization_fails_keeps_its_results_and_says_why(tmp_path):
@@ -565,10 +571,7 @@ def test_a_pareto_front_of_one_design_is_drawn_and_round_off_is_one_value(tmp_pa
     """A front of one design is a ringed point (a line alone drew nothing); an axis whose
     values differ by round-off (less than the fronts' 1e-6 relative tolerance) shows the one
     value without an offset label such as 1e-8+3.600000036e3."""
-    from hera_study.plots import ROUND_OFF, pareto_figure
-    from hera_study.results import PARETO_TOLERANCE
-
-    assert ROUND_OFF == PARETO_TOLERANCE  # the figures' one value is the fronts' equal
+    from hera_study.plots import pareto_figure
     study = load_study(write_study(tmp_path))
     res = _round_off_results(study)
     assert len(res["pareto"]["mission_co2_kg__mission_time_s"]) == 1
