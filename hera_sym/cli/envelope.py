@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hera_sym.analysis.envelope import envelope
+from hera_sym.analysis.envelope import TOP_FRACTION, envelope
 from hera_sym.analysis.envelope_tables import write_envelope_tables
 from hera_sym.cli.common import UsageError, check_writable, positive_flag
 from hera_sym.core.outputs import staged_files
@@ -21,8 +21,8 @@ def _envelope_args(sp):
                     help="total mass [kg] (default: the dataset's zero-fuel mass plus its "
                          "default fuel load, 26000 for tables/uera)")
     sp.add_argument("--n-altitudes", type=int, default=40, dest="altitudes", metavar="N",
-                    help="number of altitudes from sea level to 0.995 of the absolute "
-                         f"ceiling (2 to {MAX_ENVELOPE_ALTITUDES}, default 40)")
+                    help=f"number of altitudes from sea level to {TOP_FRACTION:g} of the "
+                         f"absolute ceiling (2 to {MAX_ENVELOPE_ALTITUDES}, default 40)")
     sp.add_argument("--plot", default=None, metavar="FILE",
                     help="write the (V, h) envelope picture to FILE (.png, plus an .svg)")
     sp.add_argument("--write-tables", nargs="?", const=ENVELOPE_TABLES_DIR, default=None,

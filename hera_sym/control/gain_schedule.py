@@ -261,7 +261,7 @@ def load_gain_schedule(folder=None, dataset=None):
         range clip as every other table (outside the grid a gain holds its edge value).
     """
 
-    folder = Path(folder) if folder is not None else gains_folder()
+    folder = Path(folder) if folder is not None else gains_folder(dataset)
     tabs, doc = _read_set(folder)
     stale = _stale(doc, folder, dataset) if dataset is not None else ""
     if stale:  # a controller never flies an aircraft it was not designed for

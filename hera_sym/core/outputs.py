@@ -195,9 +195,10 @@ def check_output_folder(target, owner, flag, new=()):
     ``target`` whole; raises :class:`OutputError` naming ``flag`` when it may not.
 
     It may when ``target`` does not exist, is empty, or holds only the files listed in the
-    manifest of an earlier output of ``owner`` (and the names in ``new``, the set about to be
-    published, or the names a command that appends to its folder writes there: a campaign's
-    records), besides temporaries of its own (``.<name>.<tag>.tmp``, a killed write's). It
+    manifest of an earlier output of ``owner`` (:func:`write_manifest`; a folder a command
+    appends to, a campaign's, holds one from its start) and the names in ``new``, the set
+    about to be published, besides temporaries of its own (``.<name>.<tag>.tmp``, a killed
+    write's). It
     may not when ``target`` is a file, the current folder or a folder that holds it, or holds
     anything else.
     """

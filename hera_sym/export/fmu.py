@@ -176,9 +176,7 @@ def _checks(ac, x, u, q, states, p, s=None):
     labels = (*ac.query_labels, "kerosene on board m_ker [kg]", "hydrogen on board m_H2 [kg]")
     low = np.concatenate([ac.query_low, [0.0, 0.0]])
     # no more than the tanks hold (to round-off, as hera-sym sim refuses a scenario's load)
-    caps = [ac.const["mass"][f"{fuel}_capacity"] * (1 + 1e-12)
-            for fuel in ("kerosene", "hydrogen")]
-    high = np.concatenate([ac.query_high, caps])
+    high = np.concatenate([ac.query_high, ac.tank_limits()])
     return (ca.Function("hera_fmu_check", [x, u, q], [c], ["x", "u", "q"], ["c"]), labels,
             low, high)
 

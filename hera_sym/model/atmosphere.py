@@ -23,6 +23,7 @@ R_AIR = 287.05287  # specific gas constant of air [J/(kg K)]
 GAMMA_AIR = 1.4  # ratio of specific heats [-]
 T0 = 288.15  # sea-level temperature [K]
 P0 = 101325.0  # sea-level pressure [Pa]
+A0 = math.sqrt(GAMMA_AIR * R_AIR * T0)  # sea-level speed of sound [m/s]
 LAPSE = 0.0065  # tropospheric lapse rate [K/m]
 H_TROPOPAUSE = 11000.0  # geopotential [m]
 EARTH_RADIUS = 6356766.0  # radius of the geopotential conversion (ISO 2533) [m]
@@ -86,16 +87,14 @@ def cas_from_tas(v_tas, h):
     _, p, _, a = isa(h)
     m2 = (v_tas / a) ** 2
     qc = p * ((1.0 + 0.2 * m2) ** 3.5 - 1.0)
-    a0 = (GAMMA_AIR * R_AIR * T0) ** 0.5
-    return a0 * ca.sqrt(5.0 * ((qc / P0 + 1.0) ** (2.0 / 7.0) - 1.0))
+    return A0 * ca.sqrt(5.0 * ((qc / P0 + 1.0) ** (2.0 / 7.0) - 1.0))
 
 
 def tas_from_cas(cas, h):
     """True airspeed [m/s] from calibrated airspeed [m/s] at geometric altitude h [m]
     (subsonic); the inverse of :func:`cas_from_tas`, for floats and CasADi expressions."""
     _, p, _, a = isa(h)
-    a0 = math.sqrt(GAMMA_AIR * R_AIR * T0)
-    qc = P0 * ((1.0 + 0.2 * (cas / a0) ** 2) ** 3.5 - 1.0)
+    qc = P0 * ((1.0 + 0.2 * (cas / A0) ** 2) ** 3.5 - 1.0)
     mach = ca.sqrt(5.0 * ((qc / p + 1.0) ** (2.0 / 7.0) - 1.0))
     if isinstance(mach, ca.DM):
         return float(mach * a)

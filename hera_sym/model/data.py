@@ -22,7 +22,7 @@ import numpy as np
 
 from hera_sym.core.errors import DataError
 from hera_sym.core.toml_files import check_keys
-from hera_sym.model.atmosphere import GAMMA_AIR, R_AIR, T0, density
+from hera_sym.model.atmosphere import A0, density
 
 
 def _bundled_dataset():
@@ -441,10 +441,9 @@ def check_constants(path, const):
             "electric_power) / [mass] mtom", r["power_loading"], shaft / m["mtom"])
     _refuse(path, "[propulsion] thermal_idle_power / thermal_power_sl", r["idle_fraction"],
             prop["thermal_idle_power"] / prop["thermal_power_sl"])
-    a0 = math.sqrt(GAMMA_AIR * R_AIR * T0)  # [m/s], the ISA sea level's
     _refuse(path, "[limits] max_operating_cas / (max_operating_mach * a_0)",
             r["operating_speed_ratio"],
-            lim["max_operating_cas"] / (lim["max_operating_mach"] * a0),
+            lim["max_operating_cas"] / (lim["max_operating_mach"] * A0),
             " (V_MO in knots under m/s?)")
     if not lim["min_elevator"] < 0.0 < lim["max_elevator"]:
         raise DataError(f"{path}: [limits] min_elevator {lim['min_elevator']:g} deg and "

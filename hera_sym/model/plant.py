@@ -278,14 +278,22 @@ class Aircraft:
         fuel = mass - m0
         return fuel * (1.0 - self.hydrogen_share), fuel * self.hydrogen_share
 
-    def over_capacity(self, kerosene_kg, hydrogen_kg):
-        """The first fuel load above its tank (beyond round-off): ``(fuel, load_kg,
-        capacity_kg)`` with fuel ``"kerosene"`` or ``"hydrogen"``; None when both fit."""
+    def tank_limits(self):
+        """(kerosene, hydrogen) [kg]: the most each tank takes, its capacity to round-off
+        (the one limit every fuel load is checked against: :meth:`over_capacity`, the FMU's
+        states)."""
         m = self.const["mass"]
-        for fuel, load in (("kerosene", kerosene_kg), ("hydrogen", hydrogen_kg)):
-            cap = m[f"{fuel}_capacity"]
-            if load > cap * (1 + 1e-12):
-                return fuel, float(load), float(cap)
+        return tuple(m[f"{fuel}_capacity"] * (1 + 1e-12) for fuel in ("kerosene", "hydrogen"))
+
+    def over_capacity(self, kerosene_kg, hydrogen_kg):
+        """The first fuel load above its tank (beyond round-off, :meth:`tank_limits`):
+        ``(fuel, load_kg, capacity_kg)`` with fuel ``"kerosene"`` or ``"hydrogen"``; None when
+        both fit."""
+        m = self.const["mass"]
+        for fuel, load, most in zip(("kerosene", "hydrogen"), (kerosene_kg, hydrogen_kg),
+                                    self.tank_limits(), strict=True):
+            if load > most:
+                return fuel, float(load), float(m[f"{fuel}_capacity"])
         return None
 
     def default_mass(self):
