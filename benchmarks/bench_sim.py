@@ -20,9 +20,11 @@ What is timed
   flown by CasADi's CVODES integrator on the same compiled functions (``driver="casadi"``),
   the driver's peer.
 * the floor of each run: the integrator's own counts of right-hand sides and Jacobians and the
-  output points, times the cost of one of each (timed over a map of 100 in one call at 100 of
-  the run's own output points; also printed at its first point repeated, which flatters the
-  cost with a warm cache and predicted branches), against the run with every output, in
+  output points, times the cost of one of each (each function called through its pointer in
+  a C loop, ``unit_cost.c``, as the CVODE driver calls it, at 100 of the run's own output
+  points; also printed at its first point repeated, which flatters the cost with a warm cache
+  and predicted branches, and through a CasADi map of 100, as this benchmark timed them
+  before, which adds CasADi's dispatch of each column), against the run with every output, in
   five rounds that time the run and then its unit costs (each ratio's two figures under the
   same load; the median ratio is the verdict's); and
   where a trajectory run goes (medians): the integrator calls, the output-and-query maps, and
@@ -70,6 +72,7 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
+import c_calls  # noqa: E402
 from timing import median_time, report, verdict  # noqa: E402
 
 from hera_sym.control.closed_loop import CL_STATES, ClosedLoop  # noqa: E402
@@ -312,7 +315,16 @@ def _wrapped(sim, on_call):
     ``on_call(kind, seconds, counts)`` after each (kind ``"scan"``: the direct driver's
     integration and outputs in C, counts its steps, right-hand sides, Jacobians and output
     points; ``"integrate"`` and ``"outputs"``: CasADi's integrator and the output map, counts
-    the integrator's and the map's points). Returns the undo."""
+    the integrator's and the map's points; ``"start"``: the start's trim and bumpless start,
+    no counts). Returns the undo."""
+    start = sim.initial_state
+
+    def started(*args, **kwargs):
+        t0 = time.perf_counter()
+        out = start(*args, **kwargs)
+        on_call("start", time.perf_counter() - t0, {})
+        return out
+    sim.initial_state = started
     if sim.driver == "direct":
         scan = sim._segment()
 
@@ -322,7 +334,10 @@ def _wrapped(sim, on_call):
             on_call("scan", time.perf_counter() - t0, scan.counts())
             return out
         sim._segment = lambda: scanned
-        return lambda: delattr(sim, "_segment")  # back to the method
+
+        def undo_direct():  # back to the methods
+            del sim._segment, sim.initial_state
+        return undo_direct
     integrator, output_map = sim._integrator, sim._output_map
 
     def integrated(n):
@@ -348,14 +363,15 @@ def _wrapped(sim, on_call):
     sim._integrator, sim._output_map = integrated, mapped
 
     def undo():
-        del sim._integrator, sim._output_map
+        del sim._integrator, sim._output_map, sim.initial_state
     return undo
 
 
 def _breakdown(sim, scenario, c, repeat=REPEAT):
     """Where one run's time goes (medians of ``repeat`` runs): the direct driver's calls
-    (integration and outputs in C; or CasADi's integrator calls and the output maps), and
-    the rest (the start trim and Python). Returns ``{part: seconds}``."""
+    (integration and outputs in C; or CasADi's integrator calls and the output maps), the
+    start (the trim and the bumpless start: ``Simulator.initial_state``) and the rest
+    (Python). Returns ``{part: seconds}``."""
     acc = {}
 
     def on_call(kind, seconds, _):
@@ -415,39 +431,56 @@ def _per_call(fn, inputs, repeat=2000):
     return statistics.median(times)
 
 
+def _unit_inputs(sim, res, c, p, cols):
+    """The inputs of the ODE (and its Jacobian) and of the outputs at the points ``cols`` of
+    the run ``res``: (ODE inputs, output inputs), by name, one column a point."""
+    x, r = res.x[cols].T.copy(), res.setpoints[cols].T.copy()
+    pp = np.column_stack([sim_params(r[:, k], c, p, np.zeros(len(RAMPS)), 1.0)
+                          for k in range(len(cols))])
+    cc, pc = np.tile(c[:, None], len(cols)), np.tile(p[:, None], len(cols))
+    return {"x": x, "p": pp}, {"x": x, "r": r, "c": cc, "p": pc}
+
+
 def unit_costs(sim, res, c, p=None):
     """Cost [s] of one right-hand side, one Jacobian and one output point of the compiled
-    closed loop (None where the simulator is not compiled), each timed over a map of
-    :data:`UNIT_BATCH` evaluations in one call (as the integrator calls them: from C, without
-    the Python call around each) at states and setpoints the run ``res`` visits
-    (:data:`UNIT_BATCH` of its output points, evenly spread), and, under ``"one state"``, the
-    same at its first point repeated (a warm cache and predicted branches: the lower figure
-    the floor quoted before)."""
+    closed loop (None where the simulator is not compiled), each called in a C loop
+    (``unit_cost.c``: through its pointer, as the CVODE driver calls it) at states and
+    setpoints the run ``res`` visits (:data:`UNIT_BATCH` of its output points, evenly
+    spread), and, under ``"one state"``, the same at its first point repeated (a warm cache
+    and predicted branches: the lower figure)."""
     if not sim.compiled:
         return None
     p = sim.cl.params.defaults if p is None else p
-    idx = np.linspace(0, res.t.size - 1, UNIT_BATCH).round().astype(int)
-    dae = ca.external("cl_dae", sim.libraries[0]).map(UNIT_BATCH)
-    jac = ca.external("jac_cl_dae", sim.libraries[0]).map(UNIT_BATCH)
-    point = sim._point_fn.map(UNIT_BATCH)
+    ode_lib, point_lib = sim.libraries
 
     def costs(cols):
-        x, r = res.x[cols].T.copy(), res.setpoints[cols].T.copy()
-        pp = np.column_stack([sim_params(r[:, k], c, p, np.zeros(len(RAMPS)), 1.0)
-                              for k in range(len(cols))])
-        z = np.zeros((0, len(cols)))
-        args = {"t": np.zeros((1, len(cols))), "x": x, "z": z, "p": pp, "u": z}
-        jargs = {**args, **{n: np.zeros(jac.size_in(n)[::-1]) for n in jac.name_in()
-                            if n not in args}}
-        cc, pc = np.tile(c[:, None], len(cols)), np.tile(p[:, None], len(cols))
-        return {"rhs": _per_call(dae, args, repeat=200) / UNIT_BATCH,
-                "jac": _per_call(jac, jargs, repeat=50) / UNIT_BATCH,
-                "output": _per_call(point, {"x": x, "r": r, "c": cc, "p": pc},
-                                    repeat=100) / UNIT_BATCH}
+        ode, point = _unit_inputs(sim, res, c, p, cols)
+        return {"rhs": c_calls.per_call(ode_lib, "cl_dae", ode, repeat=200),
+                "jac": c_calls.per_call(ode_lib, "jac_cl_dae", ode, repeat=50),
+                "output": c_calls.per_call(point_lib, "sim_point", point, repeat=100)}
 
+    idx = np.linspace(0, res.t.size - 1, UNIT_BATCH).round().astype(int)
     out = costs(idx)
     out["one state"] = costs(np.zeros(UNIT_BATCH, int))
     return out
+
+
+def mapped_costs(sim, res, c, p=None):
+    """The same unit costs timed through a ``casadi.Function.map`` of :data:`UNIT_BATCH` in
+    one call from Python (how this benchmark timed them before ``unit_cost.c``): CasADi's
+    dispatch of each column is in them, which the CVODE driver does not pay."""
+    p = sim.cl.params.defaults if p is None else p
+    idx = np.linspace(0, res.t.size - 1, UNIT_BATCH).round().astype(int)
+    ode, point = _unit_inputs(sim, res, c, p, idx)
+    dae = ca.external("cl_dae", sim.libraries[0]).map(UNIT_BATCH)
+    jac = ca.external("jac_cl_dae", sim.libraries[0]).map(UNIT_BATCH)
+    z = np.zeros((0, UNIT_BATCH))
+    args = {"t": np.zeros((1, UNIT_BATCH)), "z": z, "u": z, **ode}
+    jargs = {**args, **{n: np.zeros(jac.size_in(n)[::-1]) for n in jac.name_in()
+                        if n not in args}}
+    return {"rhs": _per_call(dae, args, repeat=200) / UNIT_BATCH,
+            "jac": _per_call(jac, jargs, repeat=50) / UNIT_BATCH,
+            "output": _per_call(sim._point_fn.map(UNIT_BATCH), point, repeat=100) / UNIT_BATCH}
 
 
 def floor_analysis(sim, sc, c, res):
@@ -478,10 +511,15 @@ def floor_analysis(sim, sc, c, res):
     one = costs.get("one state")
     if one is not None:
         floor1 = floor_of(counts, one)
-        print(f"    unit costs over {UNIT_BATCH} of the run's output points; at its first state "
-              f"repeated {one['rhs'] * 1e6:.1f} / {one['jac'] * 1e6:.1f} / "
+        mapped = mapped_costs(sim, res, c)
+        floor_m = floor_of(counts, mapped)
+        print(f"    unit costs in a C loop over {UNIT_BATCH} of the run's output points; at its "
+              f"first state repeated {one['rhs'] * 1e6:.1f} / {one['jac'] * 1e6:.1f} / "
               f"{one['output'] * 1e6:.2f} us, a floor of {floor1 * 1e3:.1f} ms "
-              f"({t_run / floor1:.2f}x)", flush=True)
+              f"({t_run / floor1:.2f}x); through CasADi's map, as timed before (its dispatch "
+              f"of each column included) {mapped['rhs'] * 1e6:.1f} / "
+              f"{mapped['jac'] * 1e6:.1f} / {mapped['output'] * 1e6:.2f} us, a floor of "
+              f"{floor_m * 1e3:.1f} ms ({t_run / floor_m:.2f}x)", flush=True)
     return ratio, counts, costs
 
 
@@ -569,7 +607,9 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                   f"CasADi's integrator {split.get('integrate', 0.0) * 1e3:.2f} ms, the "
                   f"output maps {split.get('outputs', 0.0) * 1e3:.2f} ms")
         print(f"  where a trajectory run goes (medians of {REPEAT}): {inside}{evals}, the start "
-              f"trim and Python {split['rest'] * 1e3:.2f} ms", flush=True)
+              f"(trim and bumpless start) {split.get('start', 0.0) * 1e3:.2f} ms, the rest "
+              f"(Python) {split['rest'] * 1e3:.2f} ms", flush=True)
+        t_need = None
         if t_floor:
             caps = ", ".join(f"{k} {v / t_floor:.1f}x" for k, v in peers.items())
             print(f"  the trajectory's floor: {tcounts['rhs']} right-hand sides x "
@@ -578,7 +618,19 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                   f"{tcosts['output'] * 1e6:.2f} us = {t_floor * 1e3:.2f} ms (the run "
                   f"{t_hera / t_floor:.2f}x it); at that floor the ratios would be at most: "
                   f"{caps}", flush=True)
-        rows.append((name, t_sim, t_hera, peers, t_floor))
+            if "scan" in split:
+                # what the run cannot leave out as it is built: its evaluations, CVODE's own
+                # arithmetic and the driver's calls around them (the scan beyond the
+                # evaluations), and the start
+                own = max(split["scan"] - t_floor, 0.0)
+                t_need = t_floor + own + split.get("start", 0.0)
+                caps = ", ".join(f"{k} {v / t_need:.1f}x" for k, v in peers.items())
+                print(f"  with CVODE's own work and the driver's calls ({own * 1e3:.2f} ms: the "
+                      f"scan beyond its evaluations) and the start "
+                      f"({split.get('start', 0.0) * 1e3:.2f} ms): {t_need * 1e3:.2f} ms, the "
+                      f"ratios at most {caps}; the rest is Python "
+                      f"({split['rest'] * 1e3:.2f} ms)", flush=True)
+        rows.append((name, t_sim, t_hera, peers, (t_floor, t_need)))
     print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
           "ratio >= "
           f"{RATIO_TARGET:g}", flush=True)
@@ -599,12 +651,17 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
         print(f"  target >= {RATIO_TARGET:g}x vs {k} per simulated second: worst "
               f"{worst:.1f}x, mission {rows[0][3].get(k, float('nan')) / rows[0][2]:.1f}x   "
               f"{'PASS' if good else 'FAIL'}", flush=True)
-        below = [(name, pr[k] / th, pr[k] / fl if fl else float("nan"))
-                 for name, _, th, pr, fl in rows if k in pr and pr[k] / th < RATIO_TARGET]
-        for name, ratio, cap in below:
+        nan = float("nan")
+        below = [(name, pr[k] / th, pr[k] / fl if fl else nan, pr[k] / need if need else nan)
+                 for name, _, th, pr, (fl, need) in rows
+                 if k in pr and pr[k] / th < RATIO_TARGET]
+        for name, ratio, cap, cap_need in below:
+            why = ("the evaluations' floor stops it" if cap < RATIO_TARGET else
+                   "CVODE's own work and the start stop it" if cap_need < RATIO_TARGET else
+                   "Python's overhead stops it")
             print(f"    {name}: {ratio:.1f}x; its evaluations alone (the trajectory's floor) "
-                  f"allow at most {cap:.1f}x"
-                  + (": the floor stops it" if cap < RATIO_TARGET else ""), flush=True)
+                  f"allow at most {cap:.1f}x, with CVODE's own work and the start "
+                  f"{cap_need:.1f}x: {why}", flush=True)
         ok[k] = good
     if over:
         worst = max(over, key=over.get)
