@@ -374,3 +374,23 @@ def test_a_folder_for_a_file_and_a_file_for_a_folder_are_named_so(tmp_path, caps
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert words.format(d=d, f=f) in err and len(err.splitlines()) == 1, err
+
+
+def test_envelope_tables_are_written_with_their_record(capsys, tmp_path):
+    """--write-tables writes the record of what the tables were computed for with them
+    (envelope.json: the dataset's fingerprint and its design parameters), so that a closed
+    loop reading them from the dataset folder can tell when they are stale."""
+    from hera_sym.analysis.envelope_tables import ENVELOPE_FILES, ENVELOPE_RECORD
+    from hera_sym.control.envelope_schedule import stale_reason
+    from hera_sym.model.data import DEFAULT_DATASET, dataset_fingerprint
+    from hera_sym.model.plant import Aircraft
+
+    out = tmp_path / "env"
+    assert main(["envelope", "--n-altitudes", "3", "--write-tables", str(out), "--json"]) == 0
+    capsys.readouterr()
+    doc = json.loads((out / ENVELOPE_RECORD).read_text())
+    assert doc["dataset_sha256"] == dataset_fingerprint(DEFAULT_DATASET)
+    assert doc["files"] == [f for f, _, _ in ENVELOPE_FILES.values()]
+    assert stale_reason(out, DEFAULT_DATASET, Aircraft.load().p_default) == ""
+    assert "wing_area" in stale_reason(out, DEFAULT_DATASET,
+                                       Aircraft.load().params.pack({"wing_area": 70.0}))

@@ -1,5 +1,6 @@
 """The closed loop: smoothness, bumpless trims, signs, stability, named parameters."""
 
+import json
 import math
 import os
 
@@ -356,3 +357,58 @@ def test_a_dataset_whose_aircraft_changed_since_its_gains_is_not_flown(tmp_path)
     msg = str(err.value)
     assert msg.startswith(f"{ds / 'gains'}: the gains were designed for other aircraft data")
     assert f"'hera-sym gains --dataset {ds} --out {ds / 'gains'}'" in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    ("delete", ["envelope.json: file not found"]),
+    ("fingerprint", ["the envelope tables were computed for other aircraft data"]),
+    ("wing_area", ["the envelope tables were computed for wing_area = 70.0, not the "
+                   "dataset's 65.6"]),
+    ("format", ["key 'format' is 'hera-envelope-tables/0'"]),
+    ("not json", ["envelope.json: not valid JSON"]),
+])
+def test_envelope_tables_not_made_for_the_dataset_are_not_flown(tmp_path, edit, words):
+    """The dataset's own envelope tables (the protection's V_S, V_min, V_max and gamma_max
+    schedules) record what they were computed for (envelope.json: the dataset fingerprint and
+    the design parameters). Tables without that record, or made for other aircraft data or
+    another design, are refused in one line naming the command that regenerates them (they
+    were flown silently: only the gain set was checked)."""
+    import shutil
+
+    from hera_sym.control.closed_loop import ClosedLoop
+    from hera_sym.model.data import DEFAULT_DATASET
+    from hera_sym.model.plant import Aircraft
+
+    ds = tmp_path / "ds"
+    shutil.copytree(DEFAULT_DATASET, ds)
+    record = ds / "envelope.json"
+    doc = json.loads(record.read_text())
+    if edit == "delete":
+        record.unlink()
+    elif edit == "fingerprint":
+        doc["dataset_sha256"] = "0" * 64
+    elif edit == "wing_area":
+        doc["design_parameters"]["wing_area"] = 70.0
+    elif edit == "format":
+        doc["format"] = "hera-envelope-tables/0"
+    if edit in ("fingerprint", "wing_area", "format"):
+        record.write_text(json.dumps(doc))
+    if edit == "not json":
+        record.write_text("{")
+    with pytest.raises(DataError) as err:
+        ClosedLoop(Aircraft.load(ds))
+    msg = str(err.value)
+    assert all(w in msg for w in words), msg
+    assert f"'hera-sym envelope --dataset {ds} --write-tables {ds}'" in msg and "\n" not in msg
+
+
+def test_the_bundled_envelope_record_is_what_the_tables_are_written_with():
+    """The committed envelope.json is the record write_envelope_tables writes for the bundled
+    dataset: it fails when the aircraft data changed after the envelope tables were made
+    (regenerate them with 'make tables')."""
+    from hera_sym.analysis.envelope_tables import ENVELOPE_RECORD, envelope_record
+    from hera_sym.model.plant import Aircraft
+
+    ac = Aircraft.load()
+    committed = (ac.dataset.path / ENVELOPE_RECORD).read_text(encoding="utf-8")
+    assert committed == json.dumps(envelope_record(ac), indent=1) + "\n"

@@ -31,6 +31,7 @@ slope at V_S (a C1 extension: a kink there would make the B-spline ring above V_
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,7 @@ import numpy as np
 from hera_sym.analysis.envelope import EnvelopeError, solve_boundary
 from hera_sym.analysis.equilibrium import env_pack
 from hera_sym.analysis.trim import trim_batch
-from hera_sym.model.data import write_table
+from hera_sym.model.data import dataset_fingerprint, write_table
 from hera_sym.model.plant import PARAMS
 
 ALTITUDES = np.arange(0.0, 10000.0 + 1.0, 1000.0)  # [m]
@@ -55,6 +56,10 @@ ENVELOPE_FILES = {
     "V_y": ("envelope_best_climb_speed.csv", SPEC_2D, ("V_y", "m/s")),
     "gamma_max": ("envelope_gamma_max.csv", SPEC_3D, ("gamma_max", "rad")),
 }
+# the tables' record, written with them: what they were computed for (the fingerprint of the
+# dataset's aircraft data and the design parameters), read by hera_sym.control.envelope_schedule
+ENVELOPE_RECORD = "envelope.json"
+ENVELOPE_FORMAT = "hera-envelope-tables/1"
 # plausible values of each table and of each axis (a unit slip or a typo is refused on load)
 VALUE_RANGES = {
     "V_S": (10.0, 300.0), "V_min_level": (10.0, 300.0), "V_max_thrust": (10.0, 400.0),
@@ -135,9 +140,22 @@ def compute_envelope_tables(ac, altitudes=ALTITUDES, ratios=SPEED_RATIOS, masses
     }
 
 
+def envelope_record(ac, p=None):
+    """The document of :data:`ENVELOPE_RECORD` for the tables of ``ac`` with the design
+    parameters ``p`` (default the dataset's): the format, the fingerprint of the dataset's
+    aircraft data (:func:`~hera_sym.model.data.dataset_fingerprint`), the design parameters
+    by name (in their units, :data:`~hera_sym.model.plant.PARAMS`) and the table files."""
+    p = ac.p_default if p is None else np.asarray(p, float)
+    return {"format": ENVELOPE_FORMAT, "dataset_sha256": dataset_fingerprint(ac.dataset.path),
+            "design_parameters": {n: float(v) for n, v in zip(PARAMS.names, np.ravel(p),
+                                                                strict=True)},
+            "files": [fname for fname, _, _ in ENVELOPE_FILES.values()]}
+
+
 def write_envelope_tables(ac, folder=None, p=None, **grid):
     """Compute and write the envelope tables of the design parameters ``p`` (default the
-    dataset's) into ``folder`` (default: the dataset folder); returns the list of paths
+    dataset's) into ``folder`` (default: the dataset folder), with their record
+    (:data:`ENVELOPE_RECORD`, :func:`envelope_record`) last; returns the list of paths
     written."""
     folder = Path(folder) if folder is not None else ac.dataset.path
     data = compute_envelope_tables(ac, p=p, **grid)
@@ -147,4 +165,6 @@ def write_envelope_tables(ac, folder=None, p=None, **grid):
         path = folder / fname
         write_table(path, spec, value, axes, values)
         paths.append(path)
-    return paths
+    record = folder / ENVELOPE_RECORD
+    record.write_text(json.dumps(envelope_record(ac, p), indent=1) + "\n", encoding="utf-8")
+    return paths + [record]

@@ -43,7 +43,7 @@ from hera_sym.control.parameters import CONTROLLER, load_controller
 from hera_sym.control.tecs import TECS_MEASUREMENTS, TECS_OUTPUTS, TECS_PARAMETERS, tecs_core
 from hera_sym.core.buffered import Buffered
 from hera_sym.core.caching import built_once
-from hera_sym.core.errors import HeraError
+from hera_sym.core.errors import DataError, HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.units import DEG_PER_RAD
@@ -189,12 +189,16 @@ class ClosedLoop:
         folder = Path(ac.dataset.path)
         self.envelope_folder = Path(envelope_folder) if envelope_folder else folder
         self.gains_folder = Path(gains_folder) if gains_folder else folder / "gains"
+        # the dataset's own gain set and envelope tables must have been made for its aircraft
+        # data (a design's own folders are its study's: made for that design)
+        self.gains = load_gain_schedule(self.gains_folder,
+                                        dataset=None if gains_folder else folder)
+        stale = "" if envelope_folder else es.stale_reason(folder, folder, ac.p_default)
+        if stale:  # a controller never flies an aircraft it was not designed for
+            raise DataError(stale)
         # the operating limits are the aircraft's (a design's folder holds only its tables)
         self.envelope = EnvelopeLimits(es.load_envelope_tables(
             self.envelope_folder, limits=tuple(ac.operating_limits()[:2])))
-        # the dataset's own set must have been designed for its aircraft data
-        self.gains = load_gain_schedule(self.gains_folder,
-                                        dataset=None if gains_folder else folder)
         self.states, self.setpoints, self.controller = CL_STATES, SETPOINTS, CONTROLLER
         self.params = ac.params
         x, r = CL_STATES.sym(), SETPOINTS.sym()

@@ -39,15 +39,23 @@ equal.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-from hera_sym.analysis.envelope_tables import AXIS_RANGES, ENVELOPE_FILES, VALUE_RANGES
+from hera_sym.analysis.envelope_tables import (
+    AXIS_RANGES,
+    ENVELOPE_FILES,
+    ENVELOPE_FORMAT,
+    ENVELOPE_RECORD,
+    VALUE_RANGES,
+)
 from hera_sym.core.errors import DataError
 from hera_sym.core.smooth import smooth_max, smooth_min
 from hera_sym.model.atmosphere import sound_speed, tas_from_cas
-from hera_sym.model.data import load_aircraft_toml, load_table
+from hera_sym.model.data import dataset_fingerprint, load_aircraft_toml, load_table
+from hera_sym.model.plant import PARAMS
 from hera_sym.model.tables import TableSet
 
 SPEED_WIDTH = 0.25  # [m/s] width of the smooth min/max of the protection boundaries
@@ -132,6 +140,38 @@ def load_envelope_tables(folder, limits=None):
         lim = load_aircraft_toml(toml)["limits"]
         limits = (lim["max_operating_cas"], lim["max_operating_mach"])
     return EnvelopeTables(tabs, *limits)
+
+
+def stale_reason(folder, dataset, p):
+    """Why the envelope tables of ``folder`` do not belong to the aircraft of the dataset
+    folder ``dataset`` with the design parameters ``p`` (``""`` if they do): their record
+    (:data:`~hera_sym.analysis.envelope_tables.ENVELOPE_RECORD`) is missing or malformed, or
+    names another dataset fingerprint or other design parameters. One line, with the command
+    that regenerates them."""
+    folder, dataset = Path(folder), Path(dataset)
+    path = folder / ENVELOPE_RECORD
+    again = f"regenerate them with 'hera-sym envelope --dataset {dataset} --write-tables {folder}'"
+    if not path.is_file():
+        return (f"{path}: file not found (the envelope tables are written with the record of "
+                f"what they were computed for); {again}")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        return f"{path}: not valid JSON ({err}); {again}"
+    if not isinstance(doc, dict) or doc.get("format") != ENVELOPE_FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        return f"{path}: key 'format' is {got!r}, expected {ENVELOPE_FORMAT!r}; {again}"
+    if doc.get("dataset_sha256") != dataset_fingerprint(dataset):
+        return (f"{folder}: the envelope tables were computed for other aircraft data (dataset "
+                f"fingerprint differs); {again}")
+    params = doc.get("design_parameters")
+    if not isinstance(params, dict):
+        return f"{path}: key 'design_parameters' is not a table of the design parameters; {again}"
+    for name, value in zip(PARAMS.names, np.ravel(p), strict=True):
+        if params.get(name) != float(value):
+            return (f"{folder}: the envelope tables were computed for {name} = "
+                    f"{params.get(name)!r}, not the dataset's {float(value)!r}; {again}")
+    return ""
 
 
 def stall_speed(ts, altitude, mass):

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.core.errors import DataError
-from hera_sym.model.data import DEFAULT_DATASET, TABLE_SCHEMA, load_table
+from hera_sym.model.data import DEFAULT_DATASET, dataset_fingerprint, load_table
 from hera_sym.model.tables import TableSet
 
 GAIN_NAMES = ("K_thetaP", "K_thetaI", "K_thetaD", "K_dTP", "K_dTI")
@@ -97,17 +97,6 @@ def gain_set_id(folder):
     for n in GAIN_NAMES:
         h.update(GAIN_FILES[n].encode() + b"\0" + (Path(folder) / GAIN_FILES[n]).read_bytes()
                  + b"\0")
-    return h.hexdigest()
-
-
-def dataset_fingerprint(dataset=None):
-    """SHA-256 (hex) of the files that define the plant (``aircraft.toml`` and the aero and
-    propulsion tables): stored in ``records.json`` to tell when the gains are stale."""
-
-    root = Path(dataset if dataset is not None else DEFAULT_DATASET)
-    h = hashlib.sha256()
-    for name in ["aircraft.toml"] + sorted(f for f, _, _ in TABLE_SCHEMA.values()):
-        h.update(name.encode() + b"\0" + (root / name).read_bytes() + b"\0")
     return h.hexdigest()
 
 

@@ -11,6 +11,7 @@ is the tabulated value.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.resources
 import math
 import tomllib
@@ -472,6 +473,18 @@ def json_safe(obj, digits=None):
     if isinstance(obj, Path):
         return str(obj)
     return obj
+
+
+def dataset_fingerprint(dataset=None):
+    """SHA-256 (hex) of the files that define the plant (``aircraft.toml`` and the aero and
+    propulsion tables of :data:`TABLE_SCHEMA`) of the dataset folder ``dataset`` (default the
+    bundled one): the gain set's ``records.json`` and the envelope tables' ``envelope.json``
+    store it, to tell when they were made for other aircraft data."""
+    root = Path(dataset if dataset is not None else DEFAULT_DATASET)
+    h = hashlib.sha256()
+    for name in ["aircraft.toml"] + sorted(f for f, _, _ in TABLE_SCHEMA.values()):
+        h.update(name.encode() + b"\0" + (root / name).read_bytes() + b"\0")
+    return h.hexdigest()
 
 
 def write_table(path, axes_spec, value_spec, axes, values, digits=10):
