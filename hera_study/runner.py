@@ -206,6 +206,10 @@ def _run_locked(study, out, workers, scheduler, resume, dataset, progress):
     if progress:
         progress(count[0], n)
     job = StudyJob(study_setup(study, out, dataset))
+    if pending:  # the results of the records so far go first: a run stopped before its end
+        # leaves its records and no table, summary or figures of fewer designs (a campaign's)
+        for name in (TABLE_FILE, SUMMARY_FILE, *FIGURE_FILES):
+            (out / name).unlink(missing_ok=True)
     with record_files.RecordWriter(out / RECORDS_FILE) as writer:
         def on_record(rec):
             writer.append(rec)

@@ -734,3 +734,32 @@ def test_a_resume_without_plot_leaves_no_figures_of_fewer_runs(tmp_path):
                  "--resume", "--no-progress"]) == 0
     assert not list(out.glob("fig1*.png"))
     assert json.loads((out / mc.STATISTICS_FILE).read_text())["runs"] == 3
+
+
+def test_an_extension_stopped_before_its_end_leaves_no_statistics_of_fewer_runs(
+        reference, tmp_path, monkeypatch):
+    """A resume to more runs rewrote campaign.json (its new run count) at once but kept the
+    finished campaign's statistics.json and runs.csv until its end: stopped on the way (Ctrl-C
+    here, raised by the executor before any run), the folder said 24 runs in campaign.json
+    and gave the statistics of 10. The summaries now go when the runs start; the records
+    stay, and the resume after the stop writes them again."""
+    path, ref = reference
+    out = tmp_path / "out"
+    c = load_campaign(path)
+    first = mc.run_campaign(c.with_overrides(runs=10), out, workers=1)
+    assert (out / mc.STATISTICS_FILE).is_file() and (out / mc.TABLE_FILE).is_file()
+    before = (out / mc.RECORDS_FILE).read_bytes()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(mc, "execute", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            mc.run_campaign(c, out, workers=1, resume=True)
+    assert not (out / mc.STATISTICS_FILE).exists() and not (out / mc.TABLE_FILE).exists()
+    assert (out / mc.RECORDS_FILE).read_bytes() == before  # the 10 records are kept
+    res = mc.run_campaign(c, out, workers=1, resume=True)
+    assert res.statistics["executed"] == RUNS - 10 and first.statistics["runs"] == 10
+    assert stable(res.statistics) == stable(ref.statistics)
+    assert json.loads((out / mc.STATISTICS_FILE).read_text())["runs"] == RUNS

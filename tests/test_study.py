@@ -616,3 +616,30 @@ def test_a_study_writes_only_into_a_folder_of_its_own(tmp_path, monkeypatch):
     monkeypatch.chdir(mine)
     with pytest.raises(OutputError, match=r"is the current folder or holds it"):
         runner.run_study(study, ".", workers=1)
+
+
+def test_a_resume_stopped_before_its_end_leaves_no_results_of_fewer_designs(
+        studied, tmp_path, monkeypatch):
+    """A finished study whose records lost a line (cut by a crash, say) runs that design
+    again on --resume; stopped on the way (Ctrl-C here, raised by the executor), the folder
+    kept the designs.csv and study_results.json of the finished run beside records without
+    that design. The results now go when the designs start; the records stay."""
+    import shutil
+
+    study, _, done = studied
+    out = tmp_path / "out"
+    shutil.copytree(done, out)
+    assert (out / runner.TABLE_FILE).is_file() and (out / runner.SUMMARY_FILE).is_file()
+    rec = out / runner.RECORDS_FILE
+    lines = rec.read_text().splitlines()
+    rec.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:20] + "\n")  # the last one cut
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "execute", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_study(study, out, workers=1, resume=True)
+    assert not (out / runner.TABLE_FILE).exists() and not (out / runner.SUMMARY_FILE).exists()
+    recs = runner.record_files.scan_records(rec, runner.record_problem)[0]
+    assert len(recs) == len(lines) - 1  # the whole records are kept

@@ -674,6 +674,10 @@ def _run_locked(campaign, out, ac, controller, workers, scheduler, resume, datas
     if progress:
         progress(count[0], campaign.runs)
 
+    if pending:  # the summaries of the records so far go first: a run stopped before its end
+        # (Ctrl-C, a kill) leaves its records and no statistics, table or figures of fewer runs
+        for name in (STATISTICS_FILE, TABLE_FILE, *FIGURE_FILES.values()):
+            (out / name).unlink(missing_ok=True)
     with record_files.RecordWriter(rec_path) as writer:
         def on_record(rec):
             writer.append(rec)
