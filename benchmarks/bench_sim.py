@@ -27,8 +27,10 @@ What is timed
   before, which adds CasADi's dispatch of each column), against the run with every output, in
   five rounds that time the run and then its unit costs (each ratio's two figures under the
   same load; the median ratio is the verdict's); and
-  where a trajectory run goes (medians): the integrator calls, the output-and-query maps, and
-  the rest (the start trim and Python).
+  where a trajectory run goes (medians): the driver's calls (or CasADi's integrator and the
+  output maps), the start (the trim and the bumpless start, timed inside the run) and the
+  rest (Python); the driver's time beyond its evaluations is CVODE's own work and the calls
+  around them, and an unmet ratio target is named by what stops it.
 * a short run given no controller parameters (the dataset's ``controller.toml``, read once
   and then again only when it changes) next to the same run given them.
 

@@ -281,7 +281,8 @@ process, as a user's build runs (medians of three, the two runs); 20× scipy on 
 (not met: BDF 28.1–39.6× on the mission, the climbs and the descent in the quieter run but
 13.4–15.3× on the 120 s ones in both; LSODA 25.8–26.5× on the mission and 23.1–24.7× on the
 descent, met, but 11.7–18.9× on the climbs and 8.9–10.7× on the 120 s scenarios); the floor
-within 1.5× (below: met).
+within 1.5× (below: met, as the floor was timed then, through a CasADi map; timed in C as the
+driver calls its functions, (12) below, it is not).
 **What changed.** (1) Tables on the same breakpoints share one multi-output B-spline
 (`hera_sym.model.tables`: the three aerodynamic coefficients, the two power ratings, four
 envelope speeds, the five gains), so the closed loop's right-hand side makes 11 table calls
@@ -384,8 +385,9 @@ right-hand side, 6.1–7.7 µs a Jacobian, 1.88–2.30 µs an output point with 
 0.56–0.75 µs with the run's checks only (both runs; one scenario's twice as high in the second).
 Timed in five rounds of a run and then its unit costs (each ratio under one load; the medians),
 the runs with every output take 1.15–1.38× that sum on the 900–3600 s scenarios and 1.30–1.41×
-on the 120 s ones over the two runs (target ≤ 1.5×: met); what the floor leaves uncounted there
-is mostly the start. Where a trajectory run goes (the table's run): the mission 9.7 ms in the
+on the 120 s ones over the two runs (target ≤ 1.5×: met, with unit costs timed that way; (12)
+below times them as the driver calls them, and the same runs take 1.4–1.7× their floor); what
+the floor leaves uncounted there is mostly the start. Where a trajectory run goes (the table's run): the mission 9.7 ms in the
 driver (right-hand sides and Jacobians 6.7 ms, the checks at 3600 points 2.0 ms; the rest
 CVODE's own Newton iterations, dense LU and interpolation) and 0.8 ms in the start and the
 Python loop; decoupling-altitude 1.1 ms in the driver (0.3 ms and 0.7 ms) and 0.5 ms in the
