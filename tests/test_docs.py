@@ -387,7 +387,8 @@ Timed in five rounds of a run and then its unit costs (each ratio under one load
 the runs with every output take 1.15–1.38× that sum on the 900–3600 s scenarios and 1.30–1.41×
 on the 120 s ones over the two runs (target ≤ 1.5×: met, with unit costs timed that way; (12)
 below times them as the driver calls them, and the same runs take 1.4–1.7× their floor); what
-the floor leaves uncounted there is mostly the start. Where a trajectory run goes (the table's run): the mission 9.7 ms in the
+the floor leaves uncounted there is mostly the start. Where a trajectory run goes (the
+table's run): the mission 9.7 ms in the
 driver (right-hand sides and Jacobians 6.7 ms, the checks at 3600 points 2.0 ms; the rest
 CVODE's own Newton iterations, dense LU and interpolation) and 0.8 ms in the start and the
 Python loop; decoupling-altitude 1.1 ms in the driver (0.3 ms and 0.7 ms) and 0.5 ms in the
