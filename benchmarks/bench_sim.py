@@ -58,6 +58,7 @@ up to 2.5x between two runs of this benchmark on this shared machine).
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import statistics
@@ -658,9 +659,14 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                  for name, _, th, pr, (fl, need) in rows
                  if k in pr and pr[k] / th < RATIO_TARGET]
         for name, ratio, cap, cap_need in below:
+            if math.isnan(cap):  # not compiled: no unit costs, no floor
+                print(f"    {name}: {ratio:.1f}x; no floor (the closed loop is not compiled)",
+                      flush=True)
+                continue
             why = ("the evaluations' floor stops it" if cap < RATIO_TARGET else
-                   "CVODE's own work and the start stop it" if cap_need < RATIO_TARGET else
-                   "Python's overhead stops it")
+                   "what stops it is not split (CasADi's integrator)" if math.isnan(cap_need)
+                   else "CVODE's own work and the start stop it" if cap_need < RATIO_TARGET
+                   else "Python's overhead stops it")
             print(f"    {name}: {ratio:.1f}x; its evaluations alone (the trajectory's floor) "
                   f"allow at most {cap:.1f}x, with CVODE's own work and the start "
                   f"{cap_need:.1f}x: {why}", flush=True)

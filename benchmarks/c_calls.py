@@ -71,6 +71,6 @@ def per_call(library, name, columns, repeat=200):
 
     once(max(repeat // 10, 1))  # warm
     times = [once(repeat) for _ in range(ROUNDS)]
-    if failed.value:
+    if failed.value:  # every call's, the warm-up's included
         raise RuntimeError(f"{name}: {failed.value} calls failed")
     return statistics.median(times)

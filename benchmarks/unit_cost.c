@@ -12,7 +12,7 @@ typedef int (*casadi_fn)(const double **arg, double **res, casadi_int *iw, doubl
 /* Mean wall time [s] of one call of f over n_cols argument sets, each set called in turn,
  * the whole round repeat times. args: n_cols blocks of n_arg pointers (f's sz_arg: the
  * slots past its inputs are its scratch); res: f's sz_res pointers, shared by every call;
- * iw, w: its work arrays. *failed: the calls that returned non-zero. */
+ * iw, w: its work arrays. *failed: increased by the calls that returned non-zero. */
 double hera_time_calls(casadi_fn f, const double **args, int n_arg, double **res,
                        casadi_int *iw, double *w, int n_cols, int repeat, int *failed) {
   struct timespec a, b;
@@ -22,7 +22,7 @@ double hera_time_calls(casadi_fn f, const double **args, int n_arg, double **res
     for (k = 0; k < n_cols; ++k)
       bad += f(args + (size_t)k * n_arg, res, iw, w, 0) != 0;
   clock_gettime(CLOCK_MONOTONIC, &b);
-  *failed = bad;
+  *failed += bad;
   return ((double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec))
          / ((double)repeat * n_cols);
 }
