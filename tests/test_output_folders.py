@@ -404,3 +404,45 @@ def test_a_figure_saved_twice_is_the_same_bytes(tmp_path, suffix):
     save_figure(fig, tmp_path / f"a{suffix}", 50)
     save_figure(fig, tmp_path / f"b{suffix}", 50)
     assert (tmp_path / f"a{suffix}").read_bytes() == (tmp_path / f"b{suffix}").read_bytes()
+
+
+@pytest.mark.parametrize(("name", "content", "words"), [
+    ("notes.txt", "my notes\n", "expected a controller file name ending in .toml"),
+    ("notes.toml", 'title = "my notes"\n', "exists and is not a controller file"),
+    ("empty.toml", "", "exists and is not a controller file"),
+    ("results/", None, "is a folder"),
+])
+def test_tune_writes_only_a_controller_file(tmp_path, capsys, name, content, words):
+    """`tune --out` wrote the tuned controller over any file it was given (a user's notes,
+    another training set) and, for `--out results/`, a file named results: an --out that is
+    not a .toml name, a folder or an existing file that is not a controller file is refused
+    in one line, before any work, and left as it was."""
+    from hera_sym.optimize.tecs_tuner import load_training_set
+
+    training = tmp_path / "T.toml"
+    training.write_text(load_training_set().path.read_text())
+    out = tmp_path / name
+    if content is not None:
+        out.write_text(content)
+    arg = str(out) + ("/" if name.endswith("/") else "")
+    assert main(["tune", str(training), "--max-iter", "1", "--out", arg]) == 2
+    assert words in _one_line(capsys)
+    if content is not None:
+        assert out.read_text() == content
+    else:
+        assert not out.exists()
+
+
+def test_tune_replaces_a_controller_file(tmp_path, capsys):
+    """An existing controller file named by --out is replaced by the tuned one."""
+    from hera_sym.control.parameters import read_controller_file
+    from hera_sym.optimize.tecs_tuner import load_training_set
+
+    training = tmp_path / "T.toml"
+    training.write_text(load_training_set().path.read_text())
+    out = tmp_path / "c.toml"
+    out.write_text('K = { value = 0.05, unit = "1/s" }\n')
+    assert main(["tune", str(training), "--max-iter", "1", "--params", "K", "--out",
+                 str(out)]) == 0
+    capsys.readouterr()
+    assert len(read_controller_file(out)) > 1  # every key, as tune writes it

@@ -5,10 +5,13 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from hera_sym.cli.common import UsageError, check_file_flag, check_writable
 from hera_sym.control.closed_loop import closed_loop
+from hera_sym.control.parameters import read_controller_file
+from hera_sym.core.errors import DataError
 from hera_sym.core.outputs import staged_file
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize.tecs_tuner import (
@@ -56,8 +59,8 @@ def tune_run(args):
 
 
     out = Path(args.out) if args.out else Path(DEFAULT_OUT)
-    if out.is_dir() and args.max_iter != 0:
-        raise UsageError(f"--out {out}: is a folder, expected a file name")
+    if args.max_iter != 0:
+        _check_out(args.out, out)
     check_file_flag("--controller", args.controller, "controller file")
     if args.max_iter < 0:
         raise UsageError(f"--max-iter {args.max_iter}: expected 0 (evaluate the start) or a "
@@ -77,6 +80,8 @@ def tune_run(args):
                                  stall_speed=lambda h, m: float(cl.envelope.stall_speed(h, m)))
     if training.path is not None and out.resolve() == Path(training.path).resolve():
         raise UsageError(f"--out {out}: is the training set itself; name another file")
+    if args.max_iter != 0:
+        _check_replaceable(out)
     problem = TuningProblem(ac, training, names, controller=cl.controller_defaults(
         args.controller))
     check = gradient_check(problem, problem.theta0, args.gradient) \
@@ -113,6 +118,29 @@ def tune_run(args):
             f"{c['name']} {c['relative_error']:.1e}" for c in check))
     lines.append(f"  wrote {out} (hera-sym sim/mc/fmu --controller {out})")
     return "\n".join(lines)
+
+
+def _check_out(given, out):
+    """Refuse an ``--out`` that is not a controller file name: a folder (also one named with
+    a trailing slash, which wrote a file of that name) or a name not ending in ``.toml``."""
+    if out.is_dir() or (given is not None and given.endswith(("/", os.sep))):
+        raise UsageError(f"--out {given or out}: is a folder, expected a controller file name "
+                         "ending in .toml")
+    if out.suffix.lower() != ".toml":
+        raise UsageError(f"--out {out}: expected a controller file name ending in .toml")
+
+
+def _check_replaceable(out):
+    """Refuse an existing ``--out`` that is not a controller file (a user's notes, another
+    training set: it was overwritten); an existing controller file is replaced, as asked."""
+    if out.exists():
+        try:
+            ours = bool(read_controller_file(out))  # an empty file holds no controller
+        except (DataError, OSError):
+            ours = False
+        if not ours:
+            raise UsageError(f"--out {out}: exists and is not a controller file; name a new "
+                             "file (or a controller file to replace)") from None
 
 
 def _start_report(ev, check, training, args):

@@ -136,6 +136,13 @@ def _parse_file(path, required):
     return values
 
 
+def read_controller_file(path):
+    """The values {name: SI float} of the controller file ``path`` (any subset of the keys of
+    :data:`CONTROLLER`, each checked as :func:`load_controller` checks it). Raises
+    :class:`~hera_sym.core.errors.DataError` naming the file and the key."""
+    return _read_file(path, required=False)
+
+
 def default_controller_file(dataset_path):
     """The defaults file of a dataset folder: ``<dataset>/controller.toml``."""
     return Path(dataset_path) / CONTROLLER_FILE
