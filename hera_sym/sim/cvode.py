@@ -225,7 +225,8 @@ class _Scan:
     """The states, outputs and queries of a :class:`DirectCvode` at the points of an output
     grid, up to where the run fails or the phase ends (``hera_cvode_scan``); its input
     buffers grow to the longest grid asked for, and each call's results are arrays of their
-    own, written by the C scan in place (returned as transposed views: nothing is copied)."""
+    own, written by the C scan in place (returned as views: nothing is copied; the outputs and
+    queries each a contiguous row)."""
 
     def __init__(self, drv):
         self._drv, self._cap, self._grid = drv, 0, np.zeros(0)
@@ -273,7 +274,9 @@ class _Scan:
             self._c[:], self._pl[:], self._end[:] = np.ravel(c), np.ravel(pl), end
             self._reached[0] = reached
             _, _, _, ny, nq = d.sizes
-            x, y, q = np.empty((n, d.nx)), np.empty((n, ny)), np.empty((n, nq))
+            # the outputs and the queries come as rows of the n points (an output's values
+            # contiguous, as a result holds them), the states as a point's row
+            x, y, q = np.empty((n, d.nx)), np.empty((ny, n)), np.empty((nq, n))
             flag = d._lib.hera_cvode_scan(
                 d._handle, self._x0.ctypes.data_as(_D), self._p.ctypes.data_as(_D), n,
                 self._grid.ctypes.data_as(_D), self._tt.ctypes.data_as(_D),
@@ -283,7 +286,7 @@ class _Scan:
                 q.ctypes.data_as(_D), ctypes.byref(self._done), ctypes.byref(self._stopped),
                 d._counts, _watch())
             k = self._done.value
-            out = (x[:k].T, y[:k].T, q[:k].T, float(self._reached[0]), self._stopped.value)
+            out = (x[:k].T, y[:, :k], q[:, :k], float(self._reached[0]), self._stopped.value)
         if flag == INTERRUPTED:
             _raise_for(d._lib, flag, "CVode")
         return (*out, f'CVode returned "{_flag_name(d._lib, flag)}"' if flag else "")

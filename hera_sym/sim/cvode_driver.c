@@ -152,6 +152,7 @@ typedef struct {
   double **pres;
   casadi_int *piw;
   double *pw, *lo, *hi; /* lo, hi: the queries' data range */
+  double *py, *pq;      /* one point's outputs and queries, before they go into their rows */
   int iy[5];            /* y's h, V, V_c_eff, fuel_kerosene, fuel_h2 */
 } hera_cvode;
 
@@ -202,6 +203,7 @@ void hera_cvode_free(hera_cvode *d) {
   if (d->ctx) SUNContext_Free(&d->ctx);
   free(d->arg), free(d->res), free(d->iw), free(d->w), free(d->nz), free(d->p);
   free(d->parg), free(d->pres), free(d->piw), free(d->pw), free(d->lo), free(d->hi);
+  free(d->py), free(d->pq);
   free(d);
 }
 
@@ -268,6 +270,7 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
                          int sz_w, int nr, int nc, int npl, int ny, int nq, const double *lo,
                          const double *hi, const int *iy) {
   free(d->parg), free(d->pres), free(d->piw), free(d->pw), free(d->lo), free(d->hi);
+  free(d->py), free(d->pq);
   d->point = point, d->nr = nr, d->nc = nc, d->npl = npl, d->ny = ny, d->nq = nq;
   d->parg = calloc(sz_arg < 4 ? 4 : sz_arg, sizeof(double *));
   d->pres = calloc(sz_res < 2 ? 2 : sz_res, sizeof(double *));
@@ -275,7 +278,9 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
   d->pw = calloc(sz_w + 1, sizeof(double));
   d->lo = calloc(nq + 1, sizeof(double));
   d->hi = calloc(nq + 1, sizeof(double));
-  if (!d->parg || !d->pres || !d->piw || !d->pw || !d->lo || !d->hi) {
+  d->py = calloc(ny + 1, sizeof(double));
+  d->pq = calloc(nq + 1, sizeof(double));
+  if (!d->parg || !d->pres || !d->piw || !d->pw || !d->lo || !d->hi || !d->py || !d->pq) {
     d->point = 0;
     return HERA_NO_MEMORY;
   }
@@ -314,7 +319,8 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
 /* As hera_cvode_run, and at every grid point the outputs (hera_cvode_set_point) at the state
  * with the setpoints r (nr a point: the same for every point when r_cols is 1, else one
  * column per point), the controller c and the plant parameters pl into yout and qout (ny and
- * nq a point), stopping after the point where scan_stop says so; tt: the points' times [s].
+ * nq rows of n, an output's or a query's values at the points in a row), stopping after the
+ * point where scan_stop says so; tt: the points' times [s].
  * *done: the points written (states, outputs, queries), those before a failure included;
  * *stopped: why it stopped at its last point (scan_stop's answer), 0 when it did not. */
 int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
@@ -322,7 +328,7 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
                     const double *c, const double *pl, const double *end, double *reached,
                     double *xout, double *yout, double *qout, int *done, int *stopped,
                     long *counts, int watch) {
-  int i, flag, stop = 0;
+  int i, k, flag, stop = 0;
   double t, *x;
   *done = 0;
   *stopped = 0;
@@ -342,14 +348,18 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
     d->parg[1] = r + (r_cols > 1 ? (size_t)i * d->nr : 0);
     d->parg[2] = c;
     d->parg[3] = pl;
-    d->pres[0] = yout + (size_t)i * d->ny;
-    d->pres[1] = qout + (size_t)i * d->nq;
+    d->pres[0] = d->py;
+    d->pres[1] = d->pq;
     if (d->point(d->parg, d->pres, d->piw, d->pw, 0)) {
       flag = HERA_POINT_FAILED;
       break;
     }
     *done = i + 1;
-    stop = scan_stop(d, x, d->pres[0], d->pres[1], tt[i], end, reached);
+    /* each output and query a row of its own over the n points, as a run's results hold
+     * them: a caller reading one output reads contiguous memory, and nothing is copied */
+    for (k = 0; k < d->ny; ++k) yout[(size_t)k * n + i] = d->py[k];
+    for (k = 0; k < d->nq; ++k) qout[(size_t)k * n + i] = d->pq[k];
+    stop = scan_stop(d, x, d->py, d->pq, tt[i], end, reached);
     *stopped = stop;
   }
   return run_end(d->mem, counts, watch, flag);
