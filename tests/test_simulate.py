@@ -577,3 +577,26 @@ def test_the_failing_point_is_not_kept_however_the_run_is_cut(ac, sim, tmp_path)
         assert res.y[tank][-1] >= 0.0  # the last point kept passed
         assert f"t = {res.t[-1] + 0.5:.1f} s" in res.error  # the next one failed
     assert runs[0].t[-1] == runs[1].t[-1]
+
+
+def test_a_run_above_the_envelope_tables_stops_as_one_outside_the_data(ac, sim):
+    """The protection reads the envelope tables (V_S, V_min_level, V_max_thrust, V_y,
+    gamma_max over altitude and mass): above their top altitude (10 km) their queries held
+    the edge values, so a climb past it flew a stall speed 10 % low at 11.5 km without a word
+    (found by a review of the tuner). A run's range check now holds the closed loop's
+    envelope queries too: the climb stops at the first point above 10 000 m, naming them."""
+    s, c = sim
+    sc = Scenario(name="high", description="", path=None, duration_s=300.0, output_step_s=1.0,
+                  speed_mps=130.0, altitude_m=9900.0, mass_kg=24000.0,
+                  phases=(Phase(altitude_m=10300.0, speed_mps=130.0),))
+    res = s.run(sc, c)
+    assert "a table query left the data: V_y.altitude [m] = 10001.2 outside [0, 10000]" \
+        in res.error, res.error
+    assert res.y["h"][-1] <= 10000.0 < 10001.0  # the last point kept is inside the tables
+    labels = s.query_labels
+    assert labels[:len(ac.query_labels)] == tuple(ac.query_labels)  # the plant's first
+    assert {"V_S.altitude [m]", "V_S.mass [kg]", "gamma_max.speed_ratio [-]"} <= set(labels)
+    # the same climb below the top flies on
+    low = s.run(replace(sc, altitude_m=8900.0,
+                        phases=(Phase(altitude_m=9300.0, speed_mps=130.0),)), c)
+    assert not low.error

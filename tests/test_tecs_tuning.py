@@ -113,6 +113,14 @@ def test_shipped_training_set_loads():
     (('unit = "1/s" }\nK_TP', 'unit = "1/min" }\nK_TP'), ("[bounds] K", "1/min")),
     (("duration_s = 40.0", "duration_s = -4.0"), ("speed-step", "duration_s")),
     (("speed_mps = 108.0", "speed_kts = 210.0"), ("speed-step", "speed_kts")),
+    # found by a review: each was accepted and tuned on
+    (('tune = ["K_TP", "K_TI"]', 'tune = ["K_TP", "K_TP"]'), ("tune", "'K_TP' is named twice")),
+    (("theta_max_deg = 15.0", "theta_max_deg = 0.26"), ("[cost] theta_max_deg", "0.26")),
+    (("gamma_min_deg = -5.0", "gamma_min_deg = -0.087"), ("[cost] gamma_min_deg",)),
+    (("tracking = 1.0\ncoupling = 1.0\novershoot = 10.0\nstall = 1.0\ncomfort = 1.0\n"
+      "activity = 0.1", "tracking = 0.0\ncoupling = 0.0\novershoot = 0.0\nstall = 0.0\n"
+      "comfort = 0.0\nactivity = 0.0"), ("every cost weight is 0",)),
+    (('name = "speed-step"', 'name = "speed-step"\nweight = 0.0'), ("every cost weight is 0",)),
 ])
 def test_training_set_errors_name_file_and_key(tmp_path, edit, words):
     path = _write(tmp_path, SPEED_STEP)
@@ -507,3 +515,28 @@ def test_a_training_scenario_below_the_altitude_floor_is_refused(ac, tmp_path, e
     c = load_controller(ac.dataset.path)
     CONTROLLER.view(c).min_altitude = 20.0
     TuningProblem(ac, ts, controller=c)  # under a lower floor the scenario is fine
+
+
+@pytest.mark.parametrize("edit, where", [
+    (("altitude_m = 3000.0\nspeed_mps = 105.0", "altitude_m = 10500.0\nspeed_mps = 130.0"),
+     "[initial] altitude_m = 10500 m"),
+    (("altitude_m = 3000.0\nspeed_mps = 108.0", "altitude_m = 11500.0\nspeed_mps = 108.0"),
+     "phase 1 altitude_m = 11500 m"),
+])
+def test_a_training_scenario_above_the_envelope_tables_is_refused(ac, tmp_path, edit, where):
+    """Above the envelope tables' top (10 km) the protection and the stall speed that
+    speed_ratio_stall reads held the top's values (a commanded 1.05 V_S was 0.95 of the
+    aircraft's at 11.5 km), and the training set was accepted and tuned on them (found by a
+    review). Refused in one line naming the file, the scenario, the point and the top."""
+    from hera_sym.optimize.tecs_tuner import TuningError
+
+    path = _write(tmp_path, SPEED_STEP)
+    path.write_text(path.read_text().replace(*edit, 1))
+    ts = load_training_set(path)
+    with pytest.raises(TuningError) as err:
+        TuningProblem(ac, ts)
+    msg = str(err.value)
+    assert "\n" not in msg
+    for word in (str(path), "training scenario 'speed-step'", where,
+                 "above the envelope tables' top, 10000 m"):
+        assert word in msg, msg

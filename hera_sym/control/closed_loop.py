@@ -207,6 +207,12 @@ class ClosedLoop:
         # the thrust limits query the plant's tables, which record every query for the
         # Aircraft's own range check (built once at load): drop this graph's records
         ac.tables.reset_queries()
+        # the envelope tables' queries of this graph, for a run's range check (outside its
+        # tables the protection reads their edge values: V_S above their top altitude is not
+        # the aircraft's); kept here, and the tables' records dropped (later numeric calls,
+        # the tuner's stall speeds, record constants)
+        self.envelope_queries = self.envelope.tables.distinct_queries()
+        self.envelope.tables.reset_queries()
         self.output_names = tuple(y)
         undeclared = [n for n in y if n not in CL_OUTPUTS]
         if undeclared:  # every output has its unit and description in the one table

@@ -219,7 +219,7 @@ class Aircraft:
         self.output_names = tuple(out)
         self.outputs = ca.Function("outputs", [x, u, p], list(out.values()), names_in,
                                    list(out))
-        labels, exprs, lows, highs = _range_check(self.tables)
+        labels, exprs, lows, highs = self.tables.distinct_queries()
         self.query_labels = labels
         self.query_low = np.array(lows)
         self.query_high = np.array(highs)
@@ -230,7 +230,7 @@ class Aircraft:
         xdot_s, out_s = forces_and_rates(self.const, self.tables, x, u, p,
                                          supervisory=(s[0], s[1]))
         # its range check: the same tables queried, the powers those of the split it flies
-        labels_s, exprs_s, *_ = _range_check(self.tables)
+        labels_s, exprs_s, *_ = self.tables.distinct_queries()
         if labels_s != labels:
             raise RuntimeError("the supervised plant queries other tables than the deck's")
         self.queries_supervised = ca.Function("queries_supervised", [x, u, p, s],
@@ -321,22 +321,6 @@ class Aircraft:
         lim = self.const["limits"]
         return (lim["max_operating_cas"], lim["max_operating_mach"],
                 math.radians(lim["min_elevator"]), math.radians(lim["max_elevator"]))
-
-
-def _range_check(tables):
-    """(labels, raw expressions, lows, highs) of the queries ``tables`` recorded, each table
-    axis queried with the same expression once."""
-    seen, labels, exprs, lows, highs = set(), [], [], [], []
-    for lab, e, lo, hi in tables.queries():
-        key = (lab, str(e))
-        if key in seen:
-            continue
-        seen.add(key)
-        labels.append(lab)
-        exprs.append(e)
-        lows.append(lo)
-        highs.append(hi)
-    return labels, exprs, lows, highs
 
 
 @lru_cache(maxsize=8)

@@ -120,6 +120,22 @@ class TableSet:
         """List of (label, raw expression, lo, hi) recorded since construction."""
         return list(self._queries)
 
+    def distinct_queries(self):
+        """``(labels, raw expressions, lows, highs)`` of the queries recorded since the last
+        reset, each table axis queried with the same expression once (the range check of a
+        graph built on these tables)."""
+        seen, labels, exprs, lows, highs = set(), [], [], [], []
+        for lab, e, lo, hi in self._queries:
+            key = (lab, str(e))
+            if key in seen:
+                continue
+            seen.add(key)
+            labels.append(lab)
+            exprs.append(e)
+            lows.append(lo)
+            highs.append(hi)
+        return labels, exprs, lows, highs
+
     def reset_queries(self):
         """Forget the recorded queries (call before building a new expression graph)."""
         self._queries = []
@@ -139,5 +155,5 @@ def out_of_range(labels, values, lows, highs):
     msgs = []
     for lab, v, lo, hi in zip(labels, values, lows, highs, strict=True):
         if v < lo or v > hi:
-            msgs.append(f"{lab} = {v:.4g} outside [{lo:g}, {hi:g}]")
+            msgs.append(f"{lab} = {v:.6g} outside [{lo:g}, {hi:g}]")
     return msgs

@@ -84,10 +84,12 @@ COST_KEYS = {  # key -> (unit, lowest, highest)
     "speed_tolerance_mps": ("m/s", 1e-4, 50.0),
     "stall_sharpness": ("-", 1.0, 2000.0),
     "stall_margin_target": ("-", 1.0, 2.0),
-    "theta_min_deg": ("deg", -45.0, 0.0),
-    "theta_max_deg": ("deg", 0.0, 45.0),
-    "gamma_min_deg": ("deg", -45.0, 0.0),
-    "gamma_max_deg": ("deg", 0.0, 45.0),
+    # the comfort limits at least 1 deg from level: a value in radians under [deg] (0.26 for
+    # 15 deg) is refused, not scored as a 0.26 deg limit
+    "theta_min_deg": ("deg", -45.0, -1.0),
+    "theta_max_deg": ("deg", 1.0, 45.0),
+    "gamma_min_deg": ("deg", -45.0, -1.0),
+    "gamma_max_deg": ("deg", 1.0, 45.0),
     "angle_tolerance_deg": ("deg", 1e-3, 10.0),
     "elevator_rate_ref_deg_s": ("deg/s", 1e-3, 100.0),
     "throttle_rate_ref_per_s": ("1/s", 1e-4, 10.0),
@@ -185,10 +187,12 @@ def load_training_set(name_or_path=None, stall_speed=None):
     tune = raw["tune"]
     if not isinstance(tune, list) or not tune or not all(isinstance(t, str) for t in tune):
         raise DataError(f"{path}: tune: expected a list of parameter names")
-    for t in tune:
+    for k, t in enumerate(tune):
         if t not in bounds:
             raise DataError(f"{path}: tune: '{t}' has no [bounds] entry (bounded: "
                             f"{', '.join(bounds)})")
+        if t in tune[:k]:
+            raise DataError(f"{path}: tune: '{t}' is named twice")
     weights = _weights(path, "[weights]", raw["weights"], required=True)
     cost = _cost(path, "[cost]", raw["cost"], required=True)
     scen_raw = raw["scenario"]
@@ -240,6 +244,9 @@ def load_training_set(name_or_path=None, stall_speed=None):
                                            required=False)},
             cost={**cost, **_cost(path, f"{where} cost", s.get("cost", {}), required=False)},
             speed_mps=v0, altitude_m=h0, mass_kg=m0, phases=tuple(phases)))
+    if not any(sc.weight * sum(sc.weights.values()) > 0.0 for sc in scenarios):
+        raise DataError(f"{path}: every cost weight is 0 ([weights], the scenarios' weight and "
+                        "weights): the cost is 0 whatever the parameters, nothing to tune")
     return TrainingSet(name=tf.data_name(path, raw),
                        description=tf.check_text(path, "description", raw.get("description", "")),
                        path=path,
@@ -388,6 +395,7 @@ class TuningProblem:
             raise TuningError(f"the starting controller has {outside[0]}, outside its bounds "
                               f"in {training.path}")
         _check_floor(training, self.c)
+        _check_envelope_top(training, cl)
         data = []
         for sc in training.scenarios:
             try:
@@ -515,6 +523,26 @@ def _check_floor(training, c):
                                   f"{h:g} m is below the controller's floor min_altitude = "
                                   f"{floor:g} m, where it floors its altitude command: an "
                                   "error no parameter can remove")
+
+
+def _check_envelope_top(training, cl):
+    """Refuse a training altitude (a start's or a phase's) above the top of the closed loop
+    ``cl``'s envelope tables [m]: there the protection and the stall speed the training set's
+    ``speed_ratio_stall`` reads hold the top's values (V_S 10 % low at 11.5 km), and a
+    simulation stops there (its range check)."""
+    labels, _, _, highs = cl.envelope_queries
+    tops = [hi for lab, hi in zip(labels, highs, strict=True) if lab.endswith(".altitude [m]")]
+    top = min(tops) if tops else math.inf
+    where = f"{training.path}: " if training.path else ""
+    for sc in training.scenarios:
+        points = [("[initial]", sc.altitude_m)]
+        points += [(f"phase {k + 1}", ph.altitude_m) for k, ph in enumerate(sc.phases)]
+        for what, h in points:
+            if h > top:
+                raise TuningError(f"{where}training scenario '{sc.name}': {what} altitude_m = "
+                                  f"{h:g} m is above the envelope tables' top, {top:g} m: the "
+                                  "protection and V_S are not tabulated there (regenerate the "
+                                  "tables higher, or train lower)")
 
 
 # -- the optimizer -------------------------------------------------------------------------

@@ -239,6 +239,14 @@ class Simulator:
         rs = SETPOINTS.unpack(r)  # the range check of the plant as it flies: with the split
         q = ac.range_queries(xp, ca.vertcat(xs["delta_e"], xs["delta_T"]), p,
                              SUPERVISORY.vertcat({n: rs[n] for n in SUPERVISORY.names}))
+        # ... and the envelope tables' queries of the closed loop (their altitude, mass and
+        # speed-ratio axes), after the plant's: a run leaving them stops as one leaving the
+        # plant's data does
+        labels, exprs, lows, highs = cl.envelope_queries
+        q = ca.vertcat(q, *exprs)
+        self.query_labels = (*ac.query_labels, *labels)
+        self.query_low = np.concatenate([ac.query_low, lows])
+        self.query_high = np.concatenate([ac.query_high, highs])
         # one function for every output and table query of a point: one call per chunk
         point = ca.Function("sim_point", [x, r, c, p],
                             [ca.vertcat(*(cl.y_sym[n] for n in self.output_names)), q],
@@ -286,8 +294,7 @@ class Simulator:
         ``ode_library`` with the outputs of ``point_library`` at its points (what
         :meth:`run` integrates and scans with)."""
         drv = cvode.DirectCvode(self._direct_library, ode_library, self.options)
-        ac = self.cl.aircraft
-        drv.attach_outputs(point_library, ac.query_low, ac.query_high,
+        drv.attach_outputs(point_library, self.query_low, self.query_high,
                            [self.output_names.index(n) for n in END_OUTPUTS])
         return drv
 
@@ -620,8 +627,7 @@ class Simulator:
         bad = ~np.all(np.isfinite(xf), axis=0)
         ker, h2 = y[names.index("fuel_kerosene")], y[names.index("fuel_h2")]
         dry = (ker < 0.0) | (h2 < 0.0)
-        ac = self.cl.aircraft
-        out = (q < ac.query_low[:, None]) | (q > ac.query_high[:, None])
+        out = (q < self.query_low[:, None]) | (q > self.query_high[:, None])
         fail = bad | dry | np.any(out, axis=0)
         if not np.any(fail):
             return None, ""
@@ -630,7 +636,7 @@ class Simulator:
                 "the kerosene tank ran dry" if ker[j] < 0.0 else
                 "the hydrogen tank ran dry" if h2[j] < 0.0 else
                 "a table query left the data: " + "; ".join(out_of_range(
-                    ac.query_labels, q[:, j], ac.query_low, ac.query_high)[:2]))
+                    self.query_labels, q[:, j], self.query_low, self.query_high)[:2]))
         h, v = y[names.index("h")], y[names.index("V")]
         return j, (f"stopped at t = {tt[j]:.1f} s (h = {h[j]:.1f} m, V = {v[j]:.2f} m/s, "
                    f"phase {k + 1}): {what}")
