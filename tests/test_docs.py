@@ -17,6 +17,33 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16's session, a review of the FMU export: $HERA_FMI2_HEADERS is never passed over,
+    # the missing folders are made when the FMU is written, the limit pairs are checked, and
+    # the variables table names the states that are outputs
+    "against the FMI 2.0 headers FMPy ships (`pip install 'hera-sym[fmu]'`; or "
+    "`$HERA_FMI2_HEADERS`).":
+    "against the FMI 2.0 headers of `$HERA_FMI2_HEADERS` when it is set (a folder without them "
+    "is an error naming the variable, not passed over), else the ones FMPy ships (`pip install "
+    "'hera-sym[fmu]'`).",
+    "It is written whole (temporary file renamed into place).":
+    "It is written whole (temporary file renamed into place); the missing folders of `--out` "
+    "are made only then, so a failed export leaves none (but for a failed build's log, below).",
+    "the table queries and the fuel on board at every change of the states or inputs once "
+    "initialization is over, and on leaving it;":
+    "the limits a controller file must keep apart (`theta_c_max` above `theta_c_min` by at "
+    "least 4 `angle_width`, `descent_rate_max` not below `descent_rate_min`: `LIMIT_PAIRS` of "
+    "`hera_sym.control.parameters`, with the same message) and the table queries and the fuel "
+    "on board at every change of the states, inputs or parameters once initialization is over, "
+    "and on leaving it (before, start values may be set one at a time, in any order);",
+    "`V`, `h`, `alpha`, `gamma`, `theta`, `q`, `x_E`, `h_dot`, `mass`, the commands `gamma_c`, "
+    "`theta_c`, `T_c`, `delta_e_cmd`, `delta_T_cmd`, the actuator positions, `thrust`,":
+    "`V`, `h`, `alpha`, `gamma`, the states `theta`, `q`, `x_E` and the actuator positions "
+    "`delta_e`, `delta_T`, `h_dot`, `mass`, the commands `gamma_c`, `theta_c`, `T_c`, "
+    "`delta_e_cmd`, `delta_T_cmd`, `thrust`,",
+    "the 14 states (`u`, `w`, ..., `m_H2`, the actuators, the four integrators `xi_*`) with "
+    "`der(...)`,":
+    "the other 9 states (`u`, `w`, `z_E`, `m_ker`, `m_H2`, the four integrators `xi_*`) with "
+    "their `der(...)`, the `der(...)` of the 5 output states,",
     # issue 16's session: the wheel ships tables/' data folders as packages of their own (no
     # build warnings, no table generator in it); an editable install reads the repository's
     "`tables/` of the repository is installed as the package `hera_sym.bundled`, and "

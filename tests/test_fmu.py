@@ -14,6 +14,10 @@ import ctypes
 import json
 import math
 import os
+import shutil
+import signal
+import threading
+import time
 import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
@@ -34,14 +38,16 @@ from fmpy.fmi2 import (  # noqa: E402
     fmi2CallbackLoggerTYPE,
 )
 from fmpy.validation import validate_fmu  # noqa: E402
+from processes import endless_compiler, ends_soon, runs  # noqa: E402
 
 from hera_sym.analysis.trim import trim  # noqa: E402
 from hera_sym.cli import fmu as fmu_cli  # noqa: E402
 from hera_sym.cli.main import main  # noqa: E402
 from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, closed_loop  # noqa: E402
-from hera_sym.control.parameters import CONTROLLER  # noqa: E402
+from hera_sym.control.parameters import CONTROLLER, LIMIT_PAIRS, _check_pairs  # noqa: E402
 from hera_sym.core import jit  # noqa: E402
 from hera_sym.core.cbuild import CompilerNotFound, find_compiler  # noqa: E402
+from hera_sym.core.errors import DataError  # noqa: E402
 from hera_sym.export import fmu  # noqa: E402
 from hera_sym.model.actuated import ACTUATED_STATES, COMMANDS, actuated_plant  # noqa: E402
 from hera_sym.model.plant import PARAMS  # noqa: E402
@@ -500,6 +506,52 @@ def test_a_state_outside_the_data_is_refused_and_changes_nothing(fmus, tmp_path,
         m.freeInstance()
 
 
+def test_limits_that_must_stay_apart_are_refused_as_in_a_controller_file(fmus, tmp_path):
+    """The pairs of LIMIT_PAIRS (theta_c_max above theta_c_min by 4 angle_width,
+    descent_rate_max above descent_rate_min), each value inside its own range: refused on
+    leaving initialization (the start values are set one at a time before, in any order) and
+    at any set of values once running, with the message hera-sym gives for a controller
+    file; the plant FMU has none."""
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    names = list(CONTROLLER.names)
+    try:
+        values = dict(zip(names, m.getReal([vr[n] for n in names]), strict=True))
+        m.setupExperiment(startTime=0.0)
+        m.enterInitializationMode()
+        m.setReal([vr["theta_c_min"]], [0.0])
+        m.setReal([vr["theta_c_max"]], [0.0])
+        with pytest.raises(FMICallException):
+            m.exitInitializationMode()
+        with pytest.raises(DataError) as cli:
+            _check_pairs("controller.toml", {**values, "theta_c_min": 0.0, "theta_c_max": 0.0})
+        said = str(cli.value).split(": ", 1)[1]
+        assert "by at least 4 angle_width" in said
+        assert any(said in s for s in cb.messages), (said, cb.messages)
+        m.setReal([vr["theta_c_max"]], [0.3])  # still in initialization: fix it
+        m.exitInitializationMode()
+        low, high = m.getReal([vr["descent_rate_min"], vr["descent_rate_max"]])
+        der = [vr[f"der({n})"] for n in CL_STATES.names]
+        der0 = m.getReal(der)
+        cb.messages.clear()
+        with pytest.raises(FMICallException):
+            m.setReal([vr["descent_rate_max"]], [low - 1.0])
+        assert any("descent_rate_max must exceed descent_rate_min" in s for s in cb.messages)
+        assert m.getReal([vr["descent_rate_min"], vr["descent_rate_max"]]) == [low, high]
+        assert m.getReal(der) == der0
+        m.setReal([vr["descent_rate_min"], vr["descent_rate_max"]], [high + 1.0, high + 2.0])
+        assert m.getReal([vr["descent_rate_min"], vr["descent_rate_max"]]) == [high + 1.0,
+                                                                                high + 2.0]
+    finally:
+        m.freeInstance()
+
+    def header(what):  # the pairs are generated from LIMIT_PAIRS
+        return zipfile.ZipFile(fmus[what].path).read(f"sources/{fmu.MODEL_HEADER}").decode()
+
+    assert f"#define HERA_NPAIRS {len(LIMIT_PAIRS)}" in header("closed-loop")
+    assert "#define HERA_NPAIRS 0" in header("plant")
+
+
 def test_a_refused_set_of_two_values_sets_neither(fmus, tmp_path):
     cb = _CountingCallbacks()
     m, vr = _model(fmus["closed-loop"], tmp_path, cb)
@@ -594,7 +646,138 @@ def test_failed_build_names_its_log(ac, tmp_path, monkeypatch, capsys):
     log = tmp_path / "out" / "p.build.log"
     assert str(log) in err or "out/p.build.log" in err
     assert "something broke" in log.read_text()
+    first = log.read_text().splitlines()[0]
+    assert first.startswith("# ") and first == fmu.BUILD_LOG_MARKER  # hera's own log
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["p.build.log"]
+    # the next failed build replaces hera's log; a build that succeeds removes it
+    fake.write_text("#!/bin/sh\necho 'model.c:2:1: error: broke again' >&2\nexit 1\n")
+    assert main(["fmu", "--what", "plant", "--out", "out/p.fmu"]) == 2
+    assert "broke again" in log.read_text() and "something broke" not in log.read_text()
+    monkeypatch.delenv("CC")
+    capsys.readouterr()
+    assert main(["fmu", "--what", "plant", "--out", "out/p.fmu"]) == 0
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["p.fmu"]
+
+
+@pytest.mark.parametrize("kind", ["file", "folder"])
+def test_a_user_s_file_or_folder_named_like_the_build_log_is_refused_before_building(
+        ac, tmp_path, monkeypatch, capsys, kind):
+    """``<out stem>.build.log`` that hera did not write (no marker line, or a folder) is the
+    user's: refused in one line naming --out and the log before any work (a failed build had
+    overwritten the file; a folder made the command fail after the FMU was written)."""
+    monkeypatch.chdir(tmp_path)
+    fake = tmp_path / "badcc"
+    fake.write_text("#!/bin/sh\necho 'model.c:1:1: error: something broke' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    log = tmp_path / "p.build.log"
+    if kind == "file":
+        log.write_text("my notes\n")
+    else:
+        log.mkdir()
+    monkeypatch.setattr(fmu, "closed_loop_model", lambda *a, **k: pytest.fail("not refused"))
+    monkeypatch.setattr(fmu, "plant_model", lambda *a, **k: pytest.fail("not refused"))
+    assert main(["fmu", "--what", "plant", "--out", "p.fmu"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out p.fmu" in err and "p.build.log" in err, err
+    assert (log.read_text() == "my notes\n") if kind == "file" else \
+        (log.is_dir() and not list(log.iterdir()))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["badcc", "p.build.log"]
+
+
+def test_a_start_setpoint_outside_its_declared_range_is_refused_before_building(
+        tmp_path, monkeypatch, capsys):
+    """--altitude -900 trims (the propulsion data reach -1000 m), but h_c's declared range
+    starts at -500 m: the FMU would refuse its own start value. Refused before the build,
+    naming the flag and the range of the input, and nothing is written (no folder either)."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(fmu, "_compile", lambda *a, **k: pytest.fail("built"))
+    assert main(["fmu", "--altitude", "-900", "--out", "new/sub/a.fmu"]) == 2
+    err = capsys.readouterr().err
+    h_c = SETPOINTS.signal("h_c")
+    assert err.count("\n") == 1 and "--altitude -900" in err, err
+    assert f"[{h_c.lower:g}, {h_c.upper:g}] m" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_export_leaves_no_new_folder(tmp_path, monkeypatch, capsys):
+    """The output's folders are made when the FMU is written, not before (neither by the
+    command line's check that the folder is writable)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["fmu", "--speed", "1000", "--out", "newdir/sub/a.fmu"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "file").write_text("")
+    assert main(["fmu", "--out", "file/a.fmu"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out file/a.fmu" in err and "not a folder" in err
+
+
+def test_hera_fmi2_headers_must_hold_the_headers(tmp_path, monkeypatch):
+    """A folder the user named in $HERA_FMI2_HEADERS is used or refused, never passed over
+    for FMPy's headers."""
+    for folder in (tmp_path, tmp_path / "missing"):
+        monkeypatch.setenv("HERA_FMI2_HEADERS", str(folder))
+        with pytest.raises(fmu.FmuError, match=r"^\$HERA_FMI2_HEADERS=.*fmi2Functions\.h"):
+            fmu.fmi_headers_folder()
+    monkeypatch.delenv("HERA_FMI2_HEADERS")
+    fmpy_headers = fmu.fmi_headers_folder()
+    own = tmp_path / "headers"
+    own.mkdir()
+    for h in fmu.FMI_HEADERS:
+        shutil.copyfile(fmpy_headers / h, own / h)
+    monkeypatch.setenv("HERA_FMI2_HEADERS", str(own))
+    assert fmu.fmi_headers_folder() == own
+
+
+# -- no compiler outlives an export -------------------------------------------------------------
+def test_a_compile_that_times_out_stops_its_whole_process_group(ac, tmp_path, monkeypatch):
+    """The timeout ends the compiler driver and its children (gcc's cc1): killing the
+    driver alone left cc1 running, orphaned."""
+    cc, pidfile = endless_compiler(tmp_path)
+    monkeypatch.setattr(fmu, "COMPILE_TIMEOUT_S", 1.0)
+    try:
+        with pytest.raises(fmu.FmuError, match="timeout"):
+            fmu.export_fmu(ac, "plant", tmp_path / "p.fmu", cc=str(cc))
+        pid = int(pidfile.read_text())
+        assert ends_soon(pid), "the compiler's child outlived the export"
+        assert not (tmp_path / "p.fmu").exists()
+    finally:
+        if pidfile.exists() and runs(int(pidfile.read_text())):
+            os.kill(int(pidfile.read_text()), signal.SIGKILL)
+
+
+@pytest.mark.parametrize("signum,status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_export_leaves_no_compiler_running(tmp_path, monkeypatch, capsys,
+                                                          signum, status):
+    """Ctrl-C or SIGTERM while the compiler runs (signalled once its child, the cc1, has
+    written its pid: the compile is under way, no race) ends the whole compiler and leaves
+    no FMU and no build log."""
+    monkeypatch.chdir(tmp_path)
+    cc, pidfile = endless_compiler(tmp_path)
+    monkeypatch.setenv("CC", str(cc))
+    done = threading.Event()
+
+    def interrupt_when_compiling():
+        while not done.is_set():
+            if pidfile.exists():
+                os.kill(os.getpid(), signum)
+                return
+            time.sleep(0.01)
+
+    helper = threading.Thread(target=interrupt_when_compiling, daemon=True)
+    helper.start()
+    try:
+        assert main(["fmu", "--what", "plant", "--out", "p.fmu"]) == status
+        pid = int(pidfile.read_text())
+        assert ends_soon(pid), "the compiler's child outlived the export"
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["cc1.pid", "endless-cc"]
+        assert capsys.readouterr().err.count("\n") == 1
+    finally:
+        done.set()
+        helper.join()
+        if pidfile.exists() and runs(int(pidfile.read_text())):
+            os.kill(int(pidfile.read_text()), signal.SIGKILL)
 
 
 def test_bad_out_name_is_a_usage_error(tmp_path, monkeypatch, capsys):

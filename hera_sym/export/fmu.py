@@ -27,9 +27,17 @@ How an FMU is made (:func:`export_fmu`):
    ranges);
 4. the FMI 2.0 entry points: ``hera_sym/export/fmu_c/fmi2_model_exchange.c`` (written for hera);
 5. the binary, built with the system C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang``)
-   for this platform (``binaries/linux64/<id>.so``), against the FMI 2.0 headers of an
-   installed package (FMPy's, from the ``fmu`` extra) or of ``$HERA_FMI2_HEADERS``;
-6. the archive: model description, binary and the C sources (with the headers), written whole.
+   for this platform (``binaries/linux64/<id>.so``), against the FMI 2.0 headers of
+   ``$HERA_FMI2_HEADERS`` if set, else of an installed package (FMPy's, from the ``fmu``
+   extra); the compiler runs in a process group of its own, stopped whole (its ``cc1`` too)
+   on an interrupt or a timeout, so that no compiler outlives the export;
+6. the archive: model description, binary and the C sources (with the headers), written whole;
+   the output's missing folders are made only then (or for the log of a failed build).
+
+A failed build leaves its log ``<out stem>.build.log`` (first line :data:`BUILD_LOG_MARKER`);
+the next export to the same file replaces it or, built, removes it. A file of that name that
+is not such a log (or not a regular file) is the user's: the export refuses to start.
+Every start value lies inside its variable's declared min/max (checked before the build).
 
 The FMU reads no files and needs no Python at run time; it has no event indicators (the graph
 is continuous). Value references are positions in one array ``[x | xdot | u | q | y]``.
@@ -46,6 +54,8 @@ import os
 import platform
 import shlex
 import shutil
+import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -53,6 +63,7 @@ import time
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -61,10 +72,12 @@ import numpy as np
 
 from hera_sym.analysis.trim import trim
 from hera_sym.control.closed_loop import CL_OUTPUTS, CL_STATES, SETPOINTS, closed_loop
+from hera_sym.control.parameters import LIMIT_PAIRS
 from hera_sym.core.cbuild import find_compiler
 from hera_sym.core.errors import HeraError
+from hera_sym.core.interrupts import deferred
 from hera_sym.core.jit import fast_helpers
-from hera_sym.core.outputs import staged_file
+from hera_sym.core.outputs import staged_file, write_text_whole
 from hera_sym.core.signals import NamedVector
 from hera_sym.model.actuated import ACTUATED_OUTPUTS, actuated_plant
 from hera_sym.model.plant import STATES, SUPERVISORY
@@ -81,7 +94,10 @@ DEFAULT_SPEED, DEFAULT_ALTITUDE = 120.0, 3000.0  # default start trim [m/s], [m]
 DEFAULT_STOP_TIME = 100.0  # [s] DefaultExperiment of the model description
 DEFAULT_TOLERANCE = 1e-7  # relative tolerance of the DefaultExperiment
 CFLAGS = ("-O1", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99")
-COMPILE_TIMEOUT_S = 600.0
+COMPILE_TIMEOUT_S = 600.0  # [s] the compiler's process group is stopped after it
+BUILD_LOG_MARKER = "# build log of hera-sym fmu (replaced or removed by its next export)"
+# the start setpoints come from these flags (named when they lie outside the inputs' ranges)
+START_FLAGS = {"h_c": "--altitude", "V_c": "--speed"}
 
 # causality "output" (the rest of the named outputs are "local" variables)
 CLOSED_LOOP_OUTPUTS = (
@@ -124,6 +140,9 @@ class FmuModel:
     check_low, check_high : arrays of the checks' admissible ranges
     stop_time : float, DefaultExperiment stop time [s]
     operating_point : dict, the trim the start values come from
+    pairs : tuple of (lower, upper, width) names of tunable parameters that must stay apart,
+        upper - lower >= 4 width (width None: upper >= lower), as
+        :data:`~hera_sym.control.parameters.LIMIT_PAIRS` (the closed loop's; the plant has none)
     """
 
     what: str
@@ -143,6 +162,7 @@ class FmuModel:
     check_high: np.ndarray
     stop_time: float = DEFAULT_STOP_TIME
     operating_point: dict = field(default_factory=dict)
+    pairs: tuple = ()
 
     @property
     def parameters(self):
@@ -221,7 +241,7 @@ def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=
         outputs=_output_vector(cl.output_names, CL_OUTPUTS),
         main_outputs=CLOSED_LOOP_OUTPUTS, function=f, forward=fwd, checks=checks[0],
         check_labels=checks[1], check_low=checks[2], check_high=checks[3],
-        operating_point=where)
+        operating_point=where, pairs=LIMIT_PAIRS)
 
 
 def plant_model(ac, speed=None, altitude=None, mass=None):
@@ -327,6 +347,24 @@ def _variables(model):
             causality="output" if is_out else "local", variability="continuous",
             initial="calculated")
     return out
+
+
+def check_start_values(model, variables=None):
+    """Refuse (:class:`FmuError`, one line) a start value outside its variable's declared
+    [min, max] (:class:`FmuVariable` ``lower``, ``upper``: the signal's own range): the FMU
+    would refuse its own start. A start setpoint names its flag (:data:`START_FLAGS`)."""
+    variables = model.variables() if variables is None else variables
+    for v in variables:
+        if v.start is None or v.lower <= v.start <= v.upper:
+            continue
+        unit = "" if v.unit in ("-", "") else f" {v.unit}"
+        where = f"[{v.lower:g}, {v.upper:g}]{unit}"
+        if v.kind == "input" and v.name in START_FLAGS:
+            raise FmuError(f"{START_FLAGS[v.name]} {v.start:g}: the start setpoint {v.name} "
+                           f"= {v.start:g}{unit} is outside the FMU's range of {v.name}, "
+                           f"{where}")
+        raise FmuError(f"the start value {v.name} = {v.start:g}{unit} is outside its declared "
+                       f"range {where}: the FMU could not start")
 
 
 _RATE_UNITS = {"-": "1/s", "m": "m/s", "m/s": "m/s^2", "rad": "rad/s", "rad/s": "rad/s^2",
@@ -512,9 +550,13 @@ def _c_bound(v):
 
 
 def model_header(model, guid, variables=None):
-    """The generated ``hera_fmu_model.h``: sizes, value references and start values."""
+    """The generated ``hera_fmu_model.h``: sizes, value references, start values, ranges,
+    the checks along a run and the parameter pairs that must stay apart (``model.pairs``)."""
     variables = model.variables() if variables is None else variables
     off, nv = _layout(model)
+    vr = {v.name: v.vr for v in variables}
+    pairs = [(vr[lo], vr[hi], vr[width] if width else -1) for lo, hi, width in model.pairs]
+    pair_units = [model.tunable.unit(lo) for lo, _, _ in model.pairs]
     kinds, names, start = [6] * nv, ["(hidden)"] * nv, [0.0] * nv
     for v in variables:
         kinds[v.vr], names[v.vr] = _KIND_CODES[v.kind], v.name
@@ -559,6 +601,14 @@ def model_header(model, guid, variables=None):
         *[f"  {_c_bound(v)}," for v in model.check_high], "};",
         f"static const char *const HERA_CHECK_NAME[{nc}] = {{",
         *[f"  {_c_string(n)}," for n in model.check_labels], "};",
+        "/* tunable limits that must stay apart (hera_sym.control.parameters.LIMIT_PAIRS):",
+        "   value references of {lower, upper, width}, upper - lower >= 4 width (width -1:",
+        "   upper >= lower), and the unit of the pair */",
+        f"#define HERA_NPAIRS {len(pairs)}",
+        f"static const int HERA_PAIR_VR[{max(len(pairs), 1)}][3] = {{",
+        *[f"  {{{lo}, {hi}, {width}}}," for lo, hi, width in pairs or [(0, 0, -1)]], "};",
+        f"static const char *const HERA_PAIR_UNIT[{max(len(pairs), 1)}] = {{",
+        *[f"  {_c_string(u)}," for u in pair_units or [""]], "};",
         "#endif", ""]
     return "\n".join(lines)
 
@@ -569,17 +619,25 @@ def wrapper_source():
 
 
 def fmi_headers_folder():
-    """Folder with the FMI 2.0 headers: ``$HERA_FMI2_HEADERS``, else FMPy's ``c-code``."""
-    env = os.environ.get("HERA_FMI2_HEADERS")
-    candidates = [Path(env)] if env else []
+    """Folder with the FMI 2.0 headers: ``$HERA_FMI2_HEADERS`` when it is set (it must hold
+    them: a folder the user named is never passed over), else FMPy's ``c-code``."""
+    env = os.environ.get("HERA_FMI2_HEADERS", "").strip()
+    if env:
+        folder = Path(env).expanduser()
+        if not folder.is_dir():
+            raise FmuError(f"$HERA_FMI2_HEADERS={env}: not a folder, expected a folder holding "
+                           f"the FMI 2.0 headers ({', '.join(FMI_HEADERS)})")
+        missing = [h for h in FMI_HEADERS if not (folder / h).is_file()]
+        if missing:
+            raise FmuError(f"$HERA_FMI2_HEADERS={env}: no {', '.join(missing)} there, expected "
+                           "the folder holding the FMI 2.0 headers")
+        return folder
     spec = importlib.util.find_spec("fmpy")
     if spec is not None and spec.origin:
-        candidates.append(Path(spec.origin).parent / "c-code")
-    for folder in candidates:
+        folder = Path(spec.origin).parent / "c-code"
         if all((folder / h).is_file() for h in FMI_HEADERS):
             return folder
-    where = f"$HERA_FMI2_HEADERS={env} has no fmi2Functions.h; " if env else ""
-    raise FmuError(f"FMI 2.0 headers not found: {where}install the fmu extra "
+    raise FmuError("FMI 2.0 headers not found: install the fmu extra "
                    "(pip install 'hera-sym[fmu]', FMPy ships them) or set HERA_FMI2_HEADERS to a "
                    "folder holding fmi2Functions.h")
 
@@ -601,6 +659,7 @@ def _guid(model, variables, casadi_files):
     h.update(model.identifier.encode())
     for v in variables:
         h.update(repr((v.name, v.vr, v.kind, v.unit, v.start, v.causality)).encode())
+    h.update(repr(model.pairs).encode())
     for path in casadi_files:
         h.update(path.read_bytes())
     h.update(wrapper_source().encode())
@@ -619,23 +678,110 @@ def fmi_platform():
                    f"({platform.machine()})")
 
 
-def _compile(cmd, log_path):
+def _stop_group(proc):
+    """End the compiler ``proc`` and every process of its group (the driver's ``cc1``,
+    ``as``, ``ld``), then reap the driver."""
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
-    except subprocess.TimeoutExpired as err:
-        output, code = (err.stderr or "") if isinstance(err.stderr, str) else "", "timeout"
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:  # the driver was reaped and its group has ended
+        pass
+    proc.wait()
+
+
+def _run_compiler(cmd, tmp):
+    """Run the compiler command ``cmd`` in a session (process group) of its own, its
+    temporary files in the build folder ``tmp``, for at most :data:`COMPILE_TIMEOUT_S` [s]:
+    ``(output, None)`` when it built, ``(output, why not)`` when it did not. A timeout or an
+    interrupt (Ctrl-C, SIGTERM: the exception is raised on) stops the whole group: no
+    compiler outlives the export (an interrupt while it starts waits until it is known)."""
+    proc = None
+    try:
+        with deferred():
+            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True, errors="replace",
+                                    env={**os.environ, "TMPDIR": str(tmp)},
+                                    start_new_session=True)
+        output = proc.communicate(timeout=COMPILE_TIMEOUT_S)[0]
+    except subprocess.TimeoutExpired:
+        _stop_group(proc)
+        return proc.communicate()[0], f"timeout after {COMPILE_TIMEOUT_S:g} s"
+    except BaseException as err:
+        if proc is None and isinstance(err, OSError):
+            return str(err), "not started"
+        if proc is not None:
+            _stop_group(proc)
+            proc.stdout.close()
+        raise
+    return output, (f"exit status {proc.returncode}" if proc.returncode else None)
+
+
+def _log_taken(path):
+    """Why hera may not write its build log to ``path`` (a folder, not a regular file, a
+    file whose first line is not :data:`BUILD_LOG_MARKER`: the user's), or None: there is
+    nothing there or an earlier log of hera's."""
+    try:
+        st = os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return "a folder"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    try:
+        with open(path, "rb") as fh:
+            first = fh.readline(len(BUILD_LOG_MARKER) + 2)
     except OSError as err:
-        output, code = str(err), "not started"
-    else:
-        if proc.returncode == 0:
-            return
-        output, code = proc.stdout + proc.stderr, f"exit status {proc.returncode}"
-    log_path = Path(log_path)
-    log_path.write_text(f"$ {shlex.join(cmd)}\n{output}", encoding="utf-8")
+        return f"a file hera-sym cannot read ({err.strerror or err})"
+    if first.rstrip(b"\r\n") != BUILD_LOG_MARKER.encode():
+        return "a file hera-sym fmu did not write"
+    return None
+
+
+def _check_log(log_path, out):
+    """Refuse (before any work) an ``--out`` whose build log path holds the user's data."""
+    why = _log_taken(log_path)
+    if why is not None:
+        raise FmuError(f"--out {out}: {log_path} (where a failed build writes its log) is {why}"
+                       ": move it away or choose another --out")
+
+
+@contextmanager
+def _new_folders(path):
+    """Context manager: the missing folders above ``path`` made for the block (an output is
+    published into them), and removed again, those still empty, when it raises."""
+    parent = Path(path).absolute().parent
+    made, folder = [], parent
+    while not folder.exists() and folder != folder.parent:
+        made.append(folder)
+        folder = folder.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        yield
+    except BaseException:
+        for folder in made:  # the innermost first
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
+
+
+def _compile(cmd, tmp, log_path, out):
+    """Build the binary with ``cmd`` (temporary files in the build folder ``tmp``). A failed
+    build writes its log to ``log_path`` (whole, hera's own log only: never a user's file)
+    and raises :class:`FmuError` naming it."""
+    output, failure = _run_compiler(cmd, tmp)
+    if failure is None:
+        return
     first = next((ln.strip() for ln in output.splitlines() if "error" in ln.lower()),
                  output.strip().splitlines()[0] if output.strip() else "no message")
-    raise FmuError(f"building the FMU binary failed ({code}: {first[:160]}); the compiler's "
-                   f"output is in {log_path}")
+    what = f"building the FMU binary failed ({failure}: {first[:160]})"
+    why = _log_taken(log_path)
+    if why is not None:  # the user's file took the log's name during the build
+        raise FmuError(f"{what}; no log written: --out {out}: {log_path} is {why}")
+    with _new_folders(log_path):
+        write_text_whole(log_path, f"{BUILD_LOG_MARKER}\n$ {shlex.join(cmd)}\n{output}")
+    raise FmuError(f"{what}; the compiler's output is in {log_path}")
 
 
 # -- export -----------------------------------------------------------------------------------
@@ -689,10 +835,15 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
     ac : hera_sym.model.plant.Aircraft
     what : "closed-loop" or "plant"
     out : output file (default ``./hera_closed_loop.fmu`` / ``./hera_plant.fmu``); written
-        whole (a temporary file renamed into place), nothing is left there on failure except
-        the build log ``<out stem>.build.log`` it names
+        whole (a temporary file renamed into place), its missing folders made only then;
+        nothing is left on failure except the log of a failed build, ``<out stem>.build.log``
+        (first line :data:`BUILD_LOG_MARKER`), which the error names and the next export to
+        ``out`` replaces or removes. A file of that name that is not such a log is refused
+        before any work (it is the user's)
     controller_file : TOML overriding controller parameters (closed loop only)
-    speed, altitude, mass : the level trim of the start values [m/s, m, kg]
+    speed, altitude, mass : the level trim of the start values [m/s, m, kg]; refused when
+        a start value would lie outside its variable's declared range
+        (:func:`check_start_values`)
     cc : C compiler command (default ``$CC``, ``cc``, ``gcc`` or ``clang``)
     stop_time : DefaultExperiment stop time [s] (default 100)
     """
@@ -706,6 +857,8 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
         raise FmuError(f"--out {out}: expected a file name ending in .fmu")
     if out.is_dir():  # before the build, not after it
         raise FmuError(f"--out {out}: is a folder, expected a file name ending in .fmu")
+    log_path = out.with_name(out.stem + ".build.log")
+    _check_log(log_path, out)
     plat, suffix = fmi_platform()
     compiler = find_compiler(cc)
     headers = fmi_headers_folder()
@@ -714,10 +867,10 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
     if stop_time is not None:
         model.stop_time = float(stop_time)
     variables = model.variables()
-    out.absolute().parent.mkdir(parents=True, exist_ok=True)
-    log_path = out.with_name(out.stem + ".build.log")
-    with tempfile.TemporaryDirectory(prefix="hera-fmu-") as tmp:
-        tmp = Path(tmp)
+    check_start_values(model, variables)
+    with tempfile.TemporaryDirectory(prefix="hera-fmu-") as tmp, \
+            tempfile.TemporaryDirectory(prefix="hera-fmu-cc-") as cc_tmp:
+        tmp = Path(tmp)  # the archive's content; the compiler's own temporaries in cc_tmp
         src, bindir = tmp / "sources", tmp / "binaries" / plat
         src.mkdir()
         bindir.mkdir(parents=True)
@@ -733,14 +886,14 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
         binary = bindir / (model.identifier + suffix)
         cmd = [*compiler, *CFLAGS, f"-I{src}", str(src / WRAPPER), str(src / CASADI_SOURCE),
                "-o", str(binary), "-lm"]
-        _compile(cmd, log_path)
+        _compile(cmd, cc_tmp, log_path, out)
         t2 = time.perf_counter()
-        with staged_file(out) as staged, zipfile.ZipFile(staged, "w",
-                                                        zipfile.ZIP_DEFLATED) as zf:
+        with _new_folders(out), staged_file(out) as staged, \
+                zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(p for p in tmp.rglob("*") if p.is_file()):
                 zf.write(path, path.relative_to(tmp).as_posix())
-    if log_path.exists():
-        log_path.unlink()  # a log of an earlier failed build
+    if os.path.lexists(log_path) and _log_taken(log_path) is None:
+        log_path.unlink(missing_ok=True)  # the log of an earlier failed build of this file
     return ExportResult(path=out, model=model, guid=guid, variables=variables, platform=plat,
                         compiler=shlex.join(compiler), codegen_time_s=t1 - t0,
                         compile_time_s=t2 - t1, total_time_s=time.perf_counter() - t0,

@@ -16,9 +16,12 @@
  * What the FMU is given is checked as hera-sym sim checks it, and a refused call changes
  * nothing (fmi2Error with the reason logged):
  *   - every value is finite and inside the variable's declared min/max (HERA_VR_MIN/MAX);
- *   - the checks along a run (HERA_CHECK: every table query of the aircraft data, the fuel on
- *     board) hold, at every change of the states or inputs once initialization is over, and
- *     on leaving initialization mode (the start values may be set one at a time before);
+ *   - the tunable limits that must stay apart (HERA_PAIR_VR, the pairs hera-sym checks in a
+ *     controller file: theta_c_max - theta_c_min >= 4 angle_width, descent_rate_max >=
+ *     descent_rate_min) and the checks along a run (HERA_CHECK: every table query of the
+ *     aircraft data, the fuel on board) hold, at every change of the states, inputs or
+ *     parameters once initialization is over, and on leaving initialization mode (the start
+ *     values may be set one at a time before, in any order);
  *   - a set of values is checked whole before any of it is taken (fmi2SetReal of several
  *     values, fmi2SetContinuousStates), on a copy of the variables;
  *   - a state handed back (fmi2SetFMUstate, fmi2DeSerializeFMUstate) has a known mode and
@@ -192,13 +195,40 @@ static fmi2Status check_run(Instance *c, const double *v, const char *function) 
     return fmi2OK;
 }
 
-/* the run checks apply once initialization is over */
+/* the tunable limits that must stay apart at the variables v[]: upper - lower >= 4 width
+   (no width: upper >= lower), with hera-sym's message for a controller file */
+static fmi2Status check_pairs(Instance *c, const double *v, const char *function) {
+    int i;
+    for (i = 0; i < HERA_NPAIRS; i++) {
+        int lo = HERA_PAIR_VR[i][0], hi = HERA_PAIR_VR[i][1], width = HERA_PAIR_VR[i][2];
+        double gap = width >= 0 ? 4.0 * v[width] : 0.0;
+        if (!(v[hi] - v[lo] >= gap)) {
+            char text[300], need[120] = "";
+            if (width >= 0)
+                snprintf(need, sizeof(need), " by at least 4 %s = %g %s", HERA_VR_NAME[width],
+                         gap, HERA_PAIR_UNIT[i]);
+            snprintf(text, sizeof(text), "%s = %g and %s = %g %s: %s must exceed %s%s",
+                     HERA_VR_NAME[lo], v[lo], HERA_VR_NAME[hi], v[hi], HERA_PAIR_UNIT[i],
+                     HERA_VR_NAME[hi], HERA_VR_NAME[lo], need);
+            return fail(c, function, text);
+        }
+    }
+    return fmi2OK;
+}
+
+/* what holds once initialization is over: the parameter pairs, then the run checks */
+static fmi2Status check_running(Instance *c, const double *v, const char *function) {
+    fmi2Status st = check_pairs(c, v, function);
+    return st == fmi2OK ? check_run(c, v, function) : st;
+}
+
+/* the pair and run checks apply once initialization is over */
 static int running(int mode) { return mode == MODE_EVENT || mode == MODE_CONTINUOUS; }
 
 /* check the candidate variables and take them (nothing changes when they are refused) */
 static fmi2Status take_candidate(Instance *c, const char *function) {
     fmi2Status st = check_ranges(c, c->candidate, function);
-    if (st == fmi2OK && running(c->s.mode)) st = check_run(c, c->candidate, function);
+    if (st == fmi2OK && running(c->s.mode)) st = check_running(c, c->candidate, function);
     if (st != fmi2OK) return st;
     memcpy(c->s.v, c->candidate, sizeof(c->s.v));
     c->dirty = 1;
@@ -212,7 +242,7 @@ static fmi2Status check_snapshot(Instance *c, const Snapshot *s, const char *fun
         return fail(c, function, "the state's mode is not one of this FMU's");
     if (!isfinite(s->time)) return fail(c, function, "the state's time is not finite");
     st = check_ranges(c, s->v, function);
-    if (st == fmi2OK && running(s->mode)) st = check_run(c, s->v, function);
+    if (st == fmi2OK && running(s->mode)) st = check_running(c, s->v, function);
     return st;
 }
 
@@ -307,7 +337,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     fmi2Status st;
     ALLOWED("fmi2ExitInitializationMode", IN_MODE(MODE_INITIALIZATION));
-    st = check_run(c, c->s.v, "fmi2ExitInitializationMode"); /* stays in initialization */
+    st = check_running(c, c->s.v, "fmi2ExitInitializationMode"); /* stays in initialization */
     if (st != fmi2OK) return st;
     st = evaluate(c, "fmi2ExitInitializationMode");
     if (st != fmi2OK) {
