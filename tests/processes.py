@@ -1,5 +1,6 @@
-"""Processes seen through /proc (Linux): a process's children and the live members of a
-process group, for the tests that stop commands and check what they leave behind."""
+"""Processes seen through /proc (Linux), for the tests that stop commands and check what they
+leave behind: a process's children, the live members of a process group, and compilers that never
+end (whether a compiler's child, gcc's cc1, outlives the build that started it)."""
 
 from __future__ import annotations
 
@@ -46,3 +47,30 @@ def wait_for_children(pid, n, proc, timeout_s=120.0):
         assert proc.poll() is None, f"ended early: {proc.communicate()[1]}"
         assert time.monotonic() < deadline, "the worker pool never started"
         time.sleep(0.05)
+
+
+def endless_compiler(folder):
+    """``(command, pid file)``: a C compiler that never ends, a driver (sh) whose child (a
+    cc1: sleep) writes its process id into the pid file once it runs."""
+    cc, pidfile = folder / "endless-cc", folder / "cc1.pid"
+    cc.write_text(f"#!/bin/sh\nsleep 300 &\necho $! > {pidfile}.tmp && mv {pidfile}.tmp "
+                  f"{pidfile}\nwait\n")
+    cc.chmod(0o755)
+    return cc, pidfile
+
+
+def runs(pid):
+    """Whether the process ``pid`` runs (a zombie, ended but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def ends_soon(pid, within=5.0):
+    """Whether the process ``pid`` has ended within ``within`` seconds."""
+    deadline = time.monotonic() + within
+    while runs(pid) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return not runs(pid)

@@ -4,6 +4,8 @@ evaluates at every step and output point."""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 
 import casadi as ca
@@ -223,3 +225,33 @@ def test_an_empty_hera_cache_is_the_default_cache_not_the_current_folder(monkeyp
     assert cache_dir() == Path.home() / "hera-cache"
     monkeypatch.setenv("HERA_CACHE", str(tmp_path))
     assert cache_dir() == tmp_path
+
+
+def test_an_interrupted_build_leaves_no_compiler_child_running(tmp_path, monkeypatch):
+    """The compiler driver's children (gcc's cc1) end with it: stopping the lanes killed the
+    driver alone, and its cc1 ran on, orphaned (found by a review of the FMU export, which
+    had the same leak). Interrupted once the child runs (its pid written: no race)."""
+    import time
+
+    from processes import endless_compiler, ends_soon, runs
+
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path / "cache"))
+    cc, pidfile = endless_compiler(tmp_path)
+    monkeypatch.setattr(jit, "find_compiler", lambda: [str(cc)])
+    f = _tiny()
+
+    def units():
+        yield "u_tiny.c", (f,)
+        deadline = time.monotonic() + 10.0
+        while not pidfile.exists() and time.monotonic() < deadline:  # the cc1 runs
+            time.sleep(0.01)
+        raise KeyboardInterrupt
+
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            jit.compiled_libraries({"lib": ("slow", f, units)})
+        assert pidfile.exists()
+        assert ends_soon(int(pidfile.read_text())), "the compiler's child outlived the build"
+    finally:
+        if pidfile.exists() and runs(int(pidfile.read_text())):
+            os.kill(int(pidfile.read_text()), signal.SIGKILL)

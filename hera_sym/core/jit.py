@@ -22,6 +22,7 @@ import hashlib
 import os
 import re
 import shlex
+import signal
 import subprocess
 import tempfile
 import threading
@@ -254,7 +255,9 @@ class _Lanes:
         with self._lock:
             if self._stopping:
                 return
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+            # a session of its own: stop() ends the driver's children (gcc's cc1) with it
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
             self._procs.append(proc)
         out = proc.communicate()[0]
         if proc.returncode and not self._stopping:
@@ -270,8 +273,11 @@ class _Lanes:
         with self._lock:
             self._stopping = True
             running = [p for p in self._procs if p.poll() is None]
-        for proc in running:
-            proc.kill()
+        for proc in running:  # the whole group: killing the driver alone left cc1 running
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:  # it ended (its group with it) since
+                pass
         self._pool.shutdown(wait=True, cancel_futures=True)
         for proc in running:
             proc.wait()
