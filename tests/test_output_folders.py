@@ -446,3 +446,58 @@ def test_tune_replaces_a_controller_file(tmp_path, capsys):
                  str(out)]) == 0
     capsys.readouterr()
     assert len(read_controller_file(out)) > 1  # every key, as tune writes it
+
+
+@pytest.mark.parametrize("args", [
+    ["sim", "decoupling-speed", "--out", "{new}/a/b"],
+    ["mc", "--out", "{new}/a/b"],
+    ["tune", "--out", "{new}/a/b/tuned.toml"],
+    ["optimize", "--out", "{new}/a/b"],
+    ["envelope", "--write-tables", "{new}/a/b"],
+    ["envelope", "--plot", "{new}/a/b.png"],
+    ["fmu", "--out", "{new}/a/b.fmu"],
+    ["gains", "--out", "{new}/a/b"],
+    ["study", "--out", "{new}/a/b"],
+])
+def test_a_command_that_fails_leaves_no_empty_folders(tmp_path, capsys, args):
+    """The writability check before the work made the missing folders of --out (sim, mc,
+    tune and optimize left new/a/b behind when the dataset was refused after it, found by a
+    review); it now only probes the nearest existing folder, and the writers make the
+    folders when they write the output."""
+    (tmp_path / "not-a-dataset").mkdir()
+    new = tmp_path / "new"
+    argv = [a.format(new=new) for a in args] + ["--dataset", str(tmp_path / "not-a-dataset")]
+    assert main(argv) != 0
+    assert "not-a-dataset" in _one_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["not-a-dataset"]
+
+
+def test_an_output_below_a_file_is_refused_before_the_work(tmp_path, capsys):
+    (tmp_path / "afile").write_text("mine")
+    assert main(["sim", "decoupling-speed", "--out", str(tmp_path / "afile" / "x")]) == 2
+    assert _one_line(capsys).endswith(f"--out {tmp_path / 'afile' / 'x'}: "
+                                      f"{tmp_path / 'afile'} is not a folder")
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
+def test_the_folders_an_output_needs_are_made_with_it_and_removed_on_failure(tmp_path):
+    """staged_file and staged_folder make the missing folders of their target when the output
+    is written; an interrupt in the block removes those they made (still empty), never one
+    that was there."""
+    (tmp_path / "kept").mkdir()
+    target = tmp_path / "kept" / "a" / "b" / "c.txt"
+    with pytest.raises(KeyboardInterrupt), staged_file(target) as tmp:
+        tmp.write_text("half")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["kept"]
+    with staged_file(target) as tmp:
+        tmp.write_text("whole")
+    assert target.read_text() == "whole"
+    folder = tmp_path / "kept" / "x" / "y"
+    with pytest.raises(KeyboardInterrupt), staged_folder(folder, "test") as tmp:
+        (tmp / "f.txt").write_text("half")
+        raise KeyboardInterrupt
+    assert not (tmp_path / "kept" / "x").exists()
+    with staged_files(folder) as tmp:
+        (tmp / "f.txt").write_text("whole")
+    assert (folder / "f.txt").read_text() == "whole"

@@ -12,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 from hera_sym.core.errors import DataError, HeraError
+from hera_sym.core.outputs import nearest_folder
 from hera_sym.core.toml_files import check_file
 
 
@@ -66,16 +67,21 @@ def check_file_flag(flag, path, kind):
 
 
 def check_writable(folder, flag):
-    """Create ``folder`` and check it is writable before any work is done.
+    """Check, before any work is done, that ``folder`` can be written or made.
 
-    The probe file has a unique name (:func:`tempfile.mkstemp`), so concurrent runs writing
-    to the same folder do not remove each other's probe. Raises :class:`UsageError` naming
-    ``flag``.
+    Nothing is created: the nearest existing folder at or above ``folder``
+    (:func:`hera_sym.core.outputs.nearest_folder`) must be a folder a file can be made in;
+    the writers make the missing folders when they write the output, so a command that fails
+    leaves none. The probe file has a unique name (:func:`tempfile.mkstemp`), so concurrent
+    runs writing to the same folder do not remove each other's probe. Raises
+    :class:`UsageError` naming ``flag``.
     """
     folder = Path(folder)
+    there = nearest_folder(folder)
+    if not there.is_dir():
+        raise UsageError(f"{flag}: {there} is not a folder")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".hera-write-test-"):
+        with tempfile.NamedTemporaryFile(dir=there, prefix=".hera-write-test-"):
             pass
     except OSError as err:
         raise UsageError(f"{flag}: cannot write to {folder} ({err.strerror or err})") from None

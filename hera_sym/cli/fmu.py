@@ -46,18 +46,6 @@ def fmu_args(sp):
                     dest="stop_time", help="stop time of the default experiment [s] (default 100)")
 
 
-def _existing_folder(out):
-    """The nearest existing folder above the FMU file ``out`` (its missing folders are made
-    only when the FMU is written, so a failed export leaves none); :class:`UsageError` when
-    that is not a folder."""
-    folder = out.absolute().parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir():
-        raise UsageError(f"--out {out}: {folder} is not a folder")
-    return folder
-
-
 def fmu_run(args):
     """Export the FMU; a summary (JSON object with ``--json``)."""
     out = Path(args.out) if args.out else default_out(args.what)
@@ -67,7 +55,7 @@ def fmu_run(args):
         if args.what != "closed-loop":
             raise UsageError("--controller applies to the closed loop only (--what closed-loop)")
         check_file_flag("--controller", args.controller, "controller file")
-    check_writable(_existing_folder(out), f"--out {out}")
+    check_writable(out.absolute().parent, f"--out {out}")
     ac = Aircraft.load(args.dataset)
     res = export_fmu(ac, args.what, out, controller_file=args.controller, speed=args.speed,
                      altitude=args.altitude, mass=args.mass, stop_time=args.stop_time)

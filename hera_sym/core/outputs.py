@@ -23,6 +23,11 @@ write, another command's output), the current folder and the folders that hold i
 files are written the same way by :func:`staged_file`. Nothing is published once an interrupt
 was received (:func:`hera_sym.core.interrupts.raise_pending`).
 
+The missing folders above an output are made when it is written, not before the work
+(:func:`new_folders`, which :func:`staged_folder` and :func:`staged_file` use): a command that
+fails or is interrupted leaves no empty folders behind; :func:`nearest_folder` is where a
+command checks, before its work, that it will be able to write them.
+
 Temporaries are named ``.<target>.<host>-<pid>.<random>.tmp``; one left by a process that was
 killed (``kill -9``) is removed by the next command that writes the same target on that host
 (:func:`remove_stale_temporaries`), and any can be deleted by hand.
@@ -226,6 +231,40 @@ def check_output_folder(target, owner, flag, new=()):
                           "name a new or empty folder")
 
 
+def nearest_folder(path):
+    """The nearest existing path at or above ``path`` (absolute): the folder the missing
+    folders of an output would be made in (it may be a file: then no folder can be)."""
+    path = Path(path).absolute()
+    while not os.path.lexists(path) and path != path.parent:
+        path = path.parent
+    return path
+
+
+@contextmanager
+def new_folders(folder):
+    """Context manager: ``folder`` and its missing parents made for the block (an output is
+    written into them), and those of them still empty removed again when the block raises
+    (or is interrupted), innermost first."""
+    folder = Path(folder).absolute()
+    made, up = [], folder
+    while not os.path.lexists(up) and up != up.parent:
+        made.append(up)
+        up = up.parent
+    try:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OutputError(f"{folder}: cannot be made ({err.strerror or err})") from None
+        yield
+    except BaseException:
+        for up in made:
+            try:
+                up.rmdir()
+            except OSError:  # not empty (something else is there now), or gone
+                break
+        raise
+
+
 @contextmanager
 def staged_folder(target, owner, flag=None):
     """Context manager: yield an empty temporary folder beside ``target``; when the block
@@ -235,7 +274,8 @@ def staged_folder(target, owner, flag=None):
     Parameters
     ----------
     target : str or Path
-        The folder the set belongs in; its parent is created if needed. It must pass
+        The folder the set belongs in; its missing parents are made (:func:`new_folders`:
+        removed again when the block raises). It must pass
         :func:`check_output_folder` (call that before the work too, so none is lost).
     owner : str
         The command that writes the set (``"hera-sym sim"``), recorded in the manifest.
@@ -245,12 +285,19 @@ def staged_folder(target, owner, flag=None):
     flag = flag or str(target)
     target = Path(target).resolve()
     check_output_folder(target, owner, flag)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        tmp = _temporary_folder(target.parent, target.name)
-    except OSError as err:
-        raise OutputError(f"{flag}: {target} cannot be written ({err.strerror or err})") \
-            from None
+    with new_folders(target.parent):
+        try:
+            tmp = _temporary_folder(target.parent, target.name)
+        except OSError as err:
+            raise OutputError(f"{flag}: {target} cannot be written ({err.strerror or err})") \
+                from None
+        with _staged_into(tmp, target, owner, flag) as staged:
+            yield staged
+
+
+@contextmanager
+def _staged_into(tmp, target, owner, flag):
+    """The body of :func:`staged_folder`: its set written into ``tmp`` and published."""
     try:
         with _errors_named(tmp, target):
             yield tmp
@@ -276,18 +323,26 @@ def staged_file(path):
     """Context manager: yield a temporary path beside ``path`` to write one file into; when
     the block ends normally it is renamed onto ``path`` (replaced whole, the umask's
     permissions), when it raises (or is interrupted) it is removed and ``path`` is untouched.
+    Its missing folders are made (:func:`new_folders`: removed again when the block raises).
     """
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{path} is a folder, expected a file name")
-    remove_stale_temporaries(path.absolute().parent, path.name)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
-                                   dir=path.absolute().parent)
-    except OSError as err:
-        raise OutputError(f"{path}: cannot be written ({err.strerror or err})") from None
-    os.close(fd)
-    tmp = Path(tmp)
+    with new_folders(path.absolute().parent):
+        remove_stale_temporaries(path.absolute().parent, path.name)
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
+                                       dir=path.absolute().parent)
+        except OSError as err:
+            raise OutputError(f"{path}: cannot be written ({err.strerror or err})") from None
+        os.close(fd)
+        with _renamed_onto(Path(tmp), path) as staged:
+            yield staged
+
+
+@contextmanager
+def _renamed_onto(tmp, path):
+    """The body of :func:`staged_file`: ``tmp`` renamed onto ``path`` when the block ends."""
     try:
         with _errors_named(tmp, path):
             yield tmp
@@ -328,23 +383,24 @@ def staged_files(folder):
     when it raises nothing in ``folder`` changes. An error about a temporary file names the
     file in ``folder``; a name that is a folder there is refused before any file is replaced;
     Ctrl-C or SIGTERM during the renames waits until the set is in place (only a kill -9
-    between two renames, microseconds apart, could leave old and new files side by side)."""
+    between two renames, microseconds apart, could leave old and new files side by side).
+    A missing ``folder`` is made (:func:`new_folders`: removed again when the block raises)."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_folder(folder, "hera-output")
-    try:
-        with _errors_named(tmp, folder):
-            yield tmp
-        raise_pending()
-        paths = sorted(tmp.iterdir())
-        for path in paths:
-            if (folder / path.name).is_dir():
-                raise OutputError(f"{folder / path.name} is a folder, expected a file name")
-        with deferred():
+    with new_folders(folder):
+        tmp = _temporary_folder(folder, "hera-output")
+        try:
+            with _errors_named(tmp, folder):
+                yield tmp
+            raise_pending()
+            paths = sorted(tmp.iterdir())
             for path in paths:
-                os.replace(path, folder / path.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+                if (folder / path.name).is_dir():
+                    raise OutputError(f"{folder / path.name} is a folder, expected a file name")
+            with deferred():
+                for path in paths:
+                    os.replace(path, folder / path.name)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @contextmanager

@@ -63,7 +63,6 @@ import time
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
-from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -745,27 +744,6 @@ def _check_log(log_path, out):
                        ": move it away or choose another --out")
 
 
-@contextmanager
-def _new_folders(path):
-    """Context manager: the missing folders above ``path`` made for the block (an output is
-    published into them), and removed again, those still empty, when it raises."""
-    parent = Path(path).absolute().parent
-    made, folder = [], parent
-    while not folder.exists() and folder != folder.parent:
-        made.append(folder)
-        folder = folder.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        yield
-    except BaseException:
-        for folder in made:  # the innermost first
-            try:
-                folder.rmdir()
-            except OSError:
-                break
-        raise
-
-
 def _compile(cmd, tmp, log_path, out):
     """Build the binary with ``cmd`` (temporary files in the build folder ``tmp``). A failed
     build writes its log to ``log_path`` (whole, hera's own log only: never a user's file)
@@ -779,8 +757,7 @@ def _compile(cmd, tmp, log_path, out):
     why = _log_taken(log_path)
     if why is not None:  # the user's file took the log's name during the build
         raise FmuError(f"{what}; no log written: --out {out}: {log_path} is {why}")
-    with _new_folders(log_path):
-        write_text_whole(log_path, f"{BUILD_LOG_MARKER}\n$ {shlex.join(cmd)}\n{output}")
+    write_text_whole(log_path, f"{BUILD_LOG_MARKER}\n$ {shlex.join(cmd)}\n{output}")
     raise FmuError(f"{what}; the compiler's output is in {log_path}")
 
 
@@ -888,8 +865,8 @@ def export_fmu(ac, what="closed-loop", out=None, controller_file=None, speed=Non
                "-o", str(binary), "-lm"]
         _compile(cmd, cc_tmp, log_path, out)
         t2 = time.perf_counter()
-        with _new_folders(out), staged_file(out) as staged, \
-                zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as zf:
+        with staged_file(out) as staged, zipfile.ZipFile(staged, "w",
+                                                        zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(p for p in tmp.rglob("*") if p.is_file()):
                 zf.write(path, path.relative_to(tmp).as_posix())
     if os.path.lexists(log_path) and _log_taken(log_path) is None:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hera_sym.core.errors import DataError
+from hera_sym.core.outputs import write_text_whole
 from hera_sym.core.toml_files import check_keys
 from hera_sym.model.atmosphere import A0, density
 
@@ -505,9 +506,7 @@ def write_table(path, axes_spec, value_spec, axes, values, digits=10):
     header = ",".join(f"{c} [{u}]" for c, u in list(axes_spec) + [value_spec])
     lines = [header] + [",".join(f"{x:.{digits}g}" for x in row)
                         for row in zip(*cols, strict=True)]
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text("\n".join(lines) + "\n")
-    return Path(path)
+    return write_text_whole(path, "\n".join(lines) + "\n")  # its folder made if missing
 
 
 def _u(unit):

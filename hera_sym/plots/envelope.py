@@ -30,7 +30,6 @@ def save_figure(fig, path, dpi):
     same figure (no date); returns ``fig``."""
     if path is not None:
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         fmt = path.suffix.lstrip(".").lower() or "png"
         # no creation date in an SVG or PDF: the same figure gives the same bytes
         meta = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt)
