@@ -417,6 +417,32 @@ def test_misuse_is_an_error_with_a_message(fmus, tmp_path):
     assert not cb.live
 
 
+@pytest.mark.parametrize("setup, words", [
+    ({"startTime": float("nan")}, "startTime is not finite"),
+    ({"startTime": 0.0, "stopTime": float("inf")}, "stopTime is not a finite time"),
+    ({"startTime": 10.0, "stopTime": 5.0}, "at or after startTime"),
+    ({"startTime": 0.0, "tolerance": -1e-6}, "tolerance is not a positive finite number"),
+])
+def test_an_experiment_that_is_not_a_finite_time_is_refused(fmus, tmp_path, setup, words):
+    """fmi2SetupExperiment took a NaN start time (and fmi2SetTime a NaN time) and every later
+    call carried it (found by a review): refused with a message, nothing changed, and a
+    finite setup afterwards initializes as before."""
+    cb = _CountingCallbacks()
+    m, _ = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        with pytest.raises(FMICallException):
+            m.setupExperiment(**setup)
+        assert any(words in s for s in cb.messages), cb.messages
+        _running(m)
+        with pytest.raises(FMICallException):
+            m.setTime(float("nan"))
+        assert any("fmi2SetTime: the time is not finite" in s for s in cb.messages)
+        m.setTime(1.0)
+    finally:
+        m.freeInstance()
+    assert not cb.live
+
+
 # -- what the FMU is given is checked as hera-sym sim checks it ------------------------------
 def _running(m):
     m.setupExperiment(startTime=0.0)

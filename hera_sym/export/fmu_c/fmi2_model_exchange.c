@@ -316,11 +316,14 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     Instance *c = (Instance *)comp;
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
     ALLOWED("fmi2SetupExperiment", IN_MODE(MODE_INSTANTIATED));
+    /* refused, nothing changed: a time that is not a number would reach every later call */
+    if (!isfinite(startTime)) return fail(c, "fmi2SetupExperiment", "startTime is not finite");
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
+        return fail(c, "fmi2SetupExperiment",
+                    "stopTime is not a finite time at or after startTime");
+    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0))
+        return fail(c, "fmi2SetupExperiment", "tolerance is not a positive finite number");
     c->s.time = startTime;
     c->dirty = 1;
     return fmi2OK;
@@ -603,6 +606,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
 fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
     Instance *c = (Instance *)comp;
     ALLOWED("fmi2SetTime", IN_MODE(MODE_EVENT) || IN_MODE(MODE_CONTINUOUS));
+    if (!isfinite(time)) return fail(c, "fmi2SetTime", "the time is not finite");
     c->s.time = time; /* autonomous model: the time enters no equation */
     return fmi2OK;
 }
