@@ -501,6 +501,9 @@ def test_a_parameter_or_input_outside_its_declared_range_is_refused(fmus, tmp_pa
     ("m_H2", -1.0, "hydrogen on board"),
     ("m_ker", 9000.0, "kerosene on board"),  # more than the tank holds (5100 kg), as sim
     ("m_H2", 2000.0, "hydrogen on board"),   # refuses a scenario's fuel load
+    # h = 10 500 m: inside the plant's tables, above the envelope tables' 10 km (whose edge
+    # values the protection would read), as a run stops there (found by a review)
+    ("z_E", -10500.0, "V_y.altitude [m] = 1.05e+04 is outside [0, 10000]"),
 ])
 def test_a_state_outside_the_data_is_refused_and_changes_nothing(fmus, tmp_path, name, value,
                                                                  words):
@@ -527,6 +530,36 @@ def test_a_state_outside_the_data_is_refused_and_changes_nothing(fmus, tmp_path,
             m.exitInitializationMode()
         assert any(words in s for s in cb.messages), cb.messages
         m.setReal([vr[name]], [x0[CL_STATES.index(name)]])  # still in initialization: fix it
+        m.exitInitializationMode()
+    finally:
+        m.freeInstance()
+
+
+def test_a_start_heavier_than_the_mtom_is_refused(ac, fmus, tmp_path):
+    """The zero-fuel mass may be set to 0.4-1.0 MTOM before initialization, so with the fuel
+    on board the aircraft could start above its maximum take-off mass, which the trim (and so
+    hera-sym sim) refuses (found by a review): refused on leaving initialization, naming the
+    mass and the MTOM; a zero-fuel mass that keeps the total within it initializes."""
+    cb = _CountingCallbacks()
+    m, vr = _model(fmus["closed-loop"], tmp_path, cb)
+    try:
+        fuel = sum(m.getReal([vr["m_ker"], vr["m_H2"]]))
+        m.setupExperiment(startTime=0.0)
+        m.enterInitializationMode()
+        m.setReal([vr["zero_fuel_mass"]], [ac.mtom])
+        with pytest.raises(FMICallException):
+            m.exitInitializationMode()
+        assert any("mass, zero-fuel mass + fuel [kg]" in s and f"{ac.mtom:g}" in s
+                   for s in cb.messages), cb.messages
+        # lighter than the envelope tables' mass axis (the dataset's zero-fuel mass to the
+        # MTOM, as docs/guide/fmu.md says): refused too
+        m.setReal([vr["zero_fuel_mass"]], [15000.0])
+        cb.messages.clear()
+        with pytest.raises(FMICallException):
+            m.exitInitializationMode()
+        assert any("mass [kg] = " in s and "is outside [22000, 27600]" in s
+                   for s in cb.messages), cb.messages
+        m.setReal([vr["zero_fuel_mass"]], [ac.mtom - fuel - 1.0])
         m.exitInitializationMode()
     finally:
         m.freeInstance()

@@ -79,7 +79,7 @@ from hera_sym.core.jit import fast_helpers
 from hera_sym.core.outputs import staged_file, write_text_whole
 from hera_sym.core.signals import NamedVector
 from hera_sym.model.actuated import ACTUATED_OUTPUTS, actuated_plant
-from hera_sym.model.plant import STATES, SUPERVISORY
+from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
 
 FMI_VERSION = "2.0"
 WHATS = ("closed-loop", "plant")
@@ -183,19 +183,27 @@ def _functions(x, u, q, xdot, y):
     return f, fwd
 
 
-def _checks(ac, x, u, q, states, p, s=None):
+def _checks(ac, x, u, q, states, p, s=None, envelope=None):
     """``(function, labels, low, high)`` of the checks of an FMU (see :class:`FmuModel`): the
     aircraft's table queries at the plant state and actuator positions in ``states`` (a dict
     of symbols), the plant parameters ``p`` and the supervisory power split ``s`` (None: the
-    deck's; see ``Aircraft.range_queries``), and the fuel masses (a tank run dry, or more
-    than it holds)."""
+    deck's; see ``Aircraft.range_queries``), the closed loop's envelope-table queries
+    ``envelope`` (``ClosedLoop.envelope_queries``, as a run checks them; None for the plant),
+    the fuel masses (a tank run dry, or more than it holds) and the total mass, at most the
+    MTOM (to round-off, as the trim refuses a heavier start)."""
     xp = STATES.vertcat({k: states[k] for k in STATES.names})
     queries = ac.range_queries(xp, ca.vertcat(states["delta_e"], states["delta_T"]), p, s)
-    c = ca.vertcat(queries, states["m_ker"], states["m_H2"])
-    labels = (*ac.query_labels, "kerosene on board m_ker [kg]", "hydrogen on board m_H2 [kg]")
-    low = np.concatenate([ac.query_low, [0.0, 0.0]])
+    env_labels, env_exprs, env_low, env_high = envelope or ((), (), (), ())
+    mass = PARAMS.unpack(p)["zero_fuel_mass"] + states["m_ker"] + states["m_H2"]
+    # in this order (the first that fails is named): a load or a mass beyond the aircraft's
+    # before the envelope tables' mass axis it also leaves
+    c = ca.vertcat(queries, states["m_ker"], states["m_H2"], mass, *env_exprs)
+    labels = (*ac.query_labels, "kerosene on board m_ker [kg]", "hydrogen on board m_H2 [kg]",
+              "mass, zero-fuel mass + fuel [kg]", *env_labels)
+    low = np.concatenate([ac.query_low, [0.0, 0.0, 0.0], env_low])
     # no more than the tanks hold (to round-off, as hera-sym sim refuses a scenario's load)
-    high = np.concatenate([ac.query_high, ac.tank_limits()])
+    high = np.concatenate([ac.query_high, ac.tank_limits(), [ac.mtom * (1 + 1e-12)],
+                           env_high])
     return (ca.Function("hera_fmu_check", [x, u, q], [c], ["x", "u", "q"], ["c"]), labels,
             low, high)
 
@@ -229,7 +237,8 @@ def closed_loop_model(ac, controller_file=None, speed=None, altitude=None, mass=
     f, fwd = _functions(cl.x_sym, cl.r_sym, q, cl.xdot_sym, y)
     rs = SETPOINTS.unpack(cl.r_sym)  # the plant flies the split of these inputs
     checks = _checks(ac, cl.x_sym, cl.r_sym, q, CL_STATES.unpack(cl.x_sym), cl.p_sym,
-                     SUPERVISORY.vertcat({n: rs[n] for n in SUPERVISORY.names}))
+                     SUPERVISORY.vertcat({n: rs[n] for n in SUPERVISORY.names}),
+                     envelope=cl.envelope_queries)
     return FmuModel(
         what="closed-loop", identifier=IDENTIFIERS["closed-loop"],
         description="hera-sym: TECS closed loop of the hybrid-electric regional aircraft "
