@@ -490,44 +490,24 @@ def test_a_sharp_stall_minimum_far_above_the_stall_is_finite(ac, tmp_path):
     assert j == pytest.approx(ev.total, rel=1e-12) and np.all(np.isfinite(g))
 
 
-@pytest.mark.parametrize("edit, where", [
+@pytest.mark.parametrize("edit, where, limit", [
     (("altitude_m = 3000.0\nspeed_mps = 105.0", "altitude_m = 50.0\nspeed_mps = 105.0"),
-     "[initial] altitude_m = 50 m"),
+     "[initial] altitude_m = 50 m", "below the controller's floor min_altitude = 100 m"),
     (("altitude_m = 3000.0\nspeed_mps = 108.0", "altitude_m = 50.0\nspeed_mps = 108.0"),
-     "phase 1 altitude_m = 50 m"),
-])
-def test_a_training_scenario_below_the_altitude_floor_is_refused(ac, tmp_path, edit, where):
-    """The controller floors its altitude command at min_altitude: a training scenario below
-    it would score an error no parameter can remove. Refused in one line naming the file,
-    the scenario, the phase and the floor (the floor of the controller in use)."""
-    from hera_sym.optimize.tecs_tuner import TuningError
-
-    path = _write(tmp_path, SPEED_STEP)
-    path.write_text(path.read_text().replace(*edit, 1))
-    ts = load_training_set(path)
-    with pytest.raises(TuningError) as err:
-        TuningProblem(ac, ts)
-    msg = str(err.value)
-    assert "\n" not in msg
-    for word in (str(path), "training scenario 'speed-step'", where,
-                 "below the controller's floor min_altitude = 100 m"):
-        assert word in msg, msg
-    c = load_controller(ac.dataset.path)
-    CONTROLLER.view(c).min_altitude = 20.0
-    TuningProblem(ac, ts, controller=c)  # under a lower floor the scenario is fine
-
-
-@pytest.mark.parametrize("edit, where", [
+     "phase 1 altitude_m = 50 m", "below the controller's floor min_altitude = 100 m"),
+    # above the envelope tables' top (10 km) the protection and the stall speed that
+    # speed_ratio_stall reads held the top's values (a commanded 1.05 V_S was 0.95 of the
+    # aircraft's at 11.5 km), and the training set was tuned on them (found by a review)
     (("altitude_m = 3000.0\nspeed_mps = 105.0", "altitude_m = 10500.0\nspeed_mps = 130.0"),
-     "[initial] altitude_m = 10500 m"),
+     "[initial] altitude_m = 10500 m", "above the envelope tables' top, 10000 m"),
     (("altitude_m = 3000.0\nspeed_mps = 108.0", "altitude_m = 11500.0\nspeed_mps = 108.0"),
-     "phase 1 altitude_m = 11500 m"),
+     "phase 1 altitude_m = 11500 m", "above the envelope tables' top, 10000 m"),
 ])
-def test_a_training_scenario_above_the_envelope_tables_is_refused(ac, tmp_path, edit, where):
-    """Above the envelope tables' top (10 km) the protection and the stall speed that
-    speed_ratio_stall reads held the top's values (a commanded 1.05 V_S was 0.95 of the
-    aircraft's at 11.5 km), and the training set was accepted and tuned on them (found by a
-    review). Refused in one line naming the file, the scenario, the point and the top."""
+def test_a_training_altitude_the_controller_cannot_fly_is_refused(ac, tmp_path, edit, where,
+                                                                  limit):
+    """Below the controller's floor min_altitude (it floors its altitude command there: an
+    error no parameter can remove) or above the envelope tables: refused in one line naming
+    the file, the scenario, the point and the limit (the floor of the controller in use)."""
     from hera_sym.optimize.tecs_tuner import TuningError
 
     path = _write(tmp_path, SPEED_STEP)
@@ -537,6 +517,9 @@ def test_a_training_scenario_above_the_envelope_tables_is_refused(ac, tmp_path, 
         TuningProblem(ac, ts)
     msg = str(err.value)
     assert "\n" not in msg
-    for word in (str(path), "training scenario 'speed-step'", where,
-                 "above the envelope tables' top, 10000 m"):
+    for word in (str(path), "training scenario 'speed-step'", where, limit):
         assert word in msg, msg
+    if "floor" in limit:
+        c = load_controller(ac.dataset.path)
+        CONTROLLER.view(c).min_altitude = 20.0
+        TuningProblem(ac, ts, controller=c)  # under a lower floor the scenario is fine

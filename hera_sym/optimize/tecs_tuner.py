@@ -508,21 +508,26 @@ class TuningProblem:
         return g
 
 
+def _altitudes(training):
+    """Yield ``(scenario, where, altitude [m])`` of every start and phase of ``training``."""
+    for sc in training.scenarios:
+        yield sc, "[initial]", sc.altitude_m
+        for k, ph in enumerate(sc.phases):
+            yield sc, f"phase {k + 1}", ph.altitude_m
+
+
 def _check_floor(training, c):
     """Refuse a training altitude (a start's or a phase's) below the floor ``min_altitude``
     [m] of the controller ``c``: the controller floors its altitude command there, so the
     cost would score an error that no parameter can remove."""
     floor = float(CONTROLLER.view(c).min_altitude)
     where = f"{training.path}: " if training.path else ""
-    for sc in training.scenarios:
-        points = [("[initial]", sc.altitude_m)]
-        points += [(f"phase {k + 1}", ph.altitude_m) for k, ph in enumerate(sc.phases)]
-        for what, h in points:
-            if h < floor:
-                raise TuningError(f"{where}training scenario '{sc.name}': {what} altitude_m = "
-                                  f"{h:g} m is below the controller's floor min_altitude = "
-                                  f"{floor:g} m, where it floors its altitude command: an "
-                                  "error no parameter can remove")
+    for sc, what, h in _altitudes(training):
+        if h < floor:
+            raise TuningError(f"{where}training scenario '{sc.name}': {what} altitude_m = "
+                              f"{h:g} m is below the controller's floor min_altitude = "
+                              f"{floor:g} m, where it floors its altitude command: an "
+                              "error no parameter can remove")
 
 
 def _check_envelope_top(training, cl):
@@ -534,15 +539,12 @@ def _check_envelope_top(training, cl):
     tops = [hi for lab, hi in zip(labels, highs, strict=True) if lab.endswith(".altitude [m]")]
     top = min(tops) if tops else math.inf
     where = f"{training.path}: " if training.path else ""
-    for sc in training.scenarios:
-        points = [("[initial]", sc.altitude_m)]
-        points += [(f"phase {k + 1}", ph.altitude_m) for k, ph in enumerate(sc.phases)]
-        for what, h in points:
-            if h > top:
-                raise TuningError(f"{where}training scenario '{sc.name}': {what} altitude_m = "
-                                  f"{h:g} m is above the envelope tables' top, {top:g} m: the "
-                                  "protection and V_S are not tabulated there (regenerate the "
-                                  "tables higher, or train lower)")
+    for sc, what, h in _altitudes(training):
+        if h > top:
+            raise TuningError(f"{where}training scenario '{sc.name}': {what} altitude_m = "
+                              f"{h:g} m is above the envelope tables' top, {top:g} m: the "
+                              "protection and V_S are not tabulated there (regenerate the "
+                              "tables higher, or train lower)")
 
 
 # -- the optimizer -------------------------------------------------------------------------
