@@ -36,7 +36,7 @@ from hera_gains.export import OWNER, write_all
 from hera_gains.grid import design_grid
 from hera_gains.plots import write_plots
 from hera_gains.spec import DEFAULT_ALTITUDES, DEFAULT_SPEEDS
-from hera_sym.cli.common import MAX_LOCAL_WORKERS, check_writable
+from hera_sym.cli.common import MAX_LOCAL_WORKERS, check_writable, count_flag
 from hera_sym.cli.main import main as hera_main
 from hera_sym.control.gain_schedule import AXIS_RANGES
 from hera_sym.core.errors import HeraError
@@ -136,7 +136,7 @@ def add_arguments(parser):
     parser.add_argument("--plots", default=None, metavar="DIR",
                         help="also write the gain surfaces, margins map and corner steps "
                              "(PNG) to DIR")
-    parser.add_argument("--jobs", type=int, default=2,
+    parser.add_argument("--jobs", type=count_flag("--jobs", 1, MAX_LOCAL_WORKERS), default=2,
                         help=f"worker processes (default 2; 1 = serial; at most "
                              f"{MAX_LOCAL_WORKERS})")
 
@@ -149,9 +149,6 @@ def run(args):
         raise GainsUsageError(f"--speeds/--altitudes: {len(speeds)} x {len(altitudes)} = "
                               f"{len(speeds) * len(altitudes)} grid points, at most "
                               f"{MAX_POINTS} are allowed")
-    if not 1 <= args.jobs <= MAX_LOCAL_WORKERS:
-        raise GainsUsageError(f"--jobs: expected an integer from 1 to {MAX_LOCAL_WORKERS}, got "
-                              f"{args.jobs}")
     dataset = getattr(args, "dataset", None)
     ac = Aircraft.load(dataset)
     if args.mass is not None:

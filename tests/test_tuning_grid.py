@@ -243,8 +243,6 @@ def test_grid_with_no_flyable_point_is_an_error():
 @pytest.mark.parametrize("argv,flag", [(["--speeds", "70:160"], "--speeds"),
                                        (["--altitudes", "0:8000:x"], "--altitudes"),
                                        (["--mass", "90000"], "--mass"),
-                                       (["--jobs", "0"], "--jobs"),
-                                       (["--jobs", "100000"], "--jobs"),  # a process each
                                        # the reader's plausible ranges: refused before any
                                        # work (feet for metres; a set it would not load)
                                        (["--altitudes", "0,3000,6000,16000"], "--altitudes"),
@@ -254,6 +252,22 @@ def test_cli_bad_flags(argv, flag, tmp_path):
     with pytest.raises(HeraError) as err:
         cli.run(make_args([*argv, "--out", str(tmp_path / "g")]))
     assert str(err.value).startswith(flag) and "\n" not in str(err.value)
+    assert not (tmp_path / "g").exists()
+
+
+@pytest.mark.parametrize("jobs", ["0", "100000", "two"])  # 100000: a process each
+def test_jobs_is_checked_as_every_worker_count(jobs, tmp_path, capsys):
+    """--jobs takes the converter of every command's worker count (it had a check of its
+    own, after the parse): one line naming the flag and the range, before any work."""
+    from hera_sym.cli.common import MAX_LOCAL_WORKERS
+    from hera_sym.cli.main import main
+
+    with pytest.raises(SystemExit) as stop:  # argparse's usage error
+        main(["gains", "--jobs", jobs, "--out", str(tmp_path / "g")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--jobs expects an integer" in err[0], err
+    assert f"from 1 to {MAX_LOCAL_WORKERS}, got '{jobs}'" in err[0] or jobs == "two", err
     assert not (tmp_path / "g").exists()
 
 
