@@ -600,3 +600,27 @@ def test_a_run_above_the_envelope_tables_stops_as_one_outside_the_data(ac, sim):
     low = s.run(replace(sc, altitude_m=8900.0,
                         phases=(Phase(altitude_m=9300.0, speed_mps=130.0),)), c)
     assert not low.error
+
+
+def test_a_last_phase_that_misses_its_targets_says_where_the_run_ended(run):
+    """The scenario format says a phase whose targets are not reached by the run's end
+    "simply ends with the run (the result says so)", but only a phase that was not the last
+    said so (found by a review). The last phase's targets are tested at the run's end, as the
+    phase test tests them (h within its tolerance, V within its tolerance of V_c_eff); the
+    figures the simulation guide quotes are these runs'."""
+    roc, stall = run("climb-max-roc"), run("climb-stall-protection")
+    note = ("phase 1 of 1 did not meet its targets by the end (900 s): V = 105.31 m/s against "
+            "V_c_eff = 103.29 m/s (tolerance 1 m/s)")
+    assert note in roc.notes, roc.notes
+    # the smooth low-speed protection, partly active near V_min at 6000 m, holds V above V_y
+    assert roc.y["sigma_vmin"][-1] == pytest.approx(0.103, abs=5e-4)
+    assert roc.y["V"][-1] - roc.y["V_c_eff"][-1] == pytest.approx(2.02, abs=5e-3)
+    assert roc.y["h"][-1] == pytest.approx(6000.0, abs=0.05)
+    assert_quoted("`climb-max-roc` ends 2.02 m/s above its V_y command (V = 105.31 m/s against "
+                  "V_c_eff = 103.29 m/s at 6000 m")
+    assert_quoted("stays 10 % active, σ_Vmin = 0.103")
+    assert ("phase 1 of 1 did not meet its targets by the end (1000 s): V = 96.68 m/s against "
+            "V_c_eff = 82.00 m/s (tolerance 1 m/s)") in stall.notes, stall.notes
+    assert_quoted("`climb-stall-protection` at V = 96.68 m/s against its 82 m/s")
+    for name in ("decoupling-speed", "decoupling-altitude", "descent", "mission"):
+        assert not [n for n in run(name).notes if "did not meet its targets" in n], name

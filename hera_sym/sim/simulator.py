@@ -461,6 +461,8 @@ class Simulator:
         tcat = np.concatenate(ts)
         keep = slice(int(np.searchsorted(tcat, scenario.duration_s + 1e-9, side="right")))
         yarr = np.concatenate(ys, axis=1)[:, keep]  # each output one contiguous row
+        if not error and k == len(scenario.phases) - 1 and yarr.shape[1]:
+            notes += self._missed_targets(scenario, yarr[:, -1])
         res = SimulationResult(
             scenario=scenario.name, t=tcat[keep], x=np.concatenate(xs)[keep],
             y={n: yarr[i] for i, n in enumerate(self.output_names)},
@@ -540,6 +542,28 @@ class Simulator:
         call; its ``counts()`` are the last call's steps, right-hand sides, Jacobians and
         output points."""
         return self._direct.scan()
+
+    def _missed_targets(self, scenario, y_end):
+        """The note of a last phase ending on its targets that are not met at the run's end
+        (the outputs ``y_end`` of its last point; the phase test's criterion: h within the
+        altitude tolerance of the phase's, V of the effective speed command V_c_eff), or
+        none. The run goes on to its duration either way: the note says where it ended."""
+        phase, n = scenario.phases[-1], len(scenario.phases)
+        if phase.until != "targets":
+            return []
+        end = dict(zip(self.output_names, y_end, strict=True))
+        h, v, v_c = end["h"], end["V"], end["V_c_eff"]
+        missed = []
+        if abs(h - phase.altitude_m) > phase.altitude_tolerance_m:
+            missed.append(f"h = {h:.1f} m against {phase.altitude_m:g} m (tolerance "
+                          f"{phase.altitude_tolerance_m:g} m)")
+        if abs(v - v_c) > phase.speed_tolerance_mps:
+            missed.append(f"V = {v:.2f} m/s against V_c_eff = {v_c:.2f} m/s (tolerance "
+                          f"{phase.speed_tolerance_mps:g} m/s)")
+        if not missed:
+            return []
+        return [f"phase {n} of {n} did not meet its targets by the end "
+                f"({scenario.duration_s:g} s): " + "; ".join(missed)]
 
     @staticmethod
     def _end_test(scenario, k, phase, phase_start):
