@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import signal
+from pathlib import Path
 
 import pytest
 
@@ -501,3 +502,43 @@ def test_the_folders_an_output_needs_are_made_with_it_and_removed_on_failure(tmp
     with staged_files(folder) as tmp:
         (tmp / "f.txt").write_text("whole")
     assert (folder / "f.txt").read_text() == "whole"
+
+
+@pytest.mark.parametrize("writer", ["file", "folder", "files"])
+def test_a_path_through_a_new_folder_and_back_never_removes_the_users_folder(tmp_path,
+                                                                            monkeypatch,
+                                                                            writer):
+    """new/../keep/sub: the folders were taken as written, so 'new/../keep' counted as
+    missing while 'new' was, and the rollback of an interrupted write removed the user's
+    (empty) keep and left 'new' behind (found by a review). The path is resolved first and
+    only the folders this write made are removed; a finished write makes no 'new'."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "keep").mkdir()
+    target = {"file": "new/../keep/sub/out.txt", "folder": "new/../keep/sub/set",
+              "files": "new/../keep/sub"}[writer]
+
+    def staged():
+        if writer == "file":
+            return staged_file(target)
+        return staged_folder(target, "test") if writer == "folder" else staged_files(target)
+
+    with pytest.raises(KeyboardInterrupt), staged() as tmp:
+        (tmp if writer == "file" else tmp / "f.txt").write_text("half")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["keep"]
+    with staged() as tmp:
+        (tmp if writer == "file" else tmp / "f.txt").write_text("whole")
+    assert not (tmp_path / "new").exists()
+    assert [p.read_text() for p in (tmp_path / "keep").rglob("*.txt")] == ["whole"]
+
+
+def test_the_writability_check_probes_the_folder_a_path_resolves_to(tmp_path, monkeypatch):
+    """--out new/../afile/x: the probe went to the nearest existing folder as written (tmp)
+    and passed; resolved, the path lies below a file and is refused before the work."""
+    from hera_sym.cli.common import UsageError, check_writable
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("mine")
+    with pytest.raises(UsageError, match="afile is not a folder"):
+        check_writable(Path("new/../afile/x"), "--out new/../afile/x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

@@ -232,9 +232,10 @@ def check_output_folder(target, owner, flag, new=()):
 
 
 def nearest_folder(path):
-    """The nearest existing path at or above ``path`` (absolute): the folder the missing
-    folders of an output would be made in (it may be a file: then no folder can be)."""
-    path = Path(path).absolute()
+    """The nearest existing path at or above ``path`` (resolved: ``new/../mine`` is
+    ``mine``): the folder the missing folders of an output would be made in (it may be a
+    file: then no folder can be)."""
+    path = Path(path).resolve()
     while not os.path.lexists(path) and path != path.parent:
         path = path.parent
     return path
@@ -243,23 +244,32 @@ def nearest_folder(path):
 @contextmanager
 def new_folders(folder):
     """Context manager: ``folder`` and its missing parents made for the block (an output is
-    written into them), and those of them still empty removed again when the block raises
-    (or is interrupted), innermost first."""
-    folder = Path(folder).absolute()
-    made, up = [], folder
+    written into them), and those this call made, still empty, removed again when the block
+    raises (or is interrupted), innermost first. The path is resolved first (``new/../mine``
+    is ``mine``, never removed), and a folder is counted as made only when this call's mkdir
+    made it (not when another process did meanwhile)."""
+    folder = Path(folder).resolve()
+    missing, up = [], folder
     while not os.path.lexists(up) and up != up.parent:
-        made.append(up)
+        missing.append(up)
         up = up.parent
+    made = []
     try:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise OutputError(f"{folder}: cannot be made ({err.strerror or err})") from None
+        for path in reversed(missing):  # the outermost first
+            try:
+                path.mkdir()
+            except FileExistsError:  # made meanwhile by someone else: not ours to remove
+                continue
+            except OSError as err:
+                raise OutputError(f"{folder}: cannot be made ({err.strerror or err})") from None
+            made.append(path)
+        if not folder.is_dir():
+            raise OutputError(f"{folder}: cannot be made (not a folder)")
         yield
     except BaseException:
-        for up in made:
+        for path in reversed(made):  # the innermost first
             try:
-                up.rmdir()
+                path.rmdir()
             except OSError:  # not empty (something else is there now), or gone
                 break
         raise
@@ -328,27 +338,31 @@ def staged_file(path):
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{path} is a folder, expected a file name")
-    with new_folders(path.absolute().parent):
-        remove_stale_temporaries(path.absolute().parent, path.name)
+    # the folder resolved (new/../mine is mine: no missing 'new' to walk through), the file's
+    # own name kept (a link there is replaced, not its target)
+    parent = path.absolute().parent.resolve()
+    with new_folders(parent):
+        remove_stale_temporaries(parent, path.name)
         try:
             fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
-                                       dir=path.absolute().parent)
+                                       dir=parent)
         except OSError as err:
             raise OutputError(f"{path}: cannot be written ({err.strerror or err})") from None
         os.close(fd)
-        with _renamed_onto(Path(tmp), path) as staged:
+        with _renamed_onto(Path(tmp), parent / path.name, path) as staged:
             yield staged
 
 
 @contextmanager
-def _renamed_onto(tmp, path):
-    """The body of :func:`staged_file`: ``tmp`` renamed onto ``path`` when the block ends."""
+def _renamed_onto(tmp, final, shown):
+    """The body of :func:`staged_file`: ``tmp`` renamed onto ``final`` when the block ends
+    (errors name ``shown``, the path as the user gave it)."""
     try:
-        with _errors_named(tmp, path):
+        with _errors_named(tmp, shown):
             yield tmp
             raise_pending()
             os.chmod(tmp, 0o666 & ~_umask())
-            os.replace(tmp, path)
+            os.replace(tmp, final)
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -385,17 +399,17 @@ def staged_files(folder):
     Ctrl-C or SIGTERM during the renames waits until the set is in place (only a kill -9
     between two renames, microseconds apart, could leave old and new files side by side).
     A missing ``folder`` is made (:func:`new_folders`: removed again when the block raises)."""
-    folder = Path(folder)
+    shown, folder = Path(folder), Path(folder).resolve()  # named as given, used resolved
     with new_folders(folder):
         tmp = _temporary_folder(folder, "hera-output")
         try:
-            with _errors_named(tmp, folder):
+            with _errors_named(tmp, shown):
                 yield tmp
             raise_pending()
             paths = sorted(tmp.iterdir())
             for path in paths:
                 if (folder / path.name).is_dir():
-                    raise OutputError(f"{folder / path.name} is a folder, expected a file name")
+                    raise OutputError(f"{shown / path.name} is a folder, expected a file name")
             with deferred():
                 for path in paths:
                     os.replace(path, folder / path.name)
