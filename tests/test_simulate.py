@@ -624,3 +624,28 @@ def test_a_last_phase_that_misses_its_targets_says_where_the_run_ended(run):
     assert_quoted("`climb-stall-protection` at V = 96.68 m/s against its 82 m/s")
     for name in ("decoupling-speed", "decoupling-altitude", "descent", "mission"):
         assert not [n for n in run(name).notes if "did not meet its targets" in n], name
+
+
+def test_the_end_note_reads_the_setpoints_in_force_at_the_end(sim, tmp_path):
+    """A schedule's last step is a phase on targets whose setpoint ramps to the series' end
+    value: the note compared the end with the step's start value (1490 m, not 1500 m) and
+    named 'phase 100 of 100' of a file with no phases (found by a review). A last phase
+    below the controller's floor, which has its own note, is held at the floor: no second
+    note."""
+    s, c = sim
+    path = tmp_path / "ramp.toml"
+    path.write_text('name = "ramp"\ndescription = ""\nduration_s = 100.0\noutput_step_s = 1.0\n'
+                    '[initial]\nspeed_mps = 100.0\naltitude_m = 500.0\n[schedule]\n'
+                    'time_s = [0.0, 100.0]\naltitude_m = [500.0, 1500.0]\n'
+                    'speed_mps = [100.0, 100.0]\n')
+    res = s.run(load_scenario(path), c)
+    end = [n for n in res.notes if "by the end" in n]
+    assert len(end) == 1 and end[0].startswith(
+        "the schedule's setpoints were not met by the end (100 s): h = "), res.notes
+    assert "against 1500 m (tolerance 10 m)" in end[0], end
+    assert f"h = {res.y['h'][-1]:.1f} m" in end[0] and res.y["h"][-1] < 1490.0
+    low = Scenario(name="low", description="", path=None, duration_s=60.0, output_step_s=1.0,
+                   speed_mps=105.0, altitude_m=150.0, mass_kg=None,
+                   phases=(Phase(altitude_m=50.0, speed_mps=105.0),))
+    notes = s.run(low, c).notes
+    assert len(notes) == 1 and "below the controller's floor" in notes[0], notes

@@ -461,12 +461,13 @@ class Simulator:
         tcat = np.concatenate(ts)
         keep = slice(int(np.searchsorted(tcat, scenario.duration_s + 1e-9, side="right")))
         yarr = np.concatenate(ys, axis=1)[:, keep]  # each output one contiguous row
+        rarr = np.concatenate(rs)[keep]
         if not error and k == len(scenario.phases) - 1 and yarr.shape[1]:
-            notes += self._missed_targets(scenario, yarr[:, -1])
+            notes += self._missed_targets(scenario, yarr[:, -1], rarr[-1], c)
         res = SimulationResult(
             scenario=scenario.name, t=tcat[keep], x=np.concatenate(xs)[keep],
             y={n: yarr[i] for i, n in enumerate(self.output_names)},
-            setpoints=np.concatenate(rs)[keep], phase=np.concatenate(ph)[keep], error=error,
+            setpoints=rarr, phase=np.concatenate(ph)[keep], error=error,
             notes=notes, wall_time_s=time.perf_counter() - t_wall,
             nonsmooth_ops=self.nonsmooth_ops)
         if error and strict:
@@ -543,27 +544,33 @@ class Simulator:
         output points."""
         return self._direct.scan()
 
-    def _missed_targets(self, scenario, y_end):
-        """The note of a last phase ending on its targets that are not met at the run's end
-        (the outputs ``y_end`` of its last point; the phase test's criterion: h within the
-        altitude tolerance of the phase's, V of the effective speed command V_c_eff), or
-        none. The run goes on to its duration either way: the note says where it ended."""
+    def _missed_targets(self, scenario, y_end, r_end, c):
+        """The note of a last phase ending on its targets that are not met at the run's end,
+        or none: the phase test's criterion at its last point (outputs ``y_end``, setpoints
+        ``r_end``): h within the altitude tolerance of the altitude setpoint in force there
+        (a schedule's ramped value; the controller's floor ``min_altitude`` of ``c`` where
+        the setpoint lies below it, which has its own note), V within the speed tolerance of
+        the effective speed command V_c_eff. The run goes on to its duration either way: the
+        note says where it ended."""
         phase, n = scenario.phases[-1], len(scenario.phases)
         if phase.until != "targets":
             return []
         end = dict(zip(self.output_names, y_end, strict=True))
         h, v, v_c = end["h"], end["V"], end["V_c_eff"]
+        h_c = max(float(SETPOINTS.view(r_end).h_c), float(CONTROLLER.view(c).min_altitude))
         missed = []
-        if abs(h - phase.altitude_m) > phase.altitude_tolerance_m:
-            missed.append(f"h = {h:.1f} m against {phase.altitude_m:g} m (tolerance "
+        if abs(h - h_c) > phase.altitude_tolerance_m:
+            missed.append(f"h = {h:.1f} m against {h_c:g} m (tolerance "
                           f"{phase.altitude_tolerance_m:g} m)")
         if abs(v - v_c) > phase.speed_tolerance_mps:
             missed.append(f"V = {v:.2f} m/s against V_c_eff = {v_c:.2f} m/s (tolerance "
                           f"{phase.speed_tolerance_mps:g} m/s)")
         if not missed:
             return []
-        return [f"phase {n} of {n} did not meet its targets by the end "
-                f"({scenario.duration_s:g} s): " + "; ".join(missed)]
+        ramped = any(ph.altitude_rate_mps or ph.speed_rate_mps2 for ph in scenario.phases)
+        what = ("the schedule's setpoints were not met" if ramped else
+                f"phase {n} of {n} did not meet its targets")
+        return [f"{what} by the end ({scenario.duration_s:g} s): " + "; ".join(missed)]
 
     @staticmethod
     def _end_test(scenario, k, phase, phase_start):
