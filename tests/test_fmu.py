@@ -759,6 +759,24 @@ def test_a_start_setpoint_outside_its_declared_range_is_refused_before_building(
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["--altitude", "-200"], "--altitude -200: the start leaves the data the FMU checks along "
+                             "a run (V_y.altitude [m] = -200, outside [0, 10000])"),
+    (["--altitude", "10300", "--speed", "135", "--mass", "23000"], "--altitude 10300: "),
+])
+def test_a_start_the_fmu_would_refuse_to_initialize_is_refused_before_building(
+        tmp_path, monkeypatch, capsys, argv, words):
+    """Within every declared range, a start below the envelope tables' 0 m or above their
+    10 km built an FMU that refused to leave initialization (found by a review): the checks
+    along a run are evaluated at the start values before the build, naming the trim's flag."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(fmu, "_compile", lambda *a, **k: pytest.fail("built"))
+    assert main(["fmu", *argv, "--out", "a.fmu"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_failed_export_leaves_no_new_folder(tmp_path, monkeypatch, capsys):
     """The output's folders are made when the FMU is written, not before (neither by the
     command line's check that the folder is writable)."""

@@ -97,6 +97,10 @@ COMPILE_TIMEOUT_S = 600.0  # [s] the compiler's process group is stopped after i
 BUILD_LOG_MARKER = "# build log of hera-sym fmu (replaced or removed by its next export)"
 # the start setpoints come from these flags (named when they lie outside the inputs' ranges)
 START_FLAGS = {"h_c": "--altitude", "V_c": "--speed"}
+# the start trim's flags, named by the check of the start that fails: (a word of the check's
+# label, the flag, its key in FmuModel.operating_point)
+_START_TRIM_FLAGS = (("altitude", "--altitude", "altitude_m"), ("mass", "--mass", "mass_kg"),
+                     ("speed", "--speed", "speed_mps"))
 
 # causality "output" (the rest of the named outputs are "local" variables)
 CLOSED_LOOP_OUTPUTS = (
@@ -359,8 +363,10 @@ def _variables(model):
 
 def check_start_values(model, variables=None):
     """Refuse (:class:`FmuError`, one line) a start value outside its variable's declared
-    [min, max] (:class:`FmuVariable` ``lower``, ``upper``: the signal's own range): the FMU
-    would refuse its own start. A start setpoint names its flag (:data:`START_FLAGS`)."""
+    [min, max] (:class:`FmuVariable` ``lower``, ``upper``: the signal's own range), or a
+    start that fails the checks along a run (``model.checks``): the FMU would refuse its own
+    start. A start setpoint names its flag (:data:`START_FLAGS`), a failed check the start
+    trim's (``--altitude``, ``--mass``, ``--speed``)."""
     variables = model.variables() if variables is None else variables
     for v in variables:
         if v.start is None or v.lower <= v.start <= v.upper:
@@ -373,6 +379,20 @@ def check_start_values(model, variables=None):
                            f"{where}")
         raise FmuError(f"the start value {v.name} = {v.start:g}{unit} is outside its declared "
                        f"range {where}: the FMU could not start")
+    # ... and the checks along a run (the tables' data, the fuel, the mass) at the start: the
+    # FMU would refuse to leave initialization (an altitude below the envelope tables' 0 m)
+    q0 = np.concatenate([model.tunable.defaults, model.fixed.defaults])
+    c0 = model.checks(model.states.defaults, model.inputs.defaults, q0).full().ravel()
+    for label, value, lo, hi in zip(model.check_labels, c0, model.check_low, model.check_high,
+                                    strict=True):
+        if lo <= value <= hi:
+            continue
+        op = model.operating_point
+        flag = next((f"{f} {op[k]:g}" for word, f, k in _START_TRIM_FLAGS
+                     if word in label and k in op), "the start trim")
+        raise FmuError(f"{flag}: the start leaves the data the FMU checks along a run "
+                       f"({label} = {value:.6g}, outside [{lo:g}, {hi:g}]): it could not "
+                       "leave initialization")
 
 
 _RATE_UNITS = {"-": "1/s", "m": "m/s", "m/s": "m/s^2", "rad": "rad/s", "rad/s": "rad/s^2",
