@@ -163,6 +163,29 @@ def test_campaign_outside_the_aircraft_is_refused(tmp_path):
     assert not (tmp_path / "out3" / "runs.jsonl").exists()
 
 
+@pytest.mark.parametrize("edit, words", [
+    (("low = 1000.0\nhigh = 3000.0\n[sample.h_final", "low = -200.0\nhigh = 3000.0\n"
+      "[sample.h_final"),
+     "[sample.h_0_m]: [-200, 3000] m leaves the envelope tables' altitudes [0, 10000] m"),
+    (("low = 1000.0\nhigh = 3000.0\n[sample.h_final", "low = 1000.0\nhigh = 10500.0\n"
+      "[sample.h_final"),
+     "[sample.h_0_m]: [1000, 10500] m leaves the envelope tables' altitudes [0, 10000] m"),
+])
+def test_a_campaign_beyond_the_envelope_tables_is_refused_before_its_runs(tmp_path, edit,
+                                                                          words):
+    """Inside the propulsion data (-1000 to 13000 m) but outside the envelope tables (0 to
+    10 km): every run there would stop at its start outside the data, recorded as failed
+    (found by a review). Refused before any run, naming the file, the key and the range."""
+    path = write_campaign(tmp_path)
+    text = path.read_text()
+    assert edit[0] in text
+    path.write_text(text.replace(*edit, 1))
+    with pytest.raises(DataError) as err:
+        mc.run_campaign(load_campaign(path), tmp_path / "out", workers=1)
+    assert words in str(err.value) and str(path) in str(err.value), err.value
+    assert not (tmp_path / "out").exists()
+
+
 # -- sampling and statistics -----------------------------------------------------------------
 def test_samples_depend_on_seed_and_index_only(tmp_path):
     c = load_campaign(write_campaign(tmp_path))

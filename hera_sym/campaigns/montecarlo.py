@@ -603,11 +603,16 @@ def check_campaign(campaign, ac, controller):
         raise DataError(f"{where}: [sample.h_final_m]: low {lo_f:g} m is below the controller's "
                         f"altitude floor min_altitude = {floor:g} m (never followed)")
     alt_lo, alt_hi = ac.dataset.tables["thrust"].ranges[2]
+    env_lo, env_hi = es.altitude_range(ac.dataset.path)  # the protection's own tables
     for key in ("h_0_m", "h_final_m"):
         a, b = campaign.sample[key].bounds()
         if a < alt_lo or b > alt_hi:
             raise DataError(f"{where}: [sample.{key}]: [{a:g}, {b:g}] m leaves the propulsion "
                             f"data [{alt_lo:g}, {alt_hi:g}] m")
+        if a < env_lo or b > env_hi:
+            raise DataError(f"{where}: [sample.{key}]: [{a:g}, {b:g}] m leaves the envelope "
+                            f"tables' altitudes [{env_lo:g}, {env_hi:g}] m (a run there stops "
+                            "outside the data)")
 
 
 def run_campaign(campaign, out, workers=None, scheduler=None, resume=False, dataset=None,

@@ -142,6 +142,14 @@ def load_envelope_tables(folder, limits=None):
     return EnvelopeTables(tabs, *limits)
 
 
+def altitude_range(folder):
+    """``(lowest, highest)`` altitude [m] of the envelope tables of ``folder`` (their one
+    (altitude, mass) grid, read from the stall-speed table): outside it the protection would
+    read their edge values, and a run stops there."""
+    fname, spec, value = ENVELOPE_FILES["V_S"]
+    return load_table(Path(folder) / fname, spec, value, name="V_S").ranges[0]
+
+
 def stale_reason(folder, dataset, p):
     """Why the envelope tables of ``folder`` do not belong to the aircraft of the dataset
     folder ``dataset`` with the design parameters ``p`` (``""`` if they do): their record
