@@ -57,6 +57,7 @@ from hera_sym.campaigns.montecarlo import (
     draw_sample,
     run_setup,
 )
+from hera_sym.control import envelope_schedule as es
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.gain_schedule import RECORDS_FILE as GAIN_RECORDS
 from hera_sym.control.gain_schedule import dataset_fingerprint, load_gain_schedule
@@ -353,9 +354,13 @@ def campaign_figures(dataset, chain, c, p, env, gains):
                     envelope_folder=str(env), gains_folder=str(gains))
     r = Runner(setup.dataset, setup.envelope_folder, setup.gains_folder)
     # a sample whose mass this design cannot carry (below its zero-fuel mass, or more fuel
-    # than its tanks hold) is left out and counted: it is not a failure of the design's flight
+    # than its tanks hold), or whose altitudes leave its envelope tables (they end at its
+    # ceiling: a run there stops at its start outside the data), is left out and counted:
+    # it is not a failure of the design's flight
+    lo, hi = es.altitude_range(env)
     samples = [draw_sample(campaign, i) for i in range(campaign.runs)]
-    flown = [s for s in samples if carried(r.ac, s, p)]
+    flown = [s for s in samples if carried(r.ac, s, p)
+             and lo <= s["h_0_m"] <= hi and lo <= s["h_final_m"] <= hi]
     records = [r.run(setup, s) for s in flown]
     stats = campaign_statistics(records, campaign)
     ratio = stats["speed_ratio_min"]

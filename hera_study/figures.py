@@ -40,7 +40,9 @@ FIGURES = {
     "campaign_speed_ratio_p1": ("-", "1st percentile of (V/V_S)_min over the runs"),
     "campaign_failed_runs": ("-", "campaign runs that failed"),
     "campaign_uncarried_runs": ("-", "campaign runs left out: the design cannot carry their "
-                                     "mass (below its zero-fuel mass, or over its tanks)"),
+                                     "mass (below its zero-fuel mass, or over its tanks) or "
+                                     "their altitudes leave its envelope tables (above its "
+                                     "ceiling)"),
 }
 # the figures with exact gradients (what --optimize minimizes and constrains)
 DIFFERENTIABLE = ("mission_objective", "stall_speed_mps", "service_ceiling_m",

@@ -542,3 +542,30 @@ def test_the_writability_check_probes_the_folder_a_path_resolves_to(tmp_path, mo
     with pytest.raises(UsageError, match="afile is not a folder"):
         check_writable(Path("new/../afile/x"), "--out new/../afile/x")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_a_loop_of_links_is_refused_in_one_line_naming_the_flag(tmp_path, monkeypatch, capsys):
+    """Resolving the output's path raised RuntimeError on a loop of links: a traceback
+    (found by a review). One line naming the flag, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "loop").symlink_to("loop")
+    for argv in (["sim", "decoupling-speed", "--out", "loop/x"],
+                 ["envelope", "--write-tables", "loop/tables"]):
+        assert main(argv) == 2
+        line = _one_line(capsys)
+        assert f"{argv[-2]} {argv[-1]}: " in line and "cannot be resolved" in line, line
+    assert [p.name for p in tmp_path.iterdir()] == ["loop"]
+
+
+def test_a_folder_that_cannot_be_made_is_named_as_the_user_gave_it(tmp_path, monkeypatch):
+    """Through a link to another folder, a folder below a file there cannot be made: the
+    message named the link's target, a path the user never typed (found by a review)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "afile").write_text("mine")
+    (tmp_path / "link").symlink_to("elsewhere")
+    with pytest.raises(OutputError) as err:
+        with staged_file(Path("link/afile/sub/x.txt")) as tmp:
+            tmp.write_text("x")
+    assert str(err.value).startswith("link/afile/sub: cannot be made"), err.value
+    assert (tmp_path / "elsewhere" / "afile").read_text() == "mine"

@@ -346,6 +346,16 @@ def test_a_continued_run_counts_time_from_the_start_and_notes_its_start_once(ac,
         [n for n in first.notes if n.startswith("the start is not quiet")]
     failed = replace(more, error="stopped at t = 12.0 s (h = 1 m, V = 1 m/s, phase 1): x")
     assert "continuation at t = 100.0 s" in first.continued(failed).error
+    # the end notes (targets not met by the end): the first run's end is not the joined
+    # run's, so only the continuation's is kept, at the joined run's end time (the first
+    # 100 s of the descent end far above its 1000 m; found by a review)
+    end = [n for n in first.notes if " by the end (100 s)" in n]
+    assert len(end) == 1 and end[0].startswith("phase 1 of 1 did not meet its targets"), \
+        first.notes
+    assert [n for n in both.notes if "by the end" in n] == \
+        [n.replace("by the end (50 s)", "by the end (150 s)") for n in more.notes
+         if "by the end" in n]
+    assert all("by the end (100 s)" not in n for n in both.notes)
 
 
 def test_the_integrators_parameter_vector_is_packed_in_sim_params_order():
@@ -644,6 +654,16 @@ def test_the_end_note_reads_the_setpoints_in_force_at_the_end(sim, tmp_path):
         "the schedule's setpoints were not met by the end (100 s): h = "), res.notes
     assert "against 1500 m (tolerance 10 m)" in end[0], end
     assert f"h = {res.y['h'][-1]:.1f} m" in end[0] and res.y["h"][-1] < 1490.0
+    # a schedule without ramps (constant setpoints) is a schedule too, and so is its floor
+    flat = path.read_text().replace("altitude_m = [500.0, 1500.0]",
+                                    "altitude_m = [1500.0, 1500.0]")
+    path.write_text(flat)
+    notes = s.run(load_scenario(path), c).notes
+    assert any(n.startswith("the schedule's setpoints were not met by the end") for n in notes)
+    path.write_text(flat.replace("[1500.0, 1500.0]", "[500.0, 50.0]"))
+    notes = s.run(load_scenario(path), c).notes
+    assert any(n.startswith("the altitude setpoint at t = ") and "of phase" not in n
+               for n in notes), notes
     low = Scenario(name="low", description="", path=None, duration_s=60.0, output_step_s=1.0,
                    speed_mps=105.0, altitude_m=150.0, mass_kg=None,
                    phases=(Phase(altitude_m=50.0, speed_mps=105.0),))

@@ -550,6 +550,26 @@ def test_a_campaign_s_runs_a_design_cannot_carry_are_left_out_and_counted(ac):
     assert expected == 0  # the dataset's own zero-fuel mass carries them all
 
 
+def test_a_campaign_s_runs_above_a_design_s_tables_are_left_out_and_counted(ac, monkeypatch):
+    """A design's envelope tables end at its ceiling: a campaign sample starting or ending
+    above them stopped at its start outside the data and was counted as a failed run of the
+    design (found by a review). Left out and counted with the runs it cannot carry; here the
+    dataset's tables are cut (as a weak design's would be) below some of the samples."""
+    from hera_sym.campaigns.definition import load_campaign
+    from hera_sym.campaigns.montecarlo import draw_sample
+
+    chain = {"campaign": "stall-protection", "campaign_runs": 4}
+    campaign = load_campaign("stall-protection").with_overrides(runs=4)
+    samples = [draw_sample(campaign, i) for i in range(4)]
+    top = sorted(max(x["h_0_m"], x["h_final_m"]) for x in samples)[1] + 1.0  # two below
+    monkeypatch.setattr(ch.es, "altitude_range", lambda folder: (0.0, top))
+    c = load_controller(ac.dataset.path)
+    figs = ch.campaign_figures(None, chain, c, ac.p_default, ac.dataset.path,
+                               ac.dataset.path / "gains")
+    assert figs["campaign_uncarried_runs"] == 2
+    assert figs["campaign_failed_runs"] == 0
+
+
 def _round_off_results(study):
     """Results of made-up records whose optimal missions' times and TECS-flown fuels differ by
     solver round-off only: the CO2/time front is the one design of least CO2."""

@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 from hera_sym.core.errors import DataError, HeraError
-from hera_sym.core.outputs import nearest_folder
+from hera_sym.core.outputs import OutputError, nearest_folder
 from hera_sym.core.toml_files import check_file
 
 
@@ -77,7 +77,10 @@ def check_writable(folder, flag):
     :class:`UsageError` naming ``flag``.
     """
     folder = Path(folder)
-    there = nearest_folder(folder)
+    try:
+        there = nearest_folder(folder)
+    except OutputError as err:  # a loop of links
+        raise UsageError(f"{flag}: {err}") from None
     if not there.is_dir():
         raise UsageError(f"{flag}: {there} is not a folder")
     try:

@@ -210,7 +210,10 @@ def check_output_folder(target, owner, flag, new=()):
     target = Path(target)
     if target.exists() and not target.is_dir():
         raise OutputError(f"{flag}: {target} is a file, expected a folder")
-    full, here = target.resolve(), Path.cwd().resolve()
+    try:
+        full, here = _resolved(target), Path.cwd().resolve()
+    except OutputError as err:
+        raise OutputError(f"{flag}: {err}") from None
     if full == here or full in here.parents:
         raise OutputError(f"{flag}: {target} is the current folder or holds it; {owner} "
                           "writes a folder of its own: name a new folder below it")
@@ -231,24 +234,35 @@ def check_output_folder(target, owner, flag, new=()):
                           "name a new or empty folder")
 
 
+def _resolved(path):
+    """``path`` resolved (links followed, ``..`` taken); :class:`OutputError` naming it
+    when it cannot be (a loop of links)."""
+    try:
+        return Path(path).resolve()
+    except (RuntimeError, OSError) as err:  # Python 3.11 raises RuntimeError on a loop
+        raise OutputError(f"{path}: cannot be resolved ({err})") from None
+
+
 def nearest_folder(path):
     """The nearest existing path at or above ``path`` (resolved: ``new/../mine`` is
     ``mine``): the folder the missing folders of an output would be made in (it may be a
     file: then no folder can be)."""
-    path = Path(path).resolve()
+    path = _resolved(path)
     while not os.path.lexists(path) and path != path.parent:
         path = path.parent
     return path
 
 
 @contextmanager
-def new_folders(folder):
+def new_folders(folder, shown=None):
     """Context manager: ``folder`` and its missing parents made for the block (an output is
     written into them), and those this call made, still empty, removed again when the block
     raises (or is interrupted), innermost first. The path is resolved first (``new/../mine``
     is ``mine``, never removed), and a folder is counted as made only when this call's mkdir
-    made it (not when another process did meanwhile)."""
-    folder = Path(folder).resolve()
+    made it (not when another process did meanwhile). Errors name ``shown`` (default
+    ``folder``), the path as the user gave it."""
+    shown = Path(folder if shown is None else shown)
+    folder = _resolved(folder)
     missing, up = [], folder
     while not os.path.lexists(up) and up != up.parent:
         missing.append(up)
@@ -261,10 +275,10 @@ def new_folders(folder):
             except FileExistsError:  # made meanwhile by someone else: not ours to remove
                 continue
             except OSError as err:
-                raise OutputError(f"{folder}: cannot be made ({err.strerror or err})") from None
+                raise OutputError(f"{shown}: cannot be made ({err.strerror or err})") from None
             made.append(path)
         if not folder.is_dir():
-            raise OutputError(f"{folder}: cannot be made (not a folder)")
+            raise OutputError(f"{shown}: cannot be made (not a folder)")
         yield
     except BaseException:
         for path in reversed(made):  # the innermost first
@@ -293,9 +307,9 @@ def staged_folder(target, owner, flag=None):
         How the user named the folder, for the messages (default ``target``).
     """
     flag = flag or str(target)
-    target = Path(target).resolve()
+    shown, target = Path(target), _resolved(target)
     check_output_folder(target, owner, flag)
-    with new_folders(target.parent):
+    with new_folders(target.parent, shown.parent):
         try:
             tmp = _temporary_folder(target.parent, target.name)
         except OSError as err:
@@ -340,8 +354,8 @@ def staged_file(path):
         raise OutputError(f"{path} is a folder, expected a file name")
     # the folder resolved (new/../mine is mine: no missing 'new' to walk through), the file's
     # own name kept (a link there is replaced, not its target)
-    parent = path.absolute().parent.resolve()
-    with new_folders(parent):
+    parent = _resolved(path.absolute().parent)
+    with new_folders(parent, path.parent):
         remove_stale_temporaries(parent, path.name)
         try:
             fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path.name), suffix=".tmp",
@@ -399,8 +413,8 @@ def staged_files(folder):
     Ctrl-C or SIGTERM during the renames waits until the set is in place (only a kill -9
     between two renames, microseconds apart, could leave old and new files side by side).
     A missing ``folder`` is made (:func:`new_folders`: removed again when the block raises)."""
-    shown, folder = Path(folder), Path(folder).resolve()  # named as given, used resolved
-    with new_folders(folder):
+    shown, folder = Path(folder), _resolved(folder)  # named as given, used resolved
+    with new_folders(folder, shown):
         tmp = _temporary_folder(folder, "hera-output")
         try:
             with _errors_named(tmp, shown):

@@ -457,7 +457,8 @@ def optimum_scenario(mission, solution, output_step_s=1.0, hold_s=HOLD_S):
                     path=None, duration_s=duration, output_step_s=output_step_s,
                     speed_mps=st["speed_mps"], altitude_m=st["altitude_m"], mass_kg=None,
                     phases=schedule_phases(t, h, v, duration, output_step_s, phi),
-                    kerosene_kg=st["kerosene_kg"], hydrogen_kg=st["hydrogen_kg"])
+                    kerosene_kg=st["kerosene_kg"], hydrogen_kg=st["hydrogen_kg"],
+                    schedule=True)
 
 
 def fly_optimum(ac, mission, solution, envelope_folder=None, gains_folder=None, p=None, c=None):

@@ -123,6 +123,7 @@ class Scenario:
     phases: tuple = field(default_factory=tuple)
     kerosene_kg: float | None = None
     hydrogen_kg: float | None = None
+    schedule: bool = False  # the phases are a [schedule]'s output steps (schedule_phases)
 
 
 # the keys of a scenario file, by table (the loader checks them; the docs list them)
@@ -267,7 +268,7 @@ def load_scenario(name_or_path):
                                      1e5, "kg") if fuels else None),
         hydrogen_kg=(tf.check_number(path, "[initial] hydrogen_kg", ini["hydrogen_kg"], 0.0,
                                      1e5, "kg") if fuels else None),
-        phases=phases)
+        phases=phases, schedule="schedule" in raw)
 
 
 def shipped_scenarios():

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -65,6 +66,7 @@ DEFAULT_OPTIONS = {"abstol": 1e-6, "reltol": 1e-7, "max_num_steps": 100000,
 SATURATED = 0.5  # an activation above this counts as engaged (for the summary times)
 START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes its start
 START_NOTE = "the start is not quiet"  # how that note begins
+END_NOTE = " by the end ("  # in the note of targets not met at the run's end, before its time
 # the outputs a run's own checks read (the failure scan, phase ends, the start note)
 SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff")
 # the outputs the direct driver's scan reads in C, in its order (cvode.DirectCvode.attach_outputs)
@@ -119,13 +121,19 @@ class SimulationResult:
         t0 = self.t[-1]
         error = more.error and f"{more.error} (the time counted from the continuation at " \
             f"t = {t0:.1f} s)"
+        # the end notes: this run's end is not the joined run's; the continuation's, at the
+        # joined run's end time
+        ends = [re.sub(re.escape(END_NOTE) + r"[^)]* s\)", f"{END_NOTE}{t0 + more.t[-1]:g} s)",
+                       n, count=1) for n in more.notes if END_NOTE in n]
+        kept = [n for n in self.notes if END_NOTE not in n]
+        kept += [n for n in more.notes if not n.startswith(START_NOTE) and END_NOTE not in n]
         return replace(
             self, t=np.concatenate([self.t, t0 + more.t[1:]]),
             x=np.concatenate([self.x, more.x[1:]]),
             y={n: np.concatenate([v, more.y[n][1:]]) for n, v in self.y.items()},
             setpoints=np.concatenate([self.setpoints, more.setpoints[1:]]),
             phase=np.concatenate([self.phase, more.phase[1:]]), error=error,
-            notes=self.notes + [n for n in more.notes if not n.startswith(START_NOTE)],
+            notes=kept + ends,
             wall_time_s=self.wall_time_s + more.wall_time_s)
 
     def state(self, name):
@@ -509,7 +517,9 @@ class Simulator:
         if not low:
             return []
         i = low[0]
-        return [f"the altitude setpoint of phase {i + 1} ({scenario.phases[i].altitude_m:g} m) "
+        which = (f"at t = {i * scenario.output_step_s:g} s" if scenario.schedule else
+                 f"of phase {i + 1}")
+        return [f"the altitude setpoint {which} ({scenario.phases[i].altitude_m:g} m) "
                 f"is below the controller's floor min_altitude = {floor:g} m: the aircraft holds "
                 "the floor instead"]
 
@@ -567,10 +577,9 @@ class Simulator:
                           f"{phase.speed_tolerance_mps:g} m/s)")
         if not missed:
             return []
-        ramped = any(ph.altitude_rate_mps or ph.speed_rate_mps2 for ph in scenario.phases)
-        what = ("the schedule's setpoints were not met" if ramped else
+        what = ("the schedule's setpoints were not met" if scenario.schedule else
                 f"phase {n} of {n} did not meet its targets")
-        return [f"{what} by the end ({scenario.duration_s:g} s): " + "; ".join(missed)]
+        return [f"{what}{END_NOTE}{scenario.duration_s:g} s): " + "; ".join(missed)]
 
     @staticmethod
     def _end_test(scenario, k, phase, phase_start):
