@@ -67,6 +67,7 @@ SATURATED = 0.5  # an activation above this counts as engaged (for the summary t
 START_ACTIVE = 0.05  # a protection activation at t = 0 from which a run notes its start
 START_NOTE = "the start is not quiet"  # how that note begins
 END_NOTE = " by the end ("  # in the note of targets not met at the run's end, before its time
+_I_H_C, _I_MIN_ALTITUDE = SETPOINTS.index("h_c"), CONTROLLER.index("min_altitude")
 # the outputs a run's own checks read (the failure scan, phase ends, the start note)
 SCAN_OUTPUTS = ("h", "V", "fuel_kerosene", "fuel_h2", "V_c_eff")
 # the outputs the direct driver's scan reads in C, in its order (cvode.DirectCvode.attach_outputs)
@@ -565,9 +566,9 @@ class Simulator:
         phase, n = scenario.phases[-1], len(scenario.phases)
         if phase.until != "targets":
             return []
-        end = dict(zip(self.output_names, y_end, strict=True))
-        h, v, v_c = end["h"], end["V"], end["V_c_eff"]
-        h_c = max(float(SETPOINTS.view(r_end).h_c), float(CONTROLLER.view(c).min_altitude))
+        names = self.output_names
+        h, v, v_c = (float(y_end[names.index(k)]) for k in ("h", "V", "V_c_eff"))
+        h_c = max(float(r_end[_I_H_C]), float(c[_I_MIN_ALTITUDE]))
         missed = []
         if abs(h - h_c) > phase.altitude_tolerance_m:
             missed.append(f"h = {h:.1f} m against {h_c:g} m (tolerance "
