@@ -40,7 +40,7 @@ from hera_sym.cli.common import MAX_LOCAL_WORKERS, check_writable, count_flag
 from hera_sym.cli.main import main as hera_main
 from hera_sym.control.gain_schedule import AXIS_RANGES
 from hera_sym.core.errors import HeraError
-from hera_sym.core.outputs import check_output_folder
+from hera_sym.core.outputs import OutputError, check_output_folder, resolved
 from hera_sym.model.plant import Aircraft
 
 MIN_BREAKPOINTS = 4  # a cubic B-spline axis needs at least 4 breakpoints
@@ -177,7 +177,10 @@ def run(args):
 def _check_plots_folder(plots, out):
     """Refuse a ``--plots`` folder that is ``--out`` or inside it: the gain set's folder holds
     the set alone (its PNGs there would make the next run refuse the folder as not its own)."""
-    p, o = plots.resolve(), out.resolve()
+    try:
+        p, o = resolved(plots), resolved(out)
+    except OutputError as err:  # a loop of links
+        raise GainsUsageError(f"--plots {plots} / --out {out}: {err}") from None
     if p == o or o in p.parents:
         raise GainsUsageError(f"--plots {plots}: expected a folder outside --out {out} (the "
                               "gain set's folder holds the set alone: PNGs there make the next "

@@ -77,8 +77,9 @@ from hera_sym.sim.simulator import simulator
 OWNER = "hera-sym study"  # the command that writes a design's envelope tables
 TABLES_VERSION = "2"  # bump when what the tables of a design hold changes
 # bump when what a design's evaluation computes changes (a study's fingerprint holds it, so
-# a resume does not mix records of two): 2, the chain's controller is flown
-EVALUATION_VERSION = "2"
+# a resume does not mix records of two): 2, the chain's controller is flown; 3, a campaign
+# sample above the design's envelope tables is left out and counted, not flown and failed
+EVALUATION_VERSION = "3"
 PITCH_GAINS = ("K_thetaP", "K_thetaI", "K_thetaD")
 MIN_TABLE_ALTITUDES = 4  # a cubic B-spline table needs four breakpoints
 

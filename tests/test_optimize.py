@@ -163,6 +163,9 @@ def test_the_optimum_flown_by_the_tecs_burns_within_one_percent(ac, solved, spli
     run, figures = om.fly_optimum(ac, ms, sol)
     assert not run.error
     assert abs(figures["difference_pct"]) < 1.0 and figures["range_km"] == ms.range_m / 1e3
+    # a schedule (its notes speak of the schedule's setpoints, not of its hundreds of steps)
+    assert om.optimum_scenario(ms, sol).schedule
+    assert not [n for n in run.notes if "phase" in n], run.notes
     assert figures["time_s"] == pytest.approx(sol.time_s, abs=60.0)
     assert figures["min_speed_ratio_stall"] > 1.3
     assert figures["within_limits"] == {"theta": True, "gamma": True,

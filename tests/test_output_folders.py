@@ -549,12 +549,16 @@ def test_a_loop_of_links_is_refused_in_one_line_naming_the_flag(tmp_path, monkey
     (found by a review). One line naming the flag, nothing written."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "loop").symlink_to("loop")
+    (tmp_path / "loop.toml").symlink_to("loop.toml")
     for argv in (["sim", "decoupling-speed", "--out", "loop/x"],
-                 ["envelope", "--write-tables", "loop/tables"]):
+                 ["envelope", "--write-tables", "loop/tables"],
+                 ["gains", "--out", "g", "--plots", "loop/p"],
+                 ["tune", "--max-iter", "1", "--out", "loop.toml"],
+                 ["mc", "--runs", "1", "--out", "m", "--controller", "loop"]):
         assert main(argv) == 2
         line = _one_line(capsys)
-        assert f"{argv[-2]} {argv[-1]}: " in line and "cannot be resolved" in line, line
-    assert [p.name for p in tmp_path.iterdir()] == ["loop"]
+        assert f"{argv[-2]} {argv[-1]}" in line and "cannot be resolved" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["loop", "loop.toml"]
 
 
 def test_a_folder_that_cannot_be_made_is_named_as_the_user_gave_it(tmp_path, monkeypatch):

@@ -664,6 +664,13 @@ def test_the_end_note_reads_the_setpoints_in_force_at_the_end(sim, tmp_path):
     notes = s.run(load_scenario(path), c).notes
     assert any(n.startswith("the altitude setpoint at t = ") and "of phase" not in n
                for n in notes), notes
+    # a schedule whose last step ramps below the floor: only its end is below (the steps'
+    # starts are not): the floor note names the end (found by a review)
+    path.write_text(flat.replace("[1500.0, 1500.0]", "[500.0, 95.0]").replace(
+        "output_step_s = 1.0", "output_step_s = 10.0"))
+    notes = s.run(load_scenario(path), c).notes
+    assert "the altitude setpoint at t = 100 s (95 m) is below the controller's floor " \
+           "min_altitude = 100 m: the aircraft holds the floor instead" in notes, notes
     low = Scenario(name="low", description="", path=None, duration_s=60.0, output_step_s=1.0,
                    speed_mps=105.0, altitude_m=150.0, mass_kg=None,
                    phases=(Phase(altitude_m=50.0, speed_mps=105.0),))

@@ -49,6 +49,7 @@ from pathlib import Path
 
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import DataError
+from hera_sym.core.outputs import OutputError, resolved
 from hera_sym.model.data import DEFAULT_DATASET
 from hera_sym.sim.scenarios import MAX_DURATION_S, check_output_points
 
@@ -150,8 +151,8 @@ class Campaign:
 
         if controller is not None:
             try:
-                controller = tf.check_file(Path(controller).resolve(), "controller file")
-            except DataError as err:  # a folder says so, as the commands' own check
+                controller = tf.check_file(resolved(controller), "controller file")
+            except (DataError, OutputError) as err:  # a folder says so, as the commands' own
                 raise DataError(f"--controller {err}") from None
         return replace(self, runs=self.runs if runs is None else int(runs),
                        seed=self.seed if seed is None else int(seed),
@@ -242,7 +243,10 @@ def load_campaign(name_or_path=None):
         if not isinstance(controller, str) or not controller:
             raise DataError(f"{path}: controller: expected a file name (relative to the "
                             "campaign file)")
-        controller = (path.parent / controller).resolve()
+        try:
+            controller = resolved(path.parent / controller)
+        except OutputError as err:  # a loop of links
+            raise DataError(f"{path}: controller: {err}") from None
         if not controller.is_file():
             raise DataError(f"{path}: controller: {controller} not found")
     climb_only = raw.get("climb_only", True)

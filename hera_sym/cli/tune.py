@@ -12,7 +12,7 @@ from hera_sym.cli.common import UsageError, check_file_flag, check_writable
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.parameters import read_controller_file
 from hera_sym.core.errors import DataError
-from hera_sym.core.outputs import staged_file
+from hera_sym.core.outputs import OutputError, resolved, staged_file
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize.tecs_tuner import (
     TuningProblem,
@@ -78,7 +78,11 @@ def tune_run(args):
     cl = closed_loop(ac)
     training = load_training_set(args.training,
                                  stall_speed=lambda h, m: float(cl.envelope.stall_speed(h, m)))
-    if training.path is not None and out.resolve() == Path(training.path).resolve():
+    try:
+        same = training.path is not None and resolved(out) == resolved(training.path)
+    except OutputError as err:  # a loop of links
+        raise UsageError(f"--out {out}: {err}") from None
+    if same:
         raise UsageError(f"--out {out}: is the training set itself; name another file")
     if args.max_iter != 0:
         _check_replaceable(out)

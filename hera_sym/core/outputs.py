@@ -211,7 +211,7 @@ def check_output_folder(target, owner, flag, new=()):
     if target.exists() and not target.is_dir():
         raise OutputError(f"{flag}: {target} is a file, expected a folder")
     try:
-        full, here = _resolved(target), Path.cwd().resolve()
+        full, here = resolved(target), Path.cwd().resolve()
     except OutputError as err:
         raise OutputError(f"{flag}: {err}") from None
     if full == here or full in here.parents:
@@ -234,7 +234,7 @@ def check_output_folder(target, owner, flag, new=()):
                           "name a new or empty folder")
 
 
-def _resolved(path):
+def resolved(path):
     """``path`` resolved (links followed, ``..`` taken); :class:`OutputError` naming it
     when it cannot be (a loop of links)."""
     try:
@@ -247,7 +247,7 @@ def nearest_folder(path):
     """The nearest existing path at or above ``path`` (resolved: ``new/../mine`` is
     ``mine``): the folder the missing folders of an output would be made in (it may be a
     file: then no folder can be)."""
-    path = _resolved(path)
+    path = resolved(path)
     while not os.path.lexists(path) and path != path.parent:
         path = path.parent
     return path
@@ -262,7 +262,7 @@ def new_folders(folder, shown=None):
     made it (not when another process did meanwhile). Errors name ``shown`` (default
     ``folder``), the path as the user gave it."""
     shown = Path(folder if shown is None else shown)
-    folder = _resolved(folder)
+    folder = resolved(folder)
     missing, up = [], folder
     while not os.path.lexists(up) and up != up.parent:
         missing.append(up)
@@ -307,7 +307,7 @@ def staged_folder(target, owner, flag=None):
         How the user named the folder, for the messages (default ``target``).
     """
     flag = flag or str(target)
-    shown, target = Path(target), _resolved(target)
+    shown, target = Path(target), resolved(target)
     check_output_folder(target, owner, flag)
     with new_folders(target.parent, shown.parent):
         try:
@@ -354,7 +354,7 @@ def staged_file(path):
         raise OutputError(f"{path} is a folder, expected a file name")
     # the folder resolved (new/../mine is mine: no missing 'new' to walk through), the file's
     # own name kept (a link there is replaced, not its target)
-    parent = _resolved(path.absolute().parent)
+    parent = resolved(path.absolute().parent)
     with new_folders(parent, path.parent):
         remove_stale_temporaries(parent, path.name)
         try:
@@ -413,7 +413,7 @@ def staged_files(folder):
     Ctrl-C or SIGTERM during the renames waits until the set is in place (only a kill -9
     between two renames, microseconds apart, could leave old and new files side by side).
     A missing ``folder`` is made (:func:`new_folders`: removed again when the block raises)."""
-    shown, folder = Path(folder), _resolved(folder)  # named as given, used resolved
+    shown, folder = Path(folder), resolved(folder)  # named as given, used resolved
     with new_folders(folder, shown):
         tmp = _temporary_folder(folder, "hera-output")
         try:

@@ -515,14 +515,22 @@ class Simulator:
                 raise DataError(f"{where}: [[phase]] {i + 1} altitude_m = "
                                 f"{phase.altitude_m:g} m is below the controller's floor "
                                 f"min_altitude = {floor:g} m: its targets are never met")
-        if not low:
-            return []
-        i = low[0]
-        which = (f"at t = {i * scenario.output_step_s:g} s" if scenario.schedule else
-                 f"of phase {i + 1}")
-        return [f"the altitude setpoint {which} ({scenario.phases[i].altitude_m:g} m) "
-                f"is below the controller's floor min_altitude = {floor:g} m: the aircraft holds "
-                "the floor instead"]
+        if scenario.schedule:  # each step's start, and the series' end (the last step ramps)
+            t_last = last * scenario.output_step_s
+            end = scenario.phases[-1].altitude_m + scenario.phases[-1].altitude_rate_mps * (
+                scenario.duration_s - t_last)
+            points = [(i * scenario.output_step_s, ph.altitude_m)
+                      for i, ph in enumerate(scenario.phases)] + [(scenario.duration_s, end)]
+            below = [(t, h) for t, h in points if h < floor]
+            if not below:
+                return []
+            which, h_low = f"at t = {below[0][0]:g} s", below[0][1]
+        else:
+            if not low:
+                return []
+            which, h_low = f"of phase {low[0] + 1}", scenario.phases[low[0]].altitude_m
+        return [f"the altitude setpoint {which} ({h_low:g} m) is below the controller's floor "
+                f"min_altitude = {floor:g} m: the aircraft holds the floor instead"]
 
     def _switch_failure(self, scenario, k, t, x, r, c, p):
         """The run's check of the state ``x`` at the switch time ``t`` under phase ``k``'s
