@@ -42,10 +42,10 @@ from hera_gains.point import check_record, design_record
 from hera_gains.smoothing import smooth_fill_log
 from hera_gains.spec import DEFAULT_SPEC
 from hera_sym.analysis.envelope import EnvelopeError, stall_speed
-from hera_sym.control.gain_schedule import GAIN_NAMES, dataset_fingerprint
+from hera_sym.control.gain_schedule import GAIN_NAMES
 from hera_sym.core.errors import HeraError
 from hera_sym.core.workers import start_worker
-from hera_sym.model.data import json_safe
+from hera_sym.model.data import dataset_fingerprint, json_safe
 from hera_sym.model.plant import PARAMS, Aircraft
 
 SUMMARY_DIGITS = 8  # significant digits of the floats of the summary (and records.json)

@@ -60,13 +60,13 @@ from hera_sym.campaigns.montecarlo import (
 from hera_sym.control import envelope_schedule as es
 from hera_sym.control.closed_loop import closed_loop
 from hera_sym.control.gain_schedule import RECORDS_FILE as GAIN_RECORDS
-from hera_sym.control.gain_schedule import dataset_fingerprint, load_gain_schedule
+from hera_sym.control.gain_schedule import load_gain_schedule
 from hera_sym.control.parameters import load_controller
 from hera_sym.core.caching import built_once
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
 from hera_sym.core.outputs import MANIFEST, staged_folder
-from hera_sym.model.data import json_safe
+from hera_sym.model.data import dataset_fingerprint, json_safe
 from hera_sym.model.plant import PARAMS, Aircraft
 from hera_sym.optimize import mission as om
 from hera_sym.optimize.mission_ocp import mission_nlp

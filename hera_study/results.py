@@ -38,8 +38,6 @@ def violations(record, constraints):
     return out
 
 
-
-
 def pareto_front(points, rtol=PARETO_TOLERANCE):
     """Indices (into ``points``, an (n, 2) array, both minimized) of the non-dominated points,
     sorted by the first coordinate. Coordinates within ``rtol`` (relative to the coordinate's

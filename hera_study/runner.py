@@ -34,7 +34,6 @@ from hera_study.results import SUMMARY_FILE, TABLE_FILE, study_results, write_re
 from hera_sym.campaigns import records as record_files
 from hera_sym.campaigns.definition import load_campaign
 from hera_sym.campaigns.execution import default_workers, execute
-from hera_sym.control.gain_schedule import dataset_fingerprint
 from hera_sym.core import toml_files as tf
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import raise_pending
@@ -44,7 +43,7 @@ from hera_sym.core.outputs import (
     write_manifest,
     write_text_whole,
 )
-from hera_sym.model.data import json_safe
+from hera_sym.model.data import dataset_fingerprint, json_safe
 from hera_sym.model.plant import Aircraft
 from hera_sym.optimize.missions import load_mission
 from hera_sym.sim.scenarios import SCENARIO_DIR

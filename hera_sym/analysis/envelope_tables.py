@@ -39,6 +39,7 @@ import numpy as np
 from hera_sym.analysis.envelope import EnvelopeError, solve_boundary
 from hera_sym.analysis.equilibrium import env_pack
 from hera_sym.analysis.trim import trim_batch
+from hera_sym.core.outputs import write_text_whole
 from hera_sym.model.data import dataset_fingerprint, write_table
 from hera_sym.model.plant import PARAMS
 
@@ -166,5 +167,5 @@ def write_envelope_tables(ac, folder=None, p=None, **grid):
         write_table(path, spec, value, axes, values)
         paths.append(path)
     record = folder / ENVELOPE_RECORD
-    record.write_text(json.dumps(envelope_record(ac, p), indent=1) + "\n", encoding="utf-8")
+    write_text_whole(record, json.dumps(envelope_record(ac, p), indent=1) + "\n")
     return paths + [record]
