@@ -20,7 +20,9 @@ What is timed
   flown by CasADi's CVODES integrator on the same compiled functions (``driver="casadi"``),
   the driver's peer.
 * the floor of each run: the integrator's own counts of right-hand sides and Jacobians and the
-  output points, times the cost of one of each (each function called through its pointer in
+  output points (the outputs alone, ``sim_y``, and, at the points where the driver tested the
+  table queries, once a step, the outputs with the queries, ``sim_point``), times the cost
+  of one of each (each function called through its pointer in
   a C loop, ``unit_cost.c``, as the CVODE driver calls it, at 100 of the run's own output
   points; also printed at its first point repeated, which flatters the cost with a warm cache
   and predicted branches, and through a CasADi map of 100, as this benchmark timed them
@@ -397,14 +399,16 @@ def _breakdown(sim, scenario, c, repeat=REPEAT):
 
 
 def run_counts(sim, sc, c):
-    """One run's counts: steps, right-hand sides and Jacobians (CVODE's own statistics) and
-    the output points evaluated."""
-    counts = {"rhs": 0, "jac": 0, "output": 0, "steps": 0}
+    """One run's counts: steps, right-hand sides and Jacobians (CVODE's own statistics), the
+    output points evaluated and, of those, the points whose table queries were evaluated
+    too (the direct driver's: once a step and where it stops; CasADi's map: every point)."""
+    counts = {"rhs": 0, "jac": 0, "output": 0, "checked": 0, "steps": 0}
 
     def on_call(_, __, k):
         for name in ("rhs", "jac", "steps"):
             counts[name] += k.get(name, 0)
         counts["output"] += k.get("outputs", 0)
+        counts["checked"] += k.get("checked", k.get("outputs", 0))
 
     undo = _wrapped(sim, on_call)
     try:
@@ -415,8 +419,24 @@ def run_counts(sim, sc, c):
 
 
 def floor_of(counts, costs):
-    """Counts times unit costs [s]: the run's evaluations, nothing else."""
-    return sum(counts[k] * costs[k] for k in ("rhs", "jac", "output"))
+    """Counts times unit costs [s]: the run's evaluations, nothing else (an output point
+    whose queries were evaluated costs ``checked``, the outputs with the queries; one
+    without, ``output``)."""
+    return (counts["rhs"] * costs["rhs"] + counts["jac"] * costs["jac"]
+            + (counts["output"] - counts["checked"]) * costs["output"]
+            + counts["checked"] * costs["checked"])
+
+
+def _points_cost(counts, costs):
+    """The output points' part of :func:`floor_of` [s]."""
+    return floor_of({**counts, "rhs": 0, "jac": 0}, costs)
+
+
+def _points(counts, costs):
+    """The output points' terms of a floor, in words."""
+    plain = counts["output"] - counts["checked"]
+    return (f"{plain} output points x {costs['output'] * 1e6:.2f} us + {counts['checked']} "
+            f"with the table queries x {costs['checked'] * 1e6:.2f} us")
 
 
 def _per_call(fn, inputs, repeat=2000):
@@ -445,8 +465,9 @@ def _unit_inputs(sim, res, c, p, cols):
 
 
 def unit_costs(sim, res, c, p=None):
-    """Cost [s] of one right-hand side, one Jacobian and one output point of the compiled
-    closed loop (None where the simulator is not compiled), each called in a C loop
+    """Cost [s] of one right-hand side, one Jacobian, one output point (``sim_y``) and one
+    with its table queries (``checked``: ``sim_point``) of the compiled closed loop (None
+    where the simulator is not compiled), each called in a C loop
     (``unit_cost.c``: through its pointer, as the CVODE driver calls it) at states and
     setpoints the run ``res`` visits (:data:`UNIT_BATCH` of its output points, evenly
     spread), and, under ``"one state"``, the same at its first point repeated (a warm cache
@@ -460,7 +481,8 @@ def unit_costs(sim, res, c, p=None):
         ode, point = _unit_inputs(sim, res, c, p, cols)
         return {"rhs": c_calls.per_call(ode_lib, "cl_dae", ode, repeat=200),
                 "jac": c_calls.per_call(ode_lib, "jac_cl_dae", ode, repeat=50),
-                "output": c_calls.per_call(point_lib, "sim_point", point, repeat=100)}
+                "output": c_calls.per_call(point_lib, "sim_y", point, repeat=100),
+                "checked": c_calls.per_call(point_lib, "sim_point", point, repeat=100)}
 
     idx = np.linspace(0, res.t.size - 1, UNIT_BATCH).round().astype(int)
     out = costs(idx)
@@ -483,7 +505,9 @@ def mapped_costs(sim, res, c, p=None):
                         if n not in args}}
     return {"rhs": _per_call(dae, args, repeat=200) / UNIT_BATCH,
             "jac": _per_call(jac, jargs, repeat=50) / UNIT_BATCH,
-            "output": _per_call(sim._point_fn.map(UNIT_BATCH), point, repeat=100) / UNIT_BATCH}
+            "output": _per_call(ca.external("sim_y", sim.libraries[1]).map(UNIT_BATCH), point,
+                                repeat=100) / UNIT_BATCH,
+            "checked": _per_call(sim._point_fn.map(UNIT_BATCH), point, repeat=100) / UNIT_BATCH}
 
 
 def floor_analysis(sim, sc, c, res):
@@ -506,8 +530,8 @@ def floor_analysis(sim, sc, c, res):
     ratio = statistics.median(ratios)
     print(f"  floor of one {sc.name} run: {counts['steps']} steps, {counts['rhs']} right-hand "
           f"sides x {costs['rhs'] * 1e6:.1f} us + {counts['jac']} Jacobians x "
-          f"{costs['jac'] * 1e6:.1f} us + {counts['output']} output points x "
-          f"{costs['output'] * 1e6:.2f} us = {floor * 1e3:.1f} ms; the run took "
+          f"{costs['jac'] * 1e6:.1f} us + {_points(counts, costs)} = {floor * 1e3:.1f} ms; "
+          f"the run took "
           f"{t_run * 1e3:.1f} ms ({t_run / floor:.2f}x); over {FLOOR_ROUNDS} rounds of a run "
           f"and its unit costs in turn {ratio:.2f}x the floor ({min(ratios):.2f}-"
           f"{max(ratios):.2f}x; target <= {FLOOR_TARGET:g}x)", flush=True)
@@ -518,10 +542,12 @@ def floor_analysis(sim, sc, c, res):
         floor_m = floor_of(counts, mapped)
         print(f"    unit costs in a C loop over {UNIT_BATCH} of the run's output points; at its "
               f"first state repeated {one['rhs'] * 1e6:.1f} / {one['jac'] * 1e6:.1f} / "
-              f"{one['output'] * 1e6:.2f} us, a floor of {floor1 * 1e3:.1f} ms "
+              f"{one['output'] * 1e6:.2f} / {one['checked'] * 1e6:.2f} us, a floor of "
+              f"{floor1 * 1e3:.1f} ms "
               f"({t_run / floor1:.2f}x); through CasADi's map, as timed before (its dispatch "
               f"of each column included) {mapped['rhs'] * 1e6:.1f} / "
-              f"{mapped['jac'] * 1e6:.1f} / {mapped['output'] * 1e6:.2f} us, a floor of "
+              f"{mapped['jac'] * 1e6:.1f} / {mapped['output'] * 1e6:.2f} / "
+              f"{mapped['checked'] * 1e6:.2f} us, a floor of "
               f"{floor_m * 1e3:.1f} ms ({t_run / floor_m:.2f}x)", flush=True)
     return ratio, counts, costs
 
@@ -604,7 +630,7 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
             ode = tcounts["rhs"] * tcosts["rhs"] + tcounts["jac"] * tcosts["jac"]
             evals = (f" (its right-hand sides and Jacobians {ode * 1e3:.2f} ms, its "
                      f"{tcounts['output']} output points "
-                     f"{tcounts['output'] * tcosts['output'] * 1e3:.2f} ms)")
+                     f"{_points_cost(tcounts, tcosts) * 1e3:.2f} ms)")
         inside = (f"the direct driver (integration and the run's checks in C) "
                   f"{split.get('scan', 0.0) * 1e3:.2f} ms" if traj.driver == "direct" else
                   f"CasADi's integrator {split.get('integrate', 0.0) * 1e3:.2f} ms, the "
@@ -617,8 +643,8 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
             caps = ", ".join(f"{k} {v / t_floor:.1f}x" for k, v in peers.items())
             print(f"  the trajectory's floor: {tcounts['rhs']} right-hand sides x "
                   f"{tcosts['rhs'] * 1e6:.1f} us + {tcounts['jac']} Jacobians x "
-                  f"{tcosts['jac'] * 1e6:.1f} us + {tcounts['output']} output points x "
-                  f"{tcosts['output'] * 1e6:.2f} us = {t_floor * 1e3:.2f} ms (the run "
+                  f"{tcosts['jac'] * 1e6:.1f} us + {_points(tcounts, tcosts)} = "
+                  f"{t_floor * 1e3:.2f} ms (the run "
                   f"{t_hera / t_floor:.2f}x it); at that floor the ratios would be at most: "
                   f"{caps}", flush=True)
             if "scan" in split:

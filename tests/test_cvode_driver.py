@@ -367,3 +367,58 @@ def test_the_c_scan_s_stop_decides_as_the_python_scan(pair, ac):
     assert {0, cvode.CHECK_FAILED, cvode.PHASE_ENDED} <= set(kinds)
     assert "tank ran dry" in direct.run(cases[-2], c).error
     assert "table query left the data" in direct.run(cases[-1], c, x0=high).error
+
+
+def test_the_queries_are_tested_once_a_step_and_the_outputs_at_every_point(pair):
+    """The C scan evaluates the table queries (the costly part of a point: 30 of them through
+    the power plant's tables) at the first point after each CVODE step and where it stops,
+    the outputs at every point: on a 0.1 s grid, far fewer points are tested than written,
+    at least one a step, and the run is CasADi's integrator's (every point tested in
+    Python) to the integrators' tolerance."""
+    direct, casadi, c = pair
+    sc = load_scenario("decoupling-altitude")
+    res, seen = _run_counted(direct, sc, c)
+    outputs = sum(k["outputs"] for k in seen)
+    checked = sum(k["checked"] for k in seen)
+    steps = sum(k["steps"] for k in seen)
+    assert outputs == res.t.size - 1 == 1200
+    assert len(seen) <= checked <= steps + len(seen) < outputs / 4
+    ref = casadi.run(sc, c)
+    assert res.error == ref.error == "" and np.array_equal(res.t, ref.t)
+    assert np.max(np.abs(res.y["h"] - ref.y["h"])) < 1e-3
+    assert np.max(np.abs(res.y["V"] - ref.y["V"])) < 1e-4
+
+
+def test_a_query_failing_between_tested_points_stops_the_run_at_the_first_failing_point(pair):
+    """A climb through the envelope tables' top (10 km) on a 0.1 s grid: the point that
+    fails the test is one whose queries the C scan had left for the next step; the scan goes
+    back over the points since its last test and stops at the first that fails, where a
+    test of every point (CasADi's integrator, scanned in Python) stops the same run."""
+    from hera_sym.sim.scenarios import Phase, Scenario
+
+    direct, casadi, c = pair
+    sc = Scenario(name="high", description="", path=None, duration_s=120.0, output_step_s=0.1,
+                  speed_mps=130.0, altitude_m=9950.0, mass_kg=24000.0,
+                  phases=(Phase(altitude_m=10300.0, speed_mps=130.0),))
+    res, seen = _run_counted(direct, sc, c)
+    ref = casadi.run(sc, c)
+    assert "V_y.altitude [m]" in res.error and "outside [0, 10000]" in res.error
+    assert res.t.size == ref.t.size and abs(res.t[-1] - ref.t[-1]) < 1e-9
+    assert res.error.split(" (h = ")[0] == ref.error.split(" (h = ")[0]  # the same time
+    assert res.y["h"][-1] <= 10000.0  # the last point kept is inside the tables
+    assert sum(k["checked"] for k in seen) < sum(k["outputs"] for k in seen) / 2
+
+
+def test_the_outputs_alone_are_the_outputs_of_the_point_function_to_the_bit(pair):
+    """``sim_y`` (the outputs at the points whose queries are not tested) and ``sim_point``
+    are generated from the same expressions: the same values to the bit."""
+    import casadi as ca
+
+    direct, _, c = pair
+    res = direct.run(load_scenario("decoupling-speed"), c)
+    point = ca.external("sim_point", direct.libraries[1])
+    alone = ca.external("sim_y", direct.libraries[1])
+    p = direct.cl.params.defaults
+    for j in (0, 300, 1200):
+        args = (res.x[j], res.setpoints[j], c, p)
+        assert np.array_equal(np.array(point(*args)[0]), np.array(alone(*args)))

@@ -29,11 +29,12 @@ def test_the_walk_reaches_embedded_functions_of_the_same_name():
 
 
 def test_the_compiled_closed_loop_is_generated_from_smooth_functions(ac):
-    """The shared library holds the C code of exactly these three functions (its cache key
-    is their source): the ODE in CVODES' signature, its Jacobian, the outputs."""
+    """The shared libraries hold the C code of exactly these four functions (their cache keys
+    are their sources): the ODE in CVODES' signature, its Jacobian, the outputs with the table
+    queries and the outputs alone."""
     sim = simulator(ac)
     funs = sim.generated_functions()
-    assert [f.name() for f in funs] == ["cl_dae", "jac_cl_dae", "sim_point"]
+    assert [f.name() for f in funs] == ["cl_dae", "jac_cl_dae", "sim_point", "sim_y"]
     for f in funs:
         assert nonsmooth_operations(f) == [], f.name()
 

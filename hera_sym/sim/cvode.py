@@ -131,16 +131,22 @@ class DirectCvode:
 
     def attach_outputs(self, point_library, low, high, positions):
         """Evaluate ``sim_point`` of ``point_library`` ((x, r, c, p) -> (y, q), dense) at the
-        scans' points; ``low``, ``high``: the data range of the queries q (copied into the
-        driver: the aircraft's, fixed when it is loaded); ``positions``: of h, V, V_c_eff,
-        fuel_kerosene and fuel_h2 in y."""
+        scans' points where the queries are tested and its ``sim_y`` ((x, r, c, p) -> (y), the
+        same outputs) at the others; ``low``, ``high``: the data range of the queries q
+        (copied into the driver: the aircraft's, fixed when it is loaded); ``positions``: of
+        h, V, V_c_eff, fuel_kerosene and fuel_h2 in y."""
         lib = self._lib
         pt = ctypes.CDLL(point_library)
         point = ca.external("sim_point", point_library)
+        point_y = ca.external("sim_y", point_library)
         if point.n_in() != 4 or point.n_out() != 2 or point.size1_in(0) != self.nx or not all(
                 point.sparsity_in(i).is_dense() for i in range(4)) or not all(
                 point.sparsity_out(i).is_dense() for i in range(2)):
             raise ValueError(f"{point_library}: sim_point is not (x, r, c, p) -> (y, q), dense")
+        if point_y.n_in() != 4 or point_y.n_out() != 1 or any(
+                point_y.sparsity_in(i) != point.sparsity_in(i) for i in range(4)) or \
+                point_y.sparsity_out(0) != point.sparsity_out(0):
+            raise ValueError(f"{point_library}: sim_y is not sim_point's (x, r, c, p) -> (y)")
         sizes = tuple(point.size1_in(i) for i in (1, 2, 3)) + \
             tuple(point.size1_out(i) for i in (0, 1))
         low, high = (np.ascontiguousarray(a, float) for a in (low, high))
@@ -152,18 +158,21 @@ class DirectCvode:
                              f"{sizes[3]}")
         iy = (ctypes.c_int * 5)(*(int(k) for k in positions))
         lib.hera_cvode_set_point.restype = ctypes.c_int
-        lib.hera_cvode_set_point.argtypes = [ctypes.c_void_p, ctypes.c_void_p] + \
+        lib.hera_cvode_set_point.argtypes = [ctypes.c_void_p] * 3 + \
             [ctypes.c_int] * 9 + [_D, _D, ctypes.POINTER(ctypes.c_int)]
         lib.hera_cvode_scan.restype = ctypes.c_int
         lib.hera_cvode_scan.argtypes = [ctypes.c_void_p, _D, _D, ctypes.c_int, _D, _D, _D,
-                                        ctypes.c_int, _D, _D, _D, _D, _D, _D, _D,
-                                        ctypes.POINTER(ctypes.c_int),
-                                        ctypes.POINTER(ctypes.c_int),
-                                        ctypes.POINTER(ctypes.c_long), ctypes.c_int]
+                                        ctypes.c_int, _D, _D, _D, _D, _D, _D, _D] + \
+            [ctypes.POINTER(ctypes.c_int)] * 3 + [ctypes.POINTER(ctypes.c_long), ctypes.c_int]
+
+        def size(name):
+            return max(getattr(point, name)(), getattr(point_y, name)())
+
         with self._lock:  # the C side frees and allocates the outputs' work arrays
             flag = lib.hera_cvode_set_point(
-                self._handle, ctypes.cast(pt.sim_point, ctypes.c_void_p), point.sz_arg(),
-                point.sz_res(), point.sz_iw(), point.sz_w(), *sizes, low.ctypes.data_as(_D),
+                self._handle, ctypes.cast(pt.sim_point, ctypes.c_void_p),
+                ctypes.cast(pt.sim_y, ctypes.c_void_p), size("sz_arg"), size("sz_res"),
+                size("sz_iw"), size("sz_w"), *sizes, low.ctypes.data_as(_D),
                 high.ctypes.data_as(_D), iy)
         if flag:
             raise MemoryError("the CVODE driver's outputs could not be set up")
@@ -222,11 +231,12 @@ class _GridCall:
 
 
 class _Scan:
-    """The states, outputs and queries of a :class:`DirectCvode` at the points of an output
-    grid, up to where the run fails or the phase ends (``hera_cvode_scan``); its input
-    buffers grow to the longest grid asked for, and each call's results are arrays of their
-    own, written by the C scan in place (returned as views: nothing is copied; the outputs and
-    queries each a contiguous row)."""
+    """The states and outputs of a :class:`DirectCvode` at the points of an output grid, and
+    its table queries once per CVODE step and at the last point, up to where the run fails
+    or the phase ends (``hera_cvode_scan``); its input buffers grow to the longest grid
+    asked for, and each call's results are arrays of their own, written by the C scan in
+    place (returned as views: nothing is copied; the outputs and queries each a contiguous
+    row)."""
 
     def __init__(self, drv):
         self._drv, self._cap, self._grid = drv, 0, np.zeros(0)
@@ -235,6 +245,7 @@ class _Scan:
         self._c, self._pl, self._end = np.zeros(nc), np.zeros(npl), np.zeros(6)
         self._reached = np.zeros(1)
         self._done, self._stopped = ctypes.c_int(0), ctypes.c_int(0)
+        self._checked = ctypes.c_int(0)
 
     def _sized(self, n):
         if n > self._cap:
@@ -249,11 +260,13 @@ class _Scan:
         setpoints ``r`` (a column, or one column per point), controller ``c`` and plant
         parameters ``pl``; ``end``: the phase's end test, ``reached``: when its targets were
         met [s] (NaN: not yet) (``scan_stop`` in the C file). Returns ``(x [nx, k], y [ny, k],
-        q [nq, k], reached, stopped, failure)`` of the k points done (all unless it stopped):
-        ``reached`` when the targets were met (NaN: not yet), ``stopped`` why the scan stopped
-        at its last point (:data:`CHECK_FAILED`, :data:`PHASE_ENDED`; 0: it did not),
-        ``failure`` CVODE's reason when it failed after those points (``CVode returned
-        "CV_..."``), else empty."""
+        q [nq, k], reached, stopped, failure)`` of the k points done (all unless it stopped;
+        q is NaN where the queries were not evaluated: they are at the first point after
+        each CVODE step and at the last point, see ``hera_cvode_scan``): ``reached`` when
+        the targets were met (NaN: not yet), ``stopped`` why the scan stopped at its last
+        point (:data:`CHECK_FAILED`, :data:`PHASE_ENDED`; 0: it did not), ``failure``
+        CVODE's reason when it failed after those points (``CVode returned "CV_..."``), else
+        empty."""
         d = self._drv
         n = len(tt)
         if n < 1:
@@ -284,7 +297,7 @@ class _Scan:
                 self._pl.ctypes.data_as(_D), self._end.ctypes.data_as(_D),
                 self._reached.ctypes.data_as(_D), x.ctypes.data_as(_D), y.ctypes.data_as(_D),
                 q.ctypes.data_as(_D), ctypes.byref(self._done), ctypes.byref(self._stopped),
-                d._counts, _watch())
+                ctypes.byref(self._checked), d._counts, _watch())
             k = self._done.value
             out = (x[:k].T, y[:, :k], q[:, :k], float(self._reached[0]), self._stopped.value)
         if flag == INTERRUPTED:
@@ -292,9 +305,11 @@ class _Scan:
         return (*out, f'CVode returned "{_flag_name(d._lib, flag)}"' if flag else "")
 
     def counts(self):
-        """Steps, right-hand sides, Jacobians and output points of the last call."""
+        """Steps, right-hand sides, Jacobians, output points and the points of those whose
+        table queries were evaluated (``checked``) of the last call."""
         c = self._drv._counts
-        return {"steps": c[0], "rhs": c[1], "jac": c[2], "outputs": self._done.value}
+        return {"steps": c[0], "rhs": c[1], "jac": c[2], "outputs": self._done.value,
+                "checked": self._checked.value}
 
 
 def _flag_name(lib, flag):

@@ -145,8 +145,9 @@ typedef struct {
   N_Vector y;
   SUNMatrix a;
   SUNLinearSolver ls;
-  /* the outputs at the grid points (hera_cvode_set_point): sim_point (x, r, c, p) -> (y, q) */
-  casadi_fn point;
+  /* the outputs at the grid points (hera_cvode_set_point): sim_point (x, r, c, p) -> (y, q)
+   * where the queries are tested, sim_y (x, r, c, p) -> (y) at the other points */
+  casadi_fn point, point_y;
   int nr, nc, npl, ny, nq;
   const double **parg;
   double **pres;
@@ -263,15 +264,17 @@ int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
   return run_end(d->mem, counts, watch, flag);
 }
 
-/* The outputs function of the scans: ``point`` (x [nx], r [nr], c [nc], p [npl]) -> (y [ny],
- * q [nq]), dense, with its work sizes; lo, hi: the data range of the nq queries; iy: the
- * positions in y of h, V, V_c_eff, fuel_kerosene and fuel_h2. 0 on success, HERA_NO_MEMORY. */
-int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res, int sz_iw,
-                         int sz_w, int nr, int nc, int npl, int ny, int nq, const double *lo,
-                         const double *hi, const int *iy) {
+/* The outputs functions of the scans: ``point`` (x [nx], r [nr], c [nc], p [npl]) -> (y [ny],
+ * q [nq]) and ``point_y`` -> (y) alone, the same outputs in the same arithmetic, dense, with
+ * the larger of their work sizes; lo, hi: the data range of the nq queries; iy: the positions
+ * in y of h, V, V_c_eff, fuel_kerosene and fuel_h2. 0 on success, HERA_NO_MEMORY. */
+int hera_cvode_set_point(hera_cvode *d, casadi_fn point, casadi_fn point_y, int sz_arg,
+                         int sz_res, int sz_iw, int sz_w, int nr, int nc, int npl, int ny,
+                         int nq, const double *lo, const double *hi, const int *iy) {
   free(d->parg), free(d->pres), free(d->piw), free(d->pw), free(d->lo), free(d->hi);
   free(d->py), free(d->pq);
-  d->point = point, d->nr = nr, d->nc = nc, d->npl = npl, d->ny = ny, d->nq = nq;
+  d->point = point, d->point_y = point_y;
+  d->nr = nr, d->nc = nc, d->npl = npl, d->ny = ny, d->nq = nq;
   d->parg = calloc(sz_arg < 4 ? 4 : sz_arg, sizeof(double *));
   d->pres = calloc(sz_res < 2 ? 2 : sz_res, sizeof(double *));
   d->piw = calloc(sz_iw + 1, sizeof(casadi_int));
@@ -281,7 +284,7 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
   d->py = calloc(ny + 1, sizeof(double));
   d->pq = calloc(nq + 1, sizeof(double));
   if (!d->parg || !d->pres || !d->piw || !d->pw || !d->lo || !d->hi || !d->py || !d->pq) {
-    d->point = 0;
+    d->point = d->point_y = 0;
     return HERA_NO_MEMORY;
   }
   memcpy(d->lo, lo, nq * sizeof(double));
@@ -290,22 +293,32 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, int sz_arg, int sz_res,
   return 0;
 }
 
-/* Where a scan stops: HERA_CHECK_FAILED at the first point at which a state is not finite, a
- * tank is empty (its fuel output below zero) or a query is outside the data; HERA_PHASE_ENDED
- * where the phase's end test holds; 0: go on. end: {targets test (1) or the time limit alone
- * (0), h target [m], its tolerance [m], the speed tolerance [m/s], hold [s], the phase's time
- * limit [s] (inf: none)}; *reached: since when the targets have been met without a break [s]
- * (NaN: not met at the last point), carried from call to call. The same tests, in
- * the same arithmetic, as the simulator's scan of the points (hera_sym.sim.simulator), which
- * decides what the points mean: this one only stops the integration there. */
-static int scan_stop(const hera_cvode *d, const double *x, const double *y, const double *q,
-                     double t, const double *end, double *reached) {
+/* A run's checks at a point: a state not finite, a tank empty (its fuel output below zero)
+ * or, where q is given, a query outside the data. 1: failed. */
+static int check_failed(const hera_cvode *d, const double *x, const double *y,
+                        const double *q) {
   int k;
   for (k = 0; k < d->nx; ++k)
-    if (!isfinite(x[k])) return HERA_CHECK_FAILED;
-  if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return HERA_CHECK_FAILED;
-  for (k = 0; k < d->nq; ++k)
-    if (q[k] < d->lo[k] || q[k] > d->hi[k]) return HERA_CHECK_FAILED;
+    if (!isfinite(x[k])) return 1;
+  if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return 1;
+  if (q)
+    for (k = 0; k < d->nq; ++k)
+      if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
+  return 0;
+}
+
+/* Where a scan stops: HERA_CHECK_FAILED at a point where check_failed says so (the queries
+ * tested where q is given); HERA_PHASE_ENDED where the phase's end test holds; 0: go on.
+ * end: {targets test (1) or the time limit alone (0), h target [m], its tolerance [m], the
+ * speed tolerance [m/s], hold [s], the phase's time limit [s] (inf: none)}; *reached: since
+ * when the targets have been met without a break [s] (NaN: not met at the last point),
+ * carried from call to call (a second test at the same point leaves it as the first did).
+ * The same tests, in the same arithmetic, as the simulator's scan of the points
+ * (hera_sym.sim.simulator), which decides what the points mean: this one only stops the
+ * integration there. */
+static int scan_stop(const hera_cvode *d, const double *x, const double *y, const double *q,
+                     double t, const double *end, double *reached) {
+  if (check_failed(d, x, y, q)) return HERA_CHECK_FAILED;
   if (end[0] == 0.0) /* a timed phase: its limit only */
     return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;
   if (!(fabs(y[d->iy[0]] - end[1]) <= end[2] && fabs(y[d->iy[1]] - y[d->iy[2]]) <= end[3]))
@@ -316,23 +329,76 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
   return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;
 }
 
+/* The outputs of point i (state x, setpoints r, controller c, plant parameters pl) into the
+ * i-th column of yout and, with ``queries``, of qout (NaN there without: not evaluated);
+ * d->py and d->pq hold them after. 0 on success. */
+static int eval_point(hera_cvode *d, const double *x, const double *r, const double *c,
+                      const double *pl, int queries, int n, int i, double *yout,
+                      double *qout) {
+  int k;
+  d->parg[0] = x;
+  d->parg[1] = r;
+  d->parg[2] = c;
+  d->parg[3] = pl;
+  d->pres[0] = d->py;
+  d->pres[1] = d->pq;
+  if ((queries ? d->point : d->point_y)(d->parg, d->pres, d->piw, d->pw, 0)) return 1;
+  /* each output and query a row of its own over the n points, as a run's results hold
+   * them: a caller reading one output reads contiguous memory, and nothing is copied */
+  for (k = 0; k < d->ny; ++k) yout[(size_t)k * n + i] = d->py[k];
+  for (k = 0; k < d->nq; ++k) qout[(size_t)k * n + i] = queries ? d->pq[k] : NAN;
+  return 0;
+}
+
+/* The setpoints of scan point i: one column for every point (r_cols 1) or one each */
+#define SCAN_R(i) (r + (r_cols > 1 ? (size_t)(i) * d->nr : 0))
+
+/* The first of the scan's points from..last-1 (states in xout) whose queries fail, their
+ * outputs and queries written as eval_point writes them; ``last`` when none does (the point
+ * that failed). *checked counts the points tested. */
+static int first_failing(hera_cvode *d, int from, int last, const double *r, int r_cols,
+                         const double *c, const double *pl, int n, const double *xout,
+                         double *yout, double *qout, int *checked) {
+  int j;
+  const double *x;
+  for (j = from; j < last; ++j) {
+    x = xout + (size_t)j * d->nx;
+    if (eval_point(d, x, SCAN_R(j), c, pl, 1, n, j, yout, qout)) return last;
+    ++*checked;
+    if (check_failed(d, x, d->py, d->pq)) return j;
+  }
+  return last;
+}
+
 /* As hera_cvode_run, and at every grid point the outputs (hera_cvode_set_point) at the state
  * with the setpoints r (nr a point: the same for every point when r_cols is 1, else one
  * column per point), the controller c and the plant parameters pl into yout and qout (ny and
  * nq rows of n, an output's or a query's values at the points in a row), stopping after the
  * point where scan_stop says so; tt: the points' times [s].
+ *
+ * The outputs and the checks on states and fuels are evaluated at every point; the table
+ * queries at the first point reached after each of CVODE's steps (at every point where the
+ * steps are shorter than the grid's) and at every point where the scan stops (its last, a
+ * phase's end, a failed check, the last point before an integration failure). Where a check
+ * fails, the points since the last tested one are tested in turn and the scan stops at the
+ * first that fails: a run that leaves the data stops where a test of every point stops it,
+ * unless it leaves and comes back within one step. qout holds NaN where the queries were
+ * not evaluated.
  * *done: the points written (states, outputs, queries), those before a failure included;
- * *stopped: why it stopped at its last point (scan_stop's answer), 0 when it did not. */
+ * *stopped: why it stopped at its last point (scan_stop's answer), 0 when it did not;
+ * *checked: the points whose queries were evaluated. */
 int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
                     const double *grid, const double *tt, const double *r, int r_cols,
                     const double *c, const double *pl, const double *end, double *reached,
                     double *xout, double *yout, double *qout, int *done, int *stopped,
-                    long *counts, int watch) {
-  int i, k, flag, stop = 0;
+                    int *checked, long *counts, int watch) {
+  int i, flag, stop = 0, from = 0, tested;
+  long steps = 0, seen = -1;
   double t, *x;
   *done = 0;
   *stopped = 0;
-  if (!d->point) return HERA_POINT_FAILED;
+  *checked = 0;
+  if (!d->point || !d->point_y) return HERA_POINT_FAILED;
   d->watch = watch;
   if (watch) hera_watch();
   memcpy(d->p, p, d->np * sizeof(double));
@@ -344,23 +410,43 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
     if (flag < 0) break;
     x = xout + (size_t)i * d->nx;
     memcpy(x, N_VGetArrayPointer(d->y), d->nx * sizeof(double));
-    d->parg[0] = x;
-    d->parg[1] = r + (r_cols > 1 ? (size_t)i * d->nr : 0);
-    d->parg[2] = c;
-    d->parg[3] = pl;
-    d->pres[0] = d->py;
-    d->pres[1] = d->pq;
-    if (d->point(d->parg, d->pres, d->piw, d->pw, 0)) {
+    CVodeGetNumSteps(d->mem, &steps);
+    tested = steps != seen; /* a step since the queries were last evaluated */
+    if (eval_point(d, x, SCAN_R(i), c, pl, tested, n, i, yout, qout)) {
       flag = HERA_POINT_FAILED;
       break;
     }
     *done = i + 1;
-    /* each output and query a row of its own over the n points, as a run's results hold
-     * them: a caller reading one output reads contiguous memory, and nothing is copied */
-    for (k = 0; k < d->ny; ++k) yout[(size_t)k * n + i] = d->py[k];
-    for (k = 0; k < d->nq; ++k) qout[(size_t)k * n + i] = d->pq[k];
-    stop = scan_stop(d, x, d->py, d->pq, tt[i], end, reached);
+    stop = scan_stop(d, x, d->py, tested ? d->pq : 0, tt[i], end, reached);
+    if (!tested && (stop || i == n - 1)) { /* the scan stops here: its queries too */
+      tested = 1;
+      if (eval_point(d, x, SCAN_R(i), c, pl, 1, n, i, yout, qout)) {
+        flag = HERA_POINT_FAILED;
+        break;
+      }
+      stop = scan_stop(d, x, d->py, d->pq, tt[i], end, reached);
+    }
+    if (tested) {
+      ++*checked;
+      seen = steps;
+      if (stop == HERA_CHECK_FAILED)
+        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, yout, qout, checked) + 1;
+      from = i + 1;
+    }
     *stopped = stop;
+  }
+  if (flag < 0 && flag != HERA_POINT_FAILED && !(watch && hera_signalled) && *done > from) {
+    /* the integration failed: the run stops at the last point written, tested as every stop */
+    i = *done - 1;
+    x = xout + (size_t)i * d->nx;
+    if (!eval_point(d, x, SCAN_R(i), c, pl, 1, n, i, yout, qout)) {
+      ++*checked;
+      if (check_failed(d, x, d->py, d->pq)) { /* ... and failed before it */
+        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, yout, qout, checked) + 1;
+        *stopped = HERA_CHECK_FAILED;
+        flag = 0;
+      }
+    }
   }
   return run_end(d->mem, counts, watch, flag);
 }

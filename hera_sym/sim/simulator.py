@@ -308,8 +308,9 @@ class Simulator:
         return drv
 
     def generated_functions(self):
-        """The CasADi functions the compiled library holds (:func:`compiled_functions`:
-        ODE, Jacobian, outputs), built again for inspection (the smoothness proof)."""
+        """The CasADi functions the compiled libraries hold (:func:`compiled_functions`:
+        ODE, Jacobian, outputs with and without the queries), built again for inspection
+        (the smoothness proof)."""
         return compiled_functions(self.cl, *self._sources)
 
     @property
@@ -750,10 +751,24 @@ def _dae_plain(cl, pp, span):
 
 
 def compiled_functions(cl, point, pp, span):
-    """The three functions the compiled closed loop is generated from, common subexpressions
-    merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae`` and the outputs ``sim_point``
-    (what the smoothness proof walks for the compiled libraries)."""
-    return (*_ode_functions(cl, pp, span), merged(kernels_of(point)))
+    """The four functions the compiled closed loop is generated from, common subexpressions
+    merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae``, the outputs and queries
+    ``sim_point`` and the outputs alone ``sim_y`` (what the smoothness proof walks for the
+    compiled libraries)."""
+    return (*_ode_functions(cl, pp, span), *_point_functions(point))
+
+
+def outputs_alone(point):
+    """``sim_y`` (x, r, c, p) -> (y): the outputs of ``sim_point`` without its table queries,
+    the same expressions (so the same values to the bit): the direct driver evaluates it at
+    the output points where the queries are not tested."""
+    args = point.sx_in()
+    return ca.Function("sim_y", args, [point(*args)[0]], ["x", "r", "c", "p"], ["y"])
+
+
+def _point_functions(point):
+    """The point library's two functions, the tables as C kernels, subexpressions merged."""
+    return merged(kernels_of(point)), merged(kernels_of(outputs_alone(point)))
 
 
 def _ode_functions(cl, pp, span):
@@ -772,7 +787,8 @@ def _jacobian_unit(plain):
 def _compiled_closed_loop(cl, point, pp, span, direct=False):
     """Paths ``(ode_lib, point_lib)`` of two shared libraries (:mod:`hera_sym.core.jit`): the
     closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its Jacobian
-    ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_point``;
+    ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_point``
+    (with ``sim_y``, the outputs alone: :func:`outputs_alone`);
     each keyed by its own key function, so that a simulator with other outputs (a campaign's)
     compiles only its small outputs library. With ``direct`` and SUNDIALS found, a third:
     the CVODE driver (:mod:`hera_sym.sim.cvode`), compiled in the same lanes. None when they
@@ -787,8 +803,8 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
     # the right-hand side and the outputs are evaluated at every step and output point: hot
     specs = {
         "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",)),
-        "point": ("hera_cl_point", point,
-                  lambda: {"hera_cl_point.c": (merged(kernels_of(point)),)}, (),
+        "point": ("hera_cl_point", (point, outputs_alone(point)),
+                  lambda: {"hera_cl_point.c": _point_functions(point)}, (),
                   ("hera_cl_point.c",))}
     driver = cvode.driver_spec() if direct else None
     if driver is not None:
