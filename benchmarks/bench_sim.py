@@ -20,9 +20,9 @@ What is timed
   flown by CasADi's CVODES integrator on the same compiled functions (``driver="casadi"``),
   the driver's peer.
 * the floor of each run: the integrator's own counts of right-hand sides and Jacobians and the
-  output points (the outputs alone, ``sim_y``, and, at the points where the driver tested the
-  table queries, once a step, the outputs with the queries, ``sim_point``), times the cost
-  of one of each (each function called through its pointer in
+  output points (the outputs, ``sim_y``, at every point, and the table queries, ``sim_q``, at
+  the points where the driver tested them, once a step), times the cost of one of each
+  (each function called through its pointer in
   a C loop, ``unit_cost.c``, as the CVODE driver calls it, at 100 of the run's own output
   points; also printed at its first point repeated, which flatters the cost with a warm cache
   and predicted branches, and through a CasADi map of 100, as this benchmark timed them
@@ -419,12 +419,10 @@ def run_counts(sim, sc, c):
 
 
 def floor_of(counts, costs):
-    """Counts times unit costs [s]: the run's evaluations, nothing else (an output point
-    whose queries were evaluated costs ``checked``, the outputs with the queries; one
-    without, ``output``)."""
+    """Counts times unit costs [s]: the run's evaluations, nothing else (every output point
+    costs ``output``, the outputs; those whose table queries were tested ``checked`` more)."""
     return (counts["rhs"] * costs["rhs"] + counts["jac"] * costs["jac"]
-            + (counts["output"] - counts["checked"]) * costs["output"]
-            + counts["checked"] * costs["checked"])
+            + counts["output"] * costs["output"] + counts["checked"] * costs["checked"])
 
 
 def _points_cost(counts, costs):
@@ -434,9 +432,8 @@ def _points_cost(counts, costs):
 
 def _points(counts, costs):
     """The output points' terms of a floor, in words."""
-    plain = counts["output"] - counts["checked"]
-    return (f"{plain} output points x {costs['output'] * 1e6:.2f} us + {counts['checked']} "
-            f"with the table queries x {costs['checked'] * 1e6:.2f} us")
+    return (f"{counts['output']} output points x {costs['output'] * 1e6:.2f} us + "
+            f"{counts['checked']} of their table queries x {costs['checked'] * 1e6:.2f} us")
 
 
 def _per_call(fn, inputs, repeat=2000):
@@ -466,8 +463,8 @@ def _unit_inputs(sim, res, c, p, cols):
 
 def unit_costs(sim, res, c, p=None):
     """Cost [s] of one right-hand side, one Jacobian, one output point (``sim_y``) and one
-    with its table queries (``checked``: ``sim_point``) of the compiled closed loop (None
-    where the simulator is not compiled), each called in a C loop
+    evaluation of the table queries (``checked``: ``sim_q``) of the compiled closed loop
+    (None where the simulator is not compiled), each called in a C loop
     (``unit_cost.c``: through its pointer, as the CVODE driver calls it) at states and
     setpoints the run ``res`` visits (:data:`UNIT_BATCH` of its output points, evenly
     spread), and, under ``"one state"``, the same at its first point repeated (a warm cache
@@ -482,7 +479,7 @@ def unit_costs(sim, res, c, p=None):
         return {"rhs": c_calls.per_call(ode_lib, "cl_dae", ode, repeat=200),
                 "jac": c_calls.per_call(ode_lib, "jac_cl_dae", ode, repeat=50),
                 "output": c_calls.per_call(point_lib, "sim_y", point, repeat=100),
-                "checked": c_calls.per_call(point_lib, "sim_point", point, repeat=100)}
+                "checked": c_calls.per_call(point_lib, "sim_q", point, repeat=100)}
 
     idx = np.linspace(0, res.t.size - 1, UNIT_BATCH).round().astype(int)
     out = costs(idx)
@@ -507,7 +504,8 @@ def mapped_costs(sim, res, c, p=None):
             "jac": _per_call(jac, jargs, repeat=50) / UNIT_BATCH,
             "output": _per_call(ca.external("sim_y", sim.libraries[1]).map(UNIT_BATCH), point,
                                 repeat=100) / UNIT_BATCH,
-            "checked": _per_call(sim._point_fn.map(UNIT_BATCH), point, repeat=100) / UNIT_BATCH}
+            "checked": _per_call(ca.external("sim_q", sim.libraries[1]).map(UNIT_BATCH), point,
+                                 repeat=100) / UNIT_BATCH}
 
 
 def floor_analysis(sim, sc, c, res):

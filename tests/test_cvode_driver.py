@@ -409,16 +409,24 @@ def test_a_query_failing_between_tested_points_stops_the_run_at_the_first_failin
     assert sum(k["checked"] for k in seen) < sum(k["outputs"] for k in seen) / 2
 
 
-def test_the_outputs_alone_are_the_outputs_of_the_point_function_to_the_bit(pair):
-    """``sim_y`` (the outputs at the points whose queries are not tested) and ``sim_point``
-    are generated from the same expressions: the same values to the bit."""
+def test_the_compiled_outputs_and_queries_are_the_point_function_s_to_the_bit(pair, ac):
+    """``sim_y`` (the outputs, at every output point) and ``sim_q`` (the table queries, where
+    the scan tests them) are generated from the expressions of the point function the
+    virtual machine evaluates, tables as C kernels: the same values as CasADi's interpolants
+    to the kernels' 1e-12, at the run's own points."""
     import casadi as ca
 
     direct, _, c = pair
+    vm = Simulator(direct.cl, outputs=(), jit=False)
     res = direct.run(load_scenario("decoupling-speed"), c)
-    point = ca.external("sim_point", direct.libraries[1])
-    alone = ca.external("sim_y", direct.libraries[1])
+    y_f, q_f = (ca.external(n, direct.libraries[1]) for n in cvode.POINT_PARTS)
     p = direct.cl.params.defaults
     for j in (0, 300, 1200):
         args = (res.x[j], res.setpoints[j], c, p)
-        assert np.array_equal(np.array(point(*args)[0]), np.array(alone(*args)))
+        y, q = vm._point(x=args[0], r=args[1], c=c, p=p)
+        assert np.allclose(np.array(y_f(*args)).ravel(), y.ravel(), rtol=1e-12, atol=1e-9)
+        assert np.allclose(np.array(q_f(*args)).ravel(), q.ravel(), rtol=1e-12, atol=1e-9)
+        # and the two as one (the start's and CasADi's integrator's point function)
+        yj, qj = direct._point(x=args[0], r=args[1], c=c, p=p)
+        assert np.array_equal(yj.ravel(), np.array(y_f(*args)).ravel())
+        assert np.array_equal(qj.ravel(), np.array(q_f(*args)).ravel())

@@ -30,11 +30,11 @@ def test_the_walk_reaches_embedded_functions_of_the_same_name():
 
 def test_the_compiled_closed_loop_is_generated_from_smooth_functions(ac):
     """The shared libraries hold the C code of exactly these four functions (their cache keys
-    are their sources): the ODE in CVODES' signature, its Jacobian, the outputs with the table
-    queries and the outputs alone."""
+    are their sources): the ODE in CVODES' signature, its Jacobian, the outputs and the table
+    queries."""
     sim = simulator(ac)
     funs = sim.generated_functions()
-    assert [f.name() for f in funs] == ["cl_dae", "jac_cl_dae", "sim_point", "sim_y"]
+    assert [f.name() for f in funs] == ["cl_dae", "jac_cl_dae", "sim_y", "sim_q"]
     for f in funs:
         assert nonsmooth_operations(f) == [], f.name()
 

@@ -41,6 +41,9 @@ POINT_FAILED = -1002  # ... of a scan whose outputs function failed
 # why a scan stopped at its last point (scan_stop in the C file; 0: it did not stop there)
 CHECK_FAILED = 1  # a state not finite, a tank dry or a table query outside the data
 PHASE_ENDED = 2  # the phase's targets held for their hold, or its time limit
+# the compiled point library's two functions: the outputs at every output point, the table
+# queries where the scan tests them
+POINT_PARTS = ("sim_y", "sim_q")
 
 
 def sundials_libraries():
@@ -130,25 +133,23 @@ class DirectCvode:
         self.sizes = None  # (nr, nc, npl, ny, nq) of the outputs, once attached
 
     def attach_outputs(self, point_library, low, high, positions):
-        """Evaluate ``sim_point`` of ``point_library`` ((x, r, c, p) -> (y, q), dense) at the
-        scans' points where the queries are tested and its ``sim_y`` ((x, r, c, p) -> (y), the
-        same outputs) at the others; ``low``, ``high``: the data range of the queries q
-        (copied into the driver: the aircraft's, fixed when it is loaded); ``positions``: of
-        h, V, V_c_eff, fuel_kerosene and fuel_h2 in y."""
+        """Evaluate ``sim_y`` of ``point_library`` ((x, r, c, p) -> (y), dense) at the scans'
+        points and its ``sim_q`` ((x, r, c, p) -> (q), the table queries) where they are
+        tested; ``low``, ``high``: the data range of the queries q (copied into the driver:
+        the aircraft's, fixed when it is loaded); ``positions``: of h, V, V_c_eff,
+        fuel_kerosene and fuel_h2 in y."""
         lib = self._lib
         pt = ctypes.CDLL(point_library)
-        point = ca.external("sim_point", point_library)
-        point_y = ca.external("sim_y", point_library)
-        if point.n_in() != 4 or point.n_out() != 2 or point.size1_in(0) != self.nx or not all(
-                point.sparsity_in(i).is_dense() for i in range(4)) or not all(
-                point.sparsity_out(i).is_dense() for i in range(2)):
-            raise ValueError(f"{point_library}: sim_point is not (x, r, c, p) -> (y, q), dense")
-        if point_y.n_in() != 4 or point_y.n_out() != 1 or any(
-                point_y.sparsity_in(i) != point.sparsity_in(i) for i in range(4)) or \
-                point_y.sparsity_out(0) != point.sparsity_out(0):
-            raise ValueError(f"{point_library}: sim_y is not sim_point's (x, r, c, p) -> (y)")
-        sizes = tuple(point.size1_in(i) for i in (1, 2, 3)) + \
-            tuple(point.size1_out(i) for i in (0, 1))
+        parts = [ca.external(n, point_library) for n in POINT_PARTS]
+        y_f, q_f = parts
+        if not all(f.n_in() == 4 and f.n_out() == 1 and f.sparsity_out(0).is_dense()
+                   for f in parts) or y_f.size1_in(0) != self.nx or not all(
+                y_f.sparsity_in(i).is_dense() and q_f.sparsity_in(i) == y_f.sparsity_in(i)
+                for i in range(4)):
+            raise ValueError(f"{point_library}: sim_y and sim_q are not (x, r, c, p) -> (y) "
+                             "and (q), dense")
+        sizes = tuple(y_f.size1_in(i) for i in (1, 2, 3)) + (y_f.size1_out(0),
+                                                             q_f.size1_out(0))
         low, high = (np.ascontiguousarray(a, float) for a in (low, high))
         if low.shape != (sizes[4],) or high.shape != (sizes[4],):
             raise ValueError(f"the queries' range has {low.size}, {high.size} values, not "
@@ -166,12 +167,12 @@ class DirectCvode:
             [ctypes.POINTER(ctypes.c_int)] * 3 + [ctypes.POINTER(ctypes.c_long), ctypes.c_int]
 
         def size(name):
-            return max(getattr(point, name)(), getattr(point_y, name)())
+            return max(getattr(f, name)() for f in parts)
 
         with self._lock:  # the C side frees and allocates the outputs' work arrays
             flag = lib.hera_cvode_set_point(
-                self._handle, ctypes.cast(pt.sim_point, ctypes.c_void_p),
-                ctypes.cast(pt.sim_y, ctypes.c_void_p), size("sz_arg"), size("sz_res"),
+                self._handle, *(ctypes.cast(getattr(pt, n), ctypes.c_void_p)
+                                for n in POINT_PARTS), size("sz_arg"), size("sz_res"),
                 size("sz_iw"), size("sz_w"), *sizes, low.ctypes.data_as(_D),
                 high.ctypes.data_as(_D), iy)
         if flag:
@@ -310,6 +311,16 @@ class _Scan:
         c = self._drv._counts
         return {"steps": c[0], "rhs": c[1], "jac": c[2], "outputs": self._done.value,
                 "checked": self._checked.value}
+
+
+def joined_point(point_library):
+    """``sim_point`` (x, r, c, p) -> (y, q): the two compiled functions of ``point_library``
+    (:data:`POINT_PARTS`) as one, for the callers that evaluate both at every point (the
+    start, CasADi's integrator's output map)."""
+    y_f, q_f = (ca.external(n, point_library) for n in POINT_PARTS)
+    args = [ca.MX.sym(n, y_f.sparsity_in(i)) for i, n in enumerate(("x", "r", "c", "p"))]
+    return ca.Function("sim_point", args, [y_f(*args), q_f(*args)], ["x", "r", "c", "p"],
+                       ["y", "q"])
 
 
 def _flag_name(lib, flag):

@@ -145,9 +145,9 @@ typedef struct {
   N_Vector y;
   SUNMatrix a;
   SUNLinearSolver ls;
-  /* the outputs at the grid points (hera_cvode_set_point): sim_point (x, r, c, p) -> (y, q)
-   * where the queries are tested, sim_y (x, r, c, p) -> (y) at the other points */
-  casadi_fn point, point_y;
+  /* the outputs at the grid points (hera_cvode_set_point): sim_y (x, r, c, p) -> (y) at
+   * every point, sim_q (x, r, c, p) -> (q) where the table queries are tested */
+  casadi_fn point_y, point_q;
   int nr, nc, npl, ny, nq;
   const double **parg;
   double **pres;
@@ -264,19 +264,20 @@ int hera_cvode_run(hera_cvode *d, const double *x0, const double *p, int n,
   return run_end(d->mem, counts, watch, flag);
 }
 
-/* The outputs functions of the scans: ``point`` (x [nx], r [nr], c [nc], p [npl]) -> (y [ny],
- * q [nq]) and ``point_y`` -> (y) alone, the same outputs in the same arithmetic, dense, with
- * the larger of their work sizes; lo, hi: the data range of the nq queries; iy: the positions
- * in y of h, V, V_c_eff, fuel_kerosene and fuel_h2. 0 on success, HERA_NO_MEMORY. */
-int hera_cvode_set_point(hera_cvode *d, casadi_fn point, casadi_fn point_y, int sz_arg,
+/* The outputs functions of the scans: ``point_y`` (x [nx], r [nr], c [nc], p [npl]) -> (y
+ * [ny]) and ``point_q`` (the same arguments) -> (q [nq]), the closed loop's outputs and its
+ * table queries, dense, with the larger of their work sizes; lo, hi: the data range of the
+ * nq queries; iy: the positions in y of h, V, V_c_eff, fuel_kerosene and fuel_h2. 0 on
+ * success, HERA_NO_MEMORY. */
+int hera_cvode_set_point(hera_cvode *d, casadi_fn point_y, casadi_fn point_q, int sz_arg,
                          int sz_res, int sz_iw, int sz_w, int nr, int nc, int npl, int ny,
                          int nq, const double *lo, const double *hi, const int *iy) {
   free(d->parg), free(d->pres), free(d->piw), free(d->pw), free(d->lo), free(d->hi);
   free(d->py), free(d->pq);
-  d->point = point, d->point_y = point_y;
+  d->point_y = point_y, d->point_q = point_q;
   d->nr = nr, d->nc = nc, d->npl = npl, d->ny = ny, d->nq = nq;
   d->parg = calloc(sz_arg < 4 ? 4 : sz_arg, sizeof(double *));
-  d->pres = calloc(sz_res < 2 ? 2 : sz_res, sizeof(double *));
+  d->pres = calloc(sz_res < 1 ? 1 : sz_res, sizeof(double *));
   d->piw = calloc(sz_iw + 1, sizeof(casadi_int));
   d->pw = calloc(sz_w + 1, sizeof(double));
   d->lo = calloc(nq + 1, sizeof(double));
@@ -284,12 +285,20 @@ int hera_cvode_set_point(hera_cvode *d, casadi_fn point, casadi_fn point_y, int 
   d->py = calloc(ny + 1, sizeof(double));
   d->pq = calloc(nq + 1, sizeof(double));
   if (!d->parg || !d->pres || !d->piw || !d->pw || !d->lo || !d->hi || !d->py || !d->pq) {
-    d->point = d->point_y = 0;
+    d->point_y = d->point_q = 0;
     return HERA_NO_MEMORY;
   }
   memcpy(d->lo, lo, nq * sizeof(double));
   memcpy(d->hi, hi, nq * sizeof(double));
   memcpy(d->iy, iy, 5 * sizeof(int));
+  return 0;
+}
+
+/* 1 when a query q (nq) lies outside the data range. */
+static int queries_failed(const hera_cvode *d, const double *q) {
+  int k;
+  for (k = 0; k < d->nq; ++k)
+    if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
   return 0;
 }
 
@@ -301,10 +310,7 @@ static int check_failed(const hera_cvode *d, const double *x, const double *y,
   for (k = 0; k < d->nx; ++k)
     if (!isfinite(x[k])) return 1;
   if (y[d->iy[3]] < 0.0 || y[d->iy[4]] < 0.0) return 1;
-  if (q)
-    for (k = 0; k < d->nq; ++k)
-      if (q[k] < d->lo[k] || q[k] > d->hi[k]) return 1;
-  return 0;
+  return q ? queries_failed(d, q) : 0;
 }
 
 /* Where a scan stops: HERA_CHECK_FAILED at a point where check_failed says so (the queries
@@ -329,43 +335,43 @@ static int scan_stop(const hera_cvode *d, const double *x, const double *y, cons
   return t >= end[5] - 1e-9 ? HERA_PHASE_ENDED : 0;
 }
 
-/* The outputs of point i (state x, setpoints r, controller c, plant parameters pl) into the
- * i-th column of yout and, with ``queries``, of qout (NaN there without: not evaluated);
- * d->py and d->pq hold them after. 0 on success. */
-static int eval_point(hera_cvode *d, const double *x, const double *r, const double *c,
-                      const double *pl, int queries, int n, int i, double *yout,
-                      double *qout) {
+/* One function of the scan's outputs (point_y or point_q) at a point (state x, setpoints r,
+ * controller c, plant parameters pl) into out (d->py or d->pq), then into the i-th column of
+ * rows (ny or nq rows of n: each output and query a row of its own over the n points, as a
+ * run's results hold them, so that a caller reading one reads contiguous memory and nothing
+ * is copied). 0 on success. */
+static int eval_at(hera_cvode *d, casadi_fn f, const double *x, const double *r,
+                   const double *c, const double *pl, double *out, int m, int n, int i,
+                   double *rows) {
   int k;
   d->parg[0] = x;
   d->parg[1] = r;
   d->parg[2] = c;
   d->parg[3] = pl;
-  d->pres[0] = d->py;
-  d->pres[1] = d->pq;
-  if ((queries ? d->point : d->point_y)(d->parg, d->pres, d->piw, d->pw, 0)) return 1;
-  /* each output and query a row of its own over the n points, as a run's results hold
-   * them: a caller reading one output reads contiguous memory, and nothing is copied */
-  for (k = 0; k < d->ny; ++k) yout[(size_t)k * n + i] = d->py[k];
-  for (k = 0; k < d->nq; ++k) qout[(size_t)k * n + i] = queries ? d->pq[k] : NAN;
+  d->pres[0] = out;
+  if (f(d->parg, d->pres, d->piw, d->pw, 0)) return 1;
+  for (k = 0; k < m; ++k) rows[(size_t)k * n + i] = out[k];
   return 0;
 }
 
 /* The setpoints of scan point i: one column for every point (r_cols 1) or one each */
 #define SCAN_R(i) (r + (r_cols > 1 ? (size_t)(i) * d->nr : 0))
+#define SCAN_Y(i) eval_at(d, d->point_y, xout + (size_t)(i) * d->nx, SCAN_R(i), c, pl, d->py, \
+                          d->ny, n, i, yout)
+#define SCAN_Q(i) eval_at(d, d->point_q, xout + (size_t)(i) * d->nx, SCAN_R(i), c, pl, d->pq, \
+                          d->nq, n, i, qout)
 
-/* The first of the scan's points from..last-1 (states in xout) whose queries fail, their
- * outputs and queries written as eval_point writes them; ``last`` when none does (the point
+/* The first of the scan's points from..last-1 (states in xout, their other checks passed)
+ * whose queries fail, their queries written into qout; ``last`` when none does (the point
  * that failed). *checked counts the points tested. */
 static int first_failing(hera_cvode *d, int from, int last, const double *r, int r_cols,
                          const double *c, const double *pl, int n, const double *xout,
-                         double *yout, double *qout, int *checked) {
+                         double *qout, int *checked) {
   int j;
-  const double *x;
   for (j = from; j < last; ++j) {
-    x = xout + (size_t)j * d->nx;
-    if (eval_point(d, x, SCAN_R(j), c, pl, 1, n, j, yout, qout)) return last;
+    if (SCAN_Q(j)) return last;
     ++*checked;
-    if (check_failed(d, x, d->py, d->pq)) return j;
+    if (queries_failed(d, d->pq)) return j;
   }
   return last;
 }
@@ -392,13 +398,13 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
                     const double *c, const double *pl, const double *end, double *reached,
                     double *xout, double *yout, double *qout, int *done, int *stopped,
                     int *checked, long *counts, int watch) {
-  int i, flag, stop = 0, from = 0, tested;
+  int i, k, flag, stop = 0, from = 0, tested;
   long steps = 0, seen = -1;
   double t, *x;
   *done = 0;
   *stopped = 0;
   *checked = 0;
-  if (!d->point || !d->point_y) return HERA_POINT_FAILED;
+  if (!d->point_y || !d->point_q) return HERA_POINT_FAILED;
   d->watch = watch;
   if (watch) hera_watch();
   memcpy(d->p, p, d->np * sizeof(double));
@@ -412,15 +418,17 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
     memcpy(x, N_VGetArrayPointer(d->y), d->nx * sizeof(double));
     CVodeGetNumSteps(d->mem, &steps);
     tested = steps != seen; /* a step since the queries were last evaluated */
-    if (eval_point(d, x, SCAN_R(i), c, pl, tested, n, i, yout, qout)) {
+    if (SCAN_Y(i) || (tested && SCAN_Q(i))) {
       flag = HERA_POINT_FAILED;
       break;
     }
+    if (!tested)
+      for (k = 0; k < d->nq; ++k) qout[(size_t)k * n + i] = NAN;
     *done = i + 1;
     stop = scan_stop(d, x, d->py, tested ? d->pq : 0, tt[i], end, reached);
     if (!tested && (stop || i == n - 1)) { /* the scan stops here: its queries too */
       tested = 1;
-      if (eval_point(d, x, SCAN_R(i), c, pl, 1, n, i, yout, qout)) {
+      if (SCAN_Q(i)) {
         flag = HERA_POINT_FAILED;
         break;
       }
@@ -430,19 +438,19 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
       ++*checked;
       seen = steps;
       if (stop == HERA_CHECK_FAILED)
-        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, yout, qout, checked) + 1;
+        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, qout, checked) + 1;
       from = i + 1;
     }
     *stopped = stop;
   }
   if (flag < 0 && flag != HERA_POINT_FAILED && !(watch && hera_signalled) && *done > from) {
-    /* the integration failed: the run stops at the last point written, tested as every stop */
+    /* the integration failed: the run stops at the last point written, tested as every stop
+     * (its states and fuels were) */
     i = *done - 1;
-    x = xout + (size_t)i * d->nx;
-    if (!eval_point(d, x, SCAN_R(i), c, pl, 1, n, i, yout, qout)) {
+    if (!SCAN_Q(i)) {
       ++*checked;
-      if (check_failed(d, x, d->py, d->pq)) { /* ... and failed before it */
-        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, yout, qout, checked) + 1;
+      if (queries_failed(d, d->pq)) { /* ... and failed there or before */
+        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, qout, checked) + 1;
         *stopped = HERA_CHECK_FAILED;
         flag = 0;
       }

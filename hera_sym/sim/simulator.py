@@ -6,8 +6,9 @@ point count of a run's last, shorter chunk (nothing past a run's end is integrat
 and phase reuses them: scenario, setpoints, controller parameters and the initial trim enter as
 parameters and initial state. With the direct driver (SUNDIALS' CVODE on the compiled closed
 loop, :mod:`hera_sym.sim.cvode`) a run integrates a phase in one call (at most
-:data:`SEGMENT_OUTPUTS` points) that evaluates the outputs at every point in C and stops right
-after the point where the phase ends or the run fails; on CasADi's integrator it integrates
+:data:`SEGMENT_OUTPUTS` points) that evaluates the outputs at every point in C (the table
+queries once a CVODE step and where it stops: ``hera_cvode_scan``) and stops right after the
+point where the phase ends or the run fails; on CasADi's integrator it integrates
 400-point chunks and evaluates their outputs in one mapped call. Either way the points are then
 scanned for the phase's end condition, non-finite states, tables left and empty tanks. A
 failure stops the run with a one-line reason naming the time, the state and the cause, and
@@ -277,7 +278,7 @@ class Simulator:
                                   "integrator is used", stacklevel=2)
                 libs = libs[:2]
             self._dae = ca.external("cl_dae", libs[0])
-            point = ca.external("sim_point", libs[1])
+            point = cvode.joined_point(libs[1])
         else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
             self._dae = merged(_dae_plain(cl, pp, span))
             point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
@@ -309,8 +310,8 @@ class Simulator:
 
     def generated_functions(self):
         """The CasADi functions the compiled libraries hold (:func:`compiled_functions`:
-        ODE, Jacobian, outputs with and without the queries), built again for inspection
-        (the smoothness proof)."""
+        ODE, Jacobian, outputs, table queries), built again for inspection (the smoothness
+        proof)."""
         return compiled_functions(self.cl, *self._sources)
 
     @property
@@ -752,23 +753,26 @@ def _dae_plain(cl, pp, span):
 
 def compiled_functions(cl, point, pp, span):
     """The four functions the compiled closed loop is generated from, common subexpressions
-    merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae``, the outputs and queries
-    ``sim_point`` and the outputs alone ``sim_y`` (what the smoothness proof walks for the
-    compiled libraries)."""
+    merged: the ODE ``cl_dae``, its Jacobian ``jac_cl_dae``, the outputs ``sim_y`` and the
+    table queries ``sim_q`` (what the smoothness proof walks for the compiled libraries)."""
     return (*_ode_functions(cl, pp, span), *_point_functions(point))
 
 
-def outputs_alone(point):
-    """``sim_y`` (x, r, c, p) -> (y): the outputs of ``sim_point`` without its table queries,
-    the same expressions (so the same values to the bit): the direct driver evaluates it at
-    the output points where the queries are not tested."""
+def point_parts(point):
+    """``sim_y`` (x, r, c, p) -> (y) and ``sim_q`` (x, r, c, p) -> (q): the outputs and the
+    table queries of ``sim_point`` as two functions of the same expressions (the same values
+    to the bit), what the point library holds: the direct driver evaluates the outputs at
+    every output point and the queries where it tests them."""
     args = point.sx_in()
-    return ca.Function("sim_y", args, [point(*args)[0]], ["x", "r", "c", "p"], ["y"])
+    y, q = point(*args)
+    names = ["x", "r", "c", "p"]
+    return (ca.Function("sim_y", args, [y], names, ["y"]),
+            ca.Function("sim_q", args, [q], names, ["q"]))
 
 
 def _point_functions(point):
     """The point library's two functions, the tables as C kernels, subexpressions merged."""
-    return merged(kernels_of(point)), merged(kernels_of(outputs_alone(point)))
+    return tuple(merged(kernels_of(f)) for f in point_parts(point))
 
 
 def _ode_functions(cl, pp, span):
@@ -787,8 +791,8 @@ def _jacobian_unit(plain):
 def _compiled_closed_loop(cl, point, pp, span, direct=False):
     """Paths ``(ode_lib, point_lib)`` of two shared libraries (:mod:`hera_sym.core.jit`): the
     closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its Jacobian
-    ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_point``
-    (with ``sim_y``, the outputs alone: :func:`outputs_alone`);
+    ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_y`` with
+    the table queries ``sim_q`` (:func:`point_parts`);
     each keyed by its own key function, so that a simulator with other outputs (a campaign's)
     compiles only its small outputs library. With ``direct`` and SUNDIALS found, a third:
     the CVODE driver (:mod:`hera_sym.sim.cvode`), compiled in the same lanes. None when they
@@ -800,15 +804,16 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
         yield "hera_cl_dae.c", (merged(plain),)
         yield "hera_cl_jac.c", (_jacobian_unit(plain),)
 
-    # the right-hand side and the outputs are evaluated at every step and output point: hot
-    specs = {
-        "ode": ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",)),
-        "point": ("hera_cl_point", (point, outputs_alone(point)),
-                  lambda: {"hera_cl_point.c": _point_functions(point)}, (),
-                  ("hera_cl_point.c",))}
+    def point_units():  # made when a lane is compiling the ODE's units
+        yield "hera_cl_point.c", _point_functions(point)
+
+    # the driver first: its C is written by hand, so it compiles while the other units are
+    # made; the right-hand side and the outputs are evaluated at every step and output
+    # point: hot
     driver = cvode.driver_spec() if direct else None
-    if driver is not None:
-        specs["cvode"] = driver
+    specs = {} if driver is None else {"cvode": driver}
+    specs["ode"] = ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",))
+    specs["point"] = ("hera_cl_point", point_parts(point), point_units, (), ("hera_cl_point.c",))
     # the kernels' and Jacobians' code keys the libraries too; the driver is optional (a
     # failure there leaves the closed loop compiled, on CasADi's integrator)
     libs = compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode",))
