@@ -53,8 +53,11 @@ Peers
   at every step; throttle at its trim value. Python calls ``fdm.run()`` once per step.
   Skipped (with a note) if ``jsbsim`` is not installed.
 
-``HERA_BENCH_REPEAT`` (default 5) sets the repeats of hera's runs; every peer's figure is
-the median of :data:`PEER_REPEAT` runs (a single run of a short scenario's peer differed by
+``HERA_BENCH_REPEAT`` (default 5) sets the repeats of hera's runs; hera and its peers are
+timed in :data:`PEER_REPEAT` rounds (:func:`peer_rounds`: hera's median, then one run of each
+peer), each ratio the median of the rounds' ratios, so that the load of this shared machine,
+which drifts within a minute, is the same on both sides of each; every peer's figure is the
+median of its :data:`PEER_REPEAT` runs (a single run of a short scenario's peer differed by
 up to 2.5x between two runs of this benchmark on this shared machine).
 """
 
@@ -100,7 +103,7 @@ RATIO_TARGET = 20.0  # scipy BDF and LSODA on the same right-hand side, every sc
 JSBSIM_TARGET = 100.0  # JSBSim DHC6 on the mission
 UNIT_BATCH = 100  # evaluations per timed call of a unit cost
 FLOOR_TARGET = 1.5  # a run within this factor of its evaluation counts x their unit costs
-PEER_REPEAT = 3  # runs of each peer on each scenario (the median is its figure)
+PEER_REPEAT = 3  # rounds of hera and each peer on each scenario (medians: figures)
 FLOOR_ROUNDS = 5  # rounds of a run and its unit costs timed in turn (the floor's ratio)
 JSB_ALTITUDE_M, JSB_SPEED_KT = 3000.0, 140.0
 
@@ -154,6 +157,25 @@ class ScipyReplay:
             xs.append(sol.y)
             nfev, njev = nfev + sol.nfev, njev + sol.njev
         return x, nfev, njev
+
+
+def peer_rounds(hera, peers, rounds=PEER_REPEAT):
+    """hera's run against its peers in :data:`PEER_REPEAT` rounds, each hera's median of
+    :data:`REPEAT` runs (``hera()``) and then one run of each peer (``peers``: {name: a call
+    returning its wall time [s]}), so that each round's ratio is taken under one load of this
+    shared machine. Returns (hera's median over the rounds [s], {peer: median time [s]},
+    {peer: median of the rounds' ratios, peer time / hera time})."""
+    hs, times, ratios = [], {k: [] for k in peers}, {k: [] for k in peers}
+    for _ in range(rounds):
+        h = median_time(hera, repeat=REPEAT)
+        hs.append(h)
+        for k, run in peers.items():
+            t = run()
+            times[k].append(t)
+            ratios[k].append(t / h)
+    med = statistics.median
+    return (med(hs), {k: med(v) for k, v in times.items()},
+            {k: med(v) for k, v in ratios.items()})
 
 
 def _state_gap(x_ref, x):
@@ -562,21 +584,17 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
         t_sim = float(res.t[-1] - res.t[0])
         t_full = median_time(lambda sc=sc: sim.run(sc, c), repeat=REPEAT)
         traj.run(sc, c)
-        # the peers' figure: the trajectory (scipy's replay computes no outputs either)
-        t_hera = median_time(lambda sc=sc: traj.run(sc, c), repeat=REPEAT)
         label = f"{name} ({t_sim:.0f} s simulated)"
         report(f"hera {label}, every output", t_full)
-        report(f"hera {label}, the trajectory", t_hera)
         if name == DEFAULTS_SCENARIO:  # a caller who passes no controller: the dataset's file
+            t_given = median_time(lambda sc=sc: traj.run(sc, c), repeat=REPEAT)
             t_own = median_time(lambda sc=sc: traj.run(sc), repeat=REPEAT)
             report(f"  hera {name}, the trajectory with the dataset's controller (no c)", t_own,
-                   "the same, c given", t_hera)
-        print(f"    {t_hera / t_sim * 1e6:.1f} us per simulated second; {res.t.size} points, "
-              f"{len(sim.output_names)} outputs each in the full run, "
-              f"{len(traj.output_names)} (the run's own checks) in the trajectory"
+                   "the same, c given", t_given)
+        print(f"    {res.t.size} points, {len(sim.output_names)} outputs each in the full "
+              f"run, {len(traj.output_names)} (the run's own checks) in the trajectory"
               f"{'; ERROR ' + res.error if res.error else ''}", flush=True)
-        peers = {}
-        reps = PEER_REPEAT
+        runners, notes = {}, {}
         replay = ScipyReplay(sim, res, c, p)
         for method in ("LSODA", "BDF"):
             try:
@@ -584,23 +602,32 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
             except RuntimeError as err:
                 print(f"    scipy {method}: {err}", flush=True)
                 continue
-            t_peer = median_time(lambda m=method, rp=replay: rp.run(m), repeat=reps)
             dh, dv, dx = _state_gap(res.x[-1], xf)
-            peers[f"scipy {method}"] = t_peer
-            report(f"  hera {name}", t_hera, f"scipy {method}", t_peer)
-            print(f"    scipy {method}: {nfev} RHS + {njev} Jacobian evaluations; final state "
-                  f"vs hera: |dh| {dh:.2e} m, |dV| {dv:.2e} m/s, |dx_E| {dx:.2e} m", flush=True)
+            runners[f"scipy {method}"] = \
+                lambda m=method, rp=replay: _timed_once(lambda: rp.run(m))[0]
+            notes[f"scipy {method}"] = (
+                f"scipy {method}: {nfev} RHS + {njev} Jacobian evaluations; final state vs "
+                f"hera: |dh| {dh:.2e} m, |dV| {dv:.2e} m/s, |dx_E| {dx:.2e} m")
+        flown = {}
         if jsb is not None:
-            walls = []
-            for _ in range(reps):
-                wall, st = jsb.fly(t_sim)
-                walls.append(wall)
-            t_peer = statistics.median(walls)
-            peers["JSBSim DHC6"] = t_peer
-            report(f"  hera {name}", t_hera, f"JSBSim DHC6 {st['rate']:.0f} Hz", t_peer)
-            print(f"    JSBSim: {t_peer / t_sim * 1e6:.1f} us per simulated second; after "
-                  f"{st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
-                  f"{st['phi']:.1f} deg", flush=True)
+            def fly(t_sim=t_sim, flown=flown):
+                wall, flown["st"] = jsb.fly(t_sim)
+                return wall
+            runners["JSBSim DHC6"] = fly
+        t_hera, peers, ratios = peer_rounds(lambda sc=sc: traj.run(sc, c), runners)
+        report(f"hera {label}, the trajectory", t_hera)
+        for k, t_peer in peers.items():
+            peer = (f"JSBSim DHC6 {flown['st']['rate']:.0f} Hz" if k == "JSBSim DHC6"
+                    else k)
+            print(f"  {f'hera {name}':<46} {t_hera * 1e3:10.3f} ms   | {peer}: "
+                  f"{t_peer * 1e3:.3f} ms   ratio {ratios[k]:.1f}x", flush=True)
+            if k in notes:
+                print(f"    {notes[k]}", flush=True)
+            else:
+                st = flown["st"]
+                print(f"    JSBSim: {t_peer / t_sim * 1e6:.1f} us per simulated second; "
+                      f"after {st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
+                      f"{st['phi']:.1f} deg", flush=True)
         if name == "mission" and traj_casadi is not None:  # the driver's own gain
             traj_casadi.run(sc, c)
             t_cas = median_time(lambda sc=sc: traj_casadi.run(sc, c), repeat=REPEAT)
@@ -610,7 +637,7 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
             ok["mission"] = verdict("mission after the build (the trajectory)", t_hera,
                                     MISSION_TARGET_S, unit="s")
             if "JSBSim DHC6" in peers:
-                ratio = peers["JSBSim DHC6"] / t_hera
+                ratio = ratios["JSBSim DHC6"]
                 ok["JSBSim DHC6"] = ratio >= JSBSIM_TARGET
                 print(f"  target >= {JSBSIM_TARGET:g}x JSBSim DHC6 on the mission: {ratio:.1f}x"
                       f"   {'PASS' if ok['JSBSim DHC6'] else 'FAIL'}", flush=True)
@@ -657,31 +684,31 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                       f"({split.get('start', 0.0) * 1e3:.2f} ms): {t_need * 1e3:.2f} ms, the "
                       f"ratios at most {caps}; the rest is Python "
                       f"({split['rest'] * 1e3:.2f} ms)", flush=True)
-        rows.append((name, t_sim, t_hera, peers, (t_floor, t_need)))
+        rows.append((name, t_sim, t_hera, peers, (t_floor, t_need), ratios))
     print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
           "ratio >= "
           f"{RATIO_TARGET:g}", flush=True)
-    peer_names = sorted({k for *_, pr, _ in rows for k in pr})
+    peer_names = sorted({k for *_, pr, _, _ in rows for k in pr})
     print(f"  {'scenario':<24}{'hera':>9}" + "".join(f"{k:>24}" for k in peer_names),
           flush=True)
-    for name, t_sim, t_hera, peers, _ in rows:
+    for name, t_sim, t_hera, peers, _, rt in rows:
         cells = "".join(
-            f"{peers[k] / t_sim * 1e6:>14.1f} {peers[k] / t_hera:>7.1f}x" if k in peers
+            f"{peers[k] / t_sim * 1e6:>14.1f} {rt[k]:>7.1f}x" if k in peers
             else f"{'-':>24}" for k in peer_names)
         print(f"  {name:<24}{t_hera / t_sim * 1e6:>9.1f}" + cells, flush=True)
     for k in peer_names:
         if k == "JSBSim DHC6":  # its target is the mission's (above)
             continue
-        ratios = [pr[k] / th for _, _, th, pr, _ in rows if k in pr]
+        ratios = [rt[k] for *_, rt in rows if k in rt]
         worst = min(ratios)
         good = worst >= RATIO_TARGET
         print(f"  target >= {RATIO_TARGET:g}x vs {k} per simulated second: worst "
-              f"{worst:.1f}x, mission {rows[0][3].get(k, float('nan')) / rows[0][2]:.1f}x   "
+              f"{worst:.1f}x, mission {rows[0][5].get(k, float('nan')):.1f}x   "
               f"{'PASS' if good else 'FAIL'}", flush=True)
         nan = float("nan")
-        below = [(name, pr[k] / th, pr[k] / fl if fl else nan, pr[k] / need if need else nan)
-                 for name, _, th, pr, (fl, need) in rows
-                 if k in pr and pr[k] / th < RATIO_TARGET]
+        below = [(name, rt[k], pr[k] / fl if fl else nan, pr[k] / need if need else nan)
+                 for name, _, _, pr, (fl, need), rt in rows
+                 if k in rt and rt[k] < RATIO_TARGET]
         for name, ratio, cap, cap_need in below:
             if math.isnan(cap):  # not compiled: no unit costs, no floor
                 print(f"    {name}: {ratio:.1f}x; no floor (the closed loop is not compiled)",
