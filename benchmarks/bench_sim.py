@@ -340,10 +340,10 @@ def bench_build(ac):
 def _wrapped(sim, on_call):
     """Shadow the calls a run of ``sim`` integrates through with ones that call
     ``on_call(kind, seconds, counts)`` after each (kind ``"scan"``: the direct driver's
-    integration and outputs in C, counts its steps, right-hand sides, Jacobians and output
-    points; ``"integrate"`` and ``"outputs"``: CasADi's integrator and the output map, counts
-    the integrator's and the map's points; ``"start"``: the start's trim and bumpless start,
-    no counts). Returns the undo."""
+    integration and outputs in C, counts its steps, right-hand sides, Jacobians, output
+    points and the points whose table queries it tested; ``"integrate"`` and ``"outputs"``:
+    CasADi's integrator and the output map, counts the integrator's and the map's points;
+    ``"start"``: the start's trim and bumpless start, no counts). Returns the undo."""
     start = sim.initial_state
 
     def started(*args, **kwargs):
@@ -531,12 +531,12 @@ def mapped_costs(sim, res, c, p=None):
 
 
 def floor_analysis(sim, sc, c, res):
-    """Counts of one run (right-hand sides, Jacobians, output points, from CVODE's own
-    statistics) times the unit costs against the run's measured time, in
-    :data:`FLOOR_ROUNDS` rounds that each time the run (median of three) and then the unit
-    costs (:func:`unit_costs`), so that each ratio's two figures share the machine's load of
-    the moment; the median ratio and their range. Returns (median ratio, counts, the first
-    round's costs)."""
+    """Counts of one run (right-hand sides and Jacobians from CVODE's own statistics, output
+    points and the points whose table queries were tested) times the unit costs against the
+    run's measured time, in :data:`FLOOR_ROUNDS` rounds that each time the run (median of
+    three) and then the unit costs (:func:`unit_costs`), so that each ratio's two figures
+    share the machine's load of the moment; the median ratio and their range. Returns
+    (median ratio, counts, the first round's costs)."""
     counts = run_counts(sim, sc, c)
     ratios, first = [], None
     for _ in range(FLOOR_ROUNDS):
@@ -574,8 +574,11 @@ def floor_analysis(sim, sc, c, res):
 
 def bench_runs(sim, c, jsb, traj, traj_casadi=None):
     names = ["mission"] + [n for n in shipped_scenarios() if n != "mission"]
-    print(f"-- runs after the build: hera median of {REPEAT}; scipy replay (LSODA, BDF, exact "
-          f"Jacobian); JSBSim DHC6 at its default rate", flush=True)
+    print(f"-- runs after the build: the full run hera's median of {REPEAT}; the trajectory "
+          f"against its peers in {PEER_REPEAT} rounds (hera's median of {REPEAT}, then each "
+          f"peer once; the figures the rounds' medians, each ratio the median of the rounds' "
+          f"ratios): scipy replay (LSODA, BDF, exact Jacobian), JSBSim DHC6 at its default "
+          f"rate", flush=True)
     rows, ok, over = [], {}, {}
     p = sim.cl.params.defaults
     for name in names:
@@ -628,11 +631,15 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                 print(f"    JSBSim: {t_peer / t_sim * 1e6:.1f} us per simulated second; "
                       f"after {st['t']:.0f} s: h {st['h']:.1f} m, V {st['V']:.2f} m/s, bank "
                       f"{st['phi']:.1f} deg", flush=True)
-        if name == "mission" and traj_casadi is not None:  # the driver's own gain
+        if name == "mission" and traj_casadi is not None:  # the driver's own gain, in rounds
             traj_casadi.run(sc, c)
-            t_cas = median_time(lambda sc=sc: traj_casadi.run(sc, c), repeat=REPEAT)
-            report(f"  hera {name}, {traj.driver} CVODE driver", t_hera,
-                   f"CasADi's CVODES integrator ({traj_casadi.driver})", t_cas)
+            t_own, t_cas, r_cas = peer_rounds(
+                lambda sc=sc: traj.run(sc, c),
+                {"casadi": lambda sc=sc: median_time(lambda: traj_casadi.run(sc, c),
+                                                     repeat=REPEAT)})
+            print(f"  {f'hera {name}, {traj.driver} CVODE driver':<46} {t_own * 1e3:10.3f} ms"
+                  f"   | CasADi's CVODES integrator ({traj_casadi.driver}): "
+                  f"{t_cas['casadi'] * 1e3:.3f} ms   ratio {r_cas['casadi']:.1f}x", flush=True)
         if name == "mission":
             ok["mission"] = verdict("mission after the build (the trajectory)", t_hera,
                                     MISSION_TARGET_S, unit="s")
@@ -685,9 +692,8 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                       f"ratios at most {caps}; the rest is Python "
                       f"({split['rest'] * 1e3:.2f} ms)", flush=True)
         rows.append((name, t_sim, t_hera, peers, (t_floor, t_need), ratios))
-    print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera); target "
-          "ratio >= "
-          f"{RATIO_TARGET:g}", flush=True)
+    print("-- per simulated second [us/s] of the trajectory and ratio (peer / hera, the median "
+          f"of the rounds' ratios); target ratio >= {RATIO_TARGET:g}", flush=True)
     peer_names = sorted({k for *_, pr, _, _ in rows for k in pr})
     print(f"  {'scenario':<24}{'hera':>9}" + "".join(f"{k:>24}" for k in peer_names),
           flush=True)

@@ -371,10 +371,10 @@ def test_the_c_scan_s_stop_decides_as_the_python_scan(pair, ac):
 
 def test_the_queries_are_tested_once_a_step_and_the_outputs_at_every_point(pair):
     """The C scan evaluates the table queries (the costly part of a point: 30 of them through
-    the power plant's tables) at the first point after each CVODE step and where it stops,
-    the outputs at every point: on a 0.1 s grid, far fewer points are tested than written,
-    at least one a step, and the run is CasADi's integrator's (every point tested in
-    Python) to the integrators' tolerance."""
+    the power plant's tables) at the first point after each CVODE step and, where it stops
+    or its call ends, back to the last test; the outputs at every point: on a 0.1 s grid, far
+    fewer points are tested than written, and the run is CasADi's integrator's (every point
+    tested in Python) to the integrators' tolerance."""
     direct, casadi, c = pair
     sc = load_scenario("decoupling-altitude")
     res, seen = _run_counted(direct, sc, c)
@@ -382,7 +382,7 @@ def test_the_queries_are_tested_once_a_step_and_the_outputs_at_every_point(pair)
     checked = sum(k["checked"] for k in seen)
     steps = sum(k["steps"] for k in seen)
     assert outputs == res.t.size - 1 == 1200
-    assert len(seen) <= checked <= steps + len(seen) < outputs / 4
+    assert len(seen) <= checked < outputs / 4 and steps < outputs / 4
     ref = casadi.run(sc, c)
     assert res.error == ref.error == "" and np.array_equal(res.t, ref.t)
     assert np.max(np.abs(res.y["h"] - ref.y["h"])) < 1e-3

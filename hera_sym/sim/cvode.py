@@ -233,7 +233,8 @@ class _GridCall:
 
 class _Scan:
     """The states and outputs of a :class:`DirectCvode` at the points of an output grid, and
-    its table queries once per CVODE step and at the last point, up to where the run fails
+    its table queries once per CVODE step and back to the last test where it stops or its
+    call ends, up to where the run fails
     or the phase ends (``hera_cvode_scan``); its input buffers grow to the longest grid
     asked for, and each call's results are arrays of their own, written by the C scan in
     place (returned as views: nothing is copied; the outputs and queries each a contiguous
@@ -262,8 +263,8 @@ class _Scan:
         parameters ``pl``; ``end``: the phase's end test, ``reached``: when its targets were
         met [s] (NaN: not yet) (``scan_stop`` in the C file). Returns ``(x [nx, k], y [ny, k],
         q [nq, k], reached, stopped, failure)`` of the k points done (all unless it stopped;
-        q is NaN where the queries were not evaluated: they are at the first point after
-        each CVODE step and at the last point, see ``hera_cvode_scan``): ``reached`` when
+        q is NaN where the queries were not evaluated, and always evaluated at the last
+        point: see ``hera_cvode_scan``): ``reached`` when
         the targets were met (NaN: not yet), ``stopped`` why the scan stopped at its last
         point (:data:`CHECK_FAILED`, :data:`PHASE_ENDED`; 0: it did not), ``failure``
         CVODE's reason when it failed after those points (``CVode returned "CV_..."``), else

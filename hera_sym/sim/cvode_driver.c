@@ -361,19 +361,19 @@ static int eval_at(hera_cvode *d, casadi_fn f, const double *x, const double *r,
 #define SCAN_Q(i) eval_at(d, d->point_q, xout + (size_t)(i) * d->nx, SCAN_R(i), c, pl, d->pq, \
                           d->nq, n, i, qout)
 
-/* The first of the scan's points from..last-1 (states in xout, their other checks passed)
- * whose queries fail, their queries written into qout; ``last`` when none does (the point
- * that failed). *checked counts the points tested. */
-static int first_failing(hera_cvode *d, int from, int last, const double *r, int r_cols,
+/* The first of the scan's points from..to-1 (states in xout, their other checks passed)
+ * whose queries fail, their queries written into qout; ``to`` when none does, -1 when the
+ * queries' function failed. *checked counts the points tested. */
+static int first_failing(hera_cvode *d, int from, int to, const double *r, int r_cols,
                          const double *c, const double *pl, int n, const double *xout,
                          double *qout, int *checked) {
   int j;
-  for (j = from; j < last; ++j) {
-    if (SCAN_Q(j)) return last;
+  for (j = from; j < to; ++j) {
+    if (SCAN_Q(j)) return -1;
     ++*checked;
     if (queries_failed(d, d->pq)) return j;
   }
-  return last;
+  return to;
 }
 
 /* As hera_cvode_run, and at every grid point the outputs (hera_cvode_set_point) at the state
@@ -384,12 +384,12 @@ static int first_failing(hera_cvode *d, int from, int last, const double *r, int
  *
  * The outputs and the checks on states and fuels are evaluated at every point; the table
  * queries at the first point reached after each of CVODE's steps (at every point where the
- * steps are shorter than the grid's) and at every point where the scan stops (its last, a
- * phase's end, a failed check, the last point before an integration failure). Where a check
- * fails, the points since the last tested one are tested in turn and the scan stops at the
- * first that fails: a run that leaves the data stops where a test of every point stops it,
- * unless it leaves and comes back within one step. qout holds NaN where the queries were
- * not evaluated.
+ * steps are shorter than the grid's) and, where the scan stops (a failed check, a phase's
+ * end, an integration failure) or its call ends, at that point and at every point since
+ * the last one tested, and the scan stops at the first that fails: a run stops where a
+ * test of every point stops it, unless it leaves the data and comes back between two
+ * tested points before a later one that passes. qout holds NaN where the queries were not
+ * evaluated.
  * *done: the points written (states, outputs, queries), those before a failure included;
  * *stopped: why it stopped at its last point (scan_stop's answer), 0 when it did not;
  * *checked: the points whose queries were evaluated. */
@@ -437,23 +437,29 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
     if (tested) {
       ++*checked;
       seen = steps;
-      if (stop == HERA_CHECK_FAILED)
-        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, qout, checked) + 1;
+      if (stop || i == n - 1) { /* the points since the last test are tested too */
+        k = first_failing(d, from, i, r, r_cols, c, pl, n, xout, qout, checked);
+        if (k < 0) {
+          flag = HERA_POINT_FAILED;
+          break;
+        }
+        if (k < i) {
+          *done = k + 1;
+          stop = HERA_CHECK_FAILED;
+        }
+      }
       from = i + 1;
     }
     *stopped = stop;
   }
   if (flag < 0 && flag != HERA_POINT_FAILED && !(watch && hera_signalled) && *done > from) {
-    /* the integration failed: the run stops at the last point written, tested as every stop
-     * (its states and fuels were) */
-    i = *done - 1;
-    if (!SCAN_Q(i)) {
-      ++*checked;
-      if (queries_failed(d, d->pq)) { /* ... and failed there or before */
-        *done = first_failing(d, from, i, r, r_cols, c, pl, n, xout, qout, checked) + 1;
-        *stopped = HERA_CHECK_FAILED;
-        flag = 0;
-      }
+    /* the integration failed: the run stops at the last point written, which is tested as
+     * every stop, with the points since the last test (their states and fuels were) */
+    k = first_failing(d, from, *done, r, r_cols, c, pl, n, xout, qout, checked);
+    if (k >= 0 && k < *done) { /* a check failed there or before: the run stops there */
+      *done = k + 1;
+      *stopped = HERA_CHECK_FAILED;
+      flag = 0;
     }
   }
   return run_end(d->mem, counts, watch, flag);

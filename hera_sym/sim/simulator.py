@@ -424,8 +424,9 @@ class Simulator:
                 n = xf.shape[1]
                 tt = tt[:n]
                 r = r[:, :n] if r.ndim == 2 else r
-                # the C test passed every point but the last: only that one is read again,
-                # when a check failed there (below)
+                # the C test passed every point but the last (the table queries where it
+                # tested them: hera_cvode_scan): only that one is read again, when a check
+                # failed there (below)
                 first, reached_at = max(n - 1, 0), None if math.isnan(reached) else reached
             else:
                 try:
@@ -630,9 +631,10 @@ class Simulator:
 
     def _scan(self, scenario, k, phase, tt, xf, y, q, phase_start, reached_at, first=0):
         """How many outputs of the chunk to keep, a stop reason, and phase changes; the points
-        before ``first`` are known to pass (the direct driver tested them in C: its call
-        stops at the first point that fails or ends the phase, and ``reached_at`` is then
-        its own)."""
+        before ``first`` are known to pass (the direct driver tested them in C, the table
+        queries once a CVODE step and back to the last test where it stops: its call stops
+        at the first point that fails or ends the phase, and ``reached_at`` is then its
+        own)."""
         if first:
             kept, reason, info = self._scan(scenario, k, phase, tt[first:], xf[:, first:],
                                             y[:, first:], q[:, first:], phase_start,
