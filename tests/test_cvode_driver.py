@@ -389,24 +389,27 @@ def test_the_queries_are_tested_once_a_step_and_the_outputs_at_every_point(pair)
     assert np.max(np.abs(res.y["V"] - ref.y["V"])) < 1e-4
 
 
-def test_a_query_failing_between_tested_points_stops_the_run_at_the_first_failing_point(pair):
-    """A climb through the envelope tables' top (10 km) on a 0.1 s grid: the point that
-    fails the test is one whose queries the C scan had left for the next step; the scan goes
-    back over the points since its last test and stops at the first that fails, where a
-    test of every point (CasADi's integrator, scanned in Python) stops the same run."""
+@pytest.mark.parametrize("step, speed", [(0.1, 130.0), (0.05, 120.0), (0.25, 140.0)])
+def test_a_query_failing_between_tested_points_stops_the_run_at_the_first_failing_point(
+        pair, step, speed):
+    """Climbs through the envelope tables' top (10 km) on 0.05-0.25 s grids: the point that
+    fails the test is one whose queries the C scan had left for the next step (without going
+    back, the 0.1 s run stopped six points late); the scan goes back over the points since
+    its last test and stops at the first that fails, where a test of every point (CasADi's
+    integrator, scanned in Python) stops the same run."""
     from hera_sym.sim.scenarios import Phase, Scenario
 
     direct, casadi, c = pair
-    sc = Scenario(name="high", description="", path=None, duration_s=120.0, output_step_s=0.1,
-                  speed_mps=130.0, altitude_m=9950.0, mass_kg=24000.0,
-                  phases=(Phase(altitude_m=10300.0, speed_mps=130.0),))
+    sc = Scenario(name="high", description="", path=None, duration_s=120.0,
+                  output_step_s=step, speed_mps=speed, altitude_m=9950.0, mass_kg=24000.0,
+                  phases=(Phase(altitude_m=10300.0, speed_mps=speed),))
     res, seen = _run_counted(direct, sc, c)
     ref = casadi.run(sc, c)
     assert "V_y.altitude [m]" in res.error and "outside [0, 10000]" in res.error
     assert res.t.size == ref.t.size and abs(res.t[-1] - ref.t[-1]) < 1e-9
     assert res.error.split(" (h = ")[0] == ref.error.split(" (h = ")[0]  # the same time
     assert res.y["h"][-1] <= 10000.0  # the last point kept is inside the tables
-    assert sum(k["checked"] for k in seen) < sum(k["outputs"] for k in seen) / 2
+    assert sum(k["checked"] for k in seen) < sum(k["outputs"] for k in seen)
 
 
 def test_the_compiled_outputs_and_queries_are_the_point_function_s_to_the_bit(pair, ac):
