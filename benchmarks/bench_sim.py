@@ -638,7 +638,8 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
                 {"casadi": lambda sc=sc: median_time(lambda: traj_casadi.run(sc, c),
                                                      repeat=REPEAT)})
             print(f"  {f'hera {name}, {traj.driver} CVODE driver':<46} {t_own * 1e3:10.3f} ms"
-                  f"   | CasADi's CVODES integrator ({traj_casadi.driver}): "
+                  f"   | CasADi's CVODES integrator ({traj_casadi.driver}, its median of "
+                  f"{REPEAT} a round): "
                   f"{t_cas['casadi'] * 1e3:.3f} ms   ratio {r_cas['casadi']:.1f}x", flush=True)
         if name == "mission":
             ok["mission"] = verdict("mission after the build (the trajectory)", t_hera,
@@ -738,8 +739,8 @@ def bench_runs(sim, c, jsb, traj, traj_casadi=None):
 
 def main():
     t0 = time.perf_counter()
-    print("(ratio = peer time / hera time for the same simulated time; above 1 means hera is "
-          "faster)", flush=True)
+    print("(ratio = peer time / hera time for the same simulated time, where timed in rounds "
+          "the median of the rounds' ratios; above 1 means hera is faster)", flush=True)
     t_load, ac = _timed_once(Aircraft.load)
     print(f"Aircraft.load(): {t_load * 1e3:.0f} ms (not part of the build figure)", flush=True)
     sim, c, ok_build, _ = bench_build(ac)

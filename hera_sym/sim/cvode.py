@@ -263,8 +263,8 @@ class _Scan:
         parameters ``pl``; ``end``: the phase's end test, ``reached``: when its targets were
         met [s] (NaN: not yet) (``scan_stop`` in the C file). Returns ``(x [nx, k], y [ny, k],
         q [nq, k], reached, stopped, failure)`` of the k points done (all unless it stopped;
-        q is NaN where the queries were not evaluated, and always evaluated at the last
-        point: see ``hera_cvode_scan``): ``reached`` when
+        q is NaN where the queries were not evaluated, and evaluated at the last point
+        unless their function failed: see ``hera_cvode_scan``): ``reached`` when
         the targets were met (NaN: not yet), ``stopped`` why the scan stopped at its last
         point (:data:`CHECK_FAILED`, :data:`PHASE_ENDED`; 0: it did not), ``failure``
         CVODE's reason when it failed after those points (``CVode returned "CV_..."``), else

@@ -452,11 +452,14 @@ int hera_cvode_scan(hera_cvode *d, const double *x0, const double *p, int n,
     }
     *stopped = stop;
   }
-  if (flag < 0 && flag != HERA_POINT_FAILED && !(watch && hera_signalled) && *done > from) {
-    /* the integration failed: the run stops at the last point written, which is tested as
-     * every stop, with the points since the last test (their states and fuels were) */
+  if (flag < 0 && !(watch && hera_signalled) && *done > from) {
+    /* the integration or an outputs function failed: the run stops at the last point
+     * written, which is tested as every stop, with the points since the last test (their
+     * states and fuels were) */
     k = first_failing(d, from, *done, r, r_cols, c, pl, n, xout, qout, checked);
-    if (k >= 0 && k < *done) { /* a check failed there or before: the run stops there */
+    if (k < 0) {
+      flag = HERA_POINT_FAILED;
+    } else if (k < *done) { /* a check failed there or before: the run stops there */
       *done = k + 1;
       *stopped = HERA_CHECK_FAILED;
       flag = 0;
