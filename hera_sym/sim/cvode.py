@@ -234,11 +234,10 @@ class _GridCall:
 class _Scan:
     """The states and outputs of a :class:`DirectCvode` at the points of an output grid, and
     its table queries once per CVODE step and back to the last test where it stops or its
-    call ends, up to where the run fails
-    or the phase ends (``hera_cvode_scan``); its input buffers grow to the longest grid
-    asked for, and each call's results are arrays of their own, written by the C scan in
-    place (returned as views: nothing is copied; the outputs and queries each a contiguous
-    row)."""
+    call ends, up to where the run fails or the phase ends (``hera_cvode_scan``); its input
+    buffers grow to the longest grid asked for, and each call's results are arrays of their
+    own, written by the C scan in place (returned as views: nothing is copied; the outputs
+    and queries each a contiguous row)."""
 
     def __init__(self, drv):
         self._drv, self._cap, self._grid = drv, 0, np.zeros(0)
