@@ -82,7 +82,7 @@ def test_the_start_by_name_and_by_buffers_agree(ac, cl):
     r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed})
     act = {**STATES.unpack(op.x), **ACTUATORS.unpack(op.u)}
     y0 = dict(zip(("thrust", "mass", "E_dot", "L_dot", "theta", "delta_e", "delta_T"),
-                  np.array(cl._guess_outputs()(CL_STATES.pack(act, base=np.zeros(
+                  np.array(cl.start_guess()(CL_STATES.pack(act, base=np.zeros(
                       len(CL_STATES))), r, c, op.p)).ravel().tolist(), strict=True))
     k_tp = CONTROLLER.view(c).K_TP
     guess = INTEGRATORS.pack({"xi_T": y0["thrust"] / (y0["mass"] * G0) + k_tp * y0["E_dot"],

@@ -114,7 +114,10 @@ def _guess(ac, speed, altitude, mass, gamma, p):
     speed, altitude, mass, gamma = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(a, float)) for a in (speed, altitude, mass, gamma)))
     j0 = int(np.argmin(np.abs(de)))
-    rho = np.asarray(density(altitude), float).reshape(altitude.shape)
+    # one point: the float path (CasADi's math on floats, the same values to the bit as
+    # on an array, a tenth of the time)
+    rho = (np.array([density(float(altitude[0]))]) if altitude.size == 1 else
+           np.asarray(density(altitude), float).reshape(altitude.shape))
     with np.errstate(divide="ignore", over="ignore"):  # a tiny speed: C_L needed is huge
         cl_needed = mass * G0 * np.cos(gamma) / (0.5 * rho * speed**2 * p[_P_S])
     cl_curve = p[_P_CL] * tab_cl.values[:, j0]
@@ -197,7 +200,7 @@ def _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p):
 
 
 def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=None,
-         guess=None, check=True):
+         guess=None, check=True, calls=None):
     """Trim the aircraft ``ac`` (an :class:`~hera_sym.model.plant.Aircraft`).
 
     Parameters
@@ -211,6 +214,10 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     guess : optional initial unknowns (an ``equilibrium.free_vector(variant)`` array:
         alpha, delta_e, then the third unknown)
     check : raise :class:`TrimError` on an infeasible point (True) or return it flagged
+    calls : optional ``{variant: (rootfinder call, post call)}``, :class:`Buffered` calls of
+        the signatures of :func:`~hera_sym.analysis.equilibrium.rootfinder_call` and
+        :func:`~hera_sym.analysis.equilibrium.post_call` (the simulator's compiled ones,
+        :mod:`hera_sym.sim.start`); a variant not in it is solved on CasADi's VM
 
     Returns
     -------
@@ -231,21 +238,29 @@ def trim(ac, speed=None, altitude=0.0, mass=None, gamma=None, throttle=None, p=N
     pp = _op_params(ac, variant, speed, gamma, throttle, altitude, mass, p)
     if guess is None:
         guess = _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p)
-    op = _solve(ac, variant, guess, pp, altitude, mass, p)
+    op = _solve(ac, variant, guess, pp, altitude, mass, p, calls)
     if variant == "free_speed" and (not _feasible(ac, op) or _back_side(ac, op, p)):
-        op = _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check)
+        op = _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check, calls)
     if check:
         _raise_if_infeasible(ac, op)
     return op
 
 
-def _solve(ac, variant, guess, pp, altitude, mass, p):
-    call = eq.rootfinder_call(ac, variant)
+def _calls(ac, variant, calls):
+    """The (rootfinder, post) calls of ``variant``: the given ones, else CasADi's VM."""
+    if calls is not None and variant in calls:
+        return calls[variant]
+    return eq.rootfinder_call(ac, variant), eq.post_call(ac, variant)
+
+
+def _solve(ac, variant, guess, pp, altitude, mass, p, calls=None):
+    call, post = _calls(ac, variant, calls)
     with call.lock:  # one call at a time, and the statistics of this one
         (zf,) = call(zfree0=guess, P=pp)
         stats = call.stats()
     return _make_op(ac, variant, zf.ravel(), pp, altitude, mass, p,
-                    bool(stats.get("success", False)), str(stats.get("return_status", "")))
+                    bool(stats.get("success", False)), str(stats.get("return_status", "")),
+                    post)
 
 
 def _feasible(ac, op):
@@ -293,7 +308,7 @@ def _speed_scan_range(ac, altitude, mass, gamma, p):
     return max(0.9 * vs, v_lo, 1.0), v_hi
 
 
-def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check):
+def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check, calls=None):
     """Free-speed trim when the direct Newton solve fails: the given-(V, gamma) trim's
     throttle over a speed scan brackets the speed where it equals ``throttle`` (a trim at
     any speed exists iff that curve reaches it); the fastest crossing (the front side) is
@@ -320,7 +335,7 @@ def _free_speed_by_scan(ac, op, pp, altitude, mass, gamma, throttle, p, check):
             "alpha": (1 - t) * b["alpha"][i] + t * b["alpha"][i + 1],
             "delta_e": (1 - t) * b["delta_e"][i] + t * b["delta_e"][i + 1],
             "V": (1 - t) * v[i] + t * v[i + 1]})
-        return _solve(ac, "free_speed", guess, pp, altitude, mass, p)
+        return _solve(ac, "free_speed", guess, pp, altitude, mass, p, calls)
     if not check:
         return op
     g_deg = math.degrees(gamma)
@@ -355,10 +370,10 @@ def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
     return eq.pack_free(variant, {"alpha": a0[0], "delta_e": de0[0], third: value})
 
 
-def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status):
+def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status, post_call=None):
     z = eq.trim_values(variant, zf, pp)
     alpha, de, dt, gamma, v = (z[n] for n in ("alpha", "delta_e", "delta_T", "gamma", "V"))
-    post = eq.post_call(ac, variant)(zfree=zf, P=pp)
+    post = (eq.post_call(ac, variant) if post_call is None else post_call)(zfree=zf, P=pp)
     x, u, res, y, q = (a.ravel() for a in post)
     rnorm = float(np.linalg.norm(res))
     finite = bool(np.all(np.isfinite(zf)))

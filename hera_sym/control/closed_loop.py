@@ -232,14 +232,12 @@ class ClosedLoop:
 
         return load_controller(self.aircraft.dataset.path, user_file)
 
-    def start_rootfinder(self):
-        """Newton rootfinder of the bumpless start, built once: ``G(x0=xi_guess,
-        p=INIT_PARAMS) -> x = xi``, the four controller integrators that make T_c = T,
-        theta_c = theta and the inner-loop commands equal to the actuator positions at the
-        actuated state in ``p``. Differentiable in every parameter (implicit function theorem),
-        so the gradient of a simulated cost includes d x0 / d c
-        (``hera_sym.optimize.tecs_cost``)."""
-        if self._init is None:
+    def start_residual(self):
+        """``g(x=xi, p=INIT_PARAMS) -> g``: the bumpless start's four equations (T_c - T,
+        theta_c - theta, delta_e_cmd - delta_e, delta_T_cmd - delta_T, in N, rad, rad and -)
+        in the controller integrators ``xi`` at the actuated state, setpoints, controller
+        and plant parameters packed in ``p``; an SX function, built once."""
+        if "_init_g" not in self.__dict__:
             y, xs = self.y_sym, CL_STATES.unpack(self.x_sym)
             res = ca.vertcat(y["T_c"] - y["thrust"], y["theta_c"] - y["theta"],
                              y["delta_e_cmd"] - xs["delta_e"], y["delta_T_cmd"] - xs["delta_T"])
@@ -251,16 +249,31 @@ class ClosedLoop:
             g = resid(ca.vertcat(xa, xi), SETPOINTS.vertcat({n: pv[n] for n in SETPOINTS.names}),
                       CONTROLLER.vertcat({n: pv[n] for n in CONTROLLER.names}),
                       PARAMS.vertcat({n: pv[n] for n in PARAMS.names}))
-            self._init = ca.rootfinder("cl_init", "newton", {"x": xi, "p": par, "g": g},
-                                       {"abstol": 1e-12, "max_iter": 30})
+            self.__dict__["_init_g"] = ca.Function("cl_init_residual", [xi, par], [g],
+                                                   ["x", "p"], ["g"])
+        return self.__dict__["_init_g"]
+
+    def start_rootfinder(self):
+        """Newton rootfinder of the bumpless start, built once: ``G(x0=xi_guess,
+        p=INIT_PARAMS) -> x = xi``, the four controller integrators that make T_c = T,
+        theta_c = theta and the inner-loop commands equal to the actuator positions at the
+        actuated state in ``p`` (:meth:`start_residual`). Differentiable in every parameter
+        (implicit function theorem), so the gradient of a simulated cost includes d x0 / d c
+        (``hera_sym.optimize.tecs_cost``)."""
+        if self._init is None:
+            self._init = ca.rootfinder("cl_init", "newton", self.start_residual(),
+                                       START_NEWTON_OPTS)
         return self._init
 
-    def initial_state(self, op, c, r=None):
+    def initial_state(self, op, c, r=None, calls=None):
         """Closed-loop state at the trim ``op``, bumpless: actuators at the trim inputs and
         the four integrators solved so that every integrator and actuator rate vanishes and
         the commands equal the trim values (T_c = T, theta_c = theta, delta_cmd = delta).
 
-        ``r`` defaults to holding the trim (h_c = h, V_c = V).
+        ``r`` defaults to holding the trim (h_c = h, V_c = V). ``calls``: the guess's
+        outputs and the rootfinder as two :class:`Buffered` calls of the same signatures as
+        :meth:`_start_calls` (the simulator's compiled ones, :mod:`hera_sym.sim.start`);
+        default the ones on CasADi's VM.
         """
         r = SETPOINTS.pack({"h_c": op.altitude, "V_c": op.speed}) if r is None else r
         # ACTUATED_STATES is STATES + ACTUATORS, CL_STATES that + INTEGRATORS, and
@@ -270,7 +283,7 @@ class ClosedLoop:
         if par.size != len(INIT_PARAMS):
             raise ValueError(f"the start's state, setpoints r, controller c and parameters p "
                              f"have {par.size} entries, expected {len(INIT_PARAMS)}")
-        guess_outputs, root = self._start_calls()
+        guess_outputs, root = self._start_calls() if calls is None else calls
         (yv,) = guess_outputs(x=np.concatenate([x_act, np.zeros(len(INTEGRATORS))]), r=r, c=c,
                               p=op.p)
         y0 = dict(zip(_GUESS_OUTPUTS, yv.ravel().tolist(), strict=True))
@@ -291,11 +304,11 @@ class ClosedLoop:
         takes turns between threads): its guess's outputs and its rootfinder."""
         if "_start_fns" not in self.__dict__:
             self.__dict__["_start_fns"] = (
-                Buffered(self._guess_outputs(), ("x", "r", "c", "p"), ("y",)),
+                Buffered(self.start_guess(), ("x", "r", "c", "p"), ("y",)),
                 Buffered(self.start_rootfinder(), ("x0", "p"), ("x",)))
         return self.__dict__["_start_fns"]
 
-    def _guess_outputs(self):
+    def start_guess(self):
         """The outputs the bumpless start's Newton guess reads (:data:`_GUESS_OUTPUTS`), as one
         function of (x, r, c, p) (built once; the whole output vector costs three times
         more)."""
@@ -391,6 +404,8 @@ class ClosedLoop:
 
 
 # the outputs at the trim that the bumpless start's guess and its failure reason read
+# the bumpless start's Newton solve (CasADi's newton rootfinder, on the VM or compiled)
+START_NEWTON_OPTS = {"abstol": 1e-12, "max_iter": 30}
 _GUESS_OUTPUTS = ("thrust", "mass", "E_dot", "L_dot", "theta", "delta_e", "delta_T")
 
 

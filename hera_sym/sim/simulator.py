@@ -54,7 +54,7 @@ from hera_sym.core.signals import NamedVector, Signal
 from hera_sym.core.smoothness import nonsmooth_operations
 from hera_sym.model.plant import PARAMS, STATES, SUPERVISORY
 from hera_sym.model.tables import out_of_range
-from hera_sym.sim import cvode
+from hera_sym.sim import cvode, start
 from hera_sym.sim.scenarios import check_output_points
 
 CHUNK_OUTPUTS = 400  # output points per call of CasADi's integrator (then scanned in Python)
@@ -266,19 +266,29 @@ class Simulator:
         if driver not in ("direct", "casadi"):
             raise ValueError(f"driver: {driver!r} is not 'direct' or 'casadi'")
         want_direct = driver == "direct" and cvode.usable(self.options)
-        libs = _compiled_closed_loop(cl, point, pp, span, want_direct) if jit else None
-        self._direct = self._direct_library = None
+        # the start note's values at t = 0 (one evaluation a run)
+        start_fn = ca.Function("sim_start", [x, r, c, p], ca.cse([ca.vertcat(
+            *(cl.y_sym[n] for n in START_OUTPUTS))]), ["x", "r", "c", "p"], ["y0"])
+        libs = _compiled_closed_loop(cl, point, pp, span, want_direct,
+                                     start_fn) if jit else None
+        self._direct = self._direct_library = self._compiled_start = None
+        self._start_fn, self._start_library = start_fn, None
+        self._start = Buffered(start_fn, ("x", "r", "c", "p"), ("y0",))
         if libs is not None:  # ODE, its Jacobian and the outputs as compiled C
-            if len(libs) > 2:
-                self._direct_library = libs[2]  # the CVODE driver
+            if "cvode" in libs:
+                self._direct_library = libs["cvode"]  # the CVODE driver
                 try:
-                    self._direct = self.direct_driver(libs[0], libs[1])
+                    self._direct = self.direct_driver(libs["ode"], libs["point"])
                 except (OSError, ValueError, MemoryError) as err:
-                    warnings.warn(f"the CVODE driver {libs[2]} did not load ({err}); CasADi's "
-                                  "integrator is used", stacklevel=2)
-                libs = libs[:2]
-            self._dae = ca.external("cl_dae", libs[0])
-            point = cvode.joined_point(libs[1])
+                    warnings.warn(f"the CVODE driver {libs['cvode']} did not load ({err}); "
+                                  "CasADi's integrator is used", stacklevel=2)
+            if "start" in libs:  # the trim and the bumpless start (hera_sym.sim.start)
+                self._start_library = libs["start"]
+                self._compiled_start = start.CompiledStart(cl, start_fn, libs["start"])
+                self._start = self._compiled_start.outputs
+            self._dae = ca.external("cl_dae", libs["ode"])
+            point = cvode.joined_point(libs["point"])
+            libs = (libs["ode"], libs["point"])
         else:  # CasADi's virtual machine, on the graphs with common subexpressions merged
             self._dae = merged(_dae_plain(cl, pp, span))
             point = ca.Function("sim_point", [x, r, c, p], ca.cse(point(x, r, c, p)),
@@ -292,10 +302,6 @@ class Simulator:
         # numpy in, numpy out (Function.buffer): no DM is built per call
         self._outputs = Buffered(self.outputs, ("x", "r", "c", "p"), ("y", "q"))
         self._point = Buffered(point, ("x", "r", "c", "p"), ("y", "q"))
-        # the start note's values at t = 0 (one evaluation a run, on CasADi's VM)
-        self._start = Buffered(ca.Function("sim_start", [x, r, c, p], ca.cse([ca.vertcat(
-            *(cl.y_sym[n] for n in START_OUTPUTS))]), ["x", "r", "c", "p"], ["y0"]),
-            ("x", "r", "c", "p"), ("y0",))
 
         self.nonsmooth_ops = len(nonsmooth_operations(cl.f))
 
@@ -343,10 +349,15 @@ class Simulator:
         return self.cl.controller_defaults(controller_file)
 
     def initial_state(self, speed, altitude, mass, c, p=None):
-        """Closed-loop state at the level trim (speed [m/s], altitude [m], mass [kg])."""
-        ac = self.cl.aircraft
-        op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
-        return self.cl.initial_state(op, c), op
+        """Closed-loop state at the level trim (speed [m/s], altitude [m], mass [kg]) and the
+        trim; on the compiled start (:mod:`hera_sym.sim.start`) where the closed loop is
+        compiled."""
+        ac, comp = self.cl.aircraft, self._compiled_start
+        if comp is None:
+            op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
+            return self.cl.initial_state(op, c), op
+        op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p, calls=comp.trim_calls)
+        return self.cl.initial_state(op, c, calls=comp.bumpless_calls), op
 
     def run(self, scenario, c=None, p=None, x0=None, strict=False):
         """Simulate a :class:`hera_sym.sim.scenarios.Scenario`; returns a
@@ -790,14 +801,16 @@ def _jacobian_unit(plain):
     return merged(jacobian_function(plain, "x"), "jac_cl_dae")
 
 
-def _compiled_closed_loop(cl, point, pp, span, direct=False):
-    """Paths ``(ode_lib, point_lib)`` of two shared libraries (:mod:`hera_sym.core.jit`): the
-    closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its Jacobian
-    ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs ``sim_y`` with
-    the table queries ``sim_q`` (:func:`point_parts`);
+def _compiled_closed_loop(cl, point, pp, span, direct=False, start_outputs=None):
+    """Paths ``{"ode": ..., "point": ...}`` of two shared libraries (:mod:`hera_sym.core.jit`):
+    the closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its
+    Jacobian ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs
+    ``sim_y`` with the table queries ``sim_q`` (:func:`point_parts`);
     each keyed by its own key function, so that a simulator with other outputs (a campaign's)
-    compiles only its small outputs library. With ``direct`` and SUNDIALS found, a third:
-    the CVODE driver (:mod:`hera_sym.sim.cvode`), compiled in the same lanes. None when they
+    compiles only its small outputs library. With ``direct`` and SUNDIALS found, ``"cvode"``:
+    the CVODE driver (:mod:`hera_sym.sim.cvode`); with ``start_outputs`` (the start note's
+    function), ``"start"``: the run's start (:mod:`hera_sym.sim.start`); both compiled in the
+    same lanes, and optional (a failure there leaves them out). None when the closed loop
     cannot be compiled (the caller falls back to CasADi's VM); ``HERA_JIT=0`` (or
     ``Simulator(..., jit=False)``) skips it."""
 
@@ -816,12 +829,13 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False):
     specs = {} if driver is None else {"cvode": driver}
     specs["ode"] = ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",))
     specs["point"] = ("hera_cl_point", point_parts(point), point_units, (), ("hera_cl_point.c",))
-    # the kernels' and Jacobians' code keys the libraries too; the driver is optional (a
-    # failure there leaves the closed loop compiled, on CasADi's integrator)
-    libs = compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode",))
-    if libs is None:
-        return None
-    return (libs["ode"], libs["point"], *((libs["cvode"],) if "cvode" in libs else ()))
+    if start_outputs is not None:  # evaluated once a run: -O1
+        specs["start"] = ("hera_cl_start", start.key_functions(cl, start_outputs),
+                          lambda: start.units(cl, start_outputs))
+    # the kernels' and Jacobians' code keys the libraries too; the driver and the start are
+    # optional (a failure there leaves the closed loop compiled, on CasADi's integrator or
+    # with the start on the VM)
+    return compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode", "start"))
 
 
 def _fuel_load(ac, scenario, p):
