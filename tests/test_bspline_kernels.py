@@ -185,6 +185,7 @@ def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
     source of the code that writes the kernels and the Jacobians: a change there compiles
     them again instead of loading a library with the old kernels."""
     import hashlib
+    import sys
     from pathlib import Path
 
     from hera_sym.core import call_jacobian, jit
@@ -207,7 +208,8 @@ def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
         assert jit._library_path(folder, "s", other, cc, "a") != \
             jit._library_path(folder, "s", f, cc, "a")
     made = hashlib.sha256(Path(bk.__file__).read_bytes()
-                          + Path(call_jacobian.__file__).read_bytes()).hexdigest()[:16]
+                          + Path(call_jacobian.__file__).read_bytes()
+                          + sys.byteorder.encode()).hexdigest()[:16]
     assert bk.SOURCE_KEY == made
     # the simulator asks for its libraries with that salt
     from hera_sym.sim import simulator as sim_module
@@ -218,3 +220,20 @@ def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
                         lambda specs, salt="", optional=(): asked.append(salt))
     assert sim_module._compiled_closed_loop(sim.cl, *sim._sources) is None
     assert asked == [bk.SOURCE_KEY]
+
+
+def test_the_coefficients_bytes_in_the_c_source_are_the_doubles_exactly():
+    """The coefficient array is written as its bytes in a string literal (the compiler reads
+    it faster than decimals): decoding that literal gives back every double to the bit,
+    signed zeros, subnormals and the largest ones among them."""
+    import codecs
+    import re
+
+    values = np.array([0.0, -0.0, 1.0, -2.5, 5e-324, 2.2250738585072014e-308,
+                       1.7976931348623157e308, 1.0 / 3.0, -123456.789e-7, np.pi])
+    src = bk._bytes_array("hk_c", values)
+    (lit,) = re.findall(r'\{"(.*)"\}', src)
+    raw = codecs.escape_decode(lit.encode())[0]
+    assert len(raw) == 8 * values.size and f"double v[{values.size}]" in src
+    back = np.frombuffer(raw, dtype=np.float64)
+    assert back.tobytes() == values.tobytes()

@@ -121,11 +121,12 @@ def test_without_the_library_the_start_is_the_vm_s(ac):
     assert np.array_equal(x, _vm_start(vm, 105.0, 3000.0, 26000.0, c)[0])
 
 
-def test_the_start_units_hold_each_residual_with_its_jacobian(ac, sim):
-    names = {u: [f.name() for f in fs] for u, fs in start.units(sim.cl, sim._start_fn)}
-    assert list(names) == list(start.UNITS)
-    assert names[start.UNITS[0]][:2] == ["trim_residual_speed", "jac_trim_residual_speed"]
-    assert names[start.UNITS[1]][:2] == ["cl_init_residual", "jac_cl_init_residual"]
+def test_the_start_unit_holds_each_residual_with_its_jacobian(ac, sim):
+    (unit, funs), = start.units(sim.cl, sim._start_fn)
+    names = [f.name() for f in funs]
+    assert unit == start.UNIT
+    assert names[:2] == ["trim_residual_speed", "jac_trim_residual_speed"]
+    assert names[3:5] == ["cl_init_residual", "jac_cl_init_residual"]
 
 
 def test_the_guess_s_density_of_one_point_is_the_array_s_to_the_bit():

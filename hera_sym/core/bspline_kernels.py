@@ -30,6 +30,7 @@ kernels (a cubic B-spline is twice continuously differentiable however it is eva
 from __future__ import annotations
 
 import hashlib
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -44,7 +45,8 @@ DEGREE = 3  # cubic: CasADi's default for its bspline interpolants
 # writes the kernels and the Jacobians keys them too (hera_sym.core.jit), so a change here
 # compiles them again
 SOURCE_KEY = hashlib.sha256(Path(__file__).read_bytes()
-                            + Path(call_jacobian.__file__).read_bytes()).hexdigest()[:16]
+                            + Path(call_jacobian.__file__).read_bytes()
+                            + sys.byteorder.encode()).hexdigest()[:16]  # the data's bytes
 _TABLES = {}  # hash of a registered interpolant -> (interpolant, axes, values [grid..., m])
 _KERNELS = {}  # hash of a registered interpolant -> (value kernel, Jacobian kernel)
 _IS_KERNEL = {}  # hash of a kernel -> the kernel (kept alive, so the hash stays its own)
@@ -118,12 +120,29 @@ def _array(name, values):
     return f"  static const casadi_real {name}[{np.size(values)}] = {{{body}}};\n"
 
 
+def _bytes_array(name, values):
+    """``name``, a pointer to the doubles ``values`` held as their bytes (this machine's
+    order) in a string literal of a union: the compiler reads a byte string some eight times
+    faster than as many decimal numbers, which were most of a unit's compile (the tables'
+    4 x 10^4 coefficients), and the values are the same doubles to the bit."""
+    raw = np.ascontiguousarray(np.ravel(values), dtype=np.float64).tobytes()
+    text = "".join(_OCTAL[b] for b in raw)  # three digits each: no escape runs on
+    return (f"  static const union {{ char b[{len(raw)}]; double v[{np.size(values)}]; }} "
+            f'{name}_data = {{"{text}"}};\n'
+            f"  const casadi_real* {name} = {name}_data.v;\n")
+
+
+_OCTAL = tuple(f"\\{b:03o}" for b in range(256))
+
+
 def _data(knots, coef):
-    """The knots ``hk_t<d>`` and coefficients ``hk_c`` as static arrays; the coefficients of a
-    grid point's m outputs together, the grid in Fortran order (the first axis fastest)."""
+    """The knots ``hk_t<d>`` (static arrays) and coefficients ``hk_c`` (their bytes,
+    :func:`_bytes_array`); the coefficients of a grid point's m outputs together, the grid in
+    Fortran order (the first axis fastest)."""
     m = coef.shape[-1]
     flat = np.stack([coef[..., k].ravel(order="F") for k in range(m)], axis=1).ravel()
-    return "".join(_array(f"hk_t{d}", t) for d, t in enumerate(knots)) + _array("hk_c", flat)
+    return ("".join(_array(f"hk_t{d}", t) for d, t in enumerate(knots))
+            + _bytes_array("hk_c", flat))
 
 
 def _basis(d, n_knots, jacobian):

@@ -40,6 +40,9 @@ JIT_FLAGS = ("-O1",)  # C compiler flags of a library's units (quick to compile:
 # -march, so no fused multiply-adds), 0.2 s more each to compile, in the other lane than the
 # Jacobian's (docs/benchmarks.md)
 HOT_FLAGS = ("-O3",)
+# ... and of its cold units, evaluated once a run (the start's solves): half the compile time
+# of -O1 for a tenth more time a start (docs/benchmarks.md, item 15)
+COLD_FLAGS = ("-O0",)
 LANES = 2  # compiles at a time (the machine's two cores)
 JIT_VERSION = "8"  # bump when what a library holds changes but its key function does not
 
@@ -70,13 +73,15 @@ def compiled_libraries(specs, salt="", optional=()):
     they are generated, :data:`hera_sym.core.bspline_kernels.SOURCE_KEY`).
 
     ``specs`` maps a key to ``(stem, key, units)``, ``(stem, key, units, link)`` or
-    ``(stem, key, units, link, hot)``: the library's file stem; what keys the cache, a
+    ``(stem, key, units, link, hot)`` or ``(stem, key, units, link, hot, cold)``: the
+    library's file stem; what keys the cache, a
     function (serialized) or a text (a hand-written C source); a callable returning ``{unit
     file name: functions or C source text}``, or an iterator of such pairs (each unit then
     compiles while the next is made), called only when the library is not cached yet; the
     linker's arguments (libraries the unit calls, e.g. SUNDIALS for the CVODE
     driver); and the names of the units compiled with :data:`HOT_FLAGS` instead of
-    :data:`JIT_FLAGS`. The link arguments and the hot units key the library too.
+    :data:`JIT_FLAGS`, and of those compiled with :data:`COLD_FLAGS`. The link arguments, the
+    hot and the cold units key the library too.
 
     ``optional``: keys of libraries whose failure leaves the others: they are dropped from
     the result (with a warning, and not tried again in this process) and the rest built."""
@@ -85,13 +90,15 @@ def compiled_libraries(specs, salt="", optional=()):
     except CompilerNotFound:
         return None
     folder = cache_dir() / "jit"
-    specs = {k: (*v, (), ())[:5] for k, v in specs.items()}
-    paths = {k: _library_path(folder, stem, key, cc, _salted(salt, link, hot))
-             for k, (stem, key, _, link, hot) in specs.items()}
+    specs = {k: (*v, (), (), ())[:6] for k, v in specs.items()}
+    paths = {k: _library_path(folder, stem, key, cc, _salted(salt, link, hot, cold))
+             for k, (stem, key, _, link, hot, cold) in specs.items()}
     dropped = [k for k in optional if k in paths and paths[k] in _FAILED]
     specs = {k: v for k, v in specs.items() if k not in dropped}
-    missing = {paths[k]: (units(), link, tuple(hot))
-               for k, (_, _, units, link, hot) in specs.items() if not paths[k].is_file()}
+    missing = {paths[k]: (units(), link, {**dict.fromkeys(hot, HOT_FLAGS),
+                                          **dict.fromkeys(cold, COLD_FLAGS)})
+               for k, (_, _, units, link, hot, cold) in specs.items()
+               if not paths[k].is_file()}
     if missing:
         try:
             _build_libraries(missing, folder, cc)
@@ -110,12 +117,15 @@ def compiled_libraries(specs, salt="", optional=()):
     return {k: str(p) for k, p in paths.items()}
 
 
-def _salted(salt, link, hot):
-    """The salt of a library with its link arguments and its hot units (none: as it was)."""
+def _salted(salt, link, hot, cold=()):
+    """The salt of a library with its link arguments and its hot and cold units (none: as
+    it was)."""
     if link:
         salt = f"{salt} {shlex.join(link)}"
     if hot:
         salt = f"{salt} hot {shlex.join(HOT_FLAGS)}: {' '.join(sorted(hot))}"
+    if cold:
+        salt = f"{salt} cold {shlex.join(COLD_FLAGS)}: {' '.join(sorted(cold))}"
     return salt
 
 
@@ -210,25 +220,26 @@ def fast_helpers(src):
 
 
 def _build_libraries(libraries, folder, cc):
-    """Compile ``{library path: ({unit file name: functions or C text}, link arguments, hot
-    unit names)}`` in :data:`LANES` lanes (the machine's two cores): each unit is handed to
-    the next free lane as soon as its source is written, so the first units compile while
-    the later ones are made and generated, and a lane that finishes early takes the next
-    unit; then each library is linked and renamed into place (whole or not at all). An
-    error or an interrupt cancels the units not started and stops the running compilers
-    before the build's folder goes: no compiler outlives the build."""
+    """Compile ``{library path: ({unit file name: functions or C text}, link arguments,
+    {unit file name: its flags, where not JIT_FLAGS})}`` in :data:`LANES` lanes (the
+    machine's two cores): each unit is handed to the next free lane as soon as its source
+    is written, so the first units compile while the later ones are made and generated, and
+    a lane that finishes early takes the next unit; then each library is linked and renamed
+    into place (whole or not at all). An error or an interrupt cancels the units not started
+    and stops the running compilers before the build's folder goes: no compiler outlives the
+    build."""
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         lanes = _Lanes()
         objs = {}
         try:
-            for lib, (units, _, hot) in libraries.items():
+            for lib, (units, _, flags_of) in libraries.items():
                 for name, funs in (units.items() if isinstance(units, dict) else units):
                     src = Path(tmp) / name
                     src.write_text(_c_source(funs, name))
                     obj = src.with_suffix(".o")
                     objs.setdefault(lib, []).append(str(obj))
-                    flags = HOT_FLAGS if name in hot else JIT_FLAGS
+                    flags = flags_of.get(name, JIT_FLAGS)
                     lanes.compile([*cc, *flags, "-fPIC", "-c", str(src), "-o", str(obj)])
             lanes.wait()  # a failed compile raises CalledProcessError with its output
         finally:

@@ -829,9 +829,9 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False, start_outputs=None)
     specs = {} if driver is None else {"cvode": driver}
     specs["ode"] = ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",))
     specs["point"] = ("hera_cl_point", point_parts(point), point_units, (), ("hera_cl_point.c",))
-    if start_outputs is not None:  # evaluated once a run: -O1
+    if start_outputs is not None:  # evaluated once a run: cold
         specs["start"] = ("hera_cl_start", start.key_functions(cl, start_outputs),
-                          lambda: start.units(cl, start_outputs))
+                          lambda: start.units(cl, start_outputs), (), (), (start.UNIT,))
     # the kernels' and Jacobians' code keys the libraries too; the driver and the start are
     # optional (a failure there leaves the closed loop compiled, on CasADi's integrator or
     # with the start on the VM)

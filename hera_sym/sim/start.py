@@ -32,7 +32,7 @@ from hera_sym.core.call_jacobian import jacobian_function
 from hera_sym.core.jit import merged
 
 TRIM_VARIANT = "speed"  # a run starts in level flight at its speed: a given-(V, gamma) trim
-UNITS = ("hera_start_trim.c", "hera_start_cl.c")  # the library's two C units
+UNIT = "hera_start.c"  # the library's one C unit (the tables' kernels in it once)
 
 
 def key_functions(cl, start_outputs):
@@ -45,18 +45,17 @@ def key_functions(cl, start_outputs):
 
 
 def units(cl, start_outputs):
-    """The library's units ``(file name, functions)``, one at a time (each compiles while
-    the next is made): each residual with its Jacobian (``jac_<name>``), the tables as C
-    kernels, common subexpressions merged."""
+    """The library's one unit ``(file name, functions)``, made when the build comes to it
+    (a generator: the units before it compile meanwhile): each residual with its Jacobian
+    (``jac_<name>``), the tables as C kernels, common subexpressions merged."""
     trim_r, post, init_r, guess, outs = key_functions(cl, start_outputs)
 
     def with_jacobian(f, wrt):
         plain = kernels_of(f)
         return merged(plain), merged(jacobian_function(plain, wrt), f"jac_{f.name()}")
 
-    yield UNITS[0], (*with_jacobian(trim_r, "zfree"), merged(kernels_of(post)))
-    yield UNITS[1], (*with_jacobian(init_r, "x"), merged(kernels_of(guess)),
-                     merged(kernels_of(outs)))
+    yield UNIT, (*with_jacobian(trim_r, "zfree"), merged(kernels_of(post)),
+                 *with_jacobian(init_r, "x"), merged(kernels_of(guess)), merged(kernels_of(outs)))
 
 
 class CompiledStart:
