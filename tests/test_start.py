@@ -133,3 +133,18 @@ def test_the_guess_s_density_of_one_point_is_the_array_s_to_the_bit():
     h = np.linspace(-500.0, 20000.0, 4001)
     assert np.array_equal(np.array([density(float(a)) for a in h]),
                           np.asarray(density(h), float).ravel())
+
+
+def test_a_start_library_that_does_not_build_leaves_the_start_on_the_vm(ac, monkeypatch):
+    """A compile failure of the start's unit alone: a warning, the closed loop compiled with
+    its driver, and every start on the VM (the very trim() and initial_state)."""
+    monkeypatch.setattr(start, "key_functions", lambda cl, outs: "a start no cache holds")
+    monkeypatch.setattr(start, "units", lambda cl, outs: iter([(start.UNIT, "not C at all")]))
+    cl = simulator(ac, outputs=()).cl
+    with pytest.warns(UserWarning, match="going on without it"):
+        s = Simulator(cl, outputs=())
+    assert s.compiled and s.driver == "direct" and s._compiled_start is None
+    c = s.controller()
+    x, _ = s.initial_state(105.0, 3000.0, 26000.0, c)
+    assert np.array_equal(x, _vm_start(s, 105.0, 3000.0, 26000.0, c)[0])
+    assert s.run(load_scenario("decoupling-speed"), c).error == ""
