@@ -4,6 +4,7 @@ Jacobians; and a run from the compiled start flies the run from the VM's."""
 
 import numpy as np
 import pytest
+from readme import assert_quoted
 
 from hera_sym.analysis import equilibrium as eq
 from hera_sym.analysis.trim import RESIDUAL_TOL, trim
@@ -49,6 +50,8 @@ def test_the_compiled_start_is_the_vm_s_to_rounding(sim):
         assert op_c.warnings == op_v.warnings and op_c.advisories == op_v.advisories
     assert worst < 1e-12
     assert worst > 0.0  # compiled code: rounding differs from the VM's somewhere
+    assert_quoted("a start agrees with the same solves on CasADi's VM (`hera-sym trim`, "
+                  "`ClosedLoop.initial_state`) to 1e-12 relative, not to the bit")
 
 
 def test_the_compiled_bumpless_start_zeroes_every_rate(sim):
