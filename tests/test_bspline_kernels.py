@@ -235,5 +235,6 @@ def test_the_coefficients_bytes_in_the_c_source_are_the_doubles_exactly():
     (lit,) = re.findall(r'\{"(.*)"\}', src)
     raw = codecs.escape_decode(lit.encode())[0]
     assert len(raw) == 8 * values.size and f"double v[{values.size}]" in src
+    assert f"char b[{8 * values.size + 1}]" in src  # room for the NUL: C++ compilers too
     back = np.frombuffer(raw, dtype=np.float64)
     assert back.tobytes() == values.tobytes()

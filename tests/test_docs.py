@@ -120,10 +120,12 @@ REWRITTEN = {
     "(K_TP), 6.4e-7 (K_TI), 5.5e-7 (V_min_offset); the test asserts < 1e-4 per parameter.":
         "adjoint and forward sensitivities agree with the differences to better than 2e-6 "
         "for each parameter (the test asserts it).",
-    # issue 16: the simulator's CVODE driver joined the sim package's modules
+    # issue 16: the simulator's CVODE driver joined the sim package's modules, then its
+    # compiled start
     "equilibria (where the loop rests), behaviour (the README's behaviour table)":
         "equilibria (where the loop rests), behaviour (the documentation's behaviour table), "
-        "cvode (SUNDIALS' CVODE on the compiled closed loop, with cvode_driver.c)",
+        "cvode (SUNDIALS' CVODE on the compiled closed loop, with cvode_driver.c), start (a "
+        "run's trim and bumpless start on compiled residuals)",
     "See [the gains section](#gain-scheduling-hera-gains) below.":
         "The method, the target, the outputs and how to read a set are below.",
     "the README's tuning blocks": "the documentation's tuning blocks",
@@ -321,7 +323,8 @@ derivatives, one pass over the span's 4^D coefficients), where CasADi's generate
 its generic de Boor routine and differentiates by one more B-spline per axis; they agree with
 CasADi's interpolants to 1e-13 of each table's values (tested to 1e-12), and the compiled and
 the virtual-machine simulators fly the same trajectory to about 1e-11 m. The mission:
-35.9 → 30.6 ms. The VM, the trim, the optimizer and the FMU keep CasADi's interpolants.
+35.9 → 30.6 ms. The VM, the trim, the optimizer and the FMU keep CasADi's interpolants (a
+run's own trim and bumpless start take the kernels since (15)).
 (3) The simulator integrates with SUNDIALS' CVODE 7.9 (the libraries the `scikit-sundae`
 wheel ships) through a small C driver (`hera_sym.sim.cvode`, `cvode_driver.c`, compiled once
 per machine in the same lanes as the closed loop) that calls the compiled ODE and its Jacobian

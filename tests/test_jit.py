@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -255,3 +256,23 @@ def test_an_interrupted_build_leaves_no_compiler_child_running(tmp_path, monkeyp
     finally:
         if pidfile.exists() and runs(int(pidfile.read_text())):
             os.kill(int(pidfile.read_text()), signal.SIGKILL)
+
+
+@pytest.mark.parametrize("where", ["compile", "link"])
+def test_an_optional_library_that_fails_drops_only_itself(tmp_path, monkeypatch, where):
+    """Two optional libraries and a required one built together: the one whose unit does not
+    compile (or whose link fails) is left out with a warning naming it, the other optional
+    one and the required one are built, and only the failed one is not tried again."""
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    f = _tiny()
+    bad, link = (("this is not C;\n", ()) if where == "compile" else
+                 ("int hera_ok(void) { return 1; }\n", ("-l:libnot-there.so",)))
+    specs = {"need": ("need", f, lambda: {"u_need.c": (f,)}),
+             "good": ("good", "int hera_good(void) { return 2; }\n",
+                      lambda: {"u_good.c": "int hera_good(void) { return 2; }\n"}),
+             "bad": ("bad", bad + where, lambda: {"u_bad.c": bad}, link)}
+    with pytest.warns(UserWarning, match=r"bad-\w+\.so not compiled .*going on without it"):
+        libs = jit.compiled_libraries(specs, optional=("good", "bad"))
+    assert sorted(libs) == ["good", "need"]
+    assert all(Path(p).is_file() for p in libs.values())
+    assert [Path(p).name.split("-")[0] for p in jit._FAILED if str(tmp_path) in str(p)] == ["bad"]

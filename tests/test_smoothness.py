@@ -1,8 +1,8 @@
 """The smoothness proof covers everything that is integrated or exported, not only the
 closed-loop function: the functions the compiled library is generated from (ODE, Jacobian,
-outputs), the bumpless-start residual, the tuner's cost integrands, and the FMU's model,
-forward-derivative and check functions; and the walk reaches every embedded function, also
-several of the same name."""
+outputs), the start's library, the bumpless-start residual, the tuner's cost integrands, and
+the FMU's model, forward-derivative and check functions; and the walk reaches every embedded
+function, also several of the same name."""
 
 from __future__ import annotations
 
@@ -35,6 +35,20 @@ def test_the_compiled_closed_loop_is_generated_from_smooth_functions(ac):
     sim = simulator(ac)
     funs = sim.generated_functions()
     assert [f.name() for f in funs] == ["cl_dae", "jac_cl_dae", "sim_y", "sim_q"]
+    for f in funs:
+        assert nonsmooth_operations(f) == [], f.name()
+
+
+def test_the_compiled_start_is_generated_from_smooth_functions(ac):
+    """The start's library (hera_sym.sim.start): the trim's and the bumpless start's
+    residuals with their Jacobians, the trim's outputs, the guess's and the start note's."""
+    from hera_sym.sim import start
+
+    sim = simulator(ac)
+    ((_, funs),) = start.units(sim.cl, sim._start_fn)
+    assert [f.name() for f in funs] == [
+        "trim_residual_speed", "jac_trim_residual_speed", "trim_post_speed",
+        "cl_init_residual", "jac_cl_init_residual", "cl_start_guess", "sim_start"]
     for f in funs:
         assert nonsmooth_operations(f) == [], f.name()
 

@@ -12,7 +12,7 @@ from hera_sym.control.closed_loop import CL_STATES, SETPOINTS, StartError
 from hera_sym.core.errors import TrimError
 from hera_sym.model.atmosphere import density
 from hera_sym.sim import start
-from hera_sym.sim.scenarios import load_scenario
+from hera_sym.sim.scenarios import load_scenario, shipped_scenarios
 from hera_sym.sim.simulator import Simulator, simulator
 
 # where a trim is flown: speeds [m/s], altitudes [m], masses [kg] of the shipped envelope
@@ -49,9 +49,22 @@ def test_the_compiled_start_is_the_vm_s_to_rounding(sim):
             assert op_c.outputs[key] == pytest.approx(val, rel=1e-10, abs=1e-10), key
         assert op_c.warnings == op_v.warnings and op_c.advisories == op_v.advisories
     assert worst < 1e-12
-    assert worst > 0.0  # compiled code: rounding differs from the VM's somewhere
     assert_quoted("a start agrees with the same solves on CasADi's VM (`hera-sym trim`, "
-                  "`ClosedLoop.initial_state`) to 1e-12 relative, not to the bit")
+                  "`ClosedLoop.initial_state`) to 1e-12 in each state (relative above 1, "
+                  "absolute below), not to the bit")
+
+
+def test_the_simulator_starts_on_the_compiled_calls_alone(sim, monkeypatch):
+    """With the VM's trim and bumpless calls made to fail, the simulator's start still runs:
+    it reads none of them."""
+    def vm(*_, **__):
+        raise AssertionError("the VM's start was called")
+
+    monkeypatch.setattr(eq, "rootfinder_call", vm)
+    monkeypatch.setattr(eq, "post_call", vm)
+    monkeypatch.setattr(type(sim.cl), "_start_calls", vm)
+    x0, op = sim.initial_state(105.0, 3000.0, 26000.0, sim.controller())
+    assert op.success and np.all(np.isfinite(x0))
 
 
 def test_the_compiled_bumpless_start_zeroes_every_rate(sim):
@@ -104,15 +117,20 @@ def test_the_library_s_jacobians_are_the_vm_s(sim):
 
 
 def test_a_run_from_the_compiled_start_flies_the_vm_s(ac, sim):
-    """decoupling-altitude from the compiled start and from the VM's (the state given):
-    the trajectories agree to 1e-6 m and m/s, the integrator's tolerance and far less."""
-    sc = load_scenario("decoupling-altitude")
+    """Every shipped scenario from the compiled start and from the VM's (the state given):
+    the same points, errors and notes, within a centimetre and 1 mm/s (the mission, the
+    longest, moves by millimetres: CVODE's steps follow the start's last bits)."""
     c = sim.controller()
-    x_vm, _ = _vm_start(sim, sc.speed_mps, sc.altitude_m, ac.default_mass(), c)
-    a, b = sim.run(sc, c), sim.run(sc, c, x0=x_vm)
-    assert a.error == b.error == ""
-    assert np.max(np.abs(a.y["h"] - b.y["h"])) < 1e-6
-    assert np.max(np.abs(a.y["V"] - b.y["V"])) < 1e-6
+    for name in shipped_scenarios():
+        sc = load_scenario(name)
+        mass = sc.mass_kg if sc.mass_kg is not None else ac.default_mass()
+        x_vm, _ = _vm_start(sim, sc.speed_mps, sc.altitude_m, mass, c)
+        a, b = sim.run(sc, c), sim.run(sc, c, x0=x_vm)
+        assert a.error == b.error == "" and a.notes == b.notes and np.array_equal(a.t, b.t)
+        assert np.max(np.abs(a.y["h"] - b.y["h"])) < 1e-2, name
+        assert np.max(np.abs(a.y["V"] - b.y["V"])) < 1e-3, name
+    assert_quoted("the shipped scenarios flown from the two starts stay within a centimetre "
+                  "and 1 mm/s of each other")
 
 
 def test_without_the_library_the_start_is_the_vm_s(ac):

@@ -403,9 +403,9 @@ class ClosedLoop:
         return {k: float(v) for k, v in zip(self.output_names, vals, strict=True)}
 
 
-# the outputs at the trim that the bumpless start's guess and its failure reason read
 # the bumpless start's Newton solve (CasADi's newton rootfinder, on the VM or compiled)
 START_NEWTON_OPTS = {"abstol": 1e-12, "max_iter": 30}
+# the outputs at the trim that the bumpless start's guess and its failure reason read
 _GUESS_OUTPUTS = ("thrust", "mass", "E_dot", "L_dot", "theta", "delta_e", "delta_T")
 
 

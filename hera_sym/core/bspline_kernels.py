@@ -127,7 +127,8 @@ def _bytes_array(name, values):
     4 x 10^4 coefficients), and the values are the same doubles to the bit."""
     raw = np.ascontiguousarray(np.ravel(values), dtype=np.float64).tobytes()
     text = "".join(_OCTAL[b] for b in raw)  # three digits each: no escape runs on
-    return (f"  static const union {{ char b[{len(raw)}]; double v[{np.size(values)}]; }} "
+    # b holds the literal's closing NUL too (C++ compilers want the room; C does not)
+    return (f"  static const union {{ char b[{len(raw) + 1}]; double v[{np.size(values)}]; }} "
             f'{name}_data = {{"{text}"}};\n'
             f"  const casadi_real* {name} = {name}_data.v;\n")
 

@@ -103,7 +103,11 @@ def compiled_libraries(specs, salt="", optional=()):
         try:
             _build_libraries(missing, folder, cc)
         except (OSError, subprocess.CalledProcessError) as err:
-            failed = [k for k in optional if k in specs and paths[k] in missing]
+            # the library whose compile or link failed (_build_libraries names it), else
+            # every optional one not built yet
+            where = getattr(err, "library", None)
+            failed = [k for k in optional if k in specs and paths[k] in missing
+                      and where in (None, paths[k])]
             if failed:  # build the others without them
                 _FAILED.update(paths[k] for k in failed)
                 warnings.warn(f"{', '.join(paths[k].name for k in failed)} not compiled "
@@ -138,15 +142,16 @@ def _library_path(folder, stem, key, cc, salt=""):
 
 
 def _key_text(what):
-    """What keys a library: a text as it is; a function (or a sequence of them) by
-    ``Function.serialize()``: its graph, constants (a table's data among them) and names,
+    """What keys a library: a text as it is; a function (or a sequence of functions and
+    texts) by ``Function.serialize()``: its graph, constants (a table's data among them) and names,
     three times faster to make than its C source (the first build in a process pays it).
     It leaves out the C body of a ``Function.jit`` function: no key function holds one (the
     tables become C kernels after the key is taken, and the salt keys the code that writes
     them)."""
     if isinstance(what, str):
         return what
-    return "\n".join(f.serialize() for f in (what if isinstance(what, (list, tuple)) else (what,)))
+    return "\n".join(f if isinstance(f, str) else f.serialize()
+                     for f in (what if isinstance(what, (list, tuple)) else (what,)))
 
 
 def _c_source(what, name="key.c"):
@@ -227,7 +232,8 @@ def _build_libraries(libraries, folder, cc):
     a lane that finishes early takes the next unit; then each library is linked and renamed
     into place (whole or not at all). An error or an interrupt cancels the units not started
     and stops the running compilers before the build's folder goes: no compiler outlives the
-    build."""
+    build. A failed compile or link raises its CalledProcessError with ``library``, the path
+    of the library it was for."""
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         lanes = _Lanes()
@@ -242,12 +248,20 @@ def _build_libraries(libraries, folder, cc):
                     flags = flags_of.get(name, JIT_FLAGS)
                     lanes.compile([*cc, *flags, "-fPIC", "-c", str(src), "-o", str(obj)])
             lanes.wait()  # a failed compile raises CalledProcessError with its output
+        except subprocess.CalledProcessError as err:
+            err.library = next((lib for lib, lib_objs in objs.items()
+                                if any(o in err.cmd for o in lib_objs)), None)
+            raise
         finally:
             lanes.stop()
         for lib, lib_objs in objs.items():
             so = Path(tmp) / lib.name
-            subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm",
-                            *libraries[lib][1]], check=True, capture_output=True)
+            try:
+                subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm",
+                                *libraries[lib][1]], check=True, capture_output=True)
+            except subprocess.CalledProcessError as err:
+                err.library = lib
+                raise
             os.replace(so, lib)
 
 

@@ -283,9 +283,14 @@ class Simulator:
                     warnings.warn(f"the CVODE driver {libs['cvode']} did not load ({err}); "
                                   "CasADi's integrator is used", stacklevel=2)
             if "start" in libs:  # the trim and the bumpless start (hera_sym.sim.start)
-                self._start_library = libs["start"]
-                self._compiled_start = start.CompiledStart(cl, start_fn, libs["start"])
-                self._start = self._compiled_start.outputs
+                try:
+                    self._compiled_start = start.CompiledStart(cl, start_fn, libs["start"])
+                except (OSError, RuntimeError) as err:  # casadi.external's failures
+                    warnings.warn(f"the start's library {libs['start']} did not load "
+                                  f"({err}); the start runs on CasADi's VM", stacklevel=2)
+                else:
+                    self._start_library = libs["start"]
+                    self._start = self._compiled_start.outputs
             self._dae = ca.external("cl_dae", libs["ode"])
             point = cvode.joined_point(libs["point"])
             libs = (libs["ode"], libs["point"])
@@ -315,9 +320,10 @@ class Simulator:
         return drv
 
     def generated_functions(self):
-        """The CasADi functions the compiled libraries hold (:func:`compiled_functions`:
-        ODE, Jacobian, outputs, table queries), built again for inspection (the smoothness
-        proof)."""
+        """The CasADi functions the closed loop's compiled libraries hold
+        (:func:`compiled_functions`: ODE, Jacobian, outputs, table queries), built again for
+        inspection (the smoothness proof; the start's library holds
+        :func:`hera_sym.sim.start.units`)."""
         return compiled_functions(self.cl, *self._sources)
 
     @property
@@ -352,12 +358,11 @@ class Simulator:
         """Closed-loop state at the level trim (speed [m/s], altitude [m], mass [kg]) and the
         trim; on the compiled start (:mod:`hera_sym.sim.start`) where the closed loop is
         compiled."""
-        ac, comp = self.cl.aircraft, self._compiled_start
-        if comp is None:
-            op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p)
-            return self.cl.initial_state(op, c), op
-        op = trim(ac, speed=speed, altitude=altitude, mass=mass, p=p, calls=comp.trim_calls)
-        return self.cl.initial_state(op, c, calls=comp.bumpless_calls), op
+        comp = self._compiled_start
+        op = trim(self.cl.aircraft, speed=speed, altitude=altitude, mass=mass, p=p,
+                  calls=None if comp is None else comp.trim_calls)
+        return self.cl.initial_state(op, c, calls=None if comp is None else
+                                     comp.bumpless_calls), op
 
     def run(self, scenario, c=None, p=None, x0=None, strict=False):
         """Simulate a :class:`hera_sym.sim.scenarios.Scenario`; returns a
@@ -802,10 +807,10 @@ def _jacobian_unit(plain):
 
 
 def _compiled_closed_loop(cl, point, pp, span, direct=False, start_outputs=None):
-    """Paths ``{"ode": ..., "point": ...}`` of two shared libraries (:mod:`hera_sym.core.jit`):
-    the closed-loop ODE ``cl_dae`` (CVODES' dae signature, in normalized time) with its
-    Jacobian ``jac_cl_dae`` (found by ``casadi.external``), and the per-point outputs
-    ``sim_y`` with the table queries ``sim_q`` (:func:`point_parts`);
+    """Paths ``{"ode": ..., "point": ...}`` of two shared libraries (:mod:`hera_sym.core.jit`),
+    and up to two more (below): the closed-loop ODE ``cl_dae`` (CVODES' dae signature, in
+    normalized time) with its Jacobian ``jac_cl_dae`` (found by ``casadi.external``), and
+    the per-point outputs ``sim_y`` with the table queries ``sim_q`` (:func:`point_parts`);
     each keyed by its own key function, so that a simulator with other outputs (a campaign's)
     compiles only its small outputs library. With ``direct`` and SUNDIALS found, ``"cvode"``:
     the CVODE driver (:mod:`hera_sym.sim.cvode`); with ``start_outputs`` (the start note's
@@ -830,7 +835,7 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False, start_outputs=None)
     specs["ode"] = ("hera_cl_ode", _dae_plain(cl, pp, span), ode_units, (), ("hera_cl_dae.c",))
     specs["point"] = ("hera_cl_point", point_parts(point), point_units, (), ("hera_cl_point.c",))
     if start_outputs is not None:  # evaluated once a run: cold
-        specs["start"] = ("hera_cl_start", start.key_functions(cl, start_outputs),
+        specs["start"] = ("hera_cl_start", start.library_key(cl, start_outputs),
                           lambda: start.units(cl, start_outputs), (), (), (start.UNIT,))
     # the kernels' and Jacobians' code keys the libraries too; the driver and the start are
     # optional (a failure there leaves the closed loop compiled, on CasADi's integrator or

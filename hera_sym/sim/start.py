@@ -22,6 +22,9 @@ the envelope, the gain tables) trims on the VM, as before.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import casadi as ca
 
 from hera_sym.analysis import equilibrium as eq
@@ -33,6 +36,9 @@ from hera_sym.core.jit import merged
 
 TRIM_VARIANT = "speed"  # a run starts in level flight at its speed: a given-(V, gamma) trim
 UNIT = "hera_start.c"  # the library's one C unit (the tables' kernels in it once)
+# what this module makes of the key functions (which functions, their Jacobians' variables)
+# keys the library too: a change here compiles it again
+SOURCE_KEY = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
 
 
 def key_functions(cl, start_outputs):
@@ -42,6 +48,12 @@ def key_functions(cl, start_outputs):
     ac = cl.aircraft
     return (eq.residual_function(ac, TRIM_VARIANT), eq.post_function(ac, TRIM_VARIANT),
             cl.start_residual(), cl.start_guess(), start_outputs)
+
+
+def library_key(cl, start_outputs):
+    """What keys the start's library (:func:`hera_sym.core.jit.compiled_libraries`): the
+    :func:`key_functions` and :data:`SOURCE_KEY`."""
+    return (*key_functions(cl, start_outputs), f"hera_sym.sim.start {SOURCE_KEY}")
 
 
 def units(cl, start_outputs):
@@ -59,7 +71,10 @@ def units(cl, start_outputs):
 
 
 class CompiledStart:
-    """The start's calls on the compiled library ``path`` (loaded once per simulator):
+    """The start's calls on the compiled library ``path`` (loaded once per simulator), to be
+    evaluated, not differentiated: the library holds each residual's Jacobian in its
+    unknowns only, so these rootfinders' sensitivities to their parameters read zero (what
+    differentiates a start, :mod:`hera_sym.optimize.tecs_cost`, uses the VM's):
 
     * :attr:`trim_calls`: ``{"speed": (rootfinder, post)}``, what
       :func:`~hera_sym.analysis.trim.trim` takes as ``calls``;
