@@ -15,9 +15,10 @@ of the simulator's build:
 The solves stay CasADi's own (``fast_newton`` for the trim, ``newton`` for the bumpless start,
 the same options), on the compiled residuals (``casadi.external`` finds each Jacobian in the
 library by its name). The compiled code agrees with the VM to rounding, not to the bit: a
-start differs from the VM's in its last bits (tests/test_start.py bounds it), and a run's
-results follow it within the integrator's tolerance. Everything else (``hera-sym trim``,
-the envelope, the gain tables) trims on the VM, as before.
+start differs from the VM's in its last bits (within 1e-12), and the shipped scenarios flown
+from the two starts stay within a centimetre and 1 mm/s (CVODE's steps follow the last bits;
+tests/test_start.py). Everything else (``hera-sym trim``, the envelope, the gain tables,
+the tuner, the FMU) trims on the VM, as before.
 """
 
 from __future__ import annotations
