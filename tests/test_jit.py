@@ -258,6 +258,22 @@ def test_an_interrupted_build_leaves_no_compiler_child_running(tmp_path, monkeyp
             os.kill(int(pidfile.read_text()), signal.SIGKILL)
 
 
+def test_two_optional_libraries_that_fail_leave_the_required_one(tmp_path, monkeypatch):
+    """One optional library fails to compile and, in the retry without it, another fails to
+    link: both are left out, each with its warning, and the required one is built."""
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    f = _tiny()
+    specs = {"need": ("need", f, lambda: {"u_need.c": (f,)}),
+             "nocc": ("nocc", "two-a", lambda: {"u_nocc.c": "this is not C;\n"}),
+             "nold": ("nold", "two-b", lambda: {"u_nold.c": "int hera_nold(void) { return 3; }\n"},
+                      ("-l:libnot-there.so",))}
+    with pytest.warns(UserWarning, match="going on without it") as seen:
+        libs = jit.compiled_libraries(specs, optional=("nocc", "nold"))
+    assert sorted(libs) == ["need"] and Path(libs["need"]).is_file()
+    said = " ".join(str(w.message) for w in seen)
+    assert "nocc-" in said and "nold-" in said and "VM is used" not in said
+
+
 @pytest.mark.parametrize("where", ["compile", "link"])
 def test_an_optional_library_that_fails_drops_only_itself(tmp_path, monkeypatch, where):
     """Two optional libraries and a required one built together: the one whose unit does not

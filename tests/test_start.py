@@ -159,9 +159,9 @@ def test_the_guess_s_density_of_one_point_is_the_array_s_to_the_bit():
 def test_a_start_library_that_does_not_build_leaves_the_start_on_the_vm(ac, monkeypatch):
     """A compile failure of the start's unit alone: a warning, the closed loop compiled with
     its driver, and every start on the VM (the very trim() and initial_state)."""
-    monkeypatch.setattr(start, "key_functions", lambda cl, outs: "a start no cache holds")
+    cl = simulator(ac, outputs=()).cl  # built (and cached) before the patch
+    monkeypatch.setattr(start, "library_key", lambda cl, outs: "a start no cache holds")
     monkeypatch.setattr(start, "units", lambda cl, outs: iter([(start.UNIT, "not C at all")]))
-    cl = simulator(ac, outputs=()).cl
     with pytest.warns(UserWarning, match="going on without it"):
         s = Simulator(cl, outputs=())
     assert s.compiled and s.driver == "direct" and s._compiled_start is None

@@ -113,7 +113,7 @@ def compiled_libraries(specs, salt="", optional=()):
                 warnings.warn(f"{', '.join(paths[k].name for k in failed)} not compiled "
                               f"({err}); going on without it", stacklevel=3)
                 return compiled_libraries({k: v for k, v in specs.items() if k not in failed},
-                                          salt)
+                                          salt, optional)  # each retry drops one at least
             warnings.warn(f"{', '.join(p.name for p in missing)} not compiled ({err}); "
                           "CasADi's VM is used", stacklevel=4)
             return None
