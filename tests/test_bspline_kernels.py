@@ -217,7 +217,7 @@ def test_the_kernels_code_keys_the_compiled_libraries(ac, monkeypatch):
     sim = simulator(ac)  # before the patch (built here, it would be cached uncompiled)
     asked = []
     monkeypatch.setattr(sim_module, "compiled_libraries",
-                        lambda specs, salt="", optional=(): asked.append(salt))
+                        lambda specs, salt="", optional=(), stable=None: asked.append(salt))
     assert sim_module._compiled_closed_loop(sim.cl, *sim._sources) is None
     assert asked == [bk.SOURCE_KEY]
 

@@ -4,6 +4,7 @@ evaluates at every step and output point."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -66,7 +67,7 @@ def test_the_simulator_s_hot_units_are_its_right_hand_side_and_outputs(ac, monke
     sim = simulator(ac)  # built before the patch
     asked = []
     monkeypatch.setattr(sim_module, "compiled_libraries",
-                        lambda specs, salt="", optional=(): asked.append(specs))
+                        lambda specs, salt="", optional=(), stable=None: asked.append(specs))
     assert sim_module._compiled_closed_loop(sim.cl, *sim._sources) is None
     (specs,) = asked
     hot = {k: (set(v[4]) if len(v) > 4 else set()) for k, v in specs.items()}
@@ -292,3 +293,39 @@ def test_an_optional_library_that_fails_drops_only_itself(tmp_path, monkeypatch,
     assert sorted(libs) == ["good", "need"]
     assert all(Path(p).is_file() for p in libs.values())
     assert [Path(p).name.split("-")[0] for p in jit._FAILED if str(tmp_path) in str(p)] == ["bad"]
+
+
+def test_a_library_is_found_whatever_casadi_cached_in_the_process(ac, tmp_path, monkeypatch):
+    """A key function calling a table: once the table's interpolant has been differentiated
+    (as a trim on the VM does), its serialization and so the quick key change; the library
+    is found by its stable key, not compiled again, and the new quick name links to it. Two
+    tables with the same name and other data key two libraries."""
+    from hera_sym.core.bspline_kernels import stable_key_text
+    from hera_sym.model.tables import TableSet
+
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path))
+    ts = TableSet({"CL": ac.dataset.tables["CL"]})
+    fun, _ = ts.interpolants["CL"]
+    x = ca.SX.sym("x", fun.size1_in(0))
+    f = ca.Function("key_cl", [x], [2.0 * fun(x)])
+    specs = {"lib": ("stable", f, lambda: {"u_cl.c": (f,)})}
+    first = jit.compiled_libraries(specs, stable=stable_key_text)["lib"]
+    quick_before = jit._library_path(tmp_path / "jit", "stable", f, jit.find_compiler(), "")
+    ca.Function("d", [x], [ca.jacobian(fun(x), x)])  # CasADi caches the table's derivatives
+    quick_after = jit._library_path(tmp_path / "jit", "stable", f, jit.find_compiler(), "")
+    assert quick_after != quick_before and Path(first).is_file()
+
+    def no_build(*_):
+        raise AssertionError("compiled again")
+
+    monkeypatch.setattr(jit, "_build_libraries", no_build)
+    again = jit.compiled_libraries(specs, stable=stable_key_text)["lib"]
+    assert again == first and quick_after.resolve() == Path(first).resolve()
+    assert jit.compiled_libraries(specs, stable=stable_key_text)["lib"] == str(quick_after)
+    # the same table's name and breakpoints with other values: another stable key
+    table = ac.dataset.tables["CL"]
+    changed = dataclasses.replace(table, values=table.values * (1.0 + 1e-15))
+    g, _ = TableSet({"CL": changed}).interpolants["CL"]
+    assert stable_key_text(ca.Function("key_cl", [x], [2.0 * g(x)])) != stable_key_text(f)
+    same = TableSet({"CL": table}).interpolants["CL"][0]  # a new interpolant of the same data
+    assert stable_key_text(ca.Function("key_cl", [x], [2.0 * same(x)])) == stable_key_text(f)

@@ -229,6 +229,44 @@ def _body(knots, m, jacobian):
     return code + ind + "}\n"
 
 
+_STAND_INS = {}  # hash of a registered interpolant -> its stand-in in a stable key
+
+
+def stable_key_text(f):
+    """A text that keys the compiled code of ``f`` (an SX function) whatever CasADi has
+    cached in this process: ``f`` serialized with every registered interpolant it calls
+    replaced by a stand-in named by the digest of its name, breakpoints and values.
+    ``Function.serialize()`` of ``f`` itself holds the derivatives CasADi has cached on the
+    interpolants (a trim on the VM differentiates them), so that key changes with what the
+    process has done before. The compiled code reads no more of a table than that data
+    (its kernels are made from it and from this module, whose source keys the libraries
+    too). A graph :func:`~hera_sym.core.call_jacobian.with_callees` cannot take apart keys
+    by its own serialization."""
+    try:
+        return with_callees(f, lambda callee: _stand_in(callee) if is_registered(callee)
+                            else callee).serialize()
+    except NotSeparable:
+        return f.serialize()
+
+
+def _stand_in(fun):
+    key = hash(fun)
+    if key not in _STAND_INS:
+        _, axes, values = _TABLES[key]
+        h = hashlib.sha256(fun.name().encode())
+        for a in (*axes, values):
+            a = np.ascontiguousarray(a, dtype=np.float64)
+            h.update(repr(a.shape).encode() + a.tobytes())
+        # a function with a body of its own, as the kernels are, so that a graph calls it
+        # (an SX function would be inlined: its zeros would fold the graph away); never
+        # compiled or evaluated
+        name = f"table_{h.hexdigest()[:32]}"
+        _STAND_INS[key] = ca.Function.jit(name, f"{{ /* {name} */ }}\n", ["x"], ["f"],
+                                          [fun.sparsity_in(0)], [fun.sparsity_out(0)],
+                                          {"jit": False})
+    return _STAND_INS[key]
+
+
 def kernels_of(f):
     """``f`` (an SX function) with every registered interpolant it calls replaced by its
     value kernel (the same outputs to rounding); its Jacobian by

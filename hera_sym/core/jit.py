@@ -4,7 +4,9 @@ One builder for every compiled library (the simulator's closed loop, the tuner's
 :func:`compiled_libraries` returns the paths of libraries under ``cache_dir()/jit``, keyed by
 a hash of a small *key* function (the function before its derivatives) in CasADi's
 serialized form (its graph, constants and names, three times faster to make than its C
-source), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler; a library
+source), :data:`JIT_VERSION`, CasADi's version, the flags and the compiler (and, where that
+quick key is not found, by a stable form of it that what CasADi has cached in the process
+does not change, the quick name then linked to it); a library
 missing from the cache is generated (its derivative functions only then), compiled in two
 lanes and renamed into place, whole or not at all. ``casadi.external`` finds a function's
 derivatives in the same library by CasADi's names (``jac_f``, ``adj1_f``).
@@ -64,7 +66,7 @@ def merged(f, name=None):
 _FAILED = set()  # optional libraries that did not build in this process (not retried)
 
 
-def compiled_libraries(specs, salt="", optional=()):
+def compiled_libraries(specs, salt="", optional=(), stable=None):
     """Paths ``{key: str}`` of the compiled libraries of ``specs``, or None (and a warning)
     when there is no C compiler or it fails: the caller falls back to CasADi's VM.
 
@@ -84,7 +86,14 @@ def compiled_libraries(specs, salt="", optional=()):
     hot and the cold units key the library too.
 
     ``optional``: keys of libraries whose failure leaves the others: they are dropped from
-    the result (with a warning, and not tried again in this process) and the rest built."""
+    the result (with a warning, and not tried again in this process) and the rest built.
+
+    ``stable``: a function's text that does not change with what CasADi has cached in the
+    process (:func:`hera_sym.core.bspline_kernels.stable_key_text`). A library the quick key
+    (``Function.serialize()``) does not find is looked for, or built, under the stable key,
+    and the quick key's name is made a link to it: a process that differentiated the tables
+    first (a trim on the VM) finds the libraries another process built, and pays the stable
+    key (0.1 s) only the first time its quick key is seen."""
     try:
         cc = find_compiler()
     except CompilerNotFound:
@@ -95,6 +104,12 @@ def compiled_libraries(specs, salt="", optional=()):
              for k, (stem, key, _, link, hot, cold) in specs.items()}
     dropped = [k for k in optional if k in paths and paths[k] in _FAILED]
     specs = {k: v for k, v in specs.items() if k not in dropped}
+    quick = dict(paths)  # the names to link to the stable ones (below)
+    if stable is not None:
+        for k, (stem, key, _, link, hot, cold) in specs.items():
+            if not paths[k].is_file():
+                paths[k] = _library_path(folder, stem, _stable(key, stable), cc,
+                                         _salted(salt, link, hot, cold))
     missing = {paths[k]: (units(), link, {**dict.fromkeys(hot, HOT_FLAGS),
                                           **dict.fromkeys(cold, COLD_FLAGS)})
                for k, (_, _, units, link, hot, cold) in specs.items()
@@ -109,16 +124,37 @@ def compiled_libraries(specs, salt="", optional=()):
             failed = [k for k in optional if k in specs and paths[k] in missing
                       and where in (None, paths[k])]
             if failed:  # build the others without them
-                _FAILED.update(paths[k] for k in failed)
+                _FAILED.update(quick[k] for k in failed)
                 warnings.warn(f"{', '.join(paths[k].name for k in failed)} not compiled "
                               f"({err}); going on without it", stacklevel=3)
                 return compiled_libraries({k: v for k, v in specs.items() if k not in failed},
-                                          salt, optional)  # each retry drops one at least
+                                          salt, optional, stable)  # drops one at least
             warnings.warn(f"{', '.join(p.name for p in missing)} not compiled ({err}); "
                           "CasADi's VM is used", stacklevel=4)
             return None
-    paths = {k: p for k, p in paths.items() if k in specs}
-    return {k: str(p) for k, p in paths.items()}
+    for k in specs:
+        if quick[k] != paths[k]:
+            _link(quick[k], paths[k])
+    return {k: str(paths[k]) for k in specs}
+
+
+def _stable(key, stable):
+    """``key`` with its functions as their ``stable`` texts (a text stays as it is)."""
+    if isinstance(key, str):
+        return key
+    return tuple(k if isinstance(k, str) else stable(k)
+                 for k in (key if isinstance(key, (list, tuple)) else (key,)))
+
+
+def _link(name, target):
+    """Make ``name`` a symbolic link to ``target`` (a file of the same folder), replacing
+    it whole; where links cannot be made, nothing (the stable key is then taken again)."""
+    tmp = name.with_name(f".{name.name}.{os.getpid()}.{threading.get_ident()}")
+    try:
+        os.symlink(target.name, tmp)
+        os.replace(tmp, name)
+    except OSError:
+        tmp.unlink(missing_ok=True)
 
 
 def _salted(salt, link, hot, cold=()):

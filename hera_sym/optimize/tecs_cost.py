@@ -48,7 +48,7 @@ import numpy as np
 
 from hera_sym.control.closed_loop import CL_PARAMS, CL_STATES, INIT_PARAMS, SETPOINTS, SPAN
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
+from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of, stable_key_text
 from hera_sym.core.call_jacobian import jacobian_function, reverse_function
 from hera_sym.core.errors import casadi_reason
 from hera_sym.core.interrupts import deferred, pending
@@ -179,7 +179,8 @@ def phase_libraries(cl, compiled=None):
     driver = cvode.driver_spec()
     if driver is not None:
         specs["cvode"] = driver
-    return compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode",))
+    return compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode",),
+                              stable=stable_key_text)
 
 
 def phase_dae_function(cl, compiled=None, libraries=None):

@@ -43,7 +43,7 @@ from hera_sym.control.closed_loop import (
     closed_loop,
 )
 from hera_sym.control.parameters import CONTROLLER
-from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of
+from hera_sym.core.bspline_kernels import SOURCE_KEY, kernels_of, stable_key_text
 from hera_sym.core.buffered import Buffered
 from hera_sym.core.caching import built_once
 from hera_sym.core.call_jacobian import jacobian_function
@@ -840,7 +840,8 @@ def _compiled_closed_loop(cl, point, pp, span, direct=False, start_outputs=None)
     # the kernels' and Jacobians' code keys the libraries too; the driver and the start are
     # optional (a failure there leaves the closed loop compiled, on CasADi's integrator or
     # with the start on the VM)
-    return compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode", "start"))
+    return compiled_libraries(specs, salt=SOURCE_KEY, optional=("cvode", "start"),
+                              stable=stable_key_text)
 
 
 def _fuel_load(ac, scenario, p):
