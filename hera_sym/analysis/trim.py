@@ -370,10 +370,10 @@ def _initial_guess(ac, variant, speed, gamma, throttle, altitude, mass, p):
     return eq.pack_free(variant, {"alpha": a0[0], "delta_e": de0[0], third: value})
 
 
-def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status, post_call=None):
+def _make_op(ac, variant, zf, pp, altitude, mass, p, success, status, post_call):
     z = eq.trim_values(variant, zf, pp)
     alpha, de, dt, gamma, v = (z[n] for n in ("alpha", "delta_e", "delta_T", "gamma", "V"))
-    post = (eq.post_call(ac, variant) if post_call is None else post_call)(zfree=zf, P=pp)
+    post = post_call(zfree=zf, P=pp)
     x, u, res, y, q = (a.ravel() for a in post)
     rnorm = float(np.linalg.norm(res))
     finite = bool(np.all(np.isfinite(zf)))

@@ -122,9 +122,9 @@ def _array(name, values):
 
 def _bytes_array(name, values):
     """``name``, a pointer to the doubles ``values`` held as their bytes (this machine's
-    order) in a string literal of a union: the compiler reads a byte string some eight times
-    faster than as many decimal numbers, which were most of a unit's compile (the tables'
-    4 x 10^4 coefficients), and the values are the same doubles to the bit."""
+    order) in a string literal of a union: gcc reads a byte string several times faster
+    than as many decimal numbers (the ODE's unit parses in 0.06 s instead of 0.16 s, of
+    about 1 s to compile it), and the values are the same doubles to the bit."""
     raw = np.ascontiguousarray(np.ravel(values), dtype=np.float64).tobytes()
     text = "".join(_OCTAL[b] for b in raw)  # three digits each: no escape runs on
     # b holds the literal's closing NUL too (C++ compilers want the room; C does not)

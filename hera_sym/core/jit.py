@@ -179,8 +179,9 @@ def _library_path(folder, stem, key, cc, salt=""):
 
 def _key_text(what):
     """What keys a library: a text as it is; a function (or a sequence of functions and
-    texts) by ``Function.serialize()``: its graph, constants (a table's data among them) and names,
-    three times faster to make than its C source (the first build in a process pays it).
+    texts) by ``Function.serialize()``: its graph, constants (a table's data among them) and
+    names, three times faster to make than its C source (the first build in a process pays
+    it).
     It leaves out the C body of a ``Function.jit`` function: no key function holds one (the
     tables become C kernels after the key is taken, and the salt keys the code that writes
     them)."""
