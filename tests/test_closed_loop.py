@@ -3,6 +3,7 @@
 import json
 import math
 import os
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -400,6 +401,61 @@ def test_envelope_tables_not_made_for_the_dataset_are_not_flown(tmp_path, edit, 
     msg = str(err.value)
     assert all(w in msg for w in words), msg
     assert f"'hera-sym envelope --dataset {ds} --write-tables {ds}'" in msg and "\n" not in msg
+
+
+def _design_folders(tmp_path):
+    """Copies of the dataset's envelope tables (with their record) and gain set, as a
+    design's folders (a study's) hold them."""
+    import shutil
+
+    from hera_sym.analysis.envelope_tables import ENVELOPE_FILES, ENVELOPE_RECORD
+    from hera_sym.model.data import DEFAULT_DATASET
+
+    env, gains = tmp_path / "envelope", tmp_path / "gains"
+    env.mkdir()
+    for name in [f for f, _, _ in ENVELOPE_FILES.values()] + [ENVELOPE_RECORD]:
+        shutil.copy(Path(DEFAULT_DATASET) / name, env / name)
+    shutil.copytree(Path(DEFAULT_DATASET) / "gains", gains)
+    return env, gains
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    ("envelope fingerprint", ["envelope: the envelope tables were computed for other aircraft "
+                              "data", "'hera-sym envelope --dataset"]),
+    ("envelope record", ["envelope.json: file not found"]),
+    ("gains fingerprint", ["gains: the gains were designed for other aircraft data",
+                           "'hera-sym gains --dataset"]),
+])
+def test_a_designs_folders_made_for_other_aircraft_data_are_not_flown(tmp_path, edit, words):
+    """Table folders given to the closed loop (a design's: a study's, or a user's through
+    the Python interface) are checked against the aircraft data by their records as the
+    dataset's own are: tables made for other aircraft data were flown without a word. Their
+    design parameters are the design's own, which the closed loop does not know: tables made
+    for other design parameters are flown (the study keys its folders by them)."""
+    from hera_sym.control.closed_loop import ClosedLoop
+    from hera_sym.model.plant import Aircraft
+
+    ac = Aircraft.load()
+    env, gains = _design_folders(tmp_path)
+    record = env / "envelope.json"
+    doc = json.loads(record.read_text())
+    doc["design_parameters"]["wing_area"] = 70.0  # another design's tables: flown
+    record.write_text(json.dumps(doc))
+    cl = ClosedLoop(ac, env, gains)
+    assert cl.envelope_folder == env and cl.gains_folder == gains
+    if edit == "envelope fingerprint":
+        doc["dataset_sha256"] = "0" * 64
+        record.write_text(json.dumps(doc))
+    elif edit == "envelope record":
+        record.unlink()
+    else:
+        gdoc = json.loads((gains / "records.json").read_text())
+        gdoc["dataset_sha256"] = "0" * 64
+        (gains / "records.json").write_text(json.dumps(gdoc))
+    with pytest.raises(DataError) as err:
+        ClosedLoop(ac, env, gains)
+    msg = str(err.value)
+    assert all(w in msg for w in words) and "\n" not in msg, msg
 
 
 def test_the_bundled_envelope_record_is_what_the_tables_are_written_with():

@@ -172,6 +172,13 @@ def closed_loop_expressions(ac, envelope, gains, x, r, c, p):
 class ClosedLoop:
     """The closed loop of one aircraft with its envelope and gain tables, built once.
 
+    ``envelope_folder`` and ``gains_folder`` (default: the dataset's own tables and its
+    ``gains``) must hold tables made for the aircraft data of ``ac``'s dataset, as their
+    records say (``envelope.json``, ``records.json``: the dataset's fingerprint), and the
+    dataset's own envelope tables for its design parameters; other tables raise
+    :class:`~hera_sym.core.errors.DataError`, one line naming the folder and the command
+    that makes them again.
+
     Attributes
     ----------
     states, setpoints, controller, params : NamedVector
@@ -189,11 +196,12 @@ class ClosedLoop:
         folder = Path(ac.dataset.path)
         self.envelope_folder = Path(envelope_folder) if envelope_folder else folder
         self.gains_folder = Path(gains_folder) if gains_folder else folder / "gains"
-        # the dataset's own gain set and envelope tables must have been made for its aircraft
-        # data (a design's own folders are its study's: made for that design)
-        self.gains = load_gain_schedule(self.gains_folder,
-                                        dataset=None if gains_folder else folder)
-        stale = "" if envelope_folder else es.stale_reason(folder, folder, ac.p_default)
+        # a gain set and envelope tables must have been made for this aircraft data, and the
+        # dataset's own envelope tables for its design parameters (a design's folders, a
+        # study's, hold the tables of that design's parameters, which the record names)
+        self.gains = load_gain_schedule(self.gains_folder, dataset=folder)
+        stale = es.stale_reason(self.envelope_folder, folder,
+                                None if envelope_folder else ac.p_default)
         if stale:  # a controller never flies an aircraft it was not designed for
             raise DataError(stale)
         # the operating limits are the aircraft's (a design's folder holds only its tables)

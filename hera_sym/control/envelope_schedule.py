@@ -150,12 +150,13 @@ def altitude_range(folder):
     return load_table(Path(folder) / fname, spec, value, name="V_S").ranges[0]
 
 
-def stale_reason(folder, dataset, p):
+def stale_reason(folder, dataset, p=None):
     """Why the envelope tables of ``folder`` do not belong to the aircraft of the dataset
     folder ``dataset`` with the design parameters ``p`` (``""`` if they do): their record
     (:data:`~hera_sym.analysis.envelope_tables.ENVELOPE_RECORD`) is missing or malformed, or
-    names another dataset fingerprint or other design parameters. One line, with the command
-    that regenerates them."""
+    names another dataset fingerprint or, where ``p`` is given, other design parameters (None:
+    the tables of a design, whose parameters are its own). One line, with the command that
+    regenerates them."""
     folder, dataset = Path(folder), Path(dataset)
     path = folder / ENVELOPE_RECORD
     again = f"regenerate them with 'hera-sym envelope --dataset {dataset} --write-tables {folder}'"
@@ -175,6 +176,8 @@ def stale_reason(folder, dataset, p):
     params = doc.get("design_parameters")
     if not isinstance(params, dict):
         return f"{path}: key 'design_parameters' is not a table of the design parameters; {again}"
+    if p is None:
+        return ""
     for name, value in zip(PARAMS.names, np.ravel(p), strict=True):
         if params.get(name) != float(value):
             return (f"{folder}: the envelope tables were computed for {name} = "
