@@ -857,6 +857,35 @@ def test_an_interrupted_export_leaves_no_compiler_running(tmp_path, monkeypatch,
             os.kill(int(pidfile.read_text()), signal.SIGKILL)
 
 
+def test_an_export_killed_outright_takes_its_compiler_with_it(tmp_path):
+    """``hera-sym fmu`` killed by SIGKILL while the compiler runs (once its child, the cc1,
+    has written its pid: no race): no handler runs, and the compiler's group ends with the
+    export's process all the same (it ran on, orphaned, until its compile ended)."""
+    import subprocess
+    import sys
+
+    cc, pidfile = endless_compiler(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "hera_sym", "fmu", "--what", "plant",
+                             "--out", str(tmp_path / "p.fmu")], cwd=tmp_path,
+                            env={**os.environ, "CC": str(cc)}, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not pidfile.exists():
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the compiler never started"
+            time.sleep(0.02)
+        proc.kill()
+        proc.wait()
+        assert ends_soon(int(pidfile.read_text())), "the compiler's child outlived the export"
+        assert not (tmp_path / "p.fmu").exists()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+        if pidfile.exists() and runs(int(pidfile.read_text())):
+            os.kill(int(pidfile.read_text()), signal.SIGKILL)
+
+
 def test_bad_out_name_is_a_usage_error(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["fmu", "--out", "model.zip"]) == 2

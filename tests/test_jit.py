@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from hera_sym.core import jit
+from hera_sym.core.cbuild import CompilerGroup
 from hera_sym.sim import simulator as sim_module
 from hera_sym.sim.simulator import simulator
 
@@ -32,7 +33,8 @@ def test_hot_units_are_compiled_with_their_flags_and_key_their_library(tmp_path,
     popen = subprocess.Popen
 
     def recording_popen(cmd, *a, **k):  # every process started (subprocess.run's too)
-        commands.append(list(cmd))
+        if tuple(cmd) != CompilerGroup.WATCHDOG:  # the compilers' group's leader
+            commands.append(list(cmd))
         return popen(cmd, *a, **k)
 
     monkeypatch.setattr(jit.subprocess, "Popen", recording_popen)
@@ -185,9 +187,10 @@ def test_an_interrupt_during_the_build_stops_its_compilers(tmp_path, monkeypatch
                         lambda: [sys.executable, "-c", "import time; time.sleep(60)"])
     started, popen = [], subprocess.Popen
 
-    def recording_popen(*a, **k):
-        proc = popen(*a, **k)
-        started.append(proc)
+    def recording_popen(cmd, *a, **k):
+        proc = popen(cmd, *a, **k)
+        if tuple(cmd) != CompilerGroup.WATCHDOG:  # a compiler, not the group's leader
+            started.append(proc)
         return proc
 
     monkeypatch.setattr(jit.subprocess, "Popen", recording_popen)
@@ -329,3 +332,59 @@ def test_a_library_is_found_whatever_casadi_cached_in_the_process(ac, tmp_path, 
     assert stable_key_text(ca.Function("key_cl", [x], [2.0 * g(x)])) != stable_key_text(f)
     same = TableSet({"CL": table}).interpolants["CL"][0]  # a new interpolant of the same data
     assert stable_key_text(ca.Function("key_cl", [x], [2.0 * same(x)])) == stable_key_text(f)
+
+
+_KILLED_BUILD = """
+import sys
+import casadi as ca
+from hera_sym.core import jit
+x = ca.SX.sym("x", 3)
+f = ca.Function("tiny", [x], [ca.sin(x) * x[0]])
+jit.find_compiler = lambda: [sys.argv[1]]
+jit.compiled_libraries({"lib": ("slow", f, lambda: {"u_tiny.c": (f,)})})
+"""
+
+
+def test_a_build_killed_outright_takes_its_compilers_with_it(tmp_path, monkeypatch):
+    """SIGKILL leaves no handler to stop the compilers: they ran on, orphaned, until their
+    compile ended (a worker outliving its parent). Their group's watchdog sees the pipe from
+    the killed process close and kills the group, the compiler's child (gcc's cc1) too.
+    Killed once that child runs (its pid written: no race). The build folder it leaves in
+    the cache is removed by the next build; a running build's is not."""
+    import sys
+    import time
+
+    from processes import endless_compiler, ends_soon, runs
+
+    cc, pidfile = endless_compiler(tmp_path)
+    env = {**os.environ, "HERA_CACHE": str(tmp_path / "cache")}
+    monkeypatch.setenv("HERA_CACHE", str(tmp_path / "cache"))
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_BUILD, str(cc)], env=env,
+                            stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not pidfile.exists():
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the compiler never started"
+            time.sleep(0.02)
+        proc.kill()
+        proc.wait()
+        assert ends_soon(int(pidfile.read_text())), "the compiler's child outlived the build"
+        jit_dir = tmp_path / "cache" / "jit"
+        left = [p.name for p in jit_dir.iterdir() if p.is_dir()]
+        assert left and all(n.startswith(f"build-{proc.pid}-") for n in left), left
+        running = subprocess.Popen(["sleep", "30"])  # a live process's build folder stays
+        try:
+            (jit_dir / f"build-{running.pid}-live").mkdir()
+            jit.compiled_libraries({"lib": ("tiny", _tiny(), lambda: {"u.c": (_tiny(),)})})
+            assert [p.name for p in jit_dir.iterdir() if p.is_dir()] == \
+                [f"build-{running.pid}-live"]
+        finally:
+            running.kill()
+            running.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+        if pidfile.exists() and runs(int(pidfile.read_text())):
+            os.kill(int(pidfile.read_text()), signal.SIGKILL)

@@ -1,7 +1,9 @@
 """The C build: where compiled and fitted objects are cached, and which C compiler builds them.
 
 One place answers both questions for every builder (the simulator's compiled closed loop,
-the fitted B-spline tables, the FMU binaries): :func:`cache_dir` and :func:`find_compiler`.
+the fitted B-spline tables, the FMU binaries): :func:`cache_dir` and :func:`find_compiler`;
+and every compiler runs in a :class:`CompilerGroup`, which ends with the process that
+started it, however that process ends.
 """
 
 from __future__ import annotations
@@ -9,6 +11,8 @@ from __future__ import annotations
 import os
 import shlex
 import shutil
+import signal
+import subprocess
 from pathlib import Path
 
 from hera_sym.core.errors import HeraError
@@ -47,3 +51,55 @@ def find_compiler(cc=None):
             return [exe]
     raise CompilerNotFound(f"no C compiler found (looked for $CC, {', '.join(COMPILERS)}): "
                            "install one (e.g. apt-get install gcc) or set CC")
+
+
+class CompilerGroup:
+    """A process group for compilers that ends with this process, also when it is killed
+    (SIGKILL leaves no handler to stop them: a compile ran on for its second or two, orphaned).
+
+    Its leader is a watchdog, ``sh`` waiting for the end of a pipe whose only writer is this
+    process: when the pipe closes (:meth:`close`, or the kernel closing it as this process
+    dies) the watchdog kills its whole group, every compiler driver started with
+    :meth:`popen` and the driver's children (gcc's ``cc1``, ``as``, ``ld``), which inherit
+    the group. A context manager: :meth:`close` on exit. The group is in this process's
+    session, so a terminal's Ctrl-C does not reach it (this process stops it:
+    :meth:`kill`)."""
+
+    WATCHDOG = ("/bin/sh", "-c", "read _; kill -KILL 0")
+
+    def __init__(self):
+        read, self._write = os.pipe()  # both ends close-on-exec: no compiler holds them
+        try:
+            self._leader = subprocess.Popen(self.WATCHDOG, stdin=read,
+                                            stdout=subprocess.DEVNULL,
+                                            stderr=subprocess.DEVNULL, process_group=0)
+        except BaseException:
+            os.close(self._write)
+            raise
+        finally:
+            os.close(read)
+        self.pgid = self._leader.pid
+
+    def popen(self, cmd, **kwargs):
+        """``subprocess.Popen(cmd, **kwargs)`` in the group."""
+        return subprocess.Popen(cmd, process_group=self.pgid, **kwargs)
+
+    def kill(self):
+        """Kill every process of the group now (its watchdog too)."""
+        try:
+            os.killpg(self.pgid, signal.SIGKILL)
+        except ProcessLookupError:  # the group has ended
+            pass
+
+    def close(self):
+        """End the group: its watchdog kills what is left of it, and is reaped."""
+        if self._write is not None:
+            os.close(self._write)
+            self._write = None
+            self._leader.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

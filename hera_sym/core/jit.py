@@ -24,7 +24,7 @@ import hashlib
 import os
 import re
 import shlex
-import signal
+import shutil
 import subprocess
 import tempfile
 import threading
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from hera_sym.core.cbuild import CompilerNotFound, cache_dir, find_compiler
+from hera_sym.core.cbuild import CompilerGroup, CompilerNotFound, cache_dir, find_compiler
 
 JIT_FLAGS = ("-O1",)  # C compiler flags of a library's units (quick to compile: the Jacobians)
 # ... and of its hot units, evaluated at every step or output point of a run (the ODE's
@@ -267,13 +267,17 @@ def _build_libraries(libraries, folder, cc):
     machine's two cores): each unit is handed to the next free lane as soon as its source
     is written, so the first units compile while the later ones are made and generated, and
     a lane that finishes early takes the next unit; then each library is linked and renamed
-    into place (whole or not at all). An error or an interrupt cancels the units not started
-    and stops the running compilers before the build's folder goes: no compiler outlives the
-    build. A failed compile or link raises its CalledProcessError with ``library``, the path
-    of the library it was for."""
+    into place (whole or not at all). Every compiler and linker runs in one
+    :class:`~hera_sym.core.cbuild.CompilerGroup`: an error or an interrupt cancels the units
+    not started and stops the running compilers before the build's folder goes, and a
+    process killed outright takes them with it: no compiler outlives the build. A failed
+    compile or link raises its CalledProcessError with ``library``, the path of the library
+    it was for."""
     folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        lanes = _Lanes()
+    _sweep(folder)
+    prefix = f"{_BUILD_PREFIX}{os.getpid()}-"
+    with tempfile.TemporaryDirectory(dir=folder, prefix=prefix) as tmp, CompilerGroup() as group:
+        lanes = _Lanes(group)
         objs = {}
         try:
             for lib, (units, _, flags_of) in libraries.items():
@@ -293,20 +297,47 @@ def _build_libraries(libraries, folder, cc):
             lanes.stop()
         for lib, lib_objs in objs.items():
             so = Path(tmp) / lib.name
+            cmd = [*cc, "-shared", *lib_objs, "-o", str(so), "-lm", *libraries[lib][1]]
             try:
-                subprocess.run([*cc, "-shared", *lib_objs, "-o", str(so), "-lm",
-                                *libraries[lib][1]], check=True, capture_output=True)
-            except subprocess.CalledProcessError as err:
-                err.library = lib
+                proc = group.popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                out = proc.communicate()[0]
+            except BaseException:
+                group.kill()
                 raise
+            if proc.returncode:
+                err = subprocess.CalledProcessError(proc.returncode, cmd, out)
+                err.library = lib
+                raise err
             os.replace(so, lib)
 
 
-class _Lanes:
-    """:data:`LANES` compiles at a time on a thread pool, each compiler a process this
-    object knows, so that :meth:`stop` can end them."""
+# a build's folder in the cache: its process's id, then tempfile's letters
+_BUILD_PREFIX = "build-"
 
-    def __init__(self):
+
+def _sweep(folder):
+    """Remove the build folders in ``folder`` that processes killed outright left behind (a
+    build's sources and objects; its compilers ended with it): those named by a process that
+    no longer runs."""
+    for path in folder.glob(f"{_BUILD_PREFIX}*-*"):
+        owner = path.name[len(_BUILD_PREFIX):].split("-", 1)[0]
+        if not owner.isdigit() or int(owner) == os.getpid():
+            continue
+        try:
+            os.kill(int(owner), 0)
+        except ProcessLookupError:  # it has ended: its build folder is litter
+            shutil.rmtree(path, ignore_errors=True)
+        except PermissionError:  # another user's process runs under that id
+            pass
+
+
+class _Lanes:
+    """:data:`LANES` compiles at a time on a thread pool, each compiler a process of the
+    build's :class:`~hera_sym.core.cbuild.CompilerGroup` this object knows, so that
+    :meth:`stop` can end them."""
+
+    def __init__(self, group):
+        self._group = group
         self._pool = ThreadPoolExecutor(LANES, thread_name_prefix="hera-cc")
         self._jobs, self._procs, self._lock, self._stopping = [], [], threading.Lock(), False
 
@@ -317,9 +348,7 @@ class _Lanes:
         with self._lock:
             if self._stopping:
                 return
-            # a session of its own: stop() ends the driver's children (gcc's cc1) with it
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
+            proc = self._group.popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
             self._procs.append(proc)
         out = proc.communicate()[0]
         if proc.returncode and not self._stopping:
@@ -330,16 +359,14 @@ class _Lanes:
             job.result()
 
     def stop(self):
-        """Cancel the compiles not started, end the running ones and wait for the lanes
-        (at once when every compile has finished)."""
+        """Cancel the compiles not started, end the running ones (the whole group: killing a
+        driver alone left its cc1 running) and wait for the lanes (at once when every
+        compile has finished)."""
         with self._lock:
             self._stopping = True
             running = [p for p in self._procs if p.poll() is None]
-        for proc in running:  # the whole group: killing the driver alone left cc1 running
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:  # it ended (its group with it) since
-                pass
+        if running:
+            self._group.kill()
         self._pool.shutdown(wait=True, cancel_futures=True)
         for proc in running:
             proc.wait()

@@ -29,8 +29,10 @@ How an FMU is made (:func:`export_fmu`):
 5. the binary, built with the system C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang``)
    for this platform (``binaries/linux64/<id>.so``), against the FMI 2.0 headers of
    ``$HERA_FMI2_HEADERS`` if set, else of an installed package (FMPy's, from the ``fmu``
-   extra); the compiler runs in a process group of its own, stopped whole (its ``cc1`` too)
-   on an interrupt or a timeout, so that no compiler outlives the export;
+   extra); the compiler runs in a process group of its own
+   (:class:`~hera_sym.core.cbuild.CompilerGroup`), stopped whole (its ``cc1`` too) on an
+   interrupt or a timeout, and when the export's process ends however it ends (SIGKILL
+   too), so that no compiler outlives the export;
 6. the archive: model description, binary and the C sources (with the headers), written whole;
    the output's missing folders are made only then (or for the log of a failed build).
 
@@ -54,7 +56,6 @@ import os
 import platform
 import shlex
 import shutil
-import signal
 import stat
 import subprocess
 import sys
@@ -72,7 +73,7 @@ import numpy as np
 from hera_sym.analysis.trim import trim
 from hera_sym.control.closed_loop import CL_OUTPUTS, CL_STATES, SETPOINTS, closed_loop
 from hera_sym.control.parameters import LIMIT_PAIRS
-from hera_sym.core.cbuild import find_compiler
+from hera_sym.core.cbuild import CompilerGroup, find_compiler
 from hera_sym.core.errors import HeraError
 from hera_sym.core.interrupts import deferred
 from hera_sym.core.jit import fast_helpers
@@ -706,40 +707,32 @@ def fmi_platform():
                    f"({platform.machine()})")
 
 
-def _stop_group(proc):
-    """End the compiler ``proc`` and every process of its group (the driver's ``cc1``,
-    ``as``, ``ld``), then reap the driver."""
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:  # the driver was reaped and its group has ended
-        pass
-    proc.wait()
-
-
 def _run_compiler(cmd, tmp):
-    """Run the compiler command ``cmd`` in a session (process group) of its own, its
-    temporary files in the build folder ``tmp``, for at most :data:`COMPILE_TIMEOUT_S` [s]:
-    ``(output, None)`` when it built, ``(output, why not)`` when it did not. A timeout or an
-    interrupt (Ctrl-C, SIGTERM: the exception is raised on) stops the whole group: no
+    """Run the compiler command ``cmd`` in a :class:`~hera_sym.core.cbuild.CompilerGroup`,
+    its temporary files in the build folder ``tmp``, for at most :data:`COMPILE_TIMEOUT_S`
+    [s]: ``(output, None)`` when it built, ``(output, why not)`` when it did not. A timeout or
+    an interrupt (Ctrl-C, SIGTERM: the exception is raised on) stops the whole group (the
+    driver's ``cc1``, ``as``, ``ld``), and so does this process's end, however it ends: no
     compiler outlives the export (an interrupt while it starts waits until it is known)."""
-    proc = None
-    try:
-        with deferred():
-            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, text=True, errors="replace",
-                                    env={**os.environ, "TMPDIR": str(tmp)},
-                                    start_new_session=True)
-        output = proc.communicate(timeout=COMPILE_TIMEOUT_S)[0]
-    except subprocess.TimeoutExpired:
-        _stop_group(proc)
-        return proc.communicate()[0], f"timeout after {COMPILE_TIMEOUT_S:g} s"
-    except BaseException as err:
-        if proc is None and isinstance(err, OSError):
-            return str(err), "not started"
-        if proc is not None:
-            _stop_group(proc)
-            proc.stdout.close()
-        raise
+    with CompilerGroup() as group:
+        proc = None
+        try:
+            with deferred():
+                proc = group.popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True, errors="replace",
+                                   env={**os.environ, "TMPDIR": str(tmp)})
+            output = proc.communicate(timeout=COMPILE_TIMEOUT_S)[0]
+        except subprocess.TimeoutExpired:
+            group.kill()
+            return proc.communicate()[0], f"timeout after {COMPILE_TIMEOUT_S:g} s"
+        except BaseException as err:
+            if proc is None and isinstance(err, OSError):
+                return str(err), "not started"
+            if proc is not None:
+                group.kill()
+                proc.wait()
+                proc.stdout.close()
+            raise
     return output, (f"exit status {proc.returncode}" if proc.returncode else None)
 
 
