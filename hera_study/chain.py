@@ -75,13 +75,15 @@ from hera_sym.sim.scenarios import load_scenario
 from hera_sym.sim.simulator import simulator
 
 OWNER = "hera-sym study"  # the command that writes a design's envelope tables
-TABLES_VERSION = "2"  # bump when what the tables of a design hold changes
+# bump when what the tables of a design hold changes: 3, the tables' B-splines are fitted
+# exactly (hera_sym.model.tables.bspline_interpolant), which moves the gains by 4e-11
+TABLES_VERSION = "3"
 # bump when what a design's evaluation computes changes (a study's fingerprint holds it, so
 # a resume does not mix records of two): 2, the chain's controller is flown; 3, a campaign
 # sample above the design's envelope tables is left out and counted, not flown and failed;
 # 4, every run starts on the compiled start (hera_sym.sim.start: the same start to rounding,
-# not to the bit)
-EVALUATION_VERSION = "4"
+# not to the bit); 5, the tables' B-splines fitted exactly (the dataset's gains 4e-11 apart)
+EVALUATION_VERSION = "5"
 PITCH_GAINS = ("K_thetaP", "K_thetaI", "K_thetaD")
 MIN_TABLE_ALTITUDES = 4  # a cubic B-spline table needs four breakpoints
 

@@ -63,8 +63,9 @@ def test_kernels_equal_the_interpolants_in_value_and_jacobian(ac, which, tmp_pat
             ref = jac(q, 0).full()
             worst_j = max(worst_j, float(np.abs(j.full() - ref).max()))
             jac_scale = max(jac_scale, float(np.abs(ref).max()))
-        assert worst_v <= 1e-12 * scale, (fun.name(), worst_v / scale)
-        assert worst_j <= 1e-8 * jac_scale, (fun.name(), worst_j / jac_scale)
+        # the same coefficients (the VM's B-spline and the kernel): rounding apart
+        assert worst_v <= 4e-15 * scale, (fun.name(), worst_v / scale)
+        assert worst_j <= 1e-13 * jac_scale, (fun.name(), worst_j / jac_scale)
 
 
 def test_kernel_jacobian_is_the_derivative_of_its_value(ac, tmp_path, monkeypatch):
@@ -98,7 +99,8 @@ def test_the_compiled_closed_loop_calls_the_kernels_and_no_other_c(ac):
     for f in funs:
         embedded = [g for g in f.find_functions() if g.class_name() == "JitFunction"]
         assert embedded and all(bk.is_kernel(g) for g in embedded), f.name()
-        assert not any(g.class_name() == "BSplineInterpolant" for g in f.find_functions())
+        assert not any(bk.is_registered(g) or "Interpolant" in g.class_name()
+                       for g in f.find_functions())  # no table but through its kernel
     # a C function that is not a kernel cannot be walked: the proof refuses it
     x = ca.SX.sym("x")
     foreign = ca.Function.jit("foreign", "r[0] = x[0] < 0 ? 0 : x[0];", ["x"], ["r"],
@@ -238,3 +240,20 @@ def test_the_coefficients_bytes_in_the_c_source_are_the_doubles_exactly():
     assert f"char b[{8 * values.size + 1}]" in src  # room for the NUL: C++ compilers too
     back = np.frombuffer(raw, dtype=np.float64)
     assert back.tobytes() == values.tobytes()
+
+
+def test_every_shipped_table_s_bspline_reads_its_data_to_rounding(ac):
+    """The tables' B-splines (hera_sym.model.tables.bspline_interpolant: coefficients fitted
+    axis by axis) pass through their data within 1e-15 of each table's largest value, at
+    every breakpoint of every plant, envelope and gain table (CasADi's own fit, replaced,
+    was up to 1.2e-13 off)."""
+    for which, ts in _table_sets(ac).items():
+        for fun in _groups(ts):
+            _, axes, values = bk._TABLES[hash(fun)]
+            grid = np.meshgrid(*axes, indexing="ij")
+            points = np.array([g.ravel() for g in grid])  # one column a breakpoint
+            got = np.array(fun.map(points.shape[1])(points)).T  # [points, outputs]
+            want = values.reshape(points.shape[1], -1) if values.ndim > len(axes) else \
+                values.reshape(-1, 1)
+            worst = np.abs(got - want).max() / np.abs(values).max()
+            assert worst <= 1e-15, (which, fun.name(), worst)

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from graph_check import call_count, embedded_interpolants, nonsmooth_operations
 
+from hera_sym.core.smoothness import TABLE
+
 PLANT_TABLES = {"CL", "CD", "CM", "P_TE_max", "P_EM_max", "Phi", "thrust", "fuel_kerosene",
                 "fuel_hydrogen"}
 
@@ -24,7 +26,7 @@ def test_plant_calls_only_bspline_tables(ac, name):
     assert call_count(fun) > 0  # the tables are embedded calls, so the check is not vacuous
     interps = embedded_interpolants(fun)
     assert interps, "no interpolant found"
-    assert set(interps.values()) == {"BSplineInterpolant"}
+    assert set(interps.values()) == {TABLE}  # hera's cubic B-splines, no linear table
     if name == "f":
         # every aerodynamic and propulsion table enters the right-hand side (tables on the
         # same breakpoints through their group's multi-output B-spline)

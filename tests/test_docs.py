@@ -17,6 +17,13 @@ from readme import DOCS, README, ROOT, doc_pages, flat
 LONG_README = "022849537da0be1dcf476388a086f14734bbcac3"  # the last commit of the long README
 # sentences of the long README that the move rewrote (old -> new), the rest moved verbatim
 REWRITTEN = {
+    # issue 16's last session: the tables' B-splines fitted axis by axis, not by CasADi
+    "- Tables are `casadi.interpolant(..., 'bspline')`, fitted once and cached on disk "
+    "(`~/.cache/hera`, or `$HERA_CACHE`).":
+    "- Tables are cubic not-a-knot B-splines (`casadi.bspline`, the knots of CasADi's `bspline` "
+    "interpolant), their coefficients fitted axis by axis (scipy's `make_interp_spline`: the "
+    "data to rounding, within 1e-15 of each table's largest value, tested), once, and cached "
+    "on disk (`~/.cache/hera`, or `$HERA_CACHE`).",
     # issue 16's session, a review of the FMU export: $HERA_FMI2_HEADERS is never passed over,
     # the missing folders are made when the FMU is written, the limit pairs are checked, and
     # the variables table names the states that are outputs

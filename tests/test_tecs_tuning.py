@@ -174,14 +174,15 @@ def test_the_compiled_phase_gives_the_vms_cost_and_gradient(ac, tmp_path, monkey
     assert vm.cost.scenarios[0].phases[0].oracle().class_name() == "SXFunction"
     # the library reads the tables through their C kernels only (none of CasADi's
     # interpolants), its reverse derivative one Jacobian kernel call per table call
-    from hera_sym.core.bspline_kernels import is_kernel
+    from hera_sym.core.bspline_kernels import is_kernel, is_registered
 
     funs = tecs_cost.compiled_phase_functions(direct.cl)
     assert [f.name() for f in funs] == ["tuning_dae", "jac_tuning_dae", "adj1_tuning_dae"]
     for f in funs:
         embedded = [g for g in f.find_functions() if g.class_name() == "JitFunction"]
         assert embedded and all(is_kernel(g) for g in embedded), f.name()
-        assert not any(g.class_name() == "BSplineInterpolant" for g in f.find_functions())
+        assert not any(is_registered(g) or "Interpolant" in g.class_name()
+                       for g in f.find_functions())  # no table but through its kernel
     j_v, g_v = vm.gradient(vm.theta0)
     for j, g in (direct.gradient(direct.theta0), casadi.adjoint(direct.theta0, direct.c)):
         assert j == pytest.approx(j_v, rel=1e-8)  # the tolerance, amplified by the barrier

@@ -11,14 +11,16 @@ where a compiled library calls it (:mod:`hera_sym.core.jit`). With the kernels, 
 right-hand side of the closed loop takes 2.7 us instead of 4.0 us, its Jacobian 6.7 us
 instead of 11.4 us (``benchmarks/bench_sim.py``, same session).
 
-The coefficients are those of CasADi's ``bspline`` interpolant (not-a-knot, every axis): its
-knots are the breakpoints with the second and the second-last left out and the ends repeated
-four times, and the coefficients solve the interpolation conditions axis by axis
-(``scipy.interpolate.make_interp_spline``), so a kernel and the interpolant agree to
-rounding: values within 1e-13 of the table's largest value, Jacobians within 4e-10 of the
-largest derivative on the shipped tables (the test allows 1e-12 and 1e-8). Outside its knots
-a kernel holds the value at the nearest edge (its derivative along that axis 0, tested) where
-CasADi's interpolant reads 0; the tables' queries are clipped inside first
+The coefficients are those of the tables' B-splines (:func:`coefficients`, not-a-knot on
+every axis, which :func:`hera_sym.model.tables.bspline_interpolant` fits once for the VM's
+``casadi.bspline`` too): the knots are the breakpoints with the second and the second-last
+left out and the ends repeated four times, as in CasADi's ``bspline`` interpolant, and the
+coefficients solve the interpolation conditions axis by axis
+(``scipy.interpolate.make_interp_spline``), so a kernel and the VM's B-spline evaluate the
+same spline: values within 6.6e-16 of the table's largest value, Jacobians within 8.1e-15 of
+the largest derivative on the shipped tables (the test allows 4e-15 and 1e-13). Outside its knots
+a kernel holds the value at the nearest edge (its derivative along that axis 0, tested)
+where the B-spline reads 0; the tables' queries are clipped inside first
 (:mod:`hera_sym.model.tables`), so neither is ever read there.
 
 Every interpolant a :class:`~hera_sym.model.tables.TableSet` makes is registered here with
@@ -39,7 +41,7 @@ import numpy as np
 from hera_sym.core import call_jacobian
 from hera_sym.core.call_jacobian import KNOWN_JACOBIANS, NotSeparable, with_callees
 
-DEGREE = 3  # cubic: CasADi's default for its bspline interpolants
+DEGREE = 3  # cubic: the tables' B-splines (and CasADi's default for its interpolants)
 # The compiled libraries are keyed by the C of the interpolants' functions, not by the
 # kernels' (fitting them takes longer than a cached build may); this hash of the code that
 # writes the kernels and the Jacobians keys them too (hera_sym.core.jit), so a change here

@@ -8,17 +8,18 @@ reports the count of non-smooth operations of the closed loop it integrated::
 
 The walk covers the function itself and, recursively, every function it embeds
 (``Function.find_functions``). SX and MX functions are scanned instruction by instruction
-(``Function.instruction_id``); embedded interpolants must be B-splines
-(``BSplineInterpolant``), never ``linear`` ones, or hera's own C kernels of the same cubic
-B-splines (:mod:`hera_sym.core.bspline_kernels`, which the compiled closed loop calls); any
-other C function is refused, since its code cannot be walked.
+(``Function.instruction_id``). hera's tables are cubic B-splines, MX functions of one
+``casadi.bspline`` each (:func:`hera_sym.model.tables.bspline_interpolant`, registered in
+:mod:`hera_sym.core.bspline_kernels`), or their C kernels, which the compiled closed loop
+calls; CasADi's interpolants must be B-splines (``BSplineInterpolant``), never ``linear``
+ones; any other C function is refused, since its code cannot be walked.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-from hera_sym.core.bspline_kernels import is_kernel
+from hera_sym.core.bspline_kernels import is_kernel, is_registered
 
 # Operations that are discontinuous or have a discontinuous first derivative.
 NONSMOOTH_OP_NAMES = (
@@ -82,7 +83,12 @@ def call_count(fun):
     return sum(fun.instruction_id(k) == ca.OP_CALL for k in range(fun.n_instructions()))
 
 
+TABLE = "cubic B-spline table"  # embedded_interpolants' kind of hera's own tables
+
+
 def embedded_interpolants(fun):
-    """Class names of the interpolants embedded (at any depth) in ``fun``, by name."""
-    return {sub.name(): sub.class_name() for sub in fun.find_functions()
-            if "Interpolant" in sub.class_name()}
+    """The tables embedded (at any depth) in ``fun``, by name: :data:`TABLE` for hera's own
+    (registered cubic B-splines), the class name of CasADi's interpolants."""
+    return {sub.name(): TABLE if is_registered(sub) else sub.class_name()
+            for sub in fun.find_functions()
+            if is_registered(sub) or "Interpolant" in sub.class_name()}

@@ -32,33 +32,48 @@ from hera_sym.core.smooth import smooth_clip
 CLIP_FRACTION = 0.002  # clip width as a fraction of each axis range
 
 
-def bspline_interpolant(name, axes, values, outputs=1):
-    """``casadi.interpolant(name, 'bspline', ...)`` with its fit cached on disk.
+# how a table's B-spline is fitted (keys the cache of fitted functions)
+FIT = b"not-a-knot cubic, bspline_kernels.coefficients, never-inline MX"
 
-    Fitting a 3-D B-spline takes seconds; the fitted function is serialized under
-    :func:`cache_dir`, keyed by a hash of the data and the CasADi version, and reloaded in
-    milliseconds the next time the same table is used. ``values``: one array over the grid
-    (``outputs`` = 1), or, for a multi-output B-spline, an array with the grid's shape and
-    a last axis of ``outputs`` values per point.
+
+def bspline_interpolant(name, axes, values, outputs=1):
+    """The cubic not-a-knot B-spline of a table (CasADi's ``bspline`` interpolant's), fitted
+    once and cached on disk.
+
+    The coefficients solve the interpolation conditions axis by axis
+    (:func:`hera_sym.core.bspline_kernels.coefficients`, scipy's ``make_interp_spline``: the
+    data to rounding, within 1e-15 of each shipped table's largest value, tested), the same
+    coefficients the compiled code's C kernels read; CasADi's own fit, one solve over the
+    whole grid, was slower on the 3-D tables and further from the data (docs/benchmarks.md,
+    item 16). The function, ``f = name(x)``, is an MX function of one ``casadi.bspline``
+    that an SX graph calls (never inlined), as it called CasADi's interpolant; it is
+    serialized under :func:`cache_dir`, keyed by a hash of the data, the fit and the CasADi
+    version, and reloaded in milliseconds the next time the same table is used. ``values``:
+    one array over the grid (``outputs`` = 1), or, for a multi-output B-spline, an array
+    with the grid's shape and a last axis of ``outputs`` values per point.
     """
     axes = [np.ascontiguousarray(a, float) for a in axes]
     vals = np.asarray(values, float)
     if outputs == 1:
-        flat = np.ascontiguousarray(vals.ravel(order="F"))
-    else:  # casadi's layout: the outputs of a grid point together, the grid in Fortran order
-        flat = np.ascontiguousarray(np.stack([vals[..., k].ravel(order="F")
-                                              for k in range(outputs)], axis=1).ravel())
-    h = hashlib.sha256(ca.__version__.encode() + name.encode())
+        vals = vals[..., None]
+    h = hashlib.sha256(ca.__version__.encode() + FIT + name.encode())
     for a in axes:
         h.update(a.tobytes())
-    h.update(flat.tobytes())
+    h.update(np.ascontiguousarray(vals).tobytes() + repr(vals.shape).encode())
     path = cache_dir() / f"{name}-{h.hexdigest()[:20]}.casadi"
     if path.is_file():
         try:
             return ca.Function.deserialize(path.read_text())
         except RuntimeError:
             pass  # stale or corrupt cache entry: refit below
-    fun = ca.interpolant(name, "bspline", axes, flat)
+    coef = bspline_kernels.coefficients(axes, vals)  # [grid..., outputs]
+    # casadi's layout: the outputs of a grid point together, the grid in Fortran order
+    flat = np.stack([coef[..., k].ravel(order="F") for k in range(outputs)], axis=1).ravel()
+    knots = [list(bspline_kernels.not_a_knot(a)) for a in axes]
+    x = ca.MX.sym("x", len(axes))
+    spline = ca.bspline(x, ca.DM(flat), knots, [bspline_kernels.DEGREE] * len(axes), outputs,
+                        {})
+    fun = ca.Function(name, [x], [spline], ["x"], ["f"], {"never_inline": True})
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_whole(path, fun.serialize())  # whole or absent, also when killed

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="utf-8"?>
 <!--
-  hera-sym scheduled inner-loop gains (hera_gains, hera-sym gains), design mass 26000 kg, gain set bdba7c8f1061b6d0e4ba37ac90f0708db6a4c266108e2aaa77e2f677d7faa444.
+  hera-sym scheduled inner-loop gains (hera_gains, hera-sym gains), design mass 26000 kg, gain set 8584a3dd66c7282f8a98df01594d7b6223bfc967ac9a2bbb1f6c98c70b6ac4f2.
   Rows: true airspeed velocities/vt-fps [ft/s]; columns: altitude position/h-sl-ft [ft].
   Control laws (errors are actual - commanded, delta_e > 0 trailing edge down):
     delta_e [rad] = K_thetaP (theta - theta_c) + K_thetaI int(theta - theta_c) dt + K_thetaD q
