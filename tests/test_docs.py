@@ -637,3 +637,17 @@ def test_the_paper_page_quotes_the_guarded_pages_numbers():
             if num not in numbers:
                 missing.append((row.split("|")[1].strip(), num))
     assert missing == []
+
+
+def test_the_readme_s_benchmark_figures_are_the_record_s():
+    """The README's Benchmarks section quotes one `make bench` run: every figure it gives is
+    one docs/benchmarks.md records for that run (its item 16), so the two cannot drift apart
+    (timings are measured by `make bench`, never by a test)."""
+    text = README.read_text(encoding="utf-8")
+    section = text[text.index("## Benchmarks"):text.index("## The documentation")]
+    record = DOCS.joinpath("benchmarks.md").read_text(encoding="utf-8")
+    item = flat(record[record.index("**(16)"):])
+    figures = set(re.findall(r"\d+\.\d+", section))
+    assert len(figures) >= 20  # the table and the sentences below it
+    missing = sorted(f for f in figures if f not in item)
+    assert missing == [], f"README benchmark figures not in docs/benchmarks.md (16): {missing}"
