@@ -421,10 +421,10 @@ def _design_folders(tmp_path):
 
 @pytest.mark.parametrize(("edit", "words"), [
     ("envelope fingerprint", ["envelope: the envelope tables were computed for other aircraft "
-                              "data", "'hera-sym envelope --dataset"]),
-    ("envelope record", ["envelope.json: file not found"]),
+                              "data", "(a study's: run the study again)"]),
+    ("envelope record", ["envelope.json: file not found", "run the study again"]),
     ("gains fingerprint", ["gains: the gains were designed for other aircraft data",
-                           "'hera-sym gains --dataset"]),
+                           "(a study's: run the study again)"]),
 ])
 def test_a_designs_folders_made_for_other_aircraft_data_are_not_flown(tmp_path, edit, words):
     """Table folders given to the closed loop (a design's: a study's, or a user's through
@@ -456,6 +456,7 @@ def test_a_designs_folders_made_for_other_aircraft_data_are_not_flown(tmp_path, 
         ClosedLoop(ac, env, gains)
     msg = str(err.value)
     assert all(w in msg for w in words) and "\n" not in msg, msg
+    assert "hera-sym envelope" not in msg and "hera-sym gains" not in msg  # the dataset's
 
 
 def test_the_bundled_envelope_record_is_what_the_tables_are_written_with():

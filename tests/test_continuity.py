@@ -104,6 +104,23 @@ def test_helper_flags_linear_interpolant_and_accepts_bspline():
     assert nonsmooth_operations(with_bsp) == []
 
 
+def test_helper_flags_a_bspline_that_is_not_a_table_s(ac):
+    """A ``casadi.bspline`` does not tell its degree: one that is not hera's (a linear one,
+    say) is refused, a table's is not, and neither are its derivatives."""
+    knots = [[0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 4.0]]
+    xm = ca.MX.sym("x")
+    linear = ca.Function("linear_bspline", [xm],
+                         [ca.bspline(xm, ca.DM(np.arange(5.0)), knots, [1], 1, {})],
+                         {"never_inline": True})
+    x = ca.SX.sym("x", 2)
+    assert any("linear_bspline" in p and "degree is not known" in p
+               for p in nonsmooth_operations(ca.Function("probe", [x], [linear(x[0])])))
+    table = ac.tables.interpolants["CL"][0]
+    cd = table(ca.vertcat(x[0], x[1]))[1]
+    assert nonsmooth_operations(ca.Function("probe", [x], [cd])) == []
+    assert nonsmooth_operations(ca.Function("probe", [x], [ca.jacobian(cd, x)])) == []
+
+
 def test_helper_accepts_smooth_replacements():
     from hera_sym.core.smooth import ramp, smooth_abs, smooth_clip, smooth_max, smooth_min, step
 

@@ -5,6 +5,7 @@ evaluates at every step and output point."""
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import os
 import signal
 import subprocess
@@ -350,7 +351,8 @@ def test_a_build_killed_outright_takes_its_compilers_with_it(tmp_path, monkeypat
     compile ended (a worker outliving its parent). Their group's watchdog sees the pipe from
     the killed process close and kills the group, the compiler's child (gcc's cc1) too.
     Killed once that child runs (its pid written: no race). The build folder it leaves in
-    the cache is removed by the next build; a running build's is not."""
+    the cache is removed by the next build (no process holds its lock); a running build's
+    is not."""
     import sys
     import time
 
@@ -371,20 +373,58 @@ def test_a_build_killed_outright_takes_its_compilers_with_it(tmp_path, monkeypat
         proc.wait()
         assert ends_soon(int(pidfile.read_text())), "the compiler's child outlived the build"
         jit_dir = tmp_path / "cache" / "jit"
-        left = [p.name for p in jit_dir.iterdir() if p.is_dir()]
-        assert left and all(n.startswith(f"build-{proc.pid}-") for n in left), left
-        running = subprocess.Popen(["sleep", "30"])  # a live process's build folder stays
+        left = [p for p in jit_dir.iterdir() if p.is_dir()]
+        assert len(left) == 1 and left[0].name.startswith("build-"), left
+        # a running build's folder stays (its lock held, here by this process), and so does
+        # one whose build has not taken its lock yet
+        live, new = jit_dir / "build-live", jit_dir / "build-new"
+        live.mkdir()
+        new.mkdir()
+        fd = os.open(live / ".lock", os.O_RDWR | os.O_CREAT)
         try:
-            (jit_dir / f"build-{running.pid}-live").mkdir()
+            fcntl.flock(fd, fcntl.LOCK_EX)
             jit.compiled_libraries({"lib": ("tiny", _tiny(), lambda: {"u.c": (_tiny(),)})})
-            assert [p.name for p in jit_dir.iterdir() if p.is_dir()] == \
-                [f"build-{running.pid}-live"]
+            assert sorted(p.name for p in jit_dir.iterdir() if p.is_dir()) == \
+                ["build-live", "build-new"]
         finally:
-            running.kill()
-            running.wait()
+            os.close(fd)
     finally:
         if proc.poll() is None:
             proc.kill()
         proc.stderr.close()
         if pidfile.exists() and runs(int(pidfile.read_text())):
             os.kill(int(pidfile.read_text()), signal.SIGKILL)
+
+
+def test_a_forked_child_does_not_keep_the_compilers_group_alive():
+    """A child forked (not exec'd) while a compilers' group is open got a copy of the pipe
+    its watchdog waits on: the group outlived this process as long as the child lived (a
+    review found it; multiprocessing forks by default on Linux). The child now drops it."""
+    import threading
+
+    group = CompilerGroup()
+    child = os.fork()
+    if child == 0:  # the child: live on, as a pool worker would
+        try:
+            signal.pause()
+        finally:
+            os._exit(0)
+    try:
+        closing = threading.Thread(target=group.close)
+        closing.start()
+        closing.join(30.0)
+        assert not closing.is_alive(), "the forked child kept the watchdog waiting"
+        assert group._leader.poll() is not None
+    finally:
+        os.kill(child, signal.SIGKILL)
+        os.waitpid(child, 0)
+
+
+def test_a_stopped_group_starts_no_compiler():
+    """After kill() a group has no watchdog: a compiler started in it would outlive this
+    process, so none is (its process group would still have taken it)."""
+    group = CompilerGroup()
+    group.kill()
+    with pytest.raises(OSError, match="stopped"):
+        group.popen(["true"])
+    group.close()

@@ -199,9 +199,12 @@ class ClosedLoop:
         # a gain set and envelope tables must have been made for this aircraft data, and the
         # dataset's own envelope tables for its design parameters (a design's folders, a
         # study's, hold the tables of that design's parameters, which the record names)
-        self.gains = load_gain_schedule(self.gains_folder, dataset=folder)
-        stale = es.stale_reason(self.envelope_folder, folder,
-                                None if envelope_folder else ac.p_default)
+        self.gains = load_gain_schedule(
+            self.gains_folder, dataset=folder,
+            again=DESIGN_TABLES_AGAIN.format(folder=folder) if gains_folder else None)
+        stale = es.stale_reason(
+            self.envelope_folder, folder, None if envelope_folder else ac.p_default,
+            again=DESIGN_TABLES_AGAIN.format(folder=folder) if envelope_folder else None)
         if stale:  # a controller never flies an aircraft it was not designed for
             raise DataError(stale)
         # the operating limits are the aircraft's (a design's folder holds only its tables)
@@ -411,6 +414,10 @@ class ClosedLoop:
         return {k: float(v) for k, v in zip(self.output_names, vals, strict=True)}
 
 
+# what the error on a design's table folder made for other aircraft data advises (the
+# commands that make the dataset's own tables make them for its own design parameters)
+DESIGN_TABLES_AGAIN = ("make them again for the aircraft data of {folder} and the design's "
+                       "parameters (a study's: run the study again)")
 # the bumpless start's Newton solve (CasADi's newton rootfinder, on the VM or compiled)
 START_NEWTON_OPTS = {"abstol": 1e-12, "max_iter": 30}
 # the outputs at the trim that the bumpless start's guess and its failure reason read

@@ -150,16 +150,17 @@ def altitude_range(folder):
     return load_table(Path(folder) / fname, spec, value, name="V_S").ranges[0]
 
 
-def stale_reason(folder, dataset, p=None):
+def stale_reason(folder, dataset, p=None, again=None):
     """Why the envelope tables of ``folder`` do not belong to the aircraft of the dataset
     folder ``dataset`` with the design parameters ``p`` (``""`` if they do): their record
     (:data:`~hera_sym.analysis.envelope_tables.ENVELOPE_RECORD`) is missing or malformed, or
     names another dataset fingerprint or, where ``p`` is given, other design parameters (None:
     the tables of a design, whose parameters are its own). One line, with the command that
-    regenerates them."""
+    regenerates them (``again``: other advice, for a design's tables)."""
     folder, dataset = Path(folder), Path(dataset)
     path = folder / ENVELOPE_RECORD
-    again = f"regenerate them with 'hera-sym envelope --dataset {dataset} --write-tables {folder}'"
+    again = again or (f"regenerate them with 'hera-sym envelope --dataset {dataset} "
+                      f"--write-tables {folder}'")
     if not path.is_file():
         return (f"{path}: file not found (the envelope tables are written with the record of "
                 f"what they were computed for); {again}")

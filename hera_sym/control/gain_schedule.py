@@ -230,7 +230,7 @@ def _read_set(folder):
     return tabs, doc
 
 
-def load_gain_schedule(folder=None, dataset=None):
+def load_gain_schedule(folder=None, dataset=None, again=None):
     """The gain schedule the controller reads.
 
     Parameters
@@ -240,6 +240,9 @@ def load_gain_schedule(folder=None, dataset=None):
     dataset : str or Path, optional
         The dataset folder whose aircraft the set must have been designed for: a set that
         was not (:func:`stale_reason`) raises :class:`DataError` (None: not checked).
+    again : str, optional
+        What the error advises instead of regenerating the set with ``hera-sym gains`` (for
+        a design's set, which that command does not make).
 
     Returns
     -------
@@ -252,7 +255,7 @@ def load_gain_schedule(folder=None, dataset=None):
 
     folder = Path(folder) if folder is not None else gains_folder(dataset)
     tabs, doc = _read_set(folder)
-    stale = _stale(doc, folder, dataset) if dataset is not None else ""
+    stale = _stale(doc, folder, dataset, again) if dataset is not None else ""
     if stale:  # a controller never flies an aircraft it was not designed for
         raise DataError(stale)
     return TableSet(tabs)
@@ -332,12 +335,14 @@ def stale_reason(folder=None, dataset=None):
     return _stale(doc, folder, dataset)
 
 
-def _stale(doc, folder, dataset):
-    """:func:`stale_reason` of a set's parsed ``records.json``, ``doc``."""
+def _stale(doc, folder, dataset, again=None):
+    """:func:`stale_reason` of a set's parsed ``records.json``, ``doc`` (``again``: the advice
+    in place of the commands that regenerate the dataset's own set)."""
     if doc.get("dataset_sha256") != dataset_fingerprint(dataset):
         ds = Path(dataset) if dataset is not None else Path(DEFAULT_DATASET)
+        again = again or (f"regenerate them with 'hera-sym gains --dataset {ds} --out {folder}' "
+                          f"(and the envelope tables with 'hera-sym envelope --dataset {ds} "
+                          f"--write-tables {ds}')")
         return (f"{folder}: the gains were designed for other aircraft data (dataset "
-                f"fingerprint differs); regenerate them with 'hera-sym gains --dataset {ds} "
-                f"--out {folder}' (and the envelope tables with 'hera-sym envelope --dataset "
-                f"{ds} --write-tables {ds}')")
+                f"fingerprint differs); {again}")
     return ""

@@ -65,6 +65,11 @@ def is_registered(fun):
     return hash(fun) in _TABLES
 
 
+def registered_tables():
+    """``(interpolant, axes, values)`` of every table :func:`register` knows."""
+    return list(_TABLES.values())
+
+
 def is_kernel(fun):
     """Whether ``fun`` is a kernel made here (value or Jacobian)."""
     return hash(fun) in _IS_KERNEL

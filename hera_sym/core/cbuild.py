@@ -13,6 +13,7 @@ import shlex
 import shutil
 import signal
 import subprocess
+import weakref
 from pathlib import Path
 
 from hera_sym.core.errors import HeraError
@@ -61,9 +62,11 @@ class CompilerGroup:
     process: when the pipe closes (:meth:`close`, or the kernel closing it as this process
     dies) the watchdog kills its whole group, every compiler driver started with
     :meth:`popen` and the driver's children (gcc's ``cc1``, ``as``, ``ld``), which inherit
-    the group. A context manager: :meth:`close` on exit. The group is in this process's
-    session, so a terminal's Ctrl-C does not reach it (this process stops it:
-    :meth:`kill`)."""
+    the group. A child forked from this process (not exec'd) closes its copy of the pipe at
+    once, so that it never keeps the group alive. A context manager: :meth:`close` on exit.
+    The group is a process group of its own, not the terminal's foreground one, so a
+    terminal's Ctrl-C does not reach it (this process stops it: :meth:`kill`); its compilers
+    read no input."""
 
     WATCHDOG = ("/bin/sh", "-c", "read _; kill -KILL 0")
 
@@ -79,13 +82,19 @@ class CompilerGroup:
         finally:
             os.close(read)
         self.pgid = self._leader.pid
+        self._killed = False
+        _OPEN.add(self)
 
     def popen(self, cmd, **kwargs):
-        """``subprocess.Popen(cmd, **kwargs)`` in the group."""
-        return subprocess.Popen(cmd, process_group=self.pgid, **kwargs)
+        """``subprocess.Popen(cmd, **kwargs)`` in the group, its input empty."""
+        if self._killed or self._write is None:
+            raise OSError(f"the compilers' process group {self.pgid} has been stopped")
+        return subprocess.Popen(cmd, process_group=self.pgid, stdin=subprocess.DEVNULL,
+                                **kwargs)
 
     def kill(self):
         """Kill every process of the group now (its watchdog too)."""
+        self._killed = True
         try:
             os.killpg(self.pgid, signal.SIGKILL)
         except ProcessLookupError:  # the group has ended
@@ -96,10 +105,32 @@ class CompilerGroup:
         if self._write is not None:
             os.close(self._write)
             self._write = None
+            _OPEN.discard(self)
             self._leader.wait()
+
+    def _forked(self):
+        """In a forked child: drop the pipe (the parent's group is the parent's)."""
+        if self._write is not None:
+            try:
+                os.close(self._write)
+            except OSError:
+                pass
+            self._write = None
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+_OPEN = weakref.WeakSet()  # the open groups of this process, for a forked child to drop
+
+
+def _drop_groups_in_child():
+    for group in list(_OPEN):
+        group._forked()
+    _OPEN.clear()
+
+
+os.register_at_fork(after_in_child=_drop_groups_in_child)

@@ -20,6 +20,7 @@ sixth and a fifth less (docs/benchmarks.md, item (9)).
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import re
@@ -30,6 +31,7 @@ import tempfile
 import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 
 import casadi as ca
@@ -275,8 +277,10 @@ def _build_libraries(libraries, folder, cc):
     it was for."""
     folder.mkdir(parents=True, exist_ok=True)
     _sweep(folder)
-    prefix = f"{_BUILD_PREFIX}{os.getpid()}-"
-    with tempfile.TemporaryDirectory(dir=folder, prefix=prefix) as tmp, CompilerGroup() as group:
+    # (a sweep may take the folder once its lock is let go: its removal may find it gone)
+    with tempfile.TemporaryDirectory(dir=folder, prefix=_BUILD_PREFIX,
+                                     ignore_cleanup_errors=True) as tmp, \
+            _held(Path(tmp) / _BUILD_LOCK), CompilerGroup() as group:
         lanes = _Lanes(group)
         objs = {}
         try:
@@ -311,24 +315,41 @@ def _build_libraries(libraries, folder, cc):
             os.replace(so, lib)
 
 
-# a build's folder in the cache: its process's id, then tempfile's letters
+# a build's folder in the cache (then tempfile's letters), and the lock its build holds
 _BUILD_PREFIX = "build-"
+_BUILD_LOCK = ".lock"
+
+
+@contextmanager
+def _held(path):
+    """Hold an exclusive lock on the file ``path`` (made) while the block runs; the kernel
+    lets it go when this process ends, however it ends."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 def _sweep(folder):
     """Remove the build folders in ``folder`` that processes killed outright left behind (a
-    build's sources and objects; its compilers ended with it): those named by a process that
-    no longer runs."""
-    for path in folder.glob(f"{_BUILD_PREFIX}*-*"):
-        owner = path.name[len(_BUILD_PREFIX):].split("-", 1)[0]
-        if not owner.isdigit() or int(owner) == os.getpid():
+    build's sources and objects; its compilers ended with it): those whose lock no process
+    holds. A build holds its folder's lock while it runs, on this host or another that
+    shares the cache; a folder that has no lock yet is left alone."""
+    for path in folder.glob(f"{_BUILD_PREFIX}*"):
+        try:
+            fd = os.open(path / _BUILD_LOCK, os.O_RDWR)
+        except OSError:  # no lock (yet), or gone meanwhile
             continue
         try:
-            os.kill(int(owner), 0)
-        except ProcessLookupError:  # it has ended: its build folder is litter
-            shutil.rmtree(path, ignore_errors=True)
-        except PermissionError:  # another user's process runs under that id
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # held: a build runs there
             pass
+        else:  # nobody's: litter
+            shutil.rmtree(path, ignore_errors=True)
+        finally:
+            os.close(fd)
 
 
 class _Lanes:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from hera_sym.core.bspline_kernels import is_kernel, is_registered
+from hera_sym.core.bspline_kernels import is_kernel, is_registered, registered_tables
 
 # Operations that are discontinuous or have a discontinuous first derivative.
 NONSMOOTH_OP_NAMES = (
@@ -36,13 +36,30 @@ SMOOTH_INTERPOLANTS = ("BSplineInterpolant",)
 CONTAINER_CLASSES = ("Map", "ThreadMap", "OmpMap")
 
 
-def _scan_instructions(fun):
-    """Names of the non-smooth operations in one SX or MX function (no recursion)."""
+def _scan_instructions(fun, cubic=frozenset()):
+    """Names of the non-smooth operations in one SX or MX function (no recursion), and its
+    B-splines (``casadi.bspline``, whose degree the graph does not tell) unless ``fun`` is in
+    ``cubic`` (hashes of the functions known to hold cubic B-splines)."""
     found = []
     for k in range(fun.n_instructions()):
         op = fun.instruction_id(k)
         if op in NONSMOOTH_OPS:
             found.append(f"{fun.name()}: instruction {k} is {NONSMOOTH_OPS[op]}")
+        elif op == ca.OP_BSPLINE and hash(fun) not in cubic:
+            found.append(f"{fun.name()}: instruction {k} is a B-spline that is not one of the "
+                         "tables' (its degree is not known)")
+    return found
+
+
+def _cubic_tables():
+    """Hashes of the functions holding hera's cubic B-splines: every registered table
+    (:func:`hera_sym.model.tables.bspline_interpolant`, degree 3), its Jacobian and first
+    forward and reverse derivatives, and theirs (CasADi caches them: the same functions every
+    time they are asked for)."""
+    found = set()
+    for fun, _, _ in registered_tables():
+        for f in (fun, fun.jacobian()):
+            found.update(hash(g) for g in (f, f.jacobian(), f.forward(1), f.reverse(1)))
     return found
 
 
@@ -63,11 +80,17 @@ def nonsmooth_operations(fun):
     problems = []
     if fun.class_name() not in SCANNED_CLASSES:
         return [f"{fun.name()}: cannot inspect a {fun.class_name()}"]
-    problems += _scan_instructions(fun)
-    for sub in fun.find_functions():
+    subs = fun.find_functions()
+    # the functions holding cubic B-splines: hera's tables, and those inside CasADi's B-spline
+    # interpolants (their own evaluation)
+    cubic = _cubic_tables() | {hash(g) for sub in subs
+                               if sub.class_name() in SMOOTH_INTERPOLANTS
+                               for g in sub.find_functions()}
+    problems += _scan_instructions(fun, cubic)
+    for sub in subs:
         cls = sub.class_name()
         if cls in SCANNED_CLASSES:
-            problems += _scan_instructions(sub)
+            problems += _scan_instructions(sub, cubic)
         elif cls in SMOOTH_INTERPOLANTS or cls in CONTAINER_CLASSES or is_kernel(sub):
             continue
         elif "Interpolant" in cls:

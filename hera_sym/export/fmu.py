@@ -714,12 +714,16 @@ def _run_compiler(cmd, tmp):
     an interrupt (Ctrl-C, SIGTERM: the exception is raised on) stops the whole group (the
     driver's ``cc1``, ``as``, ``ld``), and so does this process's end, however it ends: no
     compiler outlives the export (an interrupt while it starts waits until it is known)."""
-    with CompilerGroup() as group:
+    try:
+        group = CompilerGroup()
+    except OSError as err:  # no /bin/sh, no processes left
+        return str(err), "not started"
+    with group:
         proc = None
         try:
             with deferred():
-                proc = group.popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                   stderr=subprocess.STDOUT, text=True, errors="replace",
+                proc = group.popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True, errors="replace",
                                    env={**os.environ, "TMPDIR": str(tmp)})
             output = proc.communicate(timeout=COMPILE_TIMEOUT_S)[0]
         except subprocess.TimeoutExpired:
