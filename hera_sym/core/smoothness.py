@@ -17,6 +17,8 @@ ones; any other C function is refused, since its code cannot be walked.
 
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 
 from hera_sym.core.bspline_kernels import is_kernel, is_registered, registered_tables
@@ -36,31 +38,35 @@ SMOOTH_INTERPOLANTS = ("BSplineInterpolant",)
 CONTAINER_CLASSES = ("Map", "ThreadMap", "OmpMap")
 
 
-def _scan_instructions(fun, cubic=frozenset()):
+def _scan_instructions(fun, inside_interpolants=frozenset()):
     """Names of the non-smooth operations in one SX or MX function (no recursion), and its
-    B-splines (``casadi.bspline``, whose degree the graph does not tell) unless ``fun`` is in
-    ``cubic`` (hashes of the functions known to hold cubic B-splines)."""
+    B-splines (``casadi.bspline``, whose degree the graph does not tell) unless they are
+    known to be cubic (:func:`_cubic`)."""
     found = []
     for k in range(fun.n_instructions()):
         op = fun.instruction_id(k)
         if op in NONSMOOTH_OPS:
             found.append(f"{fun.name()}: instruction {k} is {NONSMOOTH_OPS[op]}")
-        elif op == ca.OP_BSPLINE and hash(fun) not in cubic:
+        elif op == ca.OP_BSPLINE and not _cubic(fun, inside_interpolants):
             found.append(f"{fun.name()}: instruction {k} is a B-spline that is not one of the "
                          "tables' (its degree is not known)")
     return found
 
 
-def _cubic_tables():
-    """Hashes of the functions holding hera's cubic B-splines: every registered table
-    (:func:`hera_sym.model.tables.bspline_interpolant`, degree 3), its Jacobian and first
-    forward and reverse derivatives, and theirs (CasADi caches them: the same functions every
-    time they are asked for)."""
-    found = set()
-    for fun, _, _ in registered_tables():
-        for f in (fun, fun.jacobian()):
-            found.update(hash(g) for g in (f, f.jacobian(), f.forward(1), f.reverse(1)))
-    return found
+# the names CasADi gives a function's derivatives (Jacobian, forward and reverse, nested)
+_DERIVATIVE = re.compile(r"^(?:(?:jac|fwd\d+|adj\d+)_)+(?P<base>.+)$")
+
+
+def _cubic(fun, inside_interpolants):
+    """Whether the B-splines of the MX function ``fun`` are cubic: it is one of hera's
+    tables (registered: :func:`hera_sym.model.tables.bspline_interpolant` makes them of
+    degree 3) or a derivative CasADi made of one (named after it), or it is part of one of
+    CasADi's B-spline interpolants (hashes ``inside_interpolants``). Read off what exists,
+    nothing is built."""
+    if is_registered(fun) or hash(fun) in inside_interpolants:
+        return True
+    match = _DERIVATIVE.match(fun.name())
+    return bool(match) and match["base"] in {f.name() for f, _, _ in registered_tables()}
 
 
 def nonsmooth_operations(fun):
@@ -81,16 +87,14 @@ def nonsmooth_operations(fun):
     if fun.class_name() not in SCANNED_CLASSES:
         return [f"{fun.name()}: cannot inspect a {fun.class_name()}"]
     subs = fun.find_functions()
-    # the functions holding cubic B-splines: hera's tables, and those inside CasADi's B-spline
-    # interpolants (their own evaluation)
-    cubic = _cubic_tables() | {hash(g) for sub in subs
-                               if sub.class_name() in SMOOTH_INTERPOLANTS
-                               for g in sub.find_functions()}
-    problems += _scan_instructions(fun, cubic)
+    # the functions inside CasADi's B-spline interpolants (their own evaluation)
+    inside = {hash(g) for sub in subs if sub.class_name() in SMOOTH_INTERPOLANTS
+              for g in sub.find_functions()}
+    problems += _scan_instructions(fun, inside)
     for sub in subs:
         cls = sub.class_name()
         if cls in SCANNED_CLASSES:
-            problems += _scan_instructions(sub, cubic)
+            problems += _scan_instructions(sub, inside)
         elif cls in SMOOTH_INTERPOLANTS or cls in CONTAINER_CLASSES or is_kernel(sub):
             continue
         elif "Interpolant" in cls:
