@@ -74,3 +74,16 @@ def ends_soon(pid, within=5.0):
     while runs(pid) and time.monotonic() < deadline:
         time.sleep(0.02)
     return not runs(pid)
+
+
+def kill_when_compiling(proc, pidfile, timeout_s=120.0):
+    """SIGKILL the process ``proc`` once the endless compiler's child it started has written
+    its pid into ``pidfile`` (the compile is under way: no race), and reap it; fails when
+    ``proc`` ended first or the time ran out."""
+    deadline = time.monotonic() + timeout_s
+    while not pidfile.exists():
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, "the compiler never started"
+        time.sleep(0.02)
+    proc.kill()
+    proc.wait()

@@ -38,7 +38,7 @@ from fmpy.fmi2 import (  # noqa: E402
     fmi2CallbackLoggerTYPE,
 )
 from fmpy.validation import validate_fmu  # noqa: E402
-from processes import endless_compiler, ends_soon, runs  # noqa: E402
+from processes import endless_compiler, ends_soon, kill_when_compiling, runs  # noqa: E402
 
 from hera_sym.analysis.trim import trim  # noqa: E402
 from hera_sym.cli import fmu as fmu_cli  # noqa: E402
@@ -869,13 +869,7 @@ def test_an_export_killed_outright_takes_its_compiler_with_it(tmp_path):
                              "--out", str(tmp_path / "p.fmu")], cwd=tmp_path,
                             env={**os.environ, "CC": str(cc)}, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 120.0
-        while not pidfile.exists():
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "the compiler never started"
-            time.sleep(0.02)
-        proc.kill()
-        proc.wait()
+        kill_when_compiling(proc, pidfile)
         assert ends_soon(int(pidfile.read_text())), "the compiler's child outlived the export"
         assert not (tmp_path / "p.fmu").exists()
     finally:

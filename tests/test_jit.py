@@ -354,9 +354,8 @@ def test_a_build_killed_outright_takes_its_compilers_with_it(tmp_path, monkeypat
     the cache is removed by the next build (no process holds its lock); a running build's
     is not."""
     import sys
-    import time
 
-    from processes import endless_compiler, ends_soon, runs
+    from processes import endless_compiler, ends_soon, kill_when_compiling, runs
 
     cc, pidfile = endless_compiler(tmp_path)
     env = {**os.environ, "HERA_CACHE": str(tmp_path / "cache")}
@@ -364,13 +363,7 @@ def test_a_build_killed_outright_takes_its_compilers_with_it(tmp_path, monkeypat
     proc = subprocess.Popen([sys.executable, "-c", _KILLED_BUILD, str(cc)], env=env,
                             stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60.0
-        while not pidfile.exists():
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "the compiler never started"
-            time.sleep(0.02)
-        proc.kill()
-        proc.wait()
+        kill_when_compiling(proc, pidfile)
         assert ends_soon(int(pidfile.read_text())), "the compiler's child outlived the build"
         jit_dir = tmp_path / "cache" / "jit"
         left = [p for p in jit_dir.iterdir() if p.is_dir()]

@@ -177,7 +177,7 @@ class ClosedLoop:
     records say (``envelope.json``, ``records.json``: the dataset's fingerprint), and the
     dataset's own envelope tables for its design parameters; other tables raise
     :class:`~hera_sym.core.errors.DataError`, one line naming the folder and the command
-    that makes them again.
+    that makes the dataset's own tables again (for a design's: to make them for the design).
 
     Attributes
     ----------

@@ -18,9 +18,9 @@ left out and the ends repeated four times, as in CasADi's ``bspline`` interpolan
 coefficients solve the interpolation conditions axis by axis
 (``scipy.interpolate.make_interp_spline``), so a kernel and the VM's B-spline evaluate the
 same spline: values within 6.6e-16 of the table's largest value, Jacobians within 8.1e-15 of
-the largest derivative on the shipped tables (the test allows 4e-15 and 1e-13). Outside its knots
-a kernel holds the value at the nearest edge (its derivative along that axis 0, tested)
-where the B-spline reads 0; the tables' queries are clipped inside first
+the largest derivative on the shipped tables (the test allows 4e-15 and 1e-13). Outside its
+knots a kernel holds the value at the nearest edge (its derivative along that axis 0,
+tested) where the B-spline reads 0; the tables' queries are clipped inside first
 (:mod:`hera_sym.model.tables`), so neither is ever read there.
 
 Every interpolant a :class:`~hera_sym.model.tables.TableSet` makes is registered here with
@@ -143,14 +143,18 @@ def _bytes_array(name, values):
 _OCTAL = tuple(f"\\{b:03o}" for b in range(256))
 
 
+def flat_coefficients(coef):
+    """Coefficients ``coef`` [grid..., m] as one vector in CasADi's B-spline layout: a grid
+    point's m outputs together, the grid in Fortran order (the first axis fastest)."""
+    return np.stack([coef[..., k].ravel(order="F") for k in range(coef.shape[-1])],
+                    axis=1).ravel()
+
+
 def _data(knots, coef):
     """The knots ``hk_t<d>`` (static arrays) and coefficients ``hk_c`` (their bytes,
-    :func:`_bytes_array`); the coefficients of a grid point's m outputs together, the grid in
-    Fortran order (the first axis fastest)."""
-    m = coef.shape[-1]
-    flat = np.stack([coef[..., k].ravel(order="F") for k in range(m)], axis=1).ravel()
+    :func:`_bytes_array`, in :func:`flat_coefficients`' layout)."""
     return ("".join(_array(f"hk_t{d}", t) for d, t in enumerate(knots))
-            + _bytes_array("hk_c", flat))
+            + _bytes_array("hk_c", flat_coefficients(coef)))
 
 
 def _basis(d, n_knots, jacobian):

@@ -66,9 +66,7 @@ def bspline_interpolant(name, axes, values, outputs=1):
             return ca.Function.deserialize(path.read_text())
         except RuntimeError:
             pass  # stale or corrupt cache entry: refit below
-    coef = bspline_kernels.coefficients(axes, vals)  # [grid..., outputs]
-    # casadi's layout: the outputs of a grid point together, the grid in Fortran order
-    flat = np.stack([coef[..., k].ravel(order="F") for k in range(outputs)], axis=1).ravel()
+    flat = bspline_kernels.flat_coefficients(bspline_kernels.coefficients(axes, vals))
     knots = [list(bspline_kernels.not_a_knot(a)) for a in axes]
     x = ca.MX.sym("x", len(axes))
     spline = ca.bspline(x, ca.DM(flat), knots, [bspline_kernels.DEGREE] * len(axes), outputs,
